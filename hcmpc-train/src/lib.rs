@@ -1,0 +1,1 @@
+//! Desktop training for hcmpc (std).
