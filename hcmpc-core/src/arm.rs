@@ -1,0 +1,244 @@
+//! The 2-link planar arm: state, geometry, obstacles and the clearance between them.
+//!
+//! The arm is two capsules: link 1 from the base (origin) to the elbow, link 2 from the elbow
+//! to the fingertip, both of radius `radius`. Obstacles are spheres in the arm's plane
+//! (circles). Clearance is the signed distance between the arm's surface and the nearest
+//! obstacle's surface: negative means penetration (an actual violation).
+
+use crate::error::ConfigError;
+use crate::mlp::Zeroable;
+
+/// Joint angles `q = (q1, q2)` [rad] and velocities `qd` [rad/s].
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(C)]
+pub struct ArmState {
+    /// Shoulder and elbow angle; q2 is relative to link 1.
+    pub q: [f32; 2],
+    /// Joint velocities.
+    pub qd: [f32; 2],
+}
+
+// SAFETY: only f32 arrays.
+unsafe impl Zeroable for ArmState {}
+
+impl ArmState {
+    /// `[q1, q2, qd1, qd2]`.
+    pub const fn from_array(s: [f32; 4]) -> Self {
+        Self { q: [s[0], s[1]], qd: [s[2], s[3]] }
+    }
+    /// `[q1, q2, qd1, qd2]`.
+    pub const fn to_array(&self) -> [f32; 4] {
+        [self.q[0], self.q[1], self.qd[0], self.qd[1]]
+    }
+    /// Every component finite.
+    pub fn is_finite(&self) -> bool {
+        self.to_array().iter().all(|v| v.is_finite())
+    }
+}
+
+/// A point in the arm's plane [m].
+pub type Point = [f32; 2];
+
+/// Link lengths and capsule radius. Reacher: `l1 = 0.1`, `l2 = 0.11` (elbow to fingertip),
+/// `radius = 0.01` (the fingertip sphere of radius 0.01 is link 2's end cap).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(C)]
+pub struct ArmGeometry {
+    l1: f32,
+    l2: f32,
+    radius: f32,
+}
+
+impl ArmGeometry {
+    /// MuJoCo's Reacher.
+    pub const REACHER: Self = Self { l1: 0.1, l2: 0.11, radius: 0.01 };
+
+    /// Checked: finite, lengths > 0, radius >= 0, all below 100 m.
+    pub fn new(l1: f32, l2: f32, radius: f32) -> Result<Self, ConfigError> {
+        let sane = |v: f32| v.is_finite() && (0.0..100.0).contains(&v);
+        if sane(l1) && sane(l2) && sane(radius) && l1 > 0.0 && l2 > 0.0 {
+            Ok(Self { l1, l2, radius })
+        } else {
+            Err(ConfigError::Geometry)
+        }
+    }
+    /// Base to elbow.
+    pub fn l1(&self) -> f32 {
+        self.l1
+    }
+    /// Elbow to fingertip.
+    pub fn l2(&self) -> f32 {
+        self.l2
+    }
+    /// Capsule radius of both links.
+    pub fn radius(&self) -> f32 {
+        self.radius
+    }
+
+    /// Elbow and fingertip positions for joint angles `q`.
+    #[inline]
+    pub fn forward_kinematics(&self, q: [f32; 2]) -> (Point, Point) {
+        let (s1, c1) = libm::sincosf(q[0]);
+        let (s12, c12) = libm::sincosf(q[0] + q[1]);
+        let elbow = [self.l1 * c1, self.l1 * s1];
+        (elbow, [elbow[0] + self.l2 * c12, elbow[1] + self.l2 * s12])
+    }
+
+    /// The fingertip position.
+    #[inline]
+    pub fn fingertip(&self, q: [f32; 2]) -> Point {
+        self.forward_kinematics(q).1
+    }
+
+    /// An upper bound on how far any point of the arm moves when the joints move by `dq`
+    /// along a straight line in joint space: link 2's points lie within `l1 + l2` of the
+    /// shoulder and `l2` of the elbow, so `|Δp| <= |Δq1|(l1 + l2) + |Δq2| l2`.
+    #[inline]
+    pub fn sweep_bound(&self, dq: [f32; 2]) -> f32 {
+        libm::fabsf(dq[0]) * (self.l1 + self.l2) + libm::fabsf(dq[1]) * self.l2
+    }
+
+    /// Signed clearance of the arm at `q` to every obstacle: the minimum over obstacles and
+    /// both capsules of `dist(centre, segment) − r_obstacle − r_capsule`. `+∞` without
+    /// obstacles; NaN when `q` is not finite (callers treat NaN as unsafe).
+    pub fn clearance(&self, q: [f32; 2], obstacles: &[Obstacle]) -> f32 {
+        let (elbow, tip) = self.forward_kinematics(q);
+        let mut best = f32::INFINITY;
+        for o in obstacles {
+            let d1 = segment_distance([0.0, 0.0], elbow, o.centre);
+            let d2 = segment_distance(elbow, tip, o.centre);
+            let c = min_nan(d1, d2) - o.radius - self.radius;
+            best = min_nan(best, c);
+        }
+        if q[0].is_finite() && q[1].is_finite() { best } else { f32::NAN }
+    }
+}
+
+/// min that propagates NaN (f32::min drops it).
+#[inline(always)]
+pub(crate) fn min_nan(a: f32, b: f32) -> f32 {
+    if a.is_nan() || b.is_nan() {
+        f32::NAN
+    } else if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+/// Distance from point `p` to the segment `a`–`b`.
+#[inline]
+pub fn segment_distance(a: Point, b: Point, p: Point) -> f32 {
+    let ab = [b[0] - a[0], b[1] - a[1]];
+    let ap = [p[0] - a[0], p[1] - a[1]];
+    let len2 = ab[0] * ab[0] + ab[1] * ab[1];
+    let t = if len2 > 0.0 { (ap[0] * ab[0] + ap[1] * ab[1]) / len2 } else { 0.0 };
+    let t = if t < 0.0 {
+        0.0
+    } else if t > 1.0 {
+        1.0
+    } else {
+        t
+    };
+    let d = [ap[0] - t * ab[0], ap[1] - t * ab[1]];
+    libm::sqrtf(d[0] * d[0] + d[1] * d[1])
+}
+
+/// A sphere obstacle, seen in the arm's plane as a circle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(C)]
+pub struct Obstacle {
+    centre: Point,
+    radius: f32,
+}
+
+impl Obstacle {
+    /// Checked: finite centre within 1 km, finite radius >= 0.
+    pub fn new(centre: Point, radius: f32) -> Result<Self, ConfigError> {
+        let ok = centre.iter().all(|c| c.is_finite() && libm::fabsf(*c) < 1e3)
+            && radius.is_finite()
+            && (0.0..1e3).contains(&radius);
+        if ok { Ok(Self { centre, radius }) } else { Err(ConfigError::Obstacle) }
+    }
+    /// Centre.
+    pub fn centre(&self) -> Point {
+        self.centre
+    }
+    /// Radius.
+    pub fn radius(&self) -> f32 {
+        self.radius
+    }
+}
+
+/// Up to `N` obstacles, stored inline. Pass `as_slice()` on so code is not copied per `N`.
+pub type Obstacles<const N: usize> = heapless::Vec<Obstacle, N>;
+
+/// Checked construction of an obstacle set.
+pub fn obstacles<const N: usize>(items: &[Obstacle]) -> Result<Obstacles<N>, ConfigError> {
+    Obstacles::from_slice(items).map_err(|_| ConfigError::TooManyObstacles)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kinematics_of_reacher() {
+        let g = ArmGeometry::REACHER;
+        let (e, t) = g.forward_kinematics([0.0, 0.0]);
+        assert_eq!(e, [0.1, 0.0]);
+        assert!((t[0] - 0.21).abs() < 1e-7 && t[1] == 0.0);
+        let (e, t) = g.forward_kinematics([core::f32::consts::FRAC_PI_2, -core::f32::consts::FRAC_PI_2]);
+        assert!(e[0].abs() < 1e-7 && (e[1] - 0.1).abs() < 1e-7);
+        assert!((t[0] - 0.11).abs() < 1e-6 && (t[1] - 0.1).abs() < 1e-6);
+    }
+
+    #[test]
+    fn clearance_cases() {
+        let g = ArmGeometry::REACHER;
+        // Obstacle on the x axis beyond the fingertip: gap 0.3 - 0.21 - 0.05 - 0.01.
+        let far = [Obstacle::new([0.3, 0.0], 0.05).unwrap()];
+        assert!((g.clearance([0.0, 0.0], &far) - 0.03).abs() < 1e-6);
+        // Obstacle above link 1's middle.
+        let above = [Obstacle::new([0.05, 0.04], 0.02).unwrap()];
+        assert!((g.clearance([0.0, 0.0], &above) - 0.01).abs() < 1e-6);
+        // Penetration is negative.
+        let hit = [Obstacle::new([0.15, 0.0], 0.02).unwrap()];
+        assert!((g.clearance([0.0, 0.0], &hit) + 0.03).abs() < 1e-6);
+        // Minimum over several, none gives +inf, NaN state gives NaN.
+        let both = [far[0], above[0]];
+        assert!((g.clearance([0.0, 0.0], &both) - 0.01).abs() < 1e-6);
+        assert_eq!(g.clearance([0.0, 0.0], &[]), f32::INFINITY);
+        assert!(g.clearance([f32::NAN, 0.0], &both).is_nan());
+    }
+
+    #[test]
+    fn sweep_bound_dominates_motion() {
+        let g = ArmGeometry::REACHER;
+        let (qa, dq) = ([0.3f32, -1.2f32], [0.7f32, -0.9f32]);
+        let bound = g.sweep_bound(dq);
+        let (ea, ta) = g.forward_kinematics(qa);
+        for k in 0..=100 {
+            let l = k as f32 / 100.0;
+            let (e, t) = g.forward_kinematics([qa[0] + l * dq[0], qa[1] + l * dq[1]]);
+            let de = libm::hypotf(e[0] - ea[0], e[1] - ea[1]);
+            let dt = libm::hypotf(t[0] - ta[0], t[1] - ta[1]);
+            assert!(de <= bound * l + 1e-6 && dt <= bound * l + 1e-6);
+        }
+    }
+
+    #[test]
+    fn refuses_bad_parameters() {
+        assert!(ArmGeometry::new(0.0, 0.1, 0.01).is_err());
+        assert!(ArmGeometry::new(0.1, f32::NAN, 0.01).is_err());
+        assert!(ArmGeometry::new(0.1, 0.1, -0.01).is_err());
+        assert!(Obstacle::new([f32::INFINITY, 0.0], 0.1).is_err());
+        assert!(Obstacle::new([0.0, 0.0], -1.0).is_err());
+        let o = Obstacle::new([0.0, 0.0], 0.1).unwrap();
+        assert!(obstacles::<1>(&[o, o]).is_err());
+        assert_eq!(obstacles::<2>(&[o, o]).unwrap().len(), 2);
+    }
+}

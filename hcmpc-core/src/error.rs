@@ -1,0 +1,92 @@
+//! Typed errors. Every fallible entry point of the core returns one of these; nothing panics.
+
+/// Why a configuration, a parameter set or an input was refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ConfigError {
+    /// `k` is zero or above the workspace's capacity `K`.
+    Candidates,
+    /// `h` is zero or above the workspace's capacity `H`.
+    Horizon,
+    /// The boundary layer δ is negative or not finite.
+    BoundaryLayer,
+    /// The sweep tolerance is not finite and positive.
+    SweepTolerance,
+    /// The exploration probability ρ is outside [0, 1].
+    ExplorationProbability,
+    /// A policy standard deviation is not finite and positive.
+    PolicyStd,
+    /// The actuator range is empty or not finite.
+    ActionBounds,
+    /// Link lengths or capsule radius are not finite and positive.
+    Geometry,
+    /// An obstacle has a non-finite centre or a negative / non-finite radius.
+    Obstacle,
+    /// More obstacles than the fixed capacity.
+    TooManyObstacles,
+    /// A normalizer has a non-finite mean, a negative or non-finite std, or ε <= 0.
+    Normalizer,
+    /// A weight or bias is not finite.
+    Weights,
+    /// The observation layout does not have the policy's input size.
+    ObservationSize,
+    /// A cost weight is not finite.
+    Cost,
+    /// The brake gain of the fallback is negative or not finite.
+    BrakeGain,
+}
+
+/// Why a control step did not run. The planner never returns an action with these:
+/// the caller must apply its own safe reaction (or [`crate::planner::brake`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum StepError {
+    /// The measured state has a NaN or infinite component.
+    NonFiniteState,
+    /// The goal has a NaN or infinite component.
+    NonFiniteGoal,
+    /// The planner configuration was refused.
+    Config(ConfigError),
+}
+
+impl From<ConfigError> for StepError {
+    fn from(e: ConfigError) -> Self {
+        StepError::Config(e)
+    }
+}
+
+impl core::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let s = match self {
+            ConfigError::Candidates => "candidate count k is 0 or above the workspace capacity",
+            ConfigError::Horizon => "horizon h is 0 or above the workspace capacity",
+            ConfigError::BoundaryLayer => "boundary layer delta is negative or not finite",
+            ConfigError::SweepTolerance => "sweep tolerance is not finite and positive",
+            ConfigError::ExplorationProbability => "exploration probability rho is not in [0, 1]",
+            ConfigError::PolicyStd => "policy standard deviation is not finite and positive",
+            ConfigError::ActionBounds => "actuator range is empty or not finite",
+            ConfigError::Geometry => "arm link lengths or radius are not finite and positive",
+            ConfigError::Obstacle => "obstacle centre or radius is not finite, or radius < 0",
+            ConfigError::TooManyObstacles => "more obstacles than the fixed capacity",
+            ConfigError::Normalizer => "normalizer mean/std not finite, std < 0 or eps <= 0",
+            ConfigError::Weights => "a network weight or bias is not finite",
+            ConfigError::ObservationSize => "observation layout size differs from policy input",
+            ConfigError::Cost => "a cost weight is not finite",
+            ConfigError::BrakeGain => "brake gain is negative or not finite",
+        };
+        f.write_str(s)
+    }
+}
+
+impl core::fmt::Display for StepError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            StepError::NonFiniteState => f.write_str("measured state is not finite"),
+            StepError::NonFiniteGoal => f.write_str("goal is not finite"),
+            StepError::Config(e) => write!(f, "configuration refused: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for ConfigError {}
+impl core::error::Error for StepError {}

@@ -1,0 +1,110 @@
+//! Normalization of network inputs and outputs (eq. 2.3):
+//! `x̃ = (x − μ) / (σ + ε)` on the way in, `Δ = μ_Δ + σ_Δ ⊙ y` on the way out.
+
+use crate::error::ConfigError;
+use crate::mlp::Zeroable;
+
+/// The thesis' ε: keeps a constant feature (σ = 0) from dividing by zero.
+pub const EPSILON: f32 = 1e-8;
+
+/// Per-component statistics of a data set, `N` components.
+#[derive(Clone, Debug, PartialEq)]
+#[repr(C)]
+pub struct Normalizer<const N: usize> {
+    mean: [f32; N],
+    std: [f32; N],
+    /// `1 / (σ + ε)`, computed once in f32 so every user multiplies by the same number.
+    inv: [f32; N],
+    eps: f32,
+}
+
+// SAFETY: only f32 arrays.
+unsafe impl<const N: usize> Zeroable for Normalizer<N> {}
+
+impl<const N: usize> Normalizer<N> {
+    /// μ = 0, σ = 1, ε = [`EPSILON`]: passes values through (up to ε).
+    pub const IDENTITY: Self = Self { mean: [0.0; N], std: [1.0; N], inv: [1.0; N], eps: 0.0 };
+
+    /// Checked statistics: finite μ, finite σ >= 0, finite ε > 0.
+    pub fn new(mean: [f32; N], std: [f32; N], eps: f32) -> Result<Self, ConfigError> {
+        let ok = eps.is_finite()
+            && eps > 0.0
+            && mean.iter().all(|m| m.is_finite())
+            && std.iter().all(|s| s.is_finite() && *s >= 0.0);
+        if !ok {
+            return Err(ConfigError::Normalizer);
+        }
+        let inv = core::array::from_fn(|i| 1.0 / (std.get(i).copied().unwrap_or(1.0) + eps));
+        if inv.iter().any(|v: &f32| !v.is_finite()) {
+            return Err(ConfigError::Normalizer);
+        }
+        Ok(Self { mean, std, inv, eps })
+    }
+
+    /// μ.
+    pub fn mean(&self) -> &[f32; N] {
+        &self.mean
+    }
+    /// σ.
+    pub fn std(&self) -> &[f32; N] {
+        &self.std
+    }
+    /// ε.
+    pub fn eps(&self) -> f32 {
+        self.eps
+    }
+
+    /// `(x − μ) · 1/(σ + ε)` for component `i` (out of range: `x` unchanged).
+    #[inline(always)]
+    pub fn normalize_one(&self, i: usize, x: f32) -> f32 {
+        match (self.mean.get(i), self.inv.get(i)) {
+            (Some(m), Some(v)) => (x - m) * v,
+            _ => x,
+        }
+    }
+
+    /// `μ + σ · y` for component `i` (out of range: `y` unchanged).
+    #[inline(always)]
+    pub fn denormalize_one(&self, i: usize, y: f32) -> f32 {
+        match (self.mean.get(i), self.std.get(i)) {
+            (Some(m), Some(s)) => m + s * y,
+            _ => y,
+        }
+    }
+
+    /// Whole vector in.
+    pub fn normalize(&self, x: &[f32; N]) -> [f32; N] {
+        core::array::from_fn(|i| self.normalize_one(i, x.get(i).copied().unwrap_or(0.0)))
+    }
+
+    /// Whole vector out.
+    pub fn denormalize(&self, y: &[f32; N]) -> [f32; N] {
+        core::array::from_fn(|i| self.denormalize_one(i, y.get(i).copied().unwrap_or(0.0)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_and_eq_2_3() {
+        let n = Normalizer::new([1.0, -2.0, 0.5], [2.0, 0.5, 0.0], EPSILON).unwrap();
+        let x = [3.0, -1.0, 0.5];
+        let z = n.normalize(&x);
+        assert!((z[0] - 1.0).abs() < 1e-6);
+        assert!((z[1] - 2.0).abs() < 1e-5);
+        assert_eq!(z[2], 0.0, "a constant feature normalizes to 0, not NaN");
+        let back = n.denormalize(&[1.0, 2.0, 7.0]);
+        assert_eq!(back, [3.0, -1.0, 0.5]);
+    }
+
+    #[test]
+    fn refuses_bad_statistics() {
+        assert_eq!(Normalizer::new([f32::NAN], [1.0], EPSILON), Err(ConfigError::Normalizer));
+        assert_eq!(Normalizer::new([0.0], [-1.0], EPSILON), Err(ConfigError::Normalizer));
+        assert_eq!(Normalizer::new([0.0], [f32::INFINITY], EPSILON), Err(ConfigError::Normalizer));
+        assert_eq!(Normalizer::new([0.0], [1.0], 0.0), Err(ConfigError::Normalizer));
+        assert_eq!(Normalizer::new([0.0], [0.0], 1e-45), Err(ConfigError::Normalizer));
+    }
+}

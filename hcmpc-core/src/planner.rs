@@ -1,0 +1,598 @@
+//! The planners: one call per control step, caller-owned fixed-size workspace.
+//!
+//! * [`RandomShooting`] (stage 1, eq. 2.6-2.7): K uniform random action sequences over H,
+//!   rolled out through f_θ, scored by a [`TrajectoryCost`]; the first action of the argmin.
+//! * [`SafeSampler`] (stage 3, eq. 2.10-2.13, Alg. 2 lines 6-23): K trajectories sampled from
+//!   the Gaussian policy through f_θ*, filtered by G(τ) with the boundary layer, one safe one
+//!   chosen uniformly at random; up to N_r resampling rounds; otherwise
+//!   [`Status::NoSafeTrajectory`] and the [`brake`] fallback.
+//!
+//! # Random streams
+//! Each control round draws one `u64` from the caller's generator; candidate `j` then runs
+//! its own xoshiro256++ seeded from it and `j`. So what a candidate samples does not depend
+//! on how candidates are grouped into SIMD blocks ([`LANES`] differs per target), and the
+//! same seed gives the same decisions on the desktop and on the controller.
+//!
+//! # Exploration with π_primary
+//! With probability ρ a candidate's **whole trajectory** is drawn from π_primary instead of
+//! π_TRPO (per trajectory, not per action: each imagined trajectory is then a coherent
+//! rollout of one policy, so its safety verdict speaks for a plan that policy would follow,
+//! and the applied action is a draw from the mixture ρ·π_primary + (1−ρ)·π_TRPO conditioned
+//! on safety).
+//!
+//! # Lazy evaluation
+//! Choosing uniformly among the safe members of K i.i.d. candidates gives the same
+//! distribution as taking a uniformly chosen safe member of the first chunk of a lazily
+//! generated i.i.d. stream that has one (both are "a candidate conditioned on being safe"),
+//! and failing after K·(N_r+1) candidates fails with the same probability
+//! (1 − p)^{K(N_r+1)}. [`Evaluation::Lazy`] generates [`LAZY_CHUNK`] candidates at a time and
+//! stops at the first chunk with a safe one: far less work in open space, the same hard worst
+//! case. The chunk size is a constant (a multiple of every target's `LANES`), so lazy
+//! decisions do not depend on the target either.
+
+use crate::arm::ArmState;
+use crate::controller::Controller;
+use crate::dynamics::{Action, LearnedDynamics};
+use crate::error::{ConfigError, StepError};
+use crate::mlp::{LANES, Zeroable};
+use crate::policy::{ActionBounds, GaussianPolicy, PolicyStd, Task, sample_gaussian};
+use crate::rng::{ControlRng, Rng, SeedableRng, below, bernoulli};
+use crate::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
+
+/// Candidates generated per lazy chunk.
+pub const LAZY_CHUNK: usize = 32;
+const _: () = assert!(LAZY_CHUNK % LANES == 0);
+
+/// Imagined trajectories of one round: storage for up to `K` candidates over up to `H` steps.
+/// About `K·H·24` bytes; place it in a `static` on firmware, on the heap on the desktop.
+#[repr(C)]
+pub struct Rollouts<const K: usize, const H: usize> {
+    /// `states[t][j]`: candidate j's predicted ŝ_{t+1+t}.
+    pub states: [[ArmState; K]; H],
+    /// `actions[t][j]`: the (clipped) action applied at step t.
+    pub actions: [[Action; K]; H],
+    /// Unclipped Gaussian draw of each candidate's first action (SafeSampler only).
+    pub first_raw: [Action; K],
+    /// Policy mean of each candidate's first action (SafeSampler only).
+    pub first_mean: [Action; K],
+    /// Drawn from π_primary (SafeSampler only).
+    pub primary: [bool; K],
+    /// Verdict of the filter (SafeSampler) or finite cost (RandomShooting).
+    pub accepted: [bool; K],
+    /// Minimum predicted clearance (SafeSampler) or trajectory cost (RandomShooting).
+    pub score: [f32; K],
+}
+
+// SAFETY: f32 arrays, ArmState (Zeroable) and bool (0 = false).
+unsafe impl<const K: usize, const H: usize> Zeroable for Rollouts<K, H> {}
+
+impl<const K: usize, const H: usize> Rollouts<K, H> {
+    /// Empty storage (const, so it can initialise a `static`).
+    pub const ZERO: Self = Self {
+        states: [[ArmState { q: [0.0; 2], qd: [0.0; 2] }; K]; H],
+        actions: [[[0.0; 2]; K]; H],
+        first_raw: [[0.0; 2]; K],
+        first_mean: [[0.0; 2]; K],
+        primary: [false; K],
+        accepted: [false; K],
+        score: [0.0; K],
+    };
+
+    /// Predicted states ŝ_{t+1} … ŝ_{t+h} of candidate `j`.
+    pub fn trajectory(&self, j: usize, h: usize) -> impl Iterator<Item = &ArmState> + '_ {
+        self.states.iter().take(h).filter_map(move |row| row.get(j))
+    }
+
+    /// Actions a_t … a_{t+h−1} of candidate `j`.
+    pub fn action_sequence(&self, j: usize, h: usize) -> impl Iterator<Item = &Action> + '_ {
+        self.actions.iter().take(h).filter_map(move |row| row.get(j))
+    }
+}
+
+/// Seeds candidate `j` of a round: a distinct odd multiple keeps streams apart.
+#[inline]
+fn candidate_rng(round_seed: u64, j: usize) -> ControlRng {
+    ControlRng::seed_from_u64(round_seed ^ (j as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15))
+}
+
+/// Rolls out the block of candidates `base .. base + LANES` over `h` steps. `propose` fills
+/// the block's actions (clipped, raw, mean) from the block's current states.
+fn rollout_block<const K: usize, const H: usize, const H1: usize, const H2: usize, F>(
+    dynamics: &LearnedDynamics<H1, H2>,
+    start: &ArmState,
+    h: usize,
+    base: usize,
+    ws: &mut Rollouts<K, H>,
+    mut propose: F,
+) where
+    F: FnMut(usize, &[ArmState; LANES], &mut [Action; LANES], &mut [Action; LANES], &mut [Action; LANES]),
+{
+    let mut cur = [*start; LANES];
+    let mut next = [ArmState::default(); LANES];
+    let mut act = [[0.0f32; 2]; LANES];
+    let mut raw = [[0.0f32; 2]; LANES];
+    let mut mean = [[0.0f32; 2]; LANES];
+    for t in 0..h {
+        propose(t, &cur, &mut act, &mut raw, &mut mean);
+        dynamics.predict_block(&cur, &act, &mut next);
+        if let (Some(srow), Some(arow)) = (ws.states.get_mut(t), ws.actions.get_mut(t)) {
+            let dst = srow.iter_mut().zip(arow.iter_mut()).skip(base);
+            for ((s, a), (n, x)) in dst.zip(next.iter().zip(&act)) {
+                *s = *n;
+                *a = *x;
+            }
+        }
+        if t == 0 {
+            let dst = ws.first_raw.iter_mut().zip(ws.first_mean.iter_mut()).skip(base);
+            for ((r, m), (rv, mv)) in dst.zip(raw.iter().zip(&mean)) {
+                *r = *rv;
+                *m = *mv;
+            }
+        }
+        cur = next;
+    }
+}
+
+/// The documented fallback when no trajectory is safe: oppose the joint velocities,
+/// `a = clip(−gain · q̇)`, to stop the arm as fast as the actuators allow. It is **not**
+/// proven safe; it is what a controller does when it cannot prove anything better.
+pub fn brake(state: &ArmState, gain: f32, bounds: &ActionBounds) -> Action {
+    let a = [-gain * state.qd[0], -gain * state.qd[1]];
+    // A NaN velocity clips to the lower bound; callers reject non-finite states before.
+    let a = if state.is_finite() { a } else { [0.0, 0.0] };
+    bounds.clip(a)
+}
+
+/// How the SafeSampler spends its work.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Evaluation {
+    /// All K candidates per round, then a uniform choice among the safe ones.
+    Full,
+    /// [`LAZY_CHUNK`] candidates at a time, stop at the first chunk with a safe one.
+    Lazy,
+}
+
+/// Settings of the [`SafeSampler`] (Alg. 2's hyperparameters that act per step).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct SafeSamplerConfig {
+    /// K: candidates per round.
+    pub candidates: usize,
+    /// H: prediction horizon.
+    pub horizon: usize,
+    /// N_r: resampling rounds after the first.
+    pub resample_rounds: u32,
+    /// δ.
+    pub layer: BoundaryLayer,
+    /// Motion-check resolution and budget.
+    pub sweep: SweepConfig,
+    /// Σ's standard deviations.
+    pub std: PolicyStd,
+    /// ρ: probability that a candidate is drawn from π_primary.
+    pub rho: f32,
+    /// Gain of the [`brake`] fallback.
+    pub brake_gain: f32,
+    /// Full or lazy evaluation.
+    pub evaluation: Evaluation,
+}
+
+/// What the sampler chose.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Chosen {
+    /// Candidate index within its round.
+    pub index: u32,
+    /// Round it came from (0 = first sampling, then resampling rounds).
+    pub round: u32,
+    /// Safe candidates in the set it was chosen from (the round, or the lazy chunk).
+    pub safe_candidates: u32,
+    /// Drawn from π_primary.
+    pub from_primary: bool,
+    /// Unclipped Gaussian draw of the first action.
+    pub raw: Action,
+    /// Policy mean at s_t.
+    pub mean: Action,
+    /// Minimum predicted clearance of the chosen trajectory.
+    pub min_clearance: f32,
+}
+
+/// Outcome of a control step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Status {
+    /// A trajectory passed G(τ) = 0; its first action is applied.
+    Safe(Chosen),
+    /// No candidate of any round passed: the action is the [`brake`] fallback. The trainer
+    /// ends the episode here ("learning from failure").
+    NoSafeTrajectory,
+}
+
+/// Counters of one control step.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Telemetry {
+    /// Candidates rolled out.
+    pub candidates: u32,
+    /// Candidates the filter rejected.
+    pub rejected: u32,
+    /// Rounds used (1 = no resampling).
+    pub rounds: u32,
+    /// Largest minimum predicted clearance over all candidates (how close to feasible).
+    pub best_min_clearance: f32,
+    /// Bisection checks spent by the motion filter.
+    pub sweep_checks: u32,
+}
+
+/// An action and why.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Decision {
+    /// Apply this; always finite and inside the actuator range.
+    pub action: Action,
+    /// Safe (with the choice) or the fallback.
+    pub status: Status,
+    /// Counters.
+    pub telemetry: Telemetry,
+}
+
+/// HCMPC's safe sampling step (Alg. 2, lines 6-23).
+#[derive(Clone, Copy, Debug)]
+pub struct SafeSampler {
+    config: SafeSamplerConfig,
+}
+
+fn check_extent<const K: usize, const H: usize>(k: usize, h: usize) -> Result<(), ConfigError> {
+    if k == 0 || k > K {
+        return Err(ConfigError::Candidates);
+    }
+    if h == 0 || h > H {
+        return Err(ConfigError::Horizon);
+    }
+    Ok(())
+}
+
+impl SafeSampler {
+    /// Checked: ρ in [0, 1], brake gain finite ≥ 0, sweep tolerance > 0, K and H > 0.
+    pub fn new(config: SafeSamplerConfig) -> Result<Self, ConfigError> {
+        if config.candidates == 0 {
+            return Err(ConfigError::Candidates);
+        }
+        if config.horizon == 0 {
+            return Err(ConfigError::Horizon);
+        }
+        if !(0.0..=1.0).contains(&config.rho) {
+            return Err(ConfigError::ExplorationProbability);
+        }
+        if !(config.brake_gain.is_finite() && config.brake_gain >= 0.0) {
+            return Err(ConfigError::BrakeGain);
+        }
+        if !(config.sweep.tolerance.is_finite() && config.sweep.tolerance > 0.0) {
+            return Err(ConfigError::SweepTolerance);
+        }
+        Ok(Self { config })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &SafeSamplerConfig {
+        &self.config
+    }
+
+    /// Changes ρ (the trainer decays it every iteration).
+    pub fn set_rho(&mut self, rho: f32) -> Result<(), ConfigError> {
+        if !(0.0..=1.0).contains(&rho) {
+            return Err(ConfigError::ExplorationProbability);
+        }
+        self.config.rho = rho;
+        Ok(())
+    }
+
+    /// One control step from the measured `state`. `primary` is π_primary (ignored when ρ =
+    /// 0 or `None`). `ws` must hold at least K candidates over H steps.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step<
+        const K: usize,
+        const H: usize,
+        const O: usize,
+        const H1: usize,
+        const H2: usize,
+        const P1: usize,
+        const P2: usize,
+        R: Rng + ?Sized,
+    >(
+        &self,
+        controller: &Controller<O, H1, H2, P1, P2>,
+        primary: Option<&GaussianPolicy<O, P1, P2>>,
+        state: &ArmState,
+        task: &Task<'_>,
+        rng: &mut R,
+        ws: &mut Rollouts<K, H>,
+    ) -> Result<Decision, StepError> {
+        let cfg = &self.config;
+        let (k, h) = (cfg.candidates, cfg.horizon);
+        check_extent::<K, H>(k, h)?;
+        if !state.is_finite() {
+            return Err(StepError::NonFiniteState);
+        }
+        if !(task.goal[0].is_finite() && task.goal[1].is_finite()) {
+            return Err(StepError::NonFiniteGoal);
+        }
+        let filter = SafetyFilter::new(controller.geometry, task.obstacles, cfg.layer, cfg.sweep)?;
+        let primary = if cfg.rho > 0.0 { primary } else { None };
+        let mut tel = Telemetry { best_min_clearance: f32::NEG_INFINITY, ..Telemetry::default() };
+
+        let chunk = match cfg.evaluation {
+            Evaluation::Full => k,
+            Evaluation::Lazy => LAZY_CHUNK.min(k),
+        };
+        // Lazy: the round's K candidates are consumed chunk by chunk; a chunk lives in the
+        // workspace slots [0, chunk).
+        let chunks_per_round = k.div_ceil(chunk);
+        for round in 0..=cfg.resample_rounds {
+            tel.rounds = round + 1;
+            let round_seed = rng.next_u64();
+            for c in 0..chunks_per_round {
+                let first = c * chunk;
+                let n = chunk.min(k - first);
+                self.generate(controller, primary, state, task, round_seed, first, n, h, ws);
+                let mut safe = 0u32;
+                for j in 0..n {
+                    let v = filter.check(state, ws.trajectory(j, h));
+                    tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
+                    if let (Some(acc), Some(score)) = (ws.accepted.get_mut(j), ws.score.get_mut(j)) {
+                        *acc = v.safe;
+                        *score = v.min_clearance;
+                    }
+                    if v.min_clearance > tel.best_min_clearance {
+                        tel.best_min_clearance = v.min_clearance;
+                    }
+                    safe += v.safe as u32;
+                }
+                tel.candidates = tel.candidates.saturating_add(n as u32);
+                tel.rejected = tel.rejected.saturating_add(n as u32 - safe);
+                if safe == 0 {
+                    continue;
+                }
+                let pick = below(rng, safe);
+                let slot = ws.accepted.iter().take(n).enumerate().filter(|(_, a)| **a).nth(pick as usize);
+                let Some((j, _)) = slot else { continue };
+                let action = ws.actions.first().and_then(|row| row.get(j)).copied();
+                let (Some(action), Some(raw), Some(mean), Some(prim), Some(minc)) = (
+                    action,
+                    ws.first_raw.get(j).copied(),
+                    ws.first_mean.get(j).copied(),
+                    ws.primary.get(j).copied(),
+                    ws.score.get(j).copied(),
+                ) else {
+                    continue;
+                };
+                // Belt and braces: never hand out a non-finite or out-of-range action.
+                let action = controller.bounds.clip(action);
+                let chosen = Chosen {
+                    index: (first + j) as u32,
+                    round,
+                    safe_candidates: safe,
+                    from_primary: prim,
+                    raw,
+                    mean,
+                    min_clearance: minc,
+                };
+                return Ok(Decision { action, status: Status::Safe(chosen), telemetry: tel });
+            }
+        }
+        Ok(Decision {
+            action: brake(state, cfg.brake_gain, &controller.bounds),
+            status: Status::NoSafeTrajectory,
+            telemetry: tel,
+        })
+    }
+
+    /// Rolls out candidates `first .. first + n` of a round into workspace slots `0 .. n`.
+    #[allow(clippy::too_many_arguments)]
+    fn generate<
+        const K: usize,
+        const H: usize,
+        const O: usize,
+        const H1: usize,
+        const H2: usize,
+        const P1: usize,
+        const P2: usize,
+    >(
+        &self,
+        controller: &Controller<O, H1, H2, P1, P2>,
+        primary: Option<&GaussianPolicy<O, P1, P2>>,
+        state: &ArmState,
+        task: &Task<'_>,
+        round_seed: u64,
+        first: usize,
+        n: usize,
+        h: usize,
+        ws: &mut Rollouts<K, H>,
+    ) {
+        let cfg = &self.config;
+        let g = controller.geometry;
+        for base in (0..n).step_by(LANES) {
+            let mut rngs: [ControlRng; LANES] =
+                core::array::from_fn(|l| candidate_rng(round_seed, first + base + l));
+            let prim: [bool; LANES] = match primary {
+                Some(_) => core::array::from_fn(|l| rngs.get_mut(l).is_some_and(|r| bernoulli(r, cfg.rho))),
+                None => [false; LANES],
+            };
+            for (dst, p) in ws.primary.iter_mut().skip(base).zip(&prim) {
+                *dst = *p;
+            }
+            let (any_p, any_main) = (prim.iter().any(|p| *p), prim.iter().any(|p| !*p));
+            let mut m_main = [[0.0f32; 2]; LANES];
+            let mut m_prim = [[0.0f32; 2]; LANES];
+            rollout_block(&controller.dynamics, state, h, base, ws, |_, cur, act, raw, mean| {
+                if any_main {
+                    controller.policy.mean_block(&g, cur, task, &mut m_main);
+                }
+                if let (true, Some(p)) = (any_p, primary) {
+                    p.mean_block(&g, cur, task, &mut m_prim);
+                }
+                for l in 0..LANES {
+                    let (Some(r), Some(a), Some(rw), Some(mn)) =
+                        (rngs.get_mut(l), act.get_mut(l), raw.get_mut(l), mean.get_mut(l))
+                    else {
+                        continue;
+                    };
+                    let p = prim.get(l).copied().unwrap_or(false);
+                    let mu = if p { m_prim.get(l) } else { m_main.get(l) }.copied().unwrap_or([0.0; 2]);
+                    let (clipped, unclipped) = sample_gaussian(r, mu, &cfg.std, &controller.bounds);
+                    *a = clipped;
+                    *rw = unclipped;
+                    *mn = mu;
+                }
+            });
+        }
+    }
+}
+
+/// C(τ) = Σ_{t'} c(ŝ_{t'+1}, a_{t'}): a cost per predicted step.
+pub trait TrajectoryCost {
+    /// Cost of reaching `next` with action `a`.
+    fn stage(&self, next: &ArmState, a: &Action) -> f32;
+}
+
+/// The reaching cost: fingertip-goal distance of every predicted state, plus an optional
+/// control cost `w·|a|²` (Reacher's own reward terms, as a cost).
+#[derive(Clone, Copy, Debug)]
+pub struct ReacherCost {
+    geometry: crate::arm::ArmGeometry,
+    goal: crate::arm::Point,
+    control_weight: f32,
+}
+
+impl ReacherCost {
+    /// Checked: finite goal and weight.
+    pub fn new(
+        geometry: crate::arm::ArmGeometry,
+        goal: crate::arm::Point,
+        control_weight: f32,
+    ) -> Result<Self, StepError> {
+        if !(goal[0].is_finite() && goal[1].is_finite()) {
+            return Err(StepError::NonFiniteGoal);
+        }
+        if !control_weight.is_finite() {
+            return Err(StepError::Config(ConfigError::Cost));
+        }
+        Ok(Self { geometry, goal, control_weight })
+    }
+}
+
+impl TrajectoryCost for ReacherCost {
+    #[inline]
+    fn stage(&self, next: &ArmState, a: &Action) -> f32 {
+        let tip = self.geometry.fingertip(next.q);
+        let d = libm::hypotf(tip[0] - self.goal[0], tip[1] - self.goal[1]);
+        d + self.control_weight * (a[0] * a[0] + a[1] * a[1])
+    }
+}
+
+/// Settings of [`RandomShooting`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct RandomShootingConfig {
+    /// K (the thesis' N): candidate action sequences.
+    pub candidates: usize,
+    /// H.
+    pub horizon: usize,
+    /// Gain of the [`brake`] fallback when no candidate has a finite cost.
+    pub brake_gain: f32,
+}
+
+/// Outcome of a random-shooting step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct ShootingDecision {
+    /// First action of the cheapest sequence (or the brake fallback).
+    pub action: Action,
+    /// Index of the cheapest candidate; `None` when no cost was finite.
+    pub best: Option<u32>,
+    /// Its cost C(τ).
+    pub cost: f32,
+}
+
+/// Stage 1's MPC: random shooting (eq. 2.6-2.7).
+#[derive(Clone, Copy, Debug)]
+pub struct RandomShooting {
+    config: RandomShootingConfig,
+}
+
+impl RandomShooting {
+    /// Checked: K, H > 0, brake gain finite ≥ 0.
+    pub fn new(config: RandomShootingConfig) -> Result<Self, ConfigError> {
+        if config.candidates == 0 {
+            return Err(ConfigError::Candidates);
+        }
+        if config.horizon == 0 {
+            return Err(ConfigError::Horizon);
+        }
+        if !(config.brake_gain.is_finite() && config.brake_gain >= 0.0) {
+            return Err(ConfigError::BrakeGain);
+        }
+        Ok(Self { config })
+    }
+
+    /// One MPC step: argmin over K sequences of C(τ), first action.
+    pub fn step<
+        const K: usize,
+        const H: usize,
+        const H1: usize,
+        const H2: usize,
+        C: TrajectoryCost,
+        R: Rng + ?Sized,
+    >(
+        &self,
+        dynamics: &LearnedDynamics<H1, H2>,
+        bounds: &ActionBounds,
+        cost: &C,
+        state: &ArmState,
+        rng: &mut R,
+        ws: &mut Rollouts<K, H>,
+    ) -> Result<ShootingDecision, StepError> {
+        let (k, h) = (self.config.candidates, self.config.horizon);
+        check_extent::<K, H>(k, h)?;
+        if !state.is_finite() {
+            return Err(StepError::NonFiniteState);
+        }
+        let round_seed = rng.next_u64();
+        for base in (0..k).step_by(LANES) {
+            let mut rngs: [ControlRng; LANES] = core::array::from_fn(|l| candidate_rng(round_seed, base + l));
+            rollout_block(dynamics, state, h, base, ws, |_, _, act, raw, mean| {
+                for ((a, r), (rw, mn)) in
+                    act.iter_mut().zip(rngs.iter_mut()).zip(raw.iter_mut().zip(mean.iter_mut()))
+                {
+                    *a = bounds.sample_uniform(r);
+                    *rw = *a;
+                    *mn = [0.0; 2];
+                }
+            });
+        }
+        let mut best: Option<(usize, f32)> = None;
+        for j in 0..k {
+            let mut c = 0.0f32;
+            for (s, a) in ws.trajectory(j, h).zip(ws.action_sequence(j, h)) {
+                c += cost.stage(s, a);
+            }
+            let finite = c.is_finite() && ws.trajectory(j, h).all(|s| s.is_finite());
+            if let (Some(acc), Some(score)) = (ws.accepted.get_mut(j), ws.score.get_mut(j)) {
+                *acc = finite;
+                *score = c;
+            }
+            if finite && best.is_none_or(|(_, b)| c < b) {
+                best = Some((j, c));
+            }
+        }
+        let first = best.and_then(|(j, c)| ws.actions.first().and_then(|row| row.get(j)).map(|a| (j, c, *a)));
+        Ok(match first {
+            Some((j, c, a)) => ShootingDecision { action: bounds.clip(a), best: Some(j as u32), cost: c },
+            None => ShootingDecision {
+                action: brake(state, self.config.brake_gain, bounds),
+                best: None,
+                cost: f32::INFINITY,
+            },
+        })
+    }
+}

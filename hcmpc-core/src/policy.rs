@@ -1,0 +1,245 @@
+//! The Gaussian policy π_φ(a|s) = N(μ_φ(o(s)), Σ) of eq. 2.9 with a hand-set diagonal Σ.
+//!
+//! The observation `o(s)` is built from an (imagined or measured) state, the goal and the
+//! obstacles, in one of the [`ObservationKind`] layouts shared with the simulator.
+
+use crate::arm::{ArmGeometry, ArmState, Obstacle, Point};
+use crate::dynamics::{ACTION, Action};
+use crate::error::ConfigError;
+use crate::mlp::{Block, LANES, Mlp, Zeroable};
+use crate::norm::Normalizer;
+use crate::rng::{Rng, normal_pair};
+
+/// What the policy sees. The first ten values are Reacher-v5's observation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(u8)]
+pub enum ObservationKind {
+    /// `[cos q1, cos q2, sin q1, sin q2, goal_x, goal_y, qd1, qd2, tip_x − goal_x,
+    /// tip_y − goal_y]` (Reacher-v5).
+    Reacher10 = 0,
+    /// Reacher10 followed by `[tip_x − obs_x, tip_y − obs_y, obs_radius]` of the first
+    /// obstacle (zeros without one).
+    Reacher13 = 1,
+}
+
+impl ObservationKind {
+    /// Values in the observation.
+    pub const fn dim(self) -> usize {
+        match self {
+            ObservationKind::Reacher10 => 10,
+            ObservationKind::Reacher13 => 13,
+        }
+    }
+    /// The layout with this wire code.
+    pub const fn from_code(code: u8) -> Option<Self> {
+        match code {
+            0 => Some(ObservationKind::Reacher10),
+            1 => Some(ObservationKind::Reacher13),
+            _ => None,
+        }
+    }
+
+    /// Writes the observation into `out` (values past the layout's size are set to 0).
+    pub fn observe(
+        self,
+        geometry: &ArmGeometry,
+        s: &ArmState,
+        goal: Point,
+        obstacles: &[Obstacle],
+        out: &mut [f32],
+    ) {
+        let (s1, c1) = libm::sincosf(s.q[0]);
+        let (s2, c2) = libm::sincosf(s.q[1]);
+        let tip = geometry.fingertip(s.q);
+        let mut v = [0.0f32; 13];
+        v[..10].copy_from_slice(&[
+            c1,
+            c2,
+            s1,
+            s2,
+            goal[0],
+            goal[1],
+            s.qd[0],
+            s.qd[1],
+            tip[0] - goal[0],
+            tip[1] - goal[1],
+        ]);
+        if let (ObservationKind::Reacher13, Some(o)) = (self, obstacles.first()) {
+            let c = o.centre();
+            v[10..].copy_from_slice(&[tip[0] - c[0], tip[1] - c[1], o.radius()]);
+        }
+        out.iter_mut().for_each(|x| *x = 0.0);
+        for (o, x) in out.iter_mut().zip(v.iter().take(self.dim())) {
+            *o = *x;
+        }
+    }
+}
+
+/// What a task gives the policy besides the state.
+#[derive(Clone, Copy, Debug)]
+pub struct Task<'a> {
+    /// Goal of the fingertip.
+    pub goal: Point,
+    /// Obstacles to keep clear of.
+    pub obstacles: &'a [Obstacle],
+}
+
+/// Actuator range; sampled actions are clipped into it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(C)]
+pub struct ActionBounds {
+    low: Action,
+    high: Action,
+}
+
+impl ActionBounds {
+    /// Reacher's motors: `[-1, 1]²`.
+    pub const UNIT: Self = Self { low: [-1.0; ACTION], high: [1.0; ACTION] };
+
+    /// Checked: finite, `low < high` per component.
+    pub fn new(low: Action, high: Action) -> Result<Self, ConfigError> {
+        let ok = low.iter().zip(&high).all(|(l, h)| l.is_finite() && h.is_finite() && l < h);
+        if ok { Ok(Self { low, high }) } else { Err(ConfigError::ActionBounds) }
+    }
+    /// Lower bounds.
+    pub fn low(&self) -> Action {
+        self.low
+    }
+    /// Upper bounds.
+    pub fn high(&self) -> Action {
+        self.high
+    }
+    /// Clip into the range; a NaN component becomes the midpoint's side-free 0-clamped value
+    /// (the range's lower bound), so the result is always finite and in range.
+    #[inline]
+    pub fn clip(&self, a: Action) -> Action {
+        core::array::from_fn(|i| {
+            let (lo, hi) =
+                (self.low.get(i).copied().unwrap_or(-1.0), self.high.get(i).copied().unwrap_or(1.0));
+            let x = a.get(i).copied().unwrap_or(lo);
+            if x >= hi {
+                hi
+            } else if x > lo {
+                x
+            } else {
+                lo // also NaN
+            }
+        })
+    }
+    /// Uniform sample from the range (π_RAND).
+    #[inline]
+    pub fn sample_uniform<R: Rng + ?Sized>(&self, rng: &mut R) -> Action {
+        core::array::from_fn(|i| {
+            let (lo, hi) =
+                (self.low.get(i).copied().unwrap_or(-1.0), self.high.get(i).copied().unwrap_or(1.0));
+            crate::rng::uniform(rng, lo, hi)
+        })
+    }
+}
+
+/// π_φ: mean network over `O` observation values with hidden sizes `P1`, `P2`.
+#[derive(Clone, Debug, PartialEq)]
+#[repr(C)]
+pub struct GaussianPolicy<const O: usize, const P1: usize, const P2: usize> {
+    /// μ_φ, `O -> P1 -> P2 -> 2`, in action units.
+    pub mean: Mlp<O, P1, P2, ACTION>,
+    /// Statistics of the observation.
+    pub obs_norm: Normalizer<O>,
+    /// Layout of the observation; its `dim()` must be `O`.
+    pub obs: ObservationKind,
+}
+
+// SAFETY: every field is Zeroable; ObservationKind's discriminant 0 exists.
+unsafe impl<const O: usize, const P1: usize, const P2: usize> Zeroable for GaussianPolicy<O, P1, P2> {}
+
+/// The per-dimension standard deviation of Σ (the thesis tunes it by hand, 0.5 to 3.0).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct PolicyStd([f32; ACTION]);
+
+impl PolicyStd {
+    /// Checked: finite and > 0.
+    pub fn new(std: [f32; ACTION]) -> Result<Self, ConfigError> {
+        if std.iter().all(|s| s.is_finite() && *s > 0.0) {
+            Ok(Self(std))
+        } else {
+            Err(ConfigError::PolicyStd)
+        }
+    }
+    /// The values.
+    pub fn get(&self) -> [f32; ACTION] {
+        self.0
+    }
+}
+
+impl<const O: usize, const P1: usize, const P2: usize> GaussianPolicy<O, P1, P2> {
+    /// Zero network, identity statistics.
+    pub const ZERO: Self =
+        Self { mean: Mlp::ZERO, obs_norm: Normalizer::IDENTITY, obs: ObservationKind::Reacher10 };
+
+    /// Multiply-accumulates of one mean evaluation.
+    pub const MACS: usize = Mlp::<O, P1, P2, ACTION>::MACS;
+
+    /// Checks that the observation layout has `O` values.
+    pub fn check(&self) -> Result<(), ConfigError> {
+        if self.obs.dim() != O {
+            return Err(ConfigError::ObservationSize);
+        }
+        if !self.mean.is_finite() {
+            return Err(ConfigError::Weights);
+        }
+        Ok(())
+    }
+
+    /// Normalized observation of one state.
+    pub fn observation(&self, g: &ArmGeometry, s: &ArmState, task: &Task<'_>) -> [f32; O] {
+        let mut o = [0.0; O];
+        self.obs.observe(g, s, task.goal, task.obstacles, &mut o);
+        self.obs_norm.normalize(&o)
+    }
+
+    /// μ_φ(o(s)).
+    pub fn mean_action(&self, g: &ArmGeometry, s: &ArmState, task: &Task<'_>) -> Action {
+        self.mean.forward(&self.observation(g, s, task))
+    }
+
+    /// μ_φ for a block of [`LANES`] states; bit-identical to [`mean_action`](Self::mean_action).
+    #[allow(clippy::indexing_slicing)] // l < LANES, i < O / ACTION: array lengths.
+    pub fn mean_block(
+        &self,
+        g: &ArmGeometry,
+        s: &[ArmState; LANES],
+        task: &Task<'_>,
+        out: &mut [Action; LANES],
+    ) {
+        let mut x: Block<O> = [[0.0; LANES]; O];
+        for l in 0..LANES {
+            let o = self.observation(g, &s[l], task);
+            for i in 0..O {
+                x[i][l] = o[i];
+            }
+        }
+        let mut y: Block<ACTION> = [[0.0; LANES]; ACTION];
+        self.mean.forward_block(&x, &mut y);
+        for l in 0..LANES {
+            out[l] = [y[0][l], y[1][l]];
+        }
+    }
+}
+
+/// One draw `a = clip(μ + σ ⊙ ξ)`, ξ ~ N(0, I); also returns the unclipped sample
+/// `μ + σ ⊙ ξ`, whose density the trainer's likelihood ratio needs.
+#[inline]
+pub fn sample_gaussian<R: Rng + ?Sized>(
+    rng: &mut R,
+    mean: Action,
+    std: &PolicyStd,
+    bounds: &ActionBounds,
+) -> (Action, Action) {
+    let xi = normal_pair(rng);
+    let s = std.get();
+    let raw = [mean[0] + s[0] * xi[0], mean[1] + s[1] * xi[1]];
+    (bounds.clip(raw), raw)
+}

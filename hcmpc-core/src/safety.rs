@@ -1,0 +1,212 @@
+//! The constraint function G(τ) (eq. 2.12) with the boundary layer δ (2.2.3.3, fig. 2.6),
+//! made conservative over the whole motion, not only at the predicted samples.
+//!
+//! # What is checked
+//! The thesis sums g over ŝ_{t+1} … ŝ_{t+H−1}; here **every one of the H predicted states**
+//! ŝ_{t+1} … ŝ_{t+H} is checked (the last one too: it is as much a prediction as the others),
+//! and so is the motion between consecutive states, starting at the measured s_t.
+//!
+//! # Guarantee
+//! Let c(q) be the arm's signed clearance ([`ArmGeometry::clearance`]). A trajectory is
+//! accepted only if
+//! 1. every predicted state is finite and has c(ŝ_i) ≥ δ, and
+//! 2. along the joint-space straight line between consecutive states, every configuration has
+//!    c ≥ δ (for the first motion, out of the measured s_t, c ≥ min(δ, c(s_t) − tol) and ≥ 0,
+//!    so that an arm which model mismatch pushed into the layer may still leave it),
+//!
+//! each up to f32 rounding, covered by [`FP_SLACK`]. The motion check uses the Lipschitz
+//! bound B = |Δq1|(l1+l2) + |Δq2|l2 ([`ArmGeometry::sweep_bound`]): on an interval with
+//! endpoint clearances c_a, c_b, every configuration has c ≥ (c_a + c_b − B)/2. An interval
+//! whose bound is short of the requirement is bisected (new checked configurations) until it
+//! is certified, or until B/2 ≤ `tol` (then it is rejected), or the trajectory's budget of
+//! extra checks is spent (rejected). So the filter accepts every trajectory whose swept
+//! clearance is ≥ δ + tol and rejects every one whose swept clearance is < δ; in between it
+//! may do either. Nothing is ever accepted on a NaN.
+
+use crate::arm::{ArmGeometry, ArmState, Obstacle, min_nan};
+use crate::error::ConfigError;
+
+/// Absolute slack [m] added to every requirement to cover f32 rounding of the clearance and
+/// of the sweep bound (both are sums of a few products of magnitude <= 1 m).
+pub const FP_SLACK: f32 = 2e-6;
+
+/// Deepest bisection of one interval (2^12 pieces).
+pub const MAX_DEPTH: usize = 12;
+
+/// δ: the extra clearance demanded of predicted states, compensating model mismatch.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct BoundaryLayer(f32);
+
+impl BoundaryLayer {
+    /// No layer: only actual penetration counts.
+    pub const NONE: Self = Self(0.0);
+    /// Checked: finite, ≥ 0.
+    pub fn new(delta: f32) -> Result<Self, ConfigError> {
+        if delta.is_finite() && delta >= 0.0 { Ok(Self(delta)) } else { Err(ConfigError::BoundaryLayer) }
+    }
+    /// δ [m].
+    pub fn delta(&self) -> f32 {
+        self.0
+    }
+}
+
+/// The filter's settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct SweepConfig {
+    /// Resolution of the motion check [m]: intervals are not bisected below B/2 ≤ tol.
+    pub tolerance: f32,
+    /// Extra configurations (bisection midpoints) one trajectory may cost before it is
+    /// rejected; bounds the worst case.
+    pub max_checks: u32,
+}
+
+impl SweepConfig {
+    /// 1 mm resolution, at most 256 extra checks per trajectory.
+    pub const DEFAULT: Self = Self { tolerance: 1e-3, max_checks: 256 };
+}
+
+/// Per-trajectory result of the filter.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Verdict {
+    /// G(τ) = 0 and every motion certified.
+    pub safe: bool,
+    /// Minimum clearance over the predicted states checked (all of them when safe; up to
+    /// the first failure otherwise). NaN when a non-finite state was met.
+    pub min_clearance: f32,
+    /// Bisection midpoints evaluated.
+    pub sweep_checks: u32,
+}
+
+/// G(τ) over a trajectory with a boundary layer, for a fixed set of obstacles.
+#[derive(Clone, Copy, Debug)]
+pub struct SafetyFilter<'a> {
+    geometry: ArmGeometry,
+    obstacles: &'a [Obstacle],
+    delta: f32,
+    sweep: SweepConfig,
+}
+
+#[derive(Clone, Copy)]
+struct Interval {
+    qa: [f32; 2],
+    ca: f32,
+    qb: [f32; 2],
+    cb: f32,
+    depth: u8,
+}
+
+impl<'a> SafetyFilter<'a> {
+    /// Checked: tolerance finite and > 0.
+    pub fn new(
+        geometry: ArmGeometry,
+        obstacles: &'a [Obstacle],
+        layer: BoundaryLayer,
+        sweep: SweepConfig,
+    ) -> Result<Self, ConfigError> {
+        if !(sweep.tolerance.is_finite() && sweep.tolerance > 0.0) {
+            return Err(ConfigError::SweepTolerance);
+        }
+        Ok(Self { geometry, obstacles, delta: layer.delta(), sweep })
+    }
+
+    /// δ.
+    pub fn delta(&self) -> f32 {
+        self.delta
+    }
+
+    /// Clearance of one configuration.
+    #[inline]
+    pub fn clearance(&self, q: [f32; 2]) -> f32 {
+        self.geometry.clearance(q, self.obstacles)
+    }
+
+    /// g(s) = 0 (true) when the single state keeps δ.
+    pub fn state_is_safe(&self, s: &ArmState) -> bool {
+        s.is_finite() && self.clearance(s.q) >= self.delta + FP_SLACK
+    }
+
+    /// G(τ): `start` is the measured s_t, `predicted` yields ŝ_{t+1} … ŝ_{t+H}.
+    pub fn check<'s, I>(&self, start: &ArmState, predicted: I) -> Verdict
+    where
+        I: IntoIterator<Item = &'s ArmState>,
+    {
+        let mut v = Verdict { safe: false, min_clearance: f32::INFINITY, sweep_checks: 0 };
+        if !start.is_finite() {
+            v.min_clearance = f32::NAN;
+            return v;
+        }
+        let c0 = self.clearance(start.q);
+        let tol = self.sweep.tolerance;
+        let first_req = {
+            let r = if c0 - tol < self.delta { c0 - tol } else { self.delta };
+            if r > 0.0 { r } else { 0.0 }
+        };
+        let (mut qa, mut ca, mut req) = (start.q, c0, first_req);
+        let mut any = false;
+        for s in predicted {
+            any = true;
+            if !s.is_finite() {
+                v.min_clearance = f32::NAN;
+                return v;
+            }
+            let cb = self.clearance(s.q);
+            v.min_clearance = min_nan(v.min_clearance, cb);
+            // Negated comparison: NaN fails.
+            if !(cb >= self.delta + FP_SLACK) {
+                return v;
+            }
+            if !self.certify(qa, ca, s.q, cb, req + FP_SLACK, &mut v.sweep_checks) {
+                return v;
+            }
+            (qa, ca, req) = (s.q, cb, self.delta);
+        }
+        v.safe = any;
+        v
+    }
+
+    /// Certifies that the straight joint-space motion qa → qb keeps clearance ≥ `req`.
+    fn certify(&self, qa: [f32; 2], ca: f32, qb: [f32; 2], cb: f32, req: f32, checks: &mut u32) -> bool {
+        let mut stack = [Interval { qa, ca, qb, cb, depth: 0 }; MAX_DEPTH + 2];
+        let mut n = 1usize;
+        while n > 0 {
+            n -= 1;
+            let Some(&iv) = stack.get(n) else { return false };
+            let dq = [iv.qb[0] - iv.qa[0], iv.qb[1] - iv.qa[1]];
+            let b = self.geometry.sweep_bound(dq);
+            let lower = min_nan(min_nan(iv.ca, iv.cb), 0.5 * (iv.ca + iv.cb - b));
+            if lower >= req {
+                continue;
+            }
+            if !(lower.is_finite() && iv.ca >= req && iv.cb >= req) {
+                return false;
+            }
+            if 0.5 * b <= self.sweep.tolerance
+                || iv.depth as usize >= MAX_DEPTH
+                || *checks >= self.sweep.max_checks
+            {
+                return false;
+            }
+            let qm = [iv.qa[0] + 0.5 * dq[0], iv.qa[1] + 0.5 * dq[1]];
+            let cm = self.clearance(qm);
+            *checks += 1;
+            if !(cm >= req) {
+                return false;
+            }
+            let d = iv.depth + 1;
+            // Depth-first: at most one pending sibling per level, so MAX_DEPTH + 2 slots do.
+            match stack.get_mut(n) {
+                Some(slot) => *slot = Interval { qa: qm, ca: cm, qb: iv.qb, cb: iv.cb, depth: d },
+                None => return false,
+            }
+            match stack.get_mut(n + 1) {
+                Some(slot) => *slot = Interval { qa: iv.qa, ca: iv.ca, qb: qm, cb: cm, depth: d },
+                None => return false,
+            }
+            n += 2;
+        }
+        true
+    }
+}

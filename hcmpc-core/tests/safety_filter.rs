@@ -1,0 +1,182 @@
+//! The boundary-layer filter against an independent f64 oracle that samples the motion densely.
+
+mod common;
+use common::*;
+use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
+use hcmpc_core::safety::{BoundaryLayer, FP_SLACK, SafetyFilter, SweepConfig};
+use proptest::prelude::*;
+
+fn filter<'a>(g: ArmGeometry, obs: &'a [Obstacle], delta: f32) -> SafetyFilter<'a> {
+    SafetyFilter::new(g, obs, BoundaryLayer::new(delta).unwrap(), SweepConfig::DEFAULT).unwrap()
+}
+
+/// Swept oracle clearance of a whole trajectory start -> states.
+fn oracle_trajectory(g: &ArmGeometry, start: &ArmState, states: &[ArmState], obs: &[Obstacle]) -> (f64, f64) {
+    let mut first = f64::INFINITY;
+    let mut rest = f64::INFINITY;
+    let mut prev = start.q;
+    for (i, s) in states.iter().enumerate() {
+        let m = oracle_sweep(g, prev, s.q, obs, 400);
+        if i == 0 {
+            first = m
+        } else {
+            rest = rest.min(m)
+        }
+        rest = rest.min(oracle_clearance(g, [s.q[0] as f64, s.q[1] as f64], obs, 200));
+        prev = s.q;
+    }
+    (first, rest)
+}
+
+#[test]
+fn tunnelling_through_an_obstacle_is_caught() {
+    // Fingertip sweeps across a small obstacle between two samples that are both clear.
+    let g = reacher();
+    let obs = [obstacle(0.0, 0.21, 0.01)];
+    let a = state(1.2, 0.0, 40.0, 0.0);
+    let b = state(1.95, 0.0, 40.0, 0.0);
+    assert!(g.clearance(a.q, &obs) > 0.02 && g.clearance(b.q, &obs) > 0.02);
+    assert!(oracle_sweep(&g, a.q, b.q, &obs, 2000) < 0.0, "the motion really hits");
+    let v = filter(g, &obs, 0.0).check(&a, &[b]);
+    assert!(!v.safe);
+    // The same two samples with the obstacle moved out of the swept sector pass.
+    let obs = [obstacle(0.0, -0.21, 0.01)];
+    assert!(filter(g, &obs, 0.0).check(&a, &[b]).safe);
+}
+
+#[test]
+fn every_predicted_state_counts_including_the_last() {
+    let g = reacher();
+    let obs = [obstacle(0.0, 0.21, 0.02)];
+    let start = state(-1.0, 0.0, 0.0, 0.0);
+    let mut states = [state(-0.9, 0.0, 0.0, 0.0), state(-0.8, 0.0, 0.0, 0.0), state(-0.7, 0.0, 0.0, 0.0)];
+    assert!(filter(g, &obs, 0.01).check(&start, &states).safe);
+    states[2] = state(core::f32::consts::FRAC_PI_2, 0.0, 0.0, 0.0); // last one inside
+    let v = filter(g, &obs, 0.01).check(&start, &states);
+    assert!(!v.safe);
+    assert!(v.min_clearance < 0.0);
+}
+
+#[test]
+fn non_finite_is_never_accepted() {
+    let g = reacher();
+    let obs = [obstacle(1.0, 1.0, 0.01)];
+    let f = filter(g, &obs, 0.0);
+    let start = state(0.0, 0.0, 0.0, 0.0);
+    for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+        for i in 0..4 {
+            let mut s = [0.1f32, 0.1, 0.0, 0.0];
+            s[i] = bad;
+            assert!(!f.check(&start, &[ArmState::from_array(s)]).safe);
+            assert!(!f.check(&ArmState::from_array(s), &[start]).safe);
+        }
+    }
+    assert!(!f.check(&start, &[]).safe, "an empty trajectory proves nothing");
+    // Without obstacles everything finite is safe.
+    assert!(filter(g, &[], 0.5).check(&start, &[state(3.0, 2.0, 1.0, 1.0)]).safe);
+}
+
+#[test]
+fn the_arm_may_leave_the_layer_it_was_pushed_into() {
+    let g = reacher();
+    let obs = [obstacle(0.21, 0.05, 0.02)];
+    // Fingertip at (0.21, 0): clearance 0.05 - 0.02 - 0.01 = 0.02 < δ = 0.025.
+    let start = state(0.0, 0.0, 0.0, 0.0);
+    let c0 = g.clearance(start.q, &obs);
+    assert!((c0 - 0.02).abs() < 1e-5);
+    let away = [state(-0.2, 0.0, 0.0, 0.0), state(-0.4, 0.0, 0.0, 0.0)];
+    assert!(filter(g, &obs, 0.025).check(&start, &away).safe);
+    let towards = [state(0.1, 0.0, 0.0, 0.0)];
+    assert!(!filter(g, &obs, 0.025).check(&start, &towards).safe);
+    // In actual collision nothing is safe.
+    let inside = state(0.24, 0.0, 0.0, 0.0);
+    assert!(g.clearance(inside.q, &obs) < 0.0);
+    assert!(!filter(g, &obs, 0.0).check(&inside, &away).safe);
+}
+
+#[test]
+fn refuses_bad_settings() {
+    assert!(BoundaryLayer::new(-1e-3).is_err());
+    assert!(BoundaryLayer::new(f32::NAN).is_err());
+    let bad = SweepConfig { tolerance: 0.0, max_checks: 10 };
+    assert!(SafetyFilter::new(reacher(), &[], BoundaryLayer::NONE, bad).is_err());
+}
+
+fn arb_state(range_q: f32, step: f32) -> impl Strategy<Value = (ArmState, Vec<ArmState>)> {
+    (-range_q..range_q, -3.0f32..3.0, prop::collection::vec((-step..step, -step..step), 1..8)).prop_map(
+        |(q1, q2, steps)| {
+            let start = state(q1, q2, 0.0, 0.0);
+            let mut q = [q1, q2];
+            let states = steps
+                .into_iter()
+                .map(|(d1, d2)| {
+                    q = [q[0] + d1, q[1] + d2];
+                    state(q[0], q[1], d1 / 0.02, d2 / 0.02)
+                })
+                .collect();
+            (start, states)
+        },
+    )
+}
+
+fn arb_obstacles() -> impl Strategy<Value = Vec<Obstacle>> {
+    prop::collection::vec((-0.3f32..0.3, -0.3f32..0.3, 0.0f32..0.05), 1..4)
+        .prop_map(|v| v.into_iter().map(|(x, y, r)| obstacle(x, y, r)).collect())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 400, .. ProptestConfig::default() })]
+
+    /// Soundness: an accepted trajectory keeps δ over the whole densely sampled motion
+    /// (first motion: min(δ, c(s_t) − tol), ≥ 0), up to the oracle's own resolution.
+    #[test]
+    fn accepted_means_clear_along_the_motion(
+        (start, states) in arb_state(3.2, 0.8),
+        obs in arb_obstacles(),
+        delta in 0.0f32..0.02,
+        l1 in 0.05f32..0.2, l2 in 0.05f32..0.2, r in 0.0f32..0.02,
+    ) {
+        let g = ArmGeometry::new(l1, l2, r).unwrap();
+        let f = filter(g, &obs, delta);
+        let v = f.check(&start, &states);
+        if v.safe {
+            let (first, rest) = oracle_trajectory(&g, &start, &states, &obs);
+            let c0 = oracle_clearance(&g, [start.q[0] as f64, start.q[1] as f64], &obs, 200);
+            let tol = SweepConfig::DEFAULT.tolerance as f64;
+            let first_req = (delta as f64).min(c0 - tol).max(0.0);
+            // 1e-5: the oracle's point spacing and f32 inputs.
+            prop_assert!(first >= first_req - 1e-5, "first motion {first} < {first_req}");
+            prop_assert!(rest >= delta as f64 - 1e-5, "motion {rest} < delta {delta}");
+        }
+    }
+
+    /// Completeness up to the tolerance: a trajectory whose whole motion keeps δ + tol (plus
+    /// the oracle's resolution) is accepted.
+    #[test]
+    fn clear_by_tolerance_means_accepted(
+        (start, states) in arb_state(3.2, 0.3),
+        obs in arb_obstacles(),
+        delta in 0.0f32..0.02,
+    ) {
+        let g = reacher();
+        let (first, rest) = oracle_trajectory(&g, &start, &states, &obs);
+        let tol = SweepConfig::DEFAULT.tolerance as f64;
+        let need = delta as f64 + tol + 2e-4 + FP_SLACK as f64;
+        prop_assume!(first.min(rest) >= need);
+        let v = filter(g, &obs, delta).check(&start, &states);
+        prop_assert!(v.safe, "clearance {} >= {need} but rejected", first.min(rest));
+    }
+
+    /// Growing δ never turns a rejected trajectory into an accepted one.
+    #[test]
+    fn monotone_in_delta(
+        (start, states) in arb_state(3.2, 0.8),
+        obs in arb_obstacles(),
+        d1 in 0.0f32..0.03, extra in 0.0f32..0.03,
+    ) {
+        let g = reacher();
+        let small = filter(g, &obs, d1).check(&start, &states).safe;
+        let large = filter(g, &obs, d1 + extra).check(&start, &states).safe;
+        prop_assert!(small || !large);
+    }
+}
