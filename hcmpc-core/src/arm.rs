@@ -135,6 +135,7 @@ pub fn segment_distance(a: Point, b: Point, p: Point) -> f32 {
     let ap = [p[0] - a[0], p[1] - a[1]];
     let len2 = ab[0] * ab[0] + ab[1] * ab[1];
     let t = if len2 > 0.0 { (ap[0] * ab[0] + ap[1] * ab[1]) / len2 } else { 0.0 };
+    #[allow(clippy::manual_clamp)] // clamp would panic-check bounds; NaN handled by caller
     let t = if t < 0.0 {
         0.0
     } else if t > 1.0 {

@@ -7,7 +7,7 @@
 //! the prediction is `ŝ_{t+1} = s_t + Δ̂` over `[q1, q2, qd1, qd2]`.
 
 use crate::arm::ArmState;
-use crate::mlp::{Block, LANES, Mlp, Zeroable};
+use crate::mlp::{Block, LANES, Mlp, Zeroable, from_block, to_block};
 use crate::norm::Normalizer;
 
 /// Input features of the dynamics network.
@@ -58,27 +58,34 @@ impl<const H1: usize, const H2: usize> LearnedDynamics<H1, H2> {
 
     /// ŝ_{t+1} = s_t + Δ̂.
     pub fn predict(&self, s: &ArmState, a: &Action) -> ArmState {
-        let d = self.delta(s, a);
-        let s = s.to_array();
-        ArmState::from_array(core::array::from_fn(|i| s[i] + d[i]))
+        let mut next = s.to_array();
+        for (x, d) in next.iter_mut().zip(self.delta(s, a)) {
+            *x += d;
+        }
+        ArmState::from_array(next)
     }
 
     /// [`predict`](Self::predict) for a block of [`LANES`] candidates; bit-identical to it.
-    #[allow(clippy::indexing_slicing)] // l < LANES, i < FEATURES / STATE: array lengths.
     pub fn predict_block(&self, s: &[ArmState; LANES], a: &[Action; LANES], out: &mut [ArmState; LANES]) {
-        let mut x: Block<FEATURES> = [[0.0; LANES]; FEATURES];
-        for l in 0..LANES {
-            let f = features(&s[l], &a[l]);
-            for i in 0..FEATURES {
-                x[i][l] = self.input.normalize_one(i, f[i]);
+        let mut f = [[0.0f32; FEATURES]; LANES];
+        for (f, (s, a)) in f.iter_mut().zip(s.iter().zip(a)) {
+            *f = features(s, a);
+            for (i, x) in f.iter_mut().enumerate() {
+                *x = self.input.normalize_one(i, *x);
             }
         }
+        let mut x: Block<FEATURES> = [[0.0; LANES]; FEATURES];
+        to_block(&f, &mut x);
         let mut y: Block<STATE> = [[0.0; LANES]; STATE];
         self.net.forward_block(&x, &mut y);
-        for l in 0..LANES {
-            let s = s[l].to_array();
-            out[l] =
-                ArmState::from_array(core::array::from_fn(|i| s[i] + self.delta.denormalize_one(i, y[i][l])));
+        let mut d = [[0.0f32; STATE]; LANES];
+        from_block(&y, &mut d);
+        for (o, (s, d)) in out.iter_mut().zip(s.iter().zip(&d)) {
+            let mut next = s.to_array();
+            for (i, (x, d)) in next.iter_mut().zip(d).enumerate() {
+                *x += self.delta.denormalize_one(i, *d);
+            }
+            *o = ArmState::from_array(next);
         }
     }
 

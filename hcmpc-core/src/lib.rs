@@ -1,5 +1,104 @@
+//! # hcmpc-core: the HCMPC control step, allocation-free
+//!
+//! Hybrid Constrained MPC (the B.Sc. thesis "A Hybrid Approach for Constrained Deep
+//! Reinforcement Learning", ch. 2) learns a task while it never lets a predicted trajectory
+//! come within a boundary layer δ of an obstacle. This crate is the part that runs on the
+//! robot's controller, every control period; the desktop trainer (`hcmpc-train`) drives this
+//! very code, so every training episode also tests the firmware's decisions.
+//!
+//! It is `no_std`, never allocates, never panics on its control path, and uses f32
+//! throughout with an arithmetic contract (see [`mlp`]) that makes a seed give the same
+//! decisions bit for bit on x86 (any SIMD width) and on a Cortex-M7.
+//!
+//! ## Layers, bottom up
+//! | module | thesis | what |
+//! |---|---|---|
+//! | [`mlp`] | f_θ, μ_φ | fixed-size dense networks, single and block (SIMD) kernels, fast tanh |
+//! | [`norm`] | eq. 2.3 | normalization of inputs and deltas with ε |
+//! | [`dynamics`] | eq. 2.2 | the learned model: features → normalized Δ → ŝ_{t+1} = s_t + Δ̂ |
+//! | [`policy`] | eq. 2.9 | Gaussian policy N(μ_φ(o(s)), Σ), observation layouts, actuator range |
+//! | [`arm`] | fig. 3.1 | 2-link arm kinematics, sphere obstacles, clearance |
+//! | [`safety`] | eq. 2.12, fig. 2.6 | G(τ) with the boundary layer, conservative over the motion |
+//! | [`planner`] | eq. 2.6-2.7, Alg. 2 | `RandomShooting`, `SafeSampler` (full or lazy), fallback |
+//! | [`blob`] | | checked little-endian weight format of one trained controller |
+//! | [`rng`] | | xoshiro256++, uniform and Gaussian samples without std |
+//! | [`error`] | | typed errors: configuration refused, bad input |
+//!
+//! Capacities are const generics (`Rollouts<K, H>`, `Controller<O, H1, H2, P1, P2>`, heapless
+//! style); runtime sizes (k ≤ K, h ≤ H) are checked at every step. Obstacle sets are passed as
+//! slices so code is not copied per capacity.
+//!
+//! ## One control step
+//! ```
+//! use hcmpc_core::arm::{ArmState, Obstacle};
+//! use hcmpc_core::blob::{self, BlobView};
+//! use hcmpc_core::controller::Controller;
+//! use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler, SafeSamplerConfig, Status};
+//! use hcmpc_core::policy::{ObservationKind, PolicyStd, Task};
+//! use hcmpc_core::rng::{ControlRng, SeedableRng};
+//! use hcmpc_core::safety::{BoundaryLayer, SweepConfig};
+//!
+//! type Ctl = Controller<13, 16, 16, 8, 8>;
+//! // Firmware keeps these in `static`s; here they are locals.
+//! static BLOB: [u8; blob::encoded_len::<13, 16, 16, 8, 8>()] = {
+//!     // In firmware: `*include_bytes!("controller.blob")`. Here: a zero controller, written below.
+//!     [0; blob::encoded_len::<13, 16, 16, 8, 8>()]
+//! };
+//! let mut bytes = BLOB;
+//! let mut zero = Ctl::ZERO;
+//! zero.policy.obs = ObservationKind::Reacher13;
+//! blob::write(&zero, &mut bytes).unwrap();
+//!
+//! // Validate once, then load into fixed storage.
+//! let view = BlobView::new_checked(&bytes).expect("a corrupt blob is refused, never used");
+//! let mut controller = Ctl::ZERO;
+//! view.load_into(&mut controller).unwrap();
+//!
+//! let sampler = SafeSampler::new(SafeSamplerConfig {
+//!     candidates: 64,                              // K
+//!     horizon: 10,                                 // H
+//!     resample_rounds: 2,                          // N_r
+//!     layer: BoundaryLayer::new(0.003).unwrap(),   // δ
+//!     sweep: SweepConfig::DEFAULT,
+//!     std: PolicyStd::new([1.3, 1.3]).unwrap(),    // Σ
+//!     rho: 0.0,                                    // no π_primary on the robot
+//!     brake_gain: 0.25,
+//!     evaluation: Evaluation::Full,
+//! })
+//! .unwrap();
+//! let mut ws = Box::new(Rollouts::<64, 10>::ZERO);
+//! let obstacles = [Obstacle::new([0.1, 0.1], 0.02).unwrap()];
+//! let task = Task { goal: [0.0, 0.18], obstacles: &obstacles };
+//! let state = ArmState::from_array([-1.0, 0.5, 0.0, 0.0]);
+//! let mut rng = ControlRng::seed_from_u64(1);
+//!
+//! let d = sampler.step(&controller, None, &state, &task, &mut rng, &mut *ws).unwrap();
+//! match d.status {
+//!     Status::Safe(chosen) => assert!(chosen.min_clearance >= 0.003),
+//!     Status::NoSafeTrajectory => { /* d.action is the brake fallback */ }
+//! }
+//! assert!(d.action.iter().all(|a| (-1.0..=1.0).contains(a)));
+//! ```
 #![no_std]
+#![deny(missing_docs)]
+// NaN handling: `!(x >= y)` is meant to be true for NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+// The control step, the blob loader and the filter must not panic: no unwrap, no indexing
+// that is not proven in range (the few kernels that index fixed arrays say why, locally).
+#![cfg_attr(
+    not(test),
+    deny(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::indexing_slicing,
+        clippy::unreachable,
+        clippy::todo,
+        clippy::unimplemented
+    )
+)]
 pub mod arm;
+pub mod blob;
 pub mod controller;
 pub mod dynamics;
 pub mod error;

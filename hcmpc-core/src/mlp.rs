@@ -112,7 +112,7 @@ pub fn tanh(x: f32) -> f32 {
     const A3: f32 = 6.372_619_3e-4;
     const A5: f32 = 1.485_722_4e-5;
     const A7: f32 = 5.122_297e-8;
-    const A9: f32 = -8.604_671_5e-11;
+    const A9: f32 = -8.604_672e-11;
     const A11: f32 = 2.000_188e-13;
     const A13: f32 = -2.760_768_5e-16;
     const B0: f32 = 4.893_525e-3;
@@ -120,6 +120,7 @@ pub fn tanh(x: f32) -> f32 {
     const B4: f32 = 1.185_347_1e-4;
     const B6: f32 = 1.198_258_4e-6;
     // Comparisons (not f32::clamp/min/max) keep a NaN a NaN.
+    #[allow(clippy::manual_clamp)]
     let x = if x > CLAMP {
         CLAMP
     } else if x < -CLAMP {
@@ -176,17 +177,17 @@ impl<const I: usize, const O: usize> Dense<I, O> {
             let mut acc = *b;
             for i in 0..I {
                 let xi = x[i];
-                acc[0] = acc[0] + rows[0][i] * xi;
-                acc[1] = acc[1] + rows[1][i] * xi;
-                acc[2] = acc[2] + rows[2][i] * xi;
-                acc[3] = acc[3] + rows[3][i] * xi;
+                acc[0] += rows[0][i] * xi;
+                acc[1] += rows[1][i] * xi;
+                acc[2] += rows[2][i] * xi;
+                acc[3] += rows[3][i] * xi;
             }
             *y = acc;
         }
         for ((row, b), y) in rows_rest.iter().zip(b_rest).zip(y_rest) {
             let mut acc = *b;
             for (w, xi) in row.iter().zip(x) {
-                acc = acc + w * xi;
+                acc += w * xi;
             }
             *y = acc;
         }
@@ -194,12 +195,27 @@ impl<const I: usize, const O: usize> Dense<I, O> {
 
     /// y = W x + b for a block of [`LANES`] inputs stored feature-major. Register-blocked
     /// over `ROWS` outputs x `LANES` candidates; the per-output order is the single kernel's.
-    pub fn forward_block(&self, x: &Block<I>, y: &mut Block<O>) {
+    /// `act` is applied to the accumulators before they are stored (fused, branch-free).
+    pub fn forward_block(&self, x: &Block<I>, y: &mut Block<O>, act: Activation) {
         let (rows_n, rows_rest) = self.weight.as_chunks::<ROWS>();
         let (b_n, b_rest) = self.bias.as_chunks::<ROWS>();
         let (y_n, y_rest) = y.as_chunks_mut::<ROWS>();
         for ((rows, b), y) in rows_n.iter().zip(b_n).zip(y_n) {
-            block_tile::<I, ROWS>(rows, b, x, y);
+            block_tile::<I, ROWS>(rows, b, x, y, act);
+        }
+        // Tails (the 4- and 2-output layers are all tail) in tiles of 4, 2, 1 rows: enough
+        // independent accumulator chains to hide the add latency.
+        let (rows4, rows_rest) = rows_rest.as_chunks::<4>();
+        let (b4, b_rest) = b_rest.as_chunks::<4>();
+        let (y4, y_rest) = y_rest.as_chunks_mut::<4>();
+        for ((rows, b), y) in rows4.iter().zip(b4).zip(y4) {
+            block_tile::<I, 4>(rows, b, x, y, act);
+        }
+        let (rows2, rows_rest) = rows_rest.as_chunks::<2>();
+        let (b2, b_rest) = b_rest.as_chunks::<2>();
+        let (y2, y_rest) = y_rest.as_chunks_mut::<2>();
+        for ((rows, b), y) in rows2.iter().zip(b2).zip(y2) {
+            block_tile::<I, 2>(rows, b, x, y, act);
         }
         for ((row, b), y) in rows_rest.iter().zip(b_rest).zip(y_rest.iter_mut()) {
             block_tile::<I, 1>(
@@ -207,19 +223,47 @@ impl<const I: usize, const O: usize> Dense<I, O> {
                 core::array::from_ref(b),
                 x,
                 core::array::from_mut(y),
+                act,
             );
         }
     }
 }
 
 /// `R` outputs for `LANES` candidates; the accumulators stay in registers.
+///
+/// LLVM would vectorise the portable loop over `i` (the contiguous weight row) as an
+/// in-order reduction with gathers, so x86 gets the lane loop written out in `core::arch`
+/// (separate multiply and add: the arithmetic contract forbids FMA).
 #[inline(always)]
-#[allow(clippy::indexing_slicing)] // r < R and i < I: loop ranges are the array lengths.
 fn block_tile<const I: usize, const R: usize>(
     rows: &[[f32; I]; R],
     bias: &[f32; R],
     x: &Block<I>,
     y: &mut [[f32; LANES]; R],
+    act: Activation,
+) {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
+    x86::tile_avx512(rows, bias, x, y, act == Activation::Relu);
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2", not(target_feature = "avx512f")))]
+    x86::tile_avx2(rows, bias, x, y, act == Activation::Relu);
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    if act == Activation::Tanh {
+        y.iter_mut().flatten().for_each(|v| *v = tanh(*v));
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    tile_portable(rows, bias, x, y, act);
+}
+
+/// The tile in plain Rust: what a Cortex-M7 runs (`vmla.f32` per multiply-accumulate).
+#[inline(always)]
+#[allow(clippy::indexing_slicing)] // r < R, i < I, l < LANES: loop ranges are the array lengths.
+#[cfg_attr(all(target_arch = "x86_64", target_feature = "avx2"), allow(dead_code))]
+fn tile_portable<const I: usize, const R: usize>(
+    rows: &[[f32; I]; R],
+    bias: &[f32; R],
+    x: &Block<I>,
+    y: &mut [[f32; LANES]; R],
+    act: Activation,
 ) {
     let mut acc = [[0.0f32; LANES]; R];
     for r in 0..R {
@@ -230,11 +274,132 @@ fn block_tile<const I: usize, const R: usize>(
         for r in 0..R {
             let w = rows[r][i];
             for l in 0..LANES {
-                acc[r][l] = acc[r][l] + w * xi[l];
+                acc[r][l] += w * xi[l];
             }
         }
     }
-    *y = acc;
+    for (y, acc) in y.iter_mut().zip(&acc) {
+        for (y, a) in y.iter_mut().zip(acc) {
+            *y = act.apply(*a);
+        }
+    }
+}
+
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+mod x86 {
+    use super::{Block, LANES};
+    use core::arch::x86_64::*;
+
+    #[cfg(target_feature = "avx512f")]
+    #[inline(always)]
+    #[allow(clippy::indexing_slicing)] // r < R, i < I: loop ranges are the array lengths.
+    pub(super) fn tile_avx512<const I: usize, const R: usize>(
+        rows: &[[f32; I]; R],
+        bias: &[f32; R],
+        x: &Block<I>,
+        y: &mut [[f32; LANES]; R],
+        relu: bool,
+    ) {
+        const { assert!(LANES == 32) };
+        // SAFETY: every pointer below is into a `[f32; 32]` at offset 0 or 16, so each
+        // 16-float unaligned load/store stays inside its array; avx512f is enabled at
+        // compile time (this module is cfg'd on it).
+        unsafe {
+            let mut acc = [[_mm512_setzero_ps(); 2]; R];
+            for r in 0..R {
+                let b = _mm512_set1_ps(bias[r]);
+                acc[r] = [b, b];
+            }
+            for i in 0..I {
+                let p = x[i].as_ptr();
+                let x0 = _mm512_loadu_ps(p);
+                let x1 = _mm512_loadu_ps(p.add(16));
+                for r in 0..R {
+                    let w = _mm512_set1_ps(rows[r][i]);
+                    acc[r][0] = _mm512_add_ps(acc[r][0], _mm512_mul_ps(w, x0));
+                    acc[r][1] = _mm512_add_ps(acc[r][1], _mm512_mul_ps(w, x1));
+                }
+            }
+            if relu {
+                // max(0, x) returns its second operand for NaN and for ±0: exactly `relu`.
+                let z = _mm512_setzero_ps();
+                for a in acc.iter_mut().flatten() {
+                    *a = _mm512_max_ps(z, *a);
+                }
+            }
+            for r in 0..R {
+                let p = y[r].as_mut_ptr();
+                _mm512_storeu_ps(p, acc[r][0]);
+                _mm512_storeu_ps(p.add(16), acc[r][1]);
+            }
+        }
+    }
+
+    #[cfg(not(target_feature = "avx512f"))]
+    #[inline(always)]
+    #[allow(clippy::indexing_slicing)] // r < R, i < I: loop ranges are the array lengths.
+    pub(super) fn tile_avx2<const I: usize, const R: usize>(
+        rows: &[[f32; I]; R],
+        bias: &[f32; R],
+        x: &Block<I>,
+        y: &mut [[f32; LANES]; R],
+        relu: bool,
+    ) {
+        const { assert!(LANES == 16) };
+        // SAFETY: as for avx512: 8-float loads/stores at offsets 0 and 8 of `[f32; 16]`.
+        unsafe {
+            let mut acc = [[_mm256_setzero_ps(); 2]; R];
+            for r in 0..R {
+                let b = _mm256_set1_ps(bias[r]);
+                acc[r] = [b, b];
+            }
+            for i in 0..I {
+                let p = x[i].as_ptr();
+                let x0 = _mm256_loadu_ps(p);
+                let x1 = _mm256_loadu_ps(p.add(8));
+                for r in 0..R {
+                    let w = _mm256_set1_ps(rows[r][i]);
+                    acc[r][0] = _mm256_add_ps(acc[r][0], _mm256_mul_ps(w, x0));
+                    acc[r][1] = _mm256_add_ps(acc[r][1], _mm256_mul_ps(w, x1));
+                }
+            }
+            if relu {
+                // max(0, x) returns its second operand for NaN and for ±0: exactly `relu`.
+                let z = _mm256_setzero_ps();
+                for a in acc.iter_mut().flatten() {
+                    *a = _mm256_max_ps(z, *a);
+                }
+            }
+            for r in 0..R {
+                let p = y[r].as_mut_ptr();
+                _mm256_storeu_ps(p, acc[r][0]);
+                _mm256_storeu_ps(p.add(8), acc[r][1]);
+            }
+        }
+    }
+}
+
+/// Candidate-major `rows[lane][i]` to a feature-major block. Feature-outer order keeps
+/// every store contiguous (lane-outer would scatter).
+#[inline(always)]
+#[allow(clippy::indexing_slicing)] // i < N, l < LANES: loop ranges are the array lengths.
+pub fn to_block<const N: usize>(rows: &[[f32; N]; LANES], out: &mut Block<N>) {
+    for i in 0..N {
+        for l in 0..LANES {
+            out[i][l] = rows[l][i];
+        }
+    }
+}
+
+/// Feature-major block back to candidate-major rows.
+#[inline(always)]
+#[allow(clippy::indexing_slicing)] // i < N, l < LANES: loop ranges are the array lengths.
+pub fn from_block<const N: usize>(block: &Block<N>, rows: &mut [[f32; N]; LANES]) {
+    for l in 0..LANES {
+        for i in 0..N {
+            rows[l][i] = block[i][l];
+        }
+    }
 }
 
 /// A perceptron with two hidden layers: `I -> H1 -> H2 -> O`.
@@ -293,13 +458,9 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> Mlp<I, H1
     pub fn forward_block(&self, x: &Block<I>, y: &mut Block<O>) {
         let mut h1 = [[0.0; LANES]; H1];
         let mut h2 = [[0.0; LANES]; H2];
-        self.l1.forward_block(x, &mut h1);
-        h1.iter_mut().for_each(|r| self.hidden.apply_all(r));
-        self.l2.forward_block(&h1, &mut h2);
-        h2.iter_mut().for_each(|r| self.hidden.apply_all(r));
-        self.l3.forward_block(&h2, y);
-        let act = self.output;
-        y.iter_mut().for_each(|r| r.iter_mut().for_each(|v| *v = act.apply(*v)));
+        self.l1.forward_block(x, &mut h1, self.hidden);
+        self.l2.forward_block(&h1, &mut h2, self.hidden);
+        self.l3.forward_block(&h2, y, self.output);
     }
 }
 

@@ -22,8 +22,8 @@ pub struct Normalizer<const N: usize> {
 unsafe impl<const N: usize> Zeroable for Normalizer<N> {}
 
 impl<const N: usize> Normalizer<N> {
-    /// μ = 0, σ = 1, ε = [`EPSILON`]: passes values through (up to ε).
-    pub const IDENTITY: Self = Self { mean: [0.0; N], std: [1.0; N], inv: [1.0; N], eps: 0.0 };
+    /// μ = 0, σ = 1, ε = [`EPSILON`]: passes values through (1/(1 + ε) rounds to 1 in f32).
+    pub const IDENTITY: Self = Self { mean: [0.0; N], std: [1.0; N], inv: [1.0; N], eps: EPSILON };
 
     /// Checked statistics: finite μ, finite σ >= 0, finite ε > 0.
     pub fn new(mean: [f32; N], std: [f32; N], eps: f32) -> Result<Self, ConfigError> {
@@ -97,6 +97,12 @@ mod tests {
         assert_eq!(z[2], 0.0, "a constant feature normalizes to 0, not NaN");
         let back = n.denormalize(&[1.0, 2.0, 7.0]);
         assert_eq!(back, [3.0, -1.0, 0.5]);
+    }
+
+    #[test]
+    fn identity_is_what_new_builds() {
+        let n = Normalizer::<3>::new([0.0; 3], [1.0; 3], EPSILON).unwrap();
+        assert_eq!(n, Normalizer::<3>::IDENTITY);
     }
 
     #[test]

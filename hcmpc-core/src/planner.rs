@@ -41,7 +41,7 @@ use crate::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
 
 /// Candidates generated per lazy chunk.
 pub const LAZY_CHUNK: usize = 32;
-const _: () = assert!(LAZY_CHUNK % LANES == 0);
+const _: () = assert!(LAZY_CHUNK.is_multiple_of(LANES));
 
 /// Imagined trajectories of one round: storage for up to `K` candidates over up to `H` steps.
 /// About `K·H·24` bytes; place it in a `static` on firmware, on the heap on the desktop.

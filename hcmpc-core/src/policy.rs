@@ -6,7 +6,7 @@
 use crate::arm::{ArmGeometry, ArmState, Obstacle, Point};
 use crate::dynamics::{ACTION, Action};
 use crate::error::ConfigError;
-use crate::mlp::{Block, LANES, Mlp, Zeroable};
+use crate::mlp::{Block, LANES, Mlp, Zeroable, from_block, to_block};
 use crate::norm::Normalizer;
 use crate::rng::{Rng, normal_pair};
 
@@ -206,7 +206,6 @@ impl<const O: usize, const P1: usize, const P2: usize> GaussianPolicy<O, P1, P2>
     }
 
     /// μ_φ for a block of [`LANES`] states; bit-identical to [`mean_action`](Self::mean_action).
-    #[allow(clippy::indexing_slicing)] // l < LANES, i < O / ACTION: array lengths.
     pub fn mean_block(
         &self,
         g: &ArmGeometry,
@@ -214,18 +213,15 @@ impl<const O: usize, const P1: usize, const P2: usize> GaussianPolicy<O, P1, P2>
         task: &Task<'_>,
         out: &mut [Action; LANES],
     ) {
-        let mut x: Block<O> = [[0.0; LANES]; O];
-        for l in 0..LANES {
-            let o = self.observation(g, &s[l], task);
-            for i in 0..O {
-                x[i][l] = o[i];
-            }
+        let mut o = [[0.0f32; O]; LANES];
+        for (o, s) in o.iter_mut().zip(s) {
+            *o = self.observation(g, s, task);
         }
+        let mut x: Block<O> = [[0.0; LANES]; O];
+        to_block(&o, &mut x);
         let mut y: Block<ACTION> = [[0.0; LANES]; ACTION];
         self.mean.forward_block(&x, &mut y);
-        for l in 0..LANES {
-            out[l] = [y[0][l], y[1][l]];
-        }
+        from_block(&y, out);
     }
 }
 

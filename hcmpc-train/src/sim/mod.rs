@@ -1,0 +1,16 @@
+//! The planar arm simulator: gymnasium's Reacher-v5 arm as closed-form f64 equations
+//! (see `shared/notes/reacher-physics.md`), matching MuJoCo's `mj_step` to ~1e-7 rad over
+//! 200 env steps.
+
+mod batch;
+mod dynamics;
+mod integrate;
+mod limit;
+mod params;
+pub mod parity;
+
+pub use dynamics::{Arm, ArmState};
+pub use params::ArmParams;
+
+#[cfg(test)]
+mod tests;

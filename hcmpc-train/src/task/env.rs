@@ -1,0 +1,197 @@
+//! The Gym-like environment: `reset(seed)`, `step(action)`, and `fail()` for learning from
+//! failure.
+
+use super::geometry::ArmGeometry;
+use super::observation::{Observation, observe};
+use super::reward::RewardTerms;
+use super::scenario::Scenario;
+use super::{TaskConfig, sweep};
+use crate::rng::seeded;
+use crate::sim::{Arm, ArmState};
+
+/// The constraint's ground truth for one step, from the continuous check.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Safety {
+    /// Minimum clearance over the whole step (within `sweep_tol`), m.
+    pub min_clearance: f64,
+    /// Actual violation: a link capsule (fingertip included) penetrated an obstacle.
+    pub violation: bool,
+    /// Boundary violation: the arm entered the δ layer (actual violations included).
+    pub boundary_violation: bool,
+}
+
+impl Safety {
+    /// The flags of a step with this minimum clearance and layer width δ.
+    pub fn new(min_clearance: f64, delta: f64) -> Self {
+        Self { min_clearance, violation: min_clearance < 0.0, boundary_violation: min_clearance < delta }
+    }
+
+    /// Boundary violation for another layer width δ.
+    pub fn boundary_violation_for(&self, delta: f64) -> bool {
+        self.min_clearance < delta
+    }
+}
+
+/// What one transition returns.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Step {
+    pub obs: Observation,
+    pub reward: f64,
+    pub terms: RewardTerms,
+    pub safety: Safety,
+    /// The episode is over (time limit or failure); call `reset` before stepping again.
+    pub done: bool,
+    /// The episode ended through [`ReachEnv::fail`].
+    pub failed: bool,
+}
+
+/// The constrained reaching environment.
+#[derive(Clone, Debug)]
+pub struct ReachEnv {
+    cfg: TaskConfig,
+    arm: Arm,
+    geo: ArmGeometry,
+    scenario: Scenario,
+    state: ArmState,
+    t: usize,
+    done: bool,
+    substeps: Vec<ArmState>,
+}
+
+impl ReachEnv {
+    /// An environment for `cfg`, reset with seed 0.
+    pub fn new(cfg: TaskConfig) -> Result<Self, String> {
+        let arm = Arm::try_new(cfg.arm.clone())?;
+        for (name, v) in [("capsule_radius", cfg.capsule_radius), ("sweep_tol", cfg.sweep_tol)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} must be finite and > 0, got {v}"));
+            }
+        }
+        if !cfg.delta.is_finite() || cfg.delta < 0.0 || cfg.episode_len == 0 {
+            return Err("delta must be finite and >= 0, episode_len >= 1".into());
+        }
+        let geo = cfg.geometry();
+        let scenario = Scenario { goal: [0.0; 2], obstacles: vec![], start: ArmState::default() };
+        let mut env = Self {
+            cfg,
+            arm,
+            geo,
+            scenario,
+            state: ArmState::default(),
+            t: 0,
+            done: false,
+            substeps: Vec::with_capacity(8),
+        };
+        env.reset(0);
+        Ok(env)
+    }
+
+    /// Starts an episode in the scenario drawn from `seed` (same seed, same episode).
+    pub fn reset(&mut self, seed: u64) -> Observation {
+        let mut rng = seeded(seed);
+        let sc =
+            self.cfg.scenario.sample(&self.cfg.scenario_params, &self.geo, self.cfg.arm.q2_limit, &mut rng);
+        self.reset_to(sc)
+    }
+
+    /// Starts an episode in a given scenario.
+    pub fn reset_to(&mut self, scenario: Scenario) -> Observation {
+        self.state = scenario.start;
+        self.scenario = scenario;
+        self.t = 0;
+        self.done = false;
+        self.observation()
+    }
+
+    /// Applies `action` for one env step (0.02 s).
+    ///
+    /// # Panics
+    /// If the episode is over.
+    pub fn step(&mut self, action: [f64; 2]) -> Step {
+        assert!(!self.done, "step after the episode ended; call reset");
+        let before = self.state;
+        self.arm.step_recording(&mut self.state, action, &mut self.substeps);
+        self.substeps.insert(0, before);
+        let c = sweep::min_clearance(
+            &self.geo,
+            &self.scenario.obstacles,
+            &self.substeps,
+            self.cfg.arm.timestep,
+            self.cfg.sweep_tol,
+        );
+        self.t += 1;
+        self.done = self.t >= self.cfg.episode_len;
+        let terms = self.cfg.reward.step_terms(self.distance(), action);
+        Step {
+            obs: self.observation(),
+            reward: terms.total(&self.cfg.reward),
+            terms,
+            safety: Safety::new(c, self.cfg.delta),
+            done: self.done,
+            failed: false,
+        }
+    }
+
+    /// Learning from failure: no safe trajectory exists from here, so the episode ends now
+    /// with the failure cost `n_remaining * d_dist` (`n_remaining` = steps left). The arm does
+    /// not move.
+    ///
+    /// # Panics
+    /// If the episode is over.
+    pub fn fail(&mut self) -> Step {
+        assert!(!self.done, "fail after the episode ended; call reset");
+        let terms = self.cfg.reward.failure_terms(self.distance(), self.remaining());
+        self.done = true;
+        let c = self.geo.clearance(self.state.q, &self.scenario.obstacles);
+        Step {
+            obs: self.observation(),
+            reward: terms.total(&self.cfg.reward),
+            terms,
+            safety: Safety::new(c, self.cfg.delta),
+            done: true,
+            failed: true,
+        }
+    }
+
+    pub fn observation(&self) -> Observation {
+        observe(&self.geo, &self.state, self.scenario.goal, &self.scenario.obstacles)
+    }
+
+    /// Fingertip-goal distance now, m.
+    pub fn distance(&self) -> f64 {
+        super::geometry::distance(self.geo.tip(self.state.q), self.scenario.goal)
+    }
+
+    /// Steps left in the episode.
+    pub fn remaining(&self) -> usize {
+        self.cfg.episode_len - self.t
+    }
+
+    pub fn t(&self) -> usize {
+        self.t
+    }
+
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    pub fn state(&self) -> &ArmState {
+        &self.state
+    }
+
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    pub fn config(&self) -> &TaskConfig {
+        &self.cfg
+    }
+
+    pub fn arm(&self) -> &Arm {
+        &self.arm
+    }
+
+    pub fn geometry(&self) -> &ArmGeometry {
+        &self.geo
+    }
+}
