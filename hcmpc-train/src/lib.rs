@@ -6,3 +6,4 @@ pub mod rng;
 pub mod sim;
 pub mod task;
 pub mod trajectory;
+pub mod trpo;
