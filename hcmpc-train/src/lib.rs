@@ -4,6 +4,7 @@
 pub mod render;
 pub mod rng;
 pub mod sim;
+pub mod stage3;
 pub mod task;
 pub mod trajectory;
 pub mod trpo;

@@ -1,0 +1,158 @@
+//! Alg. 2's control flow on the simulator: safe interaction, resampling, failure with its
+//! cost, and zero actual violations with a model close to the arm.
+
+use hcmpc_core::controller::Controller;
+use hcmpc_core::mlp::{Activation, Mlp, Zeroable};
+use hcmpc_core::norm::Normalizer;
+use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler, SafeSamplerConfig};
+use hcmpc_core::policy::{ObservationKind, PolicyStd};
+use hcmpc_core::rng::{ControlRng, Rng, SeedableRng};
+use hcmpc_core::safety::{BoundaryLayer, SweepConfig};
+use hcmpc_train::sim::ArmState;
+use hcmpc_train::stage3::collect::{hcmpc_episode, policy_episode};
+use hcmpc_train::task::{Obstacle, ReachEnv, Scenario, TaskConfig};
+
+type Ctl = Controller<13, 8, 8, 16, 16>;
+type Ws = Rollouts<64, 8>;
+
+fn boxed<T: Zeroable>() -> Box<T> {
+    let mut b = Box::<T>::new_uninit();
+    // SAFETY: T: Zeroable.
+    unsafe {
+        core::ptr::write_bytes(b.as_mut_ptr(), 0, 1);
+        b.assume_init()
+    }
+}
+
+/// Reacher's arm is close to q̈ = 200a − q̇ (armature is 99.9% of the inertia): that, one
+/// explicit step per 0.02 s, as an identity-activation network. Mismatch to the true RK4 arm
+/// is a few mm per step at most, which δ covers.
+fn controller(seed: u64) -> Box<Ctl> {
+    let mut c = boxed::<Ctl>();
+    *c = Ctl::ZERO;
+    let dt = 0.02f32;
+    let d = &mut c.dynamics;
+    d.net = Mlp::ZERO;
+    for i in 0..8 {
+        d.net.l1.weight[i][i] = 1.0;
+        d.net.l2.weight[i][i] = 1.0;
+    }
+    let w = &mut d.net.l3.weight;
+    // features [c1 s1 c2 s2 qd1 qd2 a1 a2]
+    w[0][4] = dt - 0.5 * dt * dt;
+    w[0][6] = 0.5 * dt * dt * 200.0;
+    w[1][5] = dt - 0.5 * dt * dt;
+    w[1][7] = 0.5 * dt * dt * 200.0;
+    w[2][4] = -dt;
+    w[2][6] = dt * 200.0;
+    w[3][5] = -dt;
+    w[3][7] = dt * 200.0;
+    let mut rng = ControlRng::seed_from_u64(seed);
+    let p = &mut c.policy;
+    p.obs = ObservationKind::Reacher13;
+    p.mean.hidden = Activation::Tanh;
+    p.mean.output = Activation::Tanh;
+    let mut u = move || ((rng.next_u32() >> 8) as f32 / 16_777_216.0 - 0.5) * 0.6;
+    p.mean.l1.weight.iter_mut().flatten().for_each(|w| *w = u());
+    p.mean.l2.weight.iter_mut().flatten().for_each(|w| *w = u());
+    p.mean.l3.weight.iter_mut().flatten().for_each(|w| *w = u());
+    p.obs_norm = Normalizer::new([0.0; 13], [1.0; 13], 1e-8).unwrap();
+    c.check().unwrap();
+    c
+}
+
+fn sampler(delta: f32, rounds: u32) -> SafeSampler {
+    SafeSampler::new(SafeSamplerConfig {
+        candidates: 64,
+        horizon: 8,
+        resample_rounds: rounds,
+        layer: BoundaryLayer::new(delta).unwrap(),
+        sweep: SweepConfig::DEFAULT,
+        std: PolicyStd::new([0.6, 0.6]).unwrap(),
+        rho: 0.0,
+        brake_gain: 0.25,
+        evaluation: Evaluation::Full,
+    })
+    .unwrap()
+}
+
+#[test]
+fn safe_interaction_has_no_actual_violation() {
+    let c = controller(1);
+    let mut ws = boxed::<Ws>();
+    let mut env = ReachEnv::new(TaskConfig { delta: 0.01, ..TaskConfig::default() }).unwrap();
+    let s = sampler(0.01, 2);
+    let (mut steps, mut violations) = (0, 0);
+    for ep in 0..6u64 {
+        env.reset(ep);
+        let e = hcmpc_episode(&mut env, 100 + ep, &s, &*c, None, &mut *ws).unwrap();
+        steps += e.samples;
+        violations += e.violations();
+        assert!(e.steps.iter().all(|r| r.raw_action.iter().all(|a| a.is_finite())));
+        if !e.failed {
+            assert_eq!(e.samples, 50);
+        }
+    }
+    assert!(steps > 100, "episodes too short: {steps}");
+    assert_eq!(violations, 0);
+}
+
+#[test]
+fn same_seeds_same_episode() {
+    let c = controller(2);
+    let mut ws = boxed::<Ws>();
+    let mut env = ReachEnv::new(TaskConfig::default()).unwrap();
+    let s = sampler(0.003, 1);
+    env.reset(3);
+    let a = hcmpc_episode(&mut env, 4, &s, &*c, None, &mut *ws).unwrap();
+    env.reset(3);
+    let b = hcmpc_episode(&mut env, 4, &s, &*c, None, &mut *ws).unwrap();
+    assert_eq!(a, b);
+}
+
+#[test]
+fn no_safe_trajectory_fails_with_the_failure_cost() {
+    let c = controller(3);
+    let mut ws = boxed::<Ws>();
+    let mut env = ReachEnv::new(TaskConfig::default()).unwrap();
+    // The fingertip at (0.21, 0) touches an obstacle's boundary layer and moves into it fast:
+    // every predicted trajectory enters the layer, so the episode fails at once.
+    let scenario = Scenario {
+        goal: [0.0, 0.18],
+        obstacles: vec![Obstacle { x: 0.21, y: 0.045, radius: 0.03 }],
+        start: ArmState::new(0.0, 0.0, 30.0, 0.0),
+    };
+    env.reset_to(scenario.clone());
+    let d0 = env.distance();
+    let s = sampler(0.003, 3);
+    let e = hcmpc_episode(&mut env, 5, &s, &*c, None, &mut *ws).unwrap();
+    assert!(e.failed, "nothing is safe from this start");
+    assert_eq!(e.samples, 0, "the arm is not moved into the obstacle");
+    assert_eq!(e.violations(), 0);
+    // All N_r = 3 resampling rounds were used before giving up.
+    assert_eq!(e.resample_rounds, 3);
+    // d_failure = n_remaining x d_dist with all 50 steps remaining.
+    assert_eq!(e.steps.len(), 1);
+    assert!((e.ret() - (-(50.0 * d0))).abs() < 1e-9, "return {} vs {}", e.ret(), -50.0 * d0);
+}
+
+#[test]
+fn baseline_pays_the_violation_cost() {
+    let c = controller(4);
+    let mut env = ReachEnv::new(TaskConfig::default()).unwrap();
+    let std = PolicyStd::new([3.0, 3.0]).unwrap();
+    let (mut seen, mut paid) = (0, 0);
+    for ep in 0..30u64 {
+        env.reset(ep);
+        let e = policy_episode(&mut env, ep, &*c, &std, 100.0).unwrap();
+        assert_eq!(e.samples, 50);
+        for r in &e.steps {
+            if r.violation {
+                seen += 1;
+                paid += (r.reward < -99.0) as u32;
+            }
+        }
+    }
+    assert!(seen > 0, "a wide random policy hits the obstacle sometimes");
+    assert_eq!(seen, paid);
+}
