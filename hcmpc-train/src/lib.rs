@@ -1,9 +1,22 @@
 //! Desktop training for hcmpc (std): the planar arm simulator, the constrained reaching task
-//! and its pictures.
+//! and its pictures, and the training pipeline: stage 1 (model-based RL, Alg. 1: [`stage1`]),
+//! stage 2 (imitation, eq. 2.8: [`stage2`]), the training mathematics ([`nn`], [`fit`]), the
+//! export into the core ([`export`]), configuration ([`config`]) and run directories ([`run`]).
 
+pub mod config;
+pub mod data;
+pub mod episodes;
+pub mod export;
+pub mod fit;
+pub mod nn;
+pub mod pipeline;
 pub mod render;
+pub mod report;
 pub mod rng;
+pub mod run;
 pub mod sim;
+pub mod stage1;
+pub mod stage2;
 pub mod stage3;
 pub mod task;
 pub mod trajectory;

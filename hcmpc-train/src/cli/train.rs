@@ -1,0 +1,91 @@
+//! `hcmpc-train pipeline | model | imitate | export`: the training stages on a run directory.
+
+use anyhow::bail;
+use hcmpc_train::config::{Config, Profile};
+use hcmpc_train::pipeline::{self, Stages};
+use hcmpc_train::run::{Ctx, RunDir, Stopped};
+use std::path::PathBuf;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Configuration file (TOML) laid over the profile; only the keys it changes.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Defaults to start from [default: the file's `profile` key, else embedded].
+    #[arg(long, value_enum)]
+    profile: Option<Profile>,
+    /// Run name: the run lives in `<runs-dir>/<name>/` [default: the profile's name].
+    #[arg(long)]
+    name: Option<String>,
+    /// Master seed (overrides the file's `seed`).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Directory that holds the runs.
+    #[arg(long, default_value = "runs")]
+    runs_dir: PathBuf,
+    /// An existing run directory (instead of --name; its config.toml is used).
+    #[arg(long, conflicts_with_all = ["config", "profile", "name", "seed", "runs_dir"])]
+    run: Option<PathBuf>,
+    /// No progress bars or summary lines.
+    #[arg(long, short)]
+    quiet: bool,
+    /// Test hook: stop (as if killed) after this many checkpoints were committed.
+    #[arg(long, hide = true)]
+    stop_after: Option<usize>,
+}
+
+fn resolve(a: &Args) -> anyhow::Result<Config> {
+    let mut cfg = match &a.config {
+        Some(p) => Config::load(p, a.profile)?,
+        None => Config::parse("", a.profile, "defaults")?,
+    };
+    if let Some(s) = a.seed {
+        cfg.seed = s;
+    }
+    Ok(cfg)
+}
+
+/// Runs `which` stages; returns the process exit code (3 after the stop hook).
+pub fn run(a: Args, which: Stages) -> anyhow::Result<std::process::ExitCode> {
+    let (dir, cfg) = match &a.run {
+        Some(d) => {
+            let dir = RunDir::new(d);
+            let cfg = pipeline::existing(&dir)?;
+            (dir, cfg)
+        }
+        None => {
+            let cfg = resolve(&a)?;
+            let name = a.name.clone().unwrap_or_else(|| cfg.profile.name().to_string());
+            if name.is_empty() || name.contains(['/', '\\']) || name == "." || name == ".." {
+                bail!("--name {name:?}: a run name is one path component");
+            }
+            let dir = RunDir::new(a.runs_dir.join(&name));
+            let exists = dir.config().exists();
+            if !exists && !matches!(which, Stages::All | Stages::Model) {
+                bail!(
+                    "{}: no such run; create it with `hcmpc-train pipeline` (or `model`)",
+                    dir.root.display()
+                );
+            }
+            pipeline::open(&dir, &cfg)?;
+            (dir, cfg)
+        }
+    };
+    let mut ctx = Ctx::new(&cfg, &dir);
+    ctx.verbose = !a.quiet;
+    ctx.stop_after = a.stop_after;
+    let t0 = std::time::Instant::now();
+    match pipeline::run(&mut ctx, which) {
+        Ok(()) => {
+            let secs = t0.elapsed().as_secs_f64();
+            ctx.time(&format!("{which:?}").to_lowercase(), secs)?;
+            ctx.say(&format!("done in {secs:.1} s: {}", dir.root.display()));
+            Ok(std::process::ExitCode::SUCCESS)
+        }
+        Err(e) if e.downcast_ref::<Stopped>().is_some() || e.chain().any(|c| c.is::<Stopped>()) => {
+            eprintln!("{e:#}");
+            Ok(std::process::ExitCode::from(3))
+        }
+        Err(e) => Err(e),
+    }
+}

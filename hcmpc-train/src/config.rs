@@ -1,0 +1,544 @@
+//! The training configuration: every hyperparameter of Alg. 1 (stage 1), eq. 2.8 (stage 2) and
+//! Alg. 2 (stage 3) is a TOML key. A file only states what it changes: it is laid over a named
+//! profile's defaults ("embedded", the default, or "thesis"), unknown keys are refused, and
+//! [`Config::validate`] refuses impossible values naming the key.
+//!
+//! ```toml
+//! profile = "embedded"     # base the rest is laid over (the CLI's --profile wins)
+//! seed = 7
+//! [stage1]
+//! maxiter = 6
+//! [stage1.mpc]
+//! candidates = 2000
+//! ```
+
+use anyhow::{Context, anyhow, bail};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Largest stage-1 MPC candidate count K (the planner's workspace capacity).
+pub const MAX_CANDIDATES: usize = 4096;
+/// Largest MPC / open-loop horizon H.
+pub const MAX_HORIZON: usize = 50;
+/// Dynamics hidden sizes the trainer is compiled for (const generics of the core).
+pub const DYNAMICS_SHAPES: [[usize; 2]; 3] = [[16, 16], [64, 64], [500, 500]];
+/// Policy hidden sizes the trainer is compiled for.
+pub const POLICY_SHAPES: [[usize; 2]; 3] = [[16, 16], [32, 32], [64, 64]];
+
+/// A named set of defaults.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Profile {
+    /// Fits a Cortex-M7 at 50 Hz: dynamics 2x64 ReLU, policy 2x32 tanh, stage-3 K 128, H 10.
+    Embedded,
+    /// The thesis' sizes: dynamics 2x500, policy 2x64, K 1000.
+    Thesis,
+}
+
+impl Profile {
+    pub fn name(self) -> &'static str {
+        match self {
+            Profile::Embedded => "embedded",
+            Profile::Thesis => "thesis",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Scenario {
+    Fixed,
+    Random,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Act {
+    Identity,
+    Relu,
+    Tanh,
+}
+
+impl Act {
+    pub fn core(self) -> hcmpc_core::mlp::Activation {
+        match self {
+            Act::Identity => hcmpc_core::mlp::Activation::Identity,
+            Act::Relu => hcmpc_core::mlp::Activation::Relu,
+            Act::Tanh => hcmpc_core::mlp::Activation::Tanh,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EvaluationMode {
+    Full,
+    Lazy,
+}
+
+/// Everything a run depends on.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Which defaults the file was laid over.
+    pub profile: Profile,
+    /// Master seed: every random stream of the run derives from it.
+    pub seed: u64,
+    /// Worker threads for episodes (results do not depend on it).
+    pub threads: usize,
+    pub task: TaskSection,
+    pub dynamics: DynamicsSection,
+    pub policy: PolicySection,
+    pub stage1: Stage1,
+    pub stage2: Stage2,
+    pub stage3: Stage3,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSection {
+    /// "fixed" (fig. 3.1) or "random" goals and obstacles.
+    pub scenario: Scenario,
+    /// T: steps per episode.
+    pub episode_len: usize,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DynamicsSection {
+    /// f_θ hidden sizes (one of [`DYNAMICS_SHAPES`]).
+    pub hidden: [usize; 2],
+    pub activation: Act,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicySection {
+    /// μ_φ hidden sizes (one of [`POLICY_SHAPES`]).
+    pub hidden: [usize; 2],
+    pub activation: Act,
+    /// Output activation; tanh keeps the mean inside the actuator range [-1, 1].
+    pub output_activation: Act,
+    /// Σ's standard deviations exported with the controller (stage 3's exploration).
+    pub std: [f64; 2],
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Stage1 {
+    /// N_rand: random rollouts in D_RAND.
+    pub rand_rollouts: usize,
+    /// T of a random rollout.
+    pub rand_steps: usize,
+    /// Fraction of trajectories held out for validation.
+    pub val_fraction: f64,
+    /// ε of eq. 2.3.
+    pub epsilon: f64,
+    pub learning_rate: f64,
+    pub batch_size: usize,
+    /// Epochs of the first training (D_RAND only).
+    pub epochs_initial: usize,
+    /// Epochs of every retraining on D_RAND ∪ D_RL.
+    pub epochs: usize,
+    /// Alg. 1's maxiter.
+    pub maxiter: usize,
+    /// N_ep: MPC episodes per iteration.
+    pub episodes_per_iter: usize,
+    /// Retrain from the previous weights (true) or from a fresh initialisation.
+    pub warm_start: bool,
+    pub mpc: Mpc,
+    pub eval: ModelEval,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Mpc {
+    /// N (K): random action sequences per step (eq. 2.6).
+    pub candidates: usize,
+    /// H.
+    pub horizon: usize,
+    /// Weight of `|a|²` in the cost (0: the thesis' pure distance cost).
+    pub control_weight: f64,
+    /// Gain of the brake fallback when no candidate has a finite cost.
+    pub brake_gain: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelEval {
+    /// Open-loop horizon of the model-quality measurement.
+    pub horizon: usize,
+    /// Open-loop segments measured (from held-out trajectories).
+    pub segments: usize,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Stage2 {
+    /// N*: expert (MPC) trajectories in D*.
+    pub expert_trajectories: usize,
+    pub val_fraction: f64,
+    /// ε of the observation normalizer.
+    pub epsilon: f64,
+    pub learning_rate: f64,
+    pub batch_size: usize,
+    pub epochs: usize,
+    /// DAgger rounds after the first fit (0: plain behaviour cloning).
+    pub dagger_iterations: usize,
+    /// Policy episodes per DAgger round, every visited state labelled by the MPC.
+    pub dagger_episodes: usize,
+    /// Epochs of each DAgger refit.
+    pub dagger_epochs: usize,
+    /// Episodes on which MPC, imitation policy and random policy are compared.
+    pub eval_episodes: usize,
+}
+
+/// Alg. 2's hyperparameters (used by stage 3; validated and recorded now).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Stage3 {
+    /// K.
+    pub candidates: usize,
+    /// H.
+    pub horizon: usize,
+    /// N_r.
+    pub resample_rounds: u32,
+    /// δ, m.
+    pub delta: f64,
+    /// ρ: probability of π_primary per trajectory.
+    pub rho: f64,
+    /// Factor applied to ρ every iteration.
+    pub rho_decay: f64,
+    pub brake_gain: f64,
+    pub evaluation: EvaluationMode,
+    pub iterations: usize,
+    pub episodes_per_iter: usize,
+    /// TRPO's step size (KL bound).
+    pub max_kl: f64,
+    pub gamma: f64,
+    pub gae_lambda: f64,
+}
+
+impl Config {
+    /// A profile's defaults.
+    pub fn profile(p: Profile) -> Self {
+        let embedded = Config {
+            profile: Profile::Embedded,
+            seed: 0,
+            threads: 2,
+            task: TaskSection { scenario: Scenario::Fixed, episode_len: 50 },
+            dynamics: DynamicsSection { hidden: [64, 64], activation: Act::Relu },
+            policy: PolicySection {
+                hidden: [32, 32],
+                activation: Act::Tanh,
+                output_activation: Act::Tanh,
+                std: [1.0, 1.0],
+            },
+            stage1: Stage1 {
+                rand_rollouts: 200,
+                rand_steps: 50,
+                val_fraction: 0.1,
+                epsilon: 1e-8,
+                learning_rate: 1e-3,
+                batch_size: 512,
+                epochs_initial: 150,
+                epochs: 50,
+                maxiter: 6,
+                episodes_per_iter: 10,
+                warm_start: true,
+                mpc: Mpc { candidates: 1000, horizon: 10, control_weight: 0.0, brake_gain: 0.25 },
+                eval: ModelEval { horizon: 10, segments: 200 },
+            },
+            stage2: Stage2 {
+                expert_trajectories: 20,
+                val_fraction: 0.1,
+                epsilon: 1e-8,
+                learning_rate: 1e-3,
+                batch_size: 256,
+                epochs: 100,
+                dagger_iterations: 2,
+                dagger_episodes: 5,
+                dagger_epochs: 40,
+                eval_episodes: 10,
+            },
+            stage3: Stage3 {
+                candidates: 128,
+                horizon: 10,
+                resample_rounds: 2,
+                delta: 0.003,
+                rho: 0.3,
+                rho_decay: 0.9,
+                brake_gain: 0.25,
+                evaluation: EvaluationMode::Lazy,
+                iterations: 50,
+                episodes_per_iter: 10,
+                max_kl: 0.01,
+                gamma: 0.99,
+                gae_lambda: 0.97,
+            },
+        };
+        match p {
+            Profile::Embedded => embedded,
+            Profile::Thesis => {
+                let mut c = embedded;
+                c.profile = Profile::Thesis;
+                c.dynamics.hidden = [500, 500];
+                c.policy.hidden = [64, 64];
+                c.stage1.epochs_initial = 60;
+                c.stage1.epochs = 20;
+                c.stage3.candidates = 1000;
+                c.stage3.evaluation = EvaluationMode::Full;
+                c
+            }
+        }
+    }
+
+    /// The TOML text of the whole configuration (what `runs/<name>/config.toml` holds).
+    pub fn to_toml(&self) -> String {
+        let body = toml::to_string(self).expect("the configuration serialises");
+        format!("# Resolved hcmpc-train configuration (every key; see hcmpc-train/src/config.rs).\n{body}")
+    }
+
+    /// Parses a configuration laid over `profile` (the file's `profile` key if `None`, else
+    /// embedded). `origin` names the source in errors.
+    pub fn parse(text: &str, profile: Option<Profile>, origin: &str) -> anyhow::Result<Self> {
+        let user: toml::Table = text.parse().map_err(|e| anyhow!("{origin}: not valid TOML: {e}"))?;
+        let file_profile = match user.get("profile") {
+            None => None,
+            Some(v) => Some(Profile::deserialize(v.clone()).map_err(|_| {
+                anyhow!("{origin}: key `profile`: expected \"embedded\" or \"thesis\", got {v}")
+            })?),
+        };
+        let p = profile.or(file_profile).unwrap_or(Profile::Embedded);
+        let base = toml::Table::try_from(Self::profile(p)).expect("serialises");
+        let mut merged = base;
+        merge(&mut merged, user, "", origin)?;
+        merged.insert("profile".into(), toml::Value::String(p.name().into()));
+        let cfg: Config = toml::Value::Table(merged)
+            .try_into()
+            .map_err(|e| anyhow!("{origin}: {}", one_line(&e.to_string())))?;
+        cfg.validate().map_err(|e| anyhow!("{origin}: {e}"))?;
+        Ok(cfg)
+    }
+
+    /// Reads a configuration file laid over `profile`.
+    pub fn load(path: &Path, profile: Option<Profile>) -> anyhow::Result<Self> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+        Self::parse(&text, profile, &path.display().to_string())
+    }
+
+    /// Refuses impossible values, naming the key.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        fn pos(key: &str, v: usize) -> anyhow::Result<()> {
+            if v == 0 {
+                bail!("key `{key}` must be >= 1, got 0");
+            }
+            Ok(())
+        }
+        fn range(key: &str, v: usize, lo: usize, hi: usize) -> anyhow::Result<()> {
+            if !(lo..=hi).contains(&v) {
+                bail!("key `{key}` must be in {lo}..={hi}, got {v}");
+            }
+            Ok(())
+        }
+        fn positive(key: &str, v: f64) -> anyhow::Result<()> {
+            if !(v.is_finite() && v > 0.0) {
+                bail!("key `{key}` must be finite and > 0, got {v}");
+            }
+            Ok(())
+        }
+        fn nonneg(key: &str, v: f64) -> anyhow::Result<()> {
+            if !(v.is_finite() && v >= 0.0) {
+                bail!("key `{key}` must be finite and >= 0, got {v}");
+            }
+            Ok(())
+        }
+        fn unit(key: &str, v: f64, open_top: bool) -> anyhow::Result<()> {
+            let ok = v.is_finite() && v >= 0.0 && if open_top { v < 1.0 } else { v <= 1.0 };
+            if !ok {
+                bail!("key `{key}` must be in [0, 1{}, got {v}", if open_top { ")" } else { "]" });
+            }
+            Ok(())
+        }
+        range("threads", self.threads, 1, 64)?;
+        range("task.episode_len", self.task.episode_len, 1, 10_000)?;
+        if !DYNAMICS_SHAPES.contains(&self.dynamics.hidden) {
+            bail!(
+                "key `dynamics.hidden` = {:?} is not a compiled size; supported: {DYNAMICS_SHAPES:?}",
+                self.dynamics.hidden
+            );
+        }
+        if !POLICY_SHAPES.contains(&self.policy.hidden) {
+            bail!(
+                "key `policy.hidden` = {:?} is not a compiled size; supported: {POLICY_SHAPES:?}",
+                self.policy.hidden
+            );
+        }
+        for (i, s) in self.policy.std.iter().enumerate() {
+            positive(&format!("policy.std[{i}]"), *s)?;
+        }
+        let s1 = &self.stage1;
+        pos("stage1.rand_rollouts", s1.rand_rollouts)?;
+        range("stage1.rand_steps", s1.rand_steps, 1, 10_000)?;
+        unit("stage1.val_fraction", s1.val_fraction, true)?;
+        positive("stage1.epsilon", s1.epsilon)?;
+        positive("stage1.learning_rate", s1.learning_rate)?;
+        pos("stage1.batch_size", s1.batch_size)?;
+        pos("stage1.epochs_initial", s1.epochs_initial)?;
+        range("stage1.maxiter", s1.maxiter, 1, 1000)?;
+        pos("stage1.episodes_per_iter", s1.episodes_per_iter)?;
+        range("stage1.mpc.candidates", s1.mpc.candidates, 1, MAX_CANDIDATES)?;
+        range("stage1.mpc.horizon", s1.mpc.horizon, 1, MAX_HORIZON)?;
+        nonneg("stage1.mpc.control_weight", s1.mpc.control_weight)?;
+        nonneg("stage1.mpc.brake_gain", s1.mpc.brake_gain)?;
+        range("stage1.eval.horizon", s1.eval.horizon, 1, MAX_HORIZON)?;
+        pos("stage1.eval.segments", s1.eval.segments)?;
+        if s1.eval.horizon > s1.rand_steps {
+            bail!(
+                "key `stage1.eval.horizon` ({}) must not exceed `stage1.rand_steps` ({})",
+                s1.eval.horizon,
+                s1.rand_steps
+            );
+        }
+        let heldout = ((s1.rand_rollouts as f64) * s1.val_fraction).round() as usize;
+        if heldout == 0 || heldout >= s1.rand_rollouts {
+            bail!(
+                "key `stage1.val_fraction` = {} holds out {heldout} of {} random rollouts; need at least one on each side",
+                s1.val_fraction,
+                s1.rand_rollouts
+            );
+        }
+        let s2 = &self.stage2;
+        pos("stage2.expert_trajectories", s2.expert_trajectories)?;
+        unit("stage2.val_fraction", s2.val_fraction, true)?;
+        positive("stage2.epsilon", s2.epsilon)?;
+        positive("stage2.learning_rate", s2.learning_rate)?;
+        pos("stage2.batch_size", s2.batch_size)?;
+        pos("stage2.epochs", s2.epochs)?;
+        if s2.dagger_iterations > 0 {
+            pos("stage2.dagger_episodes", s2.dagger_episodes)?;
+            pos("stage2.dagger_epochs", s2.dagger_epochs)?;
+        }
+        pos("stage2.eval_episodes", s2.eval_episodes)?;
+        let s3 = &self.stage3;
+        range("stage3.candidates", s3.candidates, 1, MAX_CANDIDATES)?;
+        range("stage3.horizon", s3.horizon, 1, MAX_HORIZON)?;
+        nonneg("stage3.delta", s3.delta)?;
+        unit("stage3.rho", s3.rho, false)?;
+        unit("stage3.rho_decay", s3.rho_decay, false)?;
+        nonneg("stage3.brake_gain", s3.brake_gain)?;
+        pos("stage3.iterations", s3.iterations)?;
+        pos("stage3.episodes_per_iter", s3.episodes_per_iter)?;
+        positive("stage3.max_kl", s3.max_kl)?;
+        unit("stage3.gamma", s3.gamma, false)?;
+        unit("stage3.gae_lambda", s3.gae_lambda, false)?;
+        Ok(())
+    }
+}
+
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+fn kind(v: &toml::Value) -> &'static str {
+    match v {
+        toml::Value::String(_) => "a string",
+        toml::Value::Integer(_) => "an integer",
+        toml::Value::Float(_) => "a number",
+        toml::Value::Boolean(_) => "a boolean",
+        toml::Value::Datetime(_) => "a date",
+        toml::Value::Array(_) => "an array",
+        toml::Value::Table(_) => "a table",
+    }
+}
+
+/// Lays `user` over `base`: every user key must exist in `base` with a value of the same
+/// kind (an integer is accepted for a number).
+fn merge(base: &mut toml::Table, user: toml::Table, prefix: &str, origin: &str) -> anyhow::Result<()> {
+    for (k, v) in user {
+        let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+        let Some(slot) = base.get_mut(&k) else {
+            let known: Vec<&str> = base.keys().map(String::as_str).collect();
+            bail!("{origin}: unknown key `{key}` (known here: {})", known.join(", "));
+        };
+        match (slot, v) {
+            (toml::Value::Table(b), toml::Value::Table(u)) => merge(b, u, &key, origin)?,
+            (slot @ toml::Value::Float(_), toml::Value::Integer(i)) => *slot = toml::Value::Float(i as f64),
+            (toml::Value::Array(b), toml::Value::Array(u)) => {
+                if b.len() != u.len() {
+                    bail!("{origin}: key `{key}` needs {} values, got {}", b.len(), u.len());
+                }
+                let want = b.first().map(kind);
+                let mut out = Vec::with_capacity(u.len());
+                for x in u {
+                    let x = match (want, x) {
+                        (Some("a number"), toml::Value::Integer(i)) => toml::Value::Float(i as f64),
+                        (_, x) => x,
+                    };
+                    if Some(kind(&x)) != want {
+                        bail!("{origin}: key `{key}` needs {} values, got {}", want.unwrap_or("?"), kind(&x));
+                    }
+                    out.push(x);
+                }
+                *b = out;
+            }
+            (slot, v) => {
+                if kind(slot) != kind(&v) {
+                    bail!("{origin}: key `{key}` needs {}, got {} ({v})", kind(slot), kind(&v));
+                }
+                *slot = v;
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn err(text: &str) -> String {
+        format!("{:#}", Config::parse(text, None, "test.toml").unwrap_err())
+    }
+
+    #[test]
+    fn defaults_are_valid_and_round_trip() {
+        for p in [Profile::Embedded, Profile::Thesis] {
+            let c = Config::profile(p);
+            c.validate().unwrap();
+            assert_eq!(Config::parse(&c.to_toml(), None, "x").unwrap(), c);
+            assert_eq!(Config::parse("", Some(p), "x").unwrap(), c);
+        }
+        assert_eq!(Config::parse("", None, "x").unwrap().dynamics.hidden, [64, 64]);
+        let t = Config::parse("profile = \"thesis\"\nseed = 3\n", None, "x").unwrap();
+        assert_eq!((t.dynamics.hidden, t.seed), ([500, 500], 3));
+        let c = Config::parse("[stage1]\nlearning_rate = 1\n[policy]\nstd = [2, 0.5]", None, "x").unwrap();
+        assert_eq!((c.stage1.learning_rate, c.policy.std), (1.0, [2.0, 0.5]));
+    }
+
+    #[test]
+    fn bad_configs_name_the_key() {
+        for (text, needle) in [
+            ("[stage1]\nmaxiters = 3", "unknown key `stage1.maxiters`"),
+            ("colour = 1", "unknown key `colour`"),
+            ("[stage1.mpc]\ncandidates = 0", "key `stage1.mpc.candidates` must be in 1..=4096, got 0"),
+            ("[stage3]\ncandidates = 0", "key `stage3.candidates`"),
+            ("[stage3]\ndelta = -0.001", "key `stage3.delta` must be finite and >= 0"),
+            ("[policy]\nstd = [-1.0, 1.0]", "key `policy.std[0]` must be finite and > 0"),
+            ("[policy]\nstd = [1.0]", "key `policy.std` needs 2 values"),
+            ("[stage1]\nbatch_size = \"big\"", "key `stage1.batch_size` needs an integer, got a string"),
+            ("[stage1]\nbatch_size = -5", "stage1.batch_size"),
+            ("[dynamics]\nhidden = [63, 64]", "key `dynamics.hidden` = [63, 64] is not a compiled size"),
+            ("[task]\nscenario = \"moon\"", "moon"),
+            ("profile = \"huge\"", "key `profile`"),
+            ("[stage1\n", "not valid TOML"),
+            ("[stage1]\nval_fraction = 1.0", "stage1.val_fraction"),
+            ("[stage1]\nlearning_rate = nan", "stage1.learning_rate"),
+        ] {
+            let e = err(text);
+            assert!(e.contains(needle), "{text:?}: {e}");
+            assert!(e.starts_with("test.toml"), "{e}");
+        }
+    }
+}

@@ -1,0 +1,216 @@
+//! Export of the trained controller into the core: the weight blob
+//! (`hcmpc_core::blob::write`, `docs/blob-format.md`) and Rust source with `static` arrays for
+//! firmware that embeds its weights at compile time.
+//!
+//! Floats in the source are Rust's shortest round-trip form (`{:e}`, then `_f32`): the
+//! compiler parses each back to the same bits (tested), so the embedded network is the
+//! trained one bit for bit.
+
+use crate::config::Config;
+use hcmpc_core::arm::ArmGeometry;
+use hcmpc_core::controller::Controller;
+use hcmpc_core::dynamics::LearnedDynamics;
+use hcmpc_core::mlp::{Activation, Dense, Mlp};
+use hcmpc_core::norm::Normalizer;
+use hcmpc_core::policy::{ActionBounds, GaussianPolicy};
+use std::fmt::Write as _;
+
+/// Assembles the controller: f_θ*, π_φ, Σ of the configuration, the task's arm and dt.
+pub fn controller<const O: usize, const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    cfg: &Config,
+    dynamics: &LearnedDynamics<H1, H2>,
+    policy: &GaussianPolicy<O, P1, P2>,
+) -> anyhow::Result<Box<Controller<O, H1, H2, P1, P2>>> {
+    let task = crate::episodes::task_config(cfg);
+    let mut c = crate::nn::boxed_zeroed::<Controller<O, H1, H2, P1, P2>>();
+    c.dynamics.clone_from(dynamics);
+    c.policy.clone_from(policy);
+    c.policy_std = cfg.policy.std.map(|s| s as f32);
+    c.geometry = crate::episodes::core_geometry(&task);
+    c.bounds = ActionBounds::UNIT;
+    c.dt = task.arm.env_dt() as f32;
+    c.check().map_err(|e| anyhow::anyhow!("the trained controller is not valid: {e:?}"))?;
+    Ok(c)
+}
+
+/// The blob bytes.
+pub fn blob<const O: usize, const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    c: &Controller<O, H1, H2, P1, P2>,
+) -> anyhow::Result<Vec<u8>> {
+    let mut out = vec![0u8; hcmpc_core::blob::encoded_len::<O, H1, H2, P1, P2>()];
+    let n = hcmpc_core::blob::write(c, &mut out).map_err(|e| anyhow::anyhow!("blob refused: {e:?}"))?;
+    out.truncate(n);
+    Ok(out)
+}
+
+/// A float literal that parses back to exactly `v` (finite values only: the core refuses
+/// non-finite weights before export).
+pub fn float(v: f32) -> String {
+    let s = format!("{v:e}");
+    debug_assert_eq!(s.parse::<f32>().map(f32::to_bits), Ok(v.to_bits()));
+    format!("{s}_f32")
+}
+
+fn floats(out: &mut String, v: &[f32], indent: &str) {
+    out.push('[');
+    for (i, x) in v.iter().enumerate() {
+        if i % 8 == 0 {
+            out.push('\n');
+            out.push_str(indent);
+            out.push_str("    ");
+        } else {
+            out.push(' ');
+        }
+        out.push_str(&float(*x));
+        out.push(',');
+    }
+    out.push('\n');
+    out.push_str(indent);
+    out.push(']');
+}
+
+fn activation(a: Activation) -> &'static str {
+    match a {
+        Activation::Identity => "Activation::Identity",
+        Activation::Relu => "Activation::Relu",
+        Activation::Tanh => "Activation::Tanh",
+    }
+}
+
+fn dense<const I: usize, const O: usize>(out: &mut String, d: &Dense<I, O>) {
+    out.push_str("Dense {\n        weight: [");
+    for row in &d.weight {
+        out.push_str("\n            ");
+        floats(out, row, "            ");
+        out.push(',');
+    }
+    out.push_str("\n        ],\n        bias: ");
+    floats(out, &d.bias, "        ");
+    out.push_str(",\n    }");
+}
+
+fn mlp<const I: usize, const H1: usize, const H2: usize, const O: usize>(
+    out: &mut String,
+    name: &str,
+    doc: &str,
+    m: &Mlp<I, H1, H2, O>,
+) {
+    let _ = writeln!(out, "/// {doc}");
+    let _ = write!(out, "pub static {name}: Mlp<{I}, {H1}, {H2}, {O}> = Mlp {{\n    l1: ");
+    dense(out, &m.l1);
+    out.push_str(",\n    l2: ");
+    dense(out, &m.l2);
+    out.push_str(",\n    l3: ");
+    dense(out, &m.l3);
+    let _ = writeln!(
+        out,
+        ",\n    hidden: {},\n    output: {},\n}};\n",
+        activation(m.hidden),
+        activation(m.output)
+    );
+}
+
+fn array(out: &mut String, name: &str, doc: &str, v: &[f32]) {
+    let _ = writeln!(out, "/// {doc}");
+    let _ = write!(out, "pub static {name}: [f32; {}] = ", v.len());
+    floats(out, v, "");
+    out.push_str(";\n\n");
+}
+
+fn normalizer<const N: usize>(out: &mut String, prefix: &str, what: &str, n: &Normalizer<N>) {
+    array(out, &format!("{prefix}_MEAN"), &format!("μ of {what}."), n.mean());
+    array(out, &format!("{prefix}_STD"), &format!("σ of {what}."), n.std());
+    let _ = writeln!(out, "/// ε of {what}.\npub const {prefix}_EPS: f32 = {};\n", float(n.eps()));
+}
+
+/// Rust source of the controller: `static` networks (the core's public `Mlp`/`Dense`
+/// fields), normalizer statistics and contract constants, and `load`, which fills a
+/// `Controller` through the core's checked constructors.
+pub fn rust_source<const O: usize, const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    c: &Controller<O, H1, H2, P1, P2>,
+    provenance: &str,
+) -> String {
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        "// @generated by `hcmpc-train export` ({provenance}). Do not edit: re-export instead.\n\
+         //\n\
+         // The trained HCMPC controller as Rust statics, for firmware that embeds its weights at\n\
+         // compile time. Floats are exact (shortest round-trip form). Include it as a module\n\
+         // (`#[path = \"controller.rs\"] mod weights;`) and fill zeroed storage (a `static`, or\n\
+         // `ExportedController::ZERO`): `weights::load(&mut controller)?`.\n\
+         #![allow(clippy::excessive_precision, clippy::unreadable_literal)]\n\n\
+         use hcmpc_core::arm::ArmGeometry;\n\
+         use hcmpc_core::controller::Controller;\n\
+         use hcmpc_core::error::ConfigError;\n\
+         use hcmpc_core::mlp::{{Activation, Dense, Mlp}};\n\
+         use hcmpc_core::norm::Normalizer;\n\
+         use hcmpc_core::policy::{{ActionBounds, ObservationKind}};\n\n\
+         /// The controller type these weights fill.\n\
+         pub type ExportedController = Controller<{O}, {H1}, {H2}, {P1}, {P2}>;\n\n"
+    );
+    mlp(&mut s, "DYNAMICS_NET", "f_θ: features → normalized state delta.", &c.dynamics.net);
+    normalizer(&mut s, "DYNAMICS_INPUT", "the dynamics input features", &c.dynamics.input);
+    normalizer(&mut s, "DYNAMICS_DELTA", "the state deltas", &c.dynamics.delta);
+    mlp(&mut s, "POLICY_MEAN", "μ_φ: normalized observation → action mean.", &c.policy.mean);
+    normalizer(&mut s, "POLICY_OBS", "the policy observation", &c.policy.obs_norm);
+    let obs = match c.policy.obs {
+        hcmpc_core::policy::ObservationKind::Reacher10 => "Reacher10",
+        hcmpc_core::policy::ObservationKind::Reacher13 => "Reacher13",
+    };
+    let g: ArmGeometry = c.geometry;
+    let _ = write!(
+        s,
+        "/// Observation layout of the policy.\npub const OBSERVATION: ObservationKind = ObservationKind::{obs};\n\
+         /// Σ's standard deviations.\npub const POLICY_STD: [f32; 2] = [{}, {}];\n\
+         /// Link lengths and capsule radius, m.\npub const GEOMETRY: [f32; 3] = [{}, {}, {}];\n\
+         /// Actuator range (low, high).\npub const BOUNDS: [[f32; 2]; 2] = [[{}, {}], [{}, {}]];\n\
+         /// Control period of one model step, s.\npub const DT: f32 = {};\n\n",
+        float(c.policy_std[0]),
+        float(c.policy_std[1]),
+        float(g.l1()),
+        float(g.l2()),
+        float(g.radius()),
+        float(c.bounds.low()[0]),
+        float(c.bounds.low()[1]),
+        float(c.bounds.high()[0]),
+        float(c.bounds.high()[1]),
+        float(c.dt),
+    );
+    s.push_str(
+        "/// Fills `c` with these weights (checked by the core's constructors and `check`).\n\
+         pub fn load(c: &mut ExportedController) -> Result<(), ConfigError> {\n\
+         \x20   c.dynamics.net.clone_from(&DYNAMICS_NET);\n\
+         \x20   c.dynamics.input = Normalizer::new(DYNAMICS_INPUT_MEAN, DYNAMICS_INPUT_STD, DYNAMICS_INPUT_EPS)?;\n\
+         \x20   c.dynamics.delta = Normalizer::new(DYNAMICS_DELTA_MEAN, DYNAMICS_DELTA_STD, DYNAMICS_DELTA_EPS)?;\n\
+         \x20   c.policy.mean.clone_from(&POLICY_MEAN);\n\
+         \x20   c.policy.obs_norm = Normalizer::new(POLICY_OBS_MEAN, POLICY_OBS_STD, POLICY_OBS_EPS)?;\n\
+         \x20   c.policy.obs = OBSERVATION;\n\
+         \x20   c.policy_std = POLICY_STD;\n\
+         \x20   c.geometry = ArmGeometry::new(GEOMETRY[0], GEOMETRY[1], GEOMETRY[2])?;\n\
+         \x20   c.bounds = ActionBounds::new(BOUNDS[0], BOUNDS[1])?;\n\
+         \x20   c.dt = DT;\n\
+         \x20   c.check()\n\
+         }\n",
+    );
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn float_literals_round_trip_exactly() {
+        let mut r = hcmpc_core::rng::ControlRng::seed_from_u64(1);
+        use hcmpc_core::rng::{Rng, SeedableRng};
+        let specials =
+            [0.0f32, -0.0, 1.0, -1.0, f32::MIN_POSITIVE, 1e-45, f32::MAX, f32::MIN, 0.1, 1.0 / 3.0];
+        let randoms = (0..20_000).map(|_| f32::from_bits(r.next_u32())).filter(|v| v.is_finite());
+        for v in specials.into_iter().chain(randoms) {
+            let lit = float(v);
+            let back: f32 = lit.trim_end_matches("_f32").parse().unwrap();
+            assert_eq!(back.to_bits(), v.to_bits(), "{lit}");
+        }
+    }
+}

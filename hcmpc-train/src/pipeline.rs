@@ -1,0 +1,192 @@
+//! The stages in order, on one run directory: stage 1 (model), stage 2 (imitate), export,
+//! and the report. The network sizes are the core's const generics, so the configuration's
+//! sizes pick one of the compiled instantiations ([`crate::config::DYNAMICS_SHAPES`] x
+//! [`crate::config::POLICY_SHAPES`]).
+
+use crate::config::Config;
+use crate::export;
+use crate::report::{self, ExportInfo};
+use crate::run::{Ctx, RunDir, write_atomic};
+use crate::{stage1, stage2};
+use anyhow::{anyhow, bail};
+use hcmpc_core::blob::BlobView;
+use hcmpc_core::controller::Controller;
+
+/// Which stages a command runs; the others are loaded from the run directory.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stages {
+    /// Stage 1, stage 2, export, report.
+    All,
+    /// Stage 1 only.
+    Model,
+    /// Stage 2 only (stage 1 must be complete).
+    Imitate,
+    /// Export only (stages 1 and 2 must be complete).
+    Export,
+}
+
+/// Runs the stages for the configuration's network sizes.
+pub fn run(ctx: &mut Ctx<'_>, which: Stages) -> anyhow::Result<()> {
+    macro_rules! policy {
+        ($h1:literal, $h2:literal) => {
+            match ctx.cfg.policy.hidden {
+                [16, 16] => run_sized::<$h1, $h2, 16, 16>(ctx, which),
+                [32, 32] => run_sized::<$h1, $h2, 32, 32>(ctx, which),
+                [64, 64] => run_sized::<$h1, $h2, 64, 64>(ctx, which),
+                p => bail!("key `policy.hidden` = {p:?} is not a compiled size"),
+            }
+        };
+    }
+    match ctx.cfg.dynamics.hidden {
+        [16, 16] => policy!(16, 16),
+        [64, 64] => policy!(64, 64),
+        [500, 500] => policy!(500, 500),
+        d => bail!("key `dynamics.hidden` = {d:?} is not a compiled size"),
+    }
+}
+
+fn run_sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    ctx: &mut Ctx<'_>,
+    which: Stages,
+) -> anyhow::Result<()> {
+    let cfg = ctx.cfg;
+    let dir = ctx.dir.root.display().to_string();
+    let s1 = if matches!(which, Stages::All | Stages::Model) {
+        stage1::run::<H1, H2>(ctx)?
+    } else {
+        match stage1::load_latest(ctx)? {
+            Some(s) if s.iter == cfg.stage1.maxiter => s,
+            Some(s) => bail!(
+                "{dir}: stage 1 is incomplete ({} of {} iterations); run `hcmpc-train model --run {dir}` first",
+                s.iter,
+                cfg.stage1.maxiter
+            ),
+            None => bail!("{dir}: stage 1 has not run; run `hcmpc-train model --run {dir}` first"),
+        }
+    };
+    let model = s1.model::<H1, H2>()?;
+    let id = stage2::model_id(&s1);
+    let (s2, eval) = match which {
+        Stages::All | Stages::Imitate => {
+            let (s, e) = stage2::run::<H1, H2, P1, P2>(ctx, &model, id)?;
+            (Some(s), Some(e))
+        }
+        Stages::Model => {
+            // Stage-2 results of another model are not reported as this one's.
+            match stage2::load_latest(ctx)? {
+                Some(s) if s.model_id == id => (Some(s), stage2::load_eval(ctx)?),
+                _ => (None, None),
+            }
+        }
+        Stages::Export => {
+            let s = stage2::load_latest(ctx)?;
+            if let Some(s) = &s {
+                stage2::check_model(ctx, s, id)?;
+            }
+            let e = stage2::load_eval(ctx)?;
+            match (&s, &e) {
+                (Some(s), Some(_)) if s.round == cfg.stage2.dagger_iterations => {}
+                _ => bail!("{dir}: stage 2 is incomplete; run `hcmpc-train imitate --run {dir}` first"),
+            }
+            (s, e)
+        }
+    };
+    let mut info = None;
+    let complete2 = s2.as_ref().is_some_and(|s| s.round == cfg.stage2.dagger_iterations) && eval.is_some();
+    if complete2 && matches!(which, Stages::All | Stages::Export) {
+        let policy = s2.as_ref().expect("complete").policy::<P1, P2>()?;
+        let c = export::controller::<13, H1, H2, P1, P2>(cfg, &model, &policy)?;
+        let bytes = export::blob(&c)?;
+        // The exported bytes must load through the firmware's path into the same controller.
+        let view =
+            BlobView::new_checked(&bytes).map_err(|e| anyhow!("exported blob refused by the core: {e:?}"))?;
+        let mut back = crate::nn::boxed_zeroed::<Controller<13, H1, H2, P1, P2>>();
+        *back = Controller::ZERO;
+        view.load_into(&mut back).map_err(|e| anyhow!("exported blob does not load: {e:?}"))?;
+        if *back != *c {
+            bail!("exported blob does not reproduce the controller");
+        }
+        let ty = format!("Controller<13, {H1}, {H2}, {P1}, {P2}>");
+        let provenance = format!("profile {}, seed {}", cfg.profile.name(), cfg.seed);
+        write_atomic(&ctx.dir.path("export/controller.blob"), &bytes)?;
+        write_atomic(&ctx.dir.path("export/controller.rs"), export::rust_source(&c, &provenance).as_bytes())?;
+        ctx.say(&format!(
+            "export: {ty}, {} bytes -> {dir}/export/controller.blob, controller.rs",
+            bytes.len()
+        ));
+        info =
+            Some(ExportInfo { blob_len: bytes.len(), payload_crc: view.payload_crc(), controller_type: ty });
+    } else if ctx.dir.path("export/controller.blob").exists() {
+        let bytes = ctx.dir.read(&ctx.dir.path("export/controller.blob"))?;
+        if let Ok(v) = BlobView::new_checked(&bytes) {
+            info = Some(ExportInfo {
+                blob_len: bytes.len(),
+                payload_crc: v.payload_crc(),
+                controller_type: format!("Controller<13, {H1}, {H2}, {P1}, {P2}>"),
+            });
+        }
+    }
+    report::write(ctx.dir, cfg, &s1, s2.as_ref(), eval.as_ref(), info.as_ref())?;
+    ctx.say(&format!("report: {dir}/report.md"));
+    Ok(())
+}
+
+/// The first key whose value differs between two configurations (for "exists with a
+/// different configuration" errors).
+pub fn first_difference(a: &Config, b: &Config) -> Option<String> {
+    fn walk(a: &toml::Value, b: &toml::Value, path: &str) -> Option<String> {
+        match (a, b) {
+            (toml::Value::Table(x), toml::Value::Table(y)) => {
+                for (k, va) in x {
+                    let p = if path.is_empty() { k.clone() } else { format!("{path}.{k}") };
+                    match y.get(k) {
+                        Some(vb) => {
+                            if let Some(d) = walk(va, vb, &p) {
+                                return Some(d);
+                            }
+                        }
+                        None => return Some(p),
+                    }
+                }
+                None
+            }
+            _ if a == b => None,
+            _ => Some(format!("{path} ({a} vs {b})")),
+        }
+    }
+    let (x, y) = (toml::Value::try_from(a).ok()?, toml::Value::try_from(b).ok()?);
+    walk(&x, &y, "")
+}
+
+/// Opens (creating if needed) the run directory for `cfg`: a new directory gets
+/// `config.toml`; an existing one must hold the same configuration.
+pub fn open(dir: &RunDir, cfg: &Config) -> anyhow::Result<()> {
+    let p = dir.config();
+    if p.exists() {
+        let stored = Config::load(&p, None)?;
+        if let Some(d) = first_difference(&stored, cfg) {
+            bail!(
+                "{} holds a run with a different configuration (first difference: {d}); choose another --name or remove it",
+                dir.root.display()
+            );
+        }
+        dir.create()?;
+        return Ok(());
+    }
+    dir.create()?;
+    write_atomic(&p, cfg.to_toml().as_bytes())
+}
+
+/// The configuration of an existing run directory.
+pub fn existing(dir: &RunDir) -> anyhow::Result<Config> {
+    let p = dir.config();
+    if !dir.root.is_dir() {
+        bail!("{}: no such run directory", dir.root.display());
+    }
+    if !p.exists() {
+        bail!("{}: not a run directory (no config.toml)", dir.root.display());
+    }
+    let c = Config::load(&p, None)?;
+    dir.create()?;
+    Ok(c)
+}

@@ -1,0 +1,413 @@
+//! Stage 2: imitation of the stage-1 MPC (thesis 2.2.2, eq. 2.8), with optional DAgger.
+//!
+//! * Round 0: N* episodes of π_MPC (the final stage-1 model) → D* of (observation, action)
+//!   pairs; the observation normalizer comes from D*'s training part (fixed afterwards);
+//!   μ_φ is fit by behaviour cloning, `min ½‖a − μ_φ(o)‖²`, with Adam.
+//! * Rounds 1..=dagger_iterations (Ross et al.; Nagabandi's MB-MF): episodes of the current
+//!   policy mean, every visited state labelled with the MPC's action from that state, added
+//!   to D*, refit (warm).
+//! * Evaluation: MPC, imitation policy and π_RAND on the same `eval_episodes` scenarios.
+
+use crate::config::Config;
+use crate::data::{self, Dec, Enc, Pairs};
+use crate::episodes::{self, Episode, Mpc, derive, par_map};
+use crate::fit::{Samples, fit};
+use crate::nn::{Adam, Net, boxed_zeroed};
+use crate::run::Ctx;
+use anyhow::anyhow;
+use hcmpc_core::dynamics::LearnedDynamics;
+use hcmpc_core::norm::Normalizer;
+use hcmpc_core::policy::{GaussianPolicy, ObservationKind};
+use hcmpc_core::rng::{ControlRng, SeedableRng};
+
+pub const CKPT_MAGIC: &[u8; 8] = b"HCMPCS2C";
+pub const EVAL_MAGIC: &[u8; 8] = b"HCMPCS2E";
+/// Columns of `metrics/stage2.csv`.
+pub const ROUND_COLUMNS: [&str; 6] =
+    ["round", "pairs", "train_loss", "val_loss", "policy_return_mean", "policy_final_dist_mean"];
+/// Observation size (the core's Reacher13).
+pub const OBS: usize = 13;
+
+/// Everything after `round + 1` fits.
+#[derive(Clone, Debug, PartialEq)]
+pub struct State {
+    pub round: usize,
+    pub net: Net,
+    pub adam: Adam,
+    pub obs_norm: Normalizer<OBS>,
+    pub d_star: Pairs,
+    /// [`ROUND_COLUMNS`] per round.
+    pub rows: Vec<Vec<f64>>,
+    /// `[round, epoch, train, val]`.
+    pub epochs: Vec<[f64; 4]>,
+    /// Return of each expert episode of round 0.
+    pub expert_returns: Vec<f64>,
+    /// [`model_id`] of the stage-1 model the expert was: stage 2 refuses to continue on
+    /// another one.
+    pub model_id: u32,
+}
+
+/// Identity of a stage-1 model: CRC-32 of its parameters and statistics.
+pub fn model_id(s1: &crate::stage1::State) -> u32 {
+    let mut e = Enc::new(b"MODEL-ID");
+    s1.net.encode(&mut e);
+    e.normalizer(&s1.input);
+    e.normalizer(&s1.delta);
+    hcmpc_core::blob::crc32(&e.buf)
+}
+
+impl State {
+    pub fn encode(&self) -> Vec<u8> {
+        let mut e = Enc::new(CKPT_MAGIC);
+        e.usize(self.round);
+        self.net.encode(&mut e);
+        self.adam.encode(&mut e);
+        e.normalizer(&self.obs_norm);
+        e.pairs(&self.d_star);
+        e.usize(self.rows.len());
+        self.rows.iter().for_each(|r| e.f64s(r));
+        e.f64s(self.epochs.as_flattened());
+        e.f64s(&self.expert_returns);
+        e.u64(self.model_id as u64);
+        e.finish()
+    }
+
+    pub fn decode(bytes: &[u8]) -> Result<Self, String> {
+        let mut d = Dec::new(bytes, CKPT_MAGIC)?;
+        let round = d.usize()?;
+        let net = Net::decode(&mut d)?;
+        let adam = Adam::decode(&mut d, net.len())?;
+        let obs_norm = d.normalizer()?;
+        let d_star = d.pairs()?;
+        let n = d.usize()?;
+        if n != round + 1 {
+            return Err(format!("{n} metric rows for round {round}"));
+        }
+        let rows = (0..n).map(|_| d.f64s()).collect::<Result<Vec<_>, _>>()?;
+        let ep = d.f64s()?;
+        if !ep.len().is_multiple_of(4) {
+            return Err("epoch table of the wrong width".into());
+        }
+        let epochs = ep.as_chunks::<4>().0.to_vec();
+        let expert_returns = d.f64s()?;
+        let model_id = u32::try_from(d.u64()?).map_err(|_| "bad model id".to_string())?;
+        d.end()?;
+        Ok(Self { round, net, adam, obs_norm, d_star, rows, epochs, expert_returns, model_id })
+    }
+
+    /// The core's policy with these parameters.
+    pub fn policy<const P1: usize, const P2: usize>(
+        &self,
+    ) -> anyhow::Result<Box<GaussianPolicy<OBS, P1, P2>>> {
+        let mut p = boxed_zeroed::<GaussianPolicy<OBS, P1, P2>>();
+        self.net.write_mlp(&mut p.mean).map_err(|e| anyhow!("policy checkpoint: {e}"))?;
+        p.obs_norm = self.obs_norm.clone();
+        p.obs = ObservationKind::Reacher13;
+        Ok(p)
+    }
+}
+
+/// Returns on the evaluation scenarios.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Eval {
+    /// Per episode: `[mpc return, policy return, random return, mpc final dist, policy final
+    /// dist, random final dist, mpc violation steps, policy violation steps, random violation
+    /// steps]`.
+    pub rows: Vec<[f64; 9]>,
+}
+
+impl Eval {
+    pub fn encode(&self) -> Vec<u8> {
+        let mut e = Enc::new(EVAL_MAGIC);
+        e.f64s(self.rows.as_flattened());
+        e.finish()
+    }
+    pub fn decode(bytes: &[u8]) -> Result<Self, String> {
+        let mut d = Dec::new(bytes, EVAL_MAGIC)?;
+        let v = d.f64s()?;
+        d.end()?;
+        if !v.len().is_multiple_of(9) {
+            return Err("evaluation table of the wrong width".into());
+        }
+        Ok(Self { rows: v.as_chunks::<9>().0.to_vec() })
+    }
+    /// Column means.
+    pub fn means(&self) -> [f64; 9] {
+        let n = self.rows.len().max(1) as f64;
+        core::array::from_fn(|k| self.rows.iter().map(|r| r[k]).sum::<f64>() / n)
+    }
+}
+
+/// Pairs of episodes, each held out for validation with probability `val_fraction`.
+fn pairs_of(eps: &[Episode], val_of: impl Fn(usize) -> bool) -> Pairs {
+    let mut p = Pairs::default();
+    for (e, ep) in eps.iter().enumerate() {
+        let v = val_of(e);
+        p.obs.extend_from_slice(&ep.obs);
+        p.actions.extend_from_slice(&ep.traj.actions);
+        p.val.extend(std::iter::repeat_n(v, ep.obs.len()));
+    }
+    p
+}
+
+/// BC arrays: normalized observations → actions.
+pub fn bc_samples(d: &Pairs, norm: &Normalizer<OBS>, val: bool) -> Samples {
+    let (mut x, mut y) = (Vec::new(), Vec::new());
+    for ((o, a), v) in d.obs.iter().zip(&d.actions).zip(&d.val) {
+        if *v == val {
+            x.extend_from_slice(&norm.normalize(o));
+            y.extend_from_slice(a);
+        }
+    }
+    Samples::new(x, y, OBS, 2)
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    s / n.max(1) as f64
+}
+
+fn split(cfg: &Config, tag: &str, round: usize, e: usize) -> bool {
+    (derive(cfg.seed, tag, round as u64, e as u64) as f64 / u64::MAX as f64) < cfg.stage2.val_fraction
+}
+
+/// Policy return on the DAgger/diagnostic scenarios of a round.
+fn policy_returns<const P1: usize, const P2: usize>(
+    cfg: &Config,
+    policy: &GaussianPolicy<OBS, P1, P2>,
+    round: usize,
+) -> Vec<Episode> {
+    let task = episodes::task_config(cfg);
+    let n = cfg.stage2.dagger_episodes.max(1);
+    par_map(n, cfg.threads, |e| {
+        episodes::policy_episode(policy, &task, derive(cfg.seed, "s2-pol-env", round as u64, e as u64))
+    })
+}
+
+fn fit_round<const P1: usize, const P2: usize>(
+    ctx: &Ctx<'_>,
+    st: &mut State,
+    round: usize,
+    epochs: usize,
+) -> anyhow::Result<Vec<Episode>> {
+    let cfg = ctx.cfg;
+    let s2 = &cfg.stage2;
+    let (train, val) =
+        (bc_samples(&st.d_star, &st.obs_norm, false), bc_samples(&st.d_star, &st.obs_norm, true));
+    let bar = ctx.bar(epochs, &format!("π_φ round {round}"));
+    let losses = fit(
+        &mut st.net,
+        &mut st.adam,
+        &train,
+        &val,
+        epochs,
+        s2.batch_size,
+        derive(cfg.seed, "bc-fit", round as u64, 0),
+        |_, l| {
+            bar.set_message(format!("train {:.4} val {:.4}", l.train, l.val));
+            bar.inc(1);
+        },
+    );
+    bar.finish_and_clear();
+    for (e, l) in losses.iter().enumerate() {
+        st.epochs.push([round as f64, (e + 1) as f64, l.train, l.val]);
+    }
+    let last = losses.last().copied().unwrap_or(crate::fit::EpochLoss { train: f64::NAN, val: f64::NAN });
+    let policy = st.policy::<P1, P2>()?;
+    let eps = policy_returns(cfg, &policy, round);
+    st.rows.push(vec![
+        round as f64,
+        st.d_star.len() as f64,
+        last.train,
+        last.val,
+        mean(eps.iter().map(|e| e.ret)),
+        mean(eps.iter().map(|e| e.final_dist)),
+    ]);
+    st.round = round;
+    Ok(eps)
+}
+
+/// The latest stage-2 checkpoint, if any.
+pub fn load_latest(ctx: &Ctx<'_>) -> anyhow::Result<Option<State>> {
+    match ctx.dir.latest("stage2_round")? {
+        None => Ok(None),
+        Some((_, p)) => {
+            let bytes = ctx.dir.read(&p)?;
+            Ok(Some(State::decode(&bytes).map_err(|e| anyhow!("{}: {e}", p.display()))?))
+        }
+    }
+}
+
+/// Loads the evaluation if it was done.
+pub fn load_eval(ctx: &Ctx<'_>) -> anyhow::Result<Option<Eval>> {
+    let p = ctx.dir.checkpoint("stage2_eval");
+    if !p.exists() {
+        return Ok(None);
+    }
+    let bytes = ctx.dir.read(&p)?;
+    Ok(Some(Eval::decode(&bytes).map_err(|e| anyhow!("{}: {e}", p.display()))?))
+}
+
+/// Runs (or resumes) stage 2 with the final stage-1 model.
+pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    ctx: &mut Ctx<'_>,
+    model: &LearnedDynamics<H1, H2>,
+    model_id: u32,
+) -> anyhow::Result<(State, Eval)> {
+    let cfg = ctx.cfg;
+    let s2 = &cfg.stage2;
+    let task = episodes::task_config(cfg);
+    let mpc = Mpc::new(cfg);
+    let mut st = match load_latest(ctx)? {
+        Some(s) => {
+            check_model(ctx, &s, model_id)?;
+            if s.round > s2.dagger_iterations {
+                anyhow::bail!("stage-2 checkpoint of round {} exceeds stage2.dagger_iterations", s.round);
+            }
+            s
+        }
+        None => {
+            let t0 = std::time::Instant::now();
+            let bar = ctx.bar(s2.expert_trajectories, "D* (MPC)");
+            let eps = par_map(s2.expert_trajectories, cfg.threads, |e| {
+                let ep = mpc.episode(
+                    model,
+                    &task,
+                    derive(cfg.seed, "s2-env", 0, e as u64),
+                    derive(cfg.seed, "s2-mpc", 0, e as u64),
+                );
+                bar.inc(1);
+                ep
+            });
+            bar.finish_and_clear();
+            let d_star = pairs_of(&eps, |e| split(cfg, "s2-split", 0, e));
+            let train_obs: Vec<[f32; OBS]> =
+                d_star.obs.iter().zip(&d_star.val).filter(|(_, v)| !**v).map(|(o, _)| *o).collect();
+            let obs_norm =
+                data::normalizer(&train_obs, s2.epsilon).map_err(|e| anyhow!("D* observations: {e}"))?;
+            let [p1, p2] = cfg.policy.hidden;
+            let mut net = Net::new(
+                &[OBS, p1, p2, 2],
+                cfg.policy.activation.core(),
+                cfg.policy.output_activation.core(),
+            );
+            net.init(&mut ControlRng::seed_from_u64(derive(cfg.seed, "pol-init", 0, 0)), 0.1);
+            let adam = Adam::new(net.len(), s2.learning_rate as f32);
+            let mut st = State {
+                round: 0,
+                net,
+                adam,
+                obs_norm,
+                d_star,
+                rows: vec![],
+                epochs: vec![],
+                expert_returns: eps.iter().map(|e| e.ret).collect(),
+                model_id,
+            };
+            let pol = fit_round::<P1, P2>(ctx, &mut st, 0, s2.epochs)?;
+            let secs = t0.elapsed().as_secs_f64();
+            report_round(ctx, &st, &pol, secs);
+            ctx.commit("stage2_round000", &st.encode(), "stage2_round0", secs)?;
+            st
+        }
+    };
+    while st.round < s2.dagger_iterations {
+        let round = st.round + 1;
+        let t0 = std::time::Instant::now();
+        // The previous round's policy visits states; the MPC labels them.
+        let policy = st.policy::<P1, P2>()?;
+        let bar = ctx.bar(s2.dagger_episodes, &format!("DAgger {round}"));
+        let eps = par_map(s2.dagger_episodes, cfg.threads, |e| {
+            let env_seed = derive(cfg.seed, "dagger-env", round as u64, e as u64);
+            let mut ep = episodes::policy_episode(&policy, &task, env_seed);
+            let mut ws = boxed_zeroed::<episodes::Workspace>();
+            let mut rng = ControlRng::seed_from_u64(derive(cfg.seed, "dagger-mpc", round as u64, e as u64));
+            let g = episodes::core_geometry(&task);
+            let mut env = crate::task::ReachEnv::new(task.clone()).expect("valid task");
+            env.reset(env_seed);
+            let (goal, _) = episodes::core_task(&env);
+            for (t, a) in ep.traj.actions.iter_mut().enumerate() {
+                let s = hcmpc_core::arm::ArmState::from_array(ep.traj.states[t]);
+                *a = mpc.act(model, &g, &s, goal, &mut rng, &mut ws);
+            }
+            bar.inc(1);
+            ep
+        });
+        bar.finish_and_clear();
+        st.d_star.extend(&pairs_of(&eps, |e| split(cfg, "dagger-split", round, e)));
+        let pol = fit_round::<P1, P2>(ctx, &mut st, round, s2.dagger_epochs)?;
+        let secs = t0.elapsed().as_secs_f64();
+        report_round(ctx, &st, &pol, secs);
+        ctx.commit(&format!("stage2_round{round:03}"), &st.encode(), &format!("stage2_round{round}"), secs)?;
+    }
+    crate::run::write_atomic(&ctx.dir.path("datasets/d_star.bin"), &data::encode_pairs(&st.d_star))?;
+    let ev = match load_eval(ctx)? {
+        Some(e) => e,
+        None => {
+            let t0 = std::time::Instant::now();
+            let policy = st.policy::<P1, P2>()?;
+            let bar = ctx.bar(s2.eval_episodes, "evaluation");
+            let rows = par_map(s2.eval_episodes, cfg.threads, |e| {
+                let env_seed = derive(cfg.seed, "eval-env", 0, e as u64);
+                let m = mpc.episode(model, &task, env_seed, derive(cfg.seed, "eval-mpc", 0, e as u64));
+                let p = episodes::policy_episode(&policy, &task, env_seed);
+                let r = episodes::random_episode(&task, env_seed, derive(cfg.seed, "eval-rand", 0, e as u64));
+                bar.inc(1);
+                [
+                    m.ret,
+                    p.ret,
+                    r.ret,
+                    m.final_dist,
+                    p.final_dist,
+                    r.final_dist,
+                    m.violations as f64,
+                    p.violations as f64,
+                    r.violations as f64,
+                ]
+            });
+            bar.finish_and_clear();
+            let ev = Eval { rows };
+            let m = ev.means();
+            let secs = t0.elapsed().as_secs_f64();
+            ctx.say(&format!(
+                "stage 2 evaluation ({} episodes): return MPC {:.2}, imitation {:.2}, random {:.2}; final distance {:.1} / {:.1} / {:.1} mm, {secs:.1} s",
+                ev.rows.len(),
+                m[0],
+                m[1],
+                m[2],
+                m[3] * 1e3,
+                m[4] * 1e3,
+                m[5] * 1e3
+            ));
+            ctx.commit("stage2_eval", &ev.encode(), "stage2_eval", secs)?;
+            ev
+        }
+    };
+    Ok((st, ev))
+}
+
+/// Refuses stage-2 state made with another stage-1 model (stage 1 rerun or extended).
+pub fn check_model(ctx: &Ctx<'_>, s: &State, model_id: u32) -> anyhow::Result<()> {
+    if s.model_id != model_id {
+        anyhow::bail!(
+            "{}: the stage-2 checkpoints were made with another stage-1 model (was stage 1 rerun?); \
+             remove checkpoints/stage2_* to redo stage 2",
+            ctx.dir.root.display()
+        );
+    }
+    Ok(())
+}
+
+fn report_round(ctx: &Ctx<'_>, st: &State, eps: &[Episode], secs: f64) {
+    let r = st.rows.last().expect("a row per round");
+    ctx.say(&format!(
+        "stage 2 round {}/{}: {} pairs, BC loss train {:.5} val {:.5}, policy return {:.2} over {} episodes, {secs:.1} s",
+        st.round,
+        ctx.cfg.stage2.dagger_iterations,
+        st.d_star.len(),
+        r[2],
+        r[3],
+        r[4],
+        eps.len()
+    ));
+}

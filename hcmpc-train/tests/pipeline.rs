@@ -1,0 +1,300 @@
+//! The training pipeline end to end on a tiny configuration: outputs, determinism, resume
+//! after a simulated kill, the exported controller against the trainer's, and bad input.
+
+use hcmpc_core::arm::ArmState;
+use hcmpc_core::blob::BlobView;
+use hcmpc_core::controller::Controller;
+use hcmpc_core::planner::{RandomShooting, RandomShootingConfig, ReacherCost, Rollouts};
+use hcmpc_core::policy::{ActionBounds, Task};
+use hcmpc_core::rng::{ControlRng, SeedableRng, uniform};
+use hcmpc_train::nn::boxed_zeroed;
+use hcmpc_train::{config::Config, export, stage1, stage2};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const TINY: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/tiny.toml");
+type Tiny = Controller<13, 16, 16, 16, 16>;
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("hcmpc-train-pipeline-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    dir
+}
+
+fn run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_hcmpc-train")).args(args).output().expect("runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn pipeline(runs: &Path, name: &str, extra: &[&str]) -> Output {
+    let mut a =
+        vec!["pipeline", "--config", TINY, "--runs-dir", runs.to_str().unwrap(), "--name", name, "-q"];
+    a.extend_from_slice(extra);
+    run(&a)
+}
+
+/// Every file of a run (relative path -> bytes), wall times excluded.
+fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    fn walk(root: &Path, d: &Path, out: &mut BTreeMap<String, Vec<u8>>) {
+        for e in std::fs::read_dir(d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(root, &p, out);
+            } else {
+                let rel = p.strip_prefix(root).unwrap().to_string_lossy().into_owned();
+                if rel != "timing.csv" {
+                    out.insert(rel, std::fs::read(&p).unwrap());
+                }
+            }
+        }
+    }
+    let mut out = BTreeMap::new();
+    walk(dir, dir, &mut out);
+    out
+}
+
+fn assert_same(a: &BTreeMap<String, Vec<u8>>, b: &BTreeMap<String, Vec<u8>>, what: &str) {
+    assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>(), "{what}: file lists differ");
+    for (k, v) in a {
+        assert!(v == &b[k], "{what}: {k} differs");
+    }
+}
+
+#[test]
+fn tiny_pipeline_runs_end_to_end_deterministically_and_resumes_after_a_kill() {
+    let runs = scratch("e2e");
+    let o = pipeline(&runs, "a", &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let a = files(&runs.join("a"));
+    for f in [
+        "config.toml",
+        "datasets/d_rand.bin",
+        "datasets/d_rl.bin",
+        "datasets/d_star.bin",
+        "checkpoints/stage1_iter003.ckpt",
+        "checkpoints/stage2_round001.ckpt",
+        "checkpoints/stage2_eval.ckpt",
+        "metrics/stage1.csv",
+        "metrics/stage1_epochs.csv",
+        "metrics/model_error.csv",
+        "metrics/model_error_mpc.csv",
+        "metrics/stage2.csv",
+        "metrics/returns.csv",
+        "plots/losses.png",
+        "plots/model_error.png",
+        "plots/open_loop.png",
+        "plots/returns.png",
+        "export/controller.blob",
+        "export/controller.rs",
+        "report.md",
+    ] {
+        assert!(a.contains_key(f), "missing {f}: {:?}", a.keys());
+    }
+    let report = String::from_utf8(a["report.md"].clone()).unwrap();
+    assert!(report.contains("![open loop](plots/open_loop.png)") && report.contains("| imitation μ_φ |"));
+    let s1 = String::from_utf8(a["metrics/stage1.csv"].clone()).unwrap();
+    assert_eq!(s1.lines().count(), 4, "{s1}");
+    let errs = String::from_utf8(a["metrics/model_error.csv"].clone()).unwrap();
+    assert_eq!(errs.lines().count(), 1 + 3 * 5, "{errs}");
+    assert!(runs.join("a/timing.csv").exists());
+
+    // Same configuration and seed: the same bytes.
+    let o = pipeline(&runs, "b", &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_same(&a, &files(&runs.join("b")), "second run");
+
+    // Killed after k checkpoints (stage 1, stage 2, evaluation), then the same command again.
+    for k in ["1", "4", "6"] {
+        let name = format!("kill{k}");
+        let o = pipeline(&runs, &name, &["--stop-after", k]);
+        assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+        assert!(!runs.join(&name).join("report.md").exists());
+        let o = pipeline(&runs, &name, &[]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert_same(&a, &files(&runs.join(&name)), &format!("resumed after {k} checkpoints"));
+    }
+
+    // A real SIGKILL wherever it lands (mid-training, mid-write): the rerun still ends with
+    // the same bytes.
+    for (i, ms) in [5u64, 20, 45, 80].into_iter().enumerate() {
+        let name = format!("sigkill{i}");
+        let mut child = Command::new(env!("CARGO_BIN_EXE_hcmpc-train"))
+            .args(["pipeline", "--config", TINY, "--runs-dir", runs.to_str().unwrap(), "--name", &name, "-q"])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("spawns");
+        std::thread::sleep(std::time::Duration::from_millis(ms));
+        let _ = child.kill();
+        let _ = child.wait();
+        let o = pipeline(&runs, &name, &[]);
+        assert!(o.status.success(), "after SIGKILL at {ms} ms: {}", stderr(&o));
+        assert_same(&a, &files(&runs.join(&name)), &format!("resumed after SIGKILL at {ms} ms"));
+    }
+
+    // Running a finished run again changes nothing.
+    let o = pipeline(&runs, "a", &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_same(&a, &files(&runs.join("a")), "rerun of a finished run");
+
+    // Aggregation: iteration k trains on D_RAND ∪ D_RL of iterations < k.
+    let cfg = Config::load(&runs.join("a/config.toml"), None).unwrap();
+    let st = stage1::State::decode(&a["checkpoints/stage1_iter003.ckpt"]).unwrap();
+    assert_eq!(st.d_rl.len(), 3 * cfg.stage1.episodes_per_iter);
+    let d_rand = hcmpc_train::data::decode_trajs(&a["datasets/d_rand.bin"]).unwrap();
+    let train_steps =
+        |t: &[hcmpc_train::data::Traj]| t.iter().filter(|t| !t.val).map(|t| t.len()).sum::<usize>();
+    for (k, row) in st.rows.iter().enumerate() {
+        let expect = train_steps(&d_rand) + train_steps(&st.d_rl[..k * cfg.stage1.episodes_per_iter]);
+        assert_eq!(row[1] as usize, expect, "iteration {}", k + 1);
+    }
+    assert_eq!(hcmpc_train::data::decode_trajs(&a["datasets/d_rl.bin"]).unwrap(), st.d_rl);
+
+    // The exported blob, loaded through the firmware's checked path, decides like the trainer.
+    let view = BlobView::new_checked(&a["export/controller.blob"]).expect("blob");
+    let mut loaded = boxed_zeroed::<Tiny>();
+    *loaded = Tiny::ZERO;
+    view.load_into(&mut loaded).expect("loads");
+    let model = st.model::<16, 16>().unwrap();
+    let s2 = stage2::State::decode(&a["checkpoints/stage2_round001.ckpt"]).unwrap();
+    let policy = s2.policy::<16, 16>().unwrap();
+    let trainer = export::controller::<13, 16, 16, 16, 16>(&cfg, &model, &policy).unwrap();
+    assert!(*loaded == *trainer, "blob controller differs from the trainer's");
+    let planner =
+        RandomShooting::new(RandomShootingConfig { candidates: 64, horizon: 5, brake_gain: 0.25 }).unwrap();
+    let goal = [0.02f32, 0.18];
+    let cost = ReacherCost::new(loaded.geometry, goal, 0.0).unwrap();
+    let mut ws_a = boxed_zeroed::<Rollouts<64, 5>>();
+    let mut ws_b = boxed_zeroed::<Rollouts<64, 5>>();
+    let mut r = ControlRng::seed_from_u64(1);
+    let obstacles = [hcmpc_core::arm::Obstacle::new([0.115, 0.09], 0.025).unwrap()];
+    let task = Task { goal, obstacles: &obstacles };
+    for i in 0..50 {
+        let s = ArmState::from_array([
+            uniform(&mut r, -3.0, 3.0),
+            uniform(&mut r, -2.5, 2.5),
+            uniform(&mut r, -5.0, 5.0),
+            uniform(&mut r, -5.0, 5.0),
+        ]);
+        let (mut ra, mut rb) = (ControlRng::seed_from_u64(i), ControlRng::seed_from_u64(i));
+        let da = planner.step(&loaded.dynamics, &ActionBounds::UNIT, &cost, &s, &mut ra, &mut ws_a).unwrap();
+        let db = planner.step(&model, &ActionBounds::UNIT, &cost, &s, &mut rb, &mut ws_b).unwrap();
+        assert_eq!(format!("{da:?}"), format!("{db:?}"));
+        assert_eq!(da.action.map(f32::to_bits), db.action.map(f32::to_bits));
+        let (ma, mb) = (
+            loaded.policy.mean_action(&loaded.geometry, &s, &task),
+            policy.mean_action(&loaded.geometry, &s, &task),
+        );
+        assert_eq!(ma.map(f32::to_bits), mb.map(f32::to_bits));
+    }
+
+    // Stage commands on the finished run: nothing to do, nothing changes.
+    for cmd in ["model", "imitate", "export"] {
+        let o = run(&[cmd, "--run", runs.join("a").to_str().unwrap(), "-q"]);
+        assert!(o.status.success(), "{cmd}: {}", stderr(&o));
+    }
+    assert_same(&a, &files(&runs.join("a")), "stage commands on a finished run");
+    let _ = std::fs::remove_dir_all(&runs);
+}
+
+#[test]
+fn stage_commands_run_one_stage_each() {
+    let runs = scratch("stages");
+    let r = runs.join("s");
+    let rs = r.to_str().unwrap();
+    let o = run(&["imitate", "--run", rs]);
+    assert!(!o.status.success() && stderr(&o).contains("no such run directory"), "{}", stderr(&o));
+    let o = run(&["model", "--config", TINY, "--runs-dir", runs.to_str().unwrap(), "--name", "s", "-q"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        r.join("checkpoints/stage1_iter003.ckpt").exists()
+            && !r.join("checkpoints/stage2_round000.ckpt").exists()
+    );
+    let o = run(&["export", "--run", rs]);
+    assert!(!o.status.success() && stderr(&o).contains("stage 2 is incomplete"), "{}", stderr(&o));
+    let o = run(&["imitate", "--run", rs, "-q"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(r.join("checkpoints/stage2_eval.ckpt").exists() && !r.join("export/controller.blob").exists());
+    let o = run(&["export", "--run", rs, "-q"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The same files as the pipeline in one go.
+    let o = pipeline(&runs, "p", &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_same(&files(&runs.join("p")), &files(&r), "stage by stage vs pipeline");
+    // Stage 2 of another stage-1 model is refused, not mixed.
+    let o = run(&[
+        "model",
+        "--config",
+        TINY,
+        "--seed",
+        "6",
+        "--runs-dir",
+        runs.to_str().unwrap(),
+        "--name",
+        "q",
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let ck = "checkpoints/stage1_iter003.ckpt";
+    std::fs::copy(runs.join("q").join(ck), r.join(ck)).unwrap();
+    let before = files(&r);
+    for cmd in ["export", "imitate"] {
+        let o = run(&[cmd, "--run", rs]);
+        assert!(!o.status.success() && stderr(&o).contains("another stage-1 model"), "{cmd}: {}", stderr(&o));
+    }
+    assert_same(&before, &files(&r), "refused stage 2");
+    let _ = std::fs::remove_dir_all(&runs);
+}
+
+#[test]
+fn bad_input_fails_naming_the_key_or_file_and_damages_nothing() {
+    let runs = scratch("bad");
+    let rd = runs.to_str().unwrap();
+    for (text, needle) in [
+        ("[stage1]\nmaxiters = 2\n", "unknown key `stage1.maxiters`"),
+        ("[stage3]\ncandidates = 0\n", "key `stage3.candidates`"),
+        ("[policy]\nstd = [-1.0, 1.0]\n", "key `policy.std[0]`"),
+        ("[stage3]\ndelta = -0.5\n", "key `stage3.delta`"),
+    ] {
+        let f = runs.join("bad.toml");
+        std::fs::write(&f, text).unwrap();
+        let o = run(&["pipeline", "--config", f.to_str().unwrap(), "--runs-dir", rd, "--name", "x"]);
+        assert!(!o.status.success(), "{text}");
+        let e = stderr(&o);
+        assert!(e.contains(needle) && e.contains("bad.toml"), "{text}: {e}");
+        assert!(!runs.join("x").exists(), "nothing is created for a bad configuration");
+    }
+    let o = run(&["pipeline", "--config", "/nonexistent.toml", "--runs-dir", rd]);
+    assert!(!o.status.success() && stderr(&o).contains("/nonexistent.toml"));
+
+    // A run to damage.
+    let o = run(&["model", "--config", TINY, "--runs-dir", rd, "--name", "r", "-q", "--stop-after", "2"]);
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    let r = runs.join("r");
+    let before = files(&r);
+    // Another configuration under the same name is refused, naming the key.
+    let o = run(&["pipeline", "--config", TINY, "--seed", "6", "--runs-dir", rd, "--name", "r"]);
+    assert!(!o.status.success() && stderr(&o).contains("seed"), "{}", stderr(&o));
+    assert_same(&before, &files(&r), "refused configuration");
+    // A corrupt checkpoint is named and nothing else is touched.
+    let ck = r.join("checkpoints/stage1_iter002.ckpt");
+    let mut bytes = std::fs::read(&ck).unwrap();
+    let n = bytes.len();
+    bytes[n / 2] ^= 0x40;
+    std::fs::write(&ck, &bytes).unwrap();
+    let before = files(&r);
+    let o = run(&["model", "--run", r.to_str().unwrap()]);
+    let e = stderr(&o);
+    assert!(!o.status.success() && e.contains("stage1_iter002.ckpt") && e.contains("CRC"), "{e}");
+    assert_same(&before, &files(&r), "corrupt checkpoint");
+    // A corrupt config.toml is named.
+    std::fs::write(r.join("config.toml"), "seed = \"x\"\n").unwrap();
+    let o = run(&["model", "--run", r.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("config.toml"), "{}", stderr(&o));
+    let _ = std::fs::remove_dir_all(&runs);
+}
