@@ -35,7 +35,10 @@ pub const LANES: usize = 4;
 const ROWS: usize = 6;
 #[cfg(all(target_arch = "x86_64", not(target_feature = "avx512f")))]
 const ROWS: usize = 4;
-#[cfg(not(target_arch = "x86_64"))]
+/// Cortex-M (and other 32-bit Arm with a VFP): two rows x four lanes, see `arm::tile2`.
+#[cfg(all(target_arch = "arm", target_feature = "vfp2"))]
+const ROWS: usize = 2;
+#[cfg(not(any(target_arch = "x86_64", all(target_arch = "arm", target_feature = "vfp2"))))]
 const ROWS: usize = 4;
 
 /// A block of activations: `x[feature][lane]`.
@@ -102,23 +105,29 @@ fn relu(x: f32) -> f32 {
 /// `tanh_error_bound` (2²⁴ points over [-10, 10] against f64 tanh: worst 4.3e-7) with margin.
 pub const TANH_MAX_ABS_ERROR: f32 = 1.0e-6;
 
+/// [`tanh`]'s clamp and coefficients; the Cortex-M7 tile evaluates the same operations in the
+/// same order from them.
+mod tanh_k {
+    pub(super) const CLAMP: f32 = 7.905_311;
+    pub(super) const A1: f32 = 4.893_524_6e-3;
+    pub(super) const A3: f32 = 6.372_619_3e-4;
+    pub(super) const A5: f32 = 1.485_722_4e-5;
+    pub(super) const A7: f32 = 5.122_297e-8;
+    pub(super) const A9: f32 = -8.604_672e-11;
+    pub(super) const A11: f32 = 2.000_188e-13;
+    pub(super) const A13: f32 = -2.760_768_5e-16;
+    pub(super) const B0: f32 = 4.893_525e-3;
+    pub(super) const B2: f32 = 2.268_434_7e-3;
+    pub(super) const B4: f32 = 1.185_347_1e-4;
+    pub(super) const B6: f32 = 1.198_258_4e-6;
+}
+
 /// Fast tanh: a [13/6] odd rational approximation on |x| <= 7.905 (Eigen's
 /// `generic_fast_tanh_float` coefficients), ±1 beyond. Only `+ * /`, so every IEEE target
 /// gives the same bits; no libm call in the hot loop. NaN stays NaN.
 #[inline(always)]
 pub fn tanh(x: f32) -> f32 {
-    const CLAMP: f32 = 7.905_311;
-    const A1: f32 = 4.893_524_6e-3;
-    const A3: f32 = 6.372_619_3e-4;
-    const A5: f32 = 1.485_722_4e-5;
-    const A7: f32 = 5.122_297e-8;
-    const A9: f32 = -8.604_672e-11;
-    const A11: f32 = 2.000_188e-13;
-    const A13: f32 = -2.760_768_5e-16;
-    const B0: f32 = 4.893_525e-3;
-    const B2: f32 = 2.268_434_7e-3;
-    const B4: f32 = 1.185_347_1e-4;
-    const B6: f32 = 1.198_258_4e-6;
+    use tanh_k::{A1, A3, A5, A7, A9, A11, A13, B0, B2, B4, B6, CLAMP};
     // Comparisons (not f32::clamp/min/max) keep a NaN a NaN.
     #[allow(clippy::manual_clamp)]
     let x = if x > CLAMP {
@@ -254,7 +263,8 @@ fn block_tile<const I: usize, const R: usize>(
     tile_portable(rows, bias, x, y, act);
 }
 
-/// The tile in plain Rust: what a Cortex-M7 runs (`vmla.f32` per multiply-accumulate).
+/// The tile in plain Rust: targets without an explicit kernel. On 32-bit Arm it hands
+/// two-row tiles to `arm::tile2` and runs only a layer's odd last row itself.
 #[inline(always)]
 #[allow(clippy::indexing_slicing)] // r < R, i < I, l < LANES: loop ranges are the array lengths.
 #[cfg_attr(all(target_arch = "x86_64", target_feature = "avx2"), allow(dead_code))]
@@ -265,6 +275,15 @@ fn tile_portable<const I: usize, const R: usize>(
     y: &mut [[f32; LANES]; R],
     act: Activation,
 ) {
+    #[cfg(all(target_arch = "arm", target_feature = "vfp2"))]
+    if let (Ok(rows), Ok(bias), Ok(y)) = (
+        <&[[f32; I]; 2]>::try_from(rows.as_slice()),
+        <&[f32; 2]>::try_from(bias.as_slice()),
+        <&mut [[f32; LANES]; 2]>::try_from(y.as_mut_slice()),
+    ) {
+        arm::tile2(rows, bias, x, y, act);
+        return;
+    }
     let mut acc = [[0.0f32; LANES]; R];
     for r in 0..R {
         acc[r] = [bias[r]; LANES];
@@ -281,6 +300,452 @@ fn tile_portable<const I: usize, const R: usize>(
     for (y, acc) in y.iter_mut().zip(&acc) {
         for (y, a) in y.iter_mut().zip(acc) {
             *y = act.apply(*a);
+        }
+    }
+}
+
+/// The Cortex-M7 tile. LLVM compiles the portable tile to one `vldr` per value (its register
+/// allocator does not hand out the consecutive registers that `vldm` needs): about 1.8
+/// instructions per multiply-accumulate. Written out, four inputs of four lanes are one
+/// `vldm` of 16 floats and four weights of a row one `vldm` of 4, so 32 `vmla.f32` need three
+/// loads; with the loop unrolled twice and the ReLU/tanh epilogue and the stores written out
+/// too, a 64x64 layer takes about 1.2 instructions per multiply-accumulate, bias, activation
+/// and stores included (measured by `examples/firmware`).
+///
+/// `vmla.f32` rounds the product and then the sum (it is not fused), and each accumulator
+/// takes its products in increasing input order: the arithmetic contract, bit for bit. The
+/// loop needs `vfp2` (s0-s31 for `asm!`; a double-precision VFP); the epilogues need `vsel`
+/// (FPv5), so they are M-profile only (Cortex-M7, M55, M85), elsewhere the Rust epilogue runs.
+#[cfg(all(target_arch = "arm", target_feature = "vfp2"))]
+mod arm {
+    #[cfg(target_feature = "mclass")]
+    use super::tanh_k::{A1, A3, A5, A7, A9, A11, A13, B0, B2, B4, B6, CLAMP};
+    use super::{Activation, Block, LANES};
+    use core::arch::asm;
+
+    const _: () = assert!(LANES == 4);
+
+    /// [`super::tanh`]'s constants in the order the tanh epilogue loads them into s0-s12.
+    #[cfg(target_feature = "mclass")]
+    static TANH_K: [f32; 13] = [CLAMP, -CLAMP, A13, A11, A9, A7, A5, A3, A1, B6, B4, B2, B0];
+
+    /// One pass over four inputs: 16 floats of `x` (s0-s15), four weights of each row
+    /// (s16-s19, s20-s23), 32 multiply-accumulates into s24-s27 (row 0) and s28-s31 (row 1),
+    /// in input order.
+    macro_rules! pass {
+        () => {
+            concat!(
+                "vldmia {x}!, {{s0-s15}}\n",
+                "vldmia {w0}!, {{s16-s19}}\n",
+                "vldmia {w1}!, {{s20-s23}}\n",
+                "vmla.f32 s24, s16, s0\n",
+                "vmla.f32 s25, s16, s1\n",
+                "vmla.f32 s26, s16, s2\n",
+                "vmla.f32 s27, s16, s3\n",
+                "vmla.f32 s28, s20, s0\n",
+                "vmla.f32 s29, s20, s1\n",
+                "vmla.f32 s30, s20, s2\n",
+                "vmla.f32 s31, s20, s3\n",
+                "vmla.f32 s24, s17, s4\n",
+                "vmla.f32 s25, s17, s5\n",
+                "vmla.f32 s26, s17, s6\n",
+                "vmla.f32 s27, s17, s7\n",
+                "vmla.f32 s28, s21, s4\n",
+                "vmla.f32 s29, s21, s5\n",
+                "vmla.f32 s30, s21, s6\n",
+                "vmla.f32 s31, s21, s7\n",
+                "vmla.f32 s24, s18, s8\n",
+                "vmla.f32 s25, s18, s9\n",
+                "vmla.f32 s26, s18, s10\n",
+                "vmla.f32 s27, s18, s11\n",
+                "vmla.f32 s28, s22, s8\n",
+                "vmla.f32 s29, s22, s9\n",
+                "vmla.f32 s30, s22, s10\n",
+                "vmla.f32 s31, s22, s11\n",
+                "vmla.f32 s24, s19, s12\n",
+                "vmla.f32 s25, s19, s13\n",
+                "vmla.f32 s26, s19, s14\n",
+                "vmla.f32 s27, s19, s15\n",
+                "vmla.f32 s28, s23, s12\n",
+                "vmla.f32 s29, s23, s13\n",
+                "vmla.f32 s30, s23, s14\n",
+                "vmla.f32 s31, s23, s15\n",
+            )
+        };
+    }
+
+    /// The asm block around `template`, accumulators in s24-s31, pointers advanced.
+    macro_rules! tile_asm {
+        ($template:expr, $x:ident, $w0:ident, $w1:ident, $n:expr, $acc:ident) => {
+            asm!(
+                $template,
+                x = inout(reg) $x,
+                w0 = inout(reg) $w0,
+                w1 = inout(reg) $w1,
+                n = inout(reg) $n => _,
+                inout("s24") $acc[0], inout("s25") $acc[1], inout("s26") $acc[2], inout("s27") $acc[3],
+                inout("s28") $acc[4], inout("s29") $acc[5], inout("s30") $acc[6], inout("s31") $acc[7],
+                out("s0") _, out("s1") _, out("s2") _, out("s3") _,
+                out("s4") _, out("s5") _, out("s6") _, out("s7") _,
+                out("s8") _, out("s9") _, out("s10") _, out("s11") _,
+                out("s12") _, out("s13") _, out("s14") _, out("s15") _,
+                out("s16") _, out("s17") _, out("s18") _, out("s19") _,
+                out("s20") _, out("s21") _, out("s22") _, out("s23") _,
+                options(nostack, readonly),
+            )
+        };
+    }
+
+    /// Two outputs for the four lanes.
+    #[inline(always)]
+    #[allow(clippy::indexing_slicing)] // acc[0..8] of a [f32; 8]: constant, in range.
+    pub(super) fn tile2<const I: usize>(
+        rows: &[[f32; I]; 2],
+        bias: &[f32; 2],
+        x: &Block<I>,
+        y: &mut [[f32; LANES]; 2],
+        act: Activation,
+    ) {
+        let [r0, r1] = rows;
+        let [b0, b1] = *bias;
+        let mut acc = [b0, b0, b0, b0, b1, b1, b1, b1];
+        let quads = I / 4;
+        let mut xp = x.as_ptr();
+        let mut w0 = r0.as_ptr();
+        let mut w1 = r1.as_ptr();
+        // SAFETY (both blocks): together they make `quads` passes, each reading the next 16
+        // floats of `x` (four inputs x four lanes, contiguous in `Block<I>`) and the next four
+        // of each row, so they read `x[..4 * quads]`, `r0[..4 * quads]` and `r1[..4 * quads]`:
+        // in bounds, as 4 * quads <= I. They write only the declared registers and the flags;
+        // f32 arrays are 4-aligned, as `vldm` requires.
+        if quads >= 2 {
+            let pairs = quads / 2;
+            unsafe {
+                tile_asm!(
+                    concat!("2:\n", pass!(), pass!(), "subs {n}, {n}, #1\n", "bne 2b\n"),
+                    xp,
+                    w0,
+                    w1,
+                    pairs,
+                    acc
+                );
+            }
+        }
+        if quads % 2 == 1 {
+            unsafe {
+                tile_asm!(concat!("@ {n}\n", pass!()), xp, w0, w1, 0u32, acc);
+            }
+        }
+        let _ = (xp, w0, w1);
+        // The last I % 4 inputs, in order.
+        for ((xi, w0), w1) in x.iter().zip(r0).zip(r1).skip(4 * quads) {
+            let [x0, x1, x2, x3] = *xi;
+            acc[0] += w0 * x0;
+            acc[1] += w0 * x1;
+            acc[2] += w0 * x2;
+            acc[3] += w0 * x3;
+            acc[4] += w1 * x0;
+            acc[5] += w1 * x1;
+            acc[6] += w1 * x2;
+            acc[7] += w1 * x3;
+        }
+        match act {
+            // relu(x) = (0 > x) ? 0 : x: `vcmp 0, x` is unordered for a NaN, so `vselgt` keeps
+            // it, and keeps -0 (0 > -0 is false): the bits of `relu`. One `vstm` stores the
+            // two rows (contiguous in `[[f32; 4]; 2]`). `vsel` is FPv5 (Armv8 FP): an M-profile
+            // core with a double-precision FPU (`vfp2`: Cortex-M7, M55, M85) has it, a
+            // Cortex-A7/A9 does not.
+            #[cfg(target_feature = "mclass")]
+            Activation::Relu => {
+                // SAFETY: writes the 8 floats of `y` only; registers as declared.
+                unsafe {
+                    asm!(
+                        "movs {z}, #0",
+                        "vmov s0, {z}",
+                        "vcmp.f32 s0, s24",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s24, s0, s24",
+                        "vcmp.f32 s0, s25",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s25, s0, s25",
+                        "vcmp.f32 s0, s26",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s26, s0, s26",
+                        "vcmp.f32 s0, s27",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s27, s0, s27",
+                        "vcmp.f32 s0, s28",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s28, s0, s28",
+                        "vcmp.f32 s0, s29",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s29, s0, s29",
+                        "vcmp.f32 s0, s30",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s30, s0, s30",
+                        "vcmp.f32 s0, s31",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s31, s0, s31",
+                        "vstmia {y}, {{s24-s31}}",
+                        y = in(reg) y.as_mut_ptr(),
+                        z = out(reg) _,
+                        inout("s24") acc[0] => _, inout("s25") acc[1] => _,
+                        inout("s26") acc[2] => _, inout("s27") acc[3] => _,
+                        inout("s28") acc[4] => _, inout("s29") acc[5] => _,
+                        inout("s30") acc[6] => _, inout("s31") acc[7] => _,
+                        out("s0") _,
+                        options(nostack),
+                    );
+                }
+            }
+            // `tanh`'s operations in `tanh`'s order (clamp by `vcmp`/`vselgt`, which keeps a
+            // NaN; each `p * x2 + A` a `vmla` onto a copy of A), two elements interleaved, the
+            // constants in s0-s12.
+            #[cfg(target_feature = "mclass")]
+            Activation::Tanh => {
+                // SAFETY: reads the 13 floats of TANH_K, writes the 8 floats of `y` only;
+                // registers as declared.
+                unsafe {
+                    asm!(
+                        "vldmia {k}, {{s0-s12}}",
+                        "vcmp.f32 s24, s0",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s24, s0, s24",
+                        "vcmp.f32 s1, s24",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s24, s1, s24",
+                        "vcmp.f32 s25, s0",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s25, s0, s25",
+                        "vcmp.f32 s1, s25",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s25, s1, s25",
+                        "vmul.f32 s13, s24, s24",
+                        "vmul.f32 s17, s25, s25",
+                        "vmov.f32 s14, s3",
+                        "vmov.f32 s18, s3",
+                        "vmla.f32 s14, s2, s13",
+                        "vmla.f32 s18, s2, s17",
+                        "vmov.f32 s15, s4",
+                        "vmov.f32 s19, s4",
+                        "vmla.f32 s15, s14, s13",
+                        "vmla.f32 s19, s18, s17",
+                        "vmov.f32 s14, s5",
+                        "vmov.f32 s18, s5",
+                        "vmla.f32 s14, s15, s13",
+                        "vmla.f32 s18, s19, s17",
+                        "vmov.f32 s15, s6",
+                        "vmov.f32 s19, s6",
+                        "vmla.f32 s15, s14, s13",
+                        "vmla.f32 s19, s18, s17",
+                        "vmov.f32 s14, s7",
+                        "vmov.f32 s18, s7",
+                        "vmla.f32 s14, s15, s13",
+                        "vmla.f32 s18, s19, s17",
+                        "vmov.f32 s15, s8",
+                        "vmov.f32 s19, s8",
+                        "vmla.f32 s15, s14, s13",
+                        "vmla.f32 s19, s18, s17",
+                        "vmul.f32 s14, s15, s24",
+                        "vmul.f32 s18, s19, s25",
+                        "vmov.f32 s16, s10",
+                        "vmov.f32 s20, s10",
+                        "vmla.f32 s16, s9, s13",
+                        "vmla.f32 s20, s9, s17",
+                        "vmov.f32 s15, s11",
+                        "vmov.f32 s19, s11",
+                        "vmla.f32 s15, s16, s13",
+                        "vmla.f32 s19, s20, s17",
+                        "vmov.f32 s16, s12",
+                        "vmov.f32 s20, s12",
+                        "vmla.f32 s16, s15, s13",
+                        "vmla.f32 s20, s19, s17",
+                        "vdiv.f32 s24, s14, s16",
+                        "vdiv.f32 s25, s18, s20",
+                        "vcmp.f32 s26, s0",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s26, s0, s26",
+                        "vcmp.f32 s1, s26",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s26, s1, s26",
+                        "vcmp.f32 s27, s0",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s27, s0, s27",
+                        "vcmp.f32 s1, s27",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s27, s1, s27",
+                        "vmul.f32 s13, s26, s26",
+                        "vmul.f32 s17, s27, s27",
+                        "vmov.f32 s14, s3",
+                        "vmov.f32 s18, s3",
+                        "vmla.f32 s14, s2, s13",
+                        "vmla.f32 s18, s2, s17",
+                        "vmov.f32 s15, s4",
+                        "vmov.f32 s19, s4",
+                        "vmla.f32 s15, s14, s13",
+                        "vmla.f32 s19, s18, s17",
+                        "vmov.f32 s14, s5",
+                        "vmov.f32 s18, s5",
+                        "vmla.f32 s14, s15, s13",
+                        "vmla.f32 s18, s19, s17",
+                        "vmov.f32 s15, s6",
+                        "vmov.f32 s19, s6",
+                        "vmla.f32 s15, s14, s13",
+                        "vmla.f32 s19, s18, s17",
+                        "vmov.f32 s14, s7",
+                        "vmov.f32 s18, s7",
+                        "vmla.f32 s14, s15, s13",
+                        "vmla.f32 s18, s19, s17",
+                        "vmov.f32 s15, s8",
+                        "vmov.f32 s19, s8",
+                        "vmla.f32 s15, s14, s13",
+                        "vmla.f32 s19, s18, s17",
+                        "vmul.f32 s14, s15, s26",
+                        "vmul.f32 s18, s19, s27",
+                        "vmov.f32 s16, s10",
+                        "vmov.f32 s20, s10",
+                        "vmla.f32 s16, s9, s13",
+                        "vmla.f32 s20, s9, s17",
+                        "vmov.f32 s15, s11",
+                        "vmov.f32 s19, s11",
+                        "vmla.f32 s15, s16, s13",
+                        "vmla.f32 s19, s20, s17",
+                        "vmov.f32 s16, s12",
+                        "vmov.f32 s20, s12",
+                        "vmla.f32 s16, s15, s13",
+                        "vmla.f32 s20, s19, s17",
+                        "vdiv.f32 s26, s14, s16",
+                        "vdiv.f32 s27, s18, s20",
+                        "vcmp.f32 s28, s0",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s28, s0, s28",
+                        "vcmp.f32 s1, s28",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s28, s1, s28",
+                        "vcmp.f32 s29, s0",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s29, s0, s29",
+                        "vcmp.f32 s1, s29",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s29, s1, s29",
+                        "vmul.f32 s13, s28, s28",
+                        "vmul.f32 s17, s29, s29",
+                        "vmov.f32 s14, s3",
+                        "vmov.f32 s18, s3",
+                        "vmla.f32 s14, s2, s13",
+                        "vmla.f32 s18, s2, s17",
+                        "vmov.f32 s15, s4",
+                        "vmov.f32 s19, s4",
+                        "vmla.f32 s15, s14, s13",
+                        "vmla.f32 s19, s18, s17",
+                        "vmov.f32 s14, s5",
+                        "vmov.f32 s18, s5",
+                        "vmla.f32 s14, s15, s13",
+                        "vmla.f32 s18, s19, s17",
+                        "vmov.f32 s15, s6",
+                        "vmov.f32 s19, s6",
+                        "vmla.f32 s15, s14, s13",
+                        "vmla.f32 s19, s18, s17",
+                        "vmov.f32 s14, s7",
+                        "vmov.f32 s18, s7",
+                        "vmla.f32 s14, s15, s13",
+                        "vmla.f32 s18, s19, s17",
+                        "vmov.f32 s15, s8",
+                        "vmov.f32 s19, s8",
+                        "vmla.f32 s15, s14, s13",
+                        "vmla.f32 s19, s18, s17",
+                        "vmul.f32 s14, s15, s28",
+                        "vmul.f32 s18, s19, s29",
+                        "vmov.f32 s16, s10",
+                        "vmov.f32 s20, s10",
+                        "vmla.f32 s16, s9, s13",
+                        "vmla.f32 s20, s9, s17",
+                        "vmov.f32 s15, s11",
+                        "vmov.f32 s19, s11",
+                        "vmla.f32 s15, s16, s13",
+                        "vmla.f32 s19, s20, s17",
+                        "vmov.f32 s16, s12",
+                        "vmov.f32 s20, s12",
+                        "vmla.f32 s16, s15, s13",
+                        "vmla.f32 s20, s19, s17",
+                        "vdiv.f32 s28, s14, s16",
+                        "vdiv.f32 s29, s18, s20",
+                        "vcmp.f32 s30, s0",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s30, s0, s30",
+                        "vcmp.f32 s1, s30",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s30, s1, s30",
+                        "vcmp.f32 s31, s0",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s31, s0, s31",
+                        "vcmp.f32 s1, s31",
+                        "vmrs APSR_nzcv, fpscr",
+                        "vselgt.f32 s31, s1, s31",
+                        "vmul.f32 s13, s30, s30",
+                        "vmul.f32 s17, s31, s31",
+                        "vmov.f32 s14, s3",
+                        "vmov.f32 s18, s3",
+                        "vmla.f32 s14, s2, s13",
+                        "vmla.f32 s18, s2, s17",
+                        "vmov.f32 s15, s4",
+                        "vmov.f32 s19, s4",
+                        "vmla.f32 s15, s14, s13",
+                        "vmla.f32 s19, s18, s17",
+                        "vmov.f32 s14, s5",
+                        "vmov.f32 s18, s5",
+                        "vmla.f32 s14, s15, s13",
+                        "vmla.f32 s18, s19, s17",
+                        "vmov.f32 s15, s6",
+                        "vmov.f32 s19, s6",
+                        "vmla.f32 s15, s14, s13",
+                        "vmla.f32 s19, s18, s17",
+                        "vmov.f32 s14, s7",
+                        "vmov.f32 s18, s7",
+                        "vmla.f32 s14, s15, s13",
+                        "vmla.f32 s18, s19, s17",
+                        "vmov.f32 s15, s8",
+                        "vmov.f32 s19, s8",
+                        "vmla.f32 s15, s14, s13",
+                        "vmla.f32 s19, s18, s17",
+                        "vmul.f32 s14, s15, s30",
+                        "vmul.f32 s18, s19, s31",
+                        "vmov.f32 s16, s10",
+                        "vmov.f32 s20, s10",
+                        "vmla.f32 s16, s9, s13",
+                        "vmla.f32 s20, s9, s17",
+                        "vmov.f32 s15, s11",
+                        "vmov.f32 s19, s11",
+                        "vmla.f32 s15, s16, s13",
+                        "vmla.f32 s19, s20, s17",
+                        "vmov.f32 s16, s12",
+                        "vmov.f32 s20, s12",
+                        "vmla.f32 s16, s15, s13",
+                        "vmla.f32 s20, s19, s17",
+                        "vdiv.f32 s30, s14, s16",
+                        "vdiv.f32 s31, s18, s20",
+                        "vstmia {y}, {{s24-s31}}",
+                        k = in(reg) TANH_K.as_ptr(),
+                        y = in(reg) y.as_mut_ptr(),
+                        inout("s24") acc[0] => _, inout("s25") acc[1] => _,
+                        inout("s26") acc[2] => _, inout("s27") acc[3] => _,
+                        inout("s28") acc[4] => _, inout("s29") acc[5] => _,
+                        inout("s30") acc[6] => _, inout("s31") acc[7] => _,
+                        out("s0") _, out("s1") _, out("s2") _, out("s3") _,
+                        out("s4") _, out("s5") _, out("s6") _, out("s7") _,
+                        out("s8") _, out("s9") _, out("s10") _, out("s11") _,
+                        out("s12") _, out("s13") _, out("s14") _, out("s15") _,
+                        out("s16") _, out("s17") _, out("s18") _, out("s19") _,
+                        out("s20") _,
+                        options(nostack),
+                    );
+                }
+            }
+            _ => {
+                act.apply_all(&mut acc);
+                let [a0, a1, a2, a3, c0, c1, c2, c3] = acc;
+                *y = [[a0, a1, a2, a3], [c0, c1, c2, c3]];
+            }
         }
     }
 }

@@ -1,0 +1,105 @@
+//! No-panic link check (japaric/tlsf's trick): the panic handler calls a symbol that exists
+//! nowhere, so this binary links only if LTO removed every panicking branch reachable from
+//! what `main` calls: the blob's checked view and loader, the SafeSampler control step (full
+//! and lazy) and the safety filter on its own. Inputs go through `black_box`, so nothing is
+//! decided at compile time. Never run; it only has to link.
+#![no_std]
+#![no_main]
+
+use core::hint::black_box;
+use core::mem::MaybeUninit;
+use core::ptr::addr_of_mut;
+
+use cortex_m_rt::entry;
+use hcmpc_core::arm::{ArmState, Obstacle};
+use hcmpc_core::blob::{self, BlobView};
+use hcmpc_core::controller::EmbeddedController;
+use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler, SafeSamplerConfig, Status};
+use hcmpc_core::policy::{PolicyStd, Task};
+use hcmpc_core::rng::{ControlRng, SeedableRng};
+use hcmpc_core::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
+
+const K: usize = 128;
+const H: usize = 10;
+const BLOB_LEN: usize = blob::encoded_len::<13, 64, 64, 32, 32>();
+static BLOB: [u8; BLOB_LEN] = *include_bytes!("../../controller.blob");
+static mut CONTROLLER: MaybeUninit<EmbeddedController> = MaybeUninit::zeroed();
+static mut WORKSPACE: MaybeUninit<Rollouts<K, H>> = MaybeUninit::zeroed();
+
+unsafe extern "C" {
+    /// Defined nowhere: a reference to it that survives LTO fails the link.
+    fn hcmpc_panic_is_reachable() -> !;
+}
+
+#[panic_handler]
+fn panic(_: &core::panic::PanicInfo) -> ! {
+    // SAFETY: never defined, so never called: the binary would not link.
+    unsafe { hcmpc_panic_is_reachable() }
+}
+
+/// Consumes a value so the optimiser keeps the code that computed it.
+fn sink<T>(v: T) {
+    black_box(v);
+}
+
+#[entry]
+fn main() -> ! {
+    // SAFETY: the only references to these statics, taken once.
+    let ctl: &mut EmbeddedController = unsafe { (*addr_of_mut!(CONTROLLER)).assume_init_mut() };
+    let ws: &mut Rollouts<K, H> = unsafe { (*addr_of_mut!(WORKSPACE)).assume_init_mut() };
+
+    // The canary (`--features canary`, ci.sh): one out-of-range index the optimiser cannot
+    // rule out. That build must fail to link, or this check proves nothing.
+    #[cfg(feature = "canary")]
+    sink(black_box([1u8; 4])[black_box(7usize)]);
+
+    // The blob loader, on bytes the optimiser cannot see.
+    let bytes: &[u8] = black_box(&BLOB[..]);
+    if let Ok(view) = BlobView::new_checked(bytes) {
+        sink(view.load_into(ctl));
+    }
+
+    let q = black_box([0.0f32; 4]);
+    let state = ArmState::from_array(q);
+    let obstacles = match Obstacle::new(black_box([0.115, 0.09]), black_box(0.025)) {
+        Ok(o) => [o],
+        Err(_) => loop {},
+    };
+    let task = Task { goal: black_box([0.02, 0.18]), obstacles: &obstacles };
+    let (Ok(layer), Ok(std)) = (BoundaryLayer::new(black_box(0.003)), PolicyStd::new(black_box([1.3, 1.3])))
+    else {
+        loop {}
+    };
+    let sweep = SweepConfig { tolerance: black_box(1e-3), max_checks: black_box(256) };
+    let mut rng = ControlRng::seed_from_u64(black_box(1));
+    loop {
+        for evaluation in [Evaluation::Full, Evaluation::Lazy] {
+            let config = SafeSamplerConfig {
+                candidates: black_box(K),
+                horizon: black_box(H),
+                resample_rounds: black_box(2),
+                layer,
+                sweep,
+                std,
+                rho: black_box(0.0),
+                brake_gain: black_box(0.25),
+                evaluation: black_box(evaluation),
+            };
+            let Ok(sampler) = SafeSampler::new(config) else { continue };
+            match sampler.step(ctl, None, &state, &task, &mut rng, ws) {
+                Ok(d) => {
+                    sink(d.action);
+                    if let Status::Safe(c) = d.status {
+                        sink(c.min_clearance);
+                    }
+                }
+                Err(e) => sink(e),
+            }
+        }
+        // The filter on its own, over the workspace's first trajectory.
+        if let Ok(filter) = SafetyFilter::new(ctl.geometry, &obstacles, layer, sweep) {
+            sink(filter.check(&state, ws.trajectory(black_box(0), black_box(H))));
+            sink(filter.state_is_safe(&state));
+        }
+    }
+}

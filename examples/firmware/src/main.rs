@@ -1,0 +1,448 @@
+//! hcmpc-core's control step on a Cortex-M7, measured.
+//!
+//! Loads the weight blob (`controller.blob`, embedded in flash) through the checked view into
+//! a `static` controller, then runs the SafeSampler in closed loop (K = 128, H = 10, the
+//! embedded profile; full-K, then lazy) and prints over semihosting, one `fw …` line per
+//! figure: instructions per control step (SysTick under `qemu -icount shift=0`: one count is
+//! 40 instructions), instructions per multiply-accumulate of the dense block kernel, peak stack
+//! of the control step (painted), and a checksum of the decisions that
+//! `hcmpc-core/examples/firmware_reference.rs` reproduces on the host. Exits with failure if the
+//! blob is refused or a decision breaks the contract.
+#![no_std]
+#![no_main]
+
+use core::mem::MaybeUninit;
+use core::ptr::{addr_of_mut, read_volatile, write_volatile};
+
+use core::hint::black_box;
+#[cfg(not(feature = "board"))]
+use cortex_m::peripheral::SYST;
+use cortex_m::peripheral::syst::SystClkSource;
+use cortex_m_rt::entry;
+use cortex_m_semihosting::{debug, hprintln};
+use hcmpc_core::arm::ArmState;
+use hcmpc_core::blob::{self, BlobView};
+use hcmpc_core::controller::EmbeddedController;
+use hcmpc_core::mlp::{Activation, Block, Dense, LANES, Mlp, tanh};
+use hcmpc_core::planner::{Evaluation, Rollouts};
+use hcmpc_core::policy::{PolicyStd, Task, sample_gaussian};
+use hcmpc_core::rng::{ControlRng, SeedableRng};
+use hcmpc_core::safety::SafetyFilter;
+
+// Shared with the host reference; the firmware does not use every item.
+#[allow(dead_code)]
+mod scenario;
+use scenario::{H, K, STEPS};
+
+const BLOB_LEN: usize = blob::encoded_len::<13, 64, 64, 32, 32>();
+/// The weights, in flash. A blob of another size does not compile.
+static BLOB: [u8; BLOB_LEN] = *include_bytes!("../controller.blob");
+
+/// The controller and the workspace: static RAM (.bss), nothing on the stack.
+static mut CONTROLLER: MaybeUninit<EmbeddedController> = MaybeUninit::zeroed();
+static mut WORKSPACE: MaybeUninit<Rollouts<K, H>> = MaybeUninit::zeroed();
+
+/// Guest instructions per SysTick count with `-icount shift=0` (1 ns per instruction, 25 MHz).
+#[cfg(not(feature = "board"))]
+const INSTR_PER_COUNT: u32 = 40;
+/// What the figures count: under QEMU, guest instructions.
+#[cfg(not(feature = "board"))]
+const UNIT: &str = "instructions";
+/// On a board (feature `board`) the figures are core cycles, from the DWT cycle counter.
+#[cfg(feature = "board")]
+const UNIT: &str = "cycles";
+#[cfg(feature = "board")]
+const INSTR_PER_COUNT: u32 = 1;
+/// Stack painted below the caller of a control step.
+const PAINT_BYTES: usize = 32 * 1024;
+const PAINT: u32 = 0xC0DE_F00D;
+
+#[cfg(not(feature = "board"))]
+fn ticks() -> u32 {
+    SYST::get_current()
+}
+
+/// Instructions between two SysTick readings (it counts down, 24 bits).
+#[cfg(not(feature = "board"))]
+fn instructions(start: u32, end: u32) -> u32 {
+    (start.wrapping_sub(end) & 0x00FF_FFFF) * INSTR_PER_COUNT
+}
+
+#[cfg(feature = "board")]
+fn ticks() -> u32 {
+    cortex_m::peripheral::DWT::cycle_count()
+}
+
+/// Cycles between two DWT readings (it counts up, 32 bits).
+#[cfg(feature = "board")]
+fn instructions(start: u32, end: u32) -> u32 {
+    end.wrapping_sub(start)
+}
+
+#[inline(always)]
+fn sp() -> usize {
+    cortex_m::register::msp::read() as usize
+}
+
+/// Times each control step and measures its stack.
+struct Meter {
+    instructions: [u32; STEPS],
+    stack_peak: usize,
+    overhead: u32,
+}
+
+impl scenario::Probe for Meter {
+    #[inline(always)]
+    fn around<R, F: FnOnce() -> R>(&mut self, step: usize, f: F) -> R {
+        // Paint below the current stack pointer (no interrupt is enabled, so nothing else
+        // writes there), leaving 256 bytes for this frame's spills.
+        let top = (sp() - 256) & !3;
+        let bottom = top - PAINT_BYTES;
+        for a in (bottom..top).step_by(4) {
+            // SAFETY: free stack below SP, 4-aligned, inside RAM (4 MiB, stack at its top).
+            unsafe { write_volatile(a as *mut u32, PAINT) };
+        }
+        let t0 = ticks();
+        let r = f();
+        let t1 = ticks();
+        let mut low = top;
+        for a in (bottom..top).step_by(4) {
+            // SAFETY: as above.
+            if unsafe { read_volatile(a as *const u32) } != PAINT {
+                low = a;
+                break;
+            }
+        }
+        self.stack_peak = self.stack_peak.max(top + 256 - low);
+        if let Some(slot) = self.instructions.get_mut(step) {
+            *slot = instructions(t0, t1).saturating_sub(self.overhead);
+        }
+        r
+    }
+}
+
+/// min, median, max.
+fn stats(xs: &mut [u32]) -> (u32, u32, u32) {
+    xs.sort_unstable();
+    let n = xs.len();
+    match (xs.first(), xs.get(n / 2), xs.last()) {
+        (Some(a), Some(b), Some(c)) => (*a, *b, *c),
+        _ => (0, 0, 0),
+    }
+}
+
+fn fail(what: &str) -> ! {
+    hprintln!("fw FAIL {}", what);
+    debug::exit(debug::EXIT_FAILURE);
+    loop {}
+}
+
+/// Instructions of the cheapest of `reps` runs of `f`, timer overhead removed.
+fn time_min(reps: usize, overhead: u32, mut f: impl FnMut()) -> u32 {
+    let mut best = u32::MAX;
+    for _ in 0..reps {
+        let t0 = ticks();
+        f();
+        let t1 = ticks();
+        best = best.min(instructions(t0, t1).saturating_sub(overhead));
+    }
+    best
+}
+
+/// Instructions per multiply-accumulate, in thousandths.
+fn per_mac_milli(instr: u32, macs: usize) -> u32 {
+    (u64::from(instr) * 1000 / macs.max(1) as u64) as u32
+}
+
+#[entry]
+fn main() -> ! {
+    let Some(mut cp) = cortex_m::Peripherals::take() else { fail("peripherals") };
+    cp.SYST.set_clock_source(SystClkSource::Core);
+    cp.SYST.set_reload(0x00FF_FFFF);
+    cp.SYST.clear_current();
+    cp.SYST.enable_counter();
+    // QEMU does not model the DWT cycle counter; a real Cortex-M7 does.
+    #[cfg(feature = "board")]
+    {
+        cp.DCB.enable_trace();
+        cp.DWT.enable_cycle_counter();
+    }
+
+    // The reading itself: two back-to-back reads.
+    let overhead = time_min(8, 0, || {});
+    hprintln!(
+        "fw timer unit={} overhead_instructions={} instr_per_count={}",
+        UNIT,
+        overhead,
+        INSTR_PER_COUNT
+    );
+
+    // SAFETY: the only references to these statics, taken once.
+    let ctl: &mut EmbeddedController = unsafe { (*addr_of_mut!(CONTROLLER)).assume_init_mut() };
+    let ws: &mut Rollouts<K, H> = unsafe { (*addr_of_mut!(WORKSPACE)).assume_init_mut() };
+
+    let t0 = ticks();
+    let view = match BlobView::new_checked(&BLOB) {
+        Ok(v) => v,
+        Err(_) => fail("blob refused by new_checked"),
+    };
+    let t1 = ticks();
+    if view.load_into(ctl).is_err() {
+        fail("blob refused by load_into");
+    }
+    let t2 = ticks();
+    hprintln!(
+        "fw blob bytes={} payload_crc={:#010x} check_instructions={} load_instructions={}",
+        BLOB_LEN,
+        view.payload_crc(),
+        instructions(t0, t1).saturating_sub(overhead),
+        instructions(t1, t2).saturating_sub(overhead)
+    );
+
+    // Dense kernels: one block (LANES candidates) through the 64x64 layer, and through both
+    // whole networks.
+    let mut x64: Block<64> = [[0.0; LANES]; 64];
+    for (i, row) in x64.iter_mut().enumerate() {
+        for (l, v) in row.iter_mut().enumerate() {
+            *v = (i as f32 - 31.5) * 0.03 + l as f32 * 0.1;
+        }
+    }
+    let mut y64: Block<64> = [[0.0; LANES]; 64];
+    let l2 = &ctl.dynamics.net.l2;
+    let dense = time_min(8, overhead, || {
+        l2.forward_block(black_box(&x64), &mut y64, Activation::Relu);
+        black_box(&mut y64);
+    });
+    let dense_macs = 64 * 64 * LANES;
+    let mut xd: Block<8> = [[0.0; LANES]; 8];
+    xd.copy_from_slice(&x64[..8]);
+    let mut yd: Block<4> = [[0.0; LANES]; 4];
+    let dyn_net = &ctl.dynamics.net;
+    let dynamics = time_min(8, overhead, || {
+        dyn_net.forward_block(black_box(&xd), &mut yd);
+        black_box(&mut yd);
+    });
+    let dyn_macs = Mlp::<8, 64, 64, 4>::MACS * LANES;
+    let mut xp: Block<13> = [[0.0; LANES]; 13];
+    xp.copy_from_slice(&x64[..13]);
+    let mut yp: Block<2> = [[0.0; LANES]; 2];
+    let pol_net = &ctl.policy.mean;
+    let policy = time_min(8, overhead, || {
+        pol_net.forward_block(black_box(&xp), &mut yp);
+        black_box(&mut yp);
+    });
+    let pol_macs = Mlp::<13, 32, 32, 2>::MACS * LANES;
+    let xs: [f32; 64] = core::array::from_fn(|i| x64[i][0]);
+    let mut ys = [0.0f32; 64];
+    let single = time_min(8, overhead, || {
+        l2.forward(black_box(&xs), &mut ys);
+        black_box(&mut ys);
+    });
+    // The activations' share: the policy's 32x32 layer with identity and with tanh.
+    let mut x32: Block<32> = [[0.0; LANES]; 32];
+    x32.copy_from_slice(&x64[..32]);
+    let mut y32: Block<32> = [[0.0; LANES]; 32];
+    let p2 = &ctl.policy.mean.l2;
+    let [ident32, tanh32] = [Activation::Identity, Activation::Tanh].map(|act| {
+        time_min(4, overhead, || {
+            p2.forward_block(black_box(&x32), &mut y32, act);
+            black_box(&mut y32);
+        })
+    });
+    hprintln!(
+        "fw kernel dense32x32_block identity_instructions={} tanh_instructions={} instructions_per_tanh={}",
+        ident32,
+        tanh32,
+        tanh32.saturating_sub(ident32) / (32 * LANES as u32)
+    );
+    hprintln!(
+        "fw kernel dense64x64_block lanes={} instructions={} macs={} instr_per_mac_milli={}",
+        LANES,
+        dense,
+        dense_macs,
+        per_mac_milli(dense, dense_macs)
+    );
+    hprintln!(
+        "fw kernel dense64x64_single instructions={} macs={} instr_per_mac_milli={}",
+        single,
+        64 * 64,
+        per_mac_milli(single, 64 * 64)
+    );
+    hprintln!(
+        "fw kernel dynamics_mlp_block instructions={} macs={} instr_per_mac_milli={}",
+        dynamics,
+        dyn_macs,
+        per_mac_milli(dynamics, dyn_macs)
+    );
+    hprintln!(
+        "fw kernel policy_mlp_block instructions={} macs={} instr_per_mac_milli={}",
+        policy,
+        pol_macs,
+        per_mac_milli(policy, pol_macs)
+    );
+
+    // Where a candidate-step goes: one block of LANES candidates through f_θ (features,
+    // normalization, network, Δ), through μ_φ (observations, network), the Gaussian draws,
+    // and the filter over one H-step trajectory.
+    {
+        let states: [ArmState; LANES] =
+            core::array::from_fn(|l| ArmState::from_array([0.1 * l as f32, -0.2, 0.3, -0.1]));
+        let actions: [[f32; 2]; LANES] = core::array::from_fn(|l| [0.2 * l as f32 - 0.3, 0.1]);
+        let mut next = [ArmState::default(); LANES];
+        let dynamics = &ctl.dynamics;
+        let predict = time_min(4, overhead, || {
+            dynamics.predict_block(black_box(&states), black_box(&actions), &mut next);
+            black_box(&mut next);
+        });
+        let Ok(obstacles) = scenario::obstacles() else { fail("obstacles") };
+        let task = Task { goal: scenario::GOAL, obstacles: &obstacles };
+        let mut means = [[0.0f32; 2]; LANES];
+        let (policy, g) = (&ctl.policy, ctl.geometry);
+        let mean = time_min(4, overhead, || {
+            policy.mean_block(&g, black_box(&states), &task, &mut means);
+            black_box(&mut means);
+        });
+        let Ok(std) = PolicyStd::new(scenario::POLICY_STD) else { fail("std") };
+        let mut rng = ControlRng::seed_from_u64(1);
+        let bounds = ctl.bounds;
+        let sample = time_min(4, overhead, || {
+            for m in &means {
+                black_box(sample_gaussian(&mut rng, *m, &std, &bounds));
+            }
+        });
+        let Ok(cfg) = scenario::config(Evaluation::Full, K, H) else { fail("config") };
+        let Ok(filter) = SafetyFilter::new(ctl.geometry, &obstacles, cfg.layer, cfg.sweep) else {
+            fail("filter")
+        };
+        let start = ArmState::from_array(scenario::START);
+        let traj: [ArmState; H] =
+            core::array::from_fn(|t| ArmState::from_array([0.02 * t as f32, -0.01 * t as f32, 1.0, -0.5]));
+        let mut verdict_safe = false;
+        let check = time_min(4, overhead, || {
+            verdict_safe = black_box(filter.check(black_box(&start), traj.iter())).safe;
+        });
+        hprintln!(
+            "fw breakdown block_of_lanes={} predict_block={} mean_block={} gaussian_draws={} filter_check_h{}={} (safe={})",
+            LANES,
+            predict,
+            mean,
+            sample,
+            H,
+            check,
+            verdict_safe
+        );
+    }
+
+    // The contract on this core: a block gives the single-input kernel's bits, lane by lane,
+    // activation included (ReLU and tanh, each with its own epilogue in the block kernel).
+    let relu = |v: f32| if v < 0.0 { 0.0 } else { v };
+    let mut same = true;
+    for l in 0..LANES {
+        let xs: [f32; 64] = core::array::from_fn(|i| x64[i][l]);
+        l2.forward(&xs, &mut ys);
+        same &= ys.iter().zip(&y64).all(|(s, b)| b.get(l).is_some_and(|b| b.to_bits() == relu(*s).to_bits()));
+    }
+    // Inputs over the whole range of tanh, clamp included: the 32x32 layer, weights x 8.
+    let mut p2_wide = p2.clone();
+    p2_wide.weight.iter_mut().flatten().for_each(|w| *w *= 8.0);
+    p2_wide.forward_block(&x32, &mut y32, Activation::Tanh);
+    for l in 0..LANES {
+        let xs: [f32; 32] = core::array::from_fn(|i| x32[i][l]);
+        let mut ys32 = [0.0f32; 32];
+        p2_wide.forward(&xs, &mut ys32);
+        same &=
+            ys32.iter().zip(&y32).all(|(s, b)| b.get(l).is_some_and(|b| b.to_bits() == tanh(*s).to_bits()));
+    }
+    // Edge cases through both epilogues: NaN stays NaN, -0 stays -0, ±100 clamp.
+    let edge = Dense::<1, 2> { weight: [[f32::NAN], [-1.0]], bias: [0.0, -0.0] };
+    let xe: Block<1> = [core::array::from_fn(|l| [0.0, 100.0, -100.0, 2.0].get(l).copied().unwrap_or(3.0))];
+    for (act, f) in [(Activation::Relu, &relu as &dyn Fn(f32) -> f32), (Activation::Tanh, &tanh)] {
+        let mut ye: Block<2> = [[0.0; LANES]; 2];
+        edge.forward_block(black_box(&xe), &mut ye, act);
+        for l in 0..LANES {
+            let mut single = [0.0f32; 2];
+            edge.forward(&[xe[0][l]], &mut single);
+            for (o, v) in single.iter().enumerate() {
+                same &= ye[o][l].to_bits() == f(*v).to_bits();
+            }
+        }
+        same &= ye[0][0].is_nan() && ye[1][0].to_bits() == (-0.0f32).to_bits();
+    }
+    hprintln!("fw selfcheck block_equals_single={}", if same { "ok" } else { "FAIL" });
+    let mut ok = same;
+
+    let mut stack_peak = 0;
+    for evaluation in [Evaluation::Full, Evaluation::Lazy] {
+        let setup = scenario::Setup::profile(evaluation);
+        let mut meter = Meter { instructions: [0; STEPS], stack_peak: 0, overhead };
+        let s = scenario::run(ctl, ws, setup, &mut meter);
+        let (min, median, max) = stats(&mut meter.instructions);
+        let mode = scenario::mode_name(evaluation);
+        hprintln!(
+            "fw {} checksum={:#018x} safe={} fallback={} errors={} violations={} candidates={} sweep_checks={} max_rounds={}",
+            mode,
+            s.checksum,
+            s.safe,
+            s.fallback,
+            s.errors,
+            s.violations,
+            s.candidates,
+            s.sweep_checks,
+            s.max_rounds
+        );
+        hprintln!(
+            "fw {} steps={} k={} h={} instructions_min={} instructions_median={} instructions_max={} stack_peak_bytes={}",
+            mode,
+            STEPS,
+            K,
+            H,
+            min,
+            median,
+            max,
+            meter.stack_peak
+        );
+        ok &= s.errors == 0 && s.violations == 0;
+        stack_peak = stack_peak.max(meter.stack_peak);
+    }
+
+    // What fits a budget: full-K steps of smaller k x h on the same workspace.
+    for (k, h) in [(64, 10), (96, 8), (128, 6)] {
+        let steps = 20;
+        let setup = scenario::Setup { evaluation: Evaluation::Full, k, h, steps };
+        let mut meter = Meter { instructions: [0; STEPS], stack_peak: 0, overhead };
+        let s = scenario::run(ctl, ws, setup, &mut meter);
+        let (min, median, max) = stats(meter.instructions.get_mut(..steps).unwrap_or(&mut []));
+        hprintln!(
+            "fw fit steps={} k={} h={} instructions_min={} instructions_median={} instructions_max={} max_rounds={} errors={} violations={}",
+            steps,
+            k,
+            h,
+            min,
+            median,
+            max,
+            s.max_rounds,
+            s.errors,
+            s.violations
+        );
+        ok &= s.errors == 0 && s.violations == 0;
+    }
+    hprintln!(
+        "fw ram controller_bytes={} workspace_bytes={} stack_peak_bytes={}",
+        core::mem::size_of::<EmbeddedController>(),
+        core::mem::size_of::<Rollouts<K, H>>(),
+        stack_peak
+    );
+    if !ok {
+        fail("a control step was refused or a decision broke the contract");
+    }
+    hprintln!("fw done");
+    debug::exit(debug::EXIT_SUCCESS);
+    loop {}
+}
+
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo) -> ! {
+    hprintln!("fw FAIL panic: {}", info);
+    debug::exit(debug::EXIT_FAILURE);
+    loop {}
+}
