@@ -487,7 +487,13 @@ impl defmt::Format for BlobView<'_> {
     }
 }
 
-fn parse_net(header: &[u8], off: usize, network: Network) -> Result<NetShape, BlobError> {
+/// A network descriptor as stored: the layer shapes and the undecoded activation word.
+struct RawNet {
+    layers: [LayerShape; 3],
+    codes: u32,
+}
+
+fn parse_net(header: &[u8], off: usize) -> Result<RawNet, BlobError> {
     let desc = header.get(off..).and_then(|d| d.first_chunk::<NET_DESC_LEN>()).ok_or(BlobError::Truncated)?;
     // Seven u32 words: three (inputs, outputs) pairs, then the two u16 activation codes
     // (hidden in the low half, output in the high half of the little-endian word).
@@ -496,20 +502,33 @@ fn parse_net(header: &[u8], off: usize, network: Network) -> Result<NetShape, Bl
     let mut layer =
         || -> Result<LayerShape, BlobError> { Ok(LayerShape { inputs: next()?, outputs: next()? }) };
     let layers = [layer()?, layer()?, layer()?];
-    let codes = next()?;
+    Ok(RawNet { layers, codes: next()? })
+}
+
+/// Decodes the activation codes (after the shapes were checked: the spec's order).
+fn decode_net(raw: &RawNet, network: Network) -> Result<NetShape, BlobError> {
     let act = |code: u16| {
         u8::try_from(code)
             .ok()
             .and_then(Activation::from_code)
             .ok_or(BlobError::BadActivation { network, code })
     };
-    Ok(NetShape { layers, hidden: act(codes as u16)?, output: act((codes >> 16) as u16)? })
+    Ok(NetShape {
+        layers: raw.layers,
+        hidden: act(raw.codes as u16)?,
+        output: act((raw.codes >> 16) as u16)?,
+    })
 }
 
 /// The blob's own consistency: the contract's fixed input/output sizes and each layer
 /// taking the previous layer's outputs.
-fn check_chain(net: &NetShape, network: Network, inputs: u32, outputs: u32) -> Result<(), BlobError> {
-    let [a, b, c] = net.layers;
+fn check_chain(
+    layers: &[LayerShape; 3],
+    network: Network,
+    inputs: u32,
+    outputs: u32,
+) -> Result<(), BlobError> {
+    let [a, b, c] = *layers;
     let expected = [[inputs, a.outputs], [a.outputs, b.outputs], [b.outputs, outputs]];
     for (layer, (e, l)) in (0u8..).zip(expected.iter().zip([a, b, c])) {
         if *e != l.pair() {
@@ -595,10 +614,13 @@ impl<'a> BlobView<'a> {
             return Err(BlobError::BadContract(ContractField::ControlPeriod));
         }
 
-        let dynamics = parse_net(header, OFF_DYNAMICS, Network::Dynamics)?;
-        let policy = parse_net(header, OFF_POLICY, Network::Policy)?;
-        check_chain(&dynamics, Network::Dynamics, size32(FEATURES), size32(STATE))?;
-        check_chain(&policy, Network::Policy, u32::from(obs_size), size32(ACTION))?;
+        let dynamics = parse_net(header, OFF_DYNAMICS)?;
+        let policy = parse_net(header, OFF_POLICY)?;
+        // docs/blob-format.md's order: both networks' shapes, then the activation codes.
+        check_chain(&dynamics.layers, Network::Dynamics, size32(FEATURES), size32(STATE))?;
+        check_chain(&policy.layers, Network::Policy, u32::from(obs_size), size32(ACTION))?;
+        let dynamics = decode_net(&dynamics, Network::Dynamics)?;
+        let policy = decode_net(&policy, Network::Policy)?;
 
         let geometry = ArmGeometry::new(f(OFF_GEOMETRY)?, f(OFF_GEOMETRY + 4)?, f(OFF_GEOMETRY + 8)?)?;
         let bounds = ActionBounds::new(f2(OFF_LOW)?, f2(OFF_HIGH)?)?;
@@ -943,6 +965,26 @@ mod tests {
         let mut buf = [0u8; SMALL_LEN];
         assert_eq!(write(&c, &mut buf), Ok(SMALL_LEN));
         (c, buf)
+    }
+
+    /// Fuzz finding 1 (fuzz/regressions/blob/finding-1-activation-checked-before-shapes): a
+    /// blob with both a bad policy layer shape and a bad activation code reports the shape,
+    /// as docs/blob-format.md orders the checks.
+    #[test]
+    fn shapes_are_checked_before_activation_codes() {
+        let (_, mut buf) = small_blob();
+        put_u16(&mut buf, OFF_POLICY + 26, 35723);
+        put_u32(&mut buf, OFF_POLICY + 4, 3_553_866_195);
+        fix_header_crc(&mut buf);
+        assert_eq!(
+            check(&buf).err(),
+            Some(BlobError::ShapeMismatch {
+                network: Network::Policy,
+                layer: 1,
+                expected: [3_553_866_195, 8],
+                found: [8, 8]
+            })
+        );
     }
 
     #[test]

@@ -14,7 +14,8 @@
 //!    c ≥ δ (for the first motion, out of the measured s_t, c ≥ min(δ, c(s_t) − tol) and ≥ 0,
 //!    so that an arm which model mismatch pushed into the layer may still leave it),
 //!
-//! each up to f32 rounding, covered by [`FP_SLACK`]. The motion check uses the Lipschitz
+//! each up to f32 rounding, covered by a slack of [`FP_SLACK`] per metre of the scene's extent
+//! (at least [`FP_SLACK`]; see [`SafetyFilter::slack`]). The motion check uses the Lipschitz
 //! bound B = |Δq1|(l1+l2) + |Δq2|l2 ([`ArmGeometry::sweep_bound`]): on an interval with
 //! endpoint clearances c_a, c_b, every configuration has c ≥ (c_a + c_b − B)/2. An interval
 //! whose bound is short of the requirement is bisected (new checked configurations) until it
@@ -26,8 +27,9 @@
 use crate::arm::{ArmGeometry, ArmState, Obstacle, min_nan};
 use crate::error::ConfigError;
 
-/// Absolute slack [m] added to every requirement to cover f32 rounding of the clearance and
-/// of the sweep bound (both are sums of a few products of magnitude <= 1 m).
+/// Slack [m] per metre of scene extent added to every requirement, to cover f32 rounding of
+/// the clearance and of the sweep bound (sums of a few products of the scene's magnitudes).
+/// Reacher's scene (extent < 1 m) gets exactly this.
 pub const FP_SLACK: f32 = 2e-6;
 
 /// Deepest bisection of one interval (2^12 pieces).
@@ -87,6 +89,7 @@ pub struct SafetyFilter<'a> {
     obstacles: &'a [Obstacle],
     delta: f32,
     sweep: SweepConfig,
+    slack: f32,
 }
 
 #[derive(Clone, Copy)]
@@ -109,7 +112,21 @@ impl<'a> SafetyFilter<'a> {
         if !(sweep.tolerance.is_finite() && sweep.tolerance > 0.0) {
             return Err(ConfigError::SweepTolerance);
         }
-        Ok(Self { geometry, obstacles, delta: layer.delta(), sweep })
+        // Rounding of |p − c| − R − r grows with the magnitudes involved: the arm's reach and
+        // the farthest obstacle's centre and radius (the constructors bound them).
+        let far = obstacles.iter().fold(0.0f32, |m, o| {
+            let c = o.centre();
+            let e = libm::fabsf(c[0]) + libm::fabsf(c[1]) + o.radius();
+            if e > m { e } else { m }
+        });
+        let extent = geometry.l1() + geometry.l2() + geometry.radius() + far;
+        let slack = FP_SLACK * if extent > 1.0 { extent } else { 1.0 };
+        Ok(Self { geometry, obstacles, delta: layer.delta(), sweep, slack })
+    }
+
+    /// The rounding slack added to every requirement: [`FP_SLACK`] × max(1, extent in m).
+    pub fn slack(&self) -> f32 {
+        self.slack
     }
 
     /// δ.
@@ -125,7 +142,7 @@ impl<'a> SafetyFilter<'a> {
 
     /// g(s) = 0 (true) when the single state keeps δ.
     pub fn state_is_safe(&self, s: &ArmState) -> bool {
-        s.is_finite() && self.clearance(s.q) >= self.delta + FP_SLACK
+        s.is_finite() && self.clearance(s.q) >= self.delta + self.slack
     }
 
     /// G(τ): `start` is the measured s_t, `predicted` yields ŝ_{t+1} … ŝ_{t+H}.
@@ -155,10 +172,10 @@ impl<'a> SafetyFilter<'a> {
             let cb = self.clearance(s.q);
             v.min_clearance = min_nan(v.min_clearance, cb);
             // Negated comparison: NaN fails.
-            if !(cb >= self.delta + FP_SLACK) {
+            if !(cb >= self.delta + self.slack) {
                 return v;
             }
-            if !self.certify(qa, ca, s.q, cb, req + FP_SLACK, &mut v.sweep_checks) {
+            if !self.certify(qa, ca, s.q, cb, req + self.slack, &mut v.sweep_checks) {
                 return v;
             }
             (qa, ca, req) = (s.q, cb, self.delta);

@@ -180,3 +180,14 @@ proptest! {
         prop_assert!(small || !large);
     }
 }
+
+#[test]
+fn slack_grows_with_the_scene() {
+    // Reacher's scene: exactly FP_SLACK. A 10 m arm among far obstacles: proportionally more.
+    let near = [obstacle(0.1, 0.1, 0.02)];
+    assert_eq!(filter(reacher(), &near, 0.0).slack(), FP_SLACK);
+    let big = ArmGeometry::new(5.0, 5.0, 0.1).unwrap();
+    let far = [obstacle(-300.0, 40.0, 10.0)];
+    let f = filter(big, &far, 0.0);
+    assert!((f.slack() - FP_SLACK * 360.1).abs() < 1e-6 * FP_SLACK * 360.1);
+}

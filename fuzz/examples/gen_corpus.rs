@@ -1,0 +1,141 @@
+//! Writes the committed seed corpus: `cargo run --release --example gen_corpus` in `fuzz/`.
+//!
+//! Random byte strings from a fixed seed are decoded as each target's input; the first input of
+//! every distinct "signature" (which variants and outcomes it exercises) is kept, up to a few
+//! dozen per target. The blob corpus also gets every base blob, valid, as `Raw` bytes.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use hcmpc_core::arm::ArmGeometry;
+use hcmpc_core::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
+use hcmpc_fuzz::{blob, decode, filter, planner};
+
+fn filter_signature(data: &[u8]) -> Option<String> {
+    let x: filter::FilterInput = decode(data)?;
+    let i = x.decode();
+    let g = ArmGeometry::new(i.geometry[0], i.geometry[1], i.geometry[2]).ok();
+    let obs: Vec<_> =
+        i.obstacles.iter().filter_map(|(c, r)| hcmpc_core::arm::Obstacle::new(*c, *r).ok()).collect();
+    let verdict = g.and_then(|g| {
+        let f = SafetyFilter::new(
+            g,
+            &obs,
+            BoundaryLayer::new(i.delta).ok()?,
+            SweepConfig { tolerance: i.tolerance, max_checks: i.max_checks },
+        )
+        .ok()?;
+        Some(f.check(&i.start, &i.states))
+    });
+    let touch = x.obstacles.iter().any(|o| matches!(o, filter::ObstacleIn::Touch { .. }));
+    let large = x.steps.iter().any(|s| matches!(s, filter::StepIn::Large(_)));
+    Some(format!(
+        "{}-{}-{}-{}-{}-{}-{}",
+        verdict.map_or("refused".into(), |v| format!("{}{}", v.safe, v.sweep_checks > 0)),
+        obs.len().min(2),
+        i.states.len().min(3),
+        touch,
+        large,
+        !x.nonfinite.is_empty(),
+        !x.wild.is_empty()
+    ))
+}
+
+fn blob_signature(data: &[u8]) -> Option<String> {
+    let x: blob::BlobInput = decode(data)?;
+    let kind = match &x {
+        blob::BlobInput::Raw(_) => "raw".to_string(),
+        blob::BlobInput::Prefixed(_) => "prefixed".to_string(),
+        blob::BlobInput::Mutate { base, resize, fix_header_crc, fix_payload_crc, edits, .. } => format!(
+            "mutate{}-{}-{fix_header_crc}-{fix_payload_crc}-{}",
+            base % 4,
+            match resize {
+                blob::Resize::Keep => 0,
+                blob::Resize::Truncate(_) => 1,
+                blob::Resize::Extend(_) => 2,
+                blob::Resize::Values(_) => 3,
+            },
+            edits.len().min(2)
+        ),
+        blob::BlobInput::Encode { base, faults, .. } => format!("encode{}-{}", base % 4, faults.len().min(2)),
+    };
+    Some(kind)
+}
+
+fn planner_signature(data: &[u8]) -> Option<String> {
+    let x: planner::PlannerInput = decode(data)?;
+    let model = match x.model {
+        planner::ModelIn::Toy { .. } => 0,
+        planner::ModelIn::Random { .. } => 1,
+        planner::ModelIn::Hostile { .. } => 2,
+    };
+    let steps = x.ops.iter().filter(|o| matches!(o, planner::Op::Step)).count().min(2);
+    let shoot = x.ops.iter().any(|o| matches!(o, planner::Op::Shoot(_)));
+    Some(format!("{model}-{}-{}-{steps}-{shoot}-{}", x.small_ws, x.lazy, x.obstacles.len().min(2)))
+}
+
+fn main() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("corpus");
+    let mut x = 0x2545_F491_4F6C_DD1Du64;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    type Sig = fn(&[u8]) -> Option<String>;
+    let targets: [(&str, Sig, usize, usize); 3] = [
+        ("safety_filter", filter_signature, 40, 300),
+        ("blob", blob_signature, 30, 400),
+        ("planner_step", planner_signature, 30, 400),
+    ];
+    for (name, sig, keep, max_len) in targets {
+        let dir = root.join(name);
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut kept: BTreeMap<String, Vec<u8>> = BTreeMap::new();
+        for _ in 0..200_000 {
+            if kept.len() >= keep {
+                break;
+            }
+            let len = 8 + (next() as usize % max_len);
+            let data: Vec<u8> = (0..len).map(|_| next() as u8).collect();
+            if let Some(s) = sig(&data) {
+                kept.entry(s).or_insert(data);
+            }
+        }
+        if name == "blob" {
+            // Each valid base blob as `Raw` bytes (arbitrary 1.5 takes a `Vec<u8>` rest as
+            // (continue, byte) pairs), and each base unmodified as a `Mutate` input.
+            for base in 0..4u8 {
+                let valid = blob::valid_blob(base, 7 + u64::from(base));
+                let mut d = vec![0u8, 0, 0, 0];
+                valid.iter().for_each(|b| d.extend_from_slice(&[1, *b]));
+                match decode::<blob::BlobInput>(&d) {
+                    Some(blob::BlobInput::Raw(b)) if b == valid => {
+                        kept.insert(format!("valid{base}"), d);
+                    }
+                    other => panic!("Raw encoding changed: {:?}", other.map(|_| ())),
+                }
+                for _ in 0..2_000_000 {
+                    let len = 8 + (next() as usize % 40);
+                    let data: Vec<u8> = (0..len).map(|_| next() as u8).collect();
+                    if let Some(blob::BlobInput::Mutate {
+                        base: b, edits, resize: blob::Resize::Keep, ..
+                    }) = decode::<blob::BlobInput>(&data)
+                        && b % 4 == base
+                        && edits.is_empty()
+                    {
+                        kept.insert(format!("unmodified{base}"), data);
+                        break;
+                    }
+                }
+            }
+        }
+        for (i, (s, data)) in kept.iter().enumerate() {
+            hcmpc_fuzz::run_target(name, data);
+            let file = dir.join(format!("seed-{i:02}-{}", s.replace(['/', ' '], "_")));
+            std::fs::write(file, data).unwrap();
+        }
+        println!("{name}: {} seeds", kept.len());
+    }
+}

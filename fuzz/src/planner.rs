@@ -1,0 +1,573 @@
+//! Target `planner_step`: sequences of `SafeSampler::step` (and `RandomShooting::step`) calls.
+//!
+//! # Properties (each a panic when violated)
+//! * **P1 no panic**, whatever the weights (NaN, ∞, 1e38 included), states, goals, obstacles.
+//! * **P2 errors exactly as documented**: `Err(Config(Candidates | Horizon))` when k or h exceeds
+//!   the workspace, else `Err(NonFiniteState)` for a non-finite measured state, else
+//!   `Err(NonFiniteGoal)`; otherwise `Ok`.
+//! * **P3 every action is finite and inside the actuator range** (SafeSampler and
+//!   RandomShooting, fallback included).
+//! * **P4 "safe" is never a lie**: for `Status::Safe(chosen)`, the chosen candidate's stored
+//!   trajectory (`ws.trajectory(slot, h)`) passes a fresh `SafetyFilter` built from the
+//!   controller's geometry, the task's obstacles, δ and the sweep settings; it is exactly what the
+//!   learned model predicts for the stored action sequence (re-rolled with the scalar
+//!   `LearnedDynamics::predict`, bit for bit); the returned action is that sequence's first
+//!   action; `chosen.min_clearance` is the fresh verdict's and ≥ δ + FP_SLACK; and, inside the
+//!   sane box of the `safety_filter` target, the f64 oracle confirms the motion clearance (F5).
+//! * **P5 the fallback is the documented brake**: `NoSafeTrajectory` ⇒ action =
+//!   `brake(state, gain, bounds)` after `N_r + 1` rounds of k candidates, all rejected.
+//! * **P6 RandomShooting**: a chosen candidate has a finite cost and finite states, the action is
+//!   its clipped first action; none ⇒ brake.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use arbitrary::Arbitrary;
+use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
+use hcmpc_core::controller::Controller;
+use hcmpc_core::error::{ConfigError, StepError};
+use hcmpc_core::mlp::{Activation, Mlp, Zeroable};
+use hcmpc_core::norm::Normalizer;
+use hcmpc_core::planner::{
+    Evaluation, LAZY_CHUNK, RandomShooting, RandomShootingConfig, ReacherCost, Rollouts, SafeSampler,
+    SafeSamplerConfig, Status, brake,
+};
+use hcmpc_core::policy::{ActionBounds, GaussianPolicy, ObservationKind, PolicyStd, Task};
+use hcmpc_core::rng::{ControlRng, Rng, SeedableRng};
+use hcmpc_core::safety::{BoundaryLayer, FP_SLACK, SafetyFilter, SweepConfig};
+
+use crate::filter::{Injection, oracle_check};
+use crate::values::{Wild, log_unit, unit};
+
+/// The controller under test (the integration tests' size).
+pub type Ctl = Controller<13, 8, 8, 16, 16>;
+/// Main workspace and a small one (K below LANES, short horizon).
+pub type BigWs = Rollouts<32, 10>;
+pub type SmallWs = Rollouts<5, 3>;
+/// SafeSampler steps per input (bounds the time of one execution).
+pub const MAX_STEPS: usize = 6;
+const PI: f32 = core::f32::consts::PI;
+
+/// Outcome counters (for `examples/planner_stats.rs`): SafeSampler Ok, Safe, NoSafeTrajectory,
+/// Err, RandomShooting steps, chosen trajectories confirmed by the oracle (F5).
+pub static STATS: [AtomicU64; 6] = [const { AtomicU64::new(0) }; 6];
+
+fn count(i: usize) {
+    STATS[i].fetch_add(1, Ordering::Relaxed);
+}
+
+/// Heap-allocated zeroed value.
+pub fn boxed<T: Zeroable>() -> Box<T> {
+    let mut b = Box::<T>::new_uninit();
+    // SAFETY: T: Zeroable says the all-zero bit pattern is a valid T.
+    unsafe {
+        core::ptr::write_bytes(b.as_mut_ptr(), 0, 1);
+        b.assume_init()
+    }
+}
+
+#[derive(Arbitrary, Clone, Debug)]
+pub enum ModelIn {
+    /// The damped double integrator of `hcmpc-core/tests/common` as an identity-activation
+    /// network: Δq = dt·q̇ + ½dt²·G·a, Δq̇ = dt·(G·a − c·q̇).
+    Toy { gain: u16, dt: u16, damping: u16 },
+    /// Random weights in ±scale (scale log-uniform in [1e-3, 1e2]), random normalizers.
+    Random { seed: u64, scale: u16, hidden: u8, output: u8, stats: bool },
+    /// Random weights times any value (NaN, ∞, 1e38 …): the planner must fail closed.
+    Hostile { seed: u64, scale: Wild, hidden: u8, output: u8 },
+}
+
+#[derive(Arbitrary, Clone, Debug)]
+pub enum BoundsIn {
+    Unit,
+    /// low in [-3, 0], width in (0, 4].
+    Range([u16; 2], [u16; 2]),
+    Wild([Wild; 2], [Wild; 2]),
+}
+
+#[derive(Arbitrary, Clone, Debug)]
+pub enum ObstacleIn {
+    /// Centre in [-0.3, 0.3]², radius in [0, 0.06].
+    Free([u16; 2], u16),
+    /// Beside the start configuration's fingertip (gap δ + [-5, 20] mm in direction `angle`).
+    NearTip { angle: u16, gap: u16, radius: u16 },
+}
+
+#[derive(Arbitrary, Clone, Debug)]
+pub enum Op {
+    Step,
+    /// A RandomShooting step (control weight in [0, 0.1]).
+    Shoot(u16),
+    /// Closed loop: the state moves by the learned model under the last action.
+    Apply,
+    /// Closed loop with model mismatch: plus a perturbation of up to 0.02 rad, 0.5 rad/s.
+    ApplyPerturbed([u16; 4]),
+    SetState([u16; 4]),
+    Inject(Injection),
+    SetGoal([u16; 2]),
+    WildGoal(u8, Wild),
+    MoveObstacle(u8, [u16; 2]),
+    SetRho(u16),
+    WildRho(Wild),
+    /// k = 1 + n mod (capacity + 2): may exceed the workspace.
+    SetK(u8),
+    SetH(u8),
+    ToggleLazy,
+    SetDelta(u16),
+    Reseed(u64),
+}
+
+#[derive(Arbitrary, Clone, Debug)]
+pub struct PlannerInput {
+    pub model: ModelIn,
+    pub policy_seed: u64,
+    pub policy_scale: u16,
+    pub policy_acts: u8,
+    pub primary_seed: Option<u64>,
+    pub geometry: [u16; 3],
+    pub bounds: BoundsIn,
+    pub std: [u16; 2],
+    pub k: u8,
+    pub h: u8,
+    pub rounds: u8,
+    pub delta: u16,
+    pub tolerance: u16,
+    pub max_checks: u16,
+    pub rho: u16,
+    pub brake_gain: u16,
+    pub lazy: bool,
+    pub small_ws: bool,
+    pub obstacles: Vec<ObstacleIn>,
+    pub goal: [u16; 2],
+    pub start: [u16; 4],
+    pub seed: u64,
+    pub ops: Vec<Op>,
+}
+
+fn activation(code: u8) -> Activation {
+    match code % 3 {
+        0 => Activation::Identity,
+        1 => Activation::Relu,
+        _ => Activation::Tanh,
+    }
+}
+
+fn fill(rng: &mut ControlRng, xs: &mut [f32], scale: f32) {
+    for x in xs {
+        *x = ((rng.next_u32() >> 8) as f32 / 16_777_216.0 * 2.0 - 1.0) * scale;
+    }
+}
+
+fn random_mlp<const I: usize, const A: usize, const B: usize, const O: usize>(
+    rng: &mut ControlRng,
+    m: &mut Mlp<I, A, B, O>,
+    scale: f32,
+) {
+    fill(rng, m.l1.weight.as_flattened_mut(), scale);
+    fill(rng, &mut m.l1.bias, scale);
+    fill(rng, m.l2.weight.as_flattened_mut(), scale);
+    fill(rng, &mut m.l2.bias, scale);
+    fill(rng, m.l3.weight.as_flattened_mut(), scale);
+    fill(rng, &mut m.l3.bias, scale);
+}
+
+fn random_normalizer<const N: usize>(rng: &mut ControlRng) -> Normalizer<N> {
+    let mut mean = [0.0; N];
+    let mut std = [0.0; N];
+    fill(rng, &mut mean, 1.0);
+    fill(rng, &mut std, 2.0);
+    std.iter_mut().for_each(|s| *s = s.abs());
+    std[0] = 0.0; // a constant feature
+    Normalizer::new(mean, std, 1e-6).expect("valid statistics")
+}
+
+fn state_from(u: [u16; 4]) -> ArmState {
+    ArmState::from_array([
+        unit(u[0], -PI, PI),
+        unit(u[1], -PI, PI),
+        unit(u[2], -10.0, 10.0),
+        unit(u[3], -10.0, 10.0),
+    ])
+}
+
+/// Builds the controller; `None` when the (wild) actuator range is refused, which must be
+/// exactly when `ActionBounds::new`'s documented rule refuses it.
+pub fn build_controller(input: &PlannerInput) -> Option<Box<Ctl>> {
+    let mut c = boxed::<Ctl>();
+    *c = Ctl::ZERO;
+    match input.model {
+        ModelIn::Toy { gain, dt, damping } => {
+            let (g, dt, damp) = (unit(gain, 0.0, 80.0), unit(dt, 0.001, 0.05), unit(damping, 0.0, 2.0));
+            let d = &mut c.dynamics;
+            d.net = Mlp::ZERO;
+            for i in 0..8 {
+                d.net.l1.weight[i][i] = 1.0;
+                d.net.l2.weight[i][i] = 1.0;
+            }
+            let w = &mut d.net.l3.weight;
+            w[0][4] = dt;
+            w[0][6] = 0.5 * dt * dt * g;
+            w[1][5] = dt;
+            w[1][7] = 0.5 * dt * dt * g;
+            w[2][6] = dt * g;
+            w[2][4] = -dt * damp;
+            w[3][7] = dt * g;
+            w[3][5] = -dt * damp;
+            d.input = Normalizer::new([0.0; 8], [1.0; 8], 1e-8).expect("identity");
+            d.delta = Normalizer::new([0.0; 4], [1.0; 4], 1e-8).expect("identity");
+        }
+        ModelIn::Random { seed, scale, hidden, output, stats } => {
+            let mut rng = ControlRng::seed_from_u64(seed);
+            random_mlp(&mut rng, &mut c.dynamics.net, log_unit(scale, 1e-3, 1e2));
+            c.dynamics.net.hidden = activation(hidden);
+            c.dynamics.net.output = activation(output);
+            if stats {
+                c.dynamics.input = random_normalizer(&mut rng);
+                c.dynamics.delta = random_normalizer(&mut rng);
+            } else {
+                c.dynamics.input = Normalizer::new([0.0; 8], [1.0; 8], 1e-8).expect("identity");
+                c.dynamics.delta = Normalizer::new([0.0; 4], [0.05; 4], 1e-8).expect("valid");
+            }
+        }
+        ModelIn::Hostile { seed, scale, hidden, output } => {
+            let mut rng = ControlRng::seed_from_u64(seed);
+            random_mlp(&mut rng, &mut c.dynamics.net, 1.0);
+            let s = scale.value();
+            let m = &mut c.dynamics.net;
+            for x in m.l1.weight.as_flattened_mut().iter_mut().chain(m.l3.bias.iter_mut()) {
+                *x *= s;
+            }
+            m.hidden = activation(hidden);
+            m.output = activation(output);
+        }
+    }
+    let mut rng = ControlRng::seed_from_u64(input.policy_seed);
+    let ps = log_unit(input.policy_scale, 1e-2, 3.0);
+    random_mlp(&mut rng, &mut c.policy.mean, ps);
+    c.policy.mean.hidden = activation(input.policy_acts);
+    c.policy.mean.output = activation(input.policy_acts / 3);
+    c.policy.obs = ObservationKind::Reacher13;
+    c.policy.obs_norm = Normalizer::new([0.0; 13], [1.0; 13], 1e-8).expect("identity");
+    let g = input.geometry;
+    c.geometry =
+        ArmGeometry::new(unit(g[0], 0.02, 0.3), unit(g[1], 0.02, 0.3), unit(g[2], 0.0, 0.03)).expect("box");
+    let (low, high) = match &input.bounds {
+        BoundsIn::Unit => ([-1.0; 2], [1.0; 2]),
+        BoundsIn::Range(l, w) => {
+            let low = [unit(l[0], -3.0, 0.0), unit(l[1], -3.0, 0.0)];
+            (low, [low[0] + unit(w[0], 1e-3, 4.0), low[1] + unit(w[1], 1e-3, 4.0)])
+        }
+        BoundsIn::Wild(l, h) => ([l[0].value(), l[1].value()], [h[0].value(), h[1].value()]),
+    };
+    let bounds = ActionBounds::new(low, high);
+    let documented = low.iter().zip(&high).all(|(l, h)| l.is_finite() && h.is_finite() && l < h);
+    assert_eq!(bounds.is_ok(), documented, "ActionBounds::new({low:?}, {high:?}) = {bounds:?}");
+    c.bounds = bounds.ok()?;
+    c.policy_std = [unit(input.std[0], 0.05, 3.0), unit(input.std[1], 0.05, 3.0)];
+    c.dt = 0.02;
+    Some(c)
+}
+
+fn primary_policy(seed: u64) -> Box<GaussianPolicy<13, 16, 16>> {
+    let mut p = boxed::<GaussianPolicy<13, 16, 16>>();
+    *p = GaussianPolicy::ZERO;
+    let mut rng = ControlRng::seed_from_u64(seed);
+    random_mlp(&mut rng, &mut p.mean, 0.5);
+    p.mean.hidden = Activation::Tanh;
+    p.mean.output = Activation::Tanh;
+    p.obs = ObservationKind::Reacher13;
+    p.obs_norm = Normalizer::new([0.0; 13], [1.0; 13], 1e-8).expect("identity");
+    p
+}
+
+fn in_range(a: &[f32; 2], b: &ActionBounds) -> bool {
+    a.iter().zip(b.low().iter().zip(b.high())).all(|(x, (l, h))| x.is_finite() && *l <= *x && *x <= h)
+}
+
+struct Session<'a> {
+    c: &'a Ctl,
+    primary: Option<&'a GaussianPolicy<13, 16, 16>>,
+    k: usize,
+    h: usize,
+    rounds: u32,
+    delta: f32,
+    sweep: SweepConfig,
+    rho: f32,
+    brake_gain: f32,
+    lazy: bool,
+    obstacles: Vec<Obstacle>,
+    goal: [f32; 2],
+    state: ArmState,
+    last_action: [f32; 2],
+    rng: ControlRng,
+}
+
+pub fn run(input: &PlannerInput) {
+    let Some(c) = build_controller(input) else { return };
+    let primary = input.primary_seed.map(primary_policy);
+    let (cap_k, cap_h) = if input.small_ws { (5, 3) } else { (32, 10) };
+    let delta = unit(input.delta, 0.0, 0.02);
+    let state = state_from(input.start);
+    let mut obstacles = Vec::new();
+    for o in input.obstacles.iter().take(3) {
+        let (centre, r) = match *o {
+            ObstacleIn::Free(p, r) => ([unit(p[0], -0.3, 0.3), unit(p[1], -0.3, 0.3)], unit(r, 0.0, 0.06)),
+            ObstacleIn::NearTip { angle, gap, radius } => {
+                let tip = c.geometry.fingertip(state.q);
+                let r = unit(radius, 0.0, 0.06);
+                let d = r + c.geometry.radius() + delta + unit(gap, -0.005, 0.02);
+                let a = unit(angle, -PI, PI);
+                ([tip[0] + d * a.cos(), tip[1] + d * a.sin()], r)
+            }
+        };
+        obstacles.push(Obstacle::new(centre, r).expect("box"));
+    }
+    let mut s = Session {
+        c: &c,
+        primary: primary.as_deref(),
+        k: 1 + input.k as usize % cap_k,
+        h: 1 + input.h as usize % cap_h,
+        rounds: u32::from(input.rounds % 3),
+        delta,
+        sweep: SweepConfig {
+            tolerance: log_unit(input.tolerance, 1e-5, 0.02),
+            max_checks: u32::from(input.max_checks % 513),
+        },
+        rho: unit(input.rho, 0.0, 1.0),
+        brake_gain: unit(input.brake_gain, 0.0, 2.0),
+        lazy: input.lazy,
+        obstacles,
+        goal: [unit(input.goal[0], -0.25, 0.25), unit(input.goal[1], -0.25, 0.25)],
+        state,
+        last_action: [0.0; 2],
+        rng: ControlRng::seed_from_u64(input.seed),
+    };
+    let mut big = if input.small_ws { None } else { Some(boxed::<BigWs>()) };
+    let mut small = if input.small_ws { Some(boxed::<SmallWs>()) } else { None };
+    let mut steps = 0;
+    let default_ops = [Op::Step];
+    let ops: &[Op] = if input.ops.is_empty() { &default_ops } else { &input.ops };
+    for op in ops.iter().take(4 * MAX_STEPS) {
+        match op {
+            Op::Step | Op::Shoot(_) => {
+                if steps == MAX_STEPS {
+                    break;
+                }
+                steps += 1;
+                let shoot = if let Op::Shoot(w) = op { Some(unit(*w, 0.0, 0.1)) } else { None };
+                match (&mut big, &mut small) {
+                    (Some(ws), _) => s.step(&mut **ws, shoot),
+                    (_, Some(ws)) => s.step(&mut **ws, shoot),
+                    _ => unreachable!(),
+                }
+            }
+            Op::Apply => s.state = s.c.dynamics.predict(&s.state, &s.last_action),
+            Op::ApplyPerturbed(p) => {
+                let n = s.c.dynamics.predict(&s.state, &s.last_action).to_array();
+                let d = [
+                    unit(p[0], -0.02, 0.02),
+                    unit(p[1], -0.02, 0.02),
+                    unit(p[2], -0.5, 0.5),
+                    unit(p[3], -0.5, 0.5),
+                ];
+                s.state = ArmState::from_array(core::array::from_fn(|i| n[i] + d[i]));
+            }
+            Op::SetState(u) => s.state = state_from(*u),
+            Op::Inject(inj) => {
+                let mut a = s.state.to_array();
+                a[inj.component as usize % 4] = inj.value.value();
+                s.state = ArmState::from_array(a);
+            }
+            Op::SetGoal(g) => s.goal = [unit(g[0], -0.25, 0.25), unit(g[1], -0.25, 0.25)],
+            Op::WildGoal(i, v) => s.goal[*i as usize % 2] = v.value(),
+            Op::MoveObstacle(i, p) => {
+                if !s.obstacles.is_empty() {
+                    let n = s.obstacles.len();
+                    let o = s.obstacles[*i as usize % n];
+                    s.obstacles[*i as usize % n] =
+                        Obstacle::new([unit(p[0], -0.3, 0.3), unit(p[1], -0.3, 0.3)], o.radius())
+                            .expect("box");
+                }
+            }
+            Op::SetRho(r) => s.rho = unit(*r, 0.0, 1.0),
+            Op::WildRho(v) => s.rho = v.value(),
+            Op::SetK(n) => s.k = 1 + *n as usize % (cap_k + 2),
+            Op::SetH(n) => s.h = 1 + *n as usize % (cap_h + 2),
+            Op::ToggleLazy => s.lazy = !s.lazy,
+            Op::SetDelta(d) => s.delta = unit(*d, 0.0, 0.02),
+            Op::Reseed(x) => s.rng = ControlRng::seed_from_u64(*x),
+        }
+    }
+}
+
+impl Session<'_> {
+    fn config(&self) -> SafeSamplerConfig {
+        SafeSamplerConfig {
+            candidates: self.k,
+            horizon: self.h,
+            resample_rounds: self.rounds,
+            layer: BoundaryLayer::new(self.delta).expect("δ in range"),
+            sweep: self.sweep,
+            std: PolicyStd::new(self.c.policy_std).expect("σ in range"),
+            rho: if (0.0..=1.0).contains(&self.rho) { self.rho } else { 0.0 },
+            brake_gain: self.brake_gain,
+            evaluation: if self.lazy { Evaluation::Lazy } else { Evaluation::Full },
+        }
+    }
+
+    fn step<const K: usize, const H: usize>(&mut self, ws: &mut Rollouts<K, H>, shoot: Option<f32>) {
+        if let Some(w) = shoot {
+            return self.shoot(ws, w);
+        }
+        let mut cfg = self.config();
+        // ρ outside [0, 1] (a wild value) must be refused by the constructor and by set_rho.
+        let rho_ok = (0.0..=1.0).contains(&self.rho);
+        cfg.rho = self.rho;
+        let sampler = SafeSampler::new(cfg);
+        if !rho_ok {
+            assert_eq!(sampler.err(), Some(ConfigError::ExplorationProbability), "ρ = {:e}", self.rho);
+            cfg.rho = 0.0;
+        }
+        let mut sampler = SafeSampler::new(cfg).expect("valid config");
+        assert_eq!(sampler.set_rho(self.rho).is_ok(), rho_ok);
+        let task = Task { goal: self.goal, obstacles: &self.obstacles };
+        let r = sampler.step(self.c, self.primary, &self.state, &task, &mut self.rng, ws);
+        sampler.set_rho(cfg.rho).expect("valid ρ");
+
+        // P2.
+        let expected_err = if self.k > K {
+            Some(StepError::Config(ConfigError::Candidates))
+        } else if self.h > H {
+            Some(StepError::Config(ConfigError::Horizon))
+        } else if !self.state.is_finite() {
+            Some(StepError::NonFiniteState)
+        } else if !(self.goal[0].is_finite() && self.goal[1].is_finite()) {
+            Some(StepError::NonFiniteGoal)
+        } else {
+            None
+        };
+        assert_eq!(r.as_ref().err().copied(), expected_err, "P2: step result {r:?}");
+        let Ok(d) = r else {
+            count(3);
+            return;
+        };
+        count(0);
+        let bounds = self.c.bounds;
+        // P3.
+        assert!(in_range(&d.action, &bounds), "P3: action {:?} outside {:?}", d.action, bounds);
+        self.last_action = d.action;
+        let (k, h) = (self.k, self.h);
+        match d.status {
+            Status::Safe(ch) => {
+                count(1);
+                let chunk = if self.lazy { LAZY_CHUNK.min(k) } else { k };
+                let index = ch.index as usize;
+                assert!(index < k && ch.round <= self.rounds && ch.safe_candidates >= 1, "P4: chosen {ch:?}");
+                let slot = index % chunk;
+                let filter =
+                    SafetyFilter::new(self.c.geometry, &self.obstacles, cfg.layer, cfg.sweep).expect("valid");
+                let traj: Vec<ArmState> = ws.trajectory(slot, h).copied().collect();
+                assert_eq!(traj.len(), h);
+                let v = filter.check(&self.state, &traj);
+                assert!(
+                    v.safe,
+                    "P4: Safe returned but a fresh filter rejects the chosen trajectory: {v:?}\nchosen {ch:?}\n\
+                     state {:?}\ntrajectory {traj:?}\nobstacles {:?}",
+                    self.state, self.obstacles
+                );
+                assert_eq!(
+                    ch.min_clearance.to_bits(),
+                    v.min_clearance.to_bits(),
+                    "P4: min clearance {ch:?} vs {v:?}"
+                );
+                assert!(ch.min_clearance >= self.delta + FP_SLACK, "P4: {ch:?}");
+                // The stored trajectory is the learned model's, for the stored actions.
+                let mut x = self.state;
+                for t in 0..h {
+                    let a = ws.actions[t][slot];
+                    assert!(in_range(&a, &bounds), "P4: stored action {a:?} at t = {t} outside {bounds:?}");
+                    x = self.c.dynamics.predict(&x, &a);
+                    assert_eq!(
+                        x.to_array().map(f32::to_bits),
+                        traj[t].to_array().map(f32::to_bits),
+                        "P4: stored state at t = {t} is not the model's prediction (block vs scalar)"
+                    );
+                }
+                assert_eq!(
+                    d.action,
+                    bounds.clip(ws.actions[0][slot]),
+                    "P4: applied action is not the chosen first action"
+                );
+                if self.in_sane_box(&traj) {
+                    oracle_check(
+                        &self.c.geometry,
+                        &self.obstacles,
+                        self.delta,
+                        self.sweep.tolerance,
+                        &self.state,
+                        &traj,
+                    )
+                    .unwrap_or_else(|e| panic!("P4/F5: {e}\nchosen {ch:?}"));
+                    count(5);
+                }
+            }
+            Status::NoSafeTrajectory => {
+                count(2);
+                // P5.
+                assert_eq!(
+                    d.action,
+                    brake(&self.state, self.brake_gain, &bounds),
+                    "P5: fallback is not brake"
+                );
+                let t = d.telemetry;
+                assert_eq!(t.rounds, self.rounds + 1, "P5: {t:?}");
+                assert_eq!(t.candidates as usize, k * (self.rounds as usize + 1), "P5: {t:?}");
+                assert_eq!(t.rejected, t.candidates, "P5: {t:?}");
+            }
+        }
+    }
+
+    fn in_sane_box(&self, traj: &[ArmState]) -> bool {
+        core::iter::once(&self.state).chain(traj).all(|s| s.q.iter().all(|q| q.abs() <= 4.0 * PI))
+    }
+
+    fn shoot<const K: usize, const H: usize>(&mut self, ws: &mut Rollouts<K, H>, control_weight: f32) {
+        let rs = RandomShooting::new(RandomShootingConfig {
+            candidates: self.k,
+            horizon: self.h,
+            brake_gain: self.brake_gain,
+        })
+        .expect("valid");
+        let cost = ReacherCost::new(self.c.geometry, self.goal, control_weight);
+        let goal_ok = self.goal[0].is_finite() && self.goal[1].is_finite();
+        assert_eq!(cost.is_ok(), goal_ok, "ReacherCost::new({:?}) = {cost:?}", self.goal);
+        let Ok(cost) = cost else { return };
+        count(4);
+        let r = rs.step(&self.c.dynamics, &self.c.bounds, &cost, &self.state, &mut self.rng, ws);
+        let expected_err = if self.k > K {
+            Some(StepError::Config(ConfigError::Candidates))
+        } else if self.h > H {
+            Some(StepError::Config(ConfigError::Horizon))
+        } else if !self.state.is_finite() {
+            Some(StepError::NonFiniteState)
+        } else {
+            None
+        };
+        assert_eq!(r.as_ref().err().copied(), expected_err, "P2: shooting result {r:?}");
+        let Ok(d) = r else { return };
+        let bounds = self.c.bounds;
+        assert!(in_range(&d.action, &bounds), "P3: shooting action {:?} outside {:?}", d.action, bounds);
+        self.last_action = d.action;
+        match d.best {
+            Some(j) => {
+                let j = j as usize;
+                assert!(j < self.k && d.cost.is_finite(), "P6: {d:?}");
+                assert!(
+                    ws.trajectory(j, self.h).all(ArmState::is_finite),
+                    "P6: chosen trajectory not finite"
+                );
+                assert_eq!(d.action, bounds.clip(ws.actions[0][j]), "P6: action");
+            }
+            None => assert_eq!(d.action, brake(&self.state, self.brake_gain, &bounds), "P6: fallback"),
+        }
+    }
+}
