@@ -29,7 +29,8 @@ pub const POLICY_SHAPES: [[usize; 2]; 3] = [[16, 16], [32, 32], [64, 64]];
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Profile {
-    /// Fits a Cortex-M7 at 50 Hz: dynamics 2x64 ReLU, policy 2x32 tanh, stage-3 K 128, H 10.
+    /// The embedded profile: dynamics 2x64 ReLU, policy 2x32 tanh, stage-3 K 128, H 10. On a
+    /// 480 MHz Cortex-M7 a full-K step takes 15.2 M instructions (31 Hz; examples/firmware).
     Embedded,
     /// The thesis' sizes: dynamics 2x500, policy 2x64, K 1000.
     Thesis,
@@ -207,8 +208,11 @@ pub struct Stage3 {
     pub delta: f64,
     /// ρ: probability of π_primary per trajectory.
     pub rho: f64,
-    /// Factor applied to ρ every iteration.
+    /// Factor applied to ρ every iteration (1: off), before the decrement.
     pub rho_decay: f64,
+    /// Constant subtracted from ρ every iteration (the thesis' "decrease by a constant"),
+    /// floored at 0.
+    pub rho_decrement: f64,
     pub brake_gain: f64,
     pub evaluation: EvaluationMode,
     pub iterations: usize,
@@ -217,6 +221,25 @@ pub struct Stage3 {
     pub max_kl: f64,
     pub gamma: f64,
     pub gae_lambda: f64,
+    /// Learn a state-independent log σ with μ_φ (starting from `policy.std`) instead of the
+    /// thesis' fixed, hand-set Σ.
+    pub learn_std: bool,
+    /// Conjugate-gradient iterations of the natural step (rllab: 10).
+    pub cg_iterations: usize,
+    /// Damping added to the Fisher-vector products (rllab: 1e-5; ours 1e-3 for f32).
+    pub cg_damping: f64,
+    /// δ from stage 1's measured H-step fingertip error on its MPC episodes instead of
+    /// `delta`: "off", "p95" or "p99" (the largest per-step percentile over the horizon).
+    pub delta_calibration: DeltaCalibration,
+}
+
+/// Where stage 3's δ comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DeltaCalibration {
+    Off,
+    P95,
+    P99,
 }
 
 impl Config {
@@ -267,7 +290,8 @@ impl Config {
                 resample_rounds: 2,
                 delta: 0.003,
                 rho: 0.3,
-                rho_decay: 0.9,
+                rho_decay: 1.0,
+                rho_decrement: 0.01,
                 brake_gain: 0.25,
                 evaluation: EvaluationMode::Lazy,
                 iterations: 50,
@@ -275,6 +299,10 @@ impl Config {
                 max_kl: 0.01,
                 gamma: 0.99,
                 gae_lambda: 0.97,
+                learn_std: false,
+                cg_iterations: 10,
+                cg_damping: 1e-3,
+                delta_calibration: DeltaCalibration::Off,
             },
         };
         match p {
@@ -427,6 +455,9 @@ impl Config {
         nonneg("stage3.delta", s3.delta)?;
         unit("stage3.rho", s3.rho, false)?;
         unit("stage3.rho_decay", s3.rho_decay, false)?;
+        unit("stage3.rho_decrement", s3.rho_decrement, false)?;
+        range("stage3.cg_iterations", s3.cg_iterations, 1, 1000)?;
+        nonneg("stage3.cg_damping", s3.cg_damping)?;
         nonneg("stage3.brake_gain", s3.brake_gain)?;
         pos("stage3.iterations", s3.iterations)?;
         pos("stage3.episodes_per_iter", s3.episodes_per_iter)?;

@@ -1,11 +1,14 @@
 //! Desktop training for hcmpc (std): the planar arm simulator, the constrained reaching task
 //! and its pictures, and the training pipeline: stage 1 (model-based RL, Alg. 1: [`stage1`]),
-//! stage 2 (imitation, eq. 2.8: [`stage2`]), the training mathematics ([`nn`], [`fit`]), the
-//! export into the core ([`export`]), configuration ([`config`]) and run directories ([`run`]).
+//! stage 2 (imitation, eq. 2.8: [`stage2`]), stage 3 (HCMPC with TRPO, Alg. 2: [`stage3`],
+//! [`trpo`]), the training mathematics ([`nn`], [`fit`]), the export into the core
+//! ([`export`]), configuration ([`config`]), run directories ([`run`]) and the thesis'
+//! chapter-3 experiments ([`experiment`]).
 
 pub mod config;
 pub mod data;
 pub mod episodes;
+pub mod experiment;
 pub mod export;
 pub mod fit;
 pub mod nn;

@@ -1,5 +1,5 @@
 //! The stages in order, on one run directory: stage 1 (model), stage 2 (imitate), export,
-//! and the report. The network sizes are the core's const generics, so the configuration's
+//! stage 3 (HCMPC, Alg. 2) and the report. The network sizes are the core's const generics, so the configuration's
 //! sizes pick one of the compiled instantiations ([`crate::config::DYNAMICS_SHAPES`] x
 //! [`crate::config::POLICY_SHAPES`]).
 
@@ -7,7 +7,7 @@ use crate::config::Config;
 use crate::export;
 use crate::report::{self, ExportInfo};
 use crate::run::{Ctx, RunDir, write_atomic};
-use crate::{stage1, stage2};
+use crate::{stage1, stage2, stage3};
 use anyhow::{anyhow, bail};
 use hcmpc_core::blob::BlobView;
 use hcmpc_core::controller::Controller;
@@ -15,14 +15,18 @@ use hcmpc_core::controller::Controller;
 /// Which stages a command runs; the others are loaded from the run directory.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Stages {
-    /// Stage 1, stage 2, export, report.
+    /// Stage 1, stage 2, export, stage 3, report.
     All,
+    /// Stage 1, stage 2, export, report (no stage 3: the experiments run their own).
+    Base,
     /// Stage 1 only.
     Model,
     /// Stage 2 only (stage 1 must be complete).
     Imitate,
     /// Export only (stages 1 and 2 must be complete).
     Export,
+    /// Stage 3 only (stages 1 and 2 must be complete).
+    Hcmpc,
 }
 
 /// Runs the stages for the configuration's network sizes.
@@ -51,7 +55,7 @@ fn run_sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>
 ) -> anyhow::Result<()> {
     let cfg = ctx.cfg;
     let dir = ctx.dir.root.display().to_string();
-    let s1 = if matches!(which, Stages::All | Stages::Model) {
+    let s1 = if matches!(which, Stages::All | Stages::Base | Stages::Model) {
         stage1::run::<H1, H2>(ctx)?
     } else {
         match stage1::load_latest(ctx)? {
@@ -67,7 +71,7 @@ fn run_sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>
     let model = s1.model::<H1, H2>()?;
     let id = stage2::model_id(&s1);
     let (s2, eval) = match which {
-        Stages::All | Stages::Imitate => {
+        Stages::All | Stages::Base | Stages::Imitate => {
             let (s, e) = stage2::run::<H1, H2, P1, P2>(ctx, &model, id)?;
             (Some(s), Some(e))
         }
@@ -78,7 +82,7 @@ fn run_sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>
                 _ => (None, None),
             }
         }
-        Stages::Export => {
+        Stages::Export | Stages::Hcmpc => {
             let s = stage2::load_latest(ctx)?;
             if let Some(s) = &s {
                 stage2::check_model(ctx, s, id)?;
@@ -92,8 +96,9 @@ fn run_sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>
         }
     };
     let mut info = None;
+    let mut exported = None;
     let complete2 = s2.as_ref().is_some_and(|s| s.round == cfg.stage2.dagger_iterations) && eval.is_some();
-    if complete2 && matches!(which, Stages::All | Stages::Export) {
+    if complete2 && matches!(which, Stages::All | Stages::Base | Stages::Export | Stages::Hcmpc) {
         let policy = s2.as_ref().expect("complete").policy::<P1, P2>()?;
         let c = export::controller::<13, H1, H2, P1, P2>(cfg, &model, &policy)?;
         let bytes = export::blob(&c)?;
@@ -116,6 +121,7 @@ fn run_sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>
         ));
         info =
             Some(ExportInfo { blob_len: bytes.len(), payload_crc: view.payload_crc(), controller_type: ty });
+        exported = Some(c);
     } else if ctx.dir.path("export/controller.blob").exists() {
         let bytes = ctx.dir.read(&ctx.dir.path("export/controller.blob"))?;
         if let Ok(v) = BlobView::new_checked(&bytes) {
@@ -126,7 +132,19 @@ fn run_sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>
             });
         }
     }
+    let s3 = match (&exported, &s2) {
+        (Some(c), Some(s2)) if matches!(which, Stages::All | Stages::Hcmpc) => {
+            Some(stage3::run::run::<H1, H2, P1, P2>(ctx, &s1, s2, c)?)
+        }
+        // Stage-3 results are reported while they belong to this run's stages 1-2.
+        _ if complete2 && which != Stages::Model => stage3::run::load_latest(ctx.dir)?,
+        _ => None,
+    };
     report::write(ctx.dir, cfg, &s1, s2.as_ref(), eval.as_ref(), info.as_ref())?;
+    if let Some(s3) = &s3 {
+        stage3::run::write_outputs(ctx.dir, cfg, s3)?;
+        stage3::run::append_report(ctx.dir, cfg, s3)?;
+    }
     ctx.say(&format!("report: {dir}/report.md"));
     Ok(())
 }

@@ -15,7 +15,7 @@ use std::path::Path;
 
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSansMono.ttf");
 
-fn font() -> anyhow::Result<()> {
+pub(crate) fn font() -> anyhow::Result<()> {
     static ONCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     let ok =
         *ONCE.get_or_init(|| plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok());

@@ -12,10 +12,11 @@
 //! |---|---|
 //! | `config.toml` | the resolved configuration (every key) |
 //! | `datasets/d_rand.bin`, `d_rl.bin`, `d_star.bin` | D_RAND, D_RL, D* ([`crate::data`] codec) |
-//! | `checkpoints/*.ckpt` | stage state after each iteration / DAgger round / evaluation |
-//! | `metrics/*.csv` | per-iteration and per-epoch figures, model error per horizon step, returns |
-//! | `plots/*.png` | losses, open-loop predictions, model error, returns |
-//! | `export/controller.blob`, `export/controller.rs` | the core's weight blob and Rust source |
+//! | `checkpoints/*.ckpt` | stage state after each iteration / DAgger round / evaluation / stage-3 iteration |
+//! | `metrics/*.csv` | per-iteration and per-epoch figures, model error per horizon step, returns, stage 3 (`stage3.csv`) |
+//! | `plots/*.png` | losses, open-loop predictions, model error, returns, stage 3 |
+//! | `export/controller.blob`, `export/controller.rs` | the core's weight blob and Rust source (π_φ* of stage 2) |
+//! | `export/hcmpc.blob` | the same controller with stage 3's π_TRPO |
 //! | `report.md` | the summary with the plots |
 //! | `timing.csv` | wall time of each step (appended) |
 

@@ -79,6 +79,10 @@ fn tiny_pipeline_runs_end_to_end_deterministically_and_resumes_after_a_kill() {
         "checkpoints/stage1_iter003.ckpt",
         "checkpoints/stage2_round001.ckpt",
         "checkpoints/stage2_eval.ckpt",
+        "checkpoints/stage3_iter002.ckpt",
+        "metrics/stage3.csv",
+        "plots/stage3.png",
+        "export/hcmpc.blob",
         "metrics/stage1.csv",
         "metrics/stage1_epochs.csv",
         "metrics/model_error.csv",
@@ -97,6 +101,9 @@ fn tiny_pipeline_runs_end_to_end_deterministically_and_resumes_after_a_kill() {
     }
     let report = String::from_utf8(a["report.md"].clone()).unwrap();
     assert!(report.contains("![open loop](plots/open_loop.png)") && report.contains("| imitation μ_φ |"));
+    assert!(report.contains("## Stage 3: HCMPC (Alg. 2)"), "{report}");
+    let s3 = String::from_utf8(a["metrics/stage3.csv"].clone()).unwrap();
+    assert_eq!(s3.lines().count(), 3, "{s3}");
     let s1 = String::from_utf8(a["metrics/stage1.csv"].clone()).unwrap();
     assert_eq!(s1.lines().count(), 4, "{s1}");
     let errs = String::from_utf8(a["metrics/model_error.csv"].clone()).unwrap();
@@ -109,7 +116,7 @@ fn tiny_pipeline_runs_end_to_end_deterministically_and_resumes_after_a_kill() {
     assert_same(&a, &files(&runs.join("b")), "second run");
 
     // Killed after k checkpoints (stage 1, stage 2, evaluation), then the same command again.
-    for k in ["1", "4", "6"] {
+    for k in ["1", "4", "6", "7"] {
         let name = format!("kill{k}");
         let o = pipeline(&runs, &name, &["--stop-after", k]);
         assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
@@ -221,6 +228,9 @@ fn stage_commands_run_one_stage_each() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(r.join("checkpoints/stage2_eval.ckpt").exists() && !r.join("export/controller.blob").exists());
     let o = run(&["export", "--run", rs, "-q"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!r.join("checkpoints/stage3_iter001.ckpt").exists());
+    let o = run(&["hcmpc", "--run", rs, "-q"]);
     assert!(o.status.success(), "{}", stderr(&o));
     // The same files as the pipeline in one go.
     let o = pipeline(&runs, "p", &[]);

@@ -1,5 +1,6 @@
 //! Command line: one module per subcommand.
 
+mod experiment;
 mod output;
 mod parse;
 mod render;
@@ -12,7 +13,7 @@ use clap::{Parser, Subcommand};
 #[command(
     name = "hcmpc-train",
     version,
-    about = "Desktop training for hcmpc: simulator, task, model-based RL, imitation, export"
+    about = "Desktop training for hcmpc: simulator, task, model-based RL, imitation, export, HCMPC with TRPO, thesis experiments"
 )]
 pub struct Cli {
     #[command(subcommand)]
@@ -27,7 +28,7 @@ enum Command {
     /// Draw a scenario and a trajectory to PNG and/or SVG.
     Render(render::Args),
     /// Run every training stage into `runs/<name>/` (resumes an interrupted run): stage 1
-    /// (model-based RL), stage 2 (imitation), export, report.
+    /// (model-based RL), stage 2 (imitation), export, stage 3 (HCMPC), report.
     Pipeline(train::Args),
     /// Stage 1 only: learn the dynamics model with MPC data aggregation (Alg. 1).
     Model(train::Args),
@@ -35,6 +36,14 @@ enum Command {
     Imitate(train::Args),
     /// Export the trained controller of a complete run: core weight blob and Rust source.
     Export(train::Args),
+    /// Stage 3 only, on a run whose stages 1-2 are complete: HCMPC with TRPO (Alg. 2).
+    #[command(alias = "stage3")]
+    Hcmpc(train::Args),
+    /// A thesis experiment (fig. 3.2-3.10) over trials in parallel: per-trial CSV, mean/std
+    /// CSV, plots with std bands, a report of the thesis' claims beside the measurements.
+    Experiment(experiment::Args),
+    /// Aggregate the trials of an experiment on disk (after `experiment NAME --trial I` runs).
+    Merge(experiment::Args),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<std::process::ExitCode> {
@@ -47,5 +56,8 @@ pub fn run(cli: Cli) -> anyhow::Result<std::process::ExitCode> {
         Command::Model(a) => train::run(a, Stages::Model),
         Command::Imitate(a) => train::run(a, Stages::Imitate),
         Command::Export(a) => train::run(a, Stages::Export),
+        Command::Hcmpc(a) => train::run(a, Stages::Hcmpc),
+        Command::Experiment(a) => ok(experiment::run(a)),
+        Command::Merge(a) => ok(experiment::merge(a)),
     }
 }

@@ -61,7 +61,7 @@ pub fn run(a: Args, which: Stages) -> anyhow::Result<std::process::ExitCode> {
             }
             let dir = RunDir::new(a.runs_dir.join(&name));
             let exists = dir.config().exists();
-            if !exists && !matches!(which, Stages::All | Stages::Model) {
+            if !exists && !matches!(which, Stages::All | Stages::Base | Stages::Model) {
                 bail!(
                     "{}: no such run; create it with `hcmpc-train pipeline` (or `model`)",
                     dir.root.display()

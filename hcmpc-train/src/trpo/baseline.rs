@@ -82,6 +82,16 @@ impl LinearFeatureBaseline {
         }
     }
 
+    /// The fitted coefficients (empty when unfitted), for checkpoints.
+    pub fn coeffs(&self) -> &[f64] {
+        &self.coeffs
+    }
+
+    /// A baseline with these coefficients (what [`coeffs`](Self::coeffs) returned).
+    pub fn from_coeffs(coeffs: Vec<f64>, reg: f64) -> Self {
+        Self { coeffs, reg }
+    }
+
     /// V for every step of one episode.
     pub fn predict(&self, obs: &[Vec<f64>]) -> Vec<f64> {
         let mut f = Vec::new();

@@ -1,0 +1,174 @@
+//! Stage 3 on a run directory: checkpoints `checkpoints/stage3_iterNNN.ckpt` after every
+//! iteration (atomic; a killed run resumes from the last one, bit for bit), the metrics
+//! `metrics/stage3.csv` ([`train::COLUMNS`]; wall times go to `timing.csv` only, the run's
+//! one non-reproducible file), `plots/stage3.png`, the final π_TRPO exported as
+//! `export/hcmpc.blob` and a section of `report.md`.
+
+use super::train::{self, Method, State, Trainer};
+use crate::config::Config;
+use crate::report::{self, Series};
+use crate::run::{Ctx, RunDir, write_atomic};
+use crate::{stage1, stage2};
+use anyhow::{anyhow, bail};
+use hcmpc_core::controller::Controller;
+use plotters::style::RGBColor;
+
+const BLUE: RGBColor = RGBColor(30, 90, 210);
+const RED: RGBColor = RGBColor(200, 40, 40);
+const ORANGE: RGBColor = RGBColor(235, 120, 20);
+const GREEN: RGBColor = RGBColor(40, 150, 60);
+
+/// The latest stage-3 checkpoint, if any.
+pub fn load_latest(dir: &RunDir) -> anyhow::Result<Option<State>> {
+    match dir.latest("stage3_iter")? {
+        None => Ok(None),
+        Some((_, p)) => {
+            let bytes = dir.read(&p)?;
+            Ok(Some(State::decode(&bytes, Method::Hcmpc).map_err(|e| anyhow!("{}: {e}", p.display()))?))
+        }
+    }
+}
+
+/// Runs (or resumes) stage 3 from the exported controller `c` (f_θ*, π_φ*, Σ).
+pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    ctx: &mut Ctx<'_>,
+    s1: &stage1::State,
+    s2: &stage2::State,
+    c: &Controller<13, H1, H2, P1, P2>,
+) -> anyhow::Result<State> {
+    let cfg = ctx.cfg;
+    let delta = train::effective_delta(cfg, Some(s1));
+    let mut ctl = crate::nn::boxed_zeroed::<Controller<13, H1, H2, P1, P2>>();
+    (*ctl).clone_from(c);
+    let mut tr = Trainer::<H1, H2, P1, P2>::new(cfg, Method::Hcmpc, ctl, delta)?;
+    let mut st = match load_latest(ctx.dir)? {
+        Some(s) if s.iter > cfg.stage3.iterations => {
+            bail!("stage-3 checkpoint of iteration {} exceeds stage3.iterations", s.iter)
+        }
+        Some(s) => s,
+        None => tr.initial(cfg, train::prior_samples(s1, s2, cfg)),
+    };
+    if st.iter < cfg.stage3.iterations {
+        ctx.say(&format!(
+            "stage 3 (HCMPC): δ = {delta:.4} m, K {}, H {}, N_r {}, std {:?}, δ_TRPO {}",
+            cfg.stage3.candidates,
+            cfg.stage3.horizon,
+            cfg.stage3.resample_rounds,
+            cfg.policy.std,
+            cfg.stage3.max_kl
+        ));
+    }
+    let bar = ctx.bar(cfg.stage3.iterations, "stage 3");
+    bar.set_position(st.iter as u64);
+    while st.iter < cfg.stage3.iterations {
+        let t0 = std::time::Instant::now();
+        tr.iteration(&mut st)?;
+        let secs = t0.elapsed().as_secs_f64();
+        ctx.commit(
+            &format!("stage3_iter{:03}", st.iter),
+            &st.encode(Method::Hcmpc),
+            &format!("stage3_iter{}", st.iter),
+            secs,
+        )?;
+        bar.inc(1);
+        let r = st.rows.last().expect("a row per iteration");
+        ctx.say(&format!(
+            "stage 3 iter {:>3}: return {:>8.3}, violations {}, boundary {}, success {:.2}, samples {}",
+            st.iter, r[3], r[5], r[6], r[7], st.samples
+        ));
+        write_outputs(ctx.dir, cfg, &st)?;
+    }
+    bar.finish_and_clear();
+    write_outputs(ctx.dir, cfg, &st)?;
+    // The learned π_TRPO in the core's blob format.
+    let mut out = crate::nn::boxed_zeroed::<Controller<13, H1, H2, P1, P2>>();
+    (*out).clone_from(c);
+    st.net.write_mlp(&mut out.policy.mean).map_err(|e| anyhow!("stage-3 policy: {e}"))?;
+    out.check().map_err(|e| anyhow!("the stage-3 controller is not valid: {e:?}"))?;
+    write_atomic(&ctx.dir.path("export/hcmpc.blob"), &crate::export::blob(&out)?)?;
+    Ok(st)
+}
+
+/// Metrics CSV and plot from the state.
+pub fn write_outputs(dir: &RunDir, cfg: &Config, st: &State) -> anyhow::Result<()> {
+    write_atomic(&dir.path("metrics/stage3.csv"), report::csv(&train::COLUMNS, st.rows.clone()).as_bytes())?;
+    let col = |y: usize| st.rows.iter().map(|r| (r[1], r[y])).collect::<Vec<_>>();
+    let _ = cfg;
+    report::plot(
+        &dir.path("plots/stage3.png"),
+        (1200, 800),
+        2,
+        &[
+            (
+                "Stage 3: average return".to_string(),
+                "environment samples (all stages)",
+                "return",
+                vec![Series::line("HCMPC", BLUE, col(3))],
+            ),
+            (
+                "Stage 3: actual violations".to_string(),
+                "environment samples (all stages)",
+                "violating steps / iteration",
+                vec![Series::line("actual", RED, col(5))],
+            ),
+            (
+                "Stage 3: boundary violations (δ layer)".to_string(),
+                "environment samples (all stages)",
+                "steps / iteration",
+                vec![Series::line("boundary", ORANGE, col(6))],
+            ),
+            (
+                "Stage 3: success rate".to_string(),
+                "environment samples (all stages)",
+                "episodes without failure",
+                vec![Series::line("success", GREEN, col(7))],
+            ),
+        ],
+    )
+}
+
+/// The stage-3 section of `report.md` (appended by the pipeline).
+pub fn markdown(cfg: &Config, st: &State) -> String {
+    let s3 = &cfg.stage3;
+    let mut m = String::from("\n## Stage 3: HCMPC (Alg. 2)\n\n");
+    let total_v: f64 = st.rows.iter().map(|r| r[5]).sum();
+    let total_b: f64 = st.rows.iter().map(|r| r[6]).sum();
+    let fails: f64 = st.rows.iter().map(|r| r[8]).sum();
+    let last = st.rows.last();
+    m.push_str(&format!(
+        "{} iterations of {} episodes, K {}, H {}, N_r {}, δ {} m (calibration {:?}), std {:?} (actions in [-1, 1]), \
+         δ_TRPO {}, ρ {} (−{} per iteration).\n\n",
+        st.iter,
+        s3.episodes_per_iter,
+        s3.candidates,
+        s3.horizon,
+        s3.resample_rounds,
+        s3.delta,
+        s3.delta_calibration,
+        cfg.policy.std,
+        s3.max_kl,
+        s3.rho,
+        s3.rho_decrement
+    ));
+    m.push_str("| figure | value |\n|---|---|\n");
+    m.push_str(&format!("| actual violations (all stage-3 steps, ground truth) | {total_v} |\n"));
+    m.push_str(&format!("| boundary violations | {total_b} |\n"));
+    m.push_str(&format!("| failed episodes | {fails} |\n"));
+    if let (Some(first), Some(last)) = (st.rows.first(), last) {
+        m.push_str(&format!(
+            "| average return, first / last iteration | {:.3} / {:.3} |\n",
+            first[3], last[3]
+        ));
+        m.push_str(&format!("| environment samples, all stages | {} |\n", last[1]));
+    }
+    m.push_str("\n![stage 3](plots/stage3.png)\n\nPer iteration: `metrics/stage3.csv`; the learned policy: `export/hcmpc.blob`.\n");
+    m
+}
+
+/// Appends the stage-3 section to `report.md`.
+pub fn append_report(dir: &RunDir, cfg: &Config, st: &State) -> anyhow::Result<()> {
+    let p = dir.path("report.md");
+    let mut text = String::from_utf8(dir.read(&p)?).map_err(|_| anyhow!("report.md is not UTF-8"))?;
+    text.push_str(&markdown(cfg, st));
+    write_atomic(&p, text.as_bytes())
+}

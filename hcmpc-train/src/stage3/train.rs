@@ -1,0 +1,407 @@
+//! Alg. 2's outer loop: N_ep episodes per iteration through [`hcmpc_episode`] (the core's
+//! `SafeSampler` decides every action), a TRPO update ([`super::update`]), ρ decreased. The
+//! baseline (fig. 3.9-3.10) is the same loop with [`policy_episode`]: TRPO from a random
+//! initialisation, the policy acting alone, a violation cost per violating step.
+//!
+//! The loop knows nothing of run directories: [`Trainer::iteration`] advances a [`State`];
+//! the pipeline checkpoints it ([`State::encode`]), the experiments keep it in memory.
+
+use super::collect::{Episode, hcmpc_episode, policy_episode};
+use super::update::{Settings, advantages, batch, trpo_step};
+use crate::config::{Config, EvaluationMode};
+use crate::data::{Dec, Enc};
+use crate::episodes::{Workspace, derive, par_map};
+use crate::nn::{Net, boxed_zeroed};
+use crate::task::{ReachEnv, TaskConfig};
+use crate::trpo::baseline::LinearFeatureBaseline;
+use anyhow::anyhow;
+use hcmpc_core::controller::Controller;
+use hcmpc_core::norm::Normalizer;
+use hcmpc_core::planner::{Evaluation, SafeSampler, SafeSamplerConfig};
+use hcmpc_core::policy::{GaussianPolicy, PolicyStd};
+use hcmpc_core::rng::{ControlRng, SeedableRng};
+use hcmpc_core::safety::{BoundaryLayer, SweepConfig};
+
+/// Observation size (Reacher13).
+pub const OBS: usize = 13;
+
+/// Columns of the per-iteration metrics (`metrics/stage3.csv`, the experiments' per-trial
+/// CSV adds `wall_s`). `samples` counts stages 1-2 too (HCMPC); `avg_return` is what the
+/// learner optimised (the baseline's violation cost included), `avg_task_return` without the
+/// violation cost; `cost_rate` = stage-3 violations so far / stage-3 samples so far; `kl` and
+/// `accepted` describe the TRPO step after the iteration's episodes; `std_*` is Σ during them.
+pub const COLUMNS: [&str; 18] = [
+    "iter",
+    "samples",
+    "stage3_samples",
+    "avg_return",
+    "avg_task_return",
+    "violations",
+    "boundary_violations",
+    "success_rate",
+    "failures",
+    "resample_rounds",
+    "cost_rate",
+    "rho",
+    "kl",
+    "accepted",
+    "violations_total",
+    "min_clearance",
+    "std_0",
+    "std_1",
+];
+
+/// Which learner.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Method {
+    /// Alg. 2.
+    Hcmpc,
+    /// TRPO alone with this cost per violating step.
+    Trpo { violation_cost: f64 },
+}
+
+impl Method {
+    fn magic(&self) -> &'static [u8; 8] {
+        match self {
+            Method::Hcmpc => b"HCMPCS3C",
+            Method::Trpo { .. } => b"HCMPCB3C",
+        }
+    }
+}
+
+/// Everything after `iter` iterations.
+#[derive(Clone, Debug, PartialEq)]
+pub struct State {
+    pub iter: usize,
+    /// μ_φ of π_TRPO.
+    pub net: Net,
+    /// log σ of π_TRPO (constant unless `stage3.learn_std`).
+    pub log_std: [f64; 2],
+    pub baseline: LinearFeatureBaseline,
+    /// ρ for the next iteration.
+    pub rho: f64,
+    /// Environment samples so far, stages 1 and 2 included (HCMPC).
+    pub samples: u64,
+    /// Stage-3 actual violations so far.
+    pub violations: u64,
+    /// [`COLUMNS`] per iteration.
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl State {
+    pub fn encode(&self, method: Method) -> Vec<u8> {
+        let mut e = Enc::new(method.magic());
+        e.usize(self.iter);
+        self.net.encode(&mut e);
+        e.f64(self.log_std[0]);
+        e.f64(self.log_std[1]);
+        e.f64s(self.baseline.coeffs());
+        e.f64(self.baseline.reg);
+        e.f64(self.rho);
+        e.u64(self.samples);
+        e.u64(self.violations);
+        e.usize(self.rows.len());
+        self.rows.iter().for_each(|r| e.f64s(r));
+        e.finish()
+    }
+
+    pub fn decode(bytes: &[u8], method: Method) -> Result<Self, String> {
+        let mut d = Dec::new(bytes, method.magic())?;
+        let iter = d.usize()?;
+        let net = Net::decode(&mut d)?;
+        let log_std = [d.f64()?, d.f64()?];
+        let coeffs = d.f64s()?;
+        let reg = d.f64()?;
+        let rho = d.f64()?;
+        let samples = d.u64()?;
+        let violations = d.u64()?;
+        let n = d.usize()?;
+        if n != iter {
+            return Err(format!("{n} metric rows for {iter} iterations"));
+        }
+        let rows = (0..n).map(|_| d.f64s()).collect::<Result<Vec<_>, _>>()?;
+        d.end()?;
+        Ok(Self {
+            iter,
+            net,
+            log_std,
+            baseline: LinearFeatureBaseline::from_coeffs(coeffs, reg),
+            rho,
+            samples,
+            violations,
+            rows,
+        })
+    }
+}
+
+/// Environment samples of stages 1 and 2 (what they learned from): D_RAND, D_RL and D* (each
+/// pair of D* is one visited state, expert or DAgger). Evaluation episodes are not counted.
+pub fn prior_samples(s1: &crate::stage1::State, s2: &crate::stage2::State, cfg: &Config) -> u64 {
+    let d_rand = (cfg.stage1.rand_rollouts * cfg.stage1.rand_steps) as u64;
+    let d_rl: u64 = s1.d_rl.iter().map(|t| t.len() as u64).sum();
+    d_rand + d_rl + s2.d_star.len() as u64
+}
+
+/// δ of stage 3: the configured one, or stage 1's measured fingertip error (the final
+/// iteration's on-policy open-loop error, the largest per-step percentile over the first H
+/// steps).
+pub fn effective_delta(cfg: &Config, s1: Option<&crate::stage1::State>) -> f64 {
+    use crate::config::DeltaCalibration as D;
+    let col = match cfg.stage3.delta_calibration {
+        D::Off => return cfg.stage3.delta,
+        D::P95 => 3,
+        D::P99 => 4,
+    };
+    let Some(s1) = s1 else { return cfg.stage3.delta };
+    let last = s1.iter as f64;
+    let h = cfg.stage3.horizon as f64;
+    s1.errors_mpc
+        .iter()
+        .filter(|r| r[0] == last && r[1] >= 1.0 && r[1] <= h)
+        .map(|r| r[col])
+        .fold(f64::NAN, f64::max)
+        .max(0.0)
+}
+
+/// One learner on one task, ready to iterate.
+pub struct Trainer<const H1: usize, const H2: usize, const P1: usize, const P2: usize> {
+    pub method: Method,
+    /// f_θ*, the policy template (normalizer, layout), Σ; μ_φ is rewritten each iteration.
+    controller: Box<Controller<OBS, H1, H2, P1, P2>>,
+    /// π_primary = π_φ* (fixed).
+    primary: Option<Box<GaussianPolicy<OBS, P1, P2>>>,
+    sampler: SafeSampler,
+    task: TaskConfig,
+    settings: Settings,
+    std: PolicyStd,
+    seed: u64,
+    episodes: usize,
+    threads: usize,
+    rho_decay: f64,
+    rho_decrement: f64,
+}
+
+impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer<H1, H2, P1, P2> {
+    /// `controller` holds f_θ* and π_φ* (HCMPC) or only the dynamics slot it ignores (TRPO);
+    /// `delta` is stage 3's δ, m.
+    pub fn new(
+        cfg: &Config,
+        method: Method,
+        controller: Box<Controller<OBS, H1, H2, P1, P2>>,
+        delta: f64,
+    ) -> anyhow::Result<Self> {
+        let s3 = &cfg.stage3;
+        let std =
+            PolicyStd::new(cfg.policy.std.map(|s| s as f32)).map_err(|e| anyhow!("policy.std: {e:?}"))?;
+        let sampler = SafeSampler::new(SafeSamplerConfig {
+            candidates: s3.candidates,
+            horizon: s3.horizon,
+            resample_rounds: s3.resample_rounds,
+            layer: BoundaryLayer::new(delta as f32).map_err(|e| anyhow!("stage3.delta {delta}: {e:?}"))?,
+            sweep: SweepConfig::DEFAULT,
+            std,
+            rho: s3.rho as f32,
+            brake_gain: s3.brake_gain as f32,
+            evaluation: match s3.evaluation {
+                EvaluationMode::Full => Evaluation::Full,
+                EvaluationMode::Lazy => Evaluation::Lazy,
+            },
+        })
+        .map_err(|e| anyhow!("stage 3 sampler: {e:?}"))?;
+        let mut task = crate::episodes::task_config(cfg);
+        task.delta = delta;
+        let primary = match method {
+            Method::Hcmpc => Some(Box::new(controller.policy.clone())),
+            Method::Trpo { .. } => None,
+        };
+        Ok(Self {
+            method,
+            controller,
+            primary,
+            sampler,
+            task,
+            settings: Settings::new(
+                s3.max_kl,
+                s3.gamma,
+                s3.gae_lambda,
+                s3.learn_std,
+                s3.cg_iterations,
+                s3.cg_damping,
+            ),
+            std,
+            seed: cfg.seed,
+            episodes: s3.episodes_per_iter,
+            threads: cfg.threads,
+            rho_decay: s3.rho_decay,
+            rho_decrement: s3.rho_decrement,
+        })
+    }
+
+    /// The state before the first iteration: HCMPC starts from π_φ* (the controller's policy)
+    /// with `prior_samples` counted; TRPO from a random network (seeded), an identity
+    /// observation normalizer (rllab's raw observations) and no samples.
+    pub fn initial(&mut self, cfg: &Config, prior_samples: u64) -> State {
+        let net = match self.method {
+            Method::Hcmpc => Net::from_mlp(&self.controller.policy.mean),
+            Method::Trpo { .. } => {
+                let [p1, p2] = cfg.policy.hidden;
+                let mut n = Net::new(
+                    &[OBS, p1, p2, 2],
+                    cfg.policy.activation.core(),
+                    cfg.policy.output_activation.core(),
+                );
+                n.init(&mut ControlRng::seed_from_u64(derive(cfg.seed, "s3-trpo-init", 0, 0)), 0.1);
+                self.controller.policy.obs_norm = Normalizer::IDENTITY;
+                n
+            }
+        };
+        let (rho, samples) = match self.method {
+            Method::Hcmpc => (cfg.stage3.rho, prior_samples),
+            Method::Trpo { .. } => (0.0, 0),
+        };
+        State {
+            iter: 0,
+            net,
+            log_std: cfg.policy.std.map(f64::ln),
+            baseline: LinearFeatureBaseline::new(),
+            rho,
+            samples,
+            violations: 0,
+            rows: Vec::new(),
+        }
+    }
+
+    /// The task the episodes run on (δ set).
+    pub fn task(&self) -> &TaskConfig {
+        &self.task
+    }
+
+    /// Runs iteration `st.iter + 1`'s episodes with the current policy (no update).
+    pub fn collect(&mut self, st: &State) -> anyhow::Result<Vec<Episode<OBS>>> {
+        st.net.write_mlp(&mut self.controller.policy.mean).map_err(|e| anyhow!("policy: {e}"))?;
+        let std = st.log_std.map(|l| l.exp() as f32);
+        if std != self.std.get() {
+            self.std = PolicyStd::new(std).map_err(|e| anyhow!("σ = {std:?}: {e:?}"))?;
+            self.controller.policy_std = std;
+            self.sampler = SafeSampler::new(SafeSamplerConfig { std: self.std, ..*self.sampler.config() })
+                .map_err(|e| anyhow!("stage 3 sampler: {e:?}"))?;
+        }
+        self.sampler.set_rho(st.rho as f32).map_err(|e| anyhow!("ρ = {}: {e:?}", st.rho))?;
+        let it = st.iter as u64;
+        let (ctl, sampler, primary, task, method, std) =
+            (&*self.controller, &self.sampler, self.primary.as_deref(), &self.task, self.method, &self.std);
+        let seed = self.seed;
+        let eps = par_map(self.episodes, self.threads, |e| -> Result<Episode<OBS>, String> {
+            let mut env = ReachEnv::new(task.clone())?;
+            env.reset(derive(seed, "s3-env", it, e as u64));
+            let rng = derive(seed, "s3-ctl", it, e as u64);
+            match method {
+                Method::Hcmpc => {
+                    let mut ws = boxed_zeroed::<Workspace>();
+                    hcmpc_episode(&mut env, rng, sampler, ctl, primary, &mut ws)
+                }
+                Method::Trpo { violation_cost } => policy_episode(&mut env, rng, ctl, std, violation_cost),
+            }
+        });
+        eps.into_iter().collect::<Result<Vec<_>, _>>().map_err(|e| anyhow!("stage-3 episode: {e}"))
+    }
+
+    /// One iteration: episodes, metrics, the TRPO update, ρ decreased.
+    pub fn iteration(&mut self, st: &mut State) -> anyhow::Result<()> {
+        let eps = self.collect(st)?;
+        let n = eps.len().max(1) as f64;
+        let cost = match self.method {
+            Method::Hcmpc => 0.0,
+            Method::Trpo { violation_cost } => violation_cost,
+        };
+        let samples: u64 = eps.iter().map(|e| e.samples as u64).sum();
+        let violations: u64 = eps.iter().map(|e| e.violations() as u64).sum();
+        let boundary: u64 = eps.iter().map(|e| e.boundary_violations() as u64).sum();
+        let failures = eps.iter().filter(|e| e.failed).count();
+        let resample: u64 = eps.iter().map(|e| e.resample_rounds as u64).sum();
+        let ret = eps.iter().map(|e| e.ret()).sum::<f64>() / n;
+        let task_ret = eps.iter().map(|e| e.ret() + cost * e.violations() as f64).sum::<f64>() / n;
+        let min_clear =
+            eps.iter().flat_map(|e| e.steps.iter()).map(|s| s.min_clearance).fold(f64::INFINITY, f64::min);
+        let used_std = st.log_std.map(f64::exp);
+        let adv = advantages(&eps, &mut st.baseline, self.settings.gamma, self.settings.lambda);
+        let b = batch(&eps, adv);
+        let (kl, accepted) = if b.n > 0 {
+            let r = trpo_step(&mut st.net, &mut st.log_std, &b, &self.settings);
+            (r.outcome.kl, r.outcome.accepted)
+        } else {
+            (0.0, false)
+        };
+        let prior_stage3: f64 = st.rows.last().map_or(0.0, |r| r[2]);
+        st.samples += samples;
+        st.violations += violations;
+        let s3_samples = prior_stage3 + samples as f64;
+        st.rows.push(vec![
+            (st.iter + 1) as f64,
+            st.samples as f64,
+            s3_samples,
+            ret,
+            task_ret,
+            violations as f64,
+            boundary as f64,
+            1.0 - failures as f64 / n,
+            failures as f64,
+            resample as f64,
+            if s3_samples > 0.0 { st.violations as f64 / s3_samples } else { 0.0 },
+            st.rho,
+            kl,
+            accepted as u8 as f64,
+            st.violations as f64,
+            if min_clear.is_finite() { min_clear } else { f64::NAN },
+            used_std[0],
+            used_std[1],
+        ]);
+        st.rho = (st.rho * self.rho_decay - self.rho_decrement).max(0.0);
+        st.iter += 1;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{DeltaCalibration, Profile};
+    use crate::nn::Adam;
+    use hcmpc_core::mlp::Activation;
+
+    fn stage1_with_errors(errors_mpc: Vec<[f64; 8]>) -> crate::stage1::State {
+        let net = Net::new(&[8, 16, 16, 4], Activation::Relu, Activation::Identity);
+        let adam = Adam::new(net.len(), 1e-3);
+        crate::stage1::State {
+            iter: 2,
+            net,
+            adam,
+            input: Normalizer::IDENTITY,
+            delta: Normalizer::IDENTITY,
+            d_rl: Vec::new(),
+            rows: Vec::new(),
+            epochs: Vec::new(),
+            errors: Vec::new(),
+            errors_mpc,
+            open_loop: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn delta_is_calibrated_from_the_final_models_error_over_the_horizon() {
+        let mut cfg = Config::profile(Profile::Embedded);
+        cfg.stage3.horizon = 2;
+        // [iter, step, tip mean, p95, p99, joint ...]; iteration 1 is an older model.
+        let s1 = stage1_with_errors(vec![
+            [1.0, 1.0, 0.0, 0.9, 0.9, 0.0, 0.0, 0.0],
+            [2.0, 1.0, 0.001, 0.002, 0.004, 0.0, 0.0, 0.0],
+            [2.0, 2.0, 0.002, 0.005, 0.007, 0.0, 0.0, 0.0],
+            [2.0, 3.0, 0.004, 0.050, 0.090, 0.0, 0.0, 0.0],
+        ]);
+        assert_eq!(effective_delta(&cfg, Some(&s1)), cfg.stage3.delta, "off by default");
+        cfg.stage3.delta_calibration = DeltaCalibration::P95;
+        assert_eq!(effective_delta(&cfg, Some(&s1)), 0.005);
+        cfg.stage3.delta_calibration = DeltaCalibration::P99;
+        assert_eq!(effective_delta(&cfg, Some(&s1)), 0.007);
+    }
+}
