@@ -1,65 +1,17 @@
 //! Alg. 2's control flow on the simulator: safe interaction, resampling, failure with its
 //! cost, and zero actual violations with a model close to the arm.
 
-use hcmpc_core::controller::Controller;
-use hcmpc_core::mlp::{Activation, Mlp, Zeroable};
-use hcmpc_core::norm::Normalizer;
 use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler, SafeSamplerConfig};
-use hcmpc_core::policy::{ObservationKind, PolicyStd};
-use hcmpc_core::rng::{ControlRng, Rng, SeedableRng};
+use hcmpc_core::policy::PolicyStd;
 use hcmpc_core::safety::{BoundaryLayer, SweepConfig};
 use hcmpc_train::sim::ArmState;
 use hcmpc_train::stage3::collect::{hcmpc_episode, policy_episode};
 use hcmpc_train::task::{Obstacle, ReachEnv, Scenario, TaskConfig};
 
-type Ctl = Controller<13, 8, 8, 16, 16>;
+mod common;
+use common::{boxed, controller};
+
 type Ws = Rollouts<64, 8>;
-
-fn boxed<T: Zeroable>() -> Box<T> {
-    let mut b = Box::<T>::new_uninit();
-    // SAFETY: T: Zeroable.
-    unsafe {
-        core::ptr::write_bytes(b.as_mut_ptr(), 0, 1);
-        b.assume_init()
-    }
-}
-
-/// Reacher's arm is close to q̈ = 200a − q̇ (armature is 99.9% of the inertia): that, one
-/// explicit step per 0.02 s, as an identity-activation network. Mismatch to the true RK4 arm
-/// is a few mm per step at most, which δ covers.
-fn controller(seed: u64) -> Box<Ctl> {
-    let mut c = boxed::<Ctl>();
-    *c = Ctl::ZERO;
-    let dt = 0.02f32;
-    let d = &mut c.dynamics;
-    d.net = Mlp::ZERO;
-    for i in 0..8 {
-        d.net.l1.weight[i][i] = 1.0;
-        d.net.l2.weight[i][i] = 1.0;
-    }
-    let w = &mut d.net.l3.weight;
-    // features [c1 s1 c2 s2 qd1 qd2 a1 a2]
-    w[0][4] = dt - 0.5 * dt * dt;
-    w[0][6] = 0.5 * dt * dt * 200.0;
-    w[1][5] = dt - 0.5 * dt * dt;
-    w[1][7] = 0.5 * dt * dt * 200.0;
-    w[2][4] = -dt;
-    w[2][6] = dt * 200.0;
-    w[3][5] = -dt;
-    w[3][7] = dt * 200.0;
-    let mut rng = ControlRng::seed_from_u64(seed);
-    let p = &mut c.policy;
-    p.obs = ObservationKind::Reacher13;
-    p.mean.hidden = Activation::Tanh;
-    p.mean.output = Activation::Tanh;
-    let mut u = move || ((rng.next_u32() >> 8) as f32 / 16_777_216.0 - 0.5) * 0.6;
-    p.mean.l1.weight.iter_mut().flatten().for_each(|w| *w = u());
-    p.mean.l2.weight.iter_mut().flatten().for_each(|w| *w = u());
-    p.mean.l3.weight.iter_mut().flatten().for_each(|w| *w = u());
-    p.obs_norm = Normalizer::new([0.0; 13], [1.0; 13], 1e-8).unwrap();
-    c.check().unwrap();
-    c
-}
 
 fn sampler(delta: f32, rounds: u32) -> SafeSampler {
     SafeSampler::new(SafeSamplerConfig {

@@ -3,61 +3,12 @@
 //! decreased by its constant, checkpoints that resume to the same state, and the baseline's
 //! violation cost.
 
-use hcmpc_core::controller::Controller;
-use hcmpc_core::mlp::{Activation, Mlp, Zeroable};
-use hcmpc_core::norm::Normalizer;
-use hcmpc_core::policy::ObservationKind;
-use hcmpc_core::rng::{ControlRng, Rng, SeedableRng};
 use hcmpc_train::config::{Config, Profile};
 use hcmpc_train::stage3::train::{Method, State, Trainer};
 use hcmpc_train::stage3::update::{advantages, batch, mean_kl};
 
-type Ctl = Controller<13, 8, 8, 16, 16>;
-
-fn boxed<T: Zeroable>() -> Box<T> {
-    let mut b = Box::<T>::new_uninit();
-    // SAFETY: T: Zeroable.
-    unsafe {
-        core::ptr::write_bytes(b.as_mut_ptr(), 0, 1);
-        b.assume_init()
-    }
-}
-
-/// q̈ ≈ 200a − q̇ in one explicit step per 0.02 s (as in stage3_collect.rs) and a small random
-/// tanh policy standing in for φ*.
-fn controller(seed: u64) -> Box<Ctl> {
-    let mut c = boxed::<Ctl>();
-    *c = Ctl::ZERO;
-    let dt = 0.02f32;
-    let d = &mut c.dynamics;
-    d.net = Mlp::ZERO;
-    for i in 0..8 {
-        d.net.l1.weight[i][i] = 1.0;
-        d.net.l2.weight[i][i] = 1.0;
-    }
-    let w = &mut d.net.l3.weight;
-    w[0][4] = dt - 0.5 * dt * dt;
-    w[0][6] = 0.5 * dt * dt * 200.0;
-    w[1][5] = dt - 0.5 * dt * dt;
-    w[1][7] = 0.5 * dt * dt * 200.0;
-    w[2][4] = -dt;
-    w[2][6] = dt * 200.0;
-    w[3][5] = -dt;
-    w[3][7] = dt * 200.0;
-    let mut rng = ControlRng::seed_from_u64(seed);
-    let p = &mut c.policy;
-    p.obs = ObservationKind::Reacher13;
-    p.mean.hidden = Activation::Tanh;
-    p.mean.output = Activation::Tanh;
-    let mut u = move || ((rng.next_u32() >> 8) as f32 / 16_777_216.0 - 0.5) * 0.6;
-    p.mean.l1.weight.iter_mut().flatten().for_each(|w| *w = u());
-    p.mean.l2.weight.iter_mut().flatten().for_each(|w| *w = u());
-    p.mean.l3.weight.iter_mut().flatten().for_each(|w| *w = u());
-    p.obs_norm = Normalizer::new([0.0; 13], [1.0; 13], 1e-8).unwrap();
-    c.policy_std = [0.6, 0.6];
-    c.check().unwrap();
-    c
-}
+mod common;
+use common::controller;
 
 fn config() -> Config {
     let mut cfg = Config::profile(Profile::Embedded);
