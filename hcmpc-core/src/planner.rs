@@ -252,20 +252,26 @@ fn check_extent<const K: usize, const H: usize>(k: usize, h: usize) -> Result<()
     Ok(())
 }
 
+/// The checks both planners' constructors share: K, H > 0, brake gain finite ≥ 0.
+fn check_common(k: usize, h: usize, brake_gain: f32) -> Result<(), ConfigError> {
+    if k == 0 {
+        return Err(ConfigError::Candidates);
+    }
+    if h == 0 {
+        return Err(ConfigError::Horizon);
+    }
+    if !(brake_gain.is_finite() && brake_gain >= 0.0) {
+        return Err(ConfigError::BrakeGain);
+    }
+    Ok(())
+}
+
 impl SafeSampler {
     /// Checked: ρ in [0, 1], brake gain finite ≥ 0, sweep tolerance > 0, K and H > 0.
     pub fn new(config: SafeSamplerConfig) -> Result<Self, ConfigError> {
-        if config.candidates == 0 {
-            return Err(ConfigError::Candidates);
-        }
-        if config.horizon == 0 {
-            return Err(ConfigError::Horizon);
-        }
+        check_common(config.candidates, config.horizon, config.brake_gain)?;
         if !(0.0..=1.0).contains(&config.rho) {
             return Err(ConfigError::ExplorationProbability);
-        }
-        if !(config.brake_gain.is_finite() && config.brake_gain >= 0.0) {
-            return Err(ConfigError::BrakeGain);
         }
         if !(config.sweep.tolerance.is_finite() && config.sweep.tolerance > 0.0) {
             return Err(ConfigError::SweepTolerance);
@@ -523,15 +529,7 @@ pub struct RandomShooting {
 impl RandomShooting {
     /// Checked: K, H > 0, brake gain finite ≥ 0.
     pub fn new(config: RandomShootingConfig) -> Result<Self, ConfigError> {
-        if config.candidates == 0 {
-            return Err(ConfigError::Candidates);
-        }
-        if config.horizon == 0 {
-            return Err(ConfigError::Horizon);
-        }
-        if !(config.brake_gain.is_finite() && config.brake_gain >= 0.0) {
-            return Err(ConfigError::BrakeGain);
-        }
+        check_common(config.candidates, config.horizon, config.brake_gain)?;
         Ok(Self { config })
     }
 
