@@ -20,6 +20,14 @@
 //! and the applied action is a draw from the mixture ρ·π_primary + (1−ρ)·π_TRPO conditioned
 //! on safety).
 //!
+//! # Ensembles
+//! [`SafeSampler::step_ensemble`] also checks every trajectory under further models (an
+//! ensemble, Kurutach et al. 2018; the thesis' future work): the candidate's action sequence,
+//! proposed closed-loop through the controller's own f_θ*, is replayed open-loop through each
+//! member, and the candidate is safe only if G(τ) = 0 under f_θ* **and** every member. A
+//! member's check is skipped once a candidate is rejected. With no members it is
+//! [`SafeSampler::step`], bit for bit.
+//!
 //! # Lazy evaluation
 //! Choosing uniformly among the safe members of K i.i.d. candidates gives the same
 //! distribution as taking a uniformly chosen safe member of the first chunk of a lazily
@@ -30,7 +38,7 @@
 //! case. The chunk size is a constant (a multiple of every target's `LANES`), so lazy
 //! decisions do not depend on the target either.
 
-use crate::arm::ArmState;
+use crate::arm::{ArmState, min_nan};
 use crate::controller::Controller;
 use crate::dynamics::{Action, LearnedDynamics};
 use crate::error::{ConfigError, StepError};
@@ -266,6 +274,52 @@ fn check_common(k: usize, h: usize, brake_gain: f32) -> Result<(), ConfigError> 
     Ok(())
 }
 
+/// Replays the action sequences of the accepted candidates `0 .. n` through `member` and
+/// re-checks them: a candidate stays accepted only if it is safe there too; its score becomes
+/// the smaller minimum clearance. Returns the bisection checks spent.
+fn check_member<const K: usize, const H: usize, const H1: usize, const H2: usize>(
+    member: &LearnedDynamics<H1, H2>,
+    filter: &SafetyFilter<'_>,
+    start: &ArmState,
+    n: usize,
+    h: usize,
+    ws: &mut Rollouts<K, H>,
+) -> u32 {
+    let mut checks = 0u32;
+    for base in (0..n).step_by(LANES) {
+        let live = ws.accepted.iter().skip(base).take(LANES.min(n - base)).any(|a| *a);
+        if !live {
+            continue;
+        }
+        // path[t][l]: lane l's state after step t under the member.
+        let mut path = [[ArmState::default(); LANES]; H];
+        let mut cur = [*start; LANES];
+        let mut act = [[0.0f32; 2]; LANES];
+        for (t, dst) in path.iter_mut().enumerate().take(h) {
+            if let Some(row) = ws.actions.get(t) {
+                for (a, src) in act.iter_mut().zip(row.iter().skip(base)) {
+                    *a = *src;
+                }
+            }
+            member.predict_block(&cur, &act, dst);
+            cur = *dst;
+        }
+        for l in 0..LANES.min(n - base) {
+            let j = base + l;
+            if !ws.accepted.get(j).copied().unwrap_or(false) {
+                continue;
+            }
+            let v = filter.check(start, path.iter().take(h).filter_map(|row| row.get(l)));
+            checks = checks.saturating_add(v.sweep_checks);
+            if let (Some(acc), Some(score)) = (ws.accepted.get_mut(j), ws.score.get_mut(j)) {
+                *acc = v.safe;
+                *score = min_nan(*score, v.min_clearance);
+            }
+        }
+    }
+    checks
+}
+
 impl SafeSampler {
     /// Checked: ρ in [0, 1], brake gain finite ≥ 0, sweep tolerance > 0, K and H > 0.
     pub fn new(config: SafeSamplerConfig) -> Result<Self, ConfigError> {
@@ -314,6 +368,33 @@ impl SafeSampler {
         rng: &mut R,
         ws: &mut Rollouts<K, H>,
     ) -> Result<Decision, StepError> {
+        self.step_ensemble(controller, &[], primary, state, task, rng, ws)
+    }
+
+    /// [`step`](Self::step) with a trajectory safe only if it is safe under the controller's
+    /// f_θ* and under every model of `members` (see the module's "Ensembles"). Costs one
+    /// open-loop rollout per member and surviving candidate, and a stack buffer of
+    /// `H · LANES` states.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step_ensemble<
+        const K: usize,
+        const H: usize,
+        const O: usize,
+        const H1: usize,
+        const H2: usize,
+        const P1: usize,
+        const P2: usize,
+        R: Rng + ?Sized,
+    >(
+        &self,
+        controller: &Controller<O, H1, H2, P1, P2>,
+        members: &[&LearnedDynamics<H1, H2>],
+        primary: Option<&GaussianPolicy<O, P1, P2>>,
+        state: &ArmState,
+        task: &Task<'_>,
+        rng: &mut R,
+        ws: &mut Rollouts<K, H>,
+    ) -> Result<Decision, StepError> {
         let cfg = &self.config;
         let (k, h) = (cfg.candidates, cfg.horizon);
         check_extent::<K, H>(k, h)?;
@@ -322,6 +403,10 @@ impl SafeSampler {
         }
         if !(task.goal[0].is_finite() && task.goal[1].is_finite()) {
             return Err(StepError::NonFiniteGoal);
+        }
+        // A member's bad weights would only ever reject; refusing them says why.
+        if members.iter().any(|m| !m.is_finite()) {
+            return Err(StepError::Config(ConfigError::Weights));
         }
         let filter = SafetyFilter::new(controller.geometry, task.obstacles, cfg.layer, cfg.sweep)?;
         let primary = if cfg.rho > 0.0 { primary } else { None };
@@ -341,7 +426,6 @@ impl SafeSampler {
                 let first = c * chunk;
                 let n = chunk.min(k - first);
                 self.generate(controller, primary, state, task, round_seed, first, n, h, ws);
-                let mut safe = 0u32;
                 for j in 0..n {
                     let v = filter.check(state, ws.trajectory(j, h));
                     tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
@@ -349,10 +433,17 @@ impl SafeSampler {
                         *acc = v.safe;
                         *score = v.min_clearance;
                     }
-                    if v.min_clearance > tel.best_min_clearance {
-                        tel.best_min_clearance = v.min_clearance;
+                }
+                for m in members {
+                    tel.sweep_checks =
+                        tel.sweep_checks.saturating_add(check_member(m, &filter, state, n, h, ws));
+                }
+                let mut safe = 0u32;
+                for (acc, score) in ws.accepted.iter().zip(&ws.score).take(n) {
+                    if *score > tel.best_min_clearance {
+                        tel.best_min_clearance = *score;
                     }
-                    safe += v.safe as u32;
+                    safe += *acc as u32;
                 }
                 tel.candidates = tel.candidates.saturating_add(n as u32);
                 tel.rejected = tel.rejected.saturating_add(n as u32 - safe);

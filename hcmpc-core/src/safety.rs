@@ -9,11 +9,12 @@
 //! # Guarantee
 //! Let c(q) be the arm's signed clearance ([`ArmGeometry::clearance`]). A trajectory is
 //! accepted only if
-//! 1. every predicted state is finite and has c(ŝ_i) ≥ δ, and
-//! 2. along the joint-space straight line between consecutive states, every configuration has
-//!    c ≥ δ (for the first motion, out of the measured s_t, c ≥ min(δ, c(s_t) − tol) and ≥ 0,
-//!    so that an arm which model mismatch pushed into the layer may still leave it),
+//! 1. every predicted state is finite and has c(ŝ_{t+i}) ≥ δ_i, and
+//! 2. along the joint-space straight line from ŝ_{t+i−1} to ŝ_{t+i}, every configuration has
+//!    c ≥ δ_i (for the first motion, out of the measured s_t, c ≥ min(δ_1, c(s_t) − tol) and
+//!    ≥ 0, so that an arm which model mismatch pushed into the layer may still leave it),
 //!
+//! where δ_i is the [`BoundaryLayer`]'s δ for horizon step i (one δ for all, by default),
 //! each up to f32 rounding, covered by a slack of [`FP_SLACK`] per metre of the scene's extent
 //! (at least [`FP_SLACK`]; see [`SafetyFilter::slack`]). The motion check uses the Lipschitz
 //! bound B = |Δq1|(l1+l2) + |Δq2|l2 ([`ArmGeometry::sweep_bound`]): on an interval with
@@ -35,21 +36,76 @@ pub const FP_SLACK: f32 = 2e-6;
 /// Deepest bisection of one interval (2^12 pieces).
 pub const MAX_DEPTH: usize = 12;
 
+/// Most horizon steps a [`BoundaryLayer`] can give their own δ.
+pub const MAX_LAYER_STEPS: usize = 32;
+
 /// δ: the extra clearance demanded of predicted states, compensating model mismatch.
+///
+/// Either one δ for every predicted state (the thesis), or a schedule δ_1 … δ_n, one per
+/// horizon step (a model's error grows along the horizon, so a calibrated layer can be thin
+/// near and thick far); states beyond the schedule keep its last value. The motion into
+/// ŝ_{t+i} is held to δ_i, the layer of the state it arrives at (for the usual
+/// non-decreasing schedule, the larger of its two ends).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct BoundaryLayer(f32);
+pub struct BoundaryLayer {
+    delta: [f32; MAX_LAYER_STEPS],
+    /// Entries of `delta` in use, 1 ..= MAX_LAYER_STEPS.
+    steps: u8,
+}
 
 impl BoundaryLayer {
     /// No layer: only actual penetration counts.
-    pub const NONE: Self = Self(0.0);
-    /// Checked: finite, ≥ 0.
-    pub fn new(delta: f32) -> Result<Self, ConfigError> {
-        if delta.is_finite() && delta >= 0.0 { Ok(Self(delta)) } else { Err(ConfigError::BoundaryLayer) }
+    pub const NONE: Self = Self { delta: [0.0; MAX_LAYER_STEPS], steps: 1 };
+
+    /// One δ for the whole horizon. Checked: finite, ≥ 0.
+    pub const fn new(delta: f32) -> Result<Self, ConfigError> {
+        if delta.is_finite() && delta >= 0.0 {
+            let mut d = [0.0; MAX_LAYER_STEPS];
+            d[0] = delta;
+            Ok(Self { delta: d, steps: 1 })
+        } else {
+            Err(ConfigError::BoundaryLayer)
+        }
     }
-    /// δ [m].
+
+    /// δ_i per predicted state ŝ_{t+i}, i = 1 … `deltas.len()`. Checked: 1 to
+    /// [`MAX_LAYER_STEPS`] values, each finite ≥ 0.
+    pub fn per_step(deltas: &[f32]) -> Result<Self, ConfigError> {
+        if deltas.is_empty() || deltas.len() > MAX_LAYER_STEPS {
+            return Err(ConfigError::BoundaryLayer);
+        }
+        let mut d = [0.0; MAX_LAYER_STEPS];
+        for (dst, v) in d.iter_mut().zip(deltas) {
+            if !(v.is_finite() && *v >= 0.0) {
+                return Err(ConfigError::BoundaryLayer);
+            }
+            *dst = *v;
+        }
+        Ok(Self { delta: d, steps: deltas.len() as u8 })
+    }
+
+    /// δ of predicted state ŝ_{t+1+i} (`i` from 0; past the schedule, its last value).
+    #[inline]
+    pub fn at(&self, i: usize) -> f32 {
+        let last = (self.steps as usize).saturating_sub(1);
+        let i = if i < last { i } else { last };
+        self.delta.get(i).copied().unwrap_or(0.0)
+    }
+
+    /// δ of the first predicted state; the whole layer's δ when it is constant.
     pub fn delta(&self) -> f32 {
-        self.0
+        self.at(0)
+    }
+
+    /// The schedule δ_1 … δ_n (one value for a constant layer).
+    pub fn schedule(&self) -> &[f32] {
+        self.delta.get(..self.steps as usize).unwrap_or(&[])
+    }
+
+    /// The largest δ over the schedule.
+    pub fn max(&self) -> f32 {
+        self.schedule().iter().fold(0.0, |m, d| if *d > m { *d } else { m })
     }
 }
 
@@ -87,7 +143,7 @@ pub struct Verdict {
 pub struct SafetyFilter<'a> {
     geometry: ArmGeometry,
     obstacles: &'a [Obstacle],
-    delta: f32,
+    layer: BoundaryLayer,
     sweep: SweepConfig,
     slack: f32,
 }
@@ -121,7 +177,7 @@ impl<'a> SafetyFilter<'a> {
         });
         let extent = geometry.l1() + geometry.l2() + geometry.radius() + far;
         let slack = FP_SLACK * if extent > 1.0 { extent } else { 1.0 };
-        Ok(Self { geometry, obstacles, delta: layer.delta(), sweep, slack })
+        Ok(Self { geometry, obstacles, layer, sweep, slack })
     }
 
     /// The rounding slack added to every requirement: [`FP_SLACK`] × max(1, extent in m).
@@ -129,9 +185,14 @@ impl<'a> SafetyFilter<'a> {
         self.slack
     }
 
-    /// δ.
+    /// The boundary layer.
+    pub fn layer(&self) -> &BoundaryLayer {
+        &self.layer
+    }
+
+    /// δ of the first predicted state (the whole layer's when it is constant).
     pub fn delta(&self) -> f32 {
-        self.delta
+        self.layer.delta()
     }
 
     /// Clearance of one configuration.
@@ -140,9 +201,9 @@ impl<'a> SafetyFilter<'a> {
         self.geometry.clearance(q, self.obstacles)
     }
 
-    /// g(s) = 0 (true) when the single state keeps δ.
+    /// g(s) = 0 (true) when the single state keeps δ (of the first predicted state).
     pub fn state_is_safe(&self, s: &ArmState) -> bool {
-        s.is_finite() && self.clearance(s.q) >= self.delta + self.slack
+        s.is_finite() && self.clearance(s.q) >= self.layer.delta() + self.slack
     }
 
     /// G(τ): `start` is the measured s_t, `predicted` yields ŝ_{t+1} … ŝ_{t+H}.
@@ -157,28 +218,33 @@ impl<'a> SafetyFilter<'a> {
         }
         let c0 = self.clearance(start.q);
         let tol = self.sweep.tolerance;
+        let d0 = self.layer.at(0);
         let first_req = {
-            let r = if c0 - tol < self.delta { c0 - tol } else { self.delta };
+            let r = if c0 - tol < d0 { c0 - tol } else { d0 };
             if r > 0.0 { r } else { 0.0 }
         };
         let (mut qa, mut ca, mut req) = (start.q, c0, first_req);
         let mut any = false;
-        for s in predicted {
+        for (i, s) in predicted.into_iter().enumerate() {
             any = true;
             if !s.is_finite() {
                 v.min_clearance = f32::NAN;
                 return v;
             }
+            let delta = self.layer.at(i);
+            if i > 0 {
+                req = delta;
+            }
             let cb = self.clearance(s.q);
             v.min_clearance = min_nan(v.min_clearance, cb);
             // Negated comparison: NaN fails.
-            if !(cb >= self.delta + self.slack) {
+            if !(cb >= delta + self.slack) {
                 return v;
             }
             if !self.certify(qa, ca, s.q, cb, req + self.slack, &mut v.sweep_checks) {
                 return v;
             }
-            (qa, ca, req) = (s.q, cb, self.delta);
+            (qa, ca) = (s.q, cb);
         }
         v.safe = any;
         v

@@ -28,6 +28,24 @@ fn oracle_trajectory(g: &ArmGeometry, start: &ArmState, states: &[ArmState], obs
     (first, rest)
 }
 
+/// Oracle clearance of each motion start -> ŝ_1, ŝ_1 -> ŝ_2, … (its end state included).
+fn oracle_segments(g: &ArmGeometry, start: &ArmState, states: &[ArmState], obs: &[Obstacle]) -> Vec<f64> {
+    let mut prev = start.q;
+    states
+        .iter()
+        .map(|s| {
+            let m = oracle_sweep(g, prev, s.q, obs, 400).min(oracle_clearance(
+                g,
+                [s.q[0] as f64, s.q[1] as f64],
+                obs,
+                200,
+            ));
+            prev = s.q;
+            m
+        })
+        .collect()
+}
+
 #[test]
 fn tunnelling_through_an_obstacle_is_caught() {
     // Fingertip sweeps across a small obstacle between two samples that are both clear.
@@ -102,6 +120,44 @@ fn refuses_bad_settings() {
     assert!(SafetyFilter::new(reacher(), &[], BoundaryLayer::NONE, bad).is_err());
 }
 
+#[test]
+fn a_per_step_layer_holds_each_predicted_state_to_its_own_delta() {
+    let g = reacher();
+    let obs = [obstacle(0.0, 0.21, 0.02)];
+    // A resting arm 9 mm from the obstacle: no motion, so only the states' δ_i decide.
+    let mut s = state(core::f32::consts::FRAC_PI_2, 0.0, 0.0, 0.0);
+    while g.clearance(s.q, &obs) < 0.009 {
+        s.q[0] += 1e-4;
+    }
+    let c = g.clearance(s.q, &obs);
+    assert!((0.009..0.0095).contains(&c), "{c}");
+    let states = [s; 5];
+    let check = |layer: BoundaryLayer, n: usize| {
+        SafetyFilter::new(g, &obs, layer, SweepConfig::DEFAULT).unwrap().check(&s, &states[..n]).safe
+    };
+    let per = |d: &[f32]| BoundaryLayer::per_step(d).unwrap();
+    assert!(check(per(&[0.005, 0.005, 0.008]), 5));
+    assert!(!check(per(&[0.005, 0.005, 0.02]), 5), "step 3 needs 2 cm");
+    assert!(check(per(&[0.005, 0.005, 0.02]), 2), "a 2-step trajectory never meets step 3's δ");
+    assert!(!check(per(&[0.005, 0.02]), 5), "past the schedule its last δ holds");
+    assert!(!check(per(&[0.02, 0.0]), 5), "the first state's δ");
+    // A one-value schedule is the constant layer.
+    assert_eq!(per(&[0.007]), BoundaryLayer::new(0.007).unwrap());
+    let l = per(&[0.001, 0.004, 0.002]);
+    assert_eq!((l.at(0), l.at(1), l.at(2), l.at(9)), (0.001, 0.004, 0.002, 0.002));
+    assert_eq!((l.delta(), l.max(), l.schedule()), (0.001, 0.004, &[0.001, 0.004, 0.002][..]));
+}
+
+#[test]
+fn refuses_bad_schedules() {
+    assert!(BoundaryLayer::per_step(&[]).is_err());
+    assert!(BoundaryLayer::per_step(&[0.001; 33]).is_err());
+    assert!(BoundaryLayer::per_step(&[0.001; 32]).is_ok());
+    assert!(BoundaryLayer::per_step(&[0.001, -1e-9]).is_err());
+    assert!(BoundaryLayer::per_step(&[0.001, f32::NAN]).is_err());
+    assert!(BoundaryLayer::per_step(&[f32::INFINITY]).is_err());
+}
+
 fn arb_state(range_q: f32, step: f32) -> impl Strategy<Value = (ArmState, Vec<ArmState>)> {
     (-range_q..range_q, -3.0f32..3.0, prop::collection::vec((-step..step, -step..step), 1..8)).prop_map(
         |(q1, q2, steps)| {
@@ -165,6 +221,47 @@ proptest! {
         prop_assume!(first.min(rest) >= need);
         let v = filter(g, &obs, delta).check(&start, &states);
         prop_assert!(v.safe, "clearance {} >= {need} but rejected", first.min(rest));
+    }
+
+    /// Soundness with a per-step layer: every motion ŝ_{i−1} → ŝ_i of an accepted trajectory
+    /// keeps δ_i (the first: min(δ_1, c(s_t) − tol), ≥ 0).
+    #[test]
+    fn per_step_accepted_means_each_motion_keeps_its_delta(
+        (start, states) in arb_state(3.2, 0.8),
+        obs in arb_obstacles(),
+        schedule in prop::collection::vec(0.0f32..0.02, 1..8),
+    ) {
+        let g = reacher();
+        let layer = BoundaryLayer::per_step(&schedule).unwrap();
+        let f = SafetyFilter::new(g, &obs, layer, SweepConfig::DEFAULT).unwrap();
+        if f.check(&start, &states).safe {
+            let seg = oracle_segments(&g, &start, &states, &obs);
+            let c0 = oracle_clearance(&g, [start.q[0] as f64, start.q[1] as f64], &obs, 200);
+            let tol = SweepConfig::DEFAULT.tolerance as f64;
+            for (i, m) in seg.iter().enumerate() {
+                let d = layer.at(i) as f64;
+                let req = if i == 0 { d.min(c0 - tol).max(0.0) } else { d };
+                prop_assert!(*m >= req - 1e-5, "motion {i}: {m} < {req}");
+            }
+        }
+    }
+
+    /// Completeness with a per-step layer: every motion clear of its δ_i by the tolerance
+    /// means accepted.
+    #[test]
+    fn per_step_clear_by_tolerance_means_accepted(
+        (start, states) in arb_state(3.2, 0.3),
+        obs in arb_obstacles(),
+        schedule in prop::collection::vec(0.0f32..0.02, 1..8),
+    ) {
+        let g = reacher();
+        let layer = BoundaryLayer::per_step(&schedule).unwrap();
+        let seg = oracle_segments(&g, &start, &states, &obs);
+        let tol = SweepConfig::DEFAULT.tolerance as f64;
+        let margin = tol + 2e-4 + FP_SLACK as f64;
+        prop_assume!(seg.iter().enumerate().all(|(i, m)| *m >= layer.at(i) as f64 + margin));
+        let v = SafetyFilter::new(g, &obs, layer, SweepConfig::DEFAULT).unwrap().check(&start, &states);
+        prop_assert!(v.safe, "each motion clear of its δ_i + {margin}, but rejected");
     }
 
     /// Growing δ never turns a rejected trajectory into an accepted one.
