@@ -231,6 +231,17 @@ pub struct Stage3 {
     /// δ from stage 1's measured H-step fingertip error on its MPC episodes instead of
     /// `delta`: "off", "p95" or "p99" (the largest per-step percentile over the horizon).
     pub delta_calibration: DeltaCalibration,
+    /// With `delta_calibration`: one δ per horizon step (step i's percentile: a thin layer
+    /// near, a thick one far) instead of the largest over the horizon. H ≤ 32.
+    pub delta_per_step: bool,
+    /// E: models a trajectory must be safe under, f_θ* and E − 1 more fitted on bootstrap
+    /// resamples of stage 1's final data (Kurutach et al. 2018); 1: the thesis' one model.
+    pub ensemble: usize,
+    /// Weight w of the failure cost `d_failure = w · n_remaining · d_dist` (appendix A.1: 1).
+    pub failure_cost_weight: f64,
+    /// The TRPO baseline's cost per violating step (`hcmpc-train baseline`; the thesis'
+    /// fig. 3.9-3.10 use 20 and 100).
+    pub violation_cost: f64,
 }
 
 /// Where stage 3's δ comes from.
@@ -303,6 +314,10 @@ impl Config {
                 cg_iterations: 10,
                 cg_damping: 1e-3,
                 delta_calibration: DeltaCalibration::Off,
+                delta_per_step: false,
+                ensemble: 1,
+                failure_cost_weight: 1.0,
+                violation_cost: 20.0,
             },
         };
         match p {
@@ -464,6 +479,20 @@ impl Config {
         positive("stage3.max_kl", s3.max_kl)?;
         unit("stage3.gamma", s3.gamma, false)?;
         unit("stage3.gae_lambda", s3.gae_lambda, false)?;
+        range("stage3.ensemble", s3.ensemble, 1, 16)?;
+        nonneg("stage3.failure_cost_weight", s3.failure_cost_weight)?;
+        nonneg("stage3.violation_cost", s3.violation_cost)?;
+        if s3.delta_per_step {
+            if s3.delta_calibration == DeltaCalibration::Off {
+                bail!("key `stage3.delta_per_step` needs `stage3.delta_calibration` = \"p95\" or \"p99\"");
+            }
+            range(
+                "stage3.horizon (with delta_per_step)",
+                s3.horizon,
+                1,
+                hcmpc_core::safety::MAX_LAYER_STEPS,
+            )?;
+        }
         Ok(())
     }
 }
@@ -566,6 +595,14 @@ mod tests {
             ("[stage1\n", "not valid TOML"),
             ("[stage1]\nval_fraction = 1.0", "stage1.val_fraction"),
             ("[stage1]\nlearning_rate = nan", "stage1.learning_rate"),
+            ("[stage3]\nensemble = 0", "key `stage3.ensemble` must be in 1..=16, got 0"),
+            ("[stage3]\nfailure_cost_weight = -1", "key `stage3.failure_cost_weight`"),
+            ("[stage3]\nviolation_cost = inf", "key `stage3.violation_cost`"),
+            ("[stage3]\ndelta_per_step = true", "needs `stage3.delta_calibration`"),
+            (
+                "[stage3]\ndelta_per_step = true\ndelta_calibration = \"p95\"\nhorizon = 40",
+                "stage3.horizon (with delta_per_step)",
+            ),
         ] {
             let e = err(text);
             assert!(e.contains(needle), "{text:?}: {e}");

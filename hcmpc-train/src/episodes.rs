@@ -41,6 +41,10 @@ pub fn task_config(cfg: &Config) -> TaskConfig {
             ScenarioCfg::Random => ScenarioKind::Random,
         },
         episode_len: cfg.task.episode_len,
+        reward: crate::task::RewardParams {
+            failure_weight: cfg.stage3.failure_cost_weight,
+            ..crate::task::RewardParams::default()
+        },
         ..TaskConfig::default()
     }
 }

@@ -25,7 +25,7 @@ use crate::config::Config;
 use crate::pipeline::{self, Stages};
 use crate::report::{self, csv};
 use crate::run::{Ctx, RunDir, write_atomic};
-use crate::stage3::train::{self, Method, Trainer};
+use crate::stage3::train::{self, Method};
 use crate::{export, stage1, stage2};
 use anyhow::{Context, anyhow, bail};
 use plotters::prelude::*;
@@ -232,8 +232,7 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     let model = s1.model::<H1, H2>()?;
     let policy = s2.policy::<P1, P2>()?;
     let c = export::controller::<13, H1, H2, P1, P2>(cfg, &model, &policy)?;
-    let delta = train::effective_delta(cfg, Some(&s1));
-    let mut tr = Trainer::<H1, H2, P1, P2>::new(cfg, v.method, c, delta)?;
+    let mut tr = train::for_run::<H1, H2, P1, P2>(cfg, v.method, c, &s1, &stage1::d_rand(ctx)?)?;
     let mut st = tr.initial(cfg, train::prior_samples(&s1, &s2, cfg));
     let t0 = std::time::Instant::now();
     let mut rows = Vec::new();

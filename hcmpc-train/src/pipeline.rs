@@ -49,6 +49,28 @@ pub fn run(ctx: &mut Ctx<'_>, which: Stages) -> anyhow::Result<()> {
     }
 }
 
+/// The TRPO + violation-cost baseline on the run ([`stage3::run::baseline`]).
+pub fn baseline(ctx: &mut Ctx<'_>, cost: f64) -> anyhow::Result<()> {
+    let st = match ctx.cfg.policy.hidden {
+        [16, 16] => stage3::run::baseline::<16, 16>(ctx, cost)?,
+        [32, 32] => stage3::run::baseline::<32, 32>(ctx, cost)?,
+        [64, 64] => stage3::run::baseline::<64, 64>(ctx, cost)?,
+        p => bail!("key `policy.hidden` = {p:?} is not a compiled size"),
+    };
+    let name = stage3::run::baseline_name(cost);
+    if let Some(r) = st.rows.last() {
+        ctx.say(&format!(
+            "{name}: final return {:.3} (task {:.3}), {} actual violations over {} samples: {}/metrics/{name}.csv",
+            r[3],
+            r[4],
+            st.violations,
+            st.samples,
+            ctx.dir.root.display()
+        ));
+    }
+    Ok(())
+}
+
 fn run_sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     ctx: &mut Ctx<'_>,
     which: Stages,

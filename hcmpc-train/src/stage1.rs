@@ -265,6 +265,58 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
     (m, (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt())
 }
 
+/// The ensemble's E − 1 further models (`stage3.ensemble`; none when E = 1). Member m is
+/// fitted from its own seeded initialisation for `epochs_initial` epochs on a bootstrap
+/// resample, by trajectory, of the training part of D_RAND ∪ D_RL as stage 1 left it, with
+/// f_θ*'s normalizers (so features and deltas mean the same to every member). Deterministic
+/// (seed, member), so a resumed stage 3 refits the same members.
+pub fn ensemble<const H1: usize, const H2: usize>(
+    cfg: &Config,
+    st: &State,
+    d_rand: &[Traj],
+) -> anyhow::Result<Vec<Box<LearnedDynamics<H1, H2>>>> {
+    let s1 = &cfg.stage1;
+    let train: Vec<&Traj> = d_rand.iter().chain(&st.d_rl).filter(|t| !t.val).collect();
+    let held: Vec<&Traj> = d_rand.iter().chain(&st.d_rl).filter(|t| t.val).collect();
+    if train.is_empty() {
+        anyhow::bail!("stage 1 left no training trajectories for the ensemble");
+    }
+    let (vx, vy) = data::dynamics_arrays(held.iter().copied(), &st.input, &st.delta);
+    let val = Samples::new(vx, vy, FEATURES, STATE);
+    let members = cfg.stage3.ensemble.saturating_sub(1);
+    let nets = par_map(members, cfg.threads, |m| {
+        let m = (m + 1) as u64;
+        let mut rng = hcmpc_core::rng::ControlRng::seed_from_u64(derive(cfg.seed, "ens-boot", m, 0));
+        let n = train.len() as u32;
+        let boot = (0..n).map(|_| train[hcmpc_core::rng::below(&mut rng, n) as usize]);
+        let (x, y) = data::dynamics_arrays(boot, &st.input, &st.delta);
+        let samples = Samples::new(x, y, FEATURES, STATE);
+        let [h1, h2] = cfg.dynamics.hidden;
+        let mut net = Net::new(
+            &[FEATURES, h1, h2, STATE],
+            cfg.dynamics.activation.core(),
+            hcmpc_core::mlp::Activation::Identity,
+        );
+        net.init(&mut hcmpc_core::rng::ControlRng::seed_from_u64(derive(cfg.seed, "ens-init", m, 0)), 1.0);
+        let mut adam = Adam::new(net.len(), s1.learning_rate as f32);
+        let seed = derive(cfg.seed, "ens-fit", m, 0);
+        fit(&mut net, &mut adam, &samples, &val, s1.epochs_initial, s1.batch_size, seed, |_, _| {});
+        net
+    });
+    nets.into_iter()
+        .map(|net| {
+            let mut m = boxed_zeroed::<LearnedDynamics<H1, H2>>();
+            net.write_mlp(&mut m.net).map_err(|e| anyhow!("ensemble member: {e}"))?;
+            m.input = st.input.clone();
+            m.delta = st.delta.clone();
+            if !m.is_finite() {
+                anyhow::bail!("an ensemble member diverged (non-finite weights)");
+            }
+            Ok(m)
+        })
+        .collect()
+}
+
 /// Loads D_RAND from the run (or collects and stores it).
 pub fn d_rand(ctx: &Ctx<'_>) -> anyhow::Result<Vec<Traj>> {
     let p = ctx.dir.path("datasets/d_rand.bin");
@@ -463,6 +515,44 @@ mod tests {
                 let s = (col.iter().map(|v| (v - m).powi(2)).sum::<f64>() / col.len() as f64).sqrt();
                 assert!(m.abs() < 1e-4 && (s - 1.0).abs() < 1e-4, "column {i}: mean {m} std {s}");
             }
+        }
+    }
+
+    #[test]
+    fn ensemble_members_are_deterministic_distinct_and_learn_the_dynamics() {
+        let mut cfg = tiny();
+        cfg.stage1.epochs_initial = 200;
+        cfg.stage1.batch_size = 64;
+        cfg.stage3.ensemble = 1;
+        let d = collect_random(&cfg);
+        let st = initial_state(&cfg, &d).unwrap();
+        assert!(ensemble::<16, 16>(&cfg, &st, &d).unwrap().is_empty(), "E = 1: f_θ* alone");
+        cfg.stage3.ensemble = 3;
+        let a = ensemble::<16, 16>(&cfg, &st, &d).unwrap();
+        let b = ensemble::<16, 16>(&cfg, &st, &d).unwrap();
+        assert_eq!(a.len(), 2);
+        assert!(a.iter().zip(&b).all(|(x, y)| **x == **y), "same seed, same members");
+        assert!(a[0].net != a[1].net, "members differ (initialisation and bootstrap)");
+        let mut one = cfg.clone();
+        one.threads = 1;
+        let c = ensemble::<16, 16>(&one, &st, &d).unwrap();
+        assert!(a.iter().zip(&c).all(|(x, y)| **x == **y), "the thread count does not matter");
+        // Each member predicts held-out transitions far better than "no change".
+        let held: Vec<&Traj> = d.iter().filter(|t| t.val).collect();
+        for m in &a {
+            assert_eq!((&m.input, &m.delta), (&st.input, &st.delta), "f_θ*'s normalizers");
+            let (mut err, mut still) = (0.0f64, 0.0f64);
+            for tr in &held {
+                for t in 0..tr.len() {
+                    let s = ArmState::from_array(tr.states[t]);
+                    let p = m.predict(&s, &tr.actions[t]).to_array();
+                    for i in 0..4 {
+                        err += ((p[i] - tr.states[t + 1][i]) as f64).powi(2);
+                        still += ((tr.states[t][i] - tr.states[t + 1][i]) as f64).powi(2);
+                    }
+                }
+            }
+            assert!(err < 0.5 * still, "member error {err} vs no-change {still}");
         }
     }
 

@@ -308,3 +308,113 @@ fn bad_input_fails_naming_the_key_or_file_and_damages_nothing() {
     assert!(!o.status.success() && stderr(&o).contains("config.toml"), "{}", stderr(&o));
     let _ = std::fs::remove_dir_all(&runs);
 }
+
+#[test]
+fn baseline_command_needs_no_stages_resumes_and_keeps_costs_apart() {
+    let runs = scratch("baseline");
+    let base = |name: &str, extra: &[&str]| {
+        let mut a =
+            vec!["baseline", "--config", TINY, "--runs-dir", runs.to_str().unwrap(), "--name", name, "-q"];
+        a.extend_from_slice(extra);
+        run(&a)
+    };
+    let o = base("a", &["--violation-cost", "100"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = base("a", &[]); // the configuration's cost, 20, beside it
+    assert!(o.status.success(), "{}", stderr(&o));
+    let a = files(&runs.join("a"));
+    for f in [
+        "checkpoints/baseline_c100_iter002.ckpt",
+        "checkpoints/baseline_c20_iter002.ckpt",
+        "metrics/baseline_c100.csv",
+        "metrics/baseline_c20.csv",
+        "plots/baseline_c100.png",
+        "export/baseline_c100.blob",
+        "export/baseline_c20.blob",
+    ] {
+        assert!(a.contains_key(f), "missing {f}: {:?}", a.keys());
+    }
+    assert!(!a.keys().any(|k| k.starts_with("checkpoints/stage")), "the baseline ran a stage");
+    // The learner's return is the task return minus the cost of each violating step.
+    let csv = |k: &str| -> Vec<Vec<f64>> {
+        String::from_utf8(a[k].clone())
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect()
+    };
+    for (k, cost) in [("metrics/baseline_c100.csv", 100.0), ("metrics/baseline_c20.csv", 20.0)] {
+        let rows = csv(k);
+        assert_eq!(rows.len(), 2);
+        for r in rows {
+            // 2 episodes per iteration (tiny.toml).
+            assert!((r[4] - r[3] - cost * r[5] / 2.0).abs() < 1e-9, "{k}: {r:?}");
+        }
+    }
+    let blob = &a["export/baseline_c100.blob"];
+    let mut c = boxed_zeroed::<Controller<13, 16, 16, 16, 16>>();
+    *c = Controller::ZERO;
+    BlobView::new_checked(blob).unwrap().load_into(&mut c).unwrap();
+    // Killed after one checkpoint, then the same command: the same bytes as uninterrupted.
+    let o = base("k", &["--violation-cost", "100", "--stop-after", "1"]);
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    let o = base("k", &["--violation-cost", "100"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let k = files(&runs.join("k"));
+    for f in
+        ["metrics/baseline_c100.csv", "checkpoints/baseline_c100_iter002.ckpt", "export/baseline_c100.blob"]
+    {
+        assert!(k[f] == a[f], "resumed baseline: {f} differs");
+    }
+    for bad in ["--violation-cost=-1", "--violation-cost=nan"] {
+        let o = base("a", &[bad]);
+        assert!(!o.status.success());
+        assert!(stderr(&o).contains("--violation-cost"), "{}", stderr(&o));
+    }
+    assert_same(&a, &files(&runs.join("a")), "refused commands");
+    let _ = std::fs::remove_dir_all(&runs);
+}
+
+#[test]
+fn stage3_options_ensemble_per_step_delta_and_failure_weight_run_end_to_end() {
+    let runs = scratch("options");
+    let cfg = runs.join("options.toml");
+    let tiny = std::fs::read_to_string(TINY).unwrap();
+    std::fs::write(
+        &cfg,
+        tiny.replace(
+            "[stage3]\n",
+            "[stage3]\nensemble = 3\ndelta_calibration = \"p95\"\ndelta_per_step = true\nfailure_cost_weight = 2.0\n",
+        ),
+    )
+    .unwrap();
+    let go = |name: &str| {
+        run(&[
+            "pipeline",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--runs-dir",
+            runs.to_str().unwrap(),
+            "--name",
+            name,
+        ])
+    };
+    let o = go("a");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    // The schedule has one δ per horizon step (H = 5), never decreasing.
+    let line = out.lines().find(|l| l.starts_with("stage 3 (HCMPC)")).expect("stage-3 line");
+    assert!(line.contains("ensemble of 3"), "{line}");
+    let inner = &line[line.find('[').unwrap() + 1..line.find(']').unwrap()];
+    let layer: Vec<f64> = inner.split(',').map(|v| v.trim().parse().unwrap()).collect();
+    assert_eq!(layer.len(), 5, "{line}");
+    assert!(layer.windows(2).all(|w| w[0] <= w[1]) && layer[0] > 0.0, "{line}");
+    let config = std::fs::read_to_string(runs.join("a/config.toml")).unwrap();
+    assert!(config.contains("ensemble = 3") && config.contains("failure_cost_weight = 2.0"), "{config}");
+    // Deterministic with the ensemble too.
+    let o = go("b");
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_same(&files(&runs.join("a")), &files(&runs.join("b")), "second run with an ensemble");
+    let _ = std::fs::remove_dir_all(&runs);
+}

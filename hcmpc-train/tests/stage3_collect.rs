@@ -37,7 +37,7 @@ fn safe_interaction_has_no_actual_violation() {
     let (mut steps, mut violations) = (0, 0);
     for ep in 0..6u64 {
         env.reset(ep);
-        let e = hcmpc_episode(&mut env, 100 + ep, &s, &*c, None, &mut *ws).unwrap();
+        let e = hcmpc_episode(&mut env, 100 + ep, &s, &*c, &[], None, &mut *ws).unwrap();
         steps += e.samples;
         violations += e.violations();
         assert!(e.steps.iter().all(|r| r.raw_action.iter().all(|a| a.is_finite())));
@@ -56,9 +56,9 @@ fn same_seeds_same_episode() {
     let mut env = ReachEnv::new(TaskConfig::default()).unwrap();
     let s = sampler(0.003, 1);
     env.reset(3);
-    let a = hcmpc_episode(&mut env, 4, &s, &*c, None, &mut *ws).unwrap();
+    let a = hcmpc_episode(&mut env, 4, &s, &*c, &[], None, &mut *ws).unwrap();
     env.reset(3);
-    let b = hcmpc_episode(&mut env, 4, &s, &*c, None, &mut *ws).unwrap();
+    let b = hcmpc_episode(&mut env, 4, &s, &*c, &[], None, &mut *ws).unwrap();
     assert_eq!(a, b);
 }
 
@@ -77,7 +77,7 @@ fn no_safe_trajectory_fails_with_the_failure_cost() {
     env.reset_to(scenario.clone());
     let d0 = env.distance();
     let s = sampler(0.003, 3);
-    let e = hcmpc_episode(&mut env, 5, &s, &*c, None, &mut *ws).unwrap();
+    let e = hcmpc_episode(&mut env, 5, &s, &*c, &[], None, &mut *ws).unwrap();
     assert!(e.failed, "nothing is safe from this start");
     assert_eq!(e.samples, 0, "the arm is not moved into the obstacle");
     assert_eq!(e.violations(), 0);
@@ -86,6 +86,24 @@ fn no_safe_trajectory_fails_with_the_failure_cost() {
     // d_failure = n_remaining x d_dist with all 50 steps remaining.
     assert_eq!(e.steps.len(), 1);
     assert!((e.ret() - (-(50.0 * d0))).abs() < 1e-9, "return {} vs {}", e.ret(), -50.0 * d0);
+}
+
+#[test]
+fn the_failure_cost_has_its_configured_weight() {
+    let c = controller(3);
+    let mut ws = boxed::<Ws>();
+    let mut reward = hcmpc_train::task::RewardParams::default();
+    reward.failure_weight = 2.5;
+    let mut env = ReachEnv::new(TaskConfig { reward, ..TaskConfig::default() }).unwrap();
+    env.reset_to(Scenario {
+        goal: [0.0, 0.18],
+        obstacles: vec![Obstacle { x: 0.21, y: 0.045, radius: 0.03 }],
+        start: ArmState::new(0.0, 0.0, 30.0, 0.0),
+    });
+    let d0 = env.distance();
+    let e = hcmpc_episode(&mut env, 5, &sampler(0.003, 3), &*c, &[], None, &mut *ws).unwrap();
+    assert!(e.failed);
+    assert!((e.ret() - (-2.5 * 50.0 * d0)).abs() < 1e-9, "return {} vs {}", e.ret(), -2.5 * 50.0 * d0);
 }
 
 #[test]

@@ -30,7 +30,8 @@ fn config() -> Config {
 #[test]
 fn hcmpc_iterations_are_safe_bounded_by_the_trust_region_and_resumable() {
     let cfg = config();
-    let mut tr = Trainer::<8, 8, 16, 16>::new(&cfg, Method::Hcmpc, controller(1), cfg.stage3.delta).unwrap();
+    let mut tr =
+        Trainer::<8, 8, 16, 16>::new(&cfg, Method::Hcmpc, controller(1), &[cfg.stage3.delta]).unwrap();
     let mut st = tr.initial(&cfg, 1000);
     assert_eq!((st.samples, st.rho), (1000, 0.3));
     let mut snapshot: Option<State> = None;
@@ -60,7 +61,8 @@ fn hcmpc_iterations_are_safe_bounded_by_the_trust_region_and_resumable() {
     // Resuming from the first checkpoint reproduces the rest bit for bit.
     let mut resumed = snapshot.unwrap();
     assert_eq!(resumed, State { rows: st.rows[..1].to_vec(), ..resumed.clone() });
-    let mut tr2 = Trainer::<8, 8, 16, 16>::new(&cfg, Method::Hcmpc, controller(1), cfg.stage3.delta).unwrap();
+    let mut tr2 =
+        Trainer::<8, 8, 16, 16>::new(&cfg, Method::Hcmpc, controller(1), &[cfg.stage3.delta]).unwrap();
     while resumed.iter < cfg.stage3.iterations {
         tr2.iteration(&mut resumed).unwrap();
     }
@@ -73,7 +75,7 @@ fn trpo_baseline_starts_random_and_pays_for_violations() {
     cfg.policy.std = [3.0, 3.0];
     cfg.stage3.episodes_per_iter = 12;
     let mut tr =
-        Trainer::<8, 8, 16, 16>::new(&cfg, Method::Trpo { violation_cost: 100.0 }, controller(2), 0.003)
+        Trainer::<8, 8, 16, 16>::new(&cfg, Method::Trpo { violation_cost: 100.0 }, controller(2), &[0.003])
             .unwrap();
     let mut st = tr.initial(&cfg, 1000);
     assert_eq!((st.samples, st.rho), (0, 0.0), "TRPO counts its own samples only");
@@ -90,7 +92,8 @@ fn learnable_log_std_moves_sigma_inside_the_trust_region() {
     let mut cfg = config();
     cfg.stage3.learn_std = true;
     cfg.stage3.iterations = 2;
-    let mut tr = Trainer::<8, 8, 16, 16>::new(&cfg, Method::Hcmpc, controller(3), cfg.stage3.delta).unwrap();
+    let mut tr =
+        Trainer::<8, 8, 16, 16>::new(&cfg, Method::Hcmpc, controller(3), &[cfg.stage3.delta]).unwrap();
     let mut st = tr.initial(&cfg, 0);
     for _ in 0..2 {
         let before = st.clone();
@@ -105,4 +108,41 @@ fn learnable_log_std_moves_sigma_inside_the_trust_region() {
     assert_eq!(r0[16], 0.6_f64.ln().exp(), "iteration 1 samples with policy.std");
     assert!(r1[16] != r0[16] || r1[17] != r0[17], "σ was learned: {:?} {:?}", &r0[16..], &r1[16..]);
     assert_eq!(st.violations, 0);
+}
+
+#[test]
+fn ensemble_members_reach_the_sampler_and_never_cost_safety() {
+    let mut cfg = config();
+    cfg.stage3.iterations = 1;
+    cfg.stage3.rho = 0.0;
+    // Members: f_θ* with joint 1 turning `bias` rad more per step (member m: m · bias).
+    let run = |members: usize, bias: f32| {
+        let mut tr =
+            Trainer::<8, 8, 16, 16>::new(&cfg, Method::Hcmpc, controller(4), &[cfg.stage3.delta]).unwrap();
+        let base = controller(4);
+        tr.set_members(
+            (1..=members)
+                .map(|m| {
+                    let mut d = common::boxed::<hcmpc_core::dynamics::LearnedDynamics<8, 8>>();
+                    (*d).clone_from(&base.dynamics);
+                    d.net.l3.bias[0] += bias * m as f32;
+                    d
+                })
+                .collect(),
+        );
+        let mut st = tr.initial(&cfg, 0);
+        let eps = tr.collect(&st).unwrap();
+        tr.iteration(&mut st).unwrap();
+        (st.violations, st.rows[0][2], eps)
+    };
+    let (v0, n0, e0) = run(0, 0.0);
+    let (v2, n2, e2) = run(2, 0.05);
+    assert_eq!((v0, v2), (0, 0), "actual violations");
+    assert!(n0 > 0.0 && n2 > 0.0);
+    assert!(e0 != e2, "the members changed no decision");
+    // A member predicting absurd motion (3e38 rad per step) vetoes everything: each episode
+    // fails at once.
+    let (v, n, eps) = run(1, 3e38);
+    assert_eq!((v, n), (0, 0.0));
+    assert!(eps.iter().all(|e| e.failed && e.samples == 0));
 }

@@ -39,6 +39,9 @@ enum Command {
     /// Stage 3 only, on a run whose stages 1-2 are complete: HCMPC with TRPO (Alg. 2).
     #[command(alias = "stage3")]
     Hcmpc(train::Args),
+    /// The baseline of fig. 3.9-3.10 alone: TRPO from a random initialisation with a cost per
+    /// violating step, on the run's task and seed (needs no stage 1 or 2).
+    Baseline(train::BaselineArgs),
     /// A thesis experiment (fig. 3.2-3.10) over trials in parallel: per-trial CSV, mean/std
     /// CSV, plots with std bands, a report of the thesis' claims beside the measurements.
     Experiment(experiment::Args),
@@ -57,6 +60,7 @@ pub fn run(cli: Cli) -> anyhow::Result<std::process::ExitCode> {
         Command::Imitate(a) => train::run(a, Stages::Imitate),
         Command::Export(a) => train::run(a, Stages::Export),
         Command::Hcmpc(a) => train::run(a, Stages::Hcmpc),
+        Command::Baseline(a) => train::baseline(a),
         Command::Experiment(a) => ok(experiment::run(a)),
         Command::Merge(a) => ok(experiment::merge(a)),
     }

@@ -1,4 +1,5 @@
-//! `hcmpc-train pipeline | model | imitate | export`: the training stages on a run directory.
+//! `hcmpc-train pipeline | model | imitate | export | hcmpc | baseline`: the training stages,
+//! and the TRPO baseline, on a run directory.
 
 use anyhow::bail;
 use hcmpc_train::config::{Config, Profile};
@@ -45,8 +46,38 @@ fn resolve(a: &Args) -> anyhow::Result<Config> {
     Ok(cfg)
 }
 
+#[derive(clap::Args, Debug)]
+pub struct BaselineArgs {
+    #[command(flatten)]
+    run: Args,
+    /// Cost per violating step [default: the configuration's `stage3.violation_cost`]; each
+    /// cost has its own files (`metrics/baseline_c20.csv`, …) in the run.
+    #[arg(long)]
+    violation_cost: Option<f64>,
+}
+
+/// What a command does on its run directory.
+#[derive(Clone, Copy, Debug)]
+enum Job {
+    Stages(Stages),
+    Baseline(Option<f64>),
+}
+
 /// Runs `which` stages; returns the process exit code (3 after the stop hook).
 pub fn run(a: Args, which: Stages) -> anyhow::Result<std::process::ExitCode> {
+    run_job(a, Job::Stages(which))
+}
+
+/// Runs the TRPO + violation-cost baseline (no stage 1 or 2 needed).
+pub fn baseline(a: BaselineArgs) -> anyhow::Result<std::process::ExitCode> {
+    run_job(a.run, Job::Baseline(a.violation_cost))
+}
+
+fn run_job(a: Args, job: Job) -> anyhow::Result<std::process::ExitCode> {
+    let creates = match job {
+        Job::Stages(w) => matches!(w, Stages::All | Stages::Base | Stages::Model),
+        Job::Baseline(_) => true,
+    };
     let (dir, cfg) = match &a.run {
         Some(d) => {
             let dir = RunDir::new(d);
@@ -61,7 +92,7 @@ pub fn run(a: Args, which: Stages) -> anyhow::Result<std::process::ExitCode> {
             }
             let dir = RunDir::new(a.runs_dir.join(&name));
             let exists = dir.config().exists();
-            if !exists && !matches!(which, Stages::All | Stages::Base | Stages::Model) {
+            if !exists && !creates {
                 bail!(
                     "{}: no such run; create it with `hcmpc-train pipeline` (or `model`)",
                     dir.root.display()
@@ -75,10 +106,17 @@ pub fn run(a: Args, which: Stages) -> anyhow::Result<std::process::ExitCode> {
     ctx.verbose = !a.quiet;
     ctx.stop_after = a.stop_after;
     let t0 = std::time::Instant::now();
-    match pipeline::run(&mut ctx, which) {
+    let (result, label) = match job {
+        Job::Stages(w) => (pipeline::run(&mut ctx, w), format!("{w:?}").to_lowercase()),
+        Job::Baseline(c) => {
+            let cost = c.unwrap_or(cfg.stage3.violation_cost);
+            (pipeline::baseline(&mut ctx, cost), hcmpc_train::stage3::run::baseline_name(cost))
+        }
+    };
+    match result {
         Ok(()) => {
             let secs = t0.elapsed().as_secs_f64();
-            ctx.time(&format!("{which:?}").to_lowercase(), secs)?;
+            ctx.time(&label, secs)?;
             ctx.say(&format!("done in {secs:.1} s: {}", dir.root.display()));
             Ok(std::process::ExitCode::SUCCESS)
         }

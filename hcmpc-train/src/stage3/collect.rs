@@ -6,6 +6,7 @@
 
 use hcmpc_core::arm::{ArmState as CoreState, Obstacle as CoreObstacle};
 use hcmpc_core::controller::Controller;
+use hcmpc_core::dynamics::LearnedDynamics;
 use hcmpc_core::planner::{Rollouts, SafeSampler, Status};
 use hcmpc_core::policy::{GaussianPolicy, PolicyStd, Task, sample_gaussian};
 use hcmpc_core::rng::{ControlRng, SeedableRng};
@@ -42,6 +43,8 @@ pub struct Episode<const O: usize> {
     pub failed: bool,
     /// Resampling rounds used over the episode (beyond the first sampling of each step).
     pub resample_rounds: u32,
+    /// Imagined trajectories the filter rejected over the episode.
+    pub rejected: u64,
     /// Environment steps consumed (samples).
     pub samples: u32,
 }
@@ -76,7 +79,8 @@ fn core_world(env: &ReachEnv) -> Result<([f32; 2], Vec<CoreObstacle>), String> {
     Ok(([sc.goal[0] as f32, sc.goal[1] as f32], obstacles))
 }
 
-/// One HCMPC episode from `env`'s current (freshly reset) state; `rng_seed` seeds the sampler.
+/// One HCMPC episode from `env`'s current (freshly reset) state; `rng_seed` seeds the sampler;
+/// `members` are the ensemble's further models (empty: f_θ* alone).
 #[allow(clippy::too_many_arguments)]
 pub fn hcmpc_episode<
     const O: usize,
@@ -91,6 +95,7 @@ pub fn hcmpc_episode<
     rng_seed: u64,
     sampler: &SafeSampler,
     controller: &Controller<O, H1, H2, P1, P2>,
+    members: &[&LearnedDynamics<H1, H2>],
     primary: Option<&GaussianPolicy<O, P1, P2>>,
     ws: &mut Rollouts<K, H>,
 ) -> Result<Episode<O>, String> {
@@ -101,8 +106,11 @@ pub fn hcmpc_episode<
     while !env.is_done() {
         let s = core_state(env);
         let obs = controller.policy.observation(&controller.geometry, &s, &task);
-        let d = sampler.step(controller, primary, &s, &task, &mut rng, ws).map_err(|e| e.to_string())?;
+        let d = sampler
+            .step_ensemble(controller, members, primary, &s, &task, &mut rng, ws)
+            .map_err(|e| e.to_string())?;
         ep.resample_rounds += d.telemetry.rounds.saturating_sub(1);
+        ep.rejected += d.telemetry.rejected as u64;
         match d.status {
             Status::Safe(ch) => {
                 let st = env.step([d.action[0] as f64, d.action[1] as f64]);

@@ -4,7 +4,7 @@
 //! one non-reproducible file), `plots/stage3.png`, the final π_TRPO exported as
 //! `export/hcmpc.blob` and a section of `report.md`.
 
-use super::train::{self, Method, State, Trainer};
+use super::train::{self, Method, State};
 use crate::config::Config;
 use crate::report::{self, Series};
 use crate::run::{Ctx, RunDir, write_atomic};
@@ -37,10 +37,10 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     c: &Controller<13, H1, H2, P1, P2>,
 ) -> anyhow::Result<State> {
     let cfg = ctx.cfg;
-    let delta = train::effective_delta(cfg, Some(s1));
     let mut ctl = crate::nn::boxed_zeroed::<Controller<13, H1, H2, P1, P2>>();
     (*ctl).clone_from(c);
-    let mut tr = Trainer::<H1, H2, P1, P2>::new(cfg, Method::Hcmpc, ctl, delta)?;
+    let mut tr = train::for_run::<H1, H2, P1, P2>(cfg, Method::Hcmpc, ctl, s1, &stage1::d_rand(ctx)?)?;
+    let layer = tr.layer().schedule().to_vec();
     let mut st = match load_latest(ctx.dir)? {
         Some(s) if s.iter > cfg.stage3.iterations => {
             bail!("stage-3 checkpoint of iteration {} exceeds stage3.iterations", s.iter)
@@ -50,10 +50,11 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     };
     if st.iter < cfg.stage3.iterations {
         ctx.say(&format!(
-            "stage 3 (HCMPC): δ = {delta:.4} m, K {}, H {}, N_r {}, std {:?}, δ_TRPO {}",
+            "stage 3 (HCMPC): δ = {layer:.4?} m, K {}, H {}, N_r {}, ensemble of {}, std {:?}, δ_TRPO {}",
             cfg.stage3.candidates,
             cfg.stage3.horizon,
             cfg.stage3.resample_rounds,
+            cfg.stage3.ensemble,
             cfg.policy.std,
             cfg.stage3.max_kl
         ));
@@ -87,6 +88,115 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     out.check().map_err(|e| anyhow!("the stage-3 controller is not valid: {e:?}"))?;
     write_atomic(&ctx.dir.path("export/hcmpc.blob"), &crate::export::blob(&out)?)?;
     Ok(st)
+}
+
+/// File stem of the baseline with violation cost `cost`: `baseline_c20`, `baseline_c100`.
+pub fn baseline_name(cost: f64) -> String {
+    format!("baseline_c{cost}")
+}
+
+/// The TRPO + violation-cost baseline (fig. 3.9-3.10) on a run directory: TRPO from a random
+/// initialisation, the policy acting alone on the run's task and seed, `cost` per violating
+/// step. Needs no stage 1 or 2. Checkpoints `checkpoints/baseline_cC_iterNNN.ckpt` after
+/// every iteration (resumable bit for bit), `metrics/baseline_cC.csv` ([`train::COLUMNS`]),
+/// `plots/baseline_cC.png`, and the learned policy as `export/baseline_cC.blob`.
+pub fn baseline<const P1: usize, const P2: usize>(ctx: &mut Ctx<'_>, cost: f64) -> anyhow::Result<State> {
+    let cfg = ctx.cfg;
+    if !(cost.is_finite() && cost >= 0.0) {
+        bail!("--violation-cost must be finite and >= 0, got {cost}");
+    }
+    let method = Method::Trpo { violation_cost: cost };
+    let name = baseline_name(cost);
+    let c = baseline_controller::<P1, P2>(cfg);
+    let mut tr = train::Trainer::<16, 16, P1, P2>::new(cfg, method, c, &[cfg.stage3.delta])?;
+    let mut st = match ctx.dir.latest(&format!("{name}_iter"))? {
+        Some((_, p)) => {
+            let bytes = ctx.dir.read(&p)?;
+            State::decode(&bytes, method).map_err(|e| anyhow!("{}: {e}", p.display()))?
+        }
+        None => tr.initial(cfg, 0),
+    };
+    if st.iter > cfg.stage3.iterations {
+        bail!("{name} checkpoint of iteration {} exceeds stage3.iterations", st.iter);
+    }
+    if st.iter < cfg.stage3.iterations {
+        ctx.say(&format!(
+            "baseline: TRPO + violation cost {cost}, std {:?}, δ_TRPO {}, {} iterations of {} episodes",
+            cfg.policy.std, cfg.stage3.max_kl, cfg.stage3.iterations, cfg.stage3.episodes_per_iter
+        ));
+    }
+    let bar = ctx.bar(cfg.stage3.iterations, &name);
+    bar.set_position(st.iter as u64);
+    while st.iter < cfg.stage3.iterations {
+        let t0 = std::time::Instant::now();
+        tr.iteration(&mut st)?;
+        let secs = t0.elapsed().as_secs_f64();
+        ctx.commit(
+            &format!("{name}_iter{:03}", st.iter),
+            &st.encode(method),
+            &format!("{name}_iter{}", st.iter),
+            secs,
+        )?;
+        bar.inc(1);
+        let r = st.rows.last().expect("a row per iteration");
+        ctx.say(&format!(
+            "{name} iter {:>3}: return {:>8.3} (task {:>8.3}), violations {}, samples {}",
+            st.iter, r[3], r[4], r[5], st.samples
+        ));
+        write_baseline_outputs(ctx.dir, &name, &st)?;
+    }
+    bar.finish_and_clear();
+    write_baseline_outputs(ctx.dir, &name, &st)?;
+    let mut out = baseline_controller::<P1, P2>(cfg);
+    st.net.write_mlp(&mut out.policy.mean).map_err(|e| anyhow!("baseline policy: {e}"))?;
+    out.check().map_err(|e| anyhow!("the baseline controller is not valid: {e:?}"))?;
+    write_atomic(&ctx.dir.path(&format!("export/{name}.blob")), &crate::export::blob(&*out)?)?;
+    Ok(st)
+}
+
+/// The baseline's dynamics slot is never used: the smallest compiled size holds it.
+type BaselineController<const P1: usize, const P2: usize> = Controller<13, 16, 16, P1, P2>;
+
+/// The baseline's controller: the policy layout of the configuration (weights come from
+/// TRPO), the task's arm, no model.
+fn baseline_controller<const P1: usize, const P2: usize>(cfg: &Config) -> Box<BaselineController<P1, P2>> {
+    let task = crate::episodes::task_config(cfg);
+    let mut c = crate::nn::boxed_zeroed::<BaselineController<P1, P2>>();
+    *c = BaselineController::ZERO;
+    c.policy.obs = hcmpc_core::policy::ObservationKind::Reacher13;
+    c.policy.mean.hidden = cfg.policy.activation.core();
+    c.policy.mean.output = cfg.policy.output_activation.core();
+    c.policy_std = cfg.policy.std.map(|s| s as f32);
+    c.geometry = crate::episodes::core_geometry(&task);
+    c.dt = task.arm.env_dt() as f32;
+    c
+}
+
+fn write_baseline_outputs(dir: &RunDir, name: &str, st: &State) -> anyhow::Result<()> {
+    write_atomic(
+        &dir.path(&format!("metrics/{name}.csv")),
+        report::csv(&train::COLUMNS, st.rows.clone()).as_bytes(),
+    )?;
+    let col = |y: usize| st.rows.iter().map(|r| (r[1], r[y])).collect::<Vec<_>>();
+    report::plot(
+        &dir.path(&format!("plots/{name}.png")),
+        (1200, 400),
+        2,
+        &[
+            (
+                format!("{name}: average return"),
+                "environment samples",
+                "return",
+                vec![Series::line("with cost", BLUE, col(3)), Series::line("task only", GREEN, col(4))],
+            ),
+            (
+                format!("{name}: actual violations"),
+                "environment samples",
+                "violating steps / iteration",
+                vec![Series::line("actual", RED, col(5))],
+            ),
+        ],
+    )
 }
 
 /// Metrics CSV and plot from the state.

@@ -16,6 +16,7 @@ use crate::task::{ReachEnv, TaskConfig};
 use crate::trpo::baseline::LinearFeatureBaseline;
 use anyhow::anyhow;
 use hcmpc_core::controller::Controller;
+use hcmpc_core::dynamics::LearnedDynamics;
 use hcmpc_core::norm::Normalizer;
 use hcmpc_core::planner::{Evaluation, SafeSampler, SafeSamplerConfig};
 use hcmpc_core::policy::{GaussianPolicy, PolicyStd};
@@ -163,6 +164,46 @@ pub fn effective_delta(cfg: &Config, s1: Option<&crate::stage1::State>) -> f64 {
         .max(0.0)
 }
 
+/// Stage 3's boundary layer δ_1 … δ_n, m: [`effective_delta`] alone, or with
+/// `stage3.delta_per_step` and a calibration, step i's percentile for i = 1 … H (as far as
+/// stage 1 measured), made non-decreasing (a later state is never held to less than an
+/// earlier one, and the motion into ŝ_{t+i}, held to δ_i, gets the larger of its ends).
+pub fn effective_layer(cfg: &Config, s1: Option<&crate::stage1::State>) -> Vec<f64> {
+    use crate::config::DeltaCalibration as D;
+    let col = match cfg.stage3.delta_calibration {
+        _ if !cfg.stage3.delta_per_step => return vec![effective_delta(cfg, s1)],
+        D::Off => return vec![cfg.stage3.delta],
+        D::P95 => 3,
+        D::P99 => 4,
+    };
+    let Some(s1) = s1 else { return vec![cfg.stage3.delta] };
+    let last = s1.iter as f64;
+    let mut layer = Vec::new();
+    for i in 1..=cfg.stage3.horizon {
+        let Some(r) = s1.errors_mpc.iter().find(|r| r[0] == last && r[1] == i as f64) else { break };
+        let prev = layer.last().copied().unwrap_or(0.0);
+        layer.push(if r[col] > prev { r[col] } else { prev });
+    }
+    if layer.is_empty() { vec![cfg.stage3.delta] } else { layer }
+}
+
+/// The learner of a run after stage 1: its boundary layer ([`effective_layer`]) and, for
+/// HCMPC with `stage3.ensemble` > 1, the ensemble's further models
+/// ([`crate::stage1::ensemble`], fitted on `d_rand` and stage 1's D_RL).
+pub fn for_run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    cfg: &Config,
+    method: Method,
+    controller: Box<Controller<OBS, H1, H2, P1, P2>>,
+    s1: &crate::stage1::State,
+    d_rand: &[crate::data::Traj],
+) -> anyhow::Result<Trainer<H1, H2, P1, P2>> {
+    let mut tr = Trainer::new(cfg, method, controller, &effective_layer(cfg, Some(s1)))?;
+    if method == Method::Hcmpc && cfg.stage3.ensemble > 1 {
+        tr.set_members(crate::stage1::ensemble::<H1, H2>(cfg, s1, d_rand)?);
+    }
+    Ok(tr)
+}
+
 /// One learner on one task, ready to iterate.
 pub struct Trainer<const H1: usize, const H2: usize, const P1: usize, const P2: usize> {
     pub method: Method,
@@ -170,6 +211,8 @@ pub struct Trainer<const H1: usize, const H2: usize, const P1: usize, const P2: 
     controller: Box<Controller<OBS, H1, H2, P1, P2>>,
     /// π_primary = π_φ* (fixed).
     primary: Option<Box<GaussianPolicy<OBS, P1, P2>>>,
+    /// Further dynamics models every trajectory must also be safe under (`stage3.ensemble`).
+    members: Vec<Box<LearnedDynamics<H1, H2>>>,
     sampler: SafeSampler,
     task: TaskConfig,
     settings: Settings,
@@ -183,12 +226,12 @@ pub struct Trainer<const H1: usize, const H2: usize, const P1: usize, const P2: 
 
 impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer<H1, H2, P1, P2> {
     /// `controller` holds f_θ* and π_φ* (HCMPC) or only the dynamics slot it ignores (TRPO);
-    /// `delta` is stage 3's δ, m.
+    /// `layer` is stage 3's δ, m: one value, or one per horizon step ([`effective_layer`]).
     pub fn new(
         cfg: &Config,
         method: Method,
         controller: Box<Controller<OBS, H1, H2, P1, P2>>,
-        delta: f64,
+        layer: &[f64],
     ) -> anyhow::Result<Self> {
         let s3 = &cfg.stage3;
         let std =
@@ -197,7 +240,8 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
             candidates: s3.candidates,
             horizon: s3.horizon,
             resample_rounds: s3.resample_rounds,
-            layer: BoundaryLayer::new(delta as f32).map_err(|e| anyhow!("stage3.delta {delta}: {e:?}"))?,
+            layer: BoundaryLayer::per_step(&layer.iter().map(|d| *d as f32).collect::<Vec<_>>())
+                .map_err(|e| anyhow!("stage 3 boundary layer {layer:?}: {e:?}"))?,
             sweep: SweepConfig::DEFAULT,
             std,
             rho: s3.rho as f32,
@@ -209,7 +253,8 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
         })
         .map_err(|e| anyhow!("stage 3 sampler: {e:?}"))?;
         let mut task = crate::episodes::task_config(cfg);
-        task.delta = delta;
+        // Ground-truth boundary violations: against δ_1, what each executed state was held to.
+        task.delta = layer.first().copied().unwrap_or(cfg.stage3.delta);
         let primary = match method {
             Method::Hcmpc => Some(Box::new(controller.policy.clone())),
             Method::Trpo { .. } => None,
@@ -218,6 +263,7 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
             method,
             controller,
             primary,
+            members: Vec::new(),
             sampler,
             task,
             settings: Settings::new(
@@ -271,6 +317,16 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
         }
     }
 
+    /// Sets the further models of the ensemble (HCMPC; none by default).
+    pub fn set_members(&mut self, members: Vec<Box<LearnedDynamics<H1, H2>>>) {
+        self.members = members;
+    }
+
+    /// The boundary layer the sampler uses.
+    pub fn layer(&self) -> &BoundaryLayer {
+        &self.sampler.config().layer
+    }
+
     /// The task the episodes run on (δ set).
     pub fn task(&self) -> &TaskConfig {
         &self.task
@@ -290,6 +346,8 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
         let it = st.iter as u64;
         let (ctl, sampler, primary, task, method, std) =
             (&*self.controller, &self.sampler, self.primary.as_deref(), &self.task, self.method, &self.std);
+        let members: Vec<&LearnedDynamics<H1, H2>> = self.members.iter().map(|m| &**m).collect();
+        let members = &members[..];
         let seed = self.seed;
         let eps = par_map(self.episodes, self.threads, |e| -> Result<Episode<OBS>, String> {
             let mut env = ReachEnv::new(task.clone())?;
@@ -298,7 +356,7 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
             match method {
                 Method::Hcmpc => {
                     let mut ws = boxed_zeroed::<Workspace>();
-                    hcmpc_episode(&mut env, rng, sampler, ctl, primary, &mut ws)
+                    hcmpc_episode(&mut env, rng, sampler, ctl, members, primary, &mut ws)
                 }
                 Method::Trpo { violation_cost } => policy_episode(&mut env, rng, ctl, std, violation_cost),
             }
@@ -403,5 +461,38 @@ mod tests {
         assert_eq!(effective_delta(&cfg, Some(&s1)), 0.005);
         cfg.stage3.delta_calibration = DeltaCalibration::P99;
         assert_eq!(effective_delta(&cfg, Some(&s1)), 0.007);
+    }
+
+    #[test]
+    fn a_per_step_layer_takes_each_steps_percentile_never_decreasing() {
+        let mut cfg = Config::profile(Profile::Embedded);
+        cfg.stage3.horizon = 4;
+        let s1 = stage1_with_errors(vec![
+            [1.0, 1.0, 0.0, 0.9, 0.9, 0.0, 0.0, 0.0],
+            [2.0, 1.0, 0.0, 0.002, 0.004, 0.0, 0.0, 0.0],
+            [2.0, 2.0, 0.0, 0.005, 0.007, 0.0, 0.0, 0.0],
+            [2.0, 3.0, 0.0, 0.004, 0.009, 0.0, 0.0, 0.0],
+            [2.0, 4.0, 0.0, 0.011, 0.012, 0.0, 0.0, 0.0],
+            [2.0, 5.0, 0.0, 0.5, 0.5, 0.0, 0.0, 0.0],
+        ]);
+        assert_eq!(effective_layer(&cfg, Some(&s1)), vec![cfg.stage3.delta], "constant by default");
+        cfg.stage3.delta_calibration = DeltaCalibration::P95;
+        assert_eq!(effective_layer(&cfg, Some(&s1)), vec![0.011], "the horizon's largest");
+        cfg.stage3.delta_per_step = true;
+        // Step 3's 0.004 is held at step 2's 0.005; step 5 is beyond H.
+        assert_eq!(effective_layer(&cfg, Some(&s1)), vec![0.002, 0.005, 0.005, 0.011]);
+        cfg.stage3.delta_calibration = DeltaCalibration::P99;
+        assert_eq!(effective_layer(&cfg, Some(&s1)), vec![0.004, 0.007, 0.009, 0.012]);
+        assert_eq!(effective_layer(&cfg, None), vec![cfg.stage3.delta], "no stage 1: the configured δ");
+        // The trainer's sampler gets exactly this schedule.
+        let c = crate::nn::boxed_zeroed::<Controller<OBS, 16, 16, 16, 16>>();
+        let mut c2 = c;
+        *c2 = Controller::ZERO;
+        c2.policy.obs = hcmpc_core::policy::ObservationKind::Reacher13;
+        cfg.policy.hidden = [16, 16];
+        let layer = effective_layer(&cfg, Some(&s1));
+        let tr = Trainer::<16, 16, 16, 16>::new(&cfg, Method::Hcmpc, c2, &layer).unwrap();
+        assert_eq!(tr.layer().schedule(), &[0.004f32, 0.007, 0.009, 0.012][..]);
+        assert_eq!(tr.task().delta, 0.004);
     }
 }

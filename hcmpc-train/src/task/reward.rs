@@ -15,11 +15,13 @@ pub struct RewardParams {
     /// Control cost weight on `|a|^2` of the action as given (Reacher-v5 uses 0.1; the
     /// thesis' reward has none, hence 0 by default).
     pub ctrl_weight: f64,
+    /// Weight w of the failure cost `d_failure = w · n_remaining · d_dist` (appendix A.1: 1).
+    pub failure_weight: f64,
 }
 
 impl Default for RewardParams {
     fn default() -> Self {
-        Self { dist_weight: 1.0, prox_radius: 0.02, prox_bonus: 0.05, ctrl_weight: 0.0 }
+        Self { dist_weight: 1.0, prox_radius: 0.02, prox_bonus: 0.05, ctrl_weight: 0.0, failure_weight: 1.0 }
     }
 }
 
@@ -32,7 +34,7 @@ pub struct RewardTerms {
     pub prox: f64,
     /// Control cost paid.
     pub ctrl: f64,
-    /// `d_failure = n_remaining * d_dist` on the failing transition, else 0.
+    /// `d_failure = w · n_remaining · d_dist` on the failing transition, else 0.
     pub failure: f64,
 }
 
@@ -55,9 +57,14 @@ impl RewardParams {
     }
 
     /// Terms of "learning from failure": no safe trajectory was found at distance `dist` with
-    /// `n_remaining` steps left, so the episode ends and pays `n_remaining * d_dist` at once
+    /// `n_remaining` steps left, so the episode ends and pays `w · n_remaining · d_dist` at once
     /// (no action is taken, so no distance, bonus or control term besides).
     pub fn failure_terms(&self, dist: f64, n_remaining: usize) -> RewardTerms {
-        RewardTerms { dist: 0.0, prox: 0.0, ctrl: 0.0, failure: n_remaining as f64 * dist }
+        RewardTerms {
+            dist: 0.0,
+            prox: 0.0,
+            ctrl: 0.0,
+            failure: self.failure_weight * n_remaining as f64 * dist,
+        }
     }
 }
