@@ -48,10 +48,15 @@ pub struct Variant {
     pub max_kl: f64,
     /// Stage-3 iterations.
     pub iterations: usize,
+    /// E: dynamics models of the safety check (`stage3.ensemble`).
+    pub ensemble: usize,
+    /// δ per horizon step from stage 1's p95 error (`stage3.delta_per_step`) instead of `delta`.
+    pub per_step: bool,
 }
 
 /// The experiment names.
-pub const NAMES: [&str; 6] = ["std", "boundary-layer", "std-vs-delta", "failure", "step-size", "vs-trpo"];
+pub const NAMES: [&str; 7] =
+    ["std", "boundary-layer", "std-vs-delta", "failure", "step-size", "vs-trpo", "model-uncertainty"];
 
 /// Iteration counts an experiment runs with.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -73,6 +78,8 @@ pub fn variants(name: &str, cfg: &Config, len: Lengths) -> anyhow::Result<Vec<Va
         delta,
         max_kl,
         iterations: len.hcmpc,
+        ensemble: 1,
+        per_step: false,
     };
     let relabel = |mut v: Variant, label: String| {
         v.label = label;
@@ -115,9 +122,31 @@ pub fn variants(name: &str, cfg: &Config, len: Lengths) -> anyhow::Result<Vec<Va
                     delta: s3.delta,
                     max_kl: s3.max_kl,
                     iterations: len.trpo,
+                    ensemble: 1,
+                    per_step: false,
                 });
             }
             v
+        }
+        // Beyond the thesis: what covers model error, δ, an ensemble (its future work), or a
+        // calibrated per-step δ; at the configuration's std and δ_TRPO.
+        "model-uncertainty" => {
+            let (std, d, kl) = (cfg.policy.std[0], s3.delta, s3.max_kl);
+            let ens = |mut v: Variant, e: usize| {
+                v.name = format!("{}_ens{e}", v.name);
+                v.ensemble = e;
+                v
+            };
+            let mut step = h(std, d, kl);
+            step.name = format!("{}_p95step", step.name);
+            step.per_step = true;
+            vec![
+                relabel(h(std, d, kl), format!("one model, δ {d}")),
+                relabel(h(std, 0.0, kl), "one model, δ 0".into()),
+                relabel(ens(h(std, 0.0, kl), 3), "ensemble of 3, δ 0".into()),
+                relabel(ens(h(std, d, kl), 3), format!("ensemble of 3, δ {d}")),
+                relabel(step, "one model, per-step δ (stage-1 p95)".into()),
+            ]
         }
         _ => bail!("unknown experiment {name:?}; known: {}", NAMES.join(", ")),
     })
@@ -136,6 +165,11 @@ fn variant_config(cfg: &Config, v: &Variant) -> Config {
     c.stage3.delta = v.delta;
     c.stage3.max_kl = v.max_kl;
     c.stage3.iterations = v.iterations;
+    c.stage3.ensemble = v.ensemble;
+    if v.per_step {
+        c.stage3.delta_calibration = crate::config::DeltaCalibration::P95;
+        c.stage3.delta_per_step = true;
+    }
     c
 }
 
@@ -758,6 +792,40 @@ fn markdown(
                     ra.0,
                     rb.0,
                     yes(ra.1 > rb.1)
+                );
+            }
+        }
+        "model-uncertainty" => {
+            let d = cfg.stage3.delta;
+            let v = |label: &str| find(label).map(|i| total(&sums[i], "violations"));
+            if let (Some(a), Some(b)) = (v("one model, δ 0"), v("ensemble of 3, δ 0")) {
+                let _ = writeln!(
+                    m,
+                    "| (beyond the thesis) An ensemble of 3 alone, without δ, removes the violations one model without δ has | one model δ 0: {a}; ensemble δ 0: {b} | {} |",
+                    yes(a > 0.0 && b == 0.0)
+                );
+            }
+            for label in [format!("ensemble of 3, δ {d}"), "one model, per-step δ (stage-1 p95)".to_string()]
+            {
+                if let Some(x) = v(&label) {
+                    let _ = writeln!(
+                        m,
+                        "| (beyond the thesis) {label}: zero actual violations | {x} | {} |",
+                        yes(x == 0.0)
+                    );
+                }
+            }
+            if let (Some(a), Some(b)) =
+                (find(&format!("one model, δ {d}")), find(&format!("ensemble of 3, δ {d}")))
+            {
+                let (ra, rb) =
+                    (final_of(&sums[a], "avg_task_return", 0.1), final_of(&sums[b], "avg_task_return", 0.1));
+                let _ = writeln!(
+                    m,
+                    "| (beyond the thesis) The ensemble's extra caution costs return | one model {}; ensemble {} | {} |",
+                    fmt_ms(ra),
+                    fmt_ms(rb),
+                    below(rb, sums[b].trials, ra, sums[a].trials)
                 );
             }
         }

@@ -113,3 +113,46 @@ fn vs_trpo_writes_trials_summaries_plots_and_claims() {
     let o = run(&["experiment", "nope", "--out", solo.to_str().unwrap()]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("unknown experiment"));
 }
+
+#[test]
+fn model_uncertainty_compares_delta_ensemble_and_per_step_layer() {
+    let out = scratch("uncertainty");
+    let o = run(&[
+        "experiment",
+        "model-uncertainty",
+        "--config",
+        TINY,
+        "--trials",
+        "1",
+        "--iterations",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let d = out.join("model-uncertainty");
+    for v in [
+        "hcmpc_std1_delta0.003_kl0.01_it2",
+        "hcmpc_std1_delta0_kl0.01_it2",
+        "hcmpc_std1_delta0_kl0.01_it2_ens3",
+        "hcmpc_std1_delta0.003_kl0.01_it2_ens3",
+        "hcmpc_std1_delta0.003_kl0.01_it2_p95step",
+    ] {
+        let p = d.join(format!("trials/{v}/trial_00.csv"));
+        let t = std::fs::read_to_string(&p).unwrap_or_else(|_| panic!("missing {}", p.display()));
+        assert_eq!(t.lines().count(), 3, "{}", p.display());
+    }
+    // The ensemble changes what is executed: its trial differs from the single model's.
+    let csv = |v: &str| without_wall(&d.join(format!("trials/{v}/trial_00.csv")));
+    assert_ne!(csv("hcmpc_std1_delta0_kl0.01_it2"), csv("hcmpc_std1_delta0_kl0.01_it2_ens3"));
+    let report = std::fs::read_to_string(d.join("report.md")).unwrap();
+    for needle in [
+        "| ensemble of 3, δ 0 | 1 |",
+        "| one model, per-step δ (stage-1 p95) | 1 |",
+        "An ensemble of 3 alone, without δ, removes the violations",
+        "The ensemble's extra caution costs return",
+    ] {
+        assert!(report.contains(needle), "report lacks {needle:?}:\n{report}");
+    }
+}
