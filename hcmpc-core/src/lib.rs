@@ -18,8 +18,8 @@
 //! | [`dynamics`] | eq. 2.2 | the learned model: features → normalized Δ → ŝ_{t+1} = s_t + Δ̂ |
 //! | [`policy`] | eq. 2.9 | Gaussian policy N(μ_φ(o(s)), Σ), observation layouts, actuator range |
 //! | [`arm`] | fig. 3.1 | 2-link arm kinematics, sphere obstacles, clearance |
-//! | [`safety`] | eq. 2.12, fig. 2.6 | G(τ) with the boundary layer, conservative over the motion |
-//! | [`planner`] | eq. 2.6-2.7, Alg. 2 | `RandomShooting`, `SafeSampler` (full or lazy), fallback |
+//! | [`safety`] | eq. 2.12, fig. 2.6 | G(τ) with the boundary layer (one δ, or one per horizon step), conservative over the motion |
+//! | [`planner`] | eq. 2.6-2.7, Alg. 2 | `RandomShooting`, `SafeSampler` (full or lazy; optionally safe under an ensemble of models), fallback |
 //! | [`blob`] | | checked little-endian weight format of one trained controller |
 //! | [`rng`] | | xoshiro256++, uniform and Gaussian samples without std |
 //! | [`error`] | | typed errors: configuration refused, bad input |

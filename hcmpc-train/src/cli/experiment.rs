@@ -8,7 +8,8 @@ use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// std, boundary-layer, std-vs-delta, failure, step-size or vs-trpo.
+    /// std, boundary-layer, std-vs-delta, failure, step-size, vs-trpo (the thesis' fig. 3.2-3.10)
+    /// or model-uncertainty (δ, an ensemble, a per-step δ; beyond the thesis).
     name: String,
     /// Configuration file (TOML) laid over the profile.
     #[arg(long)]
