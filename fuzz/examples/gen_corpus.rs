@@ -71,7 +71,8 @@ fn planner_signature(data: &[u8]) -> Option<String> {
     };
     let steps = x.ops.iter().filter(|o| matches!(o, planner::Op::Step)).count().min(2);
     let shoot = x.ops.iter().any(|o| matches!(o, planner::Op::Shoot(_)));
-    Some(format!("{model}-{}-{}-{steps}-{shoot}-{}", x.small_ws, x.lazy, x.obstacles.len().min(2)))
+    let ensemble = x.ops.iter().any(|o| matches!(o, planner::Op::Ensemble { n, .. } if n % 3 > 0));
+    Some(format!("{model}-{}-{}-{steps}-{shoot}-{ensemble}-{}", x.small_ws, x.lazy, x.obstacles.len().min(2)))
 }
 
 fn main() {

@@ -295,7 +295,11 @@ pub fn check_bytes(b: &[u8]) {
     // Finding 1 (activation codes checked before shapes) is fixed in hcmpc-core; no finding is
     // tolerated any more, with or without HCMPC_FUZZ_STRICT=1.
     let _ = strict();
-    assert!(got_err == doc_err, "B3: new_checked = {got_err:?}, docs/blob-format.md says {doc_err:?} (len {})", b.len());
+    assert!(
+        got_err == doc_err,
+        "B3: new_checked = {got_err:?}, docs/blob-format.md says {doc_err:?} (len {})",
+        b.len()
+    );
     let (Ok(view), Ok(parsed)) = (got, doc) else { return };
     check_view(&view, &parsed, b);
 }

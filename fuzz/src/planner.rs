@@ -14,6 +14,12 @@
 //!   `LearnedDynamics::predict`, bit for bit); the returned action is that sequence's first
 //!   action; `chosen.min_clearance` is the fresh verdict's and ≥ δ + FP_SLACK; and, inside the
 //!   sane box of the `safety_filter` target, the f64 oracle confirms the motion clearance (F5).
+//! * **P4e an ensemble's "safe" holds under every member**: after `Op::Ensemble`, steps go
+//!   through `SafeSampler::step_ensemble` with 0-2 members (the controller's model with joint 1
+//!   drifting); a chosen trajectory's action sequence, replayed through each member with the
+//!   scalar `predict`, passes a fresh filter too, and `chosen.min_clearance` is the minimum of
+//!   the verdicts; a non-finite member is `Err(Config(Weights))` (after the state and goal
+//!   checks).
 //! * **P5 the fallback is the documented brake**: `NoSafeTrajectory` ⇒ action =
 //!   `brake(state, gain, bounds)` after `N_r + 1` rounds of k candidates, all rejected.
 //! * **P6 RandomShooting**: a chosen candidate has a finite cost and finite states, the action is
@@ -114,6 +120,12 @@ pub enum Op {
     ToggleLazy,
     SetDelta(u16),
     Reseed(u64),
+    /// `n % 3` ensemble members: member m is f_θ with its first output bias moved by
+    /// (m + 1)·d, d in [-0.05, 0.05] (a second fit that disagrees on joint 1).
+    Ensemble {
+        n: u8,
+        drift: u16,
+    },
 }
 
 #[derive(Arbitrary, Clone, Debug)]
@@ -299,6 +311,7 @@ struct Session<'a> {
     state: ArmState,
     last_action: [f32; 2],
     rng: ControlRng,
+    members: Vec<Box<hcmpc_core::dynamics::LearnedDynamics<8, 8>>>,
 }
 
 pub fn run(input: &PlannerInput) {
@@ -340,6 +353,7 @@ pub fn run(input: &PlannerInput) {
         state,
         last_action: [0.0; 2],
         rng: ControlRng::seed_from_u64(input.seed),
+        members: Vec::new(),
     };
     let mut big = if input.small_ws { None } else { Some(boxed::<BigWs>()) };
     let mut small = if input.small_ws { Some(boxed::<SmallWs>()) } else { None };
@@ -395,6 +409,17 @@ pub fn run(input: &PlannerInput) {
             Op::ToggleLazy => s.lazy = !s.lazy,
             Op::SetDelta(d) => s.delta = unit(*d, 0.0, 0.02),
             Op::Reseed(x) => s.rng = ControlRng::seed_from_u64(*x),
+            Op::Ensemble { n, drift } => {
+                let d = unit(*drift, -0.05, 0.05);
+                s.members = (0..*n as usize % 3)
+                    .map(|m| {
+                        let mut x = boxed::<hcmpc_core::dynamics::LearnedDynamics<8, 8>>();
+                        (*x).clone_from(&s.c.dynamics);
+                        x.net.l3.bias[0] += (m + 1) as f32 * d;
+                        x
+                    })
+                    .collect();
+            }
         }
     }
 }
@@ -430,7 +455,9 @@ impl Session<'_> {
         let mut sampler = SafeSampler::new(cfg).expect("valid config");
         assert_eq!(sampler.set_rho(self.rho).is_ok(), rho_ok);
         let task = Task { goal: self.goal, obstacles: &self.obstacles };
-        let r = sampler.step(self.c, self.primary, &self.state, &task, &mut self.rng, ws);
+        let members: Vec<&hcmpc_core::dynamics::LearnedDynamics<8, 8>> =
+            self.members.iter().map(|m| &**m).collect();
+        let r = sampler.step_ensemble(self.c, &members, self.primary, &self.state, &task, &mut self.rng, ws);
         sampler.set_rho(cfg.rho).expect("valid ρ");
 
         // P2.
@@ -442,6 +469,8 @@ impl Session<'_> {
             Some(StepError::NonFiniteState)
         } else if !(self.goal[0].is_finite() && self.goal[1].is_finite()) {
             Some(StepError::NonFiniteGoal)
+        } else if members.iter().any(|m| !m.is_finite()) {
+            Some(StepError::Config(ConfigError::Weights))
         } else {
             None
         };
@@ -474,10 +503,24 @@ impl Session<'_> {
                      state {:?}\ntrajectory {traj:?}\nobstacles {:?}",
                     self.state, self.obstacles
                 );
+                // P4e: safe under every member as well; the score is the minimum.
+                let mut min_clearance = v.min_clearance;
+                for (e, m) in members.iter().enumerate() {
+                    let mut x = self.state;
+                    let path: Vec<ArmState> = (0..h)
+                        .map(|t| {
+                            x = m.predict(&x, &ws.actions[t][slot]);
+                            x
+                        })
+                        .collect();
+                    let vm = filter.check(&self.state, &path);
+                    assert!(vm.safe, "P4e: Safe returned but member {e} rejects the chosen actions: {vm:?}");
+                    min_clearance = min_clearance.min(vm.min_clearance);
+                }
                 assert_eq!(
                     ch.min_clearance.to_bits(),
-                    v.min_clearance.to_bits(),
-                    "P4: min clearance {ch:?} vs {v:?}"
+                    min_clearance.to_bits(),
+                    "P4: min clearance {ch:?} vs {v:?} (and the members')"
                 );
                 assert!(ch.min_clearance >= self.delta + FP_SLACK, "P4: {ch:?}");
                 // The stored trajectory is the learned model's, for the stored actions.
