@@ -50,11 +50,11 @@ pub fn run(ctx: &mut Ctx<'_>, which: Stages) -> anyhow::Result<()> {
 }
 
 /// The TRPO + violation-cost baseline on the run ([`stage3::run::baseline`]).
-pub fn baseline(ctx: &mut Ctx<'_>, cost: f64) -> anyhow::Result<()> {
+pub fn baseline(ctx: &mut Ctx<'_>, cost: f64, iterations: usize) -> anyhow::Result<()> {
     let st = match ctx.cfg.policy.hidden {
-        [16, 16] => stage3::run::baseline::<16, 16>(ctx, cost)?,
-        [32, 32] => stage3::run::baseline::<32, 32>(ctx, cost)?,
-        [64, 64] => stage3::run::baseline::<64, 64>(ctx, cost)?,
+        [16, 16] => stage3::run::baseline::<16, 16>(ctx, cost, iterations)?,
+        [32, 32] => stage3::run::baseline::<32, 32>(ctx, cost, iterations)?,
+        [64, 64] => stage3::run::baseline::<64, 64>(ctx, cost, iterations)?,
         p => bail!("key `policy.hidden` = {p:?} is not a compiled size"),
     };
     let name = stage3::run::baseline_name(cost);

@@ -324,8 +324,8 @@ fn baseline_command_needs_no_stages_resumes_and_keeps_costs_apart() {
     assert!(o.status.success(), "{}", stderr(&o));
     let a = files(&runs.join("a"));
     for f in [
-        "checkpoints/baseline_c100_iter002.ckpt",
-        "checkpoints/baseline_c20_iter002.ckpt",
+        "checkpoints/baseline_c100_iter008.ckpt",
+        "checkpoints/baseline_c20_iter008.ckpt",
         "metrics/baseline_c100.csv",
         "metrics/baseline_c20.csv",
         "plots/baseline_c100.png",
@@ -346,7 +346,7 @@ fn baseline_command_needs_no_stages_resumes_and_keeps_costs_apart() {
     };
     for (k, cost) in [("metrics/baseline_c100.csv", 100.0), ("metrics/baseline_c20.csv", 20.0)] {
         let rows = csv(k);
-        assert_eq!(rows.len(), 2);
+        assert_eq!(rows.len(), 8, "4 x stage3.iterations by default");
         for r in rows {
             // 2 episodes per iteration (tiny.toml).
             assert!((r[4] - r[3] - cost * r[5] / 2.0).abs() < 1e-9, "{k}: {r:?}");
@@ -372,7 +372,13 @@ fn baseline_command_needs_no_stages_resumes_and_keeps_costs_apart() {
         assert!(!o.status.success());
         assert!(stderr(&o).contains("--violation-cost"), "{}", stderr(&o));
     }
+    // Fewer iterations than the run has is refused; more continue it.
+    let o = base("a", &["--iterations", "3"]);
+    assert!(!o.status.success() && stderr(&o).contains("more than --iterations 3"), "{}", stderr(&o));
     assert_same(&a, &files(&runs.join("a")), "refused commands");
+    let o = base("a", &["--iterations", "9"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(runs.join("a/checkpoints/baseline_c20_iter009.ckpt").exists());
     let _ = std::fs::remove_dir_all(&runs);
 }
 

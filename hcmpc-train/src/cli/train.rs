@@ -54,13 +54,17 @@ pub struct BaselineArgs {
     /// cost has its own files (`metrics/baseline_c20.csv`, …) in the run.
     #[arg(long)]
     violation_cost: Option<f64>,
+    /// TRPO iterations [default: 4 x stage3.iterations, as the experiments give the baseline:
+    /// it starts from scratch]. A larger value continues a finished baseline.
+    #[arg(long)]
+    iterations: Option<usize>,
 }
 
 /// What a command does on its run directory.
 #[derive(Clone, Copy, Debug)]
 enum Job {
     Stages(Stages),
-    Baseline(Option<f64>),
+    Baseline(Option<f64>, Option<usize>),
 }
 
 /// Runs `which` stages; returns the process exit code (3 after the stop hook).
@@ -70,13 +74,13 @@ pub fn run(a: Args, which: Stages) -> anyhow::Result<std::process::ExitCode> {
 
 /// Runs the TRPO + violation-cost baseline (no stage 1 or 2 needed).
 pub fn baseline(a: BaselineArgs) -> anyhow::Result<std::process::ExitCode> {
-    run_job(a.run, Job::Baseline(a.violation_cost))
+    run_job(a.run, Job::Baseline(a.violation_cost, a.iterations))
 }
 
 fn run_job(a: Args, job: Job) -> anyhow::Result<std::process::ExitCode> {
     let creates = match job {
         Job::Stages(w) => matches!(w, Stages::All | Stages::Base | Stages::Model),
-        Job::Baseline(_) => true,
+        Job::Baseline(..) => true,
     };
     let (dir, cfg) = match &a.run {
         Some(d) => {
@@ -108,9 +112,10 @@ fn run_job(a: Args, job: Job) -> anyhow::Result<std::process::ExitCode> {
     let t0 = std::time::Instant::now();
     let (result, label) = match job {
         Job::Stages(w) => (pipeline::run(&mut ctx, w), format!("{w:?}").to_lowercase()),
-        Job::Baseline(c) => {
+        Job::Baseline(c, n) => {
             let cost = c.unwrap_or(cfg.stage3.violation_cost);
-            (pipeline::baseline(&mut ctx, cost), hcmpc_train::stage3::run::baseline_name(cost))
+            let iterations = n.unwrap_or(4 * cfg.stage3.iterations);
+            (pipeline::baseline(&mut ctx, cost, iterations), hcmpc_train::stage3::run::baseline_name(cost))
         }
     };
     match result {

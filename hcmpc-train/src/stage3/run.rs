@@ -97,10 +97,14 @@ pub fn baseline_name(cost: f64) -> String {
 
 /// The TRPO + violation-cost baseline (fig. 3.9-3.10) on a run directory: TRPO from a random
 /// initialisation, the policy acting alone on the run's task and seed, `cost` per violating
-/// step. Needs no stage 1 or 2. Checkpoints `checkpoints/baseline_cC_iterNNN.ckpt` after
+/// step, `iterations` iterations of `stage3.episodes_per_iter` episodes. Needs no stage 1 or 2. Checkpoints `checkpoints/baseline_cC_iterNNN.ckpt` after
 /// every iteration (resumable bit for bit), `metrics/baseline_cC.csv` ([`train::COLUMNS`]),
 /// `plots/baseline_cC.png`, and the learned policy as `export/baseline_cC.blob`.
-pub fn baseline<const P1: usize, const P2: usize>(ctx: &mut Ctx<'_>, cost: f64) -> anyhow::Result<State> {
+pub fn baseline<const P1: usize, const P2: usize>(
+    ctx: &mut Ctx<'_>,
+    cost: f64,
+    iterations: usize,
+) -> anyhow::Result<State> {
     let cfg = ctx.cfg;
     if !(cost.is_finite() && cost >= 0.0) {
         bail!("--violation-cost must be finite and >= 0, got {cost}");
@@ -116,18 +120,21 @@ pub fn baseline<const P1: usize, const P2: usize>(ctx: &mut Ctx<'_>, cost: f64) 
         }
         None => tr.initial(cfg, 0),
     };
-    if st.iter > cfg.stage3.iterations {
-        bail!("{name} checkpoint of iteration {} exceeds stage3.iterations", st.iter);
+    if iterations == 0 {
+        bail!("--iterations must be >= 1");
     }
-    if st.iter < cfg.stage3.iterations {
+    if st.iter > iterations {
+        bail!("{name} has {} iterations already, more than --iterations {iterations}", st.iter);
+    }
+    if st.iter < iterations {
         ctx.say(&format!(
             "baseline: TRPO + violation cost {cost}, std {:?}, δ_TRPO {}, {} iterations of {} episodes",
-            cfg.policy.std, cfg.stage3.max_kl, cfg.stage3.iterations, cfg.stage3.episodes_per_iter
+            cfg.policy.std, cfg.stage3.max_kl, iterations, cfg.stage3.episodes_per_iter
         ));
     }
-    let bar = ctx.bar(cfg.stage3.iterations, &name);
+    let bar = ctx.bar(iterations, &name);
     bar.set_position(st.iter as u64);
-    while st.iter < cfg.stage3.iterations {
+    while st.iter < iterations {
         let t0 = std::time::Instant::now();
         tr.iteration(&mut st)?;
         let secs = t0.elapsed().as_secs_f64();
