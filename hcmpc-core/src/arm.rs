@@ -55,9 +55,12 @@ impl ArmGeometry {
     /// MuJoCo's Reacher.
     pub const REACHER: Self = Self { l1: 0.1, l2: 0.11, radius: 0.01 };
 
-    /// Checked: finite, lengths > 0, radius >= 0, all below 100 m.
-    pub fn new(l1: f32, l2: f32, radius: f32) -> Result<Self, ConfigError> {
-        let sane = |v: f32| v.is_finite() && (0.0..100.0).contains(&v);
+    /// Checked: finite, lengths > 0, radius >= 0, all below 100 m. A `const fn`, so an
+    /// embedded controller's geometry is checked at compile time.
+    pub const fn new(l1: f32, l2: f32, radius: f32) -> Result<Self, ConfigError> {
+        const fn sane(v: f32) -> bool {
+            v.is_finite() && 0.0 <= v && v < 100.0
+        }
         if sane(l1) && sane(l2) && sane(radius) && l1 > 0.0 && l2 > 0.0 {
             Ok(Self { l1, l2, radius })
         } else {

@@ -25,18 +25,31 @@ impl<const N: usize> Normalizer<N> {
     /// μ = 0, σ = 1, ε = [`EPSILON`]: passes values through (1/(1 + ε) rounds to 1 in f32).
     pub const IDENTITY: Self = Self { mean: [0.0; N], std: [1.0; N], inv: [1.0; N], eps: EPSILON };
 
-    /// Checked statistics: finite μ, finite σ >= 0, finite ε > 0.
-    pub fn new(mean: [f32; N], std: [f32; N], eps: f32) -> Result<Self, ConfigError> {
-        let ok = eps.is_finite()
-            && eps > 0.0
-            && mean.iter().all(|m| m.is_finite())
-            && std.iter().all(|s| s.is_finite() && *s >= 0.0);
-        if !ok {
+    /// Checked statistics: finite μ, finite σ >= 0, finite ε > 0. A `const fn`, so a
+    /// controller embedded as a `static` is built (and checked) at compile time; the same bits
+    /// either way (`1/(σ + ε)` is one f32 add and one f32 divide, IEEE in both).
+    pub const fn new(mean: [f32; N], std: [f32; N], eps: f32) -> Result<Self, ConfigError> {
+        if !(eps.is_finite() && eps > 0.0) {
             return Err(ConfigError::Normalizer);
         }
-        let inv = core::array::from_fn(|i| 1.0 / (std.get(i).copied().unwrap_or(1.0) + eps));
-        if inv.iter().any(|v: &f32| !v.is_finite()) {
-            return Err(ConfigError::Normalizer);
+        let mut inv = [0.0; N];
+        let mut i = 0;
+        while i < N {
+            #[allow(clippy::indexing_slicing)] // i < N: the loop bound is the arrays' length.
+            let (m, s) = (mean[i], std[i]);
+            if !(m.is_finite() && s.is_finite() && s >= 0.0) {
+                return Err(ConfigError::Normalizer);
+            }
+            let v = 1.0 / (s + eps);
+            // A subnormal ε on σ = 0 overflows.
+            if !v.is_finite() {
+                return Err(ConfigError::Normalizer);
+            }
+            #[allow(clippy::indexing_slicing)] // i < N, as above.
+            {
+                inv[i] = v;
+            }
+            i += 1;
         }
         Ok(Self { mean, std, inv, eps })
     }
@@ -112,5 +125,88 @@ mod tests {
         assert_eq!(Normalizer::new([0.0], [f32::INFINITY], EPSILON), Err(ConfigError::Normalizer));
         assert_eq!(Normalizer::new([0.0], [1.0], 0.0), Err(ConfigError::Normalizer));
         assert_eq!(Normalizer::new([0.0], [0.0], 1e-45), Err(ConfigError::Normalizer));
+    }
+
+    /// The constructor as it was before it became a `const fn` (iterators, `from_fn`): the
+    /// oracle the const version must match bit for bit.
+    fn previous<const N: usize>(
+        mean: [f32; N],
+        std: [f32; N],
+        eps: f32,
+    ) -> Result<Normalizer<N>, ConfigError> {
+        let ok = eps.is_finite()
+            && eps > 0.0
+            && mean.iter().all(|m| m.is_finite())
+            && std.iter().all(|s| s.is_finite() && *s >= 0.0);
+        if !ok {
+            return Err(ConfigError::Normalizer);
+        }
+        let inv = core::array::from_fn(|i| 1.0 / (std[i] + eps));
+        if inv.iter().any(|v: &f32| !v.is_finite()) {
+            return Err(ConfigError::Normalizer);
+        }
+        Ok(Normalizer { mean, std, inv, eps })
+    }
+
+    fn bits<const N: usize>(r: &Result<Normalizer<N>, ConfigError>) -> Result<[[u32; N]; 3], ConfigError> {
+        r.as_ref()
+            .map(|n| [n.mean.map(f32::to_bits), n.std.map(f32::to_bits), n.inv.map(f32::to_bits)])
+            .map_err(|e| *e)
+    }
+
+    #[test]
+    fn const_new_equals_previous_bit_for_bit() {
+        use crate::rng::{ControlRng, Rng, SeedableRng};
+        let specials = [
+            0.0f32,
+            -0.0,
+            1e-45,
+            f32::MIN_POSITIVE,
+            1e-8,
+            0.02,
+            0.7,
+            1.0,
+            3.0,
+            1e30,
+            f32::MAX,
+            -1.0,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+        ];
+        let mut rng = ControlRng::seed_from_u64(3);
+        let randoms: [f32; 64] = core::array::from_fn(|_| f32::from_bits(rng.next_u32()));
+        let values = || specials.iter().chain(&randoms).copied();
+        for eps in values().chain([EPSILON]) {
+            for s in values() {
+                for m in [0.0, -2.5, f32::NAN, f32::INFINITY, 1e38] {
+                    let (mean, std) = ([m, 0.5], [s, 0.25]);
+                    let (now, before) = (Normalizer::new(mean, std, eps), previous(mean, std, eps));
+                    assert_eq!(bits(&now), bits(&before), "μ {m:e} σ {s:e} ε {eps:e}");
+                    assert_eq!(now.map(|n| n.eps.to_bits()), before.map(|n| n.eps.to_bits()));
+                }
+            }
+        }
+    }
+
+    /// Evaluated by the compiler: what a controller embedded as a `static` gets.
+    const AT_COMPILE_TIME: Result<Normalizer<3>, ConfigError> =
+        Normalizer::new([1.0, -2.0, 0.5], [2.0, 0.7, 0.0], EPSILON);
+    const _: () =
+        assert!(matches!(Normalizer::<1>::new([f32::NAN], [1.0], EPSILON), Err(ConfigError::Normalizer)));
+    const _: () =
+        assert!(matches!(Normalizer::<1>::new([0.0], [-1.0], EPSILON), Err(ConfigError::Normalizer)));
+    const _: () =
+        assert!(matches!(Normalizer::<1>::new([0.0], [f32::NAN], EPSILON), Err(ConfigError::Normalizer)));
+    const _: () = assert!(matches!(Normalizer::<1>::new([0.0], [0.0], 1e-45), Err(ConfigError::Normalizer)));
+
+    #[test]
+    fn compile_time_equals_run_time() {
+        use core::hint::black_box;
+        let run_time =
+            Normalizer::new(black_box([1.0, -2.0, 0.5]), black_box([2.0, 0.7, 0.0]), black_box(EPSILON));
+        assert!(run_time.is_ok());
+        assert_eq!(bits(&AT_COMPILE_TIME), bits(&run_time));
+        assert_eq!(bits(&AT_COMPILE_TIME), bits(&previous([1.0, -2.0, 0.5], [2.0, 0.7, 0.0], EPSILON)));
     }
 }

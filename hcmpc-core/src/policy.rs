@@ -98,10 +98,19 @@ impl ActionBounds {
     /// Reacher's motors: `[-1, 1]²`.
     pub const UNIT: Self = Self { low: [-1.0; ACTION], high: [1.0; ACTION] };
 
-    /// Checked: finite, `low < high` per component.
-    pub fn new(low: Action, high: Action) -> Result<Self, ConfigError> {
-        let ok = low.iter().zip(&high).all(|(l, h)| l.is_finite() && h.is_finite() && l < h);
-        if ok { Ok(Self { low, high }) } else { Err(ConfigError::ActionBounds) }
+    /// Checked: finite, `low < high` per component. A `const fn`, so an embedded
+    /// controller's range is checked at compile time.
+    pub const fn new(low: Action, high: Action) -> Result<Self, ConfigError> {
+        let mut i = 0;
+        while i < ACTION {
+            #[allow(clippy::indexing_slicing)] // i < ACTION: the loop bound is the arrays' length.
+            let (l, h) = (low[i], high[i]);
+            if !(l.is_finite() && h.is_finite() && l < h) {
+                return Err(ConfigError::ActionBounds);
+            }
+            i += 1;
+        }
+        Ok(Self { low, high })
     }
     /// Lower bounds.
     pub fn low(&self) -> Action {
@@ -160,13 +169,18 @@ unsafe impl<const O: usize, const P1: usize, const P2: usize> Zeroable for Gauss
 pub struct PolicyStd([f32; ACTION]);
 
 impl PolicyStd {
-    /// Checked: finite and > 0.
-    pub fn new(std: [f32; ACTION]) -> Result<Self, ConfigError> {
-        if std.iter().all(|s| s.is_finite() && *s > 0.0) {
-            Ok(Self(std))
-        } else {
-            Err(ConfigError::PolicyStd)
+    /// Checked: finite and > 0 (a `const fn`, like the other checked constructors).
+    pub const fn new(std: [f32; ACTION]) -> Result<Self, ConfigError> {
+        let mut i = 0;
+        while i < ACTION {
+            #[allow(clippy::indexing_slicing)] // i < ACTION: the loop bound is the array's length.
+            let s = std[i];
+            if !(s.is_finite() && s > 0.0) {
+                return Err(ConfigError::PolicyStd);
+            }
+            i += 1;
         }
+        Ok(Self(std))
     }
     /// The values.
     pub fn get(&self) -> [f32; ACTION] {
