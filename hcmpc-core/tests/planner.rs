@@ -191,8 +191,8 @@ fn lazy_and_full_choose_the_same_distribution() {
     }
     // Chi-square two-sample statistic over 7 cells (6 dof); 99.9% quantile = 22.46.
     let mut chi2 = 0.0;
-    for b in 0..=bins {
-        let (x, y) = (hist[0][b] as f64, hist[1][b] as f64);
+    for (x, y) in hist[0].iter().zip(&hist[1]) {
+        let (x, y) = (*x as f64, *y as f64);
         if x + y > 0.0 {
             chi2 += (x - y).powi(2) / (x + y);
         }
