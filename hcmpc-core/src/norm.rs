@@ -28,6 +28,23 @@ impl<const N: usize> Normalizer<N> {
     /// Checked statistics: finite μ, finite σ >= 0, finite ε > 0. A `const fn`, so a
     /// controller embedded as a `static` is built (and checked) at compile time; the same bits
     /// either way (`1/(σ + ε)` is one f32 add and one f32 divide, IEEE in both).
+    ///
+    /// In a `static`, statistics it refuses stop the build (the `panic!` runs in the compiler):
+    /// ```
+    /// use hcmpc_core::norm::{EPSILON, Normalizer};
+    /// static N: Normalizer<1> = match Normalizer::new([0.5], [2.0], EPSILON) {
+    ///     Ok(n) => n,
+    ///     Err(_) => panic!("refused"),
+    /// };
+    /// assert_eq!(N.normalize(&[2.5]), [1.0]);
+    /// ```
+    /// ```compile_fail
+    /// use hcmpc_core::norm::{EPSILON, Normalizer};
+    /// static N: Normalizer<1> = match Normalizer::new([0.5], [-2.0], EPSILON) {
+    ///     Ok(n) => n,
+    ///     Err(_) => panic!("refused"),
+    /// };
+    /// ```
     pub const fn new(mean: [f32; N], std: [f32; N], eps: f32) -> Result<Self, ConfigError> {
         if !(eps.is_finite() && eps > 0.0) {
             return Err(ConfigError::Normalizer);

@@ -1,6 +1,6 @@
-//! The exported Rust source: a checked-in export of a fixed controller compiles, loads
-//! through the core's constructors, and reproduces the controller bit for bit; the exporter
-//! still writes exactly that file.
+//! The exported Rust source: a checked-in export of a fixed controller compiles (its
+//! `CONTROLLER` static built at compile time by the core's const constructors) and
+//! reproduces the controller bit for bit; the exporter still writes exactly that file.
 
 use hcmpc_core::controller::Controller;
 use hcmpc_core::dynamics::LearnedDynamics;
@@ -67,12 +67,13 @@ fn exporter_writes_the_checked_in_source() {
 }
 
 #[test]
-fn generated_source_loads_the_same_controller_bit_for_bit() {
+fn generated_static_is_the_controller_bit_for_bit() {
     let want = fixture();
-    let mut got = boxed_zeroed::<generated::ExportedController>();
-    *got = Controller::ZERO;
-    generated::load(&mut got).unwrap();
-    assert_eq!(blob(&got), blob(&want));
+    let got: &generated::ExportedController = &generated::CONTROLLER;
+    got.check().unwrap();
+    assert_eq!(*got, *want);
+    // The blob holds every float's bits, so equal blobs are a bitwise comparison (-0 included).
+    assert_eq!(blob(got), blob(&want));
     assert_eq!(got.dynamics.net.l1.weight[0][0].to_bits(), (-0.0f32).to_bits());
     assert_eq!(got.dynamics.net.l1.weight[0][1].to_bits(), 1e-40f32.to_bits());
 }
