@@ -7,13 +7,15 @@
 #     bash examples/firmware/ci.sh
 #
 # Environment: FIRMWARE_TARGET_DIR (default target/firmware), QEMU_TIMEOUT (s, default 300),
-# STRICT_PROFILE=1 to fail when the full profile (K=128, H=10) exceeds the step budget.
+# STRICT_PROFILE=1 to fail when the full profile (K=128, H=10) exceeds the step budget,
+# PROVENANCE=0 to skip regenerating the controller with the trainer (on by default).
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
 target_dir="${FIRMWARE_TARGET_DIR:-$root/target/firmware}"
 qemu_timeout="${QEMU_TIMEOUT:-300}"
 strict_profile="${STRICT_PROFILE:-0}"
+provenance="${PROVENANCE:-1}"
 elf_dir="$target_dir/thumbv7em-none-eabihf/release"
 out="$target_dir/ci"
 
@@ -50,16 +52,31 @@ host_cargo() { env -u RUSTC -u RUSTC_BOOTSTRAP cargo "$@"; }
 # Target side: Debian's rustc with the core sources (-Z build-std=core, set in .cargo/config.toml).
 fw_cargo() { (cd "$here" && RUSTC=/usr/bin/rustc RUSTC_BOOTSTRAP=1 /usr/bin/cargo "$@"); }
 
+if [ "$provenance" = 1 ]; then
+  step "provenance: the trainer regenerates controller.blob and src/controller.rs (regenerate.sh)"
+  t0=$SECONDS
+  rm -rf "$out/provenance"
+  if RUNS_DIR="$out/provenance/runs" bash "$here/regenerate.sh" "$out/provenance" >"$out/provenance.log" 2>&1; then
+    for f in controller.blob src/controller.rs; do
+      if cmp -s "$out/provenance/$f" "$here/$f"; then
+        echo "examples/firmware/$f is what the trainer exports"
+      else
+        fail "examples/firmware/$f differs from the trainer's export; regenerate with: bash examples/firmware/regenerate.sh (and review the diff)"
+      fi
+    done
+  else
+    cat "$out/provenance.log"
+    fail "regenerate.sh failed"
+  fi
+  echo "provenance check: $((SECONDS - t0)) s"
+else
+  step "provenance: skipped (PROVENANCE=0)"
+fi
+
 step "host reference (hcmpc-core/examples/firmware_reference.rs)"
 host_cargo build --release -q -p hcmpc-core --example firmware_reference --manifest-path "$root/Cargo.toml"
 ref_bin="$root/target/release/examples/firmware_reference"
 [ -n "${CARGO_TARGET_DIR:-}" ] && ref_bin="$CARGO_TARGET_DIR/release/examples/firmware_reference"
-"$ref_bin" write-blob "$out/regenerated.blob" >/dev/null
-if cmp -s "$out/regenerated.blob" "$here/controller.blob"; then
-  echo "controller.blob is what the reference tool generates (seed and weights agree)"
-else
-  fail "examples/firmware/controller.blob differs from what firmware_reference write-blob generates"
-fi
 "$ref_bin" run "$here/controller.blob" | tee "$out/reference.txt"
 
 step "build: firmware and no-panic binary (LTO, panic handler calls an undefined symbol)"
@@ -97,7 +114,12 @@ grep -q "^fw done" "$out/firmware.txt" || fail "firmware did not finish"
 # `field LINE-PREFIX KEY FILE`: the value of KEY= on the first line starting with LINE-PREFIX.
 field() { grep -m1 "^$1" "$3" | grep -o " $2=[^ ]*" | head -1 | cut -d= -f2; }
 
-step "decisions: firmware = host (same blob, same seed)"
+step "the flash static: checked, equal to the blob's controller bit for bit"
+[ "$(field "fw static" check "$out/firmware.txt")" = ok ] || fail "weights::CONTROLLER.check() failed"
+[ "$(field "fw static" equals_blob "$out/firmware.txt")" = ok ] ||
+  fail "weights::CONTROLLER differs from the blob's controller"
+
+step "decisions: firmware = host (same weights, same seed)"
 for mode in full lazy; do
   ref="$(grep -m1 "^ref $mode checksum=" "$out/reference.txt" | cut -d' ' -f3-)"
   fw="$(grep -m1 "^fw $mode checksum=" "$out/firmware.txt" | cut -d' ' -f3- || true)"
@@ -109,6 +131,16 @@ for mode in full lazy; do
   for k in errors violations; do
     [ "$(field "fw $mode checksum" $k "$out/firmware.txt")" = 0 ] || fail "$mode: $k != 0"
   done
+done
+for mode in full lazy; do
+  ref="$(field "ref short $mode" checksum "$out/reference.txt")"
+  st="$(field "fw short $mode" static_checksum "$out/firmware.txt")"
+  bl="$(field "fw short $mode" blob_checksum "$out/firmware.txt")"
+  if [ -n "$ref" ] && [ "$st" = "$ref" ] && [ "$bl" = "$ref" ]; then
+    echo "short $mode: flash static = blob's RAM copy = host: $ref"
+  else
+    fail "short $mode: static '$st', blob '$bl', host '$ref'"
+  fi
 done
 [ "$(field "fw selfcheck" block_equals_single "$out/firmware.txt")" = ok ] ||
   fail "block kernel differs from the single-input kernel on the target"
@@ -162,14 +194,32 @@ while read -r line; do
   report "full K=$k H=$h worst round (<= 9.60 M)" "$(millions "$max")" "$v"
 done < <(grep "^fw fit " "$out/firmware.txt")
 
-step "footprint (arm-none-eabi-size; nopanic holds only the core, cortex-m-rt and the blob)"
+step "footprint (arm-none-eabi-size; nopanic holds the core, cortex-m-rt, the blob and the flash static)"
 arm-none-eabi-size "$elf_dir/hcmpc-firmware" "$elf_dir/nopanic"
-blob="$(field "fw blob" bytes "$out/firmware.txt")"
 np_text="$(arm-none-eabi-size "$elf_dir/nopanic" | awk 'NR == 2 { print $1 }')"
 np_bss="$(arm-none-eabi-size "$elf_dir/nopanic" | awk 'NR == 2 { print $2 + $3 }')"
-echo "nopanic (the core's control step, loader and filter, cortex-m-rt, the blob): flash $np_text bytes" \
-  "= weights $blob + code and constants $((np_text - blob)); static RAM $np_bss bytes"
-echo "weights in flash: $(field "fw blob" bytes "$out/firmware.txt") bytes; static RAM: controller $(field "fw ram" controller_bytes "$out/firmware.txt") + workspace $(field "fw ram" workspace_bytes "$out/firmware.txt") bytes"
+# `sym NAME`: size in bytes and nm type letter of a symbol of nopanic.
+sym() { arm-none-eabi-nm -S -C "$elf_dir/nopanic" | awk -v s="$1" '$4 == s { print $2, $3; exit }'; }
+read -r h_static t_static < <(sym "nopanic::weights::CONTROLLER") || true
+read -r h_blob _ < <(sym "nopanic::BLOB") || true
+read -r h_loaded _ < <(sym "nopanic::LOADED") || true
+read -r h_ws _ < <(sym "nopanic::WORKSPACE") || true
+if [ -n "${h_static:-}" ] && [ -n "${h_blob:-}" ] && [ -n "${h_loaded:-}" ] && [ -n "${h_ws:-}" ]; then
+  s_static=$((16#$h_static)) s_blob=$((16#$h_blob)) s_loaded=$((16#$h_loaded)) s_ws=$((16#$h_ws))
+  # The generated static must stay read-only data (flash), never a RAM copy.
+  case "$t_static" in
+    r | R) echo "weights::CONTROLLER is read-only data (flash), $s_static bytes" ;;
+    *) fail "weights::CONTROLLER is not read-only data (nm type '$t_static')" ;;
+  esac
+  echo "nopanic: flash $np_text bytes = blob $s_blob + static controller $s_static" \
+    "+ code and constants $((np_text - s_blob - s_static)); static RAM $np_bss bytes" \
+    "= the blob's controller $s_loaded + workspace $s_ws + other $((np_bss - s_loaded - s_ws))"
+  # One copy only (the other copy's bytes taken away; its loader or check code is not).
+  echo "  flash static only: flash <= $((np_text - s_blob)) bytes, static RAM $((np_bss - s_loaded)) bytes;" \
+    "blob only: flash ~ $((np_text - s_static)) bytes, static RAM $np_bss bytes"
+else
+  fail "nopanic: symbols CONTROLLER, BLOB, LOADED, WORKSPACE not found (arm-none-eabi-nm)"
+fi
 
 echo
 if [ "$failures" -ne 0 ]; then

@@ -4,13 +4,16 @@
 //!     cargo run --release -p hcmpc-core --example firmware_reference -- write-blob examples/firmware/controller.blob
 //!     cargo run --release -p hcmpc-core --example firmware_reference -- run examples/firmware/controller.blob
 //!
-//! `write-blob` draws a deterministic random `EmbeddedController` (seed
-//! `scenario::WEIGHT_SEED`) and writes it in the blob format: the firmware `include_bytes!`s
-//! that file until the trainer exports real weights. `run` loads a blob through the checked
-//! view and runs the firmware's closed loop (the same source file,
+//! `run` loads a blob (the firmware's is the trainer's export, `examples/firmware/regenerate.sh`)
+//! through the checked view and runs the firmware's closed loop (the same source file,
 //! `examples/firmware/src/scenario.rs`), full-K and lazy, and prints one line per mode:
-//! `ref MODE checksum=… safe=… fallback=… errors=… violations=… candidates=… sweep_checks=…`.
-//! The firmware prints the same fields; `examples/firmware/ci.sh` compares them.
+//! `ref MODE checksum=… safe=… fallback=… errors=… violations=… candidates=… sweep_checks=…`,
+//! and the checksum of the short loop (`ref short MODE steps=… checksum=…`). The firmware
+//! prints the same fields; `examples/firmware/ci.sh` compares them.
+//!
+//! `write-blob` (a tool, not used by CI) draws a deterministic random `EmbeddedController`
+//! (seed `scenario::WEIGHT_SEED`) and writes it in the blob format, for trying the firmware on
+//! weights that no training produced.
 
 use hcmpc_core::arm::ArmGeometry;
 use hcmpc_core::blob::{self, BlobView};
@@ -116,6 +119,16 @@ fn run(path: &str) -> Result<(), String> {
             s.candidates,
             s.sweep_checks,
             s.max_rounds
+        );
+    }
+    for evaluation in [Evaluation::Full, Evaluation::Lazy] {
+        let setup = scenario::Setup { steps: scenario::SHORT_STEPS, ..scenario::Setup::profile(evaluation) };
+        let s = scenario::run(&ctl, &mut ws, setup, &mut NoProbe);
+        println!(
+            "ref short {} steps={} checksum={:#018x}",
+            scenario::mode_name(evaluation),
+            scenario::SHORT_STEPS,
+            s.checksum
         );
     }
     Ok(())

@@ -1,13 +1,16 @@
 //! hcmpc-core's control step on a Cortex-M7, measured.
 //!
-//! Loads the weight blob (`controller.blob`, embedded in flash) through the checked view into
-//! a `static` controller, then runs the SafeSampler in closed loop (K = 128, H = 10, the
-//! embedded profile; full-K, then lazy) and prints over semihosting, one `fw …` line per
+//! Embeds the trained controller twice: the generated source's `CONTROLLER` (`controller.rs`,
+//! a `static` in flash built at compile time) and the weight blob (`controller.blob`, in
+//! flash), which it loads through the checked view into RAM. It checks the static, checks that
+//! both are the same controller bit for bit, runs the SafeSampler in closed loop on the static
+//! (K = 128, H = 10, the embedded profile; full-K, then lazy), and a short loop on each to show
+//! they decide the same. It prints over semihosting, one `fw …` line per
 //! figure: instructions per control step (SysTick under `qemu -icount shift=0`: one count is
 //! 40 instructions), instructions per multiply-accumulate of the dense block kernel, peak stack
 //! of the control step (painted), and a checksum of the decisions that
 //! `hcmpc-core/examples/firmware_reference.rs` reproduces on the host. Exits with failure if the
-//! blob is refused or a decision breaks the contract.
+//! blob or the static is refused, they differ, or a decision breaks the contract.
 #![no_std]
 #![no_main]
 
@@ -32,14 +35,21 @@ use hcmpc_core::safety::SafetyFilter;
 // Shared with the host reference; the firmware does not use every item.
 #[allow(dead_code)]
 mod scenario;
-use scenario::{H, K, STEPS};
+use scenario::{H, K, SHORT_STEPS, STEPS};
+
+// The trainer's export (examples/firmware/regenerate.sh); the firmware uses `CONTROLLER`.
+#[allow(dead_code)]
+#[rustfmt::skip]
+#[path = "controller.rs"]
+mod weights;
 
 const BLOB_LEN: usize = blob::encoded_len::<13, 64, 64, 32, 32>();
 /// The weights, in flash. A blob of another size does not compile.
 static BLOB: [u8; BLOB_LEN] = *include_bytes!("../controller.blob");
 
-/// The controller and the workspace: static RAM (.bss), nothing on the stack.
-static mut CONTROLLER: MaybeUninit<EmbeddedController> = MaybeUninit::zeroed();
+/// The blob's controller and the workspace: static RAM (.bss), nothing on the stack. (The
+/// flash static `weights::CONTROLLER` needs no RAM; this copy is only the blob's path.)
+static mut LOADED: MaybeUninit<EmbeddedController> = MaybeUninit::zeroed();
 static mut WORKSPACE: MaybeUninit<Rollouts<K, H>> = MaybeUninit::zeroed();
 
 /// Guest instructions per SysTick count with `-icount shift=0` (1 ns per instruction, 25 MHz).
@@ -149,6 +159,50 @@ fn time_min(reps: usize, overhead: u32, mut f: impl FnMut()) -> u32 {
     best
 }
 
+/// `a` and `b` hold the same floats, bit for bit (-0 and +0 differ), and are equal (`==` also
+/// covers the activations, the observation layout and the normalizers' 1/(σ+ε)).
+fn same_bits(a: &EmbeddedController, b: &EmbeddedController) -> bool {
+    fn eq(x: &[f32], y: &[f32]) -> bool {
+        x.len() == y.len() && x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits())
+    }
+    fn mlp<const I: usize, const H1: usize, const H2: usize, const O: usize>(
+        x: &Mlp<I, H1, H2, O>,
+        y: &Mlp<I, H1, H2, O>,
+    ) -> bool {
+        eq(x.l1.weight.as_flattened(), y.l1.weight.as_flattened())
+            && eq(&x.l1.bias, &y.l1.bias)
+            && eq(x.l2.weight.as_flattened(), y.l2.weight.as_flattened())
+            && eq(&x.l2.bias, &y.l2.bias)
+            && eq(x.l3.weight.as_flattened(), y.l3.weight.as_flattened())
+            && eq(&x.l3.bias, &y.l3.bias)
+    }
+    let (ad, bd, ap, bp) = (&a.dynamics, &b.dynamics, &a.policy, &b.policy);
+    let scalars = |c: &EmbeddedController| {
+        [
+            c.dynamics.input.eps(),
+            c.dynamics.delta.eps(),
+            c.policy.obs_norm.eps(),
+            c.geometry.l1(),
+            c.geometry.l2(),
+            c.geometry.radius(),
+            c.dt,
+        ]
+    };
+    a == b
+        && mlp(&ad.net, &bd.net)
+        && mlp(&ap.mean, &bp.mean)
+        && eq(ad.input.mean(), bd.input.mean())
+        && eq(ad.input.std(), bd.input.std())
+        && eq(ad.delta.mean(), bd.delta.mean())
+        && eq(ad.delta.std(), bd.delta.std())
+        && eq(ap.obs_norm.mean(), bp.obs_norm.mean())
+        && eq(ap.obs_norm.std(), bp.obs_norm.std())
+        && eq(&a.policy_std, &b.policy_std)
+        && eq(&a.bounds.low(), &b.bounds.low())
+        && eq(&a.bounds.high(), &b.bounds.high())
+        && eq(&scalars(a), &scalars(b))
+}
+
 /// Instructions per multiply-accumulate, in thousandths.
 fn per_mac_milli(instr: u32, macs: usize) -> u32 {
     (u64::from(instr) * 1000 / macs.max(1) as u64) as u32
@@ -178,7 +232,7 @@ fn main() -> ! {
     );
 
     // SAFETY: the only references to these statics, taken once.
-    let ctl: &mut EmbeddedController = unsafe { (*addr_of_mut!(CONTROLLER)).assume_init_mut() };
+    let loaded: &mut EmbeddedController = unsafe { (*addr_of_mut!(LOADED)).assume_init_mut() };
     let ws: &mut Rollouts<K, H> = unsafe { (*addr_of_mut!(WORKSPACE)).assume_init_mut() };
 
     let t0 = ticks();
@@ -187,7 +241,7 @@ fn main() -> ! {
         Err(_) => fail("blob refused by new_checked"),
     };
     let t1 = ticks();
-    if view.load_into(ctl).is_err() {
+    if view.load_into(loaded).is_err() {
         fail("blob refused by load_into");
     }
     let t2 = ticks();
@@ -198,6 +252,27 @@ fn main() -> ! {
         instructions(t0, t1).saturating_sub(overhead),
         instructions(t1, t2).saturating_sub(overhead)
     );
+
+    // The flash static: built by the compiler through the core's const constructors; what
+    // they do not check (finite weights, observation size, Σ) is checked here, once.
+    let ctl: &EmbeddedController = &weights::CONTROLLER;
+    let t0 = ticks();
+    let static_ok = ctl.check().is_ok();
+    let t1 = ticks();
+    let same = same_bits(ctl, loaded);
+    hprintln!(
+        "fw static check={} equals_blob={} check_instructions={} address={:#010x}",
+        if static_ok { "ok" } else { "FAIL" },
+        if same { "ok" } else { "FAIL" },
+        instructions(t0, t1).saturating_sub(overhead),
+        ctl as *const EmbeddedController as usize
+    );
+    if !static_ok {
+        fail("weights::CONTROLLER refused by check()");
+    }
+    if !same {
+        fail("weights::CONTROLLER differs from the blob's controller");
+    }
 
     // Dense kernels: one block (LANES candidates) through the 64x64 layer, and through both
     // whole networks.
@@ -405,6 +480,24 @@ fn main() -> ! {
         stack_peak = stack_peak.max(meter.stack_peak);
     }
 
+    // The blob's RAM copy decides as the flash static does: a short loop on each.
+    for evaluation in [Evaluation::Full, Evaluation::Lazy] {
+        let setup = scenario::Setup { steps: SHORT_STEPS, ..scenario::Setup::profile(evaluation) };
+        let mut meter = Meter { instructions: [0; STEPS], stack_peak: 0, overhead };
+        let from_static = scenario::run(ctl, ws, setup, &mut meter);
+        let from_blob = scenario::run(loaded, ws, setup, &mut meter);
+        let identical = from_static.checksum == from_blob.checksum;
+        hprintln!(
+            "fw short {} steps={} static_checksum={:#018x} blob_checksum={:#018x} identical={}",
+            scenario::mode_name(evaluation),
+            SHORT_STEPS,
+            from_static.checksum,
+            from_blob.checksum,
+            if identical { "ok" } else { "FAIL" }
+        );
+        ok &= identical && from_static.errors == 0 && from_blob.errors == 0;
+    }
+
     // What fits a budget: full-K steps of smaller k x h on the same workspace.
     for (k, h) in [(64, 10), (96, 8), (128, 6)] {
         let steps = 20;
@@ -426,6 +519,7 @@ fn main() -> ! {
         );
         ok &= s.errors == 0 && s.violations == 0;
     }
+    // controller_bytes: the blob's RAM copy; the static the loop runs on is in flash.
     hprintln!(
         "fw ram controller_bytes={} workspace_bytes={} stack_peak_bytes={}",
         core::mem::size_of::<EmbeddedController>(),

@@ -20,6 +20,9 @@ pub const K: usize = 128;
 pub const H: usize = 10;
 /// Control steps per mode.
 pub const STEPS: usize = 40;
+/// Control steps of the short loop that shows the flash static and the blob's RAM copy
+/// decide the same.
+pub const SHORT_STEPS: usize = 8;
 /// Seed of the planner's generator (the weights have their own, see the reference tool).
 pub const PLANNER_SEED: u64 = 0x4843_4D50_4331;
 /// Seed the reference tool draws the random weights from.

@@ -1,8 +1,10 @@
 //! No-panic link check (japaric/tlsf's trick): the panic handler calls a symbol that exists
 //! nowhere, so this binary links only if LTO removed every panicking branch reachable from
-//! what `main` calls: the blob's checked view and loader, the SafeSampler control step (full
-//! and lazy) and the safety filter on its own. Inputs go through `black_box`, so nothing is
-//! decided at compile time. Never run; it only has to link.
+//! what `main` calls: the blob's checked view and loader, `check` of the generated source's
+//! flash static `CONTROLLER` (what the firmware's control loop runs on), the SafeSampler
+//! control step (full and lazy) on it and the safety filter on its own. Inputs, the static's
+//! address included, go through `black_box`, so nothing is decided at compile time from the
+//! weights' values. Never run; it only has to link.
 #![no_std]
 #![no_main]
 
@@ -19,11 +21,17 @@ use hcmpc_core::policy::{PolicyStd, Task};
 use hcmpc_core::rng::{ControlRng, SeedableRng};
 use hcmpc_core::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
 
+#[allow(dead_code)]
+#[rustfmt::skip]
+#[path = "../controller.rs"]
+mod weights;
+
 const K: usize = 128;
 const H: usize = 10;
 const BLOB_LEN: usize = blob::encoded_len::<13, 64, 64, 32, 32>();
 static BLOB: [u8; BLOB_LEN] = *include_bytes!("../../controller.blob");
-static mut CONTROLLER: MaybeUninit<EmbeddedController> = MaybeUninit::zeroed();
+/// The blob's controller (RAM); the control step runs on `weights::CONTROLLER` (flash).
+static mut LOADED: MaybeUninit<EmbeddedController> = MaybeUninit::zeroed();
 static mut WORKSPACE: MaybeUninit<Rollouts<K, H>> = MaybeUninit::zeroed();
 
 unsafe extern "C" {
@@ -45,7 +53,7 @@ fn sink<T>(v: T) {
 #[entry]
 fn main() -> ! {
     // SAFETY: the only references to these statics, taken once.
-    let ctl: &mut EmbeddedController = unsafe { (*addr_of_mut!(CONTROLLER)).assume_init_mut() };
+    let loaded: &mut EmbeddedController = unsafe { (*addr_of_mut!(LOADED)).assume_init_mut() };
     let ws: &mut Rollouts<K, H> = unsafe { (*addr_of_mut!(WORKSPACE)).assume_init_mut() };
 
     // The canary (`--features canary`, ci.sh): one out-of-range index the optimiser cannot
@@ -56,8 +64,10 @@ fn main() -> ! {
     // The blob loader, on bytes the optimiser cannot see.
     let bytes: &[u8] = black_box(&BLOB[..]);
     if let Ok(view) = BlobView::new_checked(bytes) {
-        sink(view.load_into(ctl));
+        sink(view.load_into(loaded));
     }
+    let ctl: &EmbeddedController = black_box(&weights::CONTROLLER);
+    sink(ctl.check());
 
     let q = black_box([0.0f32; 4]);
     let state = ArmState::from_array(q);
