@@ -480,20 +480,25 @@ fn main() -> ! {
         stack_peak = stack_peak.max(meter.stack_peak);
     }
 
-    // The blob's RAM copy decides as the flash static does: a short loop on each.
+    // The blob's RAM copy decides as the flash static does: a short loop on each. (Timed too:
+    // under QEMU the same instructions; on a board, flash against RAM.)
     for evaluation in [Evaluation::Full, Evaluation::Lazy] {
         let setup = scenario::Setup { steps: SHORT_STEPS, ..scenario::Setup::profile(evaluation) };
-        let mut meter = Meter { instructions: [0; STEPS], stack_peak: 0, overhead };
-        let from_static = scenario::run(ctl, ws, setup, &mut meter);
-        let from_blob = scenario::run(loaded, ws, setup, &mut meter);
+        let mut meter_static = Meter { instructions: [0; STEPS], stack_peak: 0, overhead };
+        let mut meter_blob = Meter { instructions: [0; STEPS], stack_peak: 0, overhead };
+        let from_static = scenario::run(ctl, ws, setup, &mut meter_static);
+        let from_blob = scenario::run(loaded, ws, setup, &mut meter_blob);
         let identical = from_static.checksum == from_blob.checksum;
+        let median = |m: &mut Meter| stats(m.instructions.get_mut(..SHORT_STEPS).unwrap_or(&mut [])).1;
         hprintln!(
-            "fw short {} steps={} static_checksum={:#018x} blob_checksum={:#018x} identical={}",
+            "fw short {} steps={} static_checksum={:#018x} blob_checksum={:#018x} identical={} static_median={} blob_median={}",
             scenario::mode_name(evaluation),
             SHORT_STEPS,
             from_static.checksum,
             from_blob.checksum,
-            if identical { "ok" } else { "FAIL" }
+            if identical { "ok" } else { "FAIL" },
+            median(&mut meter_static),
+            median(&mut meter_blob)
         );
         ok &= identical && from_static.errors == 0 && from_blob.errors == 0;
     }
