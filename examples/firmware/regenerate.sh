@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Regenerates the firmware's trained controller from the trainer's main job: a fresh
 # `hcmpc-train pipeline` run of the embedded profile (deterministic: same seed, same bits),
-# whose export (stage 2's f_θ*, π_φ*) is copied to
+# whose final controller (f_θ* and stage 3's π_TRPO: export/hcmpc.*) is copied to
 #
 #     OUT/controller.blob        the weight blob (docs/blob-format.md)
 #     OUT/src/controller.rs      the Rust source with the `static CONTROLLER`
@@ -22,9 +22,9 @@ mkdir -p "$out/src"
 # The host's stable toolchain, not Debian's (ci.sh may have set RUSTC for the target build).
 env -u RUSTC -u RUSTC_BOOTSTRAP cargo run --release -q --manifest-path "$root/Cargo.toml" -p hcmpc-train -- \
   pipeline --profile embedded --seed 0 --name embedded --runs-dir "$runs" --quiet
-cp "$runs/embedded/export/controller.blob" "$out/controller.blob"
+cp "$runs/embedded/export/hcmpc.blob" "$out/controller.blob"
 {
-  echo "// Committed by examples/firmware/regenerate.sh: \`$command\`, then its export/controller.rs."
-  cat "$runs/embedded/export/controller.rs"
+  echo "// Committed by examples/firmware/regenerate.sh: \`$command\`, then its export/hcmpc.rs."
+  cat "$runs/embedded/export/hcmpc.rs"
 } >"$out/src/controller.rs"
 echo "regenerated $out/controller.blob and $out/src/controller.rs from $runs/embedded"

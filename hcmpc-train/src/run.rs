@@ -16,7 +16,7 @@
 //! | `metrics/*.csv` | per-iteration and per-epoch figures, model error per horizon step, returns, stage 3 (`stage3.csv`) |
 //! | `plots/*.png` | losses, open-loop predictions, model error, returns, stage 3 |
 //! | `export/controller.blob`, `export/controller.rs` | the core's weight blob and Rust source (π_φ* of stage 2) |
-//! | `export/hcmpc.blob` | the same controller with stage 3's π_TRPO |
+//! | `export/hcmpc.blob`, `export/hcmpc.rs` | the same controller with stage 3's π_TRPO (what the firmware embeds) |
 //! | `report.md` | the summary with the plots |
 //! | `timing.csv` | wall time of each step (appended) |
 

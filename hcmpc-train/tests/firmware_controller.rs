@@ -80,7 +80,7 @@ fn static_controller_is_the_blobs_bit_for_bit() {
 #[test]
 fn committed_source_is_what_the_exporter_writes_for_the_blob() {
     let cfg = Config::profile(Profile::Embedded);
-    let provenance = format!("profile {}, seed {}", cfg.profile.name(), cfg.seed);
+    let provenance = hcmpc_train::stage3::run::hcmpc_provenance(&cfg);
     let generated = export::rust_source(&*loaded(), &provenance);
     // regenerate.sh puts one line naming its command above the exporter's output.
     let (first, rest) = SOURCE.split_once('\n').unwrap();

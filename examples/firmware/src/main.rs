@@ -504,7 +504,7 @@ fn main() -> ! {
     }
 
     // What fits a budget: full-K steps of smaller k x h on the same workspace.
-    for (k, h) in [(64, 10), (96, 8), (128, 6)] {
+    for (k, h) in [(64, 10), (88, 8), (128, 6)] {
         let steps = 20;
         let setup = scenario::Setup { evaluation: Evaluation::Full, k, h, steps };
         let mut meter = Meter { instructions: [0; STEPS], stack_peak: 0, overhead };

@@ -2,7 +2,8 @@
 //! iteration (atomic; a killed run resumes from the last one, bit for bit), the metrics
 //! `metrics/stage3.csv` ([`train::COLUMNS`]; wall times go to `timing.csv` only, the run's
 //! one non-reproducible file), `plots/stage3.png`, the final π_TRPO exported as
-//! `export/hcmpc.blob` and a section of `report.md`.
+//! `export/hcmpc.blob` and `export/hcmpc.rs` (what the firmware embeds) and a section of
+//! `report.md`.
 
 use super::train::{self, Method, State};
 use crate::config::Config;
@@ -87,7 +88,14 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     st.net.write_mlp(&mut out.policy.mean).map_err(|e| anyhow!("stage-3 policy: {e}"))?;
     out.check().map_err(|e| anyhow!("the stage-3 controller is not valid: {e:?}"))?;
     write_atomic(&ctx.dir.path("export/hcmpc.blob"), &crate::export::blob(&out)?)?;
+    let source = crate::export::rust_source(&*out, &hcmpc_provenance(cfg));
+    write_atomic(&ctx.dir.path("export/hcmpc.rs"), source.as_bytes())?;
     Ok(st)
+}
+
+/// The provenance line of `export/hcmpc.rs`.
+pub fn hcmpc_provenance(cfg: &Config) -> String {
+    format!("profile {}, seed {}, stage 3's π_TRPO", cfg.profile.name(), cfg.seed)
 }
 
 /// File stem of the baseline with violation cost `cost`: `baseline_c20`, `baseline_c100`.
@@ -278,7 +286,7 @@ pub fn markdown(cfg: &Config, st: &State) -> String {
         ));
         m.push_str(&format!("| environment samples, all stages | {} |\n", last[1]));
     }
-    m.push_str("\n![stage 3](plots/stage3.png)\n\nPer iteration: `metrics/stage3.csv`; the learned policy: `export/hcmpc.blob`.\n");
+    m.push_str("\n![stage 3](plots/stage3.png)\n\nPer iteration: `metrics/stage3.csv`; the learned controller: `export/hcmpc.blob`, `export/hcmpc.rs`.\n");
     m
 }
 
