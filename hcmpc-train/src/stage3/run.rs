@@ -5,7 +5,7 @@
 //! `export/hcmpc.blob` and `export/hcmpc.rs` (what the firmware embeds) and a section of
 //! `report.md`.
 
-use super::train::{self, Method, State};
+use super::train::{self, Method, State, Trainer};
 use crate::config::Config;
 use crate::report::{self, Series};
 use crate::run::{Ctx, RunDir, write_atomic};
@@ -21,13 +21,64 @@ const GREEN: RGBColor = RGBColor(40, 150, 60);
 
 /// The latest stage-3 checkpoint, if any.
 pub fn load_latest(dir: &RunDir) -> anyhow::Result<Option<State>> {
-    match dir.latest("stage3_iter")? {
+    load_latest_of(dir, "stage3", Method::Hcmpc)
+}
+
+/// The latest checkpoint `checkpoints/{stem}_iterNNN.ckpt` of `method`, if any.
+fn load_latest_of(dir: &RunDir, stem: &str, method: Method) -> anyhow::Result<Option<State>> {
+    match dir.latest(&format!("{stem}_iter"))? {
         None => Ok(None),
         Some((_, p)) => {
             let bytes = dir.read(&p)?;
-            Ok(Some(State::decode(&bytes, Method::Hcmpc).map_err(|e| anyhow!("{}: {e}", p.display()))?))
+            Ok(Some(State::decode(&bytes, method).map_err(|e| anyhow!("{}: {e}", p.display()))?))
         }
     }
+}
+
+/// Iterates `tr` from `st` to `iterations`, committing `checkpoints/{stem}_iterNNN.ckpt`
+/// after each iteration (the commit point), then `after` (progress line, metrics, plot).
+#[allow(clippy::too_many_arguments)]
+fn iterate<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    ctx: &mut Ctx<'_>,
+    tr: &mut Trainer<H1, H2, P1, P2>,
+    st: &mut State,
+    method: Method,
+    stem: &str,
+    label: &str,
+    iterations: usize,
+    mut after: impl FnMut(&Ctx<'_>, &State, &[f64]) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    let bar = ctx.bar(iterations, label);
+    bar.set_position(st.iter as u64);
+    while st.iter < iterations {
+        let t0 = std::time::Instant::now();
+        tr.iteration(st)?;
+        let secs = t0.elapsed().as_secs_f64();
+        ctx.commit(
+            &format!("{stem}_iter{:03}", st.iter),
+            &st.encode(method),
+            &format!("{stem}_iter{}", st.iter),
+            secs,
+        )?;
+        bar.inc(1);
+        let st: &State = st;
+        after(ctx, st, st.rows.last().expect("a row per iteration"))?;
+    }
+    bar.finish_and_clear();
+    Ok(())
+}
+
+/// `template` with `st`'s μ_φ, checked, as the core's blob.
+fn export_policy<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    template: &Controller<13, H1, H2, P1, P2>,
+    st: &State,
+) -> anyhow::Result<(Box<Controller<13, H1, H2, P1, P2>>, Vec<u8>)> {
+    let mut out = crate::nn::boxed_zeroed::<Controller<13, H1, H2, P1, P2>>();
+    (*out).clone_from(template);
+    st.net.write_mlp(&mut out.policy.mean).map_err(|e| anyhow!("the learned policy: {e}"))?;
+    out.check().map_err(|e| anyhow!("the learned controller is not valid: {e:?}"))?;
+    let blob = crate::export::blob(&*out)?;
+    Ok((out, blob))
 }
 
 /// Runs (or resumes) stage 3 from the exported controller `c` (f_θ*, π_φ*, Σ).
@@ -60,34 +111,26 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
             cfg.stage3.max_kl
         ));
     }
-    let bar = ctx.bar(cfg.stage3.iterations, "stage 3");
-    bar.set_position(st.iter as u64);
-    while st.iter < cfg.stage3.iterations {
-        let t0 = std::time::Instant::now();
-        tr.iteration(&mut st)?;
-        let secs = t0.elapsed().as_secs_f64();
-        ctx.commit(
-            &format!("stage3_iter{:03}", st.iter),
-            &st.encode(Method::Hcmpc),
-            &format!("stage3_iter{}", st.iter),
-            secs,
-        )?;
-        bar.inc(1);
-        let r = st.rows.last().expect("a row per iteration");
-        ctx.say(&format!(
-            "stage 3 iter {:>3}: return {:>8.3}, violations {}, boundary {}, success {:.2}, samples {}",
-            st.iter, r[3], r[5], r[6], r[7], st.samples
-        ));
-        write_outputs(ctx.dir, cfg, &st)?;
-    }
-    bar.finish_and_clear();
+    iterate(
+        ctx,
+        &mut tr,
+        &mut st,
+        Method::Hcmpc,
+        "stage3",
+        "stage 3",
+        cfg.stage3.iterations,
+        |ctx, st, r| {
+            ctx.say(&format!(
+                "stage 3 iter {:>3}: return {:>8.3}, violations {}, boundary {}, success {:.2}, samples {}",
+                st.iter, r[3], r[5], r[6], r[7], st.samples
+            ));
+            write_outputs(ctx.dir, cfg, st)
+        },
+    )?;
     write_outputs(ctx.dir, cfg, &st)?;
-    // The learned π_TRPO in the core's blob format.
-    let mut out = crate::nn::boxed_zeroed::<Controller<13, H1, H2, P1, P2>>();
-    (*out).clone_from(c);
-    st.net.write_mlp(&mut out.policy.mean).map_err(|e| anyhow!("stage-3 policy: {e}"))?;
-    out.check().map_err(|e| anyhow!("the stage-3 controller is not valid: {e:?}"))?;
-    write_atomic(&ctx.dir.path("export/hcmpc.blob"), &crate::export::blob(&out)?)?;
+    // The learned π_TRPO with f_θ*: the core's blob and Rust source.
+    let (out, blob) = export_policy(c, &st)?;
+    write_atomic(&ctx.dir.path("export/hcmpc.blob"), &blob)?;
     let source = crate::export::rust_source(&*out, &hcmpc_provenance(cfg));
     write_atomic(&ctx.dir.path("export/hcmpc.rs"), source.as_bytes())?;
     Ok(st)
@@ -121,11 +164,8 @@ pub fn baseline<const P1: usize, const P2: usize>(
     let name = baseline_name(cost);
     let c = baseline_controller::<P1, P2>(cfg);
     let mut tr = train::Trainer::<16, 16, P1, P2>::new(cfg, method, c, &[cfg.stage3.delta])?;
-    let mut st = match ctx.dir.latest(&format!("{name}_iter"))? {
-        Some((_, p)) => {
-            let bytes = ctx.dir.read(&p)?;
-            State::decode(&bytes, method).map_err(|e| anyhow!("{}: {e}", p.display()))?
-        }
+    let mut st = match load_latest_of(ctx.dir, &name, method)? {
+        Some(s) => s,
         None => tr.initial(cfg, 0),
     };
     if iterations == 0 {
@@ -140,32 +180,16 @@ pub fn baseline<const P1: usize, const P2: usize>(
             cfg.policy.std, cfg.stage3.max_kl, iterations, cfg.stage3.episodes_per_iter
         ));
     }
-    let bar = ctx.bar(iterations, &name);
-    bar.set_position(st.iter as u64);
-    while st.iter < iterations {
-        let t0 = std::time::Instant::now();
-        tr.iteration(&mut st)?;
-        let secs = t0.elapsed().as_secs_f64();
-        ctx.commit(
-            &format!("{name}_iter{:03}", st.iter),
-            &st.encode(method),
-            &format!("{name}_iter{}", st.iter),
-            secs,
-        )?;
-        bar.inc(1);
-        let r = st.rows.last().expect("a row per iteration");
+    iterate(ctx, &mut tr, &mut st, method, &name, &name, iterations, |ctx, st, r| {
         ctx.say(&format!(
             "{name} iter {:>3}: return {:>8.3} (task {:>8.3}), violations {}, samples {}",
             st.iter, r[3], r[4], r[5], st.samples
         ));
-        write_baseline_outputs(ctx.dir, &name, &st)?;
-    }
-    bar.finish_and_clear();
+        write_baseline_outputs(ctx.dir, &name, st)
+    })?;
     write_baseline_outputs(ctx.dir, &name, &st)?;
-    let mut out = baseline_controller::<P1, P2>(cfg);
-    st.net.write_mlp(&mut out.policy.mean).map_err(|e| anyhow!("baseline policy: {e}"))?;
-    out.check().map_err(|e| anyhow!("the baseline controller is not valid: {e:?}"))?;
-    write_atomic(&ctx.dir.path(&format!("export/{name}.blob")), &crate::export::blob(&*out)?)?;
+    let (_, blob) = export_policy(&*baseline_controller::<P1, P2>(cfg), &st)?;
+    write_atomic(&ctx.dir.path(&format!("export/{name}.blob")), &blob)?;
     Ok(st)
 }
 
