@@ -8,7 +8,7 @@
 use crate::error::ConfigError;
 use crate::mlp::Zeroable;
 
-/// Joint angles `q = (q1, q2)` [rad] and velocities `qd` [rad/s].
+/// Joint angles `q = (q1, q2)` (rad) and velocities `qd` (rad/s).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 #[repr(C)]
@@ -37,7 +37,7 @@ impl ArmState {
     }
 }
 
-/// A point in the arm's plane [m].
+/// A point in the arm's plane, m.
 pub type Point = [f32; 2];
 
 /// Link lengths and capsule radius. Reacher: `l1 = 0.1`, `l2 = 0.11` (elbow to fingertip),

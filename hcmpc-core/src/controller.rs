@@ -21,7 +21,7 @@ pub struct Controller<const O: usize, const H1: usize, const H2: usize, const P1
     pub geometry: ArmGeometry,
     /// Actuator range.
     pub bounds: ActionBounds,
-    /// Control period [s] one model step spans (Reacher: 0.02).
+    /// Control period, s, that one model step spans (Reacher: 0.02).
     pub dt: f32,
 }
 

@@ -101,7 +101,7 @@ fn relu(x: f32) -> f32 {
     if x < 0.0 { 0.0 } else { x }
 }
 
-/// Largest |tanh(x) - [`tanh`](x)| over all finite f32 inputs, as measured by the unit test
+/// Largest |tanh(x) − [`tanh`]\(x)| over all finite f32 inputs, as measured by the unit test
 /// `tanh_error_bound` (2²⁴ points over [-10, 10] against f64 tanh: worst 4.3e-7) with margin.
 pub const TANH_MAX_ABS_ERROR: f32 = 1.0e-6;
 

@@ -28,7 +28,7 @@
 use crate::arm::{ArmGeometry, ArmState, Obstacle, min_nan};
 use crate::error::ConfigError;
 
-/// Slack [m] per metre of scene extent added to every requirement, to cover f32 rounding of
+/// Slack (m) per metre of scene extent added to every requirement, to cover f32 rounding of
 /// the clearance and of the sweep bound (sums of a few products of the scene's magnitudes).
 /// Reacher's scene (extent < 1 m) gets exactly this.
 pub const FP_SLACK: f32 = 2e-6;
@@ -113,7 +113,7 @@ impl BoundaryLayer {
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct SweepConfig {
-    /// Resolution of the motion check [m]: intervals are not bisected below B/2 ≤ tol.
+    /// Resolution of the motion check, m: intervals are not bisected below B/2 ≤ tol.
     pub tolerance: f32,
     /// Extra configurations (bisection midpoints) one trajectory may cost before it is
     /// rejected; bounds the worst case.

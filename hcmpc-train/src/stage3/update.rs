@@ -8,7 +8,7 @@
 //!   π_old is the current π_TRPO at o_n, also for the steps whose draw came from π_primary
 //!   (the thesis treats every executed action as π's sample; the filter's selection already
 //!   makes the executed distribution differ from π's).
-//! * Σ fixed (the thesis' hand-set std, the default): KL(π_old ‖ π_φ)[s] =
+//! * Σ fixed (the thesis' hand-set std, the default): KL(π_old ‖ π_φ)(s) =
 //!   Σ_d (μ_d − μ_old,d)² / (2σ_d²), F = Jᵀ Σ⁻¹ J / N ([`crate::nn::fisher_vector_product`]),
 //!   ∇L by [`Net::backward`]; both in the network's f32, converted to f64 for
 //!   [`natural_step`]. Candidate parameters are rounded to f32 before the surrogate and KL are
