@@ -546,9 +546,10 @@ mod tests {
                 for t in 0..tr.len() {
                     let s = ArmState::from_array(tr.states[t]);
                     let p = m.predict(&s, &tr.actions[t]).to_array();
-                    for i in 0..4 {
-                        err += ((p[i] - tr.states[t + 1][i]) as f64).powi(2);
-                        still += ((tr.states[t][i] - tr.states[t + 1][i]) as f64).powi(2);
+                    let (now, next) = (tr.states[t], tr.states[t + 1]);
+                    for ((p, a), b) in p.iter().zip(now).zip(next) {
+                        err += ((p - b) as f64).powi(2);
+                        still += ((a - b) as f64).powi(2);
                     }
                 }
             }

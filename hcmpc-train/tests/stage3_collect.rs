@@ -92,8 +92,7 @@ fn no_safe_trajectory_fails_with_the_failure_cost() {
 fn the_failure_cost_has_its_configured_weight() {
     let c = controller(3);
     let mut ws = boxed::<Ws>();
-    let mut reward = hcmpc_train::task::RewardParams::default();
-    reward.failure_weight = 2.5;
+    let reward = hcmpc_train::task::RewardParams { failure_weight: 2.5, ..Default::default() };
     let mut env = ReachEnv::new(TaskConfig { reward, ..TaskConfig::default() }).unwrap();
     env.reset_to(Scenario {
         goal: [0.0, 0.18],
