@@ -201,7 +201,8 @@ pub struct Chosen {
     pub raw: Action,
     /// Policy mean at s_t.
     pub mean: Action,
-    /// Minimum predicted clearance of the chosen trajectory.
+    /// Minimum predicted clearance of the chosen trajectory (over f_θ* and, with
+    /// [`SafeSampler::step_ensemble`], every member).
     pub min_clearance: f32,
 }
 

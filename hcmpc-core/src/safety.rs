@@ -10,11 +10,13 @@
 //! Let c(q) be the arm's signed clearance ([`ArmGeometry::clearance`]). A trajectory is
 //! accepted only if
 //! 1. every predicted state is finite and has c(ŝ_{t+i}) ≥ δ_i, and
-//! 2. along the joint-space straight line from ŝ_{t+i−1} to ŝ_{t+i}, every configuration has
-//!    c ≥ δ_i (for the first motion, out of the measured s_t, c ≥ min(δ_1, c(s_t) − tol) and
-//!    ≥ 0, so that an arm which model mismatch pushed into the layer may still leave it),
+//! 2. along the joint-space straight line from ŝ_{t+i−1} to ŝ_{t+i}, the configuration at
+//!    fraction λ has c ≥ (1 − λ)·δ_{i−1} + λ·δ_i (for the first motion, out of the measured
+//!    s_t, c ≥ min(δ_1, c(s_t) − tol) and ≥ 0 throughout, so that an arm which model mismatch
+//!    pushed into the layer may still leave it),
 //!
-//! where δ_i is the [`BoundaryLayer`]'s δ for horizon step i (one δ for all, by default),
+//! where δ_i is the [`BoundaryLayer`]'s δ for horizon step i (one δ for all, by default: then
+//! every requirement above is simply δ),
 //! each up to f32 rounding, covered by a slack of [`FP_SLACK`] per metre of the scene's extent
 //! (at least [`FP_SLACK`]; see [`SafetyFilter::slack`]). The motion check uses the Lipschitz
 //! bound B = |Δq1|(l1+l2) + |Δq2|l2 ([`ArmGeometry::sweep_bound`]): on an interval with
@@ -23,7 +25,8 @@
 //! is certified, or until B/2 ≤ `tol` (then it is rejected), or the trajectory's budget of
 //! extra checks is spent (rejected). So the filter accepts every trajectory whose swept
 //! clearance is ≥ δ + tol and rejects every one whose swept clearance is < δ; in between it
-//! may do either. Nothing is ever accepted on a NaN.
+//! may do either (with a per-step layer, the margin for acceptance also includes the change
+//! |δ_i − δ_{i−1}| across the last bisected interval). Nothing is ever accepted on a NaN.
 
 use crate::arm::{ArmGeometry, ArmState, Obstacle, min_nan};
 use crate::error::ConfigError;
@@ -43,9 +46,9 @@ pub const MAX_LAYER_STEPS: usize = 32;
 ///
 /// Either one δ for every predicted state (the thesis), or a schedule δ_1 … δ_n, one per
 /// horizon step (a model's error grows along the horizon, so a calibrated layer can be thin
-/// near and thick far); states beyond the schedule keep its last value. The motion into
-/// ŝ_{t+i} is held to δ_i, the layer of the state it arrives at (for the usual
-/// non-decreasing schedule, the larger of its two ends).
+/// near and thick far); states beyond the schedule keep its last value. Each predicted state
+/// ŝ_{t+i} is held to its own δ_i, and the motion between ŝ_{t+i−1} and ŝ_{t+i} to the layer
+/// interpolated linearly between δ_{i−1} and δ_i.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct BoundaryLayer {
@@ -90,7 +93,8 @@ impl BoundaryLayer {
     pub fn at(&self, i: usize) -> f32 {
         let last = (self.steps as usize).saturating_sub(1);
         let i = if i < last { i } else { last };
-        self.delta.get(i).copied().unwrap_or(0.0)
+        // Unreachable (the constructors keep `steps` in range); fail closed if it were not.
+        self.delta.get(i).copied().unwrap_or(f32::INFINITY)
     }
 
     /// δ of the first predicted state; the whole layer's δ when it is constant.
@@ -152,8 +156,11 @@ pub struct SafetyFilter<'a> {
 struct Interval {
     qa: [f32; 2],
     ca: f32,
+    /// Requirement at `qa` (the layer is interpolated linearly along a motion).
+    ra: f32,
     qb: [f32; 2],
     cb: f32,
+    rb: f32,
     depth: u8,
 }
 
@@ -223,7 +230,7 @@ impl<'a> SafetyFilter<'a> {
             let r = if c0 - tol < d0 { c0 - tol } else { d0 };
             if r > 0.0 { r } else { 0.0 }
         };
-        let (mut qa, mut ca, mut req) = (start.q, c0, first_req);
+        let (mut qa, mut ca) = (start.q, c0);
         let mut any = false;
         for (i, s) in predicted.into_iter().enumerate() {
             any = true;
@@ -232,16 +239,16 @@ impl<'a> SafetyFilter<'a> {
                 return v;
             }
             let delta = self.layer.at(i);
-            if i > 0 {
-                req = delta;
-            }
             let cb = self.clearance(s.q);
             v.min_clearance = min_nan(v.min_clearance, cb);
             // Negated comparison: NaN fails.
             if !(cb >= delta + self.slack) {
                 return v;
             }
-            if !self.certify(qa, ca, s.q, cb, req + self.slack, &mut v.sweep_checks) {
+            // The first motion holds one requirement throughout; later ones run from the
+            // layer of the state they leave to that of the state they reach.
+            let (ra, rb) = if i == 0 { (first_req, first_req) } else { (self.layer.at(i - 1), delta) };
+            if !self.certify(qa, ca, ra + self.slack, s.q, cb, rb + self.slack, &mut v.sweep_checks) {
                 return v;
             }
             (qa, ca) = (s.q, cb);
@@ -250,9 +257,22 @@ impl<'a> SafetyFilter<'a> {
         v
     }
 
-    /// Certifies that the straight joint-space motion qa → qb keeps clearance ≥ `req`.
-    fn certify(&self, qa: [f32; 2], ca: f32, qb: [f32; 2], cb: f32, req: f32, checks: &mut u32) -> bool {
-        let mut stack = [Interval { qa, ca, qb, cb, depth: 0 }; MAX_DEPTH + 2];
+    /// Certifies that the straight joint-space motion qa → qb keeps clearance ≥ the
+    /// requirement, which runs linearly from `ra` at qa to `rb` at qb (constant when equal):
+    /// on an interval, c ≥ (c_a + c_b − B)/2 ≥ max(r_a, r_b) ≥ r suffices, and bisection
+    /// halves both B and |r_b − r_a|.
+    #[allow(clippy::too_many_arguments)]
+    fn certify(
+        &self,
+        qa: [f32; 2],
+        ca: f32,
+        ra: f32,
+        qb: [f32; 2],
+        cb: f32,
+        rb: f32,
+        checks: &mut u32,
+    ) -> bool {
+        let mut stack = [Interval { qa, ca, ra, qb, cb, rb, depth: 0 }; MAX_DEPTH + 2];
         let mut n = 1usize;
         while n > 0 {
             n -= 1;
@@ -260,10 +280,12 @@ impl<'a> SafetyFilter<'a> {
             let dq = [iv.qb[0] - iv.qa[0], iv.qb[1] - iv.qa[1]];
             let b = self.geometry.sweep_bound(dq);
             let lower = min_nan(min_nan(iv.ca, iv.cb), 0.5 * (iv.ca + iv.cb - b));
+            let req = if iv.ra > iv.rb { iv.ra } else { iv.rb };
             if lower >= req {
                 continue;
             }
-            if !(lower.is_finite() && iv.ca >= req && iv.cb >= req) {
+            // Each end only to its own requirement (a thin layer near, a thick one far).
+            if !(lower.is_finite() && iv.ca >= iv.ra && iv.cb >= iv.rb) {
                 return false;
             }
             if 0.5 * b <= self.sweep.tolerance
@@ -273,19 +295,25 @@ impl<'a> SafetyFilter<'a> {
                 return false;
             }
             let qm = [iv.qa[0] + 0.5 * dq[0], iv.qa[1] + 0.5 * dq[1]];
+            // Exactly the requirement itself when it is constant (0.5 · (r + r) = r).
+            let rm = 0.5 * (iv.ra + iv.rb);
             let cm = self.clearance(qm);
             *checks += 1;
-            if !(cm >= req) {
+            if !(cm >= rm) {
                 return false;
             }
             let d = iv.depth + 1;
             // Depth-first: at most one pending sibling per level, so MAX_DEPTH + 2 slots do.
             match stack.get_mut(n) {
-                Some(slot) => *slot = Interval { qa: qm, ca: cm, qb: iv.qb, cb: iv.cb, depth: d },
+                Some(slot) => {
+                    *slot = Interval { qa: qm, ca: cm, ra: rm, qb: iv.qb, cb: iv.cb, rb: iv.rb, depth: d }
+                }
                 None => return false,
             }
             match stack.get_mut(n + 1) {
-                Some(slot) => *slot = Interval { qa: iv.qa, ca: iv.ca, qb: qm, cb: cm, depth: d },
+                Some(slot) => {
+                    *slot = Interval { qa: iv.qa, ca: iv.ca, ra: iv.ra, qb: qm, cb: cm, rb: rm, depth: d }
+                }
                 None => return false,
             }
             n += 2;

@@ -28,18 +28,32 @@ fn oracle_trajectory(g: &ArmGeometry, start: &ArmState, states: &[ArmState], obs
     (first, rest)
 }
 
-/// Oracle clearance of each motion start -> ŝ_1, ŝ_1 -> ŝ_2, … (its end state included).
-fn oracle_segments(g: &ArmGeometry, start: &ArmState, states: &[ArmState], obs: &[Obstacle]) -> Vec<f64> {
+/// Oracle margin of each motion start -> ŝ_1, ŝ_1 -> ŝ_2, … against the per-step layer's
+/// requirement: the first motion min(δ_1, c(s_t) − tol) ≥ 0 throughout, motion i the ramp from
+/// δ_{i−1} to δ_i; each end state against its own δ_i as well.
+fn oracle_margins(
+    g: &ArmGeometry,
+    layer: &BoundaryLayer,
+    start: &ArmState,
+    states: &[ArmState],
+    obs: &[Obstacle],
+) -> Vec<f64> {
+    let c0 = oracle_clearance(g, [start.q[0] as f64, start.q[1] as f64], obs, 200);
+    let tol = SweepConfig::DEFAULT.tolerance as f64;
     let mut prev = start.q;
     states
         .iter()
-        .map(|s| {
-            let m = oracle_sweep(g, prev, s.q, obs, 400).min(oracle_clearance(
-                g,
-                [s.q[0] as f64, s.q[1] as f64],
-                obs,
-                200,
-            ));
+        .enumerate()
+        .map(|(i, s)| {
+            let d = layer.at(i) as f64;
+            let (ra, rb) = if i == 0 {
+                let r = d.min(c0 - tol).max(0.0);
+                (r, r)
+            } else {
+                (layer.at(i - 1) as f64, d)
+            };
+            let end = oracle_clearance(g, [s.q[0] as f64, s.q[1] as f64], obs, 200) - d;
+            let m = oracle_sweep_margin(g, prev, s.q, ra, rb, obs, 400).min(end);
             prev = s.q;
             m
         })
@@ -149,6 +163,31 @@ fn a_per_step_layer_holds_each_predicted_state_to_its_own_delta() {
 }
 
 #[test]
+fn a_thin_near_layer_is_not_held_to_the_far_one() {
+    // The arm moves away from the obstacle: ŝ_1 at 9 mm, ŝ_2 at 30 mm. With δ = (5 mm, 20 mm)
+    // each state keeps its own δ and the motion keeps the layer interpolated between them, so
+    // the trajectory is safe; ŝ_1 is not held to ŝ_2's 20 mm.
+    let g = reacher();
+    let obs = [obstacle(0.0, 0.21, 0.02)];
+    let at = |c: f32| {
+        let mut s = state(core::f32::consts::FRAC_PI_2, 0.0, 0.0, 0.0);
+        while g.clearance(s.q, &obs) < c {
+            s.q[0] += 1e-4;
+        }
+        s
+    };
+    let (s1, s2) = (at(0.009), at(0.030));
+    let f = |d: &[f32]| {
+        SafetyFilter::new(g, &obs, BoundaryLayer::per_step(d).unwrap(), SweepConfig::DEFAULT).unwrap()
+    };
+    assert!(f(&[0.005, 0.02]).check(&s1, &[s1, s2]).safe);
+    // Moving towards the obstacle instead (30 mm, then 9 mm): ŝ_2 misses its 20 mm.
+    assert!(!f(&[0.005, 0.02]).check(&s2, &[s2, s1]).safe);
+    // Constant 20 mm: ŝ_1 at 9 mm fails.
+    assert!(!f(&[0.02]).check(&s1, &[s1, s2]).safe);
+}
+
+#[test]
 fn refuses_bad_schedules() {
     assert!(BoundaryLayer::per_step(&[]).is_err());
     assert!(BoundaryLayer::per_step(&[0.001; 33]).is_err());
@@ -223,10 +262,11 @@ proptest! {
         prop_assert!(v.safe, "clearance {} >= {need} but rejected", first.min(rest));
     }
 
-    /// Soundness with a per-step layer: every motion ŝ_{i−1} → ŝ_i of an accepted trajectory
-    /// keeps δ_i (the first: min(δ_1, c(s_t) − tol), ≥ 0).
+    /// Soundness with a per-step layer: every predicted state of an accepted trajectory
+    /// keeps its own δ_i and every motion the layer interpolated between its ends (the
+    /// first: min(δ_1, c(s_t) − tol), ≥ 0).
     #[test]
-    fn per_step_accepted_means_each_motion_keeps_its_delta(
+    fn per_step_accepted_means_each_motion_keeps_its_layer(
         (start, states) in arb_state(3.2, 0.8),
         obs in arb_obstacles(),
         schedule in prop::collection::vec(0.0f32..0.02, 1..8),
@@ -235,19 +275,14 @@ proptest! {
         let layer = BoundaryLayer::per_step(&schedule).unwrap();
         let f = SafetyFilter::new(g, &obs, layer, SweepConfig::DEFAULT).unwrap();
         if f.check(&start, &states).safe {
-            let seg = oracle_segments(&g, &start, &states, &obs);
-            let c0 = oracle_clearance(&g, [start.q[0] as f64, start.q[1] as f64], &obs, 200);
-            let tol = SweepConfig::DEFAULT.tolerance as f64;
-            for (i, m) in seg.iter().enumerate() {
-                let d = layer.at(i) as f64;
-                let req = if i == 0 { d.min(c0 - tol).max(0.0) } else { d };
-                prop_assert!(*m >= req - 1e-5, "motion {i}: {m} < {req}");
+            for (i, m) in oracle_margins(&g, &layer, &start, &states, &obs).iter().enumerate() {
+                prop_assert!(*m >= -1e-5, "motion {i}: margin {m}");
             }
         }
     }
 
-    /// Completeness with a per-step layer: every motion clear of its δ_i by the tolerance
-    /// means accepted.
+    /// Completeness with a per-step layer: every motion clear of its layer by the tolerance
+    /// plus the layer's change across it means accepted.
     #[test]
     fn per_step_clear_by_tolerance_means_accepted(
         (start, states) in arb_state(3.2, 0.3),
@@ -256,12 +291,15 @@ proptest! {
     ) {
         let g = reacher();
         let layer = BoundaryLayer::per_step(&schedule).unwrap();
-        let seg = oracle_segments(&g, &start, &states, &obs);
         let tol = SweepConfig::DEFAULT.tolerance as f64;
-        let margin = tol + 2e-4 + FP_SLACK as f64;
-        prop_assume!(seg.iter().enumerate().all(|(i, m)| *m >= layer.at(i) as f64 + margin));
+        let margins = oracle_margins(&g, &layer, &start, &states, &obs);
+        let need = |i: usize| {
+            let step = if i == 0 { 0.0 } else { (layer.at(i) - layer.at(i - 1)).abs() as f64 };
+            tol + step + 2e-4 + FP_SLACK as f64
+        };
+        prop_assume!(margins.iter().enumerate().all(|(i, m)| *m >= need(i)));
         let v = SafetyFilter::new(g, &obs, layer, SweepConfig::DEFAULT).unwrap().check(&start, &states);
-        prop_assert!(v.safe, "each motion clear of its δ_i + {margin}, but rejected");
+        prop_assert!(v.safe, "each motion clear of its layer by the tolerance, but rejected: {margins:?}");
     }
 
     /// Growing δ never turns a rejected trajectory into an accepted one.

@@ -482,6 +482,23 @@ impl Config {
         range("stage3.ensemble", s3.ensemble, 1, 16)?;
         nonneg("stage3.failure_cost_weight", s3.failure_cost_weight)?;
         nonneg("stage3.violation_cost", s3.violation_cost)?;
+        if s3.delta_calibration != DeltaCalibration::Off {
+            // Calibration reads stage 1's per-step error: it must exist for every step of H.
+            if s1.eval.horizon < s3.horizon {
+                bail!(
+                    "key `stage3.delta_calibration` needs `stage1.eval.horizon` >= `stage3.horizon` ({} < {})",
+                    s1.eval.horizon,
+                    s3.horizon
+                );
+            }
+            if self.task.episode_len <= s1.eval.horizon {
+                bail!(
+                    "key `stage3.delta_calibration` needs `task.episode_len` > `stage1.eval.horizon` ({} <= {})",
+                    self.task.episode_len,
+                    s1.eval.horizon
+                );
+            }
+        }
         if s3.delta_per_step {
             if s3.delta_calibration == DeltaCalibration::Off {
                 bail!("key `stage3.delta_per_step` needs `stage3.delta_calibration` = \"p95\" or \"p99\"");
@@ -600,7 +617,15 @@ mod tests {
             ("[stage3]\nviolation_cost = inf", "key `stage3.violation_cost`"),
             ("[stage3]\ndelta_per_step = true", "needs `stage3.delta_calibration`"),
             (
-                "[stage3]\ndelta_per_step = true\ndelta_calibration = \"p95\"\nhorizon = 40",
+                "[stage3]\ndelta_calibration = \"p95\"\n[stage1.eval]\nhorizon = 5",
+                "needs `stage1.eval.horizon` >= `stage3.horizon` (5 < 10)",
+            ),
+            (
+                "[stage3]\ndelta_calibration = \"p99\"\n[task]\nepisode_len = 10",
+                "needs `task.episode_len` > `stage1.eval.horizon`",
+            ),
+            (
+                "[stage3]\ndelta_per_step = true\ndelta_calibration = \"p95\"\nhorizon = 40\n[stage1.eval]\nhorizon = 40",
                 "stage3.horizon (with delta_per_step)",
             ),
         ] {

@@ -17,6 +17,9 @@
 //! interrupted experiment continues where it stopped; `--trial I` runs one trial alone and
 //! `merge` aggregates whatever trials are on disk.
 //!
+//! A variant sets Σ's std, δ (or the per-step calibration), δ_TRPO, the iterations and the
+//! ensemble size; the configuration's own values of those keys are not used.
+//!
 //! Units: the policy std is relative to actions in [-1, 1] (the core's `ActionBounds::UNIT`,
 //! Reacher-v5's control range); δ is in metres of clearance between the arm's capsules and the
 //! obstacle.
@@ -165,11 +168,13 @@ fn variant_config(cfg: &Config, v: &Variant) -> Config {
     c.stage3.delta = v.delta;
     c.stage3.max_kl = v.max_kl;
     c.stage3.iterations = v.iterations;
+    // A variant is defined by these keys, whatever the configuration says of them.
     c.stage3.ensemble = v.ensemble;
-    if v.per_step {
-        c.stage3.delta_calibration = crate::config::DeltaCalibration::P95;
-        c.stage3.delta_per_step = true;
-    }
+    (c.stage3.delta_calibration, c.stage3.delta_per_step) = if v.per_step {
+        (crate::config::DeltaCalibration::P95, true)
+    } else {
+        (crate::config::DeltaCalibration::Off, false)
+    };
     c
 }
 
@@ -266,7 +271,8 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     let model = s1.model::<H1, H2>()?;
     let policy = s2.policy::<P1, P2>()?;
     let c = export::controller::<13, H1, H2, P1, P2>(cfg, &model, &policy)?;
-    let mut tr = train::for_run::<H1, H2, P1, P2>(cfg, v.method, c, &s1, &stage1::d_rand(ctx)?)?;
+    let mut tr = train::for_run::<H1, H2, P1, P2>(cfg, v.method, c, &s1)?;
+    tr.fit_members(cfg, &s1, || stage1::d_rand(ctx))?;
     let mut st = tr.initial(cfg, train::prior_samples(&s1, &s2, cfg));
     let t0 = std::time::Instant::now();
     let mut rows = Vec::new();

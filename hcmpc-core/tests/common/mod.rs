@@ -119,6 +119,28 @@ pub fn oracle_clearance(g: &ArmGeometry, q: [f64; 2], obstacles: &[Obstacle], po
     best
 }
 
+/// Minimum over the straight line a -> b of (oracle clearance − requirement), the requirement
+/// running linearly from `ra` at a to `rb` at b; sampled densely, both ends included.
+#[allow(clippy::too_many_arguments)]
+pub fn oracle_sweep_margin(
+    g: &ArmGeometry,
+    a: [f32; 2],
+    b: [f32; 2],
+    ra: f64,
+    rb: f64,
+    obstacles: &[Obstacle],
+    steps: usize,
+) -> f64 {
+    let mut best = f64::INFINITY;
+    for k in 0..=steps {
+        let t = k as f64 / steps as f64;
+        let q =
+            [a[0] as f64 + t * (b[0] as f64 - a[0] as f64), a[1] as f64 + t * (b[1] as f64 - a[1] as f64)];
+        best = best.min(oracle_clearance(g, q, obstacles, 200) - (ra + t * (rb - ra)));
+    }
+    best
+}
+
 /// Minimum oracle clearance over the joint-space straight line a -> b, sampled densely.
 pub fn oracle_sweep(g: &ArmGeometry, a: [f32; 2], b: [f32; 2], obstacles: &[Obstacle], steps: usize) -> f64 {
     let mut best = f64::INFINITY;

@@ -91,7 +91,7 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     let cfg = ctx.cfg;
     let mut ctl = crate::nn::boxed_zeroed::<Controller<13, H1, H2, P1, P2>>();
     (*ctl).clone_from(c);
-    let mut tr = train::for_run::<H1, H2, P1, P2>(cfg, Method::Hcmpc, ctl, s1, &stage1::d_rand(ctx)?)?;
+    let mut tr = train::for_run::<H1, H2, P1, P2>(cfg, Method::Hcmpc, ctl, s1)?;
     let layer = tr.layer().schedule().to_vec();
     let mut st = match load_latest(ctx.dir)? {
         Some(s) if s.iter > cfg.stage3.iterations => {
@@ -101,6 +101,7 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
         None => tr.initial(cfg, train::prior_samples(s1, s2, cfg)),
     };
     if st.iter < cfg.stage3.iterations {
+        tr.fit_members(cfg, s1, || stage1::d_rand(ctx))?;
         ctx.say(&format!(
             "stage 3 (HCMPC): δ = {layer:.4?} m, K {}, H {}, N_r {}, ensemble of {}, std {:?}, δ_TRPO {}",
             cfg.stage3.candidates,

@@ -156,12 +156,15 @@ pub fn effective_delta(cfg: &Config, s1: Option<&crate::stage1::State>) -> f64 {
     let Some(s1) = s1 else { return cfg.stage3.delta };
     let last = s1.iter as f64;
     let h = cfg.stage3.horizon as f64;
-    s1.errors_mpc
+    let measured = s1
+        .errors_mpc
         .iter()
         .filter(|r| r[0] == last && r[1] >= 1.0 && r[1] <= h)
         .map(|r| r[col])
-        .fold(f64::NAN, f64::max)
-        .max(0.0)
+        .fold(f64::NAN, f64::max);
+    // Nothing measured (the configuration refuses that; an old run might hold it): the
+    // configured δ, never a silent 0.
+    if measured.is_finite() { measured.max(0.0) } else { cfg.stage3.delta }
 }
 
 /// Stage 3's boundary layer δ_1 … δ_n, m: [`effective_delta`] alone, or with
@@ -187,21 +190,31 @@ pub fn effective_layer(cfg: &Config, s1: Option<&crate::stage1::State>) -> Vec<f
     if layer.is_empty() { vec![cfg.stage3.delta] } else { layer }
 }
 
-/// The learner of a run after stage 1: its boundary layer ([`effective_layer`]) and, for
-/// HCMPC with `stage3.ensemble` > 1, the ensemble's further models
-/// ([`crate::stage1::ensemble`], fitted on `d_rand` and stage 1's D_RL).
+/// The learner of a run after stage 1, with its boundary layer ([`effective_layer`]).
 pub fn for_run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     cfg: &Config,
     method: Method,
     controller: Box<Controller<OBS, H1, H2, P1, P2>>,
     s1: &crate::stage1::State,
-    d_rand: &[crate::data::Traj],
 ) -> anyhow::Result<Trainer<H1, H2, P1, P2>> {
-    let mut tr = Trainer::new(cfg, method, controller, &effective_layer(cfg, Some(s1)))?;
-    if method == Method::Hcmpc && cfg.stage3.ensemble > 1 {
-        tr.set_members(crate::stage1::ensemble::<H1, H2>(cfg, s1, d_rand)?);
+    Trainer::new(cfg, method, controller, &effective_layer(cfg, Some(s1)))
+}
+
+impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer<H1, H2, P1, P2> {
+    /// For HCMPC with `stage3.ensemble` > 1: fits the ensemble's further models
+    /// ([`crate::stage1::ensemble`], on `d_rand` and stage 1's D_RL; only called, so only
+    /// loaded, when there are iterations left to run).
+    pub fn fit_members(
+        &mut self,
+        cfg: &Config,
+        s1: &crate::stage1::State,
+        d_rand: impl FnOnce() -> anyhow::Result<Vec<crate::data::Traj>>,
+    ) -> anyhow::Result<()> {
+        if self.method == Method::Hcmpc && cfg.stage3.ensemble > 1 {
+            self.set_members(crate::stage1::ensemble::<H1, H2>(cfg, s1, &d_rand()?)?);
+        }
+        Ok(())
     }
-    Ok(tr)
 }
 
 /// One learner on one task, ready to iterate.
