@@ -3,7 +3,7 @@
 //! margin (clearance − requirement) over them: the closer to 0, the sharper the test of F5.
 
 use hcmpc_core::arm::{ArmGeometry, Obstacle};
-use hcmpc_core::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
+use hcmpc_core::safety::{SafetyFilter, SweepConfig};
 use hcmpc_fuzz::{decode, filter};
 
 fn main() {
@@ -17,7 +17,7 @@ fn main() {
         let i = x.decode();
         let Ok(g) = ArmGeometry::new(i.geometry[0], i.geometry[1], i.geometry[2]) else { continue };
         let obs: Vec<_> = i.obstacles.iter().filter_map(|(c, r)| Obstacle::new(*c, *r).ok()).collect();
-        let Ok(layer) = BoundaryLayer::new(i.delta) else { continue };
+        let Ok(layer) = i.layer() else { continue };
         let Ok(f) = SafetyFilter::new(
             g,
             &obs,
@@ -36,7 +36,7 @@ fn main() {
         }
         if i.in_sane_box() && !obs.is_empty() {
             in_box += 1;
-            margins.push(filter::oracle_margin(&g, &obs, i.delta, i.tolerance, &i.start, &i.states).margin);
+            margins.push(filter::oracle_margin(&g, &obs, &layer, i.tolerance, &i.start, &i.states).margin);
         }
     }
     margins.sort_by(f64::total_cmp);

@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use hcmpc_core::arm::ArmGeometry;
-use hcmpc_core::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
+use hcmpc_core::safety::{SafetyFilter, SweepConfig};
 use hcmpc_fuzz::{blob, decode, filter, planner};
 
 fn filter_signature(data: &[u8]) -> Option<String> {
@@ -21,7 +21,7 @@ fn filter_signature(data: &[u8]) -> Option<String> {
         let f = SafetyFilter::new(
             g,
             &obs,
-            BoundaryLayer::new(i.delta).ok()?,
+            i.layer().ok()?,
             SweepConfig { tolerance: i.tolerance, max_checks: i.max_checks },
         )
         .ok()?;
@@ -30,14 +30,15 @@ fn filter_signature(data: &[u8]) -> Option<String> {
     let touch = x.obstacles.iter().any(|o| matches!(o, filter::ObstacleIn::Touch { .. }));
     let large = x.steps.iter().any(|s| matches!(s, filter::StepIn::Large(_)));
     Some(format!(
-        "{}-{}-{}-{}-{}-{}-{}",
+        "{}-{}-{}-{}-{}-{}-{}-{}",
         verdict.map_or("refused".into(), |v| format!("{}{}", v.safe, v.sweep_checks > 0)),
         obs.len().min(2),
         i.states.len().min(3),
         touch,
         large,
         !x.nonfinite.is_empty(),
-        !x.wild.is_empty()
+        !x.wild.is_empty(),
+        !i.schedule.is_empty()
     ))
 }
 

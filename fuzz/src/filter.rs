@@ -2,20 +2,23 @@
 //!
 //! # Properties (each a panic when violated)
 //! * **F1 no panic** for any input, including non-finite and huge values.
-//! * **F2 constructors** (`ArmGeometry::new`, `Obstacle::new`, `BoundaryLayer::new`,
-//!   `SafetyFilter::new`) accept exactly what their docs say (so nothing non-finite gets in).
+//! * **F2 constructors** (`ArmGeometry::new`, `Obstacle::new`, `BoundaryLayer::new` and
+//!   `per_step`, `SafetyFilter::new`) accept exactly what their docs say (so nothing
+//!   non-finite gets in).
 //! * **F3 non-finite never accepted**: a trajectory with a NaN/∞ component anywhere in the
 //!   start or the predicted states is rejected; a non-finite start gives a NaN min clearance.
 //! * **F4 self-consistency of an accepted verdict**: non-empty, `min_clearance` is the minimum of
-//!   the filter's own clearance over the predicted states and is ≥ δ + FP_SLACK;
-//!   `sweep_checks ≤ max_checks`.
+//!   the filter's own clearance over the predicted states, and each state's clearance is
+//!   ≥ its δ_i + FP_SLACK; `sweep_checks ≤ max_checks`.
 //! * **F5 soundness (differential)**: if accepted, then for every configuration q the oracle
 //!   evaluates on the joint-space straight line between consecutive states,
-//!   `c_oracle(q) ≥ req − FP_SLACK − ORACLE_EPS`, where `req = δ` for every motion but the first
-//!   and `req = max(0, min(δ, c_oracle(s_t) − tol))` for the first (the guarantee in
-//!   `hcmpc_core::safety`'s module doc). Checked inside the sane box (below), where the
+//!   `c_oracle(q) ≥ req(q) − FP_SLACK − ORACLE_EPS`, where `req` runs linearly from δ_{i−1} to
+//!   δ_i along motion i > 1 (δ itself for a constant layer) and is
+//!   `max(0, min(δ_1, c_oracle(s_t) − tol))` throughout the first (the guarantee in
+//!   `hcmpc_core::safety`'s module doc). A `schedule` in the input makes the layer per-step. Checked inside the sane box (below), where the
 //!   premise of `FP_SLACK` ("magnitudes ≤ 1 m") holds; `HCMPC_FUZZ_WIDE=1` checks it everywhere.
-//! * **F6 monotone in δ**: accepted with δ + e (e ≥ 0) ⇒ accepted with δ.
+//! * **F6 monotone in δ**: accepted with δ + e (e ≥ 0, added to every step's δ) ⇒ accepted
+//!   with δ.
 //! * **F7 monotone in the budget**: accepted with `max_checks = m` ⇒ accepted with any m' ≥ m.
 //!
 //! # The sane box
@@ -55,6 +58,8 @@ pub struct FilterInput {
     pub wild: Vec<WildParam>,
     /// Resize obstacles so that the oracle's minimum clearance over the whole motion is δ + g.
     pub tighten: Vec<Tighten>,
+    /// A per-step layer: δ_i = δ + s_i, s_i in [-δ, 0.02] (empty: the constant δ).
+    pub schedule: Vec<u16>,
 }
 
 /// Sets the radius of obstacle `obstacle` so that, by the oracle, the minimum clearance to it
@@ -138,6 +143,8 @@ pub struct Instance {
     pub more_checks: u32,
     pub start: ArmState,
     pub states: Vec<ArmState>,
+    /// δ_1 … δ_n of a per-step layer; empty: the constant `delta`.
+    pub schedule: Vec<f32>,
 }
 
 impl FilterInput {
@@ -189,6 +196,12 @@ impl FilterInput {
             more_checks: u32::from(self.more_checks % 1025),
             start,
             states,
+            schedule: self
+                .schedule
+                .iter()
+                .take(MAX_STATES)
+                .map(|u| (delta + unit(*u, -delta.clamp(0.0, 1.0), 0.02)).max(0.0))
+                .collect(),
         };
         // Obstacles (Touch ones from the clean states, before injections).
         let arm =
@@ -259,6 +272,24 @@ impl FilterInput {
 }
 
 impl Instance {
+    /// The boundary layer of the instance: per-step when it has a schedule.
+    pub fn layer(&self) -> Result<BoundaryLayer, hcmpc_core::error::ConfigError> {
+        if self.schedule.is_empty() {
+            BoundaryLayer::new(self.delta)
+        } else {
+            BoundaryLayer::per_step(&self.schedule)
+        }
+    }
+
+    /// The same layer with `extra` added to every δ.
+    fn larger_layer(&self, extra: f32) -> Result<BoundaryLayer, hcmpc_core::error::ConfigError> {
+        if self.schedule.is_empty() {
+            BoundaryLayer::new(self.delta + extra)
+        } else {
+            BoundaryLayer::per_step(&self.schedule.iter().map(|d| d + extra).collect::<Vec<_>>())
+        }
+    }
+
     fn set_component(&mut self, state: u8, component: u8, v: f32) {
         let n = self.states.len() + 1;
         let s = if (state as usize).is_multiple_of(n) {
@@ -308,13 +339,14 @@ pub fn check_instance(inst: &Instance) {
             obstacles.push(o);
         }
     }
-    let layer = BoundaryLayer::new(inst.delta);
-    assert_eq!(
-        layer.is_ok(),
-        inst.delta.is_finite() && inst.delta >= 0.0,
-        "BoundaryLayer::new({:e}) = {layer:?}",
-        inst.delta
-    );
+    let layer = inst.layer();
+    let layer_ok = if inst.schedule.is_empty() {
+        inst.delta.is_finite() && inst.delta >= 0.0
+    } else {
+        inst.schedule.len() <= hcmpc_core::safety::MAX_LAYER_STEPS
+            && inst.schedule.iter().all(|d| d.is_finite() && *d >= 0.0)
+    };
+    assert_eq!(layer.is_ok(), layer_ok, "layer δ {:e}, schedule {:?}: {layer:?}", inst.delta, inst.schedule);
     let Ok(layer) = layer else { return };
     let sweep = SweepConfig { tolerance: inst.tolerance, max_checks: inst.max_checks };
     let filter = SafetyFilter::new(geometry, &obstacles, layer, sweep);
@@ -340,27 +372,29 @@ pub fn check_instance(inst: &Instance) {
         assert!(!inst.states.is_empty(), "F4: an empty trajectory was accepted");
         let own_min = inst.states.iter().map(|s| filter.clearance(s.q)).fold(f32::INFINITY, f32::min);
         assert_eq!(v.min_clearance.to_bits(), own_min.to_bits(), "F4: min_clearance {v:?} vs {own_min:e}");
-        assert!(
-            v.min_clearance >= layer.delta() + FP_SLACK,
-            "F4: accepted with min clearance {:e} < δ + FP_SLACK = {:e}",
-            v.min_clearance,
-            layer.delta() + FP_SLACK
-        );
+        for (i, s) in inst.states.iter().enumerate() {
+            let c = filter.clearance(s.q);
+            assert!(
+                c >= layer.at(i) + FP_SLACK,
+                "F4: accepted with state {i}'s clearance {c:e} < δ_i + FP_SLACK = {:e}",
+                layer.at(i) + FP_SLACK
+            );
+        }
     }
     assert!(v.sweep_checks <= inst.max_checks, "F4: {} checks > budget {}", v.sweep_checks, inst.max_checks);
 
     // F6: monotone in δ.
-    if let Ok(larger) = BoundaryLayer::new(inst.delta + inst.delta_extra)
+    if let Ok(larger) = inst.larger_layer(inst.delta_extra)
         && inst.delta_extra >= 0.0
-        && larger.delta() >= layer.delta()
+        && (0..MAX_STATES).all(|i| larger.at(i) >= layer.at(i))
         && let Ok(f2) = SafetyFilter::new(geometry, &obstacles, larger, sweep)
     {
         let v2 = f2.check(&inst.start, &inst.states);
         assert!(
             v.safe || !v2.safe,
-            "F6: rejected with δ = {:e} but accepted with δ = {:e}: {v:?} / {v2:?}",
-            layer.delta(),
-            larger.delta()
+            "F6: rejected with δ = {:?} but accepted with δ = {:?}: {v:?} / {v2:?}",
+            layer.schedule(),
+            larger.schedule()
         );
     }
     // F7: monotone in the budget.
@@ -378,7 +412,7 @@ pub fn check_instance(inst: &Instance) {
 
     // F5: differential soundness.
     if v.safe && (wide_mode() || inst.in_sane_box()) {
-        oracle_check(&geometry, &obstacles, layer.delta(), inst.tolerance, &inst.start, &inst.states)
+        oracle_check(&geometry, &obstacles, &layer, inst.tolerance, &inst.start, &inst.states)
             .unwrap_or_else(|e| panic!("F5: {e}\nverdict {v:?}\n{inst:#?}"));
     }
 }
@@ -387,12 +421,12 @@ pub fn check_instance(inst: &Instance) {
 pub fn oracle_check(
     geometry: &ArmGeometry,
     obstacles: &[Obstacle],
-    delta: f32,
+    layer: &BoundaryLayer,
     tolerance: f32,
     start: &ArmState,
     states: &[ArmState],
 ) -> Result<(), String> {
-    let m = oracle_margin(geometry, obstacles, delta, tolerance, start, states);
+    let m = oracle_margin(geometry, obstacles, layer, tolerance, start, states);
     let slack = f64::from(FP_SLACK) + ORACLE_EPS;
     if m.margin < -slack {
         return Err(format!(
@@ -420,7 +454,7 @@ pub struct Margin {
 pub fn oracle_margin(
     geometry: &ArmGeometry,
     obstacles: &[Obstacle],
-    delta: f32,
+    layer: &BoundaryLayer,
     tolerance: f32,
     start: &ArmState,
     states: &[ArmState],
@@ -438,21 +472,35 @@ pub fn oracle_margin(
         })
         .collect();
     let c0 = arm.clearance([f64::from(start.q[0]), f64::from(start.q[1])], &circles);
-    let delta = f64::from(delta);
+    let delta = |i: usize| f64::from(layer.at(i));
     let mut worst = Margin {
         margin: f64::INFINITY,
         motion: 0,
         from: start.q,
         to: start.q,
         at: oracle::SweepMin { lambda: 0.0, q: [0.0; 2], clearance: f64::INFINITY },
-        required: delta,
+        required: delta(0),
         c0,
     };
     let mut qa = start.q;
     for (i, s) in states.iter().enumerate() {
-        let req = if i == 0 { delta.min(c0 - f64::from(tolerance)).max(0.0) } else { delta };
-        let m = oracle::sweep_min(&arm, &circles, qa, s.q, req);
-        let margin = m.clearance - req;
+        let (ra, rb) = if i == 0 {
+            let r = delta(0).min(c0 - f64::from(tolerance)).max(0.0);
+            (r, r)
+        } else {
+            (delta(i - 1), delta(i))
+        };
+        let (m, margin, req) = if ra == rb {
+            let m = oracle::sweep_min(&arm, &circles, qa, s.q, ra);
+            (m, m.clearance - ra, ra)
+        } else {
+            // A per-step layer: the requirement runs from δ_{i−1} to δ_i along the motion.
+            let mut m = oracle::sweep_margin(&arm, &circles, qa, s.q, ra, rb);
+            let req = ra + m.lambda * (rb - ra);
+            let margin = m.clearance;
+            m.clearance += req;
+            (m, margin, req)
+        };
         if margin < worst.margin {
             worst = Margin { margin, motion: i, from: qa, to: s.q, at: m, required: req, c0 };
         }

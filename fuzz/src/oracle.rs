@@ -121,11 +121,37 @@ pub struct SweepMin {
 /// local minima are refined (those that could be below it; NaN: those that could be the
 /// global minimum).
 pub fn sweep_min(arm: &Arm, obstacles: &[Circle], qa: [f32; 2], qb: [f32; 2], req: f64) -> SweepMin {
+    sweep_min_by(arm, obstacles, qa, qb, |_| 0.0, req)
+}
+
+/// Minimum of the margin c(λ) − r(λ) along `qa → qb` for the requirement running linearly
+/// from `ra` to `rb` (a per-step boundary layer); the result's `clearance` is that margin.
+pub fn sweep_margin(
+    arm: &Arm,
+    obstacles: &[Circle],
+    qa: [f32; 2],
+    qb: [f32; 2],
+    ra: f64,
+    rb: f64,
+) -> SweepMin {
+    sweep_min_by(arm, obstacles, qa, qb, |l| ra + l * (rb - ra), 0.0)
+}
+
+/// The minimum of c(λ) − offset(λ): dense samples, then golden-section refinement of the
+/// local minima that could be below `req` (NaN: that could be the global one).
+fn sweep_min_by(
+    arm: &Arm,
+    obstacles: &[Circle],
+    qa: [f32; 2],
+    qb: [f32; 2],
+    offset: impl Fn(f64) -> f64,
+    req: f64,
+) -> SweepMin {
     let a = [f64::from(qa[0]), f64::from(qa[1])];
     let b = [f64::from(qb[0]), f64::from(qb[1])];
     let dq = [b[0] - a[0], b[1] - a[1]];
     let q_at = |l: f64| [a[0] + l * dq[0], a[1] + l * dq[1]];
-    let c_at = |l: f64| arm.clearance(q_at(l), obstacles);
+    let c_at = |l: f64| arm.clearance(q_at(l), obstacles) - offset(l);
     let extent = arm.motion_extent(dq);
     let m = ((extent / 2.5e-3).ceil() as usize).clamp(8, 64);
     let mut samples = [0.0f64; 65];
@@ -140,7 +166,8 @@ pub fn sweep_min(arm: &Arm, obstacles: &[Circle], qa: [f32; 2], qb: [f32; 2], re
         *s = c_at(l);
         consider(l, *s, &mut best);
     }
-    let slack = extent / m as f64;
+    // The margin's Lipschitz constant in λ: the motion's extent plus the requirement's change.
+    let slack = (extent + (offset(1.0) - offset(0.0)).abs()) / m as f64;
     // NaN: refine only the minima that could be the global one.
     let req = if req.is_nan() { best.clearance } else { req };
     for k in 0..=m {

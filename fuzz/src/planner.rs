@@ -544,7 +544,7 @@ impl Session<'_> {
                     oracle_check(
                         &self.c.geometry,
                         &self.obstacles,
-                        self.delta,
+                        &cfg.layer,
                         self.sweep.tolerance,
                         &self.state,
                         &traj,
