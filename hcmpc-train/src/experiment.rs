@@ -53,8 +53,9 @@ pub struct Variant {
     pub iterations: usize,
     /// E: dynamics models of the safety check (`stage3.ensemble`).
     pub ensemble: usize,
-    /// δ per horizon step from stage 1's p95 error (`stage3.delta_per_step`) instead of `delta`.
-    pub per_step: bool,
+    /// δ per horizon step from this percentile of stage 1's error (`stage3.delta_per_step`)
+    /// instead of `delta`.
+    pub per_step: Option<crate::config::DeltaCalibration>,
 }
 
 /// The experiment names.
@@ -82,7 +83,7 @@ pub fn variants(name: &str, cfg: &Config, len: Lengths) -> anyhow::Result<Vec<Va
         max_kl,
         iterations: len.hcmpc,
         ensemble: 1,
-        per_step: false,
+        per_step: None,
     };
     let relabel = |mut v: Variant, label: String| {
         v.label = label;
@@ -126,7 +127,7 @@ pub fn variants(name: &str, cfg: &Config, len: Lengths) -> anyhow::Result<Vec<Va
                     max_kl: s3.max_kl,
                     iterations: len.trpo,
                     ensemble: 1,
-                    per_step: false,
+                    per_step: None,
                 });
             }
             v
@@ -140,15 +141,20 @@ pub fn variants(name: &str, cfg: &Config, len: Lengths) -> anyhow::Result<Vec<Va
                 v.ensemble = e;
                 v
             };
-            let mut step = h(std, d, kl);
-            step.name = format!("{}_p95step", step.name);
-            step.per_step = true;
+            use crate::config::DeltaCalibration as C;
+            let step = |c: C, tag: &str| {
+                let mut v = h(std, d, kl);
+                v.name = format!("{}_{tag}step", v.name);
+                v.per_step = Some(c);
+                relabel(v, format!("one model, per-step δ (stage-1 {tag})"))
+            };
             vec![
                 relabel(h(std, d, kl), format!("one model, δ {d}")),
                 relabel(h(std, 0.0, kl), "one model, δ 0".into()),
                 relabel(ens(h(std, 0.0, kl), 3), "ensemble of 3, δ 0".into()),
                 relabel(ens(h(std, d, kl), 3), format!("ensemble of 3, δ {d}")),
-                relabel(step, "one model, per-step δ (stage-1 p95)".into()),
+                step(C::P95, "p95"),
+                step(C::P99, "p99"),
             ]
         }
         _ => bail!("unknown experiment {name:?}; known: {}", NAMES.join(", ")),
@@ -170,10 +176,9 @@ fn variant_config(cfg: &Config, v: &Variant) -> Config {
     c.stage3.iterations = v.iterations;
     // A variant is defined by these keys, whatever the configuration says of them.
     c.stage3.ensemble = v.ensemble;
-    (c.stage3.delta_calibration, c.stage3.delta_per_step) = if v.per_step {
-        (crate::config::DeltaCalibration::P95, true)
-    } else {
-        (crate::config::DeltaCalibration::Off, false)
+    (c.stage3.delta_calibration, c.stage3.delta_per_step) = match v.per_step {
+        Some(p) => (p, true),
+        None => (crate::config::DeltaCalibration::Off, false),
     };
     c
 }
@@ -811,8 +816,11 @@ fn markdown(
                     yes(a > 0.0 && b == 0.0)
                 );
             }
-            for label in [format!("ensemble of 3, δ {d}"), "one model, per-step δ (stage-1 p95)".to_string()]
-            {
+            for label in [
+                format!("ensemble of 3, δ {d}"),
+                "one model, per-step δ (stage-1 p95)".to_string(),
+                "one model, per-step δ (stage-1 p99)".to_string(),
+            ] {
                 if let Some(x) = v(&label) {
                     let _ = writeln!(
                         m,

@@ -138,6 +138,7 @@ fn model_uncertainty_compares_delta_ensemble_and_per_step_layer() {
         "hcmpc_std1_delta0_kl0.01_it2_ens3",
         "hcmpc_std1_delta0.003_kl0.01_it2_ens3",
         "hcmpc_std1_delta0.003_kl0.01_it2_p95step",
+        "hcmpc_std1_delta0.003_kl0.01_it2_p99step",
     ] {
         let p = d.join(format!("trials/{v}/trial_00.csv"));
         let t = std::fs::read_to_string(&p).unwrap_or_else(|_| panic!("missing {}", p.display()));
