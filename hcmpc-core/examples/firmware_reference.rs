@@ -108,18 +108,7 @@ fn run(path: &str) -> Result<(), String> {
     let mut ws = boxed::<Rollouts<{ scenario::K }, { scenario::H }>>();
     for evaluation in [Evaluation::Full, Evaluation::Lazy] {
         let s = scenario::run(&ctl, &mut ws, scenario::Setup::profile(evaluation), &mut NoProbe);
-        println!(
-            "ref {} checksum={:#018x} safe={} fallback={} errors={} violations={} candidates={} sweep_checks={} max_rounds={}",
-            scenario::mode_name(evaluation),
-            s.checksum,
-            s.safe,
-            s.fallback,
-            s.errors,
-            s.violations,
-            s.candidates,
-            s.sweep_checks,
-            s.max_rounds
-        );
+        println!("ref {} {s}", scenario::mode_name(evaluation));
     }
     for evaluation in [Evaluation::Full, Evaluation::Lazy] {
         let setup = scenario::Setup { steps: scenario::SHORT_STEPS, ..scenario::Setup::profile(evaluation) };

@@ -287,13 +287,14 @@ fn check_member<const K: usize, const H: usize, const H1: usize, const H2: usize
     ws: &mut Rollouts<K, H>,
 ) -> u32 {
     let mut checks = 0u32;
+    // path[t][l]: lane l's state after step t under the member; rows 0..h are rewritten for
+    // every block, so one buffer serves them all.
+    let mut path = [[ArmState::default(); LANES]; H];
     for base in (0..n).step_by(LANES) {
         let live = ws.accepted.iter().skip(base).take(LANES.min(n - base)).any(|a| *a);
         if !live {
             continue;
         }
-        // path[t][l]: lane l's state after step t under the member.
-        let mut path = [[ArmState::default(); LANES]; H];
         let mut cur = [*start; LANES];
         let mut act = [[0.0f32; 2]; LANES];
         for (t, dst) in path.iter_mut().enumerate().take(h) {

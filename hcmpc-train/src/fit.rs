@@ -111,6 +111,32 @@ pub fn fit(
     out
 }
 
+/// [`fit`] as the stages run it: a progress bar `label` from `ctx`, every epoch's losses
+/// appended to `log` as `[round, epoch, train, val]`; returns the last epoch's (NaN without
+/// epochs).
+#[allow(clippy::too_many_arguments)]
+pub fn fit_logged(
+    ctx: &crate::run::Ctx<'_>,
+    label: &str,
+    round: usize,
+    net: &mut Net,
+    adam: &mut Adam,
+    (train, val): (&Samples, &Samples),
+    (epochs, batch, seed): (usize, usize, u64),
+    log: &mut Vec<[f64; 4]>,
+) -> EpochLoss {
+    let bar = ctx.bar(epochs, label);
+    let losses = fit(net, adam, train, val, epochs, batch, seed, |_, l| {
+        bar.set_message(format!("train {:.4} val {:.4}", l.train, l.val));
+        bar.inc(1);
+    });
+    bar.finish_and_clear();
+    for (e, l) in losses.iter().enumerate() {
+        log.push([round as f64, (e + 1) as f64, l.train, l.val]);
+    }
+    losses.last().copied().unwrap_or(EpochLoss { train: f64::NAN, val: f64::NAN })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -13,7 +13,7 @@
 use crate::config::Config;
 use crate::data::{self, Dec, Enc, Traj};
 use crate::episodes::{self, Mpc, derive, par_map};
-use crate::fit::{Samples, fit};
+use crate::fit::{Samples, fit, fit_logged};
 use crate::nn::{Adam, Net, boxed_zeroed};
 use crate::run::Ctx;
 use crate::task::ArmGeometry as SimGeometry;
@@ -386,25 +386,16 @@ pub fn run<const H1: usize, const H2: usize>(ctx: &mut Ctx<'_>) -> anyhow::Resul
         };
         let (train, val) = (samples(false), samples(true));
         let epochs = if iter == 1 { s1.epochs_initial } else { s1.epochs };
-        let bar = ctx.bar(epochs, &format!("f_θ iter {iter}"));
-        let losses = fit(
+        let last = fit_logged(
+            ctx,
+            &format!("f_θ iter {iter}"),
+            iter,
             &mut st.net,
             &mut st.adam,
-            &train,
-            &val,
-            epochs,
-            s1.batch_size,
-            derive(cfg.seed, "dyn-fit", iter as u64, 0),
-            |_, l| {
-                bar.set_message(format!("train {:.4} val {:.4}", l.train, l.val));
-                bar.inc(1);
-            },
+            (&train, &val),
+            (epochs, s1.batch_size, derive(cfg.seed, "dyn-fit", iter as u64, 0)),
+            &mut st.epochs,
         );
-        bar.finish_and_clear();
-        let last = losses.last().copied().unwrap_or(crate::fit::EpochLoss { train: f64::NAN, val: f64::NAN });
-        for (e, l) in losses.iter().enumerate() {
-            st.epochs.push([iter as f64, (e + 1) as f64, l.train, l.val]);
-        }
         let model = st.model::<H1, H2>()?;
         let held_out: Vec<&Traj> = d_rand.iter().filter(|t| t.val).collect();
         let (err, examples) = open_loop_error(&model, &held_out, s1.eval.horizon, s1.eval.segments, &geo);

@@ -11,7 +11,7 @@
 use crate::config::Config;
 use crate::data::{self, Dec, Enc, Pairs};
 use crate::episodes::{self, Episode, Mpc, derive, par_map};
-use crate::fit::{Samples, fit};
+use crate::fit::{Samples, fit_logged};
 use crate::nn::{Adam, Net, boxed_zeroed};
 use crate::run::Ctx;
 use anyhow::anyhow;
@@ -194,25 +194,16 @@ fn fit_round<const P1: usize, const P2: usize>(
     let s2 = &cfg.stage2;
     let (train, val) =
         (bc_samples(&st.d_star, &st.obs_norm, false), bc_samples(&st.d_star, &st.obs_norm, true));
-    let bar = ctx.bar(epochs, &format!("π_φ round {round}"));
-    let losses = fit(
+    let last = fit_logged(
+        ctx,
+        &format!("π_φ round {round}"),
+        round,
         &mut st.net,
         &mut st.adam,
-        &train,
-        &val,
-        epochs,
-        s2.batch_size,
-        derive(cfg.seed, "bc-fit", round as u64, 0),
-        |_, l| {
-            bar.set_message(format!("train {:.4} val {:.4}", l.train, l.val));
-            bar.inc(1);
-        },
+        (&train, &val),
+        (epochs, s2.batch_size, derive(cfg.seed, "bc-fit", round as u64, 0)),
+        &mut st.epochs,
     );
-    bar.finish_and_clear();
-    for (e, l) in losses.iter().enumerate() {
-        st.epochs.push([round as f64, (e + 1) as f64, l.train, l.val]);
-    }
-    let last = losses.last().copied().unwrap_or(crate::fit::EpochLoss { train: f64::NAN, val: f64::NAN });
     let policy = st.policy::<P1, P2>()?;
     let eps = policy_returns(cfg, &policy, round);
     st.rows.push(vec![

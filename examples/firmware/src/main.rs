@@ -453,18 +453,7 @@ fn main() -> ! {
         let s = scenario::run(ctl, ws, setup, &mut meter);
         let (min, median, max) = stats(&mut meter.instructions);
         let mode = scenario::mode_name(evaluation);
-        hprintln!(
-            "fw {} checksum={:#018x} safe={} fallback={} errors={} violations={} candidates={} sweep_checks={} max_rounds={}",
-            mode,
-            s.checksum,
-            s.safe,
-            s.fallback,
-            s.errors,
-            s.violations,
-            s.candidates,
-            s.sweep_checks,
-            s.max_rounds
-        );
+        hprintln!("fw {} {}", mode, s);
         hprintln!(
             "fw {} steps={} k={} h={} instructions_min={} instructions_median={} instructions_max={} stack_peak_bytes={}",
             mode,

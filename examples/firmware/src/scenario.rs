@@ -119,6 +119,24 @@ pub struct Summary {
     pub max_rounds: u32,
 }
 
+/// The fields `ci.sh` compares between the firmware and the host, in one format for both.
+impl core::fmt::Display for Summary {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "checksum={:#018x} safe={} fallback={} errors={} violations={} candidates={} sweep_checks={} max_rounds={}",
+            self.checksum,
+            self.safe,
+            self.fallback,
+            self.errors,
+            self.violations,
+            self.candidates,
+            self.sweep_checks,
+            self.max_rounds
+        )
+    }
+}
+
 /// Wraps every control step: the firmware times it and measures its stack, the host does
 /// nothing.
 pub trait Probe {
