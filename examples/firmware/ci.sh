@@ -41,7 +41,7 @@ if ! dpkg -s $pkgs >/dev/null 2>&1; then
     apt-get update -qq
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $pkgs >/dev/null
   else
-    echo "missing Debian packages: $pkgs (see shared/notes/cortex-m7.md)"
+    echo "missing Debian packages: $pkgs (see docs/cortex-m7.md)"
     exit 1
   fi
 fi

@@ -1,5 +1,5 @@
 //! The planar arm simulator: gymnasium's Reacher-v5 arm as closed-form f64 equations
-//! (see `shared/notes/reacher-physics.md`), matching MuJoCo's `mj_step` to ~1e-7 rad over
+//! (see `docs/reacher-physics.md`), matching MuJoCo's `mj_step` to ~1e-7 rad over
 //! 200 env steps.
 
 mod batch;

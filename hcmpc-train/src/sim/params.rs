@@ -1,7 +1,7 @@
 //! Physical parameters of the planar two-link arm.
 //!
 //! The defaults are gymnasium 1.4.0's `reacher.xml` as compiled by MuJoCo 4.0.1 (see
-//! `shared/notes/reacher-physics.md`). Every value is configuration so that other arms, and
+//! `docs/reacher-physics.md`). Every value is configuration so that other arms, and
 //! deliberately mismatched ones (the thesis' model-mismatch problem), run through the same code.
 
 /// Raw physical description of the arm, as a model file would state it.
