@@ -436,6 +436,7 @@ impl Session<'_> {
             rho: if (0.0..=1.0).contains(&self.rho) { self.rho } else { 0.0 },
             brake_gain: self.brake_gain,
             evaluation: if self.lazy { Evaluation::Lazy } else { Evaluation::Full },
+            plant: None,
         }
     }
 

@@ -108,6 +108,7 @@ fn run<const N: usize>(a: &Args) {
             rho: 0.0,
             brake_gain: 0.25,
             evaluation,
+            plant: None,
         })
         .unwrap();
         let mut times = Vec::with_capacity(a.steps);

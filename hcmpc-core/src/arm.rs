@@ -35,6 +35,23 @@ impl ArmState {
     pub fn is_finite(&self) -> bool {
         self.to_array().iter().all(|v| v.is_finite())
     }
+
+    /// The same pose with each joint angle reduced into [−π, π] (angles within it are kept
+    /// bit for bit). Joint 1 is unlimited, so a measured angle may be any finite size; f32
+    /// arithmetic on a large angle (a rollout's `q + Δq`, the sum `q1 + q2`) would lose the
+    /// low bits that say where the arm is. `sincosf` reduces its argument exactly, and
+    /// `atan2f` of the result is the reduced angle to about one ulp of π.
+    pub fn wrapped(&self) -> Self {
+        let wrap = |q: f32| {
+            if libm::fabsf(q) <= core::f32::consts::PI || !q.is_finite() {
+                q
+            } else {
+                let (s, c) = libm::sincosf(q);
+                libm::atan2f(s, c)
+            }
+        };
+        Self { q: [wrap(self.q[0]), wrap(self.q[1])], qd: self.qd }
+    }
 }
 
 /// A point in the arm's plane, m.
@@ -80,11 +97,27 @@ impl ArmGeometry {
         self.radius
     }
 
-    /// Elbow and fingertip positions for joint angles `q`.
+    /// Elbow and fingertip positions for joint angles `q`, for angles of any finite size.
+    ///
+    /// The link-2 direction is formed by the angle-sum identity from each joint's own sine
+    /// and cosine (each reduced exactly by `sincosf`), not as `sincosf(q1 + q2)`: for a
+    /// large q1 the f32 sum drops q2's low bits and names another pose. The products of two
+    /// f32 values are exact in f64, so the identity is evaluated with one rounding.
     #[inline]
     pub fn forward_kinematics(&self, q: [f32; 2]) -> (Point, Point) {
         let (s1, c1) = libm::sincosf(q[0]);
-        let (s12, c12) = libm::sincosf(q[0] + q[1]);
+        let (s2, c2) = libm::sincosf(q[1]);
+        Self::kinematics_from(self, [s1, c1, s2, c2])
+    }
+
+    /// [`forward_kinematics`](Self::forward_kinematics) from `[sin q1, cos q1, sin q2, cos q2]`
+    /// (callers that already hold them share one evaluation).
+    #[inline]
+    pub fn kinematics_from(&self, sc: [f32; 4]) -> (Point, Point) {
+        let [s1, c1, s2, c2] = sc;
+        let (s1d, c1d, s2d, c2d) = (s1 as f64, c1 as f64, s2 as f64, c2 as f64);
+        let s12 = (s1d * c2d + c1d * s2d) as f32;
+        let c12 = (c1d * c2d - s1d * s2d) as f32;
         let elbow = [self.l1 * c1, self.l1 * s1];
         (elbow, [elbow[0] + self.l2 * c12, elbow[1] + self.l2 * s12])
     }

@@ -747,6 +747,27 @@ impl<'a> BlobView<'a> {
         Ok(())
     }
 
+    /// [`load_into`](Self::load_into) for firmware built for one arm: a blob whose geometry
+    /// (link lengths, radius) is not bit for bit `expected` is refused with
+    /// `BadParameter(GeometryMismatch)` and `c` is left unchanged. The geometry is the
+    /// firmware's to fix; a controller trained on another arm must not be used silently.
+    pub fn load_into_for<
+        const O: usize,
+        const H1: usize,
+        const H2: usize,
+        const P1: usize,
+        const P2: usize,
+    >(
+        &self,
+        c: &mut Controller<O, H1, H2, P1, P2>,
+        expected: &ArmGeometry,
+    ) -> Result<(), BlobError> {
+        if self.geometry != *expected {
+            return Err(BlobError::BadParameter(ConfigError::GeometryMismatch));
+        }
+        self.load_into(c)
+    }
+
     /// Loads the blob into `c`, in place (no large temporaries: `c` may be megabytes in
     /// `static` storage). Shapes and parameters are checked before anything is written, so
     /// on error `c` is unchanged; finally [`Controller::check`] runs on the result (it cannot
@@ -1408,5 +1429,23 @@ mod tests {
         assert_eq!(s.as_str(), "policy layer 1 is 8x8 (in x out), expected 8x4");
         assert!(core::error::Error::source(&errors[10]).is_some());
         assert!(core::error::Error::source(&errors[0]).is_none());
+    }
+
+    #[test]
+    fn a_blob_for_another_arm_is_refused_by_firmware_that_expects_reacher() {
+        let mut c = Small::ZERO;
+        random(7, &mut c);
+        c.geometry = ArmGeometry::new(0.1, 0.12, 0.01).unwrap();
+        let mut buf = [0u8; SMALL_LEN];
+        write(&c, &mut buf).unwrap();
+        let view = BlobView::new_checked(&buf).unwrap();
+        let mut dst = Small::ZERO;
+        let before = dst.clone();
+        assert_eq!(
+            view.load_into_for(&mut dst, &ArmGeometry::REACHER),
+            Err(BlobError::BadParameter(ConfigError::GeometryMismatch))
+        );
+        assert_eq!(dst, before);
+        assert!(view.load_into_for(&mut dst, &c.geometry).is_ok());
     }
 }

@@ -20,6 +20,42 @@ pub const ACTION: usize = 2;
 /// An action: normalized motor commands.
 pub type Action = [f32; ACTION];
 
+/// A one-step model of the arm, ŝ_{t+1} = f(s_t, a_t), over one control period.
+///
+/// The planners roll candidates out through any model: the learned f_θ ([`LearnedDynamics`])
+/// on the robot, or, in tests, the simulator's exact one-step map as a perfect model (so a
+/// property about "the model" can be checked on the arm itself).
+pub trait Model {
+    /// The predicted next state.
+    fn predict(&self, s: &ArmState, a: &Action) -> ArmState;
+    /// [`predict`](Self::predict) for a block of [`LANES`] candidates. An implementation
+    /// must give the same bits as `predict` lane by lane (the planners' decisions then do
+    /// not depend on the SIMD width).
+    fn predict_block(&self, s: &[ArmState; LANES], a: &[Action; LANES], out: &mut [ArmState; LANES]) {
+        for (o, (s, a)) in out.iter_mut().zip(s.iter().zip(a)) {
+            *o = self.predict(s, a);
+        }
+    }
+    /// False when the model cannot be trusted to predict (e.g. a non-finite weight).
+    fn is_valid(&self) -> bool {
+        true
+    }
+}
+
+impl<const H1: usize, const H2: usize> Model for LearnedDynamics<H1, H2> {
+    #[inline]
+    fn predict(&self, s: &ArmState, a: &Action) -> ArmState {
+        LearnedDynamics::predict(self, s, a)
+    }
+    #[inline]
+    fn predict_block(&self, s: &[ArmState; LANES], a: &[Action; LANES], out: &mut [ArmState; LANES]) {
+        LearnedDynamics::predict_block(self, s, a, out)
+    }
+    fn is_valid(&self) -> bool {
+        self.is_finite()
+    }
+}
+
 /// f_θ with hidden layers of `H1` and `H2` units.
 #[derive(Clone, Debug, PartialEq)]
 #[repr(C)]

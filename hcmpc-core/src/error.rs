@@ -32,8 +32,16 @@ pub enum ConfigError {
     ObservationSize,
     /// A cost weight is not finite.
     Cost,
-    /// The brake gain of the fallback is negative or not finite.
+    /// The brake gain of the fallback is negative or not finite, or (with plant bounds)
+    /// one whose braking the bounds cannot certify.
     BrakeGain,
+    /// Plant bounds with a non-finite, negative or out-of-range value.
+    PlantBounds,
+    /// A deployment setting was refused: no plant bounds, a candidate budget below one
+    /// lazy chunk or not a multiple of it, or a non-finite monitor or sensing bound.
+    Deployment,
+    /// The controller's arm geometry is not the one the firmware was built for.
+    GeometryMismatch,
 }
 
 /// Why a control step did not run. The planner never returns an action with these:
@@ -72,7 +80,14 @@ impl core::fmt::Display for ConfigError {
             ConfigError::Weights => "a network weight or bias is not finite",
             ConfigError::ObservationSize => "observation layout size differs from policy input",
             ConfigError::Cost => "a cost weight is not finite",
-            ConfigError::BrakeGain => "brake gain is negative or not finite",
+            ConfigError::BrakeGain => {
+                "brake gain is negative, not finite, or not certifiable under the plant bounds"
+            }
+            ConfigError::PlantBounds => "plant bounds have a non-finite, negative or out-of-range value",
+            ConfigError::Deployment => {
+                "deployment settings refused (plant bounds, candidate budget, monitor or sensing bounds)"
+            }
+            ConfigError::GeometryMismatch => "arm geometry differs from the one expected",
         };
         f.write_str(s)
     }

@@ -64,6 +64,7 @@
 //!     rho: 0.0,                                    // no π_primary on the robot
 //!     brake_gain: 0.25,
 //!     evaluation: Evaluation::Full,
+//!     plant: None,                                 // the thesis' filter (see supervisor for the robot's)
 //! })
 //! .unwrap();
 //! let mut ws = Box::new(Rollouts::<64, 10>::ZERO);
@@ -105,6 +106,8 @@ pub mod error;
 pub mod mlp;
 pub mod norm;
 pub mod planner;
+pub mod plant;
 pub mod policy;
 pub mod rng;
 pub mod safety;
+pub mod supervisor;

@@ -40,9 +40,10 @@
 
 use crate::arm::{ArmState, min_nan};
 use crate::controller::Controller;
-use crate::dynamics::{Action, LearnedDynamics};
+use crate::dynamics::{Action, LearnedDynamics, Model};
 use crate::error::{ConfigError, StepError};
 use crate::mlp::{LANES, Zeroable};
+use crate::plant::PlantBounds;
 use crate::policy::{ActionBounds, GaussianPolicy, PolicyStd, Task, sample_gaussian};
 use crate::rng::{ControlRng, Rng, SeedableRng, below, bernoulli};
 use crate::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
@@ -69,6 +70,8 @@ pub struct Rollouts<const K: usize, const H: usize> {
     pub accepted: [bool; K],
     /// Minimum predicted clearance (SafeSampler) or trajectory cost (RandomShooting).
     pub score: [f32; K],
+    /// Half-widths of each candidate's certified stop box (SafeSampler with plant bounds).
+    pub stop_half: [[f32; 2]; K],
 }
 
 // SAFETY: f32 arrays, ArmState (Zeroable) and bool (0 = false).
@@ -84,6 +87,7 @@ impl<const K: usize, const H: usize> Rollouts<K, H> {
         primary: [false; K],
         accepted: [false; K],
         score: [0.0; K],
+        stop_half: [[0.0; 2]; K],
     };
 
     /// Predicted states ŝ_{t+1} … ŝ_{t+h} of candidate `j`.
@@ -105,8 +109,8 @@ fn candidate_rng(round_seed: u64, j: usize) -> ControlRng {
 
 /// Rolls out the block of candidates `base .. base + LANES` over `h` steps. `propose` fills
 /// the block's actions (clipped, raw, mean) from the block's current states.
-fn rollout_block<const K: usize, const H: usize, const H1: usize, const H2: usize, F>(
-    dynamics: &LearnedDynamics<H1, H2>,
+fn rollout_block<const K: usize, const H: usize, M: Model + ?Sized, F>(
+    dynamics: &M,
     start: &ArmState,
     h: usize,
     base: usize,
@@ -183,6 +187,11 @@ pub struct SafeSamplerConfig {
     pub brake_gain: f32,
     /// Full or lazy evaluation.
     pub evaluation: Evaluation,
+    /// Certify the real arm under these bounds, not only the prediction: curved motion
+    /// between samples, and a stop box under the brake at the end of every plan (see
+    /// [`crate::safety`]). `None` is the thesis' filter (the prediction's samples and the
+    /// straight joint-space lines between them).
+    pub plant: Option<PlantBounds>,
 }
 
 /// What the sampler chose.
@@ -229,8 +238,10 @@ pub struct Telemetry {
     pub rounds: u32,
     /// Largest minimum predicted clearance over all candidates (how close to feasible).
     pub best_min_clearance: f32,
-    /// Bisection checks spent by the motion filter.
+    /// Clearance evaluations spent by the filter beyond the predicted states.
     pub sweep_checks: u32,
+    /// The step's candidate budget ran out (deployed mode's deadline).
+    pub budget_spent: bool,
 }
 
 /// An action and why.
@@ -278,8 +289,8 @@ fn check_common(k: usize, h: usize, brake_gain: f32) -> Result<(), ConfigError> 
 /// Replays the action sequences of the accepted candidates `0 .. n` through `member` and
 /// re-checks them: a candidate stays accepted only if it is safe there too; its score becomes
 /// the smaller minimum clearance. Returns the bisection checks spent.
-fn check_member<const K: usize, const H: usize, const H1: usize, const H2: usize>(
-    member: &LearnedDynamics<H1, H2>,
+fn check_member<const K: usize, const H: usize, D: Model + ?Sized>(
+    member: &D,
     filter: &SafetyFilter<'_>,
     start: &ArmState,
     n: usize,
@@ -323,7 +334,8 @@ fn check_member<const K: usize, const H: usize, const H1: usize, const H2: usize
 }
 
 impl SafeSampler {
-    /// Checked: ρ in [0, 1], brake gain finite ≥ 0, sweep tolerance > 0, K and H > 0.
+    /// Checked: ρ in [0, 1], brake gain finite ≥ 0 (and certifiable under the plant bounds,
+    /// when given), sweep tolerance > 0, K and H > 0.
     pub fn new(config: SafeSamplerConfig) -> Result<Self, ConfigError> {
         check_common(config.candidates, config.horizon, config.brake_gain)?;
         if !(0.0..=1.0).contains(&config.rho) {
@@ -331,6 +343,9 @@ impl SafeSampler {
         }
         if !(config.sweep.tolerance.is_finite() && config.sweep.tolerance > 0.0) {
             return Err(ConfigError::SweepTolerance);
+        }
+        if let Some(p) = config.plant {
+            p.check_brake(config.brake_gain)?;
         }
         Ok(Self { config })
     }
@@ -397,21 +412,114 @@ impl SafeSampler {
         rng: &mut R,
         ws: &mut Rollouts<K, H>,
     ) -> Result<Decision, StepError> {
-        let cfg = &self.config;
-        let (k, h) = (cfg.candidates, cfg.horizon);
-        check_extent::<K, H>(k, h)?;
+        self.step_model(&controller.dynamics, controller, members, primary, state, task, rng, ws)
+    }
+
+    /// [`step_ensemble`](Self::step_ensemble) with the candidates rolled out through `model`
+    /// instead of the controller's own f_θ* (the policy, geometry and actuator range stay
+    /// the controller's): e.g. the simulator's exact one-step map as a perfect model.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step_model<
+        const K: usize,
+        const H: usize,
+        const O: usize,
+        const H1: usize,
+        const H2: usize,
+        const P1: usize,
+        const P2: usize,
+        M: Model + ?Sized,
+        D: Model,
+        R: Rng + ?Sized,
+    >(
+        &self,
+        model: &M,
+        controller: &Controller<O, H1, H2, P1, P2>,
+        members: &[&D],
+        primary: Option<&GaussianPolicy<O, P1, P2>>,
+        state: &ArmState,
+        task: &Task<'_>,
+        rng: &mut R,
+        ws: &mut Rollouts<K, H>,
+    ) -> Result<Decision, StepError> {
+        let state = self.admit::<K, H, _>(model, members, state, task)?;
+        let filter = self.filter(controller, task, self.config.layer)?;
+        let primary = if self.config.rho > 0.0 { primary } else { None };
+        let run = Run { mean_first: false, budget: u32::MAX };
+        Ok(self.run(model, controller, members, primary, &state, task, rng, ws, &filter, &run).0)
+    }
+
+    /// The input checks every step makes; the state comes back with its angles reduced.
+    pub(crate) fn admit<const K: usize, const H: usize, D: Model>(
+        &self,
+        model: &(impl Model + ?Sized),
+        members: &[&D],
+        state: &ArmState,
+        task: &Task<'_>,
+    ) -> Result<ArmState, StepError> {
+        check_extent::<K, H>(self.config.candidates, self.config.horizon)?;
         if !state.is_finite() {
             return Err(StepError::NonFiniteState);
         }
         if !(task.goal[0].is_finite() && task.goal[1].is_finite()) {
             return Err(StepError::NonFiniteGoal);
         }
-        // A member's bad weights would only ever reject; refusing them says why.
-        if members.iter().any(|m| !m.is_finite()) {
+        // A model's bad weights would only ever reject; refusing them says why.
+        if !model.is_valid() || members.iter().any(|m| !m.is_valid()) {
             return Err(StepError::Config(ConfigError::Weights));
         }
-        let filter = SafetyFilter::new(controller.geometry, task.obstacles, cfg.layer, cfg.sweep)?;
-        let primary = if cfg.rho > 0.0 { primary } else { None };
+        Ok(state.wrapped())
+    }
+
+    /// The filter of one step, with this sampler's plant bounds when it has them.
+    pub(crate) fn filter<
+        't,
+        const O: usize,
+        const H1: usize,
+        const H2: usize,
+        const P1: usize,
+        const P2: usize,
+    >(
+        &self,
+        controller: &Controller<O, H1, H2, P1, P2>,
+        task: &Task<'t>,
+        layer: BoundaryLayer,
+    ) -> Result<SafetyFilter<'t>, ConfigError> {
+        let f = SafetyFilter::new(controller.geometry, task.obstacles, layer, self.config.sweep)?;
+        match self.config.plant {
+            Some(p) => f.with_plant(p, self.config.brake_gain),
+            None => Ok(f),
+        }
+    }
+
+    /// The sampling rounds of one step (Alg. 2, lines 6-23). Returns the decision and the
+    /// workspace slot of the chosen candidate (its whole plan is there).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn run<
+        const K: usize,
+        const H: usize,
+        const O: usize,
+        const H1: usize,
+        const H2: usize,
+        const P1: usize,
+        const P2: usize,
+        M: Model + ?Sized,
+        D: Model,
+        R: Rng + ?Sized,
+    >(
+        &self,
+        model: &M,
+        controller: &Controller<O, H1, H2, P1, P2>,
+        members: &[&D],
+        primary: Option<&GaussianPolicy<O, P1, P2>>,
+        state: &ArmState,
+        task: &Task<'_>,
+        rng: &mut R,
+        ws: &mut Rollouts<K, H>,
+        filter: &SafetyFilter<'_>,
+        opts: &Run,
+    ) -> (Decision, Option<usize>) {
+        let cfg = &self.config;
+        let (k, h) = (cfg.candidates, cfg.horizon);
         let mut tel = Telemetry { best_min_clearance: f32::NEG_INFINITY, ..Telemetry::default() };
 
         let chunk = match cfg.evaluation {
@@ -427,18 +535,39 @@ impl SafeSampler {
             for c in 0..chunks_per_round {
                 let first = c * chunk;
                 let n = chunk.min(k - first);
-                self.generate(controller, primary, state, task, round_seed, first, n, h, ws);
+                // The deadline: never start a chunk the budget cannot pay for in full.
+                if tel.candidates.saturating_add(n as u32) > opts.budget {
+                    tel.budget_spent = true;
+                    return (self.fallback(controller, state, tel), None);
+                }
+                let mean_lane = if opts.mean_first && round == 0 && first == 0 { Some(0) } else { None };
+                self.generate(
+                    model, controller, primary, state, task, round_seed, first, n, h, mean_lane, ws,
+                );
                 for j in 0..n {
                     let v = filter.check(state, ws.trajectory(j, h));
                     tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
-                    if let (Some(acc), Some(score)) = (ws.accepted.get_mut(j), ws.score.get_mut(j)) {
+                    if let (Some(acc), Some(score), Some(stop)) =
+                        (ws.accepted.get_mut(j), ws.score.get_mut(j), ws.stop_half.get_mut(j))
+                    {
                         *acc = v.safe;
                         *score = v.min_clearance;
+                        *stop = v.stop_half;
+                    }
+                    // Deployed: the lowest certified index is chosen, the rest need no check.
+                    if opts.mean_first && v.safe {
+                        for acc in ws.accepted.iter_mut().take(n).skip(j + 1) {
+                            *acc = false;
+                        }
+                        for score in ws.score.iter_mut().take(n).skip(j + 1) {
+                            *score = f32::NEG_INFINITY;
+                        }
+                        break;
                     }
                 }
                 for m in members {
                     tel.sweep_checks =
-                        tel.sweep_checks.saturating_add(check_member(m, &filter, state, n, h, ws));
+                        tel.sweep_checks.saturating_add(check_member(*m, filter, state, n, h, ws));
                 }
                 let mut safe = 0u32;
                 for (acc, score) in ws.accepted.iter().zip(&ws.score).take(n) {
@@ -452,7 +581,7 @@ impl SafeSampler {
                 if safe == 0 {
                     continue;
                 }
-                let pick = below(rng, safe);
+                let pick = if opts.mean_first { 0 } else { below(rng, safe) };
                 let slot = ws.accepted.iter().take(n).enumerate().filter(|(_, a)| **a).nth(pick as usize);
                 let Some((j, _)) = slot else { continue };
                 let action = ws.actions.first().and_then(|row| row.get(j)).copied();
@@ -476,17 +605,28 @@ impl SafeSampler {
                     mean,
                     min_clearance: minc,
                 };
-                return Ok(Decision { action, status: Status::Safe(chosen), telemetry: tel });
+                return (Decision { action, status: Status::Safe(chosen), telemetry: tel }, Some(j));
             }
         }
-        Ok(Decision {
-            action: brake(state, cfg.brake_gain, &controller.bounds),
+        tel.budget_spent = tel.candidates >= opts.budget;
+        (self.fallback(controller, state, tel), None)
+    }
+
+    fn fallback<const O: usize, const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+        &self,
+        controller: &Controller<O, H1, H2, P1, P2>,
+        state: &ArmState,
+        telemetry: Telemetry,
+    ) -> Decision {
+        Decision {
+            action: brake(state, self.config.brake_gain, &controller.bounds),
             status: Status::NoSafeTrajectory,
-            telemetry: tel,
-        })
+            telemetry,
+        }
     }
 
     /// Rolls out candidates `first .. first + n` of a round into workspace slots `0 .. n`.
+    /// Candidate `mean_lane` (deployed mode's candidate 0) follows the policy mean.
     #[allow(clippy::too_many_arguments)]
     fn generate<
         const K: usize,
@@ -496,8 +636,10 @@ impl SafeSampler {
         const H2: usize,
         const P1: usize,
         const P2: usize,
+        M: Model + ?Sized,
     >(
         &self,
+        model: &M,
         controller: &Controller<O, H1, H2, P1, P2>,
         primary: Option<&GaussianPolicy<O, P1, P2>>,
         state: &ArmState,
@@ -506,6 +648,7 @@ impl SafeSampler {
         first: usize,
         n: usize,
         h: usize,
+        mean_lane: Option<usize>,
         ws: &mut Rollouts<K, H>,
     ) {
         let cfg = &self.config;
@@ -523,7 +666,7 @@ impl SafeSampler {
             let (any_p, any_main) = (prim.iter().any(|p| *p), prim.iter().any(|p| !*p));
             let mut m_main = [[0.0f32; 2]; LANES];
             let mut m_prim = [[0.0f32; 2]; LANES];
-            rollout_block(&controller.dynamics, state, h, base, ws, |_, cur, act, raw, mean| {
+            rollout_block(model, state, h, base, ws, |_, cur, act, raw, mean| {
                 if any_main {
                     controller.policy.mean_block(&g, cur, task, &mut m_main);
                 }
@@ -538,14 +681,30 @@ impl SafeSampler {
                     };
                     let p = prim.get(l).copied().unwrap_or(false);
                     let mu = if p { m_prim.get(l) } else { m_main.get(l) }.copied().unwrap_or([0.0; 2]);
-                    let (clipped, unclipped) = sample_gaussian(r, mu, &cfg.std, &controller.bounds);
-                    *a = clipped;
-                    *rw = unclipped;
+                    if mean_lane == Some(first + base + l) {
+                        *a = controller.bounds.clip(mu);
+                        *rw = mu;
+                    } else {
+                        let (clipped, unclipped) = sample_gaussian(r, mu, &cfg.std, &controller.bounds);
+                        *a = clipped;
+                        *rw = unclipped;
+                    }
                     *mn = mu;
                 }
             });
         }
     }
+}
+
+/// How one step's rounds run: the training mode ([`SafeSampler::step`]) or the deployed one
+/// ([`crate::supervisor`]).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Run {
+    /// Candidate 0 of the first round follows the policy mean; the lowest certified index is
+    /// chosen (not a uniform pick).
+    pub mean_first: bool,
+    /// Candidates the step may roll out; a chunk that would exceed it is not started.
+    pub budget: u32,
 }
 
 /// C(τ) = Σ_{t'} c(ŝ_{t'+1}, a_{t'}): a cost per predicted step.

@@ -51,7 +51,8 @@ impl ObservationKind {
     ) {
         let (s1, c1) = libm::sincosf(s.q[0]);
         let (s2, c2) = libm::sincosf(s.q[1]);
-        let tip = geometry.fingertip(s.q);
+        // One sincos per joint serves the observation and the fingertip.
+        let tip = geometry.kinematics_from([s1, c1, s2, c2]).1;
         let mut v = [0.0f32; 13];
         v[..10].copy_from_slice(&[
             c1,

@@ -30,6 +30,7 @@
 
 use crate::arm::{ArmGeometry, ArmState, Obstacle, min_nan};
 use crate::error::ConfigError;
+use crate::plant::PlantBounds;
 
 /// Slack (m) per metre of scene extent added to every requirement, to cover f32 rounding of
 /// the clearance and of the sweep bound (sums of a few products of the scene's magnitudes).
@@ -133,13 +134,23 @@ impl SweepConfig {
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct Verdict {
-    /// G(τ) = 0 and every motion certified.
+    /// G(τ) = 0 and every motion certified (and, with plant bounds, the stop box too).
     pub safe: bool,
     /// Minimum clearance over the predicted states checked (all of them when safe; up to
     /// the first failure otherwise). NaN when a non-finite state was met.
     pub min_clearance: f32,
-    /// Bisection midpoints evaluated.
+    /// Clearance evaluations spent beyond the predicted states (bisection midpoints, boxes).
     pub sweep_checks: u32,
+    /// With plant bounds: the stop box certified around the last predicted state (its
+    /// half-widths per joint; zero without plant bounds, ∞ when it was not certified).
+    pub stop_half: [f32; 2],
+}
+
+/// What the filter needs of the plant to certify the real arm, not only the prediction.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Plant {
+    bounds: PlantBounds,
+    brake_gain: f32,
 }
 
 /// G(τ) over a trajectory with a boundary layer, for a fixed set of obstacles.
@@ -150,18 +161,68 @@ pub struct SafetyFilter<'a> {
     layer: BoundaryLayer,
     sweep: SweepConfig,
     slack: f32,
+    plant: Option<Plant>,
 }
 
+/// A piece `[ua, ub]` of one motion's reference curve, bisected depth-first.
 #[derive(Clone, Copy)]
 struct Interval {
-    qa: [f32; 2],
+    ua: f32,
     ca: f32,
-    /// Requirement at `qa` (the layer is interpolated linearly along a motion).
+    /// Requirement at `ua` (the layer is interpolated linearly along a motion).
     ra: f32,
-    qb: [f32; 2],
+    ub: f32,
     cb: f32,
     rb: f32,
     depth: u8,
+}
+
+/// One motion of the trajectory: the reference curve from `qa` to `qb`,
+/// `q(u) = qa + u·(qb − qa) + u(u − 1)·kappa`, and the tube around it that holds the real
+/// path, whose clearance cost is `margin · 4u(1 − u)` (zero at both ends).
+#[derive(Clone, Copy)]
+struct Motion {
+    qa: [f32; 2],
+    dq: [f32; 2],
+    kappa: [f32; 2],
+    margin: f32,
+}
+
+impl Motion {
+    #[inline]
+    fn at(&self, u: f32) -> [f32; 2] {
+        let b = u * (u - 1.0);
+        [self.qa[0] + u * self.dq[0] + b * self.kappa[0], self.qa[1] + u * self.dq[1] + b * self.kappa[1]]
+    }
+    /// Joint-space path length of the curve over `[ua, ub]`, per joint: q'(u) = dq + κ(2u − 1)
+    /// is linear in u, so |q'| is largest at an end.
+    #[inline]
+    fn length(&self, ua: f32, ub: f32) -> [f32; 2] {
+        let w = ub - ua;
+        core::array::from_fn(|j| {
+            let (d, k) =
+                (self.dq.get(j).copied().unwrap_or(f32::NAN), self.kappa.get(j).copied().unwrap_or(f32::NAN));
+            let (sa, sb) = (libm::fabsf(d + k * (2.0 * ua - 1.0)), libm::fabsf(d + k * (2.0 * ub - 1.0)));
+            (if sa > sb { sa } else { sb }) * w
+        })
+    }
+    /// Largest tube cost on `[ua, ub]`.
+    #[inline]
+    fn margin_on(&self, ua: f32, ub: f32) -> f32 {
+        let shape = |u: f32| 4.0 * u * (1.0 - u);
+        let peak = if ua <= 0.5 && 0.5 <= ub {
+            1.0
+        } else if ub < 0.5 {
+            shape(ub)
+        } else {
+            shape(ua)
+        };
+        self.margin * peak
+    }
+    #[inline]
+    fn margin_at(&self, u: f32) -> f32 {
+        self.margin * 4.0 * u * (1.0 - u)
+    }
 }
 
 impl<'a> SafetyFilter<'a> {
@@ -184,7 +245,18 @@ impl<'a> SafetyFilter<'a> {
         });
         let extent = geometry.l1() + geometry.l2() + geometry.radius() + far;
         let slack = FP_SLACK * if extent > 1.0 { extent } else { 1.0 };
-        Ok(Self { geometry, obstacles, layer, sweep, slack })
+        Ok(Self { geometry, obstacles, layer, sweep, slack, plant: None })
+    }
+
+    /// Certifies the real arm under `bounds`, not only the prediction (see the module docs):
+    /// each motion is checked along the curve the predicted velocities imply, widened by the
+    /// tube that holds the real path, and the last predicted state must have a stop box
+    /// (under the brake with `brake_gain`) clear of the layer. Refuses a brake gain the
+    /// bounds cannot certify.
+    pub fn with_plant(mut self, bounds: PlantBounds, brake_gain: f32) -> Result<Self, ConfigError> {
+        bounds.check_brake(brake_gain)?;
+        self.plant = Some(Plant { bounds, brake_gain });
+        Ok(self)
     }
 
     /// The rounding slack added to every requirement: [`FP_SLACK`] × max(1, extent in m).
@@ -195,6 +267,11 @@ impl<'a> SafetyFilter<'a> {
     /// The boundary layer.
     pub fn layer(&self) -> &BoundaryLayer {
         &self.layer
+    }
+
+    /// The plant bounds, when the filter certifies the real arm.
+    pub fn plant(&self) -> Option<&PlantBounds> {
+        self.plant.as_ref().map(|p| &p.bounds)
     }
 
     /// δ of the first predicted state (the whole layer's when it is constant).
@@ -218,7 +295,12 @@ impl<'a> SafetyFilter<'a> {
     where
         I: IntoIterator<Item = &'s ArmState>,
     {
-        let mut v = Verdict { safe: false, min_clearance: f32::INFINITY, sweep_checks: 0 };
+        let mut v = Verdict {
+            safe: false,
+            min_clearance: f32::INFINITY,
+            sweep_checks: 0,
+            stop_half: [f32::INFINITY; 2],
+        };
         if !start.is_finite() {
             v.min_clearance = f32::NAN;
             return v;
@@ -226,11 +308,18 @@ impl<'a> SafetyFilter<'a> {
         let c0 = self.clearance(start.q);
         let tol = self.sweep.tolerance;
         let d0 = self.layer.at(0);
-        let first_req = {
-            let r = if c0 - tol < d0 { c0 - tol } else { d0 };
+        // An arm outside the layer is held to it from the first instant; one that mismatch
+        // pushed inside may only leave: its first motion keeps c ≥ c(s_t) − tol (and ≥ 0),
+        // and its first predicted state must be outside (checked below like every state).
+        let first_req = if c0 >= d0 + self.slack {
+            d0
+        } else {
+            let r = c0 - tol;
             if r > 0.0 { r } else { 0.0 }
         };
-        let (mut qa, mut ca) = (start.q, c0);
+        let mut prev = *start;
+        let mut ca = c0;
+        let mut last_delta = d0;
         let mut any = false;
         for (i, s) in predicted.into_iter().enumerate() {
             any = true;
@@ -248,44 +337,94 @@ impl<'a> SafetyFilter<'a> {
             // The first motion holds one requirement throughout; later ones run from the
             // layer of the state they leave to that of the state they reach.
             let (ra, rb) = if i == 0 { (first_req, first_req) } else { (self.layer.at(i - 1), delta) };
-            if !self.certify(qa, ca, ra + self.slack, s.q, cb, rb + self.slack, &mut v.sweep_checks) {
+            let Some(motion) = self.motion(&prev, s) else { return v };
+            if !self.certify(&motion, ca, ra + self.slack, cb, rb + self.slack, &mut v.sweep_checks) {
                 return v;
             }
-            (qa, ca) = (s.q, cb);
+            (prev, ca, last_delta) = (*s, cb, delta);
         }
-        v.safe = any;
+        if !any {
+            return v;
+        }
+        match self.plant {
+            None => v.stop_half = [0.0; 2],
+            Some(p) => {
+                let half = stop_half(&p.bounds, p.brake_gain, &prev);
+                if !self.certify_box(prev.q, ca, half, last_delta + self.slack, &mut v.sweep_checks) {
+                    return v;
+                }
+                v.stop_half = half;
+            }
+        }
+        v.safe = true;
         v
     }
 
-    /// Certifies that the straight joint-space motion qa → qb keeps clearance ≥ the
-    /// requirement, which runs linearly from `ra` at qa to `rb` at qb (constant when equal):
-    /// on an interval, c ≥ (c_a + c_b − B)/2 ≥ max(r_a, r_b) ≥ r suffices, and bisection
-    /// halves both B and |r_b − r_a|.
-    #[allow(clippy::too_many_arguments)]
-    fn certify(
-        &self,
-        qa: [f32; 2],
-        ca: f32,
-        ra: f32,
-        qb: [f32; 2],
-        cb: f32,
-        rb: f32,
-        checks: &mut u32,
-    ) -> bool {
-        let mut stack = [Interval { qa, ca, ra, qb, cb, rb, depth: 0 }; MAX_DEPTH + 2];
+    /// True when every configuration within `half` (per joint) of `centre` keeps the layer
+    /// δ_1 (+ slack): the brake-phase check of a certified stop box.
+    pub fn box_is_clear(&self, centre: [f32; 2], half: [f32; 2], checks: &mut u32) -> bool {
+        let c = self.clearance(centre);
+        self.certify_box(centre, c, half, self.layer.at(0) + self.slack, checks)
+    }
+
+    /// The reference curve and tube of the motion from `a` to `b`: a straight joint-space
+    /// line without plant bounds (the prediction only); with them, the parabola through
+    /// both ends whose curvature is the mean acceleration the predicted velocities imply,
+    /// and the clearance cost of the tube that holds the real path around it. `None` when
+    /// the tube is not finite (speeds outside the bounds): nothing can be certified.
+    fn motion(&self, a: &ArmState, b: &ArmState) -> Option<Motion> {
+        let dq = [b.q[0] - a.q[0], b.q[1] - a.q[1]];
+        let Some(p) = self.plant else {
+            return Some(Motion { qa: a.q, dq, kappa: [0.0; 2], margin: 0.0 });
+        };
+        let dt = p.bounds.dt();
+        // r(u) = chord + u(u−1)·ā·dt²/2 with ā = (v_b − v_a)/dt.
+        let kappa = [0.5 * dt * (b.qd[0] - a.qd[0]), 0.5 * dt * (b.qd[1] - a.qd[1])];
+        let vmax = p.bounds.v_max();
+        if !(libm::fabsf(a.qd[0]) <= vmax
+            && libm::fabsf(a.qd[1]) <= vmax
+            && libm::fabsf(b.qd[0]) <= vmax
+            && libm::fabsf(b.qd[1]) <= vmax)
+        {
+            return None;
+        }
+        // The largest |q2| the real path may reach: the curve's, plus the tube (first
+        // estimated away from the limit; if that reaches the limit, joint 2's tube is the
+        // near-limit one).
+        let curve_reach = max_f(libm::fabsf(a.q[1]), libm::fabsf(b.q[1])) + 0.25 * libm::fabsf(kappa[1]);
+        let far = p.bounds.tube(a.qd, b.qd, f32::NEG_INFINITY);
+        let reach = curve_reach + far[1];
+        let tube = if reach >= p.bounds.q2_limit() { p.bounds.tube(a.qd, b.qd, reach) } else { far };
+        let margin = self.geometry.sweep_bound(tube);
+        if !margin.is_finite() {
+            return None;
+        }
+        Some(Motion { qa: a.q, dq, kappa, margin })
+    }
+
+    /// Certifies that the motion keeps clearance ≥ the requirement, which runs linearly
+    /// from `ra` at its start to `rb` at its end (constant when equal), plus the tube's cost:
+    /// on a piece, every configuration is within path length L of both ends, so
+    /// c ≥ (c_a + c_b − B(L))/2 ≥ max(r_a, r_b) + tube suffices; bisection halves B and
+    /// |r_b − r_a|.
+    fn certify(&self, m: &Motion, ca: f32, ra: f32, cb: f32, rb: f32, checks: &mut u32) -> bool {
+        let root = Interval { ua: 0.0, ca, ra, ub: 1.0, cb, rb, depth: 0 };
+        let mut stack = [root; MAX_DEPTH + 2];
         let mut n = 1usize;
         while n > 0 {
             n -= 1;
             let Some(&iv) = stack.get(n) else { return false };
-            let dq = [iv.qb[0] - iv.qa[0], iv.qb[1] - iv.qa[1]];
-            let b = self.geometry.sweep_bound(dq);
+            let b = self.geometry.sweep_bound(m.length(iv.ua, iv.ub));
             let lower = min_nan(min_nan(iv.ca, iv.cb), 0.5 * (iv.ca + iv.cb - b));
             let req = if iv.ra > iv.rb { iv.ra } else { iv.rb };
-            if lower >= req {
+            if lower >= req + m.margin_on(iv.ua, iv.ub) {
                 continue;
             }
             // Each end only to its own requirement (a thin layer near, a thick one far).
-            if !(lower.is_finite() && iv.ca >= iv.ra && iv.cb >= iv.rb) {
+            if !(lower.is_finite()
+                && iv.ca >= iv.ra + m.margin_at(iv.ua)
+                && iv.cb >= iv.rb + m.margin_at(iv.ub))
+            {
                 return false;
             }
             if 0.5 * b <= self.sweep.tolerance
@@ -294,30 +433,115 @@ impl<'a> SafetyFilter<'a> {
             {
                 return false;
             }
-            let qm = [iv.qa[0] + 0.5 * dq[0], iv.qa[1] + 0.5 * dq[1]];
+            let um = 0.5 * (iv.ua + iv.ub);
+            let qm = m.at(um);
             // Exactly the requirement itself when it is constant (0.5 · (r + r) = r).
             let rm = 0.5 * (iv.ra + iv.rb);
             let cm = self.clearance(qm);
             *checks += 1;
-            if !(cm >= rm) {
+            if !(cm >= rm + m.margin_at(um)) {
                 return false;
             }
             let d = iv.depth + 1;
             // Depth-first: at most one pending sibling per level, so MAX_DEPTH + 2 slots do.
             match stack.get_mut(n) {
-                Some(slot) => {
-                    *slot = Interval { qa: qm, ca: cm, ra: rm, qb: iv.qb, cb: iv.cb, rb: iv.rb, depth: d }
-                }
+                Some(slot) => *slot = Interval { ua: um, ca: cm, ra: rm, depth: d, ..iv },
                 None => return false,
             }
             match stack.get_mut(n + 1) {
-                Some(slot) => {
-                    *slot = Interval { qa: iv.qa, ca: iv.ca, ra: iv.ra, qb: qm, cb: cm, rb: rm, depth: d }
-                }
+                Some(slot) => *slot = Interval { ub: um, cb: cm, rb: rm, depth: d, ..iv },
                 None => return false,
             }
             n += 2;
         }
         true
     }
+
+    /// Certifies that every configuration of the joint box `centre ± half` keeps clearance ≥
+    /// `req`: on a box, c ≥ c(centre) − B(half); a box short of it is split in two across
+    /// the joint that moves the arm more, until certified, or B ≤ tol, or out of budget.
+    fn certify_box(
+        &self,
+        centre: [f32; 2],
+        c_centre: f32,
+        half: [f32; 2],
+        req: f32,
+        checks: &mut u32,
+    ) -> bool {
+        #[derive(Clone, Copy)]
+        struct Cell {
+            q: [f32; 2],
+            c: f32,
+            half: [f32; 2],
+            depth: u8,
+        }
+        if !(half[0].is_finite() && half[1].is_finite()) {
+            return false;
+        }
+        let mut stack = [Cell { q: centre, c: c_centre, half, depth: 0 }; MAX_BOX_DEPTH + 2];
+        let mut n = 1usize;
+        let (l1, l2) = (self.geometry.l1(), self.geometry.l2());
+        while n > 0 {
+            n -= 1;
+            let Some(&cell) = stack.get(n) else { return false };
+            let b = self.geometry.sweep_bound(cell.half);
+            if !(cell.c >= req) {
+                return false;
+            }
+            if cell.c - b >= req {
+                continue;
+            }
+            if b <= self.sweep.tolerance
+                || cell.depth as usize >= MAX_BOX_DEPTH
+                || *checks + 2 > self.sweep.max_checks
+            {
+                return false;
+            }
+            // Split the joint with the larger share of B: its two halves' centres.
+            let j = if cell.half[0] * (l1 + l2) >= cell.half[1] * l2 { 0 } else { 1 };
+            let mut h = cell.half;
+            let Some(hj) = h.get_mut(j) else { return false };
+            *hj *= 0.5;
+            let off = *hj;
+            let mut qa = cell.q;
+            let mut qb = cell.q;
+            if let (Some(a), Some(b)) = (qa.get_mut(j), qb.get_mut(j)) {
+                *a -= off;
+                *b += off;
+            }
+            let (ca, cb) = (self.clearance(qa), self.clearance(qb));
+            *checks += 2;
+            let d = cell.depth + 1;
+            match stack.get_mut(n) {
+                Some(slot) => *slot = Cell { q: qa, c: ca, half: h, depth: d },
+                None => return false,
+            }
+            match stack.get_mut(n + 1) {
+                Some(slot) => *slot = Cell { q: qb, c: cb, half: h, depth: d },
+                None => return false,
+            }
+            n += 2;
+        }
+        true
+    }
+}
+
+/// Deepest split of a stop box (2^20 cells; the check budget ends it long before).
+pub const MAX_BOX_DEPTH: usize = 20;
+
+/// The stop box's half-widths around `s`: how far each joint may travel under the brake.
+/// Joint 2's soft limit is passive (it reflects a motion back into the box) unless the arm
+/// is already beyond it, when the reflection may reach as far below the limit as it is above.
+pub(crate) fn stop_half(bounds: &PlantBounds, brake_gain: f32, s: &ArmState) -> [f32; 2] {
+    let mut h = bounds.stop_length(s.qd, brake_gain);
+    let over = libm::fabsf(s.q[1]) - bounds.q2_limit();
+    if over > 0.0 {
+        h[1] += 2.0 * over;
+    }
+    h
+}
+
+#[inline]
+fn max_f(a: f32, b: f32) -> f32 {
+    if a > b || b.is_nan() { a } else { b }
 }

@@ -43,7 +43,8 @@ fn same_seed_same_decision_and_chosen_is_really_safe() {
                 SafetyFilter::new(c.geometry, &obs, BoundaryLayer::new(0.005).unwrap(), SweepConfig::DEFAULT)
                     .unwrap();
             let slot = ch.index as usize; // Full mode: slot = index
-            assert!(f.check(&s, ws1.trajectory(slot, 10)).safe);
+            // The rollouts start from the state with its angles reduced (q1 reaches 5.7 here).
+            assert!(f.check(&s.wrapped(), ws1.trajectory(slot, 10)).safe);
             assert_eq!(ws1.actions[0][slot], d1.action);
             assert!(ch.safe_candidates >= 1 && ch.safe_candidates <= 100);
             assert_eq!(d1.telemetry.candidates, 100 * (ch.round + 1));

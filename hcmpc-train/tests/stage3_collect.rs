@@ -24,6 +24,7 @@ fn sampler(delta: f32, rounds: u32) -> SafeSampler {
         rho: 0.0,
         brake_gain: 0.25,
         evaluation: Evaluation::Full,
+        plant: None,
     })
     .unwrap()
 }

@@ -57,6 +57,7 @@ pub fn config(evaluation: Evaluation, k: usize, h: usize) -> Result<SafeSamplerC
         rho: 0.0,
         brake_gain: 0.25,
         evaluation,
+        plant: None,
     })
 }
 

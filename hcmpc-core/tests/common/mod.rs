@@ -84,6 +84,7 @@ pub fn sampler_config(k: usize, h: usize, delta: f32, evaluation: Evaluation) ->
         rho: 0.0,
         brake_gain: 0.25,
         evaluation,
+        plant: None,
     }
 }
 

@@ -263,6 +263,7 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
                 EvaluationMode::Full => Evaluation::Full,
                 EvaluationMode::Lazy => Evaluation::Lazy,
             },
+            plant: None,
         })
         .map_err(|e| anyhow!("stage 3 sampler: {e:?}"))?;
         let mut task = crate::episodes::task_config(cfg);

@@ -94,6 +94,7 @@ fn main() -> ! {
                 rho: black_box(0.0),
                 brake_gain: black_box(0.25),
                 evaluation: black_box(evaluation),
+                plant: None,
             };
             let Ok(sampler) = SafeSampler::new(config) else { continue };
             match sampler.step(ctl, None, &state, &task, &mut rng, ws) {

@@ -1,0 +1,368 @@
+//! What the safety argument assumes of the physical arm (the "plant"), stated once.
+//!
+//! The filter certifies the model's prediction; these bounds carry that certificate over to
+//! the real arm between the predicted samples (the motion in one control period is curved,
+//! and how far it can leave a reference curve depends on how fast the acceleration can
+//! change), and after the plan (how far the brake may let the arm travel before it is at
+//! rest). Each bound holds for an arm whose torque-to-inertia ratio and damping are within a
+//! stated factor `1 ± u` of the nominal ones, at joint speeds up to `v_max`.
+//!
+//! # The arm these bounds describe
+//! Per joint, with the action `a` held constant over a control period (zero-order hold):
+//!
+//! ```text
+//! q̈_j = T_j·a_j − D_j·q̇_j + e_j,   |e_j| ≤ 3·C·v² + X·T_max·|a|_max,   v = max |q̇|
+//! ```
+//!
+//! `T` is the peak acceleration of a full action (torque limit over inertia), `D` damping over
+//! inertia, `C` the Coriolis coefficient over inertia (`b/M` of the two-link mass matrix),
+//! `X` the share of one joint's torque that the off-diagonal inertia passes to the other.
+//! Joint 2 may have a soft limit at `|q2| = q2_limit`; beyond it a reaction of up to
+//! `B·|q̇2| + K·(|q2| − q2_limit)` (per unit inertia) pushes it back.
+//!
+//! # Reacher ([`PlantBounds::REACHER`])
+//! MuJoCo's Reacher: torque `200·a` N·m (gear 200, |a| ≤ 1), mass matrix
+//! `M = [[1 + a + 2b cos q2, d + b cos q2], [d + b cos q2, 1 + d]]` with armature 1 on the
+//! diagonal, `a = 7.05e-4`, `b = 2.24e-4`, `d = 1.79e-4`, damping 1 N·m·s/rad. The armature
+//! is 99.9 % of the inertia, so `T = 200 rad/s²`, `D = 1 /s`, `C = b = 2.24e-4`,
+//! `X = (d + b)/1 = 4.1e-4`. The joint-2 limit is MuJoCo's soft constraint with time
+//! constant 0.02 s, damping ratio 1 and `dmax = 0.95`: reference acceleration
+//! `−(2/(dmax·tc))·q̇2 − (1/(dmax·tc)²)·imp·r`, i.e. `B = 105 /s` and `K = 2 770 /s²` (times
+//! `imp ≤ 0.95`, kept at 1 here). Near `|q2| = 3` that is of order `100·|q̇2|` rad/s², two
+//! orders above the motors': it is treated apart (see [`PlantBounds::accel_spread`]).
+//! `u = 0.25` covers a gear or an armature each 20 % off (a ratio within ×0.8 … ×1.25).
+//! `v_max = 100 rad/s`: under full torque and damping 1 the terminal speed is 200 rad/s,
+//! but the task never comes near 100; a measured speed above it is out of the bounds.
+
+use crate::error::ConfigError;
+
+/// Brake iterations of [`PlantBounds::stop_length`] before it gives up (∞).
+pub const MAX_BRAKE_STEPS: usize = 96;
+/// Speed (rad/s) below which the brake's remaining path is closed by the contraction bound.
+pub const REST_SPEED: f32 = 1e-4;
+
+/// Bounds on the real arm's motion; see the module docs for the model they bound.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(C)]
+pub struct PlantBounds {
+    dt: f32,
+    torque_accel: [f32; 2],
+    damping: [f32; 2],
+    coriolis: f32,
+    coupling: f32,
+    uncertainty: f32,
+    v_max: f32,
+    q2_limit: f32,
+    limit_damping: f32,
+    limit_stiffness: f32,
+}
+
+impl PlantBounds {
+    /// MuJoCo's Reacher-v5 arm, ±25 % on torque/inertia and damping (derivation: module docs).
+    #[allow(clippy::panic)] // evaluated at compile time: a refused value fails the build
+    pub const REACHER: Self =
+        match Self::new(0.02, [200.0, 200.0], [1.0, 1.0], 2.25e-4, 4.1e-4, 0.25, 100.0, 3.0, 105.3, 2770.0) {
+            Ok(b) => b,
+            Err(_) => panic!("Reacher's plant bounds are refused"),
+        };
+
+    /// Checked: every value finite; `dt`, `torque_accel`, `v_max` > 0; the others ≥ 0;
+    /// `uncertainty` in [0, 1). `q2_limit = ∞` (or any value ≥ 100) means no joint limit.
+    #[allow(clippy::too_many_arguments)]
+    pub const fn new(
+        dt: f32,
+        torque_accel: [f32; 2],
+        damping: [f32; 2],
+        coriolis: f32,
+        coupling: f32,
+        uncertainty: f32,
+        v_max: f32,
+        q2_limit: f32,
+        limit_damping: f32,
+        limit_stiffness: f32,
+    ) -> Result<Self, ConfigError> {
+        const fn pos(v: f32) -> bool {
+            v.is_finite() && v > 0.0 && v < 1e6
+        }
+        const fn nonneg(v: f32) -> bool {
+            v.is_finite() && v >= 0.0 && v < 1e6
+        }
+        let ok = pos(dt)
+            && dt < 10.0
+            && pos(torque_accel[0])
+            && pos(torque_accel[1])
+            && nonneg(damping[0])
+            && nonneg(damping[1])
+            && nonneg(coriolis)
+            && nonneg(coupling)
+            && coupling < 1.0
+            && uncertainty.is_finite()
+            && uncertainty >= 0.0
+            && uncertainty < 1.0
+            && pos(v_max)
+            && (q2_limit == f32::INFINITY || pos(q2_limit))
+            && nonneg(limit_damping)
+            && nonneg(limit_stiffness);
+        if ok {
+            Ok(Self {
+                dt,
+                torque_accel,
+                damping,
+                coriolis,
+                coupling,
+                uncertainty,
+                v_max,
+                q2_limit,
+                limit_damping,
+                limit_stiffness,
+            })
+        } else {
+            Err(ConfigError::PlantBounds)
+        }
+    }
+
+    /// Control period, s: one model step.
+    pub fn dt(&self) -> f32 {
+        self.dt
+    }
+    /// Speed (rad/s) up to which the bounds are stated.
+    pub fn v_max(&self) -> f32 {
+        self.v_max
+    }
+    /// Joint 2's limit, rad (∞ without one).
+    pub fn q2_limit(&self) -> f32 {
+        self.q2_limit
+    }
+    /// The stated factor u: real ratios within ×(1 − u) … ×(1 + u) of nominal.
+    pub fn uncertainty(&self) -> f32 {
+        self.uncertainty
+    }
+
+    #[inline]
+    fn hi(&self) -> f32 {
+        1.0 + self.uncertainty
+    }
+    #[inline]
+    fn lo(&self) -> f32 {
+        1.0 - self.uncertainty
+    }
+    #[inline]
+    fn t_max(&self) -> f32 {
+        if self.torque_accel[0] > self.torque_accel[1] { self.torque_accel[0] } else { self.torque_accel[1] }
+    }
+
+    /// Disturbance bound on either joint at speed `v` with action magnitude `m` on the other.
+    #[inline]
+    fn disturbance(&self, v: f32, m: f32) -> f32 {
+        self.hi() * (3.0 * self.coriolis * v * v + self.coupling * self.t_max() * m)
+    }
+
+    /// Upper bound on |q̈_j| away from the joint limit, at speeds up to `v`.
+    #[inline]
+    pub fn accel_max(&self, v: f32) -> [f32; 2] {
+        let e = self.disturbance(v, 1.0);
+        core::array::from_fn(|j| {
+            let (t, d) = (
+                self.torque_accel.get(j).copied().unwrap_or(f32::INFINITY),
+                self.damping.get(j).copied().unwrap_or(f32::INFINITY),
+            );
+            self.hi() * (t + d * v) + e
+        })
+    }
+
+    /// W_j: how far q̈_j can be from its mean over one control period that starts at speeds
+    /// `va` and ends at `vb` (rad/s²). With the action held, q̈ changes only through the
+    /// velocity (damping), the Coriolis terms and the configuration (inertia), so it is
+    /// Lipschitz in time with a rate J and spans at most J·dt. Near the joint limit
+    /// (`q2_reach`: the largest |q2| the period may reach) joint 2's reaction is no longer
+    /// smooth (it switches on at the limit): there W_2 is twice the largest |q̈_2|.
+    pub fn accel_spread(&self, va: [f32; 2], vb: [f32; 2], q2_reach: f32) -> [f32; 2] {
+        let ends = max4(fabs(va[0]), fabs(va[1]), fabs(vb[0]), fabs(vb[1]));
+        // Within the period the speed can exceed both ends by at most A·dt/2.
+        let a_end = self.accel_max(ends);
+        let v = ends + 0.5 * self.dt * max2(a_end[0], a_end[1]);
+        let a = self.accel_max(v);
+        let (hi, c) = (self.hi(), self.coriolis);
+        let mut w: [f32; 2] = core::array::from_fn(|j| {
+            let aj = a.get(j).copied().unwrap_or(f32::INFINITY);
+            let d = self.damping.get(j).copied().unwrap_or(f32::INFINITY);
+            // d/dt of D q̇, of the Coriolis terms b·sin q2·(q̇²) and of M⁻¹ (through cos q2).
+            let jerk = hi * (d * aj + c * (3.0 * v * v * v + 8.0 * v * aj));
+            jerk * self.dt
+        });
+        let pen = q2_reach - self.q2_limit;
+        if pen >= 0.0 || !pen.is_finite() {
+            let pen = if pen > 0.0 { pen } else { 0.0 };
+            let reaction = hi * (self.limit_damping * v + self.limit_stiffness * pen);
+            w[1] = 2.0 * (a[1] + reaction);
+        }
+        w
+    }
+
+    /// Half-width, per joint, of the tube around the reference curve that holds the real
+    /// path over one period: |q(t) − r(t)| ≤ W·dt²/8 when r is the parabola through both ends
+    /// with the period's mean acceleration (the error vanishes at both ends and its second
+    /// derivative is q̈ − mean, at most W).
+    pub fn tube(&self, va: [f32; 2], vb: [f32; 2], q2_reach: f32) -> [f32; 2] {
+        let w = self.accel_spread(va, vb, q2_reach);
+        let k = 0.125 * self.dt * self.dt;
+        [w[0] * k, w[1] * k]
+    }
+
+    /// The small-speed contraction factor of the brake `a = clip(−gain·q̇)` under the
+    /// bounds (its speed shrinks by at least this factor each period): < 1, or the brake is
+    /// not certifiable ([`ConfigError::BrakeGain`] from [`check_brake`](Self::check_brake)).
+    pub fn brake_contraction(&self, gain: f32) -> f32 {
+        let mut worst = 0.0f32;
+        for j in 0..2 {
+            let t = self.torque_accel.get(j).copied().unwrap_or(f32::INFINITY);
+            let d = self.damping.get(j).copied().unwrap_or(f32::INFINITY);
+            // Per unit speed: the other joint's torque (X·T·gain) and nothing of C (v² → 0).
+            let x = self.hi() * self.coupling * self.t_max() * gain;
+            let slow = 1.0 - self.dt * (self.lo() * (t * gain + d) - x) * (1.0 - self.hi() * d * self.dt);
+            let fast = self.dt * (self.hi() * (t * gain + d) + x) - 1.0;
+            worst = max2(worst, max2(slow, fast));
+        }
+        worst
+    }
+
+    /// Refuses a brake gain whose braking the bounds cannot certify (a gain of 0, or one so
+    /// high that, held for a period, the strongest arm reverses faster than it stopped).
+    pub fn check_brake(&self, gain: f32) -> Result<(), ConfigError> {
+        let r = self.brake_contraction(gain);
+        if gain.is_finite() && gain > 0.0 && r < 0.95 { Ok(()) } else { Err(ConfigError::BrakeGain) }
+    }
+
+    /// Upper bound, per joint, on the joint-space path length of the arm from speeds `qd`
+    /// until rest under the brake `a = clip(−gain·q̇)` applied every period (∞ when the
+    /// bounds cannot certify it: speeds above `v_max`, a NaN, or no convergence within
+    /// [`MAX_BRAKE_STEPS`] periods).
+    ///
+    /// Per period, per joint, the speed bound u obeys `u' = max(u − dt·dec_lo, dt·dec_hi − u)`
+    /// (slowing by the weakest arm's deceleration, or overshooting through zero with the
+    /// strongest), and the path grows by at most `dt·max(u, u')` (the speed is monotone in a
+    /// period under a held action). Below [`REST_SPEED`] the rest is bounded by the
+    /// contraction factor ρ: `dt·u/(1 − ρ)`.
+    pub fn stop_length(&self, qd: [f32; 2], gain: f32) -> [f32; 2] {
+        let mut u = [fabs(qd[0]), fabs(qd[1])];
+        if !(u[0] <= self.v_max && u[1] <= self.v_max && gain > 0.0) {
+            return [f32::INFINITY; 2];
+        }
+        let rho = self.brake_contraction(gain);
+        if !(rho < 1.0) {
+            return [f32::INFINITY; 2];
+        }
+        let (dt, hi, lo) = (self.dt, self.hi(), self.lo());
+        let mut len = [0.0f32; 2];
+        for _ in 0..MAX_BRAKE_STEPS {
+            if u[0] <= REST_SPEED && u[1] <= REST_SPEED {
+                let tail = dt / (1.0 - rho);
+                return [len[0] + u[0] * tail, len[1] + u[1] * tail];
+            }
+            let v = max2(u[0], u[1]);
+            let m_other = min2(1.0, gain * v);
+            let e = self.disturbance(v, m_other);
+            let mut next = [0.0f32; 2];
+            for j in 0..2 {
+                let (Some(uj), Some(t), Some(d)) = (u.get(j), self.torque_accel.get(j), self.damping.get(j))
+                else {
+                    return [f32::INFINITY; 2];
+                };
+                let m = min2(1.0, gain * uj);
+                let dec_lo = max2(0.0, lo * (t * m + d * uj) - e) * (1.0 - hi * d * dt);
+                let dec_hi = hi * (t * m + d * uj) + e;
+                let n = max2(0.0, max2(uj - dt * dec_lo, dt * dec_hi - uj));
+                if let (Some(l), Some(nx)) = (len.get_mut(j), next.get_mut(j)) {
+                    *l += dt * max2(*uj, n);
+                    *nx = n;
+                }
+            }
+            u = next;
+        }
+        [f32::INFINITY; 2]
+    }
+}
+
+#[inline]
+fn fabs(x: f32) -> f32 {
+    libm::fabsf(x)
+}
+/// max that propagates NaN as +∞ (a bound that is NaN must not look small).
+#[inline]
+fn max2(a: f32, b: f32) -> f32 {
+    if a.is_nan() || b.is_nan() {
+        f32::INFINITY
+    } else if a > b {
+        a
+    } else {
+        b
+    }
+}
+#[inline]
+fn min2(a: f32, b: f32) -> f32 {
+    if a < b { a } else { b }
+}
+#[inline]
+fn max4(a: f32, b: f32, c: f32, d: f32) -> f32 {
+    max2(max2(a, b), max2(c, d))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reacher_numbers() {
+        let p = PlantBounds::REACHER;
+        // At rest: (1 + u)·200 plus a little disturbance.
+        let a = p.accel_max(0.0);
+        assert!(a[0] > 250.0 && a[0] < 251.0, "{a:?}");
+        // Away from the limit the spread over a period is a few rad/s² (tube ≪ δ).
+        let t = p.tube([10.0, 10.0], [12.0, 8.0], 1.0);
+        assert!(t[0] > 0.0 && t[0] < 1e-3 && t[1] < 1e-3, "{t:?}");
+        // Near the limit joint 2's tube is two orders larger.
+        let tl = p.tube([10.0, 10.0], [12.0, 8.0], 3.05);
+        assert!(tl[1] > 50.0 * t[1], "{tl:?} vs {t:?}");
+        assert_eq!(tl[0], t[0]);
+        // The default brake gain is certifiable; a zero or huge one is not.
+        assert!(p.check_brake(0.25).is_ok());
+        assert!(p.check_brake(0.0).is_err());
+        assert!(p.check_brake(2.0).is_err());
+    }
+
+    #[test]
+    fn stop_length_is_monotone_and_bounded() {
+        let p = PlantBounds::REACHER;
+        let mut last = 0.0;
+        for v in [0.0f32, 0.01, 0.5, 1.0, 4.0, 10.0, 30.0, 100.0] {
+            let l = p.stop_length([v, v], 0.25);
+            assert!(l[0].is_finite() && l[0] >= last, "{v}: {l:?}");
+            // Never less than the ideal v²/(2·T_max) of the strongest arm.
+            assert!(l[0] >= v * v / (2.0 * 250.0 + 1.0) - 1e-6);
+            last = l[0];
+        }
+        assert_eq!(p.stop_length([0.0, 0.0], 0.25), [0.0, 0.0]);
+        assert!(p.stop_length([100.5, 0.0], 0.25)[0].is_infinite());
+        assert!(p.stop_length([f32::NAN, 0.0], 0.25)[1].is_infinite());
+    }
+
+    #[test]
+    fn refuses_bad_values() {
+        let ok = |dt: f32, u: f32, v: f32| {
+            PlantBounds::new(dt, [200.0; 2], [1.0; 2], 0.0, 0.0, u, v, 3.0, 0.0, 0.0)
+        };
+        assert!(ok(0.02, 0.25, 100.0).is_ok());
+        assert!(ok(0.0, 0.25, 100.0).is_err());
+        assert!(ok(f32::NAN, 0.25, 100.0).is_err());
+        assert!(ok(0.02, 1.0, 100.0).is_err());
+        assert!(ok(0.02, -0.1, 100.0).is_err());
+        assert!(ok(0.02, 0.25, 0.0).is_err());
+        assert!(
+            PlantBounds::new(0.02, [200.0; 2], [1.0; 2], 0.0, 0.0, 0.2, 1.0, f32::INFINITY, 0.0, 0.0).is_ok()
+        );
+        assert!(
+            PlantBounds::new(0.02, [200.0; 2], [1.0; 2], 0.0, 0.0, 0.2, 1.0, f32::NAN, 0.0, 0.0).is_err()
+        );
+    }
+}

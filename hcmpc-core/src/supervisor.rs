@@ -1,0 +1,538 @@
+//! The deployed controller: the mode the firmware ships.
+//!
+//! A [`Supervisor`] wraps the [`SafeSampler`] with what a robot needs beyond training's
+//! exploration step: a certified backup plan, a deadline, a runtime monitor, and the checks
+//! that the controller is the one the firmware was built for. Three calls:
+//!
+//! ```text
+//! let mut sup = Supervisor::<H>::new(config, ArmGeometry::REACHER)?;   // once
+//! let d = sup.step(&controller, &state, &task, &mut rng, &mut ws)?;    // every period
+//! sup.reset();                                                          // new episode
+//! ```
+//!
+//! # The deployed mode
+//! * Candidate 0 of every step is the **policy mean's** closed-loop rollout; candidates 1 …
+//!   are samples with the deployment Σ (`config.sampler.std`, which may differ from
+//!   training's). The lowest-index certified candidate is chosen: the mean when it is safe,
+//!   otherwise the first safe sample (of i.i.d. samples, the first safe one is a uniformly
+//!   random safe one).
+//! * Candidates are evaluated lazily, a chunk of [`LAZY_CHUNK`] at a time.
+//! * **Deadline**: at most `config.budget` candidates per step (a multiple of the chunk, so a
+//!   host and a Cortex-M7 make the same decisions whatever their SIMD width). When it runs
+//!   out, or no candidate is certified, the backup applies and sampling resumes next step.
+//! * **Certification of the real arm**: the filter runs with the plant bounds (curved
+//!   motion between samples, a stop box under the brake at the end of every plan).
+//!
+//! # The backup plan
+//! The step keeps the last certified plan: its actions, and the stop box around its last
+//! predicted state. When no new plan is certified, the plan's shifted remainder is rolled out
+//! again from the measured state and re-checked; its next action is applied
+//! ([`Mode::Backup`], `certified` says whether the re-check passed). When the remainder is
+//! used up, the brake `a = clip(−gain·q̇)` applies; it is certified while the stop box of the
+//! measured state lies inside the certified one (or is itself clear of the layer).
+//! [`Mode::Brake`] (uncertified) is used only when no plan has been certified since the
+//! last [`reset`](Supervisor::reset), or by the monitor's `Stop` response.
+//!
+//! # Recursive feasibility
+//! **Theorem.** Let the plant be the model (the measured state at t + 1 is the model's
+//! prediction from s_t and the applied action) and let the layer be constant (or
+//! non-decreasing along the horizon). If the step at t returns `NewPlan` or a certified
+//! `Backup`, the step at t + 1 returns `NewPlan` or a certified `Backup`.
+//!
+//! *Proof.* Let the plan certified at t (or re-certified) be a_0 … a_{n−1} with predicted
+//! states ŝ_1 … ŝ_n and stop box B around ŝ_n. At t + 1 the state is ŝ_1. If a new plan is
+//! certified, done. Otherwise the remainder a_1 … a_{n−1}, rolled out from ŝ_1 through the
+//! same model with the same arithmetic, gives ŝ_2 … ŝ_n bit for bit (single and block
+//! kernels agree), and the filter's tests on it are those it passed at t, with requirements
+//! no stronger (the first motion out of ŝ_1 is held to δ_1, which ŝ_1 keeps) and at least
+//! the same check budget: certified. If n = 1, the remainder is empty: the brake phase, whose
+//! stop box from ŝ_1 is B's own (same state, same bound), so it is contained: certified. In
+//! the brake phase, the stop box of the next state lies inside the current one (the bound
+//! on the path from the next state is the bound from the current state minus the path
+//! already travelled), so containment holds at every later step. ∎
+//!
+//! For the arm itself the certificate holds as long as the arm moves within the plant
+//! bounds ([`crate::plant`]) and the model predicts the sampled states within what the
+//! layer δ was sized for. The **monitor** checks the second assumption every step.
+//!
+//! # The runtime monitor
+//! The step compares the measured state with the state its last action was predicted to
+//! lead to. An error beyond `config.monitor` marks the step **degraded** (counted), and the
+//! configured [`Response`] applies: keep the backup (no new plan is trusted), widen the layer
+//! for this step, or stop (brake). A speed above the plant bounds' `v_max` is out of the
+//! bounds altogether: degraded, and the brake applies.
+//!
+//! # Timing and sensing
+//! The certificate assumes the action computed from s_t is applied at t. On a robot it is
+//! applied about one period later; plan from [`actuation_state`] (the model's prediction of
+//! the state at actuation time, from the measured state and the action still being applied)
+//! to close that gap. A stated sensing error ([`SensingError`]: on the joint angles, and on
+//! obstacle positions) widens the layer by what it can hide.
+
+use crate::arm::{ArmGeometry, ArmState};
+use crate::controller::Controller;
+use crate::dynamics::{Action, Model};
+use crate::error::{ConfigError, StepError};
+use crate::planner::{
+    Chosen, LAZY_CHUNK, Rollouts, Run, SafeSampler, SafeSamplerConfig, Status, Telemetry, brake,
+};
+use crate::policy::Task;
+use crate::rng::Rng;
+use crate::safety::{BoundaryLayer, stop_half};
+
+/// What the monitor does on a degraded step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Response {
+    /// Trust no new plan this step: the backup plan (or the brake) applies.
+    KeepBackup,
+    /// Widen the layer by this many metres for this step's checks.
+    WidenLayer(f32),
+    /// Brake ([`Mode::Brake`]) and drop the plan.
+    Stop,
+}
+
+/// When the prediction is off by more than the margins were sized for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct MonitorConfig {
+    /// Largest tolerated angle error, rad (per joint).
+    pub max_error_q: f32,
+    /// Largest tolerated velocity error, rad/s (per joint).
+    pub max_error_qd: f32,
+    /// What applies beyond them.
+    pub response: Response,
+}
+
+impl MonitorConfig {
+    /// Tolerances of a 3 mm layer on Reacher (≈ 3 mm of fingertip motion, 3 rad/s), keep the
+    /// backup.
+    pub const REACHER: Self = Self { max_error_q: 0.012, max_error_qd: 3.0, response: Response::KeepBackup };
+}
+
+/// Stated sensing error: it widens the layer by what it can hide.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct SensingError {
+    /// Bound on each joint angle's error, rad.
+    pub q: [f32; 2],
+    /// Bound on each obstacle's position (and radius) error, m.
+    pub obstacle: f32,
+}
+
+impl SensingError {
+    /// Exact sensing.
+    pub const NONE: Self = Self { q: [0.0; 2], obstacle: 0.0 };
+}
+
+/// Settings of the deployed mode.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct DeployConfig {
+    /// The sampler: K, H, the layer, the deployment Σ, the brake gain; `plant` must be set.
+    /// ρ, `resample_rounds` and `evaluation` are set by the deployed mode (ρ = 0, as many
+    /// rounds as the budget pays for, lazy).
+    pub sampler: SafeSamplerConfig,
+    /// Candidates per step at most: a positive multiple of [`LAZY_CHUNK`].
+    pub budget: u32,
+    /// The runtime monitor.
+    pub monitor: MonitorConfig,
+    /// Sensing error.
+    pub sensing: SensingError,
+}
+
+/// Which action the step returns, and why.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Mode {
+    /// A new plan was certified; its first action applies.
+    NewPlan(Chosen),
+    /// The last certified plan continues: the next action of its remainder (`remaining`
+    /// actions after this one), or its brake phase (`remaining == 0` and `braking`).
+    /// `certified`: the remainder re-checked from the measured state passed (brake phase:
+    /// the measured state's stop box is inside the certified one, or clear itself).
+    Backup {
+        /// Plan actions left after this one.
+        remaining: u8,
+        /// The brake phase of the plan.
+        braking: bool,
+        /// Re-checked from the measured state.
+        certified: bool,
+    },
+    /// No certified plan exists (first step, after a reset, the monitor's `Stop`, or a
+    /// state outside the plant bounds): the uncertified brake.
+    Brake,
+}
+
+/// An action, why, and what the monitor saw.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Supervised {
+    /// Apply this; always finite and inside the actuator range.
+    pub action: Action,
+    /// New plan, backup, or brake.
+    pub mode: Mode,
+    /// The monitor found the prediction off by more than its tolerance (or the state
+    /// outside the plant bounds).
+    pub degraded: bool,
+    /// Largest angle error (rad) between the measured state and the last prediction.
+    pub error_q: f32,
+    /// Largest velocity error (rad/s).
+    pub error_qd: f32,
+    /// The sampler's counters of this step.
+    pub telemetry: Telemetry,
+}
+
+/// Steps counted since construction (not cleared by `reset`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Counts {
+    /// Steps.
+    pub steps: u32,
+    /// New plans.
+    pub new_plan: u32,
+    /// Backup steps whose re-check passed.
+    pub backup: u32,
+    /// Backup steps whose re-check failed (applied all the same: nothing better is known).
+    pub backup_uncertified: u32,
+    /// Uncertified brake steps.
+    pub brake: u32,
+    /// Degraded steps.
+    pub degraded: u32,
+    /// Steps whose candidate budget ran out.
+    pub deadline: u32,
+}
+
+/// The deployed controller's state between steps: an explicit, fixed-size value.
+#[derive(Clone, Copy, Debug)]
+pub struct Supervisor<const H: usize> {
+    sampler: SafeSampler,
+    config: DeployConfig,
+    geometry: ArmGeometry,
+    /// Layer widened by the sensing error.
+    layer: BoundaryLayer,
+    plan: [Action; H],
+    plan_len: u8,
+    next: u8,
+    /// The certified stop box of the plan (centre, half-widths).
+    stop_centre: [f32; 2],
+    stop_half: [f32; 2],
+    expected: Option<ArmState>,
+    counts: Counts,
+}
+
+impl<const H: usize> Supervisor<H> {
+    /// Checked: the sampler's own checks, plant bounds given, H ≤ 255 and the sampler's
+    /// horizon ≤ H, a budget that is a positive multiple of [`LAZY_CHUNK`], finite
+    /// non-negative monitor and sensing bounds. `geometry` is the arm the firmware was built
+    /// for: a controller with another geometry is refused at every step.
+    pub fn new(config: DeployConfig, geometry: ArmGeometry) -> Result<Self, ConfigError> {
+        let cfg = &config;
+        let sampler_cfg = SafeSamplerConfig {
+            rho: 0.0,
+            evaluation: crate::planner::Evaluation::Lazy,
+            resample_rounds: config
+                .budget
+                .div_ceil(config.sampler.candidates.max(1) as u32)
+                .saturating_sub(1),
+            ..config.sampler
+        };
+        let sampler = SafeSampler::new(sampler_cfg)?;
+        let finite_nonneg = |v: f32| v.is_finite() && v >= 0.0;
+        let widen = match cfg.monitor.response {
+            Response::WidenLayer(w) => finite_nonneg(w),
+            _ => true,
+        };
+        let ok = cfg.sampler.plant.is_some()
+            && H <= u8::MAX as usize
+            && cfg.sampler.horizon <= H
+            && cfg.budget >= LAZY_CHUNK as u32
+            && cfg.budget.is_multiple_of(LAZY_CHUNK as u32)
+            && finite_nonneg(cfg.monitor.max_error_q)
+            && finite_nonneg(cfg.monitor.max_error_qd)
+            && widen
+            && finite_nonneg(cfg.sensing.q[0])
+            && finite_nonneg(cfg.sensing.q[1])
+            && finite_nonneg(cfg.sensing.obstacle)
+            && cfg.sensing.obstacle < 1.0
+            && cfg.sensing.q[0] < 1.0
+            && cfg.sensing.q[1] < 1.0;
+        if !ok {
+            return Err(ConfigError::Deployment);
+        }
+        let extra = geometry.sweep_bound(cfg.sensing.q) + cfg.sensing.obstacle;
+        let layer = widened(&cfg.sampler.layer, extra)?;
+        Ok(Self {
+            sampler,
+            config,
+            geometry,
+            layer,
+            plan: [[0.0; 2]; H],
+            plan_len: 0,
+            next: 0,
+            stop_centre: [0.0; 2],
+            stop_half: [0.0; 2],
+            expected: None,
+            counts: Counts::default(),
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &DeployConfig {
+        &self.config
+    }
+
+    /// Counters since construction.
+    pub fn counts(&self) -> Counts {
+        self.counts
+    }
+
+    /// True while a certified plan (or its brake phase) is held.
+    pub fn has_plan(&self) -> bool {
+        self.plan_len > 0
+    }
+
+    /// Forgets the plan and the last prediction (a new episode, or the arm was moved by
+    /// hand); the counters stay.
+    pub fn reset(&mut self) {
+        self.plan_len = 0;
+        self.next = 0;
+        self.expected = None;
+    }
+
+    /// One control period: the action to apply for the measured `state`, through the
+    /// controller's own f_θ*.
+    pub fn step<
+        const K: usize,
+        const O: usize,
+        const H1: usize,
+        const H2: usize,
+        const P1: usize,
+        const P2: usize,
+        R,
+    >(
+        &mut self,
+        controller: &Controller<O, H1, H2, P1, P2>,
+        state: &ArmState,
+        task: &Task<'_>,
+        rng: &mut R,
+        ws: &mut Rollouts<K, H>,
+    ) -> Result<Supervised, StepError>
+    where
+        R: Rng + ?Sized,
+    {
+        self.step_model(&controller.dynamics, controller, state, task, rng, ws)
+    }
+
+    /// [`step`](Self::step) through another model (e.g. a perfect one in tests).
+    #[allow(clippy::too_many_arguments)]
+    pub fn step_model<
+        const K: usize,
+        const O: usize,
+        const H1: usize,
+        const H2: usize,
+        const P1: usize,
+        const P2: usize,
+        M: Model + ?Sized,
+        R: Rng + ?Sized,
+    >(
+        &mut self,
+        model: &M,
+        controller: &Controller<O, H1, H2, P1, P2>,
+        state: &ArmState,
+        task: &Task<'_>,
+        rng: &mut R,
+        ws: &mut Rollouts<K, H>,
+    ) -> Result<Supervised, StepError> {
+        if controller.geometry != self.geometry {
+            return Err(StepError::Config(ConfigError::GeometryMismatch));
+        }
+        let state =
+            self.sampler.admit::<K, H, crate::dynamics::LearnedDynamics<H1, H2>>(model, &[], state, task)?;
+        let cfg = self.config;
+        let Some(plant) = self.sampler.config().plant else {
+            return Err(StepError::Config(ConfigError::Deployment));
+        };
+        let gain = self.sampler.config().brake_gain;
+        self.counts.steps = self.counts.steps.saturating_add(1);
+
+        // The monitor.
+        let (mut error_q, mut error_qd) = (0.0f32, 0.0f32);
+        if let Some(e) = self.expected {
+            for j in 0..2 {
+                let (Some(q), Some(eq), Some(v), Some(ev)) =
+                    (state.q.get(j), e.q.get(j), state.qd.get(j), e.qd.get(j))
+                else {
+                    continue;
+                };
+                error_q = max_f(error_q, libm::fabsf(angle_diff(*q, *eq)));
+                error_qd = max_f(error_qd, libm::fabsf(v - ev));
+            }
+        }
+        let vmax = plant.v_max();
+        let in_bounds = libm::fabsf(state.qd[0]) <= vmax && libm::fabsf(state.qd[1]) <= vmax;
+        let degraded =
+            !(in_bounds && error_q <= cfg.monitor.max_error_q && error_qd <= cfg.monitor.max_error_qd);
+        if degraded {
+            self.counts.degraded = self.counts.degraded.saturating_add(1);
+        }
+        let mut tel = Telemetry::default();
+        let out =
+            |action, mode, tel| Supervised { action, mode, degraded, error_q, error_qd, telemetry: tel };
+
+        if !in_bounds || (degraded && cfg.monitor.response == Response::Stop) {
+            self.reset();
+            return Ok(out(self.brake(model, controller, &state, gain), Mode::Brake, tel));
+        }
+        let layer = match (degraded, cfg.monitor.response) {
+            (true, Response::WidenLayer(w)) => widened(&self.layer, w)?,
+            _ => self.layer,
+        };
+        let filter = self.sampler.filter(controller, task, layer)?;
+        let h = self.sampler.config().horizon;
+
+        // A new plan, unless the monitor says to trust none.
+        if !(degraded && cfg.monitor.response == Response::KeepBackup && self.has_plan()) {
+            let run = Run { mean_first: true, budget: cfg.budget };
+            let members: &[&crate::dynamics::LearnedDynamics<H1, H2>] = &[];
+            let (d, slot) =
+                self.sampler.run(model, controller, members, None, &state, task, rng, ws, &filter, &run);
+            tel = d.telemetry;
+            if tel.budget_spent {
+                self.counts.deadline = self.counts.deadline.saturating_add(1);
+            }
+            if let (Status::Safe(chosen), Some(j)) = (d.status, slot) {
+                for (t, dst) in self.plan.iter_mut().enumerate().take(h) {
+                    *dst = ws.actions.get(t).and_then(|row| row.get(j)).copied().unwrap_or([0.0; 2]);
+                }
+                let last = ws.states.get(h.saturating_sub(1)).and_then(|row| row.get(j)).copied();
+                let first = ws.states.first().and_then(|row| row.get(j)).copied();
+                let half = ws.stop_half.get(j).copied();
+                if let (Some(last), Some(first), Some(half)) = (last, first, half) {
+                    self.plan_len = h as u8;
+                    self.next = 1;
+                    self.stop_centre = last.q;
+                    self.stop_half = half;
+                    self.expected = Some(first);
+                    self.counts.new_plan = self.counts.new_plan.saturating_add(1);
+                    return Ok(out(d.action, Mode::NewPlan(chosen), tel));
+                }
+            }
+        }
+
+        // The backup.
+        if !self.has_plan() {
+            return Ok(out(self.brake(model, controller, &state, gain), Mode::Brake, tel));
+        }
+        let (next, len) = (self.next as usize, self.plan_len as usize);
+        if next < len {
+            // Re-check the shifted remainder from the measured state.
+            let mut states = [ArmState::default(); H];
+            let mut cur = state;
+            let n = len - next;
+            for (dst, a) in states.iter_mut().zip(self.plan.iter().skip(next)).take(n) {
+                cur = model.predict(&cur, a);
+                *dst = cur;
+            }
+            let v = filter.check(&state, states.iter().take(n));
+            tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
+            let action = controller.bounds.clip(self.plan.get(next).copied().unwrap_or([0.0; 2]));
+            self.next += 1;
+            self.expected = states.first().copied();
+            if v.safe {
+                if let Some(last) = states.get(n - 1) {
+                    self.stop_centre = last.q;
+                    self.stop_half = v.stop_half;
+                }
+                self.counts.backup = self.counts.backup.saturating_add(1);
+            } else {
+                self.counts.backup_uncertified = self.counts.backup_uncertified.saturating_add(1);
+            }
+            let mode = Mode::Backup { remaining: (len - next - 1) as u8, braking: false, certified: v.safe };
+            return Ok(out(action, mode, tel));
+        }
+        // The plan's brake phase.
+        let half = stop_half(&plant, gain, &state);
+        let inside = (0..2).all(|j| {
+            let (Some(q), Some(c), Some(h), Some(hb)) =
+                (state.q.get(j), self.stop_centre.get(j), half.get(j), self.stop_half.get(j))
+            else {
+                return false;
+            };
+            libm::fabsf(angle_diff(*q, *c)) + h <= *hb + CONTAIN_TOL
+        });
+        let certified = inside || filter.box_is_clear(state.q, half, &mut tel.sweep_checks);
+        if certified {
+            self.stop_centre = state.q;
+            self.stop_half = half;
+            self.counts.backup = self.counts.backup.saturating_add(1);
+        } else {
+            self.counts.backup_uncertified = self.counts.backup_uncertified.saturating_add(1);
+        }
+        let action = brake(&state, gain, &controller.bounds);
+        self.expected = Some(model.predict(&state, &action));
+        Ok(out(action, Mode::Backup { remaining: 0, braking: true, certified }, tel))
+    }
+
+    fn brake<
+        const O: usize,
+        const H1: usize,
+        const H2: usize,
+        const P1: usize,
+        const P2: usize,
+        M: Model + ?Sized,
+    >(
+        &mut self,
+        model: &M,
+        controller: &Controller<O, H1, H2, P1, P2>,
+        state: &ArmState,
+        gain: f32,
+    ) -> Action {
+        self.counts.brake = self.counts.brake.saturating_add(1);
+        let action = brake(state, gain, &controller.bounds);
+        self.expected = Some(model.predict(state, &action));
+        action
+    }
+}
+
+/// Rounding allowance (rad) of the brake phase's containment test: the measured state and
+/// the prediction it is compared with may differ in their last bits (e.g. an angle the
+/// plant did not reduce). It moves the arm by ≤ `CONTAIN_TOL·(l1 + 2·l2)`, 3.2e-7 m on
+/// Reacher, within the filter's rounding slack.
+pub const CONTAIN_TOL: f32 = 1e-6;
+
+/// The state at actuation time: the model's prediction from the measured state and the
+/// action still being applied (on a robot, the action computed now is applied about one
+/// period later; plan from this state to close the gap).
+pub fn actuation_state<M: Model + ?Sized>(model: &M, measured: &ArmState, applied: &Action) -> ArmState {
+    model.predict(&measured.wrapped(), applied).wrapped()
+}
+
+/// `layer` with `extra` metres added to every δ.
+fn widened(layer: &BoundaryLayer, extra: f32) -> Result<BoundaryLayer, ConfigError> {
+    if extra == 0.0 {
+        return Ok(*layer);
+    }
+    let mut d = [0.0f32; crate::safety::MAX_LAYER_STEPS];
+    let sched = layer.schedule();
+    for (dst, v) in d.iter_mut().zip(sched) {
+        *dst = v + extra;
+    }
+    BoundaryLayer::per_step(d.get(..sched.len()).unwrap_or(&[]))
+}
+
+/// a − b reduced into [−π, π].
+#[inline]
+fn angle_diff(a: f32, b: f32) -> f32 {
+    let d = a - b;
+    if libm::fabsf(d) <= core::f32::consts::PI {
+        d
+    } else {
+        ArmState { q: [d, 0.0], qd: [0.0; 2] }.wrapped().q[0]
+    }
+}
+
+#[inline]
+fn max_f(a: f32, b: f32) -> f32 {
+    if a > b || b.is_nan() { a } else { b }
+}

@@ -1,0 +1,401 @@
+//! Safety of the arm, not only of the prediction: regression tests of the reviewer's five
+//! findings (large angles, the first motion, recursive feasibility, the deadline; the curved
+//! motion is tested against the simulator in the workspace's top-level `tests/`), and
+//! properties of the deployed mode with a perfect model.
+
+mod common;
+use common::*;
+use hcmpc_core::arm::{ArmState, Obstacle};
+use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler, SafeSamplerConfig, Status};
+use hcmpc_core::plant::PlantBounds;
+use hcmpc_core::policy::Task;
+use hcmpc_core::rng::{ControlRng, SeedableRng};
+use hcmpc_core::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
+use hcmpc_core::supervisor::{DeployConfig, Mode, MonitorConfig, Response, SensingError, Supervisor};
+use proptest::prelude::*;
+
+/// The toy model's plant: q̈ = 40·a − q̇ (the fixture's damped double integrator), ±25 %.
+fn toy_plant() -> PlantBounds {
+    PlantBounds::new(DT, [GAIN; 2], [1.0; 2], 0.0, 0.0, 0.25, 60.0, f32::INFINITY, 0.0, 0.0).unwrap()
+}
+
+fn deploy(k: usize, h: usize, delta: f32, budget: u32) -> DeployConfig {
+    DeployConfig {
+        sampler: SafeSamplerConfig {
+            plant: Some(toy_plant()),
+            brake_gain: 1.0,
+            ..sampler_config(k, h, delta, Evaluation::Lazy)
+        },
+        budget,
+        monitor: MonitorConfig { max_error_q: 1e-4, max_error_qd: 1e-3, response: Response::KeepBackup },
+        sensing: SensingError::NONE,
+    }
+}
+
+// ------------------------------------------------------------------------------------------
+// Finding 1: angles of any finite size.
+
+/// f64 clearance of the pose the f32 angles name (their exact values, reduced in f64).
+fn exact_clearance(q: [f32; 2], obs: &[Obstacle]) -> f64 {
+    let q = [q[0] as f64, q[1] as f64];
+    // q1 + q2 is exact in f64 for the magnitudes used here (|q1| ≤ 1e6, q2's ulp ≥ 2^-30).
+    oracle_clearance(&reacher(), [q[0].rem_euclid(core::f64::consts::TAU), q[1]], obs, 4000)
+}
+
+#[test]
+fn finding1_large_joint_angle_checks_the_given_pose() {
+    // The reviewer's case: q1 = 1e6, the arm 0.4 mm inside the obstacle.
+    let q = [1e6f32, 0.031];
+    let g = reacher();
+    let tip = {
+        let q = [q[0] as f64, q[1] as f64];
+        let e = [0.1 * q[0].cos(), 0.1 * q[0].sin()];
+        [e[0] + 0.11 * (q[0] + q[1]).cos(), e[1] + 0.11 * (q[0] + q[1]).sin()]
+    };
+    // An obstacle of radius 2 cm whose surface is 0.4 mm inside the fingertip sphere.
+    let dir = [tip[0] / (tip[0].hypot(tip[1])), tip[1] / (tip[0].hypot(tip[1]))];
+    let d = 0.02 + 0.01 - 0.0004;
+    let obs = [obstacle((tip[0] + d * dir[0]) as f32, (tip[1] + d * dir[1]) as f32, 0.02)];
+    let truth = exact_clearance(q, &obs);
+    assert!((truth + 0.0004).abs() < 2e-5, "fixture: {truth}");
+    let c = g.clearance(q, &obs);
+    assert!((c as f64 - truth).abs() < 1e-5, "core {c} vs exact {truth}");
+    let f = SafetyFilter::new(g, &obs, BoundaryLayer::new(0.003).unwrap(), SweepConfig::DEFAULT).unwrap();
+    assert!(!f.state_is_safe(&state(q[0], q[1], 0.0, 0.0)));
+}
+
+#[test]
+fn wrapped_keeps_small_angles_and_the_pose_of_large_ones() {
+    for q in [0.0f32, 1.0, -3.1, core::f32::consts::PI, -core::f32::consts::PI] {
+        assert_eq!(state(q, q, 1.0, 2.0).wrapped(), state(q, q, 1.0, 2.0));
+    }
+    for q in [4096.0f32, -1e6, 1e6, 3.2e38, 7.0] {
+        let w = state(q, -q, 1.0, 2.0).wrapped();
+        assert!(w.q.iter().all(|x| x.abs() <= core::f32::consts::PI + 1e-6), "{w:?}");
+        assert_eq!(w.qd, [1.0, 2.0]);
+        let (s, c) = ((q as f64).sin(), (q as f64).cos());
+        assert!(((w.q[0] as f64).sin() - s).abs() < 1e-6 && ((w.q[0] as f64).cos() - c).abs() < 1e-6);
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 400, ..ProptestConfig::default() })]
+
+    /// Clearance of the pose the angles name, to 10 µm, for |q| up to 1e6 rad.
+    #[test]
+    fn clearance_is_exact_for_angles_up_to_1e6(
+        q1 in -1e6f32..1e6, q2 in -1e6f32..1e6,
+        ox in -0.25f32..0.25, oy in -0.25f32..0.25, r in 0.0f32..0.05,
+    ) {
+        let obs = [obstacle(ox, oy, r)];
+        let q = [q1, q2];
+        // Reduce both in f64: q2's sum with q1 may not be exact for |q2| that large.
+        let ex = oracle_clearance(
+            &reacher(),
+            [(q1 as f64).rem_euclid(core::f64::consts::TAU), (q2 as f64).rem_euclid(core::f64::consts::TAU)],
+            &obs,
+            4000,
+        );
+        let c = reacher().clearance(q, &obs) as f64;
+        // The oracle samples the links at 4000 points: it can be high by ≤ 0.11/4000/2·... ≈ 1e-5 m.
+        prop_assert!(c <= ex + 1e-5 && c >= ex - 3e-5, "core {} oracle {}", c, ex);
+    }
+
+    /// A step from a state with a huge q1 makes the same decision as from its reduced twin.
+    #[test]
+    fn step_with_huge_angle_equals_step_with_reduced_angle(turns in -150_000i32..150_000, q1 in -3.0f32..3.0, seed in 0u64..1000) {
+        let c = controller(seed);
+        let obs = [obstacle(0.12, 0.1, 0.02)];
+        let task = Task { goal: [0.0, 0.15], obstacles: &obs };
+        let big = (q1 as f64 + turns as f64 * core::f64::consts::TAU) as f32;
+        let s_big = state(big, 0.4, 1.0, -1.0);
+        let s_red = s_big.wrapped();
+        let sampler = SafeSampler::new(sampler_config(32, 6, 0.003, Evaluation::Lazy)).unwrap();
+        let mut ws = boxed::<Rollouts<32, 6>>();
+        let d1 = sampler.step(&*c, None, &s_big, &task, &mut ControlRng::seed_from_u64(seed), &mut *ws).unwrap();
+        let d2 = sampler.step(&*c, None, &s_red, &task, &mut ControlRng::seed_from_u64(seed), &mut *ws).unwrap();
+        prop_assert_eq!(d1, d2);
+    }
+}
+
+// ------------------------------------------------------------------------------------------
+// Finding 4: an arm outside the layer is never accepted into it.
+
+/// A first motion that rotates the arm past an obstacle: clearance 3.07 mm at both ends,
+/// 2.59 mm at the middle (δ = 3 mm).
+fn grazing() -> ([Obstacle; 1], ArmState, ArmState) {
+    let g = reacher();
+    let mid = [0.3f32, 0.0];
+    let tip = g.fingertip(mid);
+    let r = (tip[0] * tip[0] + tip[1] * tip[1]).sqrt();
+    let d = r + 0.01 + 0.02 + 0.00259;
+    let obs = [obstacle(tip[0] / r * d, tip[1] / r * d, 0.02)];
+    // The rotation ±θ about the middle pose at which the clearance is 3.07 mm.
+    let (mut lo, mut hi) = (0.0f32, 0.2f32);
+    for _ in 0..60 {
+        let m = 0.5 * (lo + hi);
+        if g.clearance([mid[0] + m, 0.0], &obs) < 0.00307 { lo = m } else { hi = m }
+    }
+    let a = state(mid[0] - hi, 0.0, 0.0, 0.0);
+    let b = state(mid[0] + hi, 0.0, 0.0, 0.0);
+    (obs, a, b)
+}
+
+#[test]
+fn finding4_first_motion_never_enters_the_layer() {
+    let g = reacher();
+    let (obs, a, b) = grazing();
+    let ca = g.clearance(a.q, &obs);
+    let cb = g.clearance(b.q, &obs);
+    let swept = oracle_sweep(&g, a.q, b.q, &obs, 2000);
+    assert!((ca - 0.00307).abs() < 5e-5 && (cb - 0.00307).abs() < 5e-5, "{ca} {cb}");
+    assert!((swept - 0.00259).abs() < 2e-5, "{swept}");
+    let f = SafetyFilter::new(g, &obs, BoundaryLayer::new(0.003).unwrap(), SweepConfig::DEFAULT).unwrap();
+    // Main accepted this (the first motion was held only to c(s_t) − tol = 2.07 mm).
+    assert!(!f.check(&a, [b].iter()).safe);
+    // The same motion with a layer it keeps is accepted: the rejection is the layer's.
+    let thin = SafetyFilter::new(g, &obs, BoundaryLayer::new(0.001).unwrap(), SweepConfig::DEFAULT).unwrap();
+    assert!(thin.check(&a, [b].iter()).safe);
+}
+
+#[test]
+fn an_arm_inside_the_layer_may_only_leave_it() {
+    let g = reacher();
+    // The obstacle on the x axis beyond the stretched arm: clearance = gap − radii.
+    let obs = [obstacle(0.21 + 0.01 + 0.02 + 0.0025, 0.0, 0.02)];
+    let inside = state(0.0, 0.0, 0.0, 0.0);
+    assert!((g.clearance(inside.q, &obs) - 0.0025).abs() < 1e-6);
+    let f = SafetyFilter::new(g, &obs, BoundaryLayer::new(0.003).unwrap(), SweepConfig::DEFAULT).unwrap();
+    // Folding the elbow moves the tip away: clearance rises to ~3.6 mm and beyond.
+    let away = state(0.0, 0.6, 0.0, 0.0);
+    assert!(g.clearance(away.q, &obs) > 0.004);
+    assert!(f.check(&inside, [away].iter()).safe);
+    // Staying inside is not leaving: the first predicted state must be outside.
+    let stay = state(0.0, 0.01, 0.0, 0.0);
+    assert!(g.clearance(stay.q, &obs) < 0.003);
+    assert!(!f.check(&inside, [stay].iter()).safe);
+}
+
+// ------------------------------------------------------------------------------------------
+// Finding 3: recursive feasibility.
+
+/// Closed loop with plant = model (the toy model): the arm starts fast at the obstacle.
+fn run_closed_loop(supervised: bool, h: usize, seed: u64, steps: usize) -> (f32, usize, Vec<Mode>) {
+    let c = controller(seed);
+    // Link 1 cannot pass this obstacle whatever the elbow does.
+    let obs = [obstacle(0.0, 0.07, 0.02)];
+    let task = Task { goal: [-0.1, 0.15], obstacles: &obs };
+    let mut s = state(-1.5, 0.3, 12.0, 0.0);
+    let mut rng = ControlRng::seed_from_u64(seed);
+    let mut ws = boxed::<Rollouts<64, 10>>();
+    let mut min_c = f32::INFINITY;
+    let mut fails = 0;
+    let mut modes = Vec::new();
+    let g = reacher();
+    if supervised {
+        let mut sup = Supervisor::<10>::new(deploy(64, h, 0.003, 64), g).unwrap();
+        for _ in 0..steps {
+            let d = sup.step(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+            modes.push(d.mode);
+            s = c.dynamics.predict(&s, &d.action);
+            min_c = min_c.min(g.clearance(s.q, &obs));
+        }
+    } else {
+        let sampler = SafeSampler::new(sampler_config(64, h, 0.003, Evaluation::Full)).unwrap();
+        for _ in 0..steps {
+            let d = sampler.step(&*c, None, &s, &task, &mut rng, &mut *ws).unwrap();
+            fails += matches!(d.status, Status::NoSafeTrajectory) as usize;
+            s = c.dynamics.predict(&s, &d.action);
+            min_c = min_c.min(g.clearance(s.q, &obs));
+        }
+    }
+    (min_c, fails, modes)
+}
+
+#[test]
+fn finding3_a_certified_step_is_followed_by_a_certified_action() {
+    // The thesis' filter with H = 3: "safe" plans run the arm into a state from which it
+    // cannot stop, and it collides (the reviewer's finding, reproduced on the toy model).
+    let (min_c, fails, _) = run_closed_loop(false, 3, 7, 60);
+    assert!(fails > 0 && min_c < 0.0, "fixture too easy: min clearance {min_c}, {fails} fallbacks");
+    // The deployed mode, same start, same H: never closer than δ, every step certified.
+    let (min_c, _, modes) = run_closed_loop(true, 3, 7, 60);
+    assert!(min_c >= 0.003 - 1e-5, "min clearance {min_c}");
+    let first = modes.iter().position(|m| matches!(m, Mode::NewPlan(_))).expect("a plan");
+    for (t, m) in modes.iter().enumerate().skip(first) {
+        assert!(
+            matches!(m, Mode::NewPlan(_) | Mode::Backup { certified: true, .. }),
+            "step {t}: {m:?} after a certified step"
+        );
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    /// Under plant = model, once a step is certified every later step is (the theorem of
+    /// `supervisor`), and the arm keeps δ at every state it reaches.
+    #[test]
+    fn recursive_feasibility_under_the_model(
+        seed in 0u64..10_000,
+        q1 in -3.1f32..3.1, q2 in -2.5f32..2.5, v1 in -8.0f32..8.0, v2 in -8.0f32..8.0,
+        ox in -0.2f32..0.2, oy in -0.2f32..0.2, r in 0.01f32..0.05,
+        h in 2usize..10, budget_chunks in 1u32..3,
+    ) {
+        let c = controller(seed);
+        let obs = [obstacle(ox, oy, r)];
+        let task = Task { goal: [-oy, ox], obstacles: &obs };
+        let g = reacher();
+        let mut sup = Supervisor::<10>::new(deploy(64, h, 0.003, 32 * budget_chunks), g).unwrap();
+        let mut ws = boxed::<Rollouts<64, 10>>();
+        let mut rng = ControlRng::seed_from_u64(seed);
+        let mut s = state(q1, q2, v1, v2);
+        let mut certified = false;
+        for t in 0..40 {
+            let d = sup.step(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+            let ok = matches!(d.mode, Mode::NewPlan(_) | Mode::Backup { certified: true, .. });
+            prop_assert!(!certified || ok, "step {}: {:?} after a certified step", t, d.mode);
+            prop_assert!(d.telemetry.candidates <= 32 * budget_chunks);
+            prop_assert!(!d.degraded, "plant = model, yet degraded at {}: {} {}", t, d.error_q, d.error_qd);
+            certified |= ok;
+            s = c.dynamics.predict(&s, &d.action);
+            if certified {
+                prop_assert!(g.clearance(s.q, &obs) >= 0.003, "step {}: clearance {}", t, g.clearance(s.q, &obs));
+            }
+        }
+    }
+}
+
+// ------------------------------------------------------------------------------------------
+// Finding 5: a deadline counted in candidates.
+
+#[test]
+fn finding5_the_step_never_exceeds_its_candidate_budget() {
+    let c = controller(3);
+    // An obstacle over the shoulder: nothing is ever safe, every round is spent.
+    let obs = [obstacle(0.0, 0.0, 0.05)];
+    let task = Task { goal: [0.0, 0.15], obstacles: &obs };
+    let s = state(0.3, 0.2, 1.0, 1.0);
+    let mut ws = boxed::<Rollouts<128, 10>>();
+    // Training's sampler pays K per round, every round: 3 x 128.
+    let sampler = SafeSampler::new(sampler_config(128, 10, 0.003, Evaluation::Full)).unwrap();
+    let d = sampler.step(&*c, None, &s, &task, &mut ControlRng::seed_from_u64(1), &mut *ws).unwrap();
+    assert_eq!(d.telemetry.candidates, 384);
+    // The deployed mode stops at its budget and falls back.
+    for budget in [32u32, 64, 96, 256] {
+        let mut sup = Supervisor::<10>::new(deploy(128, 10, 0.003, budget), reacher()).unwrap();
+        let d = sup.step(&*c, &s, &task, &mut ControlRng::seed_from_u64(1), &mut *ws).unwrap();
+        assert_eq!(d.telemetry.candidates, budget);
+        assert!(d.telemetry.budget_spent);
+        assert_eq!(d.mode, Mode::Brake);
+        assert_eq!(sup.counts().deadline, 1);
+    }
+}
+
+#[test]
+fn deployment_settings_are_checked() {
+    let g = reacher();
+    assert!(Supervisor::<10>::new(deploy(64, 10, 0.003, 64), g).is_ok());
+    for budget in [0u32, 16, 48] {
+        assert!(Supervisor::<10>::new(deploy(64, 10, 0.003, budget), g).is_err(), "{budget}");
+    }
+    let mut no_plant = deploy(64, 10, 0.003, 64);
+    no_plant.sampler.plant = None;
+    assert!(Supervisor::<10>::new(no_plant, g).is_err());
+    let mut long = deploy(64, 10, 0.003, 64);
+    long.sampler.horizon = 11;
+    assert!(Supervisor::<10>::new(long, g).is_err());
+    let mut bad = deploy(64, 10, 0.003, 64);
+    bad.monitor.max_error_q = f32::NAN;
+    assert!(Supervisor::<10>::new(bad, g).is_err());
+    let mut bad = deploy(64, 10, 0.003, 64);
+    bad.sensing.obstacle = -1.0;
+    assert!(Supervisor::<10>::new(bad, g).is_err());
+    // A brake gain the bounds cannot certify.
+    let mut bad = deploy(64, 10, 0.003, 64);
+    bad.sampler.brake_gain = 40.0;
+    assert!(Supervisor::<10>::new(bad, g).is_err());
+}
+
+#[test]
+fn a_controller_for_another_arm_is_refused() {
+    let mut c = controller(1);
+    let obs = [obstacle(0.1, 0.1, 0.02)];
+    let task = Task { goal: [0.0, 0.15], obstacles: &obs };
+    let mut sup = Supervisor::<10>::new(deploy(64, 10, 0.003, 64), reacher()).unwrap();
+    let mut ws = boxed::<Rollouts<64, 10>>();
+    c.geometry = hcmpc_core::arm::ArmGeometry::new(0.1, 0.12, 0.01).unwrap();
+    let e = sup.step(&*c, &state(0.0, 0.0, 0.0, 0.0), &task, &mut ControlRng::seed_from_u64(0), &mut *ws);
+    assert_eq!(
+        e,
+        Err(hcmpc_core::error::StepError::Config(hcmpc_core::error::ConfigError::GeometryMismatch))
+    );
+}
+
+#[test]
+fn the_monitor_flags_a_model_that_is_off_and_applies_its_response() {
+    let c = controller(4);
+    let obs = [obstacle(0.15, 0.1, 0.02)];
+    let task = Task { goal: [0.0, 0.18], obstacles: &obs };
+    for response in [Response::KeepBackup, Response::WidenLayer(0.01), Response::Stop] {
+        let mut cfg = deploy(64, 8, 0.003, 64);
+        cfg.monitor.response = response;
+        let mut sup = Supervisor::<10>::new(cfg, reacher()).unwrap();
+        let mut ws = boxed::<Rollouts<64, 10>>();
+        let mut rng = ControlRng::seed_from_u64(2);
+        let mut s = state(-1.0, 0.3, 0.0, 0.0);
+        let d = sup.step(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+        assert!(matches!(d.mode, Mode::NewPlan(_)) && !d.degraded);
+        // The arm moved more than the model said: a 2x stronger motor.
+        let pred = c.dynamics.predict(&s, &d.action);
+        s = ArmState { q: pred.q, qd: [pred.qd[0] * 2.0 + 0.5, pred.qd[1] * 2.0 + 0.5] };
+        let d = sup.step(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+        assert!(d.degraded && d.error_qd > 0.4, "{d:?}");
+        match response {
+            Response::KeepBackup => assert!(matches!(d.mode, Mode::Backup { .. })),
+            Response::WidenLayer(_) => assert!(!matches!(d.mode, Mode::Brake)),
+            Response::Stop => assert_eq!(d.mode, Mode::Brake),
+        }
+        assert_eq!(sup.counts().degraded, 1);
+        assert!(d.action.iter().all(|a| a.is_finite() && a.abs() <= 1.0));
+    }
+}
+
+#[test]
+fn a_speed_outside_the_plant_bounds_brakes_and_says_so() {
+    let c = controller(5);
+    let obs = [obstacle(0.15, 0.1, 0.02)];
+    let task = Task { goal: [0.0, 0.18], obstacles: &obs };
+    let mut sup = Supervisor::<10>::new(deploy(64, 8, 0.003, 64), reacher()).unwrap();
+    let mut ws = boxed::<Rollouts<64, 10>>();
+    let d = sup
+        .step(&*c, &state(0.0, 0.0, 61.0, 0.0), &task, &mut ControlRng::seed_from_u64(0), &mut *ws)
+        .unwrap();
+    assert_eq!(d.mode, Mode::Brake);
+    assert!(d.degraded);
+    assert!(d.action[0] < 0.0);
+}
+
+#[test]
+fn the_first_step_brakes_uncertified_only_without_any_plan_and_reset_forgets() {
+    let c = controller(6);
+    let obs = [obstacle(0.0, 0.0, 0.05)];
+    let task = Task { goal: [0.0, 0.15], obstacles: &obs };
+    let mut sup = Supervisor::<10>::new(deploy(64, 8, 0.003, 64), reacher()).unwrap();
+    let mut ws = boxed::<Rollouts<64, 10>>();
+    let d = sup
+        .step(&*c, &state(0.0, 0.0, 1.0, 0.0), &task, &mut ControlRng::seed_from_u64(0), &mut *ws)
+        .unwrap();
+    assert_eq!(d.mode, Mode::Brake);
+    assert!(!sup.has_plan());
+    let far = [obstacle(0.5, 0.5, 0.01)];
+    let task = Task { goal: [0.0, 0.15], obstacles: &far };
+    let d = sup
+        .step(&*c, &state(0.0, 0.0, 1.0, 0.0), &task, &mut ControlRng::seed_from_u64(0), &mut *ws)
+        .unwrap();
+    assert!(matches!(d.mode, Mode::NewPlan(ch) if ch.index == 0), "the mean is safe here: {:?}", d.mode);
+    assert!(sup.has_plan());
+    sup.reset();
+    assert!(!sup.has_plan());
+    assert_eq!(sup.counts().steps, 2);
+}
