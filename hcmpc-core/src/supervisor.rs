@@ -74,11 +74,12 @@ use crate::controller::Controller;
 use crate::dynamics::{Action, Model};
 use crate::error::{ConfigError, StepError};
 use crate::planner::{
-    Chosen, LAZY_CHUNK, Rollouts, Run, SafeSampler, SafeSamplerConfig, Status, Telemetry, brake,
+    Chosen, LAZY_CHUNK, Rollouts, Run, SafeSampler, SafeSamplerConfig, SafeShooting, SafeShootingConfig,
+    Status, Telemetry, TrajectoryCost, brake,
 };
-use crate::policy::Task;
+use crate::policy::{ActionBounds, Task};
 use crate::rng::Rng;
-use crate::safety::{BoundaryLayer, stop_half};
+use crate::safety::{BoundaryLayer, SafetyFilter, stop_half};
 
 /// What the monitor does on a degraded step.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -344,11 +345,96 @@ impl<const H: usize> Supervisor<H> {
         rng: &mut R,
         ws: &mut Rollouts<K, H>,
     ) -> Result<Supervised, StepError> {
-        if controller.geometry != self.geometry {
+        let sampler = self.sampler;
+        let budget = self.config.budget;
+        let mut propose = |filter: &SafetyFilter<'_>, s: &ArmState, ws: &mut Rollouts<K, H>| {
+            let run = Run { mean_first: true, budget };
+            let members: &[&crate::dynamics::LearnedDynamics<H1, H2>] = &[];
+            let (d, slot) = sampler.run(model, controller, members, None, s, task, rng, ws, filter, &run);
+            let found = match (d.status, slot) {
+                (Status::Safe(chosen), Some(j)) => Some((d.action, chosen, j)),
+                _ => None,
+            };
+            (d.telemetry, found)
+        };
+        self.step_inner(model, controller.geometry, controller.bounds, state, task, ws, &mut propose)
+    }
+
+    /// The deployed mode with safe MPC proposing the plans: [`SafeShooting`]'s best-cost
+    /// certified sequence among K uniform random ones (K must fit the budget), with the same
+    /// backup plan, monitor and checks as [`step`](Self::step). In the returned
+    /// [`Chosen`], `index` is the candidate, `min_clearance` its clearance, `raw` its first
+    /// action.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step_shooting<const K: usize, M: Model + ?Sized, C: TrajectoryCost, R: Rng + ?Sized>(
+        &mut self,
+        model: &M,
+        geometry: ArmGeometry,
+        bounds: ActionBounds,
+        cost: &C,
+        state: &ArmState,
+        task: &Task<'_>,
+        rng: &mut R,
+        ws: &mut Rollouts<K, H>,
+    ) -> Result<Supervised, StepError> {
+        let cfg = *self.sampler.config();
+        if cfg.candidates as u32 > self.config.budget {
+            return Err(StepError::Config(ConfigError::Deployment));
+        }
+        let shooting = SafeShooting::new(SafeShootingConfig {
+            candidates: cfg.candidates,
+            horizon: cfg.horizon,
+            brake_gain: cfg.brake_gain,
+        })?;
+        let mut propose = |filter: &SafetyFilter<'_>, s: &ArmState, ws: &mut Rollouts<K, H>| {
+            let d = shooting.run(model, &bounds, cost, s, filter, rng, ws);
+            let tel = Telemetry {
+                candidates: cfg.candidates as u32,
+                rejected: d.rejected,
+                rounds: 1,
+                best_min_clearance: d.min_clearance,
+                sweep_checks: d.sweep_checks,
+                budget_spent: false,
+            };
+            let found = d.best.map(|j| {
+                let chosen = Chosen {
+                    index: j,
+                    round: 0,
+                    safe_candidates: 1,
+                    from_primary: false,
+                    raw: d.action,
+                    mean: [0.0; 2],
+                    min_clearance: d.min_clearance,
+                };
+                (d.action, chosen, j as usize)
+            });
+            (tel, found)
+        };
+        self.step_inner(model, geometry, bounds, state, task, ws, &mut propose)
+    }
+
+    /// The step around a proposer of new plans: admission, the monitor, the new plan or
+    /// the backup.
+    #[allow(clippy::too_many_arguments, clippy::type_complexity)]
+    fn step_inner<const K: usize, M: Model + ?Sized>(
+        &mut self,
+        model: &M,
+        geometry: ArmGeometry,
+        bounds: ActionBounds,
+        state: &ArmState,
+        task: &Task<'_>,
+        ws: &mut Rollouts<K, H>,
+        propose: &mut dyn FnMut(
+            &SafetyFilter<'_>,
+            &ArmState,
+            &mut Rollouts<K, H>,
+        ) -> (Telemetry, Option<(Action, Chosen, usize)>),
+    ) -> Result<Supervised, StepError> {
+        if geometry != self.geometry {
             return Err(StepError::Config(ConfigError::GeometryMismatch));
         }
-        let state =
-            self.sampler.admit::<K, H, crate::dynamics::LearnedDynamics<H1, H2>>(model, &[], state, task)?;
+        let none: &[&crate::dynamics::LearnedDynamics<1, 1>] = &[];
+        let state = self.sampler.admit::<K, H, _>(model, none, state, task)?;
         let cfg = self.config;
         let Some(plant) = self.sampler.config().plant else {
             return Err(StepError::Config(ConfigError::Deployment));
@@ -382,26 +468,24 @@ impl<const H: usize> Supervisor<H> {
 
         if !in_bounds || (degraded && cfg.monitor.response == Response::Stop) {
             self.reset();
-            return Ok(out(self.brake(model, controller, &state, gain), Mode::Brake, tel));
+            return Ok(out(self.brake(model, &bounds, &state, gain), Mode::Brake, tel));
         }
         let layer = match (degraded, cfg.monitor.response) {
             (true, Response::WidenLayer(w)) => widened(&self.layer, w)?,
             _ => self.layer,
         };
-        let filter = self.sampler.filter(controller, task, layer)?;
+        let filter = SafetyFilter::new(geometry, task.obstacles, layer, self.sampler.config().sweep)?
+            .with_plant(plant, gain)?;
         let h = self.sampler.config().horizon;
 
         // A new plan, unless the monitor says to trust none.
         if !(degraded && cfg.monitor.response == Response::KeepBackup && self.has_plan()) {
-            let run = Run { mean_first: true, budget: cfg.budget };
-            let members: &[&crate::dynamics::LearnedDynamics<H1, H2>] = &[];
-            let (d, slot) =
-                self.sampler.run(model, controller, members, None, &state, task, rng, ws, &filter, &run);
-            tel = d.telemetry;
+            let (t, found) = propose(&filter, &state, ws);
+            tel = t;
             if tel.budget_spent {
                 self.counts.deadline = self.counts.deadline.saturating_add(1);
             }
-            if let (Status::Safe(chosen), Some(j)) = (d.status, slot) {
+            if let Some((action, chosen, j)) = found {
                 for (t, dst) in self.plan.iter_mut().enumerate().take(h) {
                     *dst = ws.actions.get(t).and_then(|row| row.get(j)).copied().unwrap_or([0.0; 2]);
                 }
@@ -415,14 +499,14 @@ impl<const H: usize> Supervisor<H> {
                     self.stop_half = half;
                     self.expected = Some(first);
                     self.counts.new_plan = self.counts.new_plan.saturating_add(1);
-                    return Ok(out(d.action, Mode::NewPlan(chosen), tel));
+                    return Ok(out(bounds.clip(action), Mode::NewPlan(chosen), tel));
                 }
             }
         }
 
         // The backup.
         if !self.has_plan() {
-            return Ok(out(self.brake(model, controller, &state, gain), Mode::Brake, tel));
+            return Ok(out(self.brake(model, &bounds, &state, gain), Mode::Brake, tel));
         }
         let (next, len) = (self.next as usize, self.plan_len as usize);
         if next < len {
@@ -436,7 +520,7 @@ impl<const H: usize> Supervisor<H> {
             }
             let v = filter.check(&state, states.iter().take(n));
             tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
-            let action = controller.bounds.clip(self.plan.get(next).copied().unwrap_or([0.0; 2]));
+            let action = bounds.clip(self.plan.get(next).copied().unwrap_or([0.0; 2]));
             self.next += 1;
             self.expected = states.first().copied();
             if v.safe {
@@ -469,27 +553,20 @@ impl<const H: usize> Supervisor<H> {
         } else {
             self.counts.backup_uncertified = self.counts.backup_uncertified.saturating_add(1);
         }
-        let action = brake(&state, gain, &controller.bounds);
+        let action = brake(&state, gain, &bounds);
         self.expected = Some(model.predict(&state, &action));
         Ok(out(action, Mode::Backup { remaining: 0, braking: true, certified }, tel))
     }
 
-    fn brake<
-        const O: usize,
-        const H1: usize,
-        const H2: usize,
-        const P1: usize,
-        const P2: usize,
-        M: Model + ?Sized,
-    >(
+    fn brake<M: Model + ?Sized>(
         &mut self,
         model: &M,
-        controller: &Controller<O, H1, H2, P1, P2>,
+        bounds: &ActionBounds,
         state: &ArmState,
         gain: f32,
     ) -> Action {
         self.counts.brake = self.counts.brake.saturating_add(1);
-        let action = brake(state, gain, &controller.bounds);
+        let action = brake(state, gain, bounds);
         self.expected = Some(model.predict(state, &action));
         action
     }

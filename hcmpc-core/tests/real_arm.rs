@@ -399,3 +399,82 @@ fn the_first_step_brakes_uncertified_only_without_any_plan_and_reset_forgets() {
     assert!(!sup.has_plan());
     assert_eq!(sup.counts().steps, 2);
 }
+
+// ------------------------------------------------------------------------------------------
+// Safe MPC: the cheapest certified sequence.
+
+#[test]
+fn safe_shooting_applies_the_cheapest_certified_sequence() {
+    use hcmpc_core::planner::{ReacherCost, SafeShooting, SafeShootingConfig};
+    let c = controller(8);
+    let obs = [obstacle(0.1, 0.1, 0.03)];
+    let g = reacher();
+    let cost = ReacherCost::new(g, [0.0, 0.2], 0.0).unwrap();
+    let shooting =
+        SafeShooting::new(SafeShootingConfig { candidates: 128, horizon: 8, brake_gain: 1.0 }).unwrap();
+    let filter = SafetyFilter::new(g, &obs, BoundaryLayer::new(0.003).unwrap(), SweepConfig::DEFAULT)
+        .unwrap()
+        .with_plant(toy_plant(), 1.0)
+        .unwrap();
+    let mut ws = boxed::<Rollouts<128, 8>>();
+    let mut found = 0;
+    for seed in 0..30u64 {
+        let s = state(-0.4 + 0.05 * seed as f32, 0.3, 2.0, 0.0);
+        let d = shooting
+            .step(&c.dynamics, &c.bounds, &cost, &s, &filter, &mut ControlRng::seed_from_u64(seed), &mut *ws)
+            .unwrap();
+        // Brute force over the same workspace: every sequence's cost and verdict.
+        let mut best: Option<(usize, f32)> = None;
+        for j in 0..128 {
+            let cj: f32 = ws
+                .trajectory(j, 8)
+                .zip(ws.action_sequence(j, 8))
+                .map(|(s, a)| {
+                    use hcmpc_core::planner::TrajectoryCost;
+                    cost.stage(s, a)
+                })
+                .sum();
+            if filter.check(&s, ws.trajectory(j, 8)).safe && best.is_none_or(|(_, b)| cj < b) {
+                best = Some((j, cj));
+            }
+        }
+        assert_eq!(d.best.map(|j| j as usize), best.map(|b| b.0), "seed {seed}");
+        if let Some((j, cj)) = best {
+            found += 1;
+            assert_eq!(d.cost, cj);
+            assert_eq!(d.action, ws.actions[0][j]);
+        } else {
+            assert!(d.action.iter().all(|a| a.abs() <= 1.0));
+        }
+    }
+    assert!(found > 10, "{found}");
+}
+
+#[test]
+fn deployed_safe_mpc_keeps_its_plans_certified_under_the_model() {
+    use hcmpc_core::planner::ReacherCost;
+    let c = controller(9);
+    let obs = [obstacle(0.0, 0.07, 0.02)];
+    let task = Task { goal: [-0.1, 0.15], obstacles: &obs };
+    let g = reacher();
+    let cost = ReacherCost::new(g, task.goal, 0.0).unwrap();
+    let mut sup = Supervisor::<10>::new(deploy(64, 6, 0.003, 64), g).unwrap();
+    let mut ws = boxed::<Rollouts<64, 10>>();
+    let mut rng = ControlRng::seed_from_u64(3);
+    let mut s = state(-1.5, 0.3, 10.0, 0.0);
+    let mut certified = false;
+    for t in 0..60 {
+        let d = sup.step_shooting(&c.dynamics, g, c.bounds, &cost, &s, &task, &mut rng, &mut *ws).unwrap();
+        let ok = matches!(d.mode, Mode::NewPlan(_) | Mode::Backup { certified: true, .. });
+        assert!(!certified || ok, "step {t}: {:?}", d.mode);
+        certified |= ok;
+        s = c.dynamics.predict(&s, &d.action);
+        if certified {
+            assert!(g.clearance(s.q, &obs) >= 0.003, "step {t}");
+        }
+    }
+    assert!(certified);
+    // K above the budget is refused.
+    let mut sup = Supervisor::<10>::new(deploy(128, 6, 0.003, 64), g).unwrap();
+    assert!(sup.step_shooting(&c.dynamics, g, c.bounds, &cost, &s, &task, &mut rng, &mut *ws).is_err());
+}
