@@ -210,6 +210,78 @@ impl PlantBounds {
         [w[0] * k, w[1] * k]
     }
 
+    /// What one control period under the held action `a` can do, from speeds `qd`, without
+    /// any model: per joint, the interval `[lo, hi]` (rad, relative to the start) that holds
+    /// the whole period's path, and the speed bound at its end. The acceleration lies in
+    /// `T·a·(1 ± u) − D·q̇·(1 ± u) ± e` with q̇ within `A·dt` of its start; the path is
+    /// `v0·t + q̈·t²/2` at its extremes. Near joint 2's limit its reaction (up to
+    /// `B·v + K·p`) may push joint 2 back: that side of its interval is widened by it.
+    pub fn one_period(&self, q2: f32, qd: [f32; 2], a: [f32; 2]) -> ([[f32; 2]; 2], [f32; 2]) {
+        let (dt, hi, lo) = (self.dt, self.hi(), self.lo());
+        let v0max = max2(fabs(qd[0]), fabs(qd[1]));
+        let a0 = self.accel_max(v0max);
+        let vb = v0max + dt * max2(a0[0], a0[1]);
+        let e = self.disturbance(vb, 1.0);
+        let mut span = [[0.0f32; 2]; 2];
+        let mut vend = [0.0f32; 2];
+        for j in 0..2 {
+            let (Some(&v0), Some(&aj), Some(&t), Some(&d)) =
+                (qd.get(j), a.get(j), self.torque_accel.get(j), self.damping.get(j))
+            else {
+                return ([[f32::NEG_INFINITY, f32::INFINITY]; 2], [f32::INFINITY; 2]);
+            };
+            let aj = if aj > 1.0 {
+                1.0
+            } else if aj < -1.0 {
+                -1.0
+            } else if aj.is_nan() {
+                0.0
+            } else {
+                aj
+            };
+            let torque = [t * aj * lo, t * aj * hi];
+            let (tq_lo, tq_hi) = (min2(torque[0], torque[1]), max2(torque[0], torque[1]));
+            let dv = dt * max2(a0[0], a0[1]);
+            let damp = [-d * (v0 - dv) * lo, -d * (v0 - dv) * hi, -d * (v0 + dv) * lo, -d * (v0 + dv) * hi];
+            let dm_lo = min2(min2(damp[0], damp[1]), min2(damp[2], damp[3]));
+            let dm_hi = max4(damp[0], damp[1], damp[2], damp[3]);
+            let (acc_lo, acc_hi) = (tq_lo + dm_lo - e, tq_hi + dm_hi + e);
+            // Extremes of v0·t + acc·t²/2 over t in [0, dt]: the ends and the vertex.
+            let path = |acc: f32| {
+                let end = v0 * dt + 0.5 * acc * dt * dt;
+                let tv = if acc != 0.0 { -v0 / acc } else { -1.0 };
+                let vertex = if tv > 0.0 && tv < dt { v0 * tv + 0.5 * acc * tv * tv } else { end };
+                (min2(0.0, min2(end, vertex)), max2(0.0, max2(end, vertex)))
+            };
+            let (l1, h1) = path(acc_lo);
+            let (l2, h2) = path(acc_hi);
+            let mut lo_j = min2(l1, l2);
+            let mut hi_j = max2(h1, h2);
+            if j == 1 {
+                let reach = max2(fabs(q2 + lo_j), fabs(q2 + hi_j));
+                let pen = reach - self.q2_limit;
+                if pen >= 0.0 || !pen.is_finite() {
+                    let push = hi
+                        * (self.limit_damping * vb + self.limit_stiffness * max2(pen, 0.0))
+                        * 0.5
+                        * dt
+                        * dt;
+                    if q2 + hi_j >= self.q2_limit {
+                        lo_j -= push;
+                    }
+                    if q2 + lo_j <= -self.q2_limit {
+                        hi_j += push;
+                    }
+                }
+            }
+            if let (Some(sp), Some(ve)) = (span.get_mut(j), vend.get_mut(j)) {
+                *sp = [lo_j, hi_j];
+                *ve = max2(fabs(v0 + acc_lo * dt), fabs(v0 + acc_hi * dt));
+            }
+        }
+        (span, vend)
+    }
+
     /// The small-speed contraction factor of the brake `a = clip(−gain·q̇)` under the
     /// bounds (its speed shrinks by at least this factor each period): < 1, or the brake is
     /// not certifiable ([`ConfigError::BrakeGain`] from [`check_brake`](Self::check_brake)).

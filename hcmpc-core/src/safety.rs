@@ -360,6 +360,45 @@ impl<'a> SafetyFilter<'a> {
         v
     }
 
+    /// The model-free shield: true when applying `a` for one period from `s` provably keeps
+    /// the arm clear of the layer δ_1 during the period and leaves it in a state from which
+    /// the brake stops it clear of the layer, whatever the arm within the plant bounds does
+    /// (no learned model is involved). The joint box that holds the period's path
+    /// ([`PlantBounds::one_period`]), widened by the stop length from the end speed bound,
+    /// must be clear. False without plant bounds, or when `s` is not finite.
+    ///
+    /// Applied every step with the brake as the alternative, it keeps an arm that starts
+    /// clear and at rest clear forever: the brake from any state the previous check
+    /// admitted stays inside the box that check certified.
+    pub fn admits(&self, s: &ArmState, a: &crate::dynamics::Action, checks: &mut u32) -> bool {
+        let Some(p) = self.plant else { return false };
+        if !(s.is_finite() && a[0].is_finite() && a[1].is_finite()) {
+            return false;
+        }
+        let (span, vend) = p.bounds.one_period(s.q[1], s.qd, *a);
+        let mut stop = p.bounds.stop_length(vend, p.brake_gain);
+        // Braking from beyond joint 2's limit, the reflection may reach as far below it.
+        let over =
+            max_f(libm::fabsf(s.q[1] + span[1][0]), libm::fabsf(s.q[1] + span[1][1])) - p.bounds.q2_limit();
+        if over > 0.0 {
+            stop[1] += 2.0 * over;
+        }
+        let mut centre = s.q;
+        let mut half = [0.0f32; 2];
+        for j in 0..2 {
+            let (Some(sp), Some(l), Some(c), Some(h)) =
+                (span.get(j), stop.get(j), centre.get_mut(j), half.get_mut(j))
+            else {
+                return false;
+            };
+            let (lo, hi) = (sp[0] - l, sp[1] + l);
+            *c += 0.5 * (lo + hi);
+            *h = 0.5 * (hi - lo);
+        }
+        let cc = self.clearance(centre);
+        self.certify_box(centre, cc, half, self.layer.at(0) + self.slack, checks)
+    }
+
     /// True when every configuration within `half` (per joint) of `centre` keeps the layer
     /// δ_1 (+ slack): the brake-phase check of a certified stop box.
     pub fn box_is_clear(&self, centre: [f32; 2], half: [f32; 2], checks: &mut u32) -> bool {
