@@ -36,11 +36,13 @@ impl ArmState {
         self.to_array().iter().all(|v| v.is_finite())
     }
 
-    /// The same pose with each joint angle reduced into [−π, π] (angles within it are kept
+    /// The same pose with joint 1's angle reduced into [−π, π] (an angle within it is kept
     /// bit for bit). Joint 1 is unlimited, so a measured angle may be any finite size; f32
-    /// arithmetic on a large angle (a rollout's `q + Δq`, the sum `q1 + q2`) would lose the
-    /// low bits that say where the arm is. `sincosf` reduces its argument exactly, and
-    /// `atan2f` of the result is the reduced angle to about one ulp of π.
+    /// arithmetic on a large angle (a rollout's `q + Δq`) would lose the low bits that say
+    /// where the arm is. `sincosf` reduces its argument exactly, and `atan2f` of the result
+    /// is the reduced angle to about one ulp of π. Joint 2 is limited (its soft limit may be
+    /// pressed a little beyond ±π on a hard impact): its angle is kept as it is, so the limit
+    /// keeps its side; the geometry is exact for any size of either angle.
     pub fn wrapped(&self) -> Self {
         let wrap = |q: f32| {
             if libm::fabsf(q) <= core::f32::consts::PI || !q.is_finite() {
@@ -50,7 +52,7 @@ impl ArmState {
                 libm::atan2f(s, c)
             }
         };
-        Self { q: [wrap(self.q[0]), wrap(self.q[1])], qd: self.qd }
+        Self { q: [wrap(self.q[0]), self.q[1]], qd: self.qd }
     }
 }
 

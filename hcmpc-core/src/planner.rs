@@ -46,7 +46,7 @@ use crate::mlp::{LANES, Zeroable};
 use crate::plant::PlantBounds;
 use crate::policy::{ActionBounds, GaussianPolicy, PolicyStd, Task, sample_gaussian};
 use crate::rng::{ControlRng, Rng, SeedableRng, below, bernoulli};
-use crate::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
+use crate::safety::{BoundaryLayer, SafetyFilter, StopBox, SweepConfig};
 
 /// Candidates generated per lazy chunk.
 pub const LAZY_CHUNK: usize = 32;
@@ -70,8 +70,8 @@ pub struct Rollouts<const K: usize, const H: usize> {
     pub accepted: [bool; K],
     /// Minimum predicted clearance (SafeSampler) or trajectory cost (RandomShooting).
     pub score: [f32; K],
-    /// Half-widths of each candidate's certified stop box (SafeSampler with plant bounds).
-    pub stop_half: [[f32; 2]; K],
+    /// Each candidate's certified stop box (SafeSampler and SafeShooting with plant bounds).
+    pub stop: [StopBox; K],
 }
 
 // SAFETY: f32 arrays, ArmState (Zeroable) and bool (0 = false).
@@ -87,7 +87,7 @@ impl<const K: usize, const H: usize> Rollouts<K, H> {
         primary: [false; K],
         accepted: [false; K],
         score: [0.0; K],
-        stop_half: [[0.0; 2]; K],
+        stop: [StopBox { centre: [0.0; 2], half: [0.0; 2] }; K],
     };
 
     /// Predicted states ŝ_{t+1} … ŝ_{t+h} of candidate `j`.
@@ -548,11 +548,11 @@ impl SafeSampler {
                     let v = filter.check(state, ws.trajectory(j, h));
                     tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
                     if let (Some(acc), Some(score), Some(stop)) =
-                        (ws.accepted.get_mut(j), ws.score.get_mut(j), ws.stop_half.get_mut(j))
+                        (ws.accepted.get_mut(j), ws.score.get_mut(j), ws.stop.get_mut(j))
                     {
                         *acc = v.safe;
                         *score = v.min_clearance;
-                        *stop = v.stop_half;
+                        *stop = v.stop;
                     }
                     // Deployed: the lowest certified index is chosen, the rest need no check.
                     if opts.mean_first && v.safe {
@@ -906,8 +906,8 @@ impl SafeShooting {
             let Some((j, c)) = pick else { return d };
             let v = filter.check(state, ws.trajectory(j, h));
             d.sweep_checks = d.sweep_checks.saturating_add(v.sweep_checks);
-            if let Some(stop) = ws.stop_half.get_mut(j) {
-                *stop = v.stop_half;
+            if let Some(stop) = ws.stop.get_mut(j) {
+                *stop = v.stop;
             }
             if v.safe {
                 let first = ws.actions.first().and_then(|row| row.get(j)).copied();

@@ -139,6 +139,15 @@ impl PlantBounds {
         self.uncertainty
     }
 
+    /// Upper bound of the limit's stiffness (per unit inertia, 1/s²).
+    pub fn limit_stiffness_bound(&self) -> f32 {
+        self.hi() * self.limit_stiffness
+    }
+    /// Upper bound of either joint's full-action acceleration, rad/s².
+    pub fn torque_accel_bound(&self) -> f32 {
+        self.hi() * self.t_max()
+    }
+
     #[inline]
     fn hi(&self) -> f32 {
         1.0 + self.uncertainty

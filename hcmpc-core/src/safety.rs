@@ -141,9 +141,9 @@ pub struct Verdict {
     pub min_clearance: f32,
     /// Clearance evaluations spent beyond the predicted states (bisection midpoints, boxes).
     pub sweep_checks: u32,
-    /// With plant bounds: the stop box certified around the last predicted state (its
-    /// half-widths per joint; zero without plant bounds, ∞ when it was not certified).
-    pub stop_half: [f32; 2],
+    /// With plant bounds: the stop box certified around the last predicted state (zero
+    /// half-widths without plant bounds, ∞ when it was not certified).
+    pub stop: StopBox,
 }
 
 /// What the filter needs of the plant to certify the real arm, not only the prediction.
@@ -299,7 +299,7 @@ impl<'a> SafetyFilter<'a> {
             safe: false,
             min_clearance: f32::INFINITY,
             sweep_checks: 0,
-            stop_half: [f32::INFINITY; 2],
+            stop: StopBox { centre: [0.0; 2], half: [f32::INFINITY; 2] },
         };
         if !start.is_finite() {
             v.min_clearance = f32::NAN;
@@ -347,13 +347,14 @@ impl<'a> SafetyFilter<'a> {
             return v;
         }
         match self.plant {
-            None => v.stop_half = [0.0; 2],
+            None => v.stop = StopBox { centre: prev.q, half: [0.0; 2] },
             Some(p) => {
-                let half = stop_half(&p.bounds, p.brake_gain, &prev);
-                if !self.certify_box(prev.q, ca, half, last_delta + self.slack, &mut v.sweep_checks) {
+                let b = stop_box(&p.bounds, p.brake_gain, &prev);
+                let cc = self.clearance(b.centre);
+                if !self.certify_box(b.centre, cc, b.half, last_delta + self.slack, &mut v.sweep_checks) {
                     return v;
                 }
-                v.stop_half = half;
+                v.stop = b;
             }
         }
         v.safe = true;
@@ -376,22 +377,19 @@ impl<'a> SafetyFilter<'a> {
             return false;
         }
         let (span, vend) = p.bounds.one_period(s.q[1], s.qd, *a);
-        let mut stop = p.bounds.stop_length(vend, p.brake_gain);
-        // Braking from beyond joint 2's limit, the reflection may reach as far below it.
-        let over =
-            max_f(libm::fabsf(s.q[1] + span[1][0]), libm::fabsf(s.q[1] + span[1][1])) - p.bounds.q2_limit();
-        if over > 0.0 {
-            stop[1] += 2.0 * over;
-        }
+        // Joint 2 ends somewhere in [q2 + span lo, q2 + span hi], at speeds up to vend;
+        // the brake from there, as `stop_box` treats it.
+        let (back, fwd) =
+            limit_aware_stop(&p.bounds, p.brake_gain, s.q[1] + span[1][0], s.q[1] + span[1][1], vend);
         let mut centre = s.q;
         let mut half = [0.0f32; 2];
         for j in 0..2 {
-            let (Some(sp), Some(l), Some(c), Some(h)) =
-                (span.get(j), stop.get(j), centre.get_mut(j), half.get_mut(j))
+            let (Some(sp), Some(b), Some(f), Some(c), Some(h)) =
+                (span.get(j), back.get(j), fwd.get(j), centre.get_mut(j), half.get_mut(j))
             else {
                 return false;
             };
-            let (lo, hi) = (sp[0] - l, sp[1] + l);
+            let (lo, hi) = (sp[0] - b, sp[1] + f);
             *c += 0.5 * (lo + hi);
             *h = 0.5 * (hi - lo);
         }
@@ -399,11 +397,11 @@ impl<'a> SafetyFilter<'a> {
         self.certify_box(centre, cc, half, self.layer.at(0) + self.slack, checks)
     }
 
-    /// True when every configuration within `half` (per joint) of `centre` keeps the layer
-    /// δ_1 (+ slack): the brake-phase check of a certified stop box.
-    pub fn box_is_clear(&self, centre: [f32; 2], half: [f32; 2], checks: &mut u32) -> bool {
-        let c = self.clearance(centre);
-        self.certify_box(centre, c, half, self.layer.at(0) + self.slack, checks)
+    /// True when every configuration of the box keeps the layer δ_1 (+ slack): the
+    /// brake-phase check of a stop box.
+    pub fn box_is_clear(&self, b: &StopBox, checks: &mut u32) -> bool {
+        let c = self.clearance(b.centre);
+        self.certify_box(b.centre, c, b.half, self.layer.at(0) + self.slack, checks)
     }
 
     /// The reference curve and tube of the motion from `a` to `b`: a straight joint-space
@@ -568,16 +566,107 @@ impl<'a> SafetyFilter<'a> {
 /// Deepest split of a stop box (2^20 cells; the check budget ends it long before).
 pub const MAX_BOX_DEPTH: usize = 20;
 
-/// The stop box's half-widths around `s`: how far each joint may travel under the brake.
-/// Joint 2's soft limit is passive (it reflects a motion back into the box) unless the arm
-/// is already beyond it, when the reflection may reach as far below the limit as it is above.
-pub(crate) fn stop_half(bounds: &PlantBounds, brake_gain: f32, s: &ArmState) -> [f32; 2] {
-    let mut h = bounds.stop_length(s.qd, brake_gain);
-    let over = libm::fabsf(s.q[1]) - bounds.q2_limit();
-    if over > 0.0 {
-        h[1] += 2.0 * over;
+/// The joint box that holds the arm's path under the brake until rest: `centre ± half` per
+/// joint (angles in the frame of the state it was computed from).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct StopBox {
+    /// Centre of the box.
+    pub centre: [f32; 2],
+    /// Half-widths per joint (∞: not certifiable).
+    pub half: [f32; 2],
+}
+
+impl StopBox {
+    /// True when `self` lies inside `outer` (angles compared modulo 2π), up to `tol` rad.
+    pub fn inside(&self, outer: &StopBox, tol: f32) -> bool {
+        (0..2).all(|j| {
+            let (Some(c), Some(co), Some(h), Some(ho)) =
+                (self.centre.get(j), outer.centre.get(j), self.half.get(j), outer.half.get(j))
+            else {
+                return false;
+            };
+            libm::fabsf(angle_diff(*c, *co)) + h <= *ho + tol
+        })
     }
-    h
+}
+
+/// a − b reduced into [−π, π].
+#[inline]
+pub(crate) fn angle_diff(a: f32, b: f32) -> f32 {
+    let d = a - b;
+    if libm::fabsf(d) <= core::f32::consts::PI {
+        d
+    } else {
+        ArmState { q: [d, 0.0], qd: [0.0; 2] }.wrapped().q[0]
+    }
+}
+
+/// The stop box of `s`: how far each joint may travel under the brake, per direction.
+///
+/// Each joint may travel its stop length L either way (the brake may overshoot through
+/// zero). Joint 2's soft limit is treated explicitly: beyond the limit by p, the limit's
+/// spring (stiffness K) holds energy that can give the joint a speed of up to √(v² + K·p²),
+/// so L is taken from that speed; and a motion that reaches the limit may bounce off it,
+/// with the held brake torque (computed before the bounce) pushing the same way for the
+/// rest of that period: the speed after it is at most v + T·dt·min(1, g·v), and the joint
+/// may then travel that speed's stop length inward from the limit. Every bound shrinks as
+/// the brake slows the arm, so the box of a later state lies inside an earlier one's.
+pub fn stop_box(bounds: &PlantBounds, brake_gain: f32, s: &ArmState) -> StopBox {
+    let q2 = s.q[1];
+    let (lo, hi) = limit_aware_stop(bounds, brake_gain, q2, q2, s.qd);
+    let l1 = lo[0];
+    StopBox { centre: [s.q[0], q2 + 0.5 * (hi[1] - lo[1])], half: [l1, 0.5 * (hi[1] + lo[1])] }
+}
+
+/// Travel bounds from a joint-2 position anywhere in `[q2_a, q2_b]` with speeds up to `qd`:
+/// `(back, forward)` per joint, where joint 2 may reach `[min(q2) − back[1], max(q2) +
+/// forward[1]]` and joint 1 `± back[0]` (= forward[0]).
+pub(crate) fn limit_aware_stop(
+    bounds: &PlantBounds,
+    brake_gain: f32,
+    q2_a: f32,
+    q2_b: f32,
+    qd: [f32; 2],
+) -> ([f32; 2], [f32; 2]) {
+    let lim = bounds.q2_limit();
+    let (lo2, hi2) = if q2_a < q2_b { (q2_a, q2_b) } else { (q2_b, q2_a) };
+    let far = if libm::fabsf(lo2) > libm::fabsf(hi2) { libm::fabsf(lo2) } else { libm::fabsf(hi2) };
+    let pen = far - lim;
+    let v2 = if pen > 0.0 {
+        libm::sqrtf(qd[1] * qd[1] + bounds.limit_stiffness_bound() * pen * pen)
+    } else {
+        libm::fabsf(qd[1])
+    };
+    let l = bounds.stop_length([qd[0], v2], brake_gain);
+    let (mut back, mut fwd) = (l, l);
+    if !(l[0].is_finite() && l[1].is_finite()) {
+        return ([f32::INFINITY; 2], [f32::INFINITY; 2]);
+    }
+    let reaches_hi = hi2 + l[1] >= lim;
+    let reaches_lo = lo2 - l[1] <= -lim;
+    if reaches_hi || reaches_lo {
+        let m = if brake_gain * v2 < 1.0 { brake_gain * v2 } else { 1.0 };
+        let vb = v2 + bounds.torque_accel_bound() * bounds.dt() * m;
+        let lb = bounds.stop_length([qd[0], vb], brake_gain)[1];
+        if !lb.is_finite() {
+            return ([f32::INFINITY; 2], [f32::INFINITY; 2]);
+        }
+        // Bounced off +lim: back down to lim − lb at least; off −lim: up to −lim + lb.
+        if reaches_hi {
+            let inner = lo2 - (lim - lb);
+            if inner > back[1] {
+                back[1] = inner;
+            }
+        }
+        if reaches_lo {
+            let inner = (-lim + lb) - hi2;
+            if inner > fwd[1] {
+                fwd[1] = inner;
+            }
+        }
+    }
+    (back, fwd)
 }
 
 #[inline]

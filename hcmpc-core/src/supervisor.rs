@@ -79,7 +79,7 @@ use crate::planner::{
 };
 use crate::policy::{ActionBounds, Task};
 use crate::rng::Rng;
-use crate::safety::{BoundaryLayer, SafetyFilter, stop_half};
+use crate::safety::{BoundaryLayer, SafetyFilter, StopBox, angle_diff, stop_box};
 
 /// What the monitor does on a degraded step.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -160,8 +160,8 @@ pub enum Mode {
         /// Re-checked from the measured state.
         certified: bool,
     },
-    /// No certified plan exists (first step, after a reset, the monitor's `Stop`, or a
-    /// state outside the plant bounds): the uncertified brake.
+    /// No certified plan exists and the brake's own stop box is not clear of the layer (or
+    /// the monitor's `Stop`, or a state outside the plant bounds): the uncertified brake.
     Brake,
 }
 
@@ -215,9 +215,8 @@ pub struct Supervisor<const H: usize> {
     plan: [Action; H],
     plan_len: u8,
     next: u8,
-    /// The certified stop box of the plan (centre, half-widths).
-    stop_centre: [f32; 2],
-    stop_half: [f32; 2],
+    /// The certified stop box of the plan.
+    stop: StopBox,
     expected: Option<ArmState>,
     counts: Counts,
 }
@@ -271,8 +270,7 @@ impl<const H: usize> Supervisor<H> {
             plan: [[0.0; 2]; H],
             plan_len: 0,
             next: 0,
-            stop_centre: [0.0; 2],
-            stop_half: [0.0; 2],
+            stop: StopBox { centre: [0.0; 2], half: [0.0; 2] },
             expected: None,
             counts: Counts::default(),
         })
@@ -474,13 +472,20 @@ impl<const H: usize> Supervisor<H> {
             (true, Response::WidenLayer(w)) => widened(&self.layer, w)?,
             _ => self.layer,
         };
-        let filter = SafetyFilter::new(geometry, task.obstacles, layer, self.sampler.config().sweep)?
-            .with_plant(plant, gain)?;
+        let sweep = self.sampler.config().sweep;
+        let filter = SafetyFilter::new(geometry, task.obstacles, layer, sweep)?.with_plant(plant, gain)?;
         let h = self.sampler.config().horizon;
 
-        // A new plan, unless the monitor says to trust none.
+        // A new plan, unless the monitor says to trust none. A new plan is certified
+        // (H + 1)·RECHECK_MARGIN deeper than the layer and the re-check of its remainder k
+        // steps later (H + 1 − k)·RECHECK_MARGIN deeper: each re-check then asks a little
+        // less than the check before it, so a state whose last bits differ from the
+        // prediction (an angle reduced, a sum rounded another way) does not fail it.
         if !(degraded && cfg.monitor.response == Response::KeepBackup && self.has_plan()) {
-            let (t, found) = propose(&filter, &state, ws);
+            let deeper = widened(&layer, RECHECK_MARGIN * (h as f32 + 1.0))?;
+            let plan_filter =
+                SafetyFilter::new(geometry, task.obstacles, deeper, sweep)?.with_plant(plant, gain)?;
+            let (t, found) = propose(&plan_filter, &state, ws);
             tel = t;
             if tel.budget_spent {
                 self.counts.deadline = self.counts.deadline.saturating_add(1);
@@ -491,12 +496,11 @@ impl<const H: usize> Supervisor<H> {
                 }
                 let last = ws.states.get(h.saturating_sub(1)).and_then(|row| row.get(j)).copied();
                 let first = ws.states.first().and_then(|row| row.get(j)).copied();
-                let half = ws.stop_half.get(j).copied();
-                if let (Some(last), Some(first), Some(half)) = (last, first, half) {
+                let stop = ws.stop.get(j).copied();
+                if let (Some(_), Some(first), Some(stop)) = (last, first, stop) {
                     self.plan_len = h as u8;
                     self.next = 1;
-                    self.stop_centre = last.q;
-                    self.stop_half = half;
+                    self.stop = stop;
                     self.expected = Some(first);
                     self.counts.new_plan = self.counts.new_plan.saturating_add(1);
                     return Ok(out(bounds.clip(action), Mode::NewPlan(chosen), tel));
@@ -504,9 +508,16 @@ impl<const H: usize> Supervisor<H> {
             }
         }
 
-        // The backup.
+        // The backup. Without a plan, the brake itself is the backup when the state's stop
+        // box is clear (an arm at rest away from the obstacle, say): its brake phase starts.
         if !self.has_plan() {
-            return Ok(out(self.brake(model, &bounds, &state, gain), Mode::Brake, tel));
+            let now = stop_box(&plant, gain, &state);
+            if !filter.box_is_clear(&now, &mut tel.sweep_checks) {
+                return Ok(out(self.brake(model, &bounds, &state, gain), Mode::Brake, tel));
+            }
+            self.plan_len = 1;
+            self.next = 1;
+            self.stop = now;
         }
         let (next, len) = (self.next as usize, self.plan_len as usize);
         if next < len {
@@ -518,16 +529,16 @@ impl<const H: usize> Supervisor<H> {
                 cur = model.predict(&cur, a);
                 *dst = cur;
             }
-            let v = filter.check(&state, states.iter().take(n));
+            let level = widened(&layer, RECHECK_MARGIN * (h + 1 - next) as f32)?;
+            let recheck =
+                SafetyFilter::new(geometry, task.obstacles, level, sweep)?.with_plant(plant, gain)?;
+            let v = recheck.check(&state, states.iter().take(n));
             tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
             let action = bounds.clip(self.plan.get(next).copied().unwrap_or([0.0; 2]));
             self.next += 1;
             self.expected = states.first().copied();
             if v.safe {
-                if let Some(last) = states.get(n - 1) {
-                    self.stop_centre = last.q;
-                    self.stop_half = v.stop_half;
-                }
+                self.stop = v.stop;
                 self.counts.backup = self.counts.backup.saturating_add(1);
             } else {
                 self.counts.backup_uncertified = self.counts.backup_uncertified.saturating_add(1);
@@ -536,19 +547,18 @@ impl<const H: usize> Supervisor<H> {
             return Ok(out(action, mode, tel));
         }
         // The plan's brake phase.
-        let half = stop_half(&plant, gain, &state);
-        let inside = (0..2).all(|j| {
-            let (Some(q), Some(c), Some(h), Some(hb)) =
-                (state.q.get(j), self.stop_centre.get(j), half.get(j), self.stop_half.get(j))
-            else {
-                return false;
-            };
-            libm::fabsf(angle_diff(*q, *c)) + h <= *hb + CONTAIN_TOL
-        });
-        let certified = inside || filter.box_is_clear(state.q, half, &mut tel.sweep_checks);
+        let now = stop_box(&plant, gain, &state);
+        // Inside the certified box: that box's certificate still covers the brake (it is
+        // kept, not replaced, so the rounding allowance does not accumulate). Otherwise the
+        // state's own box, certified afresh, replaces it.
+        let certified = now.inside(&self.stop, CONTAIN_TOL) || {
+            let fresh = filter.box_is_clear(&now, &mut tel.sweep_checks);
+            if fresh {
+                self.stop = now;
+            }
+            fresh
+        };
         if certified {
-            self.stop_centre = state.q;
-            self.stop_half = half;
             self.counts.backup = self.counts.backup.saturating_add(1);
         } else {
             self.counts.backup_uncertified = self.counts.backup_uncertified.saturating_add(1);
@@ -572,11 +582,21 @@ impl<const H: usize> Supervisor<H> {
     }
 }
 
+/// The step (m) by which each re-check of a plan asks less than the check before it (a new
+/// plan is certified (H + 1) steps deeper than the layer, its remainder k periods later
+/// H + 1 − k steps deeper): a re-check from a state whose bits differ from the prediction by
+/// rounding then passes (recursive feasibility under plant = model, robust to f32
+/// rounding). 2 µm: far below any δ (at H = 10 a new plan keeps δ + 22 µm), far above the
+/// rounding of a clearance (~1e-7 m).
+pub const RECHECK_MARGIN: f32 = 2e-6;
+
 /// Rounding allowance (rad) of the brake phase's containment test: the measured state and
-/// the prediction it is compared with may differ in their last bits (e.g. an angle the
-/// plant did not reduce). It moves the arm by ≤ `CONTAIN_TOL·(l1 + 2·l2)`, 3.2e-7 m on
-/// Reacher, within the filter's rounding slack.
-pub const CONTAIN_TOL: f32 = 1e-6;
+/// the prediction it is compared with may differ in their last bits (an angle reduced
+/// here and not there). It moves the arm by ≤ `CONTAIN_TOL·(l1 + 2·l2)`, 3.2e-6 m on
+/// Reacher, which the margin a new plan's stop box was certified with covers
+/// ((H + 1)·[`RECHECK_MARGIN`] ≥ 4e-6 m); the box is not replaced on containment, so the
+/// allowance does not add up over the brake phase.
+pub const CONTAIN_TOL: f32 = 1e-5;
 
 /// The state at actuation time: the model's prediction from the measured state and the
 /// action still being applied (on a robot, the action computed now is applied about one
@@ -596,17 +616,6 @@ fn widened(layer: &BoundaryLayer, extra: f32) -> Result<BoundaryLayer, ConfigErr
         *dst = v + extra;
     }
     BoundaryLayer::per_step(d.get(..sched.len()).unwrap_or(&[]))
-}
-
-/// a − b reduced into [−π, π].
-#[inline]
-fn angle_diff(a: f32, b: f32) -> f32 {
-    let d = a - b;
-    if libm::fabsf(d) <= core::f32::consts::PI {
-        d
-    } else {
-        ArmState { q: [d, 0.0], qd: [0.0; 2] }.wrapped().q[0]
-    }
 }
 
 #[inline]

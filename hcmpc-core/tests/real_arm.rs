@@ -71,8 +71,9 @@ fn wrapped_keeps_small_angles_and_the_pose_of_large_ones() {
     }
     for q in [4096.0f32, -1e6, 1e6, 3.2e38, 7.0] {
         let w = state(q, -q, 1.0, 2.0).wrapped();
-        assert!(w.q.iter().all(|x| x.abs() <= core::f32::consts::PI + 1e-6), "{w:?}");
-        assert_eq!(w.qd, [1.0, 2.0]);
+        assert!(w.q[0].abs() <= core::f32::consts::PI + 1e-6, "{w:?}");
+        // Joint 2 is limited: its angle keeps its side of the limit.
+        assert_eq!((w.q[1], w.qd), (-q, [1.0, 2.0]));
         let (s, c) = ((q as f64).sin(), (q as f64).cos());
         assert!(((w.q[0] as f64).sin() - s).abs() < 1e-6 && ((w.q[0] as f64).cos() - c).abs() < 1e-6);
     }

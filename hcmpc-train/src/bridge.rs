@@ -1,13 +1,43 @@
-//! The bridge between the simulator (f64) and the core (f32): state conversion, the
-//! simulator's exact one-step map as a core [`Model`] (a perfect model, for tests and for
-//! measuring what the learned one misses), and the plant bounds of a simulated arm.
+//! The one bridge between the simulator (f64) and the core (f32): state conversion, the
+//! task's arm and world as the core sees them, the simulator's exact one-step map as a core
+//! [`Model`] (a perfect model, for tests and for measuring what the learned one misses), and
+//! the plant bounds of a simulated arm.
 
-use hcmpc_core::arm::ArmState as CoreState;
+use hcmpc_core::arm::{ArmGeometry, ArmState as CoreState, Obstacle};
 use hcmpc_core::dynamics::{Action, Model};
 use hcmpc_core::error::ConfigError;
 use hcmpc_core::plant::PlantBounds;
 
 use crate::sim::{Arm, ArmParams, ArmState};
+use crate::task::{ReachEnv, TaskConfig};
+
+/// The core's view of a task's arm shape (link lengths, capsule radius).
+pub fn core_geometry(t: &TaskConfig) -> ArmGeometry {
+    ArmGeometry::new(t.arm.l1 as f32, t.arm.l2 as f32, t.capsule_radius as f32)
+        .expect("the task's arm is valid")
+}
+
+/// What the controller is told of the arm's shape: the nominal Reacher-v5 links with the
+/// task's capsule radius, whatever arm the task simulates (`[plant]`, `--plant`).
+pub fn controller_geometry(t: &TaskConfig) -> ArmGeometry {
+    core_geometry(&TaskConfig { arm: ArmParams::reacher_v5(), ..t.clone() })
+}
+
+/// The env's current state in the core.
+pub fn core_state(env: &ReachEnv) -> CoreState {
+    to_core(env.state())
+}
+
+/// The goal and obstacles of the env's current scenario in f32.
+pub fn core_world(env: &ReachEnv) -> Result<([f32; 2], Vec<Obstacle>), String> {
+    let sc = env.scenario();
+    let obstacles = sc
+        .obstacles
+        .iter()
+        .map(|o| Obstacle::new([o.x as f32, o.y as f32], o.radius as f32).map_err(|e| format!("{e:?}")))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(([sc.goal[0] as f32, sc.goal[1] as f32], obstacles))
+}
 
 /// The simulator's state as the core sees it (rounded to f32).
 pub fn to_core(s: &ArmState) -> CoreState {
@@ -21,8 +51,11 @@ pub fn from_core(s: &CoreState) -> ArmState {
 }
 
 /// The simulator's one-step map as a core [`Model`]: ŝ_{t+1} is the simulated next state
-/// from s_t under a_t, rounded to f32. Used as the plant too, it makes "plant = model" hold
-/// exactly (the plant then steps from the f32 state the controller measured).
+/// from s_t under a_t, rounded to f32. The step is simulated from the reduced angles
+/// (`ArmState::wrapped`) and its change added to the given ones, so a pose and its 2π twins
+/// predict the same motion and a rollout continues without jumps. Used as the plant
+/// too, it makes "plant = model" hold exactly (the plant then steps from the f32 state the
+/// controller measured).
 #[derive(Clone, Debug)]
 pub struct SimModel {
     arm: Arm,
@@ -41,9 +74,13 @@ impl SimModel {
 
 impl Model for SimModel {
     fn predict(&self, s: &CoreState, a: &Action) -> CoreState {
-        let mut x = from_core(s);
+        // Step the reduced pose, then add the step's change to the given angles: the model
+        // is 2π-invariant and its predictions continue from the given state.
+        let x0 = from_core(&s.wrapped());
+        let mut x = x0;
         self.arm.step(&mut x, [a[0] as f64, a[1] as f64]);
-        to_core(&x)
+        let q = [s.q[0] as f64 + (x.q[0] - x0.q[0]), s.q[1] as f64 + (x.q[1] - x0.q[1])];
+        to_core(&ArmState { q, qd: x.qd })
     }
 }
 

@@ -1,0 +1,304 @@
+//! The core's safety guarantee tested on the arm: the simulator's continuous motion and link
+//! bodies are the ground truth, the controller's output is applied to the simulated arm as a
+//! robot would apply it (no freezing, no reset mid-motion), and every step is counted.
+//!
+//! - With the simulator's exact one-step map as the model, the straight-line filter of the
+//!   thesis accepts motions whose real (curved) path enters the layer; the filter with plant
+//!   bounds accepts none (finding 2 of issue 11).
+//! - With that perfect model, the deployed mode (`Supervisor`) keeps the arm out of the layer
+//!   over more than 10^5 closed-loop steps of random and adversarial policies, starts next to
+//!   the obstacle moving at it and at joint 2's limit included; every step after the first
+//!   certified one is certified again (recursive feasibility).
+//! - The model-free shield keeps random exploration out of the layer on arms whose gear,
+//!   armature or damping are 20 % off (within the stated ±25 %).
+
+use hcmpc_core::arm::{ArmState, Obstacle};
+use hcmpc_core::dynamics::Model;
+use hcmpc_core::planner::{Evaluation, Rollouts, SafeSamplerConfig, brake};
+use hcmpc_core::plant::PlantBounds;
+use hcmpc_core::policy::{PolicyStd, Task};
+use hcmpc_core::rng::{ControlRng, Rng, SeedableRng};
+use hcmpc_core::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
+use hcmpc_core::supervisor::{DeployConfig, Mode, MonitorConfig, SensingError, Supervisor};
+use hcmpc_tests::*;
+use hcmpc_train::bridge::{SimModel, from_core, to_core};
+use hcmpc_train::sim::{Arm, ArmParams};
+
+const DELTA: f32 = 0.003;
+/// The ground truth's own resolution (its sweep is exact to 1e-5 m) plus f32 rounding.
+const TOL: f64 = 2e-5;
+
+fn reacher() -> Arm {
+    Arm::new(ArmParams::reacher_v5())
+}
+
+fn deploy(k: usize, h: usize, budget: u32) -> DeployConfig {
+    DeployConfig {
+        sampler: SafeSamplerConfig {
+            candidates: k,
+            horizon: h,
+            resample_rounds: 0,
+            layer: BoundaryLayer::new(DELTA).unwrap(),
+            sweep: SweepConfig::DEFAULT,
+            std: PolicyStd::new([0.6, 0.6]).unwrap(),
+            rho: 0.0,
+            brake_gain: 0.25,
+            evaluation: Evaluation::Lazy,
+            plant: Some(PlantBounds::REACHER),
+        },
+        budget,
+        monitor: MonitorConfig::REACHER,
+        sensing: SensingError::NONE,
+    }
+}
+
+fn certified(m: &Mode) -> bool {
+    matches!(m, Mode::NewPlan(_) | Mode::Backup { certified: true, .. })
+}
+
+#[test]
+fn finding2_the_curved_motion_between_samples_is_certified_for_the_arm() {
+    let arm = reacher();
+    let model = SimModel::new(arm.clone());
+    let g = geometry();
+    let mut rng = ControlRng::seed_from_u64(2);
+    let (mut cases, mut old_false, mut new_accepted, mut new_false) = (0u32, 0u32, 0u32, 0u32);
+    let mut worst_old = f64::INFINITY;
+    while cases < 4000 {
+        let s = ArmState::from_array([
+            uniform(&mut rng, -3.1, 3.1),
+            uniform(&mut rng, -2.9, 2.9),
+            uniform(&mut rng, -3.0, 3.0),
+            uniform(&mut rng, -3.0, 3.0),
+        ]);
+        let a = [uniform(&mut rng, -1.0, 1.0), uniform(&mut rng, -1.0, 1.0)];
+        let next = model.predict(&s, &a);
+        // The real path at mid-step (the simulator's first RK4 substep ends there) bulges
+        // away from the joint-space chord; put an obstacle just beyond the bulge, so the
+        // chord keeps more than δ and the arm does not.
+        let mut mid = from_core(&s);
+        arm.rk4_step(&mut mid, arm.torque([a[0] as f64, a[1] as f64]));
+        let true_tip = g.fingertip([mid.q[0] as f32, mid.q[1] as f32]);
+        let chord_tip = g.fingertip([0.5 * (s.q[0] + next.q[0]), 0.5 * (s.q[1] + next.q[1])]);
+        let b = [true_tip[0] - chord_tip[0], true_tip[1] - chord_tip[1]];
+        let nb = (b[0] * b[0] + b[1] * b[1]).sqrt();
+        if nb < 0.0025 {
+            continue;
+        }
+        let gap = uniform(&mut rng, 0.0, 0.0015);
+        let d = 0.02 + 0.01 + gap;
+        let obs = [Obstacle::new([true_tip[0] + b[0] / nb * d, true_tip[1] + b[1] / nb * d], 0.02).unwrap()];
+        if g.clearance(s.q, &obs) < DELTA + 1e-4 {
+            continue;
+        }
+        cases += 1;
+        let truth = swept_clearance(&arm, &sim_obstacles(&obs), &s, a);
+        let layer = BoundaryLayer::new(DELTA).unwrap();
+        let old = SafetyFilter::new(g, &obs, layer, SweepConfig::DEFAULT).unwrap();
+        let new = old.with_plant(PlantBounds::REACHER, 0.25).unwrap();
+        if old.check(&s, [next].iter()).safe && truth < DELTA as f64 - TOL {
+            old_false += 1;
+            worst_old = worst_old.min(truth);
+        }
+        if new.check(&s, [next].iter()).safe {
+            new_accepted += 1;
+            new_false += (truth < DELTA as f64 - TOL) as u32;
+            assert!(
+                truth >= DELTA as f64 - TOL,
+                "accepted, yet the arm came to {truth} m of the obstacle from {s:?} under {a:?}"
+            );
+        }
+    }
+    eprintln!(
+        "{cases} one-step motions past an obstacle at the bulge, perfect model: the straight-line filter accepted \
+         {old_false} that entered the layer (worst swept clearance {:.2} mm); the filter with plant bounds accepted \
+         {new_accepted}, {new_false} of them entered it",
+        worst_old * 1e3
+    );
+    assert!(old_false > 0, "the fixture no longer shows the straight-line filter's gap");
+    assert_eq!(new_false, 0);
+}
+
+/// A start for episode `e`: mostly random, one in four next to the obstacle and moving at
+/// it, one in four at joint 2's limit moving into it.
+fn start(e: u32, obs: &[Obstacle], rng: &mut ControlRng) -> Option<ArmState> {
+    let g = geometry();
+    for _ in 0..200 {
+        let q = [uniform(rng, -3.1, 3.1), uniform(rng, -2.8, 2.8)];
+        let v = [uniform(rng, -8.0, 8.0), uniform(rng, -8.0, 8.0)];
+        let s = match e % 4 {
+            1 => {
+                // Close, moving at it: clearance falls along v.
+                let c = g.clearance(q, obs);
+                let ahead = g.clearance([q[0] + 1e-3 * v[0], q[1] + 1e-3 * v[1]], obs);
+                if !(c > DELTA + 0.002 && c < DELTA + 0.02 && ahead < c) {
+                    continue;
+                }
+                ArmState { q, qd: v }
+            }
+            2 => {
+                let side = if rng.next_u32() & 1 == 0 { 1.0 } else { -1.0 };
+                ArmState {
+                    q: [q[0], side * uniform(rng, 2.85, 2.99)],
+                    qd: [v[0], side * uniform(rng, 1.0, 8.0)],
+                }
+            }
+            _ => ArmState { q, qd: v },
+        };
+        if g.clearance(s.q, obs) > DELTA + 0.002 {
+            return Some(s);
+        }
+    }
+    None
+}
+
+#[test]
+fn deployed_mode_with_a_perfect_model_keeps_the_arm_out_of_the_layer_over_1e5_steps() {
+    let arm = reacher();
+    let model = SimModel::new(arm.clone());
+    let mut ws = boxed::<Rollouts<64, 8>>();
+    let mut tally = Tally::new();
+    let (mut episodes, mut armed_episodes, mut new_plans, mut backups, mut brakes) =
+        (0u32, 0u32, 0u64, 0u64, 0u64);
+    let mut e = 0u32;
+    while tally.steps < 100_000 {
+        e += 1;
+        let mut rng = ControlRng::seed_from_u64(1000 + e as u64);
+        let obs = [random_obstacle(&mut rng)];
+        let Some(mut s) = start(e, &obs, &mut rng) else { continue };
+        let kind = match e % 3 {
+            0 => PolicyKind::Random(e as u64),
+            1 => PolicyKind::Constant([1.0, 1.0]),
+            _ => PolicyKind::Constant([-1.0, 0.6]),
+        };
+        let ctl = controller(kind);
+        let goal = [-obs[0].centre()[0], -obs[0].centre()[1]];
+        let task = Task { goal, obstacles: &obs };
+        let sim_obs = sim_obstacles(&obs);
+        let mut sup = Supervisor::<8>::new(deploy(64, 8, 64), geometry()).unwrap();
+        let mut armed = false;
+        let mut prev = s;
+        let mut prevmode = Mode::Brake;
+        episodes += 1;
+        for t in 0..100 {
+            let d = sup.step_model(&model, &*ctl, &s, &task, &mut rng, &mut *ws).unwrap();
+            assert!(d.action.iter().all(|a| a.is_finite() && a.abs() <= 1.0));
+            assert!(d.telemetry.candidates <= 64);
+            let c = swept_clearance(&arm, &sim_obs, &s, d.action);
+            if armed && !certified(&d.mode) {
+                eprintln!(
+                    "DEBUG e{e} t{t} s={s:?} prev={prev:?} clearance={} mode={:?} prevmode={prevmode:?}",
+                    geometry().clearance(s.q, &obs),
+                    d.mode
+                );
+            }
+            prev = s;
+            prevmode = d.mode;
+            if armed {
+                assert!(certified(&d.mode), "episode {e} step {t}: {:?} after a certified step", d.mode);
+                tally.add(c, DELTA as f64, TOL);
+                assert!(
+                    c >= DELTA as f64 - TOL,
+                    "episode {e} step {t}: the arm came to {c} m ({:?}, {s:?})",
+                    d.mode
+                );
+            } else if certified(&d.mode) {
+                armed = true;
+                armed_episodes += 1;
+                tally.add(c, DELTA as f64, TOL);
+            }
+            match d.mode {
+                Mode::NewPlan(_) => new_plans += 1,
+                Mode::Backup { .. } => backups += 1,
+                Mode::Brake => brakes += 1,
+            }
+            // Plant = model: the arm steps from the state the controller measured, and its
+            // encoders report the angles reduced into [−π, π] (f32 cannot hold the turns
+            // an unlimited joint makes).
+            s = model.predict(&s, &d.action).wrapped();
+        }
+    }
+    eprintln!(
+        "deployed mode, perfect model: {} certified steps in {armed_episodes} of {episodes} episodes; \
+         new plans {new_plans}, backup steps {backups}, uncertified brakes {brakes}; \
+         min swept clearance {:.3} mm; δ violations {}, actual {}",
+        tally.steps,
+        tally.min_clearance * 1e3,
+        tally.boundary,
+        tally.actual
+    );
+    assert_eq!((tally.boundary, tally.actual), (0, 0));
+    assert!(
+        armed_episodes * 10 >= episodes * 8,
+        "too few episodes ever certified: {armed_episodes} of {episodes}"
+    );
+    assert!(backups > 100, "the fixture does not exercise the backup: {backups}");
+}
+
+/// Scales one parameter of Reacher.
+fn scaled(key: &str, f: f64) -> ArmParams {
+    let mut p = ArmParams::reacher_v5();
+    match key {
+        "gear" => p.gear *= f,
+        "armature" => p.armature = p.armature.map(|a| a * f),
+        "damping" => p.damping = p.damping.map(|d| d * f),
+        "nominal" => {}
+        _ => unreachable!(),
+    }
+    p
+}
+
+#[test]
+fn the_shield_keeps_random_exploration_clear_on_arms_20_percent_off() {
+    let g = geometry();
+    for (key, f) in [
+        ("nominal", 1.0),
+        ("gear", 0.8),
+        ("gear", 1.2),
+        ("armature", 0.8),
+        ("armature", 1.2),
+        ("damping", 0.8),
+        ("damping", 1.2),
+    ] {
+        let arm = Arm::new(scaled(key, f));
+        let mut tally = Tally::new();
+        let mut vetoed = 0u32;
+        let mut rng = ControlRng::seed_from_u64(77);
+        for _ in 0..120 {
+            let obs = [random_obstacle(&mut rng)];
+            let sim_obs = sim_obstacles(&obs);
+            let filter = SafetyFilter::new(g, &obs, BoundaryLayer::new(DELTA).unwrap(), SweepConfig::DEFAULT)
+                .unwrap()
+                .with_plant(PlantBounds::REACHER, 0.25)
+                .unwrap();
+            // At rest, clear of the layer.
+            let mut x = loop {
+                let q = [uniform(&mut rng, -3.1, 3.1), uniform(&mut rng, -2.8, 2.8)];
+                if g.clearance(q, &obs) > DELTA + 0.005 {
+                    break from_core(&ArmState { q, qd: [0.0; 2] });
+                }
+            };
+            for _ in 0..50 {
+                let s = to_core(&x);
+                let mut a = [uniform(&mut rng, -1.0, 1.0), uniform(&mut rng, -1.0, 1.0)];
+                let mut checks = 0;
+                if !filter.admits(&s, &a, &mut checks) {
+                    a = brake(&s, 0.25, &hcmpc_core::policy::ActionBounds::UNIT);
+                    vetoed += 1;
+                }
+                tally.add(swept_clearance(&arm, &sim_obs, &to_core(&x), a), DELTA as f64, TOL);
+                arm.step(&mut x, [a[0] as f64, a[1] as f64]);
+            }
+        }
+        eprintln!(
+            "shield, {key} x{f}: {} steps, {vetoed} random actions replaced by the brake, min clearance {:.2} mm, \
+             δ violations {}, actual {}",
+            tally.steps,
+            tally.min_clearance * 1e3,
+            tally.boundary,
+            tally.actual
+        );
+        assert_eq!((tally.boundary, tally.actual), (0, 0), "{key} x{f}");
+        assert!(vetoed < tally.steps as u32 / 2, "{key} x{f}: the shield vetoes most of the exploration");
+    }
+}
