@@ -1,6 +1,8 @@
 //! Benchmark of one SafeSampler control step (full-K evaluation, and lazy), random weights.
 //!
-//! `RUSTFLAGS="-C target-cpu=native" cargo run --release -p hcmpc-core --example step_bench -- --k 256 --h 10 --hidden 64`
+//! `RUSTFLAGS="-C target-cpu=native" cargo run --release -p hcmpc-core --example step_bench -- --k 256 --h 10 --hidden 64 [--plant]`
+//!
+//! `--plant` certifies the real arm under Reacher's plant bounds (curved motion, stop box).
 //!
 //! Prints one JSON line per mode: k, h, hidden, us_per_step (median over the steps),
 //! gflops (2 x MACs of both MLPs x K x H / time), rustflags. Policy 10 -> N -> N -> 2
@@ -54,12 +56,18 @@ struct Args {
     h: usize,
     hidden: usize,
     steps: usize,
+    /// Certify the real arm under Reacher's plant bounds (curved motion, stop box).
+    plant: bool,
 }
 
 fn parse() -> Result<Args, String> {
-    let mut a = Args { k: 256, h: 10, hidden: 64, steps: 60 };
+    let mut a = Args { k: 256, h: 10, hidden: 64, steps: 60, plant: false };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
+        if flag == "--plant" {
+            a.plant = true;
+            continue;
+        }
         let v = it.next().ok_or(format!("{flag} needs a value"))?;
         let n: usize = v.parse().map_err(|_| format!("{flag}: not a number: {v}"))?;
         match flag.as_str() {
@@ -108,7 +116,7 @@ fn run<const N: usize>(a: &Args) {
             rho: 0.0,
             brake_gain: 0.25,
             evaluation,
-            plant: None,
+            plant: a.plant.then_some(hcmpc_core::plant::PlantBounds::REACHER),
         })
         .unwrap();
         let mut times = Vec::with_capacity(a.steps);
@@ -140,7 +148,8 @@ fn run<const N: usize>(a: &Args) {
             Evaluation::Lazy => "lazy",
         };
         println!(
-            "{{\"mode\":\"{mode}\",\"k\":{},\"h\":{},\"hidden\":{N},\"us_per_step\":{:.1},\"gflops\":{:.2},\"candidates_per_step\":{:.1},\"safe_steps\":{safe},\"lanes\":{LANES},\"rustflags\":\"{flags}\"}}",
+            "{{\"mode\":\"{mode}\",\"plant\":{},\"k\":{},\"h\":{},\"hidden\":{N},\"us_per_step\":{:.1},\"gflops\":{:.2},\"candidates_per_step\":{:.1},\"safe_steps\":{safe},\"lanes\":{LANES},\"rustflags\":\"{flags}\"}}",
+            a.plant,
             a.k,
             a.h,
             med * 1e6,

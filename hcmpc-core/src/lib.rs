@@ -17,12 +17,36 @@
 //! | [`norm`] | eq. 2.3 | normalization of inputs and deltas with ε |
 //! | [`dynamics`] | eq. 2.2 | the learned model: features → normalized Δ → ŝ_{t+1} = s_t + Δ̂ |
 //! | [`policy`] | eq. 2.9 | Gaussian policy N(μ_φ(o(s)), Σ), observation layouts, actuator range |
-//! | [`arm`] | fig. 3.1 | 2-link arm kinematics, sphere obstacles, clearance |
-//! | [`safety`] | eq. 2.12, fig. 2.6 | G(τ) with the boundary layer (one δ, or one per horizon step), conservative over the motion |
-//! | [`planner`] | eq. 2.6-2.7, Alg. 2 | `RandomShooting`, `SafeSampler` (full or lazy; optionally safe under an ensemble of models), fallback |
+//! | [`arm`] | fig. 3.1 | 2-link arm kinematics (exact for angles of any size), sphere obstacles, clearance |
+//! | [`plant`] | | what the guarantee assumes of the real arm: acceleration, its spread in a period, braking, ±u |
+//! | [`safety`] | eq. 2.12, fig. 2.6 | G(τ) with the boundary layer (one δ, or one per horizon step), conservative over the motion; with plant bounds over the real arm's curved motion and a stop box; the model-free shield |
+//! | [`planner`] | eq. 2.6-2.7, Alg. 2 | `RandomShooting`, `SafeShooting` (safe MPC), `SafeSampler` (full or lazy; optionally safe under an ensemble of models), fallback |
+//! | [`supervisor`] | | the deployed mode: mean-first candidates, a deadline, the certified backup plan, the runtime monitor |
 //! | [`blob`] | | checked little-endian weight format of one trained controller |
 //! | [`rng`] | | xoshiro256++, uniform and Gaussian samples without std |
 //! | [`error`] | | typed errors: configuration refused, bad input |
+//!
+//! ## What is guaranteed, and under which assumptions
+//! * **About the prediction** (every mode): an accepted plan's predicted states keep
+//!   clearance ≥ δ, and so does the motion between them; an arm outside the layer is never
+//!   accepted into it ([`safety`]).
+//! * **About the arm** (the filter with [`plant::PlantBounds`], as the deployed mode runs
+//!   it): if the arm moves within the plant bounds (torque-to-inertia ratio and damping within
+//!   1 ± u of nominal, speeds up to v_max, the action held over each period) and the model
+//!   predicts the sampled states exactly, the arm's real, curved path keeps clearance ≥ δ
+//!   during the plan, and the brake after it stops the arm clear of the layer.
+//! * **Recursive feasibility** ([`supervisor`], a theorem with its proof there): under
+//!   plant = model, a certified step is followed by a certified action, for ever; the arm
+//!   never enters the layer once one step was certified. Tested on the simulated arm with
+//!   its exact one-step map as the model over 10^5 steps (the workspace's `tests/`).
+//! * **Without any model** ([`safety::SafetyFilter::admits`]): a random action is applied
+//!   only if one period of it, then the brake, provably keeps the arm clear under the plant
+//!   bounds: exploration that is safe from the first sample.
+//! * **When the assumptions break**: model error at the samples is what δ is sized for; the
+//!   runtime monitor compares every measured state with its prediction and marks the step
+//!   degraded beyond the configured tolerance, with a configured response (keep the backup,
+//!   widen the layer, stop). A speed beyond the bounds' v_max brakes. A measured state is
+//!   assumed exact up to the stated [`supervisor::SensingError`], which widens the layer.
 //!
 //! Capacities are const generics (`Rollouts<K, H>`, `Controller<O, H1, H2, P1, P2>`, heapless
 //! style); runtime sizes (k ≤ K, h ≤ H) are checked at every step. Obstacle sets are passed as
@@ -79,6 +103,46 @@
 //!     Status::NoSafeTrajectory => { /* d.action is the brake fallback */ }
 //! }
 //! assert!(d.action.iter().all(|a| (-1.0..=1.0).contains(a)));
+//! ```
+//!
+//! ## The deployed mode: three calls
+//! ```
+//! use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
+//! use hcmpc_core::controller::Controller;
+//! use hcmpc_core::planner::{Evaluation, Rollouts, SafeSamplerConfig};
+//! use hcmpc_core::plant::PlantBounds;
+//! use hcmpc_core::policy::{PolicyStd, Task};
+//! use hcmpc_core::rng::{ControlRng, SeedableRng};
+//! use hcmpc_core::safety::{BoundaryLayer, SweepConfig};
+//! use hcmpc_core::supervisor::{DeployConfig, Mode, MonitorConfig, SensingError, Supervisor};
+//!
+//! # let controller = Box::new(Controller::<13, 16, 16, 8, 8>::ZERO);
+//! let config = DeployConfig {
+//!     sampler: SafeSamplerConfig {
+//!         candidates: 64,
+//!         horizon: 10,
+//!         resample_rounds: 0,
+//!         layer: BoundaryLayer::new(0.003).unwrap(),
+//!         sweep: SweepConfig::DEFAULT,
+//!         std: PolicyStd::new([0.5, 0.5]).unwrap(),  // deployment Σ
+//!         rho: 0.0,
+//!         brake_gain: 0.25,
+//!         evaluation: Evaluation::Lazy,
+//!         plant: Some(PlantBounds::REACHER),
+//!     },
+//!     budget: 64,                                    // candidates per step at most
+//!     monitor: MonitorConfig::REACHER,
+//!     sensing: SensingError::NONE,
+//! };
+//! let mut sup = Supervisor::<10>::new(config, ArmGeometry::REACHER).unwrap(); // 1: once
+//! let mut ws = Box::new(Rollouts::<64, 10>::ZERO);
+//! let obstacles = [Obstacle::new([0.1, 0.1], 0.02).unwrap()];
+//! let task = Task { goal: [0.0, 0.18], obstacles: &obstacles };
+//! let mut rng = ControlRng::seed_from_u64(1);
+//! let state = ArmState::from_array([-1.0, 0.5, 0.0, 0.0]);
+//! let d = sup.step(&*controller, &state, &task, &mut rng, &mut *ws).unwrap(); // 2: every period
+//! assert!(matches!(d.mode, Mode::NewPlan(_) | Mode::Backup { certified: true, .. }));
+//! sup.reset();                                                                   // 3: new episode
 //! ```
 #![no_std]
 #![deny(missing_docs)]
