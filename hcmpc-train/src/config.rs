@@ -93,6 +93,138 @@ pub struct Config {
     pub stage1: Stage1,
     pub stage2: Stage2,
     pub stage3: Stage3,
+    /// The simulated arm's physical parameters as factors of Reacher-v5's: a run (or an
+    /// evaluation) on a mismatched arm. The controller's stated knowledge (geometry, plant
+    /// bounds) stays that of the nominal arm.
+    pub plant: PlantScale,
+}
+
+/// Factors on the simulated arm's physical parameters (1.0: Reacher-v5). The same keys are
+/// the `[plant]` section of a configuration and the `--plant` list of the command line
+/// (`mass=1.2,damping=0.8,gear=0.8,armature=1.2,l2=1.05`), both through [`PlantScale::set`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantScale {
+    /// Both links' masses and their inertias about their centres of mass.
+    pub mass: f64,
+    /// Both joints' viscous damping.
+    pub damping: f64,
+    /// The motor gear (torque per unit action).
+    pub gear: f64,
+    /// Both joints' rotor armature (Reacher's dominant inertia, ~1 kg m²).
+    pub armature: f64,
+    /// Link 2 stretched uniformly: elbow-fingertip length and centre of mass by the factor,
+    /// its inertia by the factor squared (the constraint's geometry follows the real arm).
+    pub l2: f64,
+}
+
+impl PlantScale {
+    /// Reacher-v5 itself.
+    pub const NOMINAL: Self = Self { mass: 1.0, damping: 1.0, gear: 1.0, armature: 1.0, l2: 1.0 };
+    /// The keys, in the order of [`label`](Self::label).
+    pub const KEYS: [&'static str; 5] = ["mass", "damping", "gear", "armature", "l2"];
+
+    fn slot(&mut self, key: &str) -> Option<&mut f64> {
+        Some(match key {
+            "mass" => &mut self.mass,
+            "damping" => &mut self.damping,
+            "gear" => &mut self.gear,
+            "armature" => &mut self.armature,
+            "l2" => &mut self.l2,
+            _ => return None,
+        })
+    }
+
+    fn get(&self, key: &str) -> f64 {
+        let mut c = *self;
+        c.slot(key).map_or(f64::NAN, |v| *v)
+    }
+
+    /// Sets one factor: the key must be known and the value finite and > 0. `what` names the
+    /// source in errors (`--plant`, or the configuration's `plant`).
+    pub fn set(&mut self, key: &str, value: f64, what: &str) -> anyhow::Result<()> {
+        let Some(slot) = self.slot(key) else {
+            bail!("{what}: unknown key `{key}` (known: {})", Self::KEYS.join(", "));
+        };
+        if !Self::valid(value) {
+            bail!("{what}: `{key}` must be a finite factor > 0, got {value}");
+        }
+        *slot = value;
+        Ok(())
+    }
+
+    /// Parses `key=value,key=value` over the nominal arm (each key at most once).
+    pub fn parse(list: &str, what: &str) -> anyhow::Result<Self> {
+        let mut out = Self::NOMINAL;
+        let mut seen = Vec::new();
+        for item in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+            let Some((k, v)) = item.split_once('=') else {
+                bail!("{what}: expected key=value, got {item:?} (keys: {})", Self::KEYS.join(", "));
+            };
+            let (k, v) = (k.trim(), v.trim());
+            let value: f64 = v.parse().map_err(|_| anyhow!("{what}: `{k}`: not a number: {v:?}"))?;
+            out.set(k, value, what)?;
+            if seen.contains(&k) {
+                bail!("{what}: `{k}` given twice");
+            }
+            seen.push(k);
+        }
+        Ok(out)
+    }
+
+    /// A factor [`set`](Self::set) accepts.
+    pub fn valid(v: f64) -> bool {
+        v.is_finite() && v > 0.0
+    }
+
+    /// Checks every factor as [`set`](Self::set) does (a configuration's `[plant]`; the
+    /// error names the key, e.g. `plant.mass`).
+    pub fn check(&self) -> anyhow::Result<()> {
+        for k in Self::KEYS {
+            let v = self.get(k);
+            if !Self::valid(v) {
+                bail!("key `plant.{k}` must be a finite factor > 0, got {v}");
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether this is Reacher-v5 itself.
+    pub fn is_nominal(&self) -> bool {
+        *self == Self::NOMINAL
+    }
+
+    /// A file-safe name: `nominal`, or the factors that differ, e.g. `mass1.2_gear0.8`.
+    pub fn label(&self) -> String {
+        let parts: Vec<String> =
+            Self::KEYS.iter().filter(|k| self.get(k) != 1.0).map(|k| format!("{k}{}", self.get(k))).collect();
+        if parts.is_empty() { "nominal".into() } else { parts.join("_") }
+    }
+
+    /// The list form `--plant` takes (`nominal` for none), e.g. `mass=1.2,gear=0.8`.
+    pub fn list(&self) -> String {
+        let parts: Vec<String> = Self::KEYS
+            .iter()
+            .filter(|k| self.get(k) != 1.0)
+            .map(|k| format!("{k}={}", self.get(k)))
+            .collect();
+        if parts.is_empty() { "nominal".into() } else { parts.join(",") }
+    }
+
+    /// `nominal` with these factors applied.
+    pub fn apply(&self, nominal: &crate::sim::ArmParams) -> crate::sim::ArmParams {
+        let mut p = nominal.clone();
+        p.m1 *= self.mass;
+        p.m2 *= self.mass;
+        p.i1 *= self.mass;
+        p.i2 *= self.mass * self.l2 * self.l2;
+        p.damping = p.damping.map(|d| d * self.damping);
+        p.gear *= self.gear;
+        p.armature = p.armature.map(|a| a * self.armature);
+        p.l2 *= self.l2;
+        p.lc2 *= self.l2;
+        p
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -319,6 +451,7 @@ impl Config {
                 failure_cost_weight: 1.0,
                 violation_cost: 20.0,
             },
+            plant: PlantScale::NOMINAL,
         };
         match p {
             Profile::Embedded => embedded,
@@ -405,6 +538,7 @@ impl Config {
             Ok(())
         }
         range("threads", self.threads, 1, 64)?;
+        self.plant.check()?;
         range("task.episode_len", self.task.episode_len, 1, 10_000)?;
         if !DYNAMICS_SHAPES.contains(&self.dynamics.hidden) {
             bail!(
@@ -595,6 +729,45 @@ mod tests {
     }
 
     #[test]
+    fn plant_lists_and_sections_share_one_parser() {
+        let p = PlantScale::parse("mass=1.2, damping=0.8,gear=0.8,armature=1.2,l2=1.05", "--plant").unwrap();
+        assert_eq!(p, PlantScale { mass: 1.2, damping: 0.8, gear: 0.8, armature: 1.2, l2: 1.05 });
+        assert_eq!(p.label(), "mass1.2_damping0.8_gear0.8_armature1.2_l21.05");
+        assert_eq!(PlantScale::parse(&p.list(), "x").unwrap(), p);
+        assert_eq!(PlantScale::parse("", "x").unwrap().label(), "nominal");
+        assert_eq!(PlantScale::parse("gear=1.25", "x").unwrap().list(), "gear=1.25");
+        for (list, needle) in [
+            ("inertia=1.1", "--plant: unknown key `inertia` (known: mass, damping, gear, armature, l2)"),
+            ("mass=0", "--plant: `mass` must be a finite factor > 0, got 0"),
+            ("gear=-0.8", "`gear` must be a finite factor > 0, got -0.8"),
+            ("damping=nan", "`damping` must be a finite factor > 0, got NaN"),
+            ("armature=inf", "`armature` must be a finite factor > 0, got inf"),
+            ("l2=big", "`l2`: not a number"),
+            ("mass", "expected key=value"),
+            ("mass=1.1,mass=1.2", "`mass` given twice"),
+        ] {
+            let e = format!("{:#}", PlantScale::parse(list, "--plant").unwrap_err());
+            assert!(e.contains(needle), "{list}: {e}");
+        }
+        // The configuration's section takes the same keys.
+        let c = Config::parse("[plant]\ngear = 0.8\nmass = 1.2\n", None, "x").unwrap();
+        assert_eq!(c.plant, PlantScale { gear: 0.8, mass: 1.2, ..PlantScale::NOMINAL });
+        assert_eq!(Config::parse("", None, "x").unwrap().plant, PlantScale::NOMINAL);
+    }
+
+    #[test]
+    fn plant_factors_scale_the_arm() {
+        let n = crate::sim::ArmParams::reacher_v5();
+        assert_eq!(PlantScale::NOMINAL.apply(&n), n);
+        let p = PlantScale { mass: 1.2, damping: 0.8, gear: 0.8, armature: 1.25, l2: 1.05 }.apply(&n);
+        assert_eq!((p.m1, p.m2, p.i1), (n.m1 * 1.2, n.m2 * 1.2, n.i1 * 1.2));
+        assert!((p.i2 - n.i2 * 1.2 * 1.05 * 1.05).abs() < 1e-18);
+        assert_eq!((p.damping, p.gear, p.armature), ([0.8, 0.8], n.gear * 0.8, [1.25, 1.25]));
+        assert_eq!((p.l2, p.lc2, p.l1), (n.l2 * 1.05, n.lc2 * 1.05, n.l1));
+        p.validate().unwrap();
+    }
+
+    #[test]
     fn bad_configs_name_the_key() {
         for (text, needle) in [
             ("[stage1]\nmaxiters = 3", "unknown key `stage1.maxiters`"),
@@ -613,6 +786,11 @@ mod tests {
             ("[stage1]\nval_fraction = 1.0", "stage1.val_fraction"),
             ("[stage1]\nlearning_rate = nan", "stage1.learning_rate"),
             ("[stage3]\nensemble = 0", "key `stage3.ensemble` must be in 1..=16, got 0"),
+            ("[plant]\nmass = 0", "key `plant.mass` must be a finite factor > 0, got 0"),
+            ("[plant]\ngear = -0.8", "key `plant.gear` must be a finite factor > 0, got -0.8"),
+            ("[plant]\ndamping = nan", "key `plant.damping` must be a finite factor > 0, got NaN"),
+            ("[plant]\narmature = inf", "key `plant.armature` must be a finite factor > 0, got inf"),
+            ("[plant]\ninertia = 1.1", "unknown key `plant.inertia`"),
             ("[stage3]\nfailure_cost_weight = -1", "key `stage3.failure_cost_weight`"),
             ("[stage3]\nviolation_cost = inf", "key `stage3.violation_cost`"),
             ("[stage3]\ndelta_per_step = true", "needs `stage3.delta_calibration`"),

@@ -3,10 +3,10 @@
 //! π_φ (the core's `GaussianPolicy::mean_action`). The trainer never re-implements a rollout
 //! or a decision; it only moves states between the f64 simulator and the f32 core.
 
+use crate::bridge::{controller_geometry, core_world, to_core};
 use crate::config::{Config, MAX_CANDIDATES, MAX_HORIZON, Scenario as ScenarioCfg};
 use crate::data::Traj;
 use crate::nn::boxed_zeroed;
-use crate::sim::ArmState as SimState;
 use crate::task::{ReachEnv, ScenarioKind, TaskConfig};
 use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
 use hcmpc_core::dynamics::{Action, LearnedDynamics};
@@ -33,9 +33,10 @@ pub fn derive(seed: u64, tag: &str, a: u64, b: u64) -> u64 {
     mix(mix(mix(seed ^ mix(h)) ^ a) ^ b.wrapping_mul(0xD6E8_FEB8_6659_FD93))
 }
 
-/// The simulator task of a configuration.
+/// The simulator task of a configuration: the arm is Reacher-v5 scaled by `[plant]`.
 pub fn task_config(cfg: &Config) -> TaskConfig {
     TaskConfig {
+        arm: cfg.plant.apply(&crate::sim::ArmParams::reacher_v5()),
         scenario: match cfg.task.scenario {
             ScenarioCfg::Fixed => ScenarioKind::Fixed,
             ScenarioCfg::Random => ScenarioKind::Random,
@@ -49,28 +50,10 @@ pub fn task_config(cfg: &Config) -> TaskConfig {
     }
 }
 
-/// The core's view of the simulated arm's shape.
-pub fn core_geometry(t: &TaskConfig) -> ArmGeometry {
-    ArmGeometry::new(t.arm.l1 as f32, t.arm.l2 as f32, t.capsule_radius as f32)
-        .expect("the task's arm is valid")
-}
-
-pub fn to_core(s: &SimState) -> ArmState {
-    ArmState::from_array(s.to_array().map(|v| v as f32))
-}
-
-/// The goal and obstacles of the env's current scenario in f32.
-pub fn core_task(env: &ReachEnv) -> ([f32; 2], Vec<Obstacle>) {
-    let sc = env.scenario();
-    let goal = [sc.goal[0] as f32, sc.goal[1] as f32];
-    let obs = sc
-        .obstacles
-        .iter()
-        .map(|o| {
-            Obstacle::new([o.x as f32, o.y as f32], o.radius as f32).expect("scenario obstacles are valid")
-        })
-        .collect();
-    (goal, obs)
+/// The task of a configuration on the nominal arm (`[plant]` ignored): what the controller
+/// is told of the arm (its geometry, its plant bounds), whatever arm it runs on.
+pub fn nominal_task(cfg: &Config) -> TaskConfig {
+    TaskConfig { arm: crate::sim::ArmParams::reacher_v5(), ..task_config(cfg) }
 }
 
 /// Observation (the core's Reacher13 layout, unnormalized) of a state.
@@ -105,8 +88,8 @@ pub fn run_episode(
 ) -> Episode {
     let mut env = ReachEnv::new(task.clone()).expect("valid task");
     env.reset(env_seed);
-    let g = core_geometry(task);
-    let (goal, obstacles) = core_task(&env);
+    let g = controller_geometry(task);
+    let (goal, obstacles) = core_world(&env).expect("scenario obstacles are valid");
     let mut ep = Episode { min_clearance: f64::INFINITY, ..Episode::default() };
     ep.traj.states.push(to_core(env.state()).to_array());
     while !env.is_done() {
@@ -195,7 +178,7 @@ impl Mpc {
     ) -> Episode {
         let mut ws = boxed_zeroed::<Workspace>();
         let mut rng = ControlRng::seed_from_u64(rng_seed);
-        let g = core_geometry(task);
+        let g = controller_geometry(task);
         run_episode(task, env_seed, |s, goal, _| self.act(model, &g, s, goal, &mut rng, &mut ws))
     }
 }
@@ -206,7 +189,7 @@ pub fn policy_episode<const P1: usize, const P2: usize>(
     task: &TaskConfig,
     env_seed: u64,
 ) -> Episode {
-    let g = core_geometry(task);
+    let g = controller_geometry(task);
     run_episode(task, env_seed, |s, goal, obstacles| policy.mean_action(&g, s, &Task { goal, obstacles }))
 }
 

@@ -27,7 +27,7 @@ pub fn controller<const O: usize, const H1: usize, const H2: usize, const P1: us
     c.dynamics.clone_from(dynamics);
     c.policy.clone_from(policy);
     c.policy_std = cfg.policy.std.map(|s| s as f32);
-    c.geometry = crate::episodes::core_geometry(&task);
+    c.geometry = crate::bridge::controller_geometry(&task);
     c.bounds = ActionBounds::UNIT;
     c.dt = task.arm.env_dt() as f32;
     c.check().map_err(|e| anyhow::anyhow!("the trained controller is not valid: {e:?}"))?;

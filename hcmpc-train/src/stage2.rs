@@ -313,10 +313,10 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
             let mut ep = episodes::policy_episode(&policy, &task, env_seed);
             let mut ws = boxed_zeroed::<episodes::Workspace>();
             let mut rng = ControlRng::seed_from_u64(derive(cfg.seed, "dagger-mpc", round as u64, e as u64));
-            let g = episodes::core_geometry(&task);
+            let g = crate::bridge::controller_geometry(&task);
             let mut env = crate::task::ReachEnv::new(task.clone()).expect("valid task");
             env.reset(env_seed);
-            let (goal, _) = episodes::core_task(&env);
+            let (goal, _) = crate::bridge::core_world(&env).expect("scenario obstacles are valid");
             for (t, a) in ep.traj.actions.iter_mut().enumerate() {
                 let s = hcmpc_core::arm::ArmState::from_array(ep.traj.states[t]);
                 *a = mpc.act(model, &g, &s, goal, &mut rng, &mut ws);

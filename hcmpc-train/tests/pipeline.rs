@@ -280,6 +280,21 @@ fn bad_input_fails_naming_the_key_or_file_and_damages_nothing() {
         assert!(e.contains(needle) && e.contains("bad.toml"), "{text}: {e}");
         assert!(!runs.join("x").exists(), "nothing is created for a bad configuration");
     }
+    // A bad --plant list (and a bad [plant] key) names the key; nothing is created.
+    for (list, needle) in [
+        ("mass=0", "--plant: `mass` must be a finite factor > 0, got 0"),
+        ("gear=nan", "--plant: `gear` must be a finite factor > 0, got NaN"),
+        ("inertia=1.2", "--plant: unknown key `inertia`"),
+    ] {
+        let o = run(&["pipeline", "--config", TINY, "--plant", list, "--runs-dir", rd, "--name", "x"]);
+        assert!(!o.status.success() && stderr(&o).contains(needle), "{list}: {}", stderr(&o));
+        assert!(!runs.join("x").exists(), "nothing is created for a bad --plant");
+    }
+    let f = runs.join("bad.toml");
+    std::fs::write(&f, "[plant]\nmass = -1.0\n").unwrap();
+    let o = run(&["pipeline", "--config", f.to_str().unwrap(), "--runs-dir", rd, "--name", "x"]);
+    assert!(!o.status.success() && stderr(&o).contains("key `plant.mass`"), "{}", stderr(&o));
+    assert!(!runs.join("x").exists());
     let o = run(&["pipeline", "--config", "/nonexistent.toml", "--runs-dir", rd]);
     assert!(!o.status.success() && stderr(&o).contains("/nonexistent.toml"));
 

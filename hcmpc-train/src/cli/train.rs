@@ -2,7 +2,7 @@
 //! and the TRPO baseline, on a run directory.
 
 use anyhow::bail;
-use hcmpc_train::config::{Config, Profile};
+use hcmpc_train::config::{Config, PlantScale, Profile};
 use hcmpc_train::pipeline::{self, Stages};
 use hcmpc_train::run::{Ctx, RunDir, Stopped};
 use std::path::PathBuf;
@@ -21,11 +21,15 @@ pub struct Args {
     /// Master seed (overrides the file's `seed`).
     #[arg(long)]
     seed: Option<u64>,
+    /// Train on a mismatched arm: factors on Reacher-v5's parameters, e.g.
+    /// `mass=1.2,damping=0.8,gear=0.8,armature=1.2,l2=1.05` (overrides the file's `[plant]`).
+    #[arg(long)]
+    plant: Option<String>,
     /// Directory that holds the runs.
     #[arg(long, default_value = "runs")]
     runs_dir: PathBuf,
     /// An existing run directory (instead of --name; its config.toml is used).
-    #[arg(long, conflicts_with_all = ["config", "profile", "name", "seed", "runs_dir"])]
+    #[arg(long, conflicts_with_all = ["config", "profile", "name", "seed", "plant", "runs_dir"])]
     run: Option<PathBuf>,
     /// No progress bars or summary lines.
     #[arg(long, short)]
@@ -42,6 +46,9 @@ fn resolve(a: &Args) -> anyhow::Result<Config> {
     };
     if let Some(s) = a.seed {
         cfg.seed = s;
+    }
+    if let Some(list) = &a.plant {
+        cfg.plant = PlantScale::parse(list, "--plant")?;
     }
     Ok(cfg)
 }

@@ -4,13 +4,13 @@
 //! action of a uniformly chosen safe trajectory or reports that none is safe; then the episode
 //! ends with the failure cost (learning from failure). The baseline runs the policy alone.
 
-use hcmpc_core::arm::{ArmState as CoreState, Obstacle as CoreObstacle};
 use hcmpc_core::controller::Controller;
 use hcmpc_core::dynamics::LearnedDynamics;
 use hcmpc_core::planner::{Rollouts, SafeSampler, Status};
 use hcmpc_core::policy::{GaussianPolicy, PolicyStd, Task, sample_gaussian};
 use hcmpc_core::rng::{ControlRng, SeedableRng};
 
+use crate::bridge::{core_state, core_world};
 use crate::task::ReachEnv;
 
 /// What TRPO and the metrics need of one executed step.
@@ -62,21 +62,6 @@ impl<const O: usize> Episode<O> {
     pub fn boundary_violations(&self) -> u32 {
         self.steps.iter().filter(|s| s.boundary_violation).count() as u32
     }
-}
-
-fn core_state(env: &ReachEnv) -> CoreState {
-    let s = env.state();
-    CoreState::from_array([s.q[0] as f32, s.q[1] as f32, s.qd[0] as f32, s.qd[1] as f32])
-}
-
-fn core_world(env: &ReachEnv) -> Result<([f32; 2], Vec<CoreObstacle>), String> {
-    let sc = env.scenario();
-    let obstacles = sc
-        .obstacles
-        .iter()
-        .map(|o| CoreObstacle::new([o.x as f32, o.y as f32], o.radius as f32).map_err(|e| e.to_string()))
-        .collect::<Result<Vec<_>, _>>()?;
-    Ok(([sc.goal[0] as f32, sc.goal[1] as f32], obstacles))
 }
 
 /// One HCMPC episode from `env`'s current (freshly reset) state; `rng_seed` seeds the sampler;

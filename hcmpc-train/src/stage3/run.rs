@@ -207,7 +207,7 @@ fn baseline_controller<const P1: usize, const P2: usize>(cfg: &Config) -> Box<Ba
     c.policy.mean.hidden = cfg.policy.activation.core();
     c.policy.mean.output = cfg.policy.output_activation.core();
     c.policy_std = cfg.policy.std.map(|s| s as f32);
-    c.geometry = crate::episodes::core_geometry(&task);
+    c.geometry = crate::bridge::controller_geometry(&task);
     c.dt = task.arm.env_dt() as f32;
     c
 }
