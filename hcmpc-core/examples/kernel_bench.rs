@@ -5,16 +5,9 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use hcmpc_core::mlp::{Activation, Block, Dense, LANES, Zeroable};
+use hcmpc_core::mlp::{Activation, Block, Dense, LANES};
 
-fn boxed<T: Zeroable>() -> Box<T> {
-    let mut b = Box::<T>::new_uninit();
-    // SAFETY: T: Zeroable.
-    unsafe {
-        core::ptr::write_bytes(b.as_mut_ptr(), 0, 1);
-        b.assume_init()
-    }
-}
+use hcmpc_core::zeroable::boxed;
 
 fn bench<const N: usize>() {
     let mut d = boxed::<Dense<N, N>>();

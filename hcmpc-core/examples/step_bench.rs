@@ -12,7 +12,7 @@ use std::time::Instant;
 
 use hcmpc_core::arm::{ArmState, Obstacle};
 use hcmpc_core::controller::Controller;
-use hcmpc_core::mlp::{Activation, Dense, LANES, Mlp, Zeroable};
+use hcmpc_core::mlp::{Activation, Dense, LANES, Mlp};
 use hcmpc_core::norm::Normalizer;
 use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler, SafeSamplerConfig, Status};
 use hcmpc_core::policy::{ObservationKind, PolicyStd, Task};
@@ -22,14 +22,7 @@ use hcmpc_core::safety::{BoundaryLayer, SweepConfig};
 const K_MAX: usize = 1024;
 const H_MAX: usize = 16;
 
-fn boxed<T: Zeroable>() -> Box<T> {
-    let mut b = Box::<T>::new_uninit();
-    // SAFETY: T: Zeroable, so all-zero bytes are a valid T.
-    unsafe {
-        core::ptr::write_bytes(b.as_mut_ptr(), 0, 1);
-        b.assume_init()
-    }
-}
+use hcmpc_core::zeroable::boxed;
 
 fn init_dense<const I: usize, const O: usize>(d: &mut Dense<I, O>, rng: &mut ControlRng) {
     let scale = (6.0 / I as f32).sqrt();

@@ -1,4 +1,5 @@
-//! The 2-link planar arm: state, geometry, obstacles and the clearance between them.
+//! The 2-link planar arm: state, geometry, obstacles and the clearance between them; its
+//! actions and actuator range, and the task (goal and obstacles) a controller is given.
 //!
 //! The arm is two capsules: link 1 from the base (origin) to the elbow, link 2 from the elbow
 //! to the fingertip, both of radius `radius`. Obstacles are spheres in the arm's plane
@@ -6,7 +7,8 @@
 //! obstacle's surface: negative means penetration (an actual violation).
 
 use crate::error::ConfigError;
-use crate::mlp::Zeroable;
+use crate::rng::Rng;
+use crate::zeroable::Zeroable;
 
 /// Joint angles `q = (q1, q2)` (rad) and velocities `qd` (rad/s).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -218,6 +220,84 @@ pub type Obstacles<const N: usize> = heapless::Vec<Obstacle, N>;
 /// Checked construction of an obstacle set.
 pub fn obstacles<const N: usize>(items: &[Obstacle]) -> Result<Obstacles<N>, ConfigError> {
     Obstacles::from_slice(items).map_err(|_| ConfigError::TooManyObstacles)
+}
+
+/// Action components: one motor command per joint.
+pub const ACTION: usize = 2;
+
+/// An action: normalized motor commands.
+pub type Action = [f32; ACTION];
+
+/// What a task gives the controller besides the state: the goal, and the obstacles to keep clear of.
+#[derive(Clone, Copy, Debug)]
+pub struct Task<'a> {
+    /// Goal of the fingertip.
+    pub goal: Point,
+    /// Obstacles to keep clear of.
+    pub obstacles: &'a [Obstacle],
+}
+
+/// Actuator range; sampled actions are clipped into it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(C)]
+pub struct ActionBounds {
+    low: Action,
+    high: Action,
+}
+
+impl ActionBounds {
+    /// Reacher's motors: `[-1, 1]²`.
+    pub const UNIT: Self = Self { low: [-1.0; ACTION], high: [1.0; ACTION] };
+
+    /// Checked: finite, `low < high` per component. A `const fn`, so an embedded
+    /// controller's range is checked at compile time.
+    pub const fn new(low: Action, high: Action) -> Result<Self, ConfigError> {
+        let mut i = 0;
+        while i < ACTION {
+            #[allow(clippy::indexing_slicing)] // i < ACTION: the loop bound is the arrays' length.
+            let (l, h) = (low[i], high[i]);
+            if !(l.is_finite() && h.is_finite() && l < h) {
+                return Err(ConfigError::ActionBounds);
+            }
+            i += 1;
+        }
+        Ok(Self { low, high })
+    }
+    /// Lower bounds.
+    pub fn low(&self) -> Action {
+        self.low
+    }
+    /// Upper bounds.
+    pub fn high(&self) -> Action {
+        self.high
+    }
+    /// Clip into the range; a NaN component becomes the midpoint's side-free 0-clamped value
+    /// (the range's lower bound), so the result is always finite and in range.
+    #[inline]
+    pub fn clip(&self, a: Action) -> Action {
+        core::array::from_fn(|i| {
+            let (lo, hi) =
+                (self.low.get(i).copied().unwrap_or(-1.0), self.high.get(i).copied().unwrap_or(1.0));
+            let x = a.get(i).copied().unwrap_or(lo);
+            if x >= hi {
+                hi
+            } else if x > lo {
+                x
+            } else {
+                lo // also NaN
+            }
+        })
+    }
+    /// Uniform sample from the range (π_RAND).
+    #[inline]
+    pub fn sample_uniform<R: Rng + ?Sized>(&self, rng: &mut R) -> Action {
+        core::array::from_fn(|i| {
+            let (lo, hi) =
+                (self.low.get(i).copied().unwrap_or(-1.0), self.high.get(i).copied().unwrap_or(1.0));
+            crate::rng::uniform(rng, lo, hi)
+        })
+    }
 }
 
 #[cfg(test)]

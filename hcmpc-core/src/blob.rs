@@ -33,13 +33,14 @@
 //! ```
 #![deny(clippy::indexing_slicing, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+use crate::arm::ActionBounds;
 use crate::arm::ArmGeometry;
 use crate::controller::Controller;
 use crate::dynamics::{ACTION, FEATURES, STATE};
 use crate::error::ConfigError;
 use crate::mlp::{Activation, Dense, Mlp};
 use crate::norm::Normalizer;
-use crate::policy::{ActionBounds, ObservationKind, PolicyStd};
+use crate::policy::{ObservationKind, PolicyStd};
 
 /// The first eight bytes of every blob.
 pub const MAGIC: [u8; 8] = *b"HCMPCBLB";
@@ -528,23 +529,25 @@ fn check_chain(
     inputs: u32,
     outputs: u32,
 ) -> Result<(), BlobError> {
-    let [a, b, c] = *layers;
-    let expected = [[inputs, a.outputs], [a.outputs, b.outputs], [b.outputs, outputs]];
-    for (layer, (e, l)) in (0u8..).zip(expected.iter().zip([a, b, c])) {
-        if *e != l.pair() {
-            return Err(BlobError::ShapeMismatch { network, layer, expected: *e, found: l.pair() });
-        }
-    }
-    Ok(())
+    let [a, b, _] = *layers;
+    check_layers(layers, network, [[inputs, a.outputs], [a.outputs, b.outputs], [b.outputs, outputs]])
 }
 
-/// The shapes against a target's const sizes.
+/// The shapes against a target's const sizes. A const size above u32::MAX saturates and is
+/// then compared against a u32: it could only "match" a blob layer of u32::MAX, which no
+/// real blob can hold.
 fn check_target(net: &NetShape, network: Network, sizes: [usize; 4]) -> Result<(), BlobError> {
     let [i, h1, h2, o] = sizes.map(size32);
-    let expected = [[i, h1], [h1, h2], [h2, o]];
-    for (layer, (e, l)) in (0u8..).zip(expected.iter().zip(net.layers)) {
-        // A const size above u32::MAX saturates and is then compared against a u32: it could
-        // only "match" a blob layer of u32::MAX, which no real blob can hold.
+    check_layers(&net.layers, network, [[i, h1], [h1, h2], [h2, o]])
+}
+
+/// Each layer's `[inputs, outputs]` against the expected ones; the first mismatch is named.
+fn check_layers(
+    layers: &[LayerShape; 3],
+    network: Network,
+    expected: [[u32; 2]; 3],
+) -> Result<(), BlobError> {
+    for (layer, (e, l)) in (0u8..).zip(expected.iter().zip(layers)) {
         if *e != l.pair() {
             return Err(BlobError::ShapeMismatch { network, layer, expected: *e, found: l.pair() });
         }
@@ -815,8 +818,8 @@ fn check_normalizer<const N: usize>(n: &Normalizer<N>) -> Result<(), BlobError> 
 /// Refuses (before writing anything) a controller the reader would refuse: non-finite
 /// weights, an observation layout of the wrong size or a bad policy std
 /// ([`Controller::check`], as [`BlobError::BadParameter`]), geometry, actuator range or
-/// normalizer statistics the checked constructors refuse (e.g. `Normalizer::IDENTITY`, whose
-/// ε is 0, or zero-filled storage), a dt that is not finite and positive; and
+/// normalizer statistics the checked constructors refuse (e.g. zero-filled storage, whose ε
+/// is 0), a dt that is not finite and positive; and
 /// [`BlobError::Truncated`] if `out` is too short.
 pub fn write<const O: usize, const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     c: &Controller<O, H1, H2, P1, P2>,

@@ -1,10 +1,11 @@
 //! One trained controller: everything the weight blob carries.
 
+use crate::arm::ActionBounds;
 use crate::arm::ArmGeometry;
 use crate::dynamics::LearnedDynamics;
 use crate::error::ConfigError;
-use crate::mlp::Zeroable;
-use crate::policy::{ActionBounds, GaussianPolicy, PolicyStd};
+use crate::policy::{GaussianPolicy, PolicyStd};
+use crate::zeroable::Zeroable;
 
 /// The learned model f_θ*, the policy π_φ, and the contract they were trained under.
 /// `O`: observation size; `H1, H2`: dynamics hidden sizes; `P1, P2`: policy hidden sizes.

@@ -7,18 +7,15 @@
 //! the prediction is `ŝ_{t+1} = s_t + Δ̂` over `[q1, q2, qd1, qd2]`.
 
 use crate::arm::ArmState;
-use crate::mlp::{Block, LANES, Mlp, Zeroable, from_block, to_block};
+use crate::mlp::{Block, LANES, Mlp, from_block, to_block};
 use crate::norm::Normalizer;
+use crate::zeroable::Zeroable;
 
 /// Input features of the dynamics network.
 pub const FEATURES: usize = 8;
 /// State components predicted (as deltas).
 pub const STATE: usize = 4;
-/// Action components.
-pub const ACTION: usize = 2;
-
-/// An action: normalized motor commands.
-pub type Action = [f32; ACTION];
+pub use crate::arm::{ACTION, Action};
 
 /// A one-step model of the arm, ŝ_{t+1} = f(s_t, a_t), over one control period.
 ///

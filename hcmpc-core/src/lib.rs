@@ -17,7 +17,7 @@
 //! | [`norm`] | eq. 2.3 | normalization of inputs and deltas with ε |
 //! | [`dynamics`] | eq. 2.2 | the learned model: features → normalized Δ → ŝ_{t+1} = s_t + Δ̂ |
 //! | [`policy`] | eq. 2.9 | Gaussian policy N(μ_φ(o(s)), Σ), observation layouts, actuator range |
-//! | [`arm`] | fig. 3.1 | 2-link arm kinematics (exact for angles of any size), sphere obstacles, clearance |
+//! | [`arm`] | fig. 3.1 | 2-link arm kinematics (exact for angles of any size), sphere obstacles, clearance; actions, actuator range, the task |
 //! | [`plant`] | | what the guarantee assumes of the real arm: acceleration, its spread in a period, braking, ±u |
 //! | [`safety`] | eq. 2.12, fig. 2.6 | G(τ) with the boundary layer (one δ, or one per horizon step), conservative over the motion; with plant bounds over the real arm's curved motion and a stop box; the model-free shield |
 //! | [`planner`] | eq. 2.6-2.7, Alg. 2 | `RandomShooting`, `SafeShooting` (safe MPC), `SafeSampler` (full or lazy; optionally safe under an ensemble of models), fallback |
@@ -25,6 +25,7 @@
 //! | [`blob`] | | checked little-endian weight format of one trained controller |
 //! | [`rng`] | | xoshiro256++, uniform and Gaussian samples without std |
 //! | [`error`] | | typed errors: configuration refused, bad input |
+//! | [`zeroable`] | | the one unsafe marker trait; with `alloc`, zeroed heap allocation for std users |
 //!
 //! ## What is guaranteed, and under which assumptions
 //! * **About the prediction** (every mode): an accepted plan's predicted states keep
@@ -162,6 +163,9 @@
         clippy::unimplemented
     )
 )]
+#[cfg(feature = "alloc")]
+extern crate alloc;
+
 pub mod arm;
 pub mod blob;
 pub mod controller;
@@ -175,3 +179,4 @@ pub mod policy;
 pub mod rng;
 pub mod safety;
 pub mod supervisor;
+pub mod zeroable;

@@ -44,13 +44,7 @@ const ROWS: usize = 4;
 /// A block of activations: `x[feature][lane]`.
 pub type Block<const N: usize> = [[f32; LANES]; N];
 
-/// Marker: the all-zero bit pattern is a valid value of this type (plain `f32`/integer
-/// arrays and field-less enums whose discriminant 0 exists). Lets a std caller allocate a
-/// large network or workspace directly on the heap, and firmware place it in `.bss`.
-///
-/// # Safety
-/// Implement only for types whose every field is itself `Zeroable`.
-pub unsafe trait Zeroable {}
+pub use crate::zeroable::Zeroable;
 
 /// Nonlinearity applied after a layer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

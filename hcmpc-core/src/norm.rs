@@ -2,7 +2,7 @@
 //! `x̃ = (x − μ) / (σ + ε)` on the way in, `Δ = μ_Δ + σ_Δ ⊙ y` on the way out.
 
 use crate::error::ConfigError;
-use crate::mlp::Zeroable;
+use crate::zeroable::Zeroable;
 
 /// The thesis' ε: keeps a constant feature (σ = 0) from dividing by zero.
 pub const EPSILON: f32 = 1e-8;

@@ -38,15 +38,18 @@
 //! case. The chunk size is a constant (a multiple of every target's `LANES`), so lazy
 //! decisions do not depend on the target either.
 
+use crate::arm::Action;
+use crate::arm::{ActionBounds, Task};
 use crate::arm::{ArmState, min_nan};
 use crate::controller::Controller;
-use crate::dynamics::{Action, LearnedDynamics, Model};
+use crate::dynamics::{LearnedDynamics, Model};
 use crate::error::{ConfigError, StepError};
-use crate::mlp::{LANES, Zeroable};
+use crate::mlp::LANES;
 use crate::plant::PlantBounds;
-use crate::policy::{ActionBounds, GaussianPolicy, PolicyStd, Task, sample_gaussian};
+use crate::policy::{GaussianPolicy, PolicyStd, sample_gaussian};
 use crate::rng::{ControlRng, Rng, SeedableRng, below, bernoulli};
 use crate::safety::{BoundaryLayer, SafetyFilter, StopBox, SweepConfig};
+use crate::zeroable::Zeroable;
 
 /// Candidates generated per lazy chunk.
 pub const LAZY_CHUNK: usize = 32;

@@ -3,12 +3,13 @@
 //! The observation `o(s)` is built from an (imagined or measured) state, the goal and the
 //! obstacles, in one of the [`ObservationKind`] layouts shared with the simulator.
 
+use crate::arm::{ACTION, Action};
 use crate::arm::{ArmGeometry, ArmState, Obstacle, Point};
-use crate::dynamics::{ACTION, Action};
 use crate::error::ConfigError;
-use crate::mlp::{Block, LANES, Mlp, Zeroable, from_block, to_block};
+use crate::mlp::{Block, LANES, Mlp, from_block, to_block};
 use crate::norm::Normalizer;
 use crate::rng::{Rng, normal_pair};
+use crate::zeroable::Zeroable;
 
 /// What the policy sees. The first ten values are Reacher-v5's observation.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -77,77 +78,7 @@ impl ObservationKind {
     }
 }
 
-/// What a task gives the policy besides the state.
-#[derive(Clone, Copy, Debug)]
-pub struct Task<'a> {
-    /// Goal of the fingertip.
-    pub goal: Point,
-    /// Obstacles to keep clear of.
-    pub obstacles: &'a [Obstacle],
-}
-
-/// Actuator range; sampled actions are clipped into it.
-#[derive(Clone, Copy, Debug, PartialEq)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-#[repr(C)]
-pub struct ActionBounds {
-    low: Action,
-    high: Action,
-}
-
-impl ActionBounds {
-    /// Reacher's motors: `[-1, 1]²`.
-    pub const UNIT: Self = Self { low: [-1.0; ACTION], high: [1.0; ACTION] };
-
-    /// Checked: finite, `low < high` per component. A `const fn`, so an embedded
-    /// controller's range is checked at compile time.
-    pub const fn new(low: Action, high: Action) -> Result<Self, ConfigError> {
-        let mut i = 0;
-        while i < ACTION {
-            #[allow(clippy::indexing_slicing)] // i < ACTION: the loop bound is the arrays' length.
-            let (l, h) = (low[i], high[i]);
-            if !(l.is_finite() && h.is_finite() && l < h) {
-                return Err(ConfigError::ActionBounds);
-            }
-            i += 1;
-        }
-        Ok(Self { low, high })
-    }
-    /// Lower bounds.
-    pub fn low(&self) -> Action {
-        self.low
-    }
-    /// Upper bounds.
-    pub fn high(&self) -> Action {
-        self.high
-    }
-    /// Clip into the range; a NaN component becomes the midpoint's side-free 0-clamped value
-    /// (the range's lower bound), so the result is always finite and in range.
-    #[inline]
-    pub fn clip(&self, a: Action) -> Action {
-        core::array::from_fn(|i| {
-            let (lo, hi) =
-                (self.low.get(i).copied().unwrap_or(-1.0), self.high.get(i).copied().unwrap_or(1.0));
-            let x = a.get(i).copied().unwrap_or(lo);
-            if x >= hi {
-                hi
-            } else if x > lo {
-                x
-            } else {
-                lo // also NaN
-            }
-        })
-    }
-    /// Uniform sample from the range (π_RAND).
-    #[inline]
-    pub fn sample_uniform<R: Rng + ?Sized>(&self, rng: &mut R) -> Action {
-        core::array::from_fn(|i| {
-            let (lo, hi) =
-                (self.low.get(i).copied().unwrap_or(-1.0), self.high.get(i).copied().unwrap_or(1.0));
-            crate::rng::uniform(rng, lo, hi)
-        })
-    }
-}
+pub use crate::arm::{ActionBounds, Task};
 
 /// π_φ: mean network over `O` observation values with hidden sizes `P1`, `P2`.
 #[derive(Clone, Debug, PartialEq)]

@@ -400,7 +400,7 @@ impl<'a> SafetyFilter<'a> {
     /// Applied every step with the brake as the alternative, it keeps an arm that starts
     /// clear and at rest clear forever: the brake from any state the previous check
     /// admitted stays inside the box that check certified.
-    pub fn admits(&self, s: &ArmState, a: &crate::dynamics::Action, checks: &mut u32) -> bool {
+    pub fn admits(&self, s: &ArmState, a: &crate::arm::Action, checks: &mut u32) -> bool {
         let Some(p) = self.plant else { return false };
         if !(s.is_finite() && a[0].is_finite() && a[1].is_finite()) {
             return false;

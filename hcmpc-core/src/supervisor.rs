@@ -69,15 +69,16 @@
 //! to close that gap. A stated sensing error ([`SensingError`]: on the joint angles, and on
 //! obstacle positions) widens the layer by what it can hide.
 
+use crate::arm::Action;
+use crate::arm::{ActionBounds, Task};
 use crate::arm::{ArmGeometry, ArmState};
 use crate::controller::Controller;
-use crate::dynamics::{Action, Model};
+use crate::dynamics::Model;
 use crate::error::{ConfigError, StepError};
 use crate::planner::{
     Chosen, LAZY_CHUNK, Rollouts, Run, SafeSampler, SafeSamplerConfig, SafeShooting, SafeShootingConfig,
     Status, Telemetry, TrajectoryCost, brake,
 };
-use crate::policy::{ActionBounds, Task};
 use crate::rng::Rng;
 use crate::safety::{BoundaryLayer, SafetyFilter, StopBox, angle_diff, stop_box};
 

@@ -29,19 +29,13 @@
 //! derivative of the exact tanh at the point (the approximation's own derivative differs by
 //! about 1e-6; the finite-difference tests bound it).
 
-use hcmpc_core::mlp::{Activation, Dense, Mlp, Zeroable, tanh};
+use hcmpc_core::mlp::{Activation, Dense, Mlp, tanh};
 use rand_core::Rng;
 
-/// A heap value with all bytes zero (the core's large types are [`Zeroable`]; building them
-/// on the stack first would overflow 2 MiB test stacks for the thesis sizes).
-pub fn boxed_zeroed<T: Zeroable>() -> Box<T> {
-    let mut b = Box::<T>::new_uninit();
-    // SAFETY: `T: Zeroable` says the all-zero bit pattern is a valid `T`.
-    unsafe {
-        core::ptr::write_bytes(b.as_mut_ptr(), 0, 1);
-        b.assume_init()
-    }
-}
+/// A heap value with all bytes zero: the core's one helper (its large types are
+/// `Zeroable`; building them on the stack first would overflow 2 MiB test stacks for the
+/// thesis sizes).
+pub use hcmpc_core::zeroable::boxed as boxed_zeroed;
 
 #[inline(always)]
 fn relu(x: f32) -> f32 {

@@ -19,15 +19,7 @@ use hcmpc_train::task::{self, sweep};
 /// policy, geometry and actuator range matter.
 pub type PolicyOnly = Controller<13, 1, 1, 16, 16>;
 
-/// Heap-allocated zeroed value (large `Zeroable` types would blow test stacks).
-pub fn boxed<T: hcmpc_core::mlp::Zeroable>() -> Box<T> {
-    let mut b = Box::<T>::new_uninit();
-    // SAFETY: T: Zeroable says the all-zero bit pattern is a valid T.
-    unsafe {
-        core::ptr::write_bytes(b.as_mut_ptr(), 0, 1);
-        b.assume_init()
-    }
-}
+pub use hcmpc_core::zeroable::boxed;
 
 /// The kinds of policy the loops run.
 #[derive(Clone, Copy, Debug)]

@@ -16,15 +16,7 @@ pub const GAIN: f32 = 40.0;
 
 pub type TestController = Controller<13, 8, 8, 16, 16>;
 
-/// Heap-allocated zeroed value (the types are `Zeroable`; large ones would blow test stacks).
-pub fn boxed<T: hcmpc_core::mlp::Zeroable>() -> Box<T> {
-    let mut b = Box::<T>::new_uninit();
-    // SAFETY: T: Zeroable says the all-zero bit pattern is a valid T.
-    unsafe {
-        core::ptr::write_bytes(b.as_mut_ptr(), 0, 1);
-        b.assume_init()
-    }
-}
+pub use hcmpc_core::zeroable::boxed;
 
 /// Δq = dt·q̇ + ½dt²·G·a, Δq̇ = dt·(G·a − q̇): a damped double integrator written as a
 /// network with identity activations (features [c1 s1 c2 s2 qd1 qd2 a1 a2] -> Δ).
