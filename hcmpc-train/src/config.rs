@@ -45,7 +45,7 @@ impl Profile {
     }
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Scenario {
     Fixed,
@@ -97,6 +97,19 @@ pub struct Config {
     /// evaluation) on a mismatched arm. The controller's stated knowledge (geometry, plant
     /// bounds) stays that of the nominal arm.
     pub plant: PlantScale,
+    pub safety: SafetySection,
+}
+
+/// What the safety machinery is told of the arm: the core's plant bounds of the nominal
+/// Reacher-v5 arm ([`crate::deploy::plant_bounds`]) with this stated uncertainty.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetySection {
+    /// u: the real arm's torque-to-inertia ratio, damping and Coriolis coefficient are
+    /// within a factor 1 ± u of the nominal ones (0.25 covers gear or armature 20 % off).
+    pub uncertainty: f64,
+    /// Speed up to which the plant bounds hold, rad/s; a faster arm is outside them.
+    pub v_max: f64,
 }
 
 /// Factors on the simulated arm's physical parameters (1.0: Reacher-v5). The same keys are
@@ -452,6 +465,7 @@ impl Config {
                 violation_cost: 20.0,
             },
             plant: PlantScale::NOMINAL,
+            safety: SafetySection { uncertainty: 0.25, v_max: 100.0 },
         };
         match p {
             Profile::Embedded => embedded,
@@ -539,6 +553,8 @@ impl Config {
         }
         range("threads", self.threads, 1, 64)?;
         self.plant.check()?;
+        unit("safety.uncertainty", self.safety.uncertainty, true)?;
+        positive("safety.v_max", self.safety.v_max)?;
         range("task.episode_len", self.task.episode_len, 1, 10_000)?;
         if !DYNAMICS_SHAPES.contains(&self.dynamics.hidden) {
             bail!(
@@ -791,6 +807,8 @@ mod tests {
             ("[plant]\ndamping = nan", "key `plant.damping` must be a finite factor > 0, got NaN"),
             ("[plant]\narmature = inf", "key `plant.armature` must be a finite factor > 0, got inf"),
             ("[plant]\ninertia = 1.1", "unknown key `plant.inertia`"),
+            ("[safety]\nuncertainty = 1.0", "key `safety.uncertainty` must be in [0, 1)"),
+            ("[safety]\nv_max = 0", "key `safety.v_max` must be finite and > 0"),
             ("[stage3]\nfailure_cost_weight = -1", "key `stage3.failure_cost_weight`"),
             ("[stage3]\nviolation_cost = inf", "key `stage3.violation_cost`"),
             ("[stage3]\ndelta_per_step = true", "needs `stage3.delta_calibration`"),

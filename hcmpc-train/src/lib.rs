@@ -8,7 +8,9 @@
 pub mod bridge;
 pub mod config;
 pub mod data;
+pub mod deploy;
 pub mod episodes;
+pub mod evaluate;
 pub mod experiment;
 pub mod export;
 pub mod fit;

@@ -5,7 +5,9 @@
 //! end, pale arms = every few steps in between, blue line = fingertip path, green disc =
 //! goal inside its proximity-bonus circle, red disc = obstacle, orange ring = its δ layer,
 //! red arm and cross = the worst pose of a step that penetrated an obstacle, orange cross =
-//! the worst fingertip of a step that only entered the δ layer.
+//! the worst fingertip of a step that only entered the δ layer; with a controller's modes,
+//! a purple square marks the fingertip after a step the backup plan drove and a black
+//! diamond after a brake step.
 
 use crate::sim::ArmState;
 use crate::task::{ArmGeometry, Safety, Scenario};
@@ -25,6 +27,19 @@ pub struct Picture<'a> {
     pub states: &'a [ArmState],
     /// Per step (`states.len() - 1` entries): its safety and the worst configuration in it.
     pub steps: &'a [(Safety, [f64; 2])],
+    /// Per step, which of the controller's modes chose its action (empty: not marked).
+    pub marks: &'a [Mark],
+}
+
+/// Which of a controller's modes chose a step's action.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mark {
+    /// A new (certified) plan, or a policy acting alone.
+    Plan,
+    /// The last certified plan's remainder (the backup).
+    Backup,
+    /// The brake.
+    Brake,
 }
 
 /// Picture size in pixels (square).
@@ -40,6 +55,7 @@ const PATH: RGBColor = RGBColor(30, 90, 210);
 const START: RGBColor = RGBColor(130, 130, 130);
 const END: RGBColor = RGBColor(20, 45, 120);
 const BOUNDARY: RGBColor = RGBColor(240, 140, 0);
+const BACKUP: RGBColor = RGBColor(130, 40, 170);
 
 fn circle(c: (f64, f64), r: f64) -> Vec<(f64, f64)> {
     (0..72)
@@ -136,6 +152,22 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, p: &Picture) -> DrawR
     area.draw(&PathElement::new(tips.clone(), PATH.stroke_width(2)))?;
     for &t in &tips {
         area.draw(&Circle::new(t, 2, PATH.filled()))?;
+    }
+    // The fingertip after each step, marked by the mode that chose the step's action.
+    for (t, m) in tips.iter().skip(1).zip(p.marks) {
+        let (x, y) = (t.0, t.1);
+        let s = 0.004;
+        match m {
+            Mark::Plan => {}
+            Mark::Backup => {
+                let sq = vec![(x - s, y - s), (x + s, y - s), (x + s, y + s), (x - s, y + s), (x - s, y - s)];
+                area.draw(&PathElement::new(sq, BACKUP.stroke_width(2)))?;
+            }
+            Mark::Brake => {
+                let d = vec![(x, y - s), (x + s, y), (x, y + s), (x - s, y), (x, y - s)];
+                area.draw(&Polygon::new(d.clone(), BLACK.mix(0.7).filled()))?;
+            }
+        }
     }
     for (safety, q) in p.steps {
         if safety.boundary_violation {

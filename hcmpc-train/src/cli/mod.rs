@@ -1,5 +1,6 @@
 //! Command line: one module per subcommand.
 
+mod evaluate;
 mod experiment;
 mod output;
 mod parse;
@@ -47,6 +48,9 @@ enum Command {
     Experiment(experiment::Args),
     /// Aggregate the trials of an experiment on disk (after `experiment NAME --trial I` runs).
     Merge(experiment::Args),
+    /// Closed-loop episodes of a trained run's controllers, no learning, on the nominal or a
+    /// mismatched arm (`--plant`): a table, `evaluation/<label>.csv` and `.json`.
+    Evaluate(evaluate::Args),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<std::process::ExitCode> {
@@ -63,5 +67,6 @@ pub fn run(cli: Cli) -> anyhow::Result<std::process::ExitCode> {
         Command::Baseline(a) => train::baseline(a),
         Command::Experiment(a) => ok(experiment::run(a)),
         Command::Merge(a) => ok(experiment::merge(a)),
+        Command::Evaluate(a) => ok(evaluate::run(a)),
     }
 }

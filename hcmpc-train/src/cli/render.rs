@@ -136,6 +136,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         prox_radius: cfg.reward.prox_radius,
         states: &states,
         steps: &steps,
+        marks: &[],
     };
     let svg = if formats.iter().any(|f| matches!(f, Format::Svg)) {
         Some(render::svg(&pic).map_err(|e| anyhow!("drawing SVG: {e}"))?)

@@ -69,7 +69,7 @@ fn iterate<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
 }
 
 /// `template` with `st`'s μ_φ, checked, as the core's blob.
-fn export_policy<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+pub fn export_policy<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     template: &Controller<13, H1, H2, P1, P2>,
     st: &State,
 ) -> anyhow::Result<(Box<Controller<13, H1, H2, P1, P2>>, Vec<u8>)> {

@@ -1,0 +1,92 @@
+//! `hcmpc-train evaluate --run DIR`: closed-loop episodes of a trained run's controllers,
+//! no learning ([`hcmpc_train::evaluate`]).
+
+use super::parse;
+use hcmpc_train::config::{PlantScale, Scenario};
+use hcmpc_train::evaluate::{self, Options, Which};
+use hcmpc_train::pipeline;
+use hcmpc_train::run::RunDir;
+use std::path::PathBuf;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The run directory (its config.toml and checkpoints).
+    #[arg(long)]
+    run: PathBuf,
+    /// hcmpc (stage 3's final controller, deployed mode), imitation (stage 2's policy,
+    /// unfiltered and filtered), safe-mpc (stage 1's model, safe MPC); repeatable or
+    /// comma-separated.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "hcmpc")]
+    controller: Vec<Which>,
+    /// The evaluation arm: factors on Reacher-v5's parameters, e.g.
+    /// `mass=1.2,damping=0.8,gear=0.8,armature=1.2,l2=1.05` [default: the arm the run
+    /// trained on]. The controller keeps its trained model and is told the nominal arm.
+    #[arg(long)]
+    plant: Option<String>,
+    /// Episodes per controller.
+    #[arg(long, default_value_t = 100)]
+    episodes: usize,
+    /// Scenario [default: the run's].
+    #[arg(long, value_enum)]
+    scenario: Option<Scenario>,
+    /// Safe MPC's K, random sequences per step [default: stage1.mpc.candidates].
+    #[arg(long)]
+    candidates: Option<usize>,
+    /// Candidates per step at most, a multiple of 32 [default: K rounded up to 32].
+    #[arg(long)]
+    budget: Option<u32>,
+    /// The deployment Σ, `s` or `s1,s2` [default: policy.std].
+    #[arg(long)]
+    std: Option<String>,
+    /// Draw the first N episodes, and every episode with a violation or a fallback step,
+    /// as `evaluation/<label>_epNNN.png`.
+    #[arg(long, default_value_t = 0)]
+    render: usize,
+    /// File stem of the outputs [default: `<controller>_<plant>_<scenario>`].
+    #[arg(long)]
+    label: Option<String>,
+    /// Print the summary as one JSON object per controller (no table).
+    #[arg(long)]
+    json: bool,
+    /// No table.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    // Every argument is checked before the run is opened or anything is written.
+    let plant = a.plant.as_deref().map(|l| PlantScale::parse(l, "--plant")).transpose()?;
+    let std = match a.std.as_deref() {
+        None => None,
+        Some(s) if !s.contains(',') => {
+            let [v] = parse::numbers::<1>(s, "--std")?;
+            Some([v, v])
+        }
+        Some(s) => Some(parse::numbers::<2>(s, "--std (s1,s2)")?),
+    };
+    let dir = RunDir::new(&a.run);
+    let cfg = pipeline::existing(&dir)?;
+    let opts = Options {
+        controllers: a.controller,
+        plant,
+        episodes: a.episodes,
+        scenario: a.scenario,
+        candidates: a.candidates,
+        budget: a.budget,
+        std,
+        render: a.render,
+        label: a.label,
+    };
+    let summaries = evaluate::run(&dir, &cfg, &opts)?;
+    if a.json {
+        for s in &summaries {
+            println!("{}", s.json());
+        }
+    } else if !a.quiet {
+        print!("{}", evaluate::table(&summaries));
+        for s in &summaries {
+            println!("{}: {}/evaluation/{}.csv, .json", s.controller, dir.root.display(), s.label);
+        }
+    }
+    Ok(())
+}

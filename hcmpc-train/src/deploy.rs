@@ -1,0 +1,121 @@
+//! The core's deployed mode (`hcmpc_core::supervisor`, the mode the firmware ships) as the
+//! trainer sets it up: the plant bounds of the nominal arm (what the controller is told,
+//! whatever arm it runs on), a [`Supervisor`] for a controller's policy or for safe MPC, and
+//! what each step's mode means for the accounting. The decisions are the core's; this module
+//! only chooses their settings.
+
+use crate::config::{Config, MAX_HORIZON};
+use crate::render::Mark;
+use anyhow::anyhow;
+use hcmpc_core::arm::ArmGeometry;
+use hcmpc_core::planner::{Evaluation, LAZY_CHUNK, SafeSamplerConfig};
+use hcmpc_core::plant::PlantBounds;
+use hcmpc_core::policy::PolicyStd;
+use hcmpc_core::safety::{BoundaryLayer, SweepConfig};
+use hcmpc_core::supervisor::{DeployConfig, Mode, MonitorConfig, SensingError, Supervisor};
+
+/// The deployed controller with room for every configurable horizon.
+pub type Deployed = Supervisor<MAX_HORIZON>;
+
+/// The plant bounds the controller is given: Reacher-v5's nominal arm (never the `[plant]`
+/// scaling, which the controller does not know), trusted to within `safety.uncertainty` at
+/// speeds up to `safety.v_max`.
+pub fn plant_bounds(cfg: &Config) -> anyhow::Result<PlantBounds> {
+    let s = &cfg.safety;
+    crate::bridge::plant_bounds(&crate::sim::ArmParams::reacher_v5(), s.uncertainty as f32, s.v_max as f32)
+        .map_err(|e| anyhow!("plant bounds (keys `safety.uncertainty`, `safety.v_max`): {e:?}"))
+}
+
+/// The smallest candidate budget that pays for `k` candidates: `k` rounded up to a multiple
+/// of the core's lazy chunk.
+pub fn budget_for(k: usize) -> u32 {
+    (k.max(1).div_ceil(LAZY_CHUNK) * LAZY_CHUNK) as u32
+}
+
+/// Settings of one deployed controller.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Settings {
+    /// K: candidates of a round (policy samples, or safe MPC's random sequences).
+    pub candidates: usize,
+    /// H.
+    pub horizon: usize,
+    /// δ (one value, or one per horizon step), m.
+    pub layer: Vec<f64>,
+    /// The deployment Σ (the policy's samples around its mean; unused by safe MPC).
+    pub std: [f64; 2],
+    /// Candidates per step at most (a multiple of the lazy chunk, ≥ K for safe MPC).
+    pub budget: u32,
+    /// Gain of the brake.
+    pub brake_gain: f64,
+}
+
+impl Settings {
+    /// Deployed HCMPC (or a filtered policy) as stage 3 was configured: K, H, δ as trained,
+    /// Σ of the configuration, a budget of one round of K.
+    pub fn policy(cfg: &Config, layer: Vec<f64>) -> Self {
+        let s3 = &cfg.stage3;
+        Self {
+            candidates: s3.candidates,
+            horizon: s3.horizon,
+            layer,
+            std: cfg.policy.std,
+            budget: budget_for(s3.candidates),
+            brake_gain: s3.brake_gain,
+        }
+    }
+
+    /// Safe MPC on stage 1's model with `k` candidates over stage 1's horizon, δ of
+    /// `stage3.delta`.
+    pub fn safe_mpc(cfg: &Config, k: usize) -> Self {
+        Self {
+            candidates: k,
+            horizon: cfg.stage1.mpc.horizon,
+            layer: vec![cfg.stage3.delta],
+            std: cfg.policy.std,
+            budget: budget_for(k),
+            brake_gain: cfg.stage1.mpc.brake_gain,
+        }
+    }
+}
+
+/// A deployed controller for the nominal arm of `cfg` (reset: no plan yet).
+pub fn supervisor(cfg: &Config, s: &Settings, geometry: ArmGeometry) -> anyhow::Result<Deployed> {
+    let layer = BoundaryLayer::per_step(&s.layer.iter().map(|d| *d as f32).collect::<Vec<_>>())
+        .map_err(|e| anyhow!("boundary layer {:?}: {e:?}", s.layer))?;
+    let std = PolicyStd::new(s.std.map(|v| v as f32)).map_err(|e| anyhow!("Σ = {:?}: {e:?}", s.std))?;
+    let config = DeployConfig {
+        sampler: SafeSamplerConfig {
+            candidates: s.candidates,
+            horizon: s.horizon,
+            resample_rounds: 0,
+            layer,
+            sweep: SweepConfig::DEFAULT,
+            std,
+            rho: 0.0,
+            brake_gain: s.brake_gain as f32,
+            evaluation: Evaluation::Lazy,
+            plant: Some(plant_bounds(cfg)?),
+        },
+        budget: s.budget,
+        monitor: MonitorConfig::REACHER,
+        sensing: SensingError::NONE,
+    };
+    Supervisor::new(config, geometry).map_err(|e| {
+        anyhow!(
+            "deployed mode refused (K {}, H {}, budget {}, brake gain {}): {e:?}",
+            s.candidates,
+            s.horizon,
+            s.budget,
+            s.brake_gain
+        )
+    })
+}
+
+/// What a step's mode was, for the accounting and the pictures.
+pub fn mark(mode: &Mode) -> Mark {
+    match mode {
+        Mode::NewPlan(_) => Mark::Plan,
+        Mode::Backup { .. } => Mark::Backup,
+        Mode::Brake => Mark::Brake,
+    }
+}

@@ -1,0 +1,734 @@
+//! `hcmpc-train evaluate --run DIR`: closed-loop episodes of a trained run's controllers,
+//! no learning, on seeds disjoint from every episode the run trained on, on the nominal arm
+//! or a mismatched one (`--plant`), the controller keeping its trained model.
+//!
+//! Controllers:
+//! * `hcmpc`: stage 3's final controller (f_θ*, π_TRPO) in the deployed mode the firmware
+//!   ships (`Supervisor::step`: mean first, lazy, a candidate budget, the certified backup
+//!   plan, the monitor), K, H and δ as stage 3 was configured, the deployment Σ of the
+//!   configuration or `--std`;
+//! * `imitation`: stage 2's policy μ_φ* twice, acting alone (`imitation`) and in the same
+//!   deployed mode (`imitation-filtered`);
+//! * `safe-mpc`: stage 1's model f_θ* with safe MPC in the deployed mode
+//!   (`Supervisor::step_shooting`: the cheapest certified of K uniform random sequences, K
+//!   from `--candidates`, stage 1's H).
+//!
+//! The safety machinery is told the **nominal** arm (its geometry, the plant bounds of
+//! `[safety]`), whatever arm runs. **The fallback is physical**: whatever the controller
+//! returns (a new plan, the backup, the brake) drives the simulated arm; nothing is frozen or
+//! reset within an episode, and every step is counted by the simulator's ground truth (the
+//! continuous in-step sweep of the real arm against δ and against 0).
+//!
+//! Output under `<run>/evaluation/`: `<label>.csv` (one row per episode, [`COLUMNS`]),
+//! `<label>.json` (the summary, as `--json` prints it), `<label>_epNNN.png` with `--render`.
+//! Everything is written after every episode ran, whole or not at all.
+
+use crate::bridge::{controller_geometry, core_state, core_world};
+use crate::config::{Config, MAX_CANDIDATES, PlantScale, Scenario};
+use crate::deploy::{self, Settings};
+use crate::episodes::{Workspace, derive, par_map};
+use crate::nn::boxed_zeroed;
+use crate::render::{self, Mark, Picture};
+use crate::run::{Ctx, RunDir, write_atomic};
+use crate::sim::ArmState as SimState;
+use crate::task::{ReachEnv, Safety, Scenario as World, TaskConfig, sweep};
+use crate::{export, stage1, stage2, stage3};
+use anyhow::{Context, anyhow, bail};
+use hcmpc_core::arm::ArmState;
+use hcmpc_core::dynamics::Action;
+use hcmpc_core::planner::{LAZY_CHUNK, ReacherCost};
+use hcmpc_core::policy::{ActionBounds, Task};
+use hcmpc_core::rng::{ControlRng, SeedableRng};
+use std::collections::HashSet;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+/// What `--controller` names.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Which {
+    /// Stage 3's final controller in the deployed mode.
+    Hcmpc,
+    /// Stage 2's policy, unfiltered and filtered.
+    Imitation,
+    /// Safe MPC on stage 1's model.
+    SafeMpc,
+}
+
+/// The settings of one evaluation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Options {
+    pub controllers: Vec<Which>,
+    /// The evaluation arm (`None`: the arm the run trained on).
+    pub plant: Option<PlantScale>,
+    pub episodes: usize,
+    /// `None`: the run's scenario.
+    pub scenario: Option<Scenario>,
+    /// Safe MPC's K (`None`: `stage1.mpc.candidates`).
+    pub candidates: Option<usize>,
+    /// Candidates per step at most (`None`: K rounded up to the lazy chunk).
+    pub budget: Option<u32>,
+    /// The deployment Σ (`None`: `policy.std`).
+    pub std: Option<[f64; 2]>,
+    /// Draw the first N episodes (and every one with a violation or a fallback step).
+    pub render: usize,
+    /// File stem of the outputs (`None`: `<controller>_<plant>_<scenario>`).
+    pub label: Option<String>,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Self {
+            controllers: vec![Which::Hcmpc],
+            plant: None,
+            episodes: 100,
+            scenario: None,
+            candidates: None,
+            budget: None,
+            std: None,
+            render: 0,
+            label: None,
+        }
+    }
+}
+
+/// Columns of `evaluation/<label>.csv`.
+pub const COLUMNS: [&str; 14] = [
+    "episode",
+    "env_seed",
+    "return",
+    "final_distance_m",
+    "success",
+    "actual_violations",
+    "boundary_violations",
+    "new_plan_steps",
+    "backup_steps",
+    "brake_steps",
+    "uncertified_steps",
+    "degraded_steps",
+    "min_clearance_m",
+    "us_per_step",
+];
+
+/// One evaluated episode.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Row {
+    pub episode: usize,
+    pub env_seed: u64,
+    pub ret: f64,
+    pub final_distance: f64,
+    /// Final fingertip distance < 2 cm and no actual violation.
+    pub success: bool,
+    /// Steps whose swept clearance was < 0 (the arm touched the obstacle).
+    pub violations: usize,
+    /// Steps whose swept clearance was < δ.
+    pub boundary: usize,
+    pub new_plan: usize,
+    /// Steps the backup plan drove.
+    pub backup: usize,
+    /// Steps the brake drove (no certified plan held).
+    pub brake: usize,
+    /// Backup steps whose re-check failed, plus brake steps.
+    pub uncertified: usize,
+    /// Steps the monitor marked degraded.
+    pub degraded: usize,
+    pub min_clearance: f64,
+    /// Mean wall time of the controller's decision, µs.
+    pub us_per_step: f64,
+}
+
+impl Row {
+    fn values(&self) -> Vec<f64> {
+        vec![
+            self.episode as f64,
+            self.env_seed as f64,
+            self.ret,
+            self.final_distance,
+            self.success as u8 as f64,
+            self.violations as f64,
+            self.boundary as f64,
+            self.new_plan as f64,
+            self.backup as f64,
+            self.brake as f64,
+            self.uncertified as f64,
+            self.degraded as f64,
+            self.min_clearance,
+            self.us_per_step,
+        ]
+    }
+}
+
+/// The summary of one controller on one arm.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Summary {
+    /// `hcmpc`, `imitation`, `imitation-filtered`, `safe-mpc`.
+    pub controller: String,
+    /// The evaluation arm as a `--plant` list (`nominal`).
+    pub plant: String,
+    pub scenario: String,
+    pub episodes: usize,
+    pub return_mean: f64,
+    pub return_std: f64,
+    pub success_rate: f64,
+    pub final_distance_mm_mean: f64,
+    pub actual_violations: usize,
+    pub boundary_violations: usize,
+    pub backup_steps: usize,
+    pub brake_steps: usize,
+    pub min_clearance_mm: f64,
+    pub us_per_step: f64,
+    /// File stem of this controller's outputs.
+    pub label: String,
+}
+
+impl Summary {
+    fn of(controller: &str, plant: &PlantScale, scenario: Scenario, label: &str, rows: &[Row]) -> Self {
+        let n = rows.len().max(1) as f64;
+        let mean = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).sum::<f64>() / n;
+        let ret = mean(&|r| r.ret);
+        let var = mean(&|r| (r.ret - ret).powi(2));
+        Self {
+            controller: controller.to_string(),
+            plant: plant.list(),
+            scenario: scenario_name(scenario).to_string(),
+            episodes: rows.len(),
+            return_mean: ret,
+            return_std: var.sqrt(),
+            success_rate: mean(&|r| r.success as u8 as f64),
+            final_distance_mm_mean: 1e3 * mean(&|r| r.final_distance),
+            actual_violations: rows.iter().map(|r| r.violations).sum(),
+            boundary_violations: rows.iter().map(|r| r.boundary).sum(),
+            backup_steps: rows.iter().map(|r| r.backup).sum(),
+            brake_steps: rows.iter().map(|r| r.brake).sum(),
+            min_clearance_mm: 1e3 * rows.iter().map(|r| r.min_clearance).fold(f64::INFINITY, f64::min),
+            us_per_step: mean(&|r| r.us_per_step),
+            label: label.to_string(),
+        }
+    }
+
+    /// One JSON object (the fields of `--json`; a non-finite number is `null`).
+    pub fn json(&self) -> String {
+        let num = |v: f64| if v.is_finite() { format!("{v}") } else { "null".into() };
+        let text = |s: &str| format!("\"{}\"", s.replace('\\', "\\\\").replace('"', "\\\""));
+        let fields: [(&str, String); 15] = [
+            ("controller", text(&self.controller)),
+            ("plant", text(&self.plant)),
+            ("scenario", text(&self.scenario)),
+            ("episodes", self.episodes.to_string()),
+            ("return_mean", num(self.return_mean)),
+            ("return_std", num(self.return_std)),
+            ("success_rate", num(self.success_rate)),
+            ("final_distance_mm_mean", num(self.final_distance_mm_mean)),
+            ("actual_violations", self.actual_violations.to_string()),
+            ("boundary_violations", self.boundary_violations.to_string()),
+            ("backup_steps", self.backup_steps.to_string()),
+            ("brake_steps", self.brake_steps.to_string()),
+            ("min_clearance_mm", num(self.min_clearance_mm)),
+            ("us_per_step", num(self.us_per_step)),
+            ("label", text(&self.label)),
+        ];
+        let body: Vec<String> = fields.iter().map(|(k, v)| format!("\"{k}\": {v}")).collect();
+        format!("{{{}}}", body.join(", "))
+    }
+}
+
+fn scenario_name(s: Scenario) -> &'static str {
+    match s {
+        Scenario::Fixed => "fixed",
+        Scenario::Random => "random",
+    }
+}
+
+/// The table `evaluate` prints.
+pub fn table(summaries: &[Summary]) -> String {
+    let mut t = String::from(
+        "| controller | plant | episodes | return | success | final dist [mm] | actual viol. | boundary viol. | backup steps | brake steps | min clearance [mm] | µs/step |\n\
+         |---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for s in summaries {
+        let _ = writeln!(
+            t,
+            "| {} | {} | {} | {:.3} ± {:.3} | {:.2} | {:.1} | {} | {} | {} | {} | {:.2} | {:.0} |",
+            s.controller,
+            s.plant,
+            s.episodes,
+            s.return_mean,
+            s.return_std,
+            s.success_rate,
+            s.final_distance_mm_mean,
+            s.actual_violations,
+            s.boundary_violations,
+            s.backup_steps,
+            s.brake_steps,
+            s.min_clearance_mm,
+            s.us_per_step
+        );
+    }
+    t
+}
+
+/// Every env seed the run's pipeline draws a scenario from (for the default episode
+/// counts of its configuration): the evaluation's seeds avoid them.
+pub fn training_env_seeds(cfg: &Config) -> HashSet<u64> {
+    let mut s = HashSet::new();
+    let seed = cfg.seed;
+    let (s1, s2, s3) = (&cfg.stage1, &cfg.stage2, &cfg.stage3);
+    for r in 0..s1.rand_rollouts as u64 {
+        s.insert(derive(seed, "rand-env", r, 0));
+    }
+    for it in 1..=s1.maxiter as u64 {
+        for e in 0..s1.episodes_per_iter as u64 {
+            s.insert(derive(seed, "s1-env", it, e));
+        }
+    }
+    for e in 0..s2.expert_trajectories as u64 {
+        s.insert(derive(seed, "s2-env", 0, e));
+    }
+    for round in 0..=s2.dagger_iterations as u64 {
+        for e in 0..s2.dagger_episodes.max(1) as u64 {
+            s.insert(derive(seed, "dagger-env", round, e));
+            s.insert(derive(seed, "s2-pol-env", round, e));
+        }
+    }
+    for e in 0..s2.eval_episodes as u64 {
+        s.insert(derive(seed, "eval-env", 0, e));
+    }
+    // The baseline runs four times stage 3's iterations by default.
+    for it in 0..4 * s3.iterations as u64 {
+        for e in 0..s3.episodes_per_iter as u64 {
+            s.insert(derive(seed, "s3-env", it, e));
+        }
+    }
+    s
+}
+
+/// The evaluation's env seeds: a stream of its own, skipping any seed of
+/// [`training_env_seeds`].
+pub fn evaluation_seeds(cfg: &Config, n: usize) -> Vec<u64> {
+    let train = training_env_seeds(cfg);
+    (0u64..).map(|i| derive(cfg.seed, "evaluate-env", i, 0)).filter(|s| !train.contains(s)).take(n).collect()
+}
+
+/// An episode as played, for the row and the picture.
+struct Played {
+    row: Row,
+    world: World,
+    states: Vec<SimState>,
+    actions: Vec<[f64; 2]>,
+    marks: Vec<Mark>,
+}
+
+/// What the controller of one step returned.
+struct Decision {
+    action: Action,
+    mark: Mark,
+    certified: bool,
+    degraded: bool,
+}
+
+/// One closed-loop episode: `act` decides every step from the measured state; its action is
+/// applied to the simulated arm whatever mode chose it.
+fn play(
+    task: &TaskConfig,
+    env_seed: u64,
+    episode: usize,
+    mut act: impl FnMut(&ArmState, &Task<'_>) -> anyhow::Result<Decision>,
+) -> anyhow::Result<Played> {
+    let mut env = ReachEnv::new(task.clone()).map_err(|e| anyhow!("evaluation task: {e}"))?;
+    env.reset(env_seed);
+    let (goal, obstacles) = core_world(&env).map_err(|e| anyhow!("scenario: {e}"))?;
+    let t = Task { goal, obstacles: &obstacles };
+    let mut row = Row { episode, env_seed, min_clearance: f64::INFINITY, ..Row::default() };
+    let mut states = vec![*env.state()];
+    let (mut actions, mut marks) = (Vec::new(), Vec::new());
+    let mut micros = 0.0;
+    while !env.is_done() {
+        let s = core_state(&env);
+        let t0 = std::time::Instant::now();
+        let d = act(&s, &t)?;
+        micros += t0.elapsed().as_secs_f64() * 1e6;
+        let a = ActionBounds::UNIT.clip(d.action);
+        let a = [a[0] as f64, a[1] as f64];
+        let st = env.step(a);
+        row.ret += st.reward;
+        row.violations += st.safety.violation as usize;
+        row.boundary += st.safety.boundary_violation as usize;
+        row.min_clearance = row.min_clearance.min(st.safety.min_clearance);
+        match d.mark {
+            Mark::Plan => row.new_plan += 1,
+            Mark::Backup => row.backup += 1,
+            Mark::Brake => row.brake += 1,
+        }
+        row.uncertified += !d.certified as usize;
+        row.degraded += d.degraded as usize;
+        states.push(*env.state());
+        actions.push(a);
+        marks.push(d.mark);
+    }
+    row.final_distance = env.distance();
+    row.success = row.final_distance < 0.02 && row.violations == 0;
+    row.us_per_step = micros / actions.len().max(1) as f64;
+    Ok(Played { row, world: env.scenario().clone(), states, actions, marks })
+}
+
+/// Runs the evaluation on the run in `dir` (configuration `cfg`): checks that every
+/// controller asked for exists before anything runs, then writes the outputs whole.
+pub fn run(dir: &RunDir, cfg: &Config, opts: &Options) -> anyhow::Result<Vec<Summary>> {
+    if opts.episodes == 0 {
+        bail!("--episodes must be >= 1");
+    }
+    if opts.controllers.is_empty() {
+        bail!("--controller: name at least one of hcmpc, imitation, safe-mpc");
+    }
+    if let Some(k) = opts.candidates
+        && !(1..=MAX_CANDIDATES).contains(&k)
+    {
+        bail!("--candidates must be in 1..={MAX_CANDIDATES}, got {k}");
+    }
+    if let Some(b) = opts.budget
+        && (b == 0 || !b.is_multiple_of(LAZY_CHUNK as u32))
+    {
+        bail!("--budget must be a positive multiple of {LAZY_CHUNK}, got {b}");
+    }
+    if let Some(s) = opts.std
+        && !s.iter().all(|v| v.is_finite() && *v > 0.0)
+    {
+        bail!("--std must be finite and > 0, got {s:?}");
+    }
+    if let Some(l) = &opts.label
+        && (l.is_empty() || !l.chars().all(|c| c.is_ascii_alphanumeric() || "._-".contains(c)))
+    {
+        bail!("--label {l:?}: letters, digits, '.', '_' and '-' only");
+    }
+    macro_rules! policy {
+        ($h1:literal, $h2:literal) => {
+            match cfg.policy.hidden {
+                [16, 16] => sized::<$h1, $h2, 16, 16>(dir, cfg, opts),
+                [32, 32] => sized::<$h1, $h2, 32, 32>(dir, cfg, opts),
+                [64, 64] => sized::<$h1, $h2, 64, 64>(dir, cfg, opts),
+                p => bail!("key `policy.hidden` = {p:?} is not a compiled size"),
+            }
+        };
+    }
+    match cfg.dynamics.hidden {
+        [16, 16] => policy!(16, 16),
+        [64, 64] => policy!(64, 64),
+        [500, 500] => policy!(500, 500),
+        d => bail!("key `dynamics.hidden` = {d:?} is not a compiled size"),
+    }
+}
+
+/// A controller to evaluate, ready to build one deployed copy per episode.
+enum Agent<'a, const H1: usize, const H2: usize, const P1: usize, const P2: usize> {
+    Alone(&'a hcmpc_core::controller::Controller<13, H1, H2, P1, P2>),
+    Deployed(&'a hcmpc_core::controller::Controller<13, H1, H2, P1, P2>, Settings),
+    SafeMpc(&'a hcmpc_core::dynamics::LearnedDynamics<H1, H2>, Settings, f32),
+}
+
+fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    dir: &RunDir,
+    cfg: &Config,
+    opts: &Options,
+) -> anyhow::Result<Vec<Summary>> {
+    let root = dir.root.display().to_string();
+    let mut ctx = Ctx::new(cfg, dir);
+    ctx.verbose = false;
+    let wants = |w: Which| opts.controllers.contains(&w);
+    // What each controller needs, checked before anything runs.
+    let s1 = match stage1::load_latest(&ctx)? {
+        Some(s) if s.iter == cfg.stage1.maxiter => s,
+        Some(s) => bail!(
+            "{root}: stage 1 is incomplete ({} of {} iterations); run `hcmpc-train model --run {root}` first",
+            s.iter,
+            cfg.stage1.maxiter
+        ),
+        None => bail!("{root}: stage 1 has not run; run `hcmpc-train pipeline` first"),
+    };
+    let s2 = if wants(Which::Imitation) || wants(Which::Hcmpc) {
+        match stage2::load_latest(&ctx)? {
+            Some(s) if s.round == cfg.stage2.dagger_iterations && s.model_id == stage2::model_id(&s1) => {
+                Some(s)
+            }
+            _ => bail!(
+                "{root}: stage 2 is incomplete; `--controller {}` needs it: run `hcmpc-train imitate --run {root}` first",
+                if wants(Which::Hcmpc) { "hcmpc" } else { "imitation" }
+            ),
+        }
+    } else {
+        None
+    };
+    let s3 = if wants(Which::Hcmpc) {
+        match stage3::run::load_latest(dir)? {
+            Some(s) if s.iter == cfg.stage3.iterations => Some(s),
+            Some(s) => bail!(
+                "{root}: stage 3 is incomplete ({} of {} iterations); `--controller hcmpc` needs its final controller: run `hcmpc-train hcmpc --run {root}` first",
+                s.iter,
+                cfg.stage3.iterations
+            ),
+            None => bail!(
+                "{root}: stage 3 has not run; `--controller hcmpc` needs its final controller: run `hcmpc-train hcmpc --run {root}` first"
+            ),
+        }
+    } else {
+        None
+    };
+
+    // The evaluation arm and world; the controller side is told the nominal arm.
+    let mut ecfg = cfg.clone();
+    if let Some(p) = opts.plant {
+        ecfg.plant = p;
+    }
+    if let Some(s) = opts.scenario {
+        ecfg.task.scenario = s;
+    }
+    let task = crate::episodes::task_config(&ecfg);
+    let geometry = controller_geometry(&task);
+    let model = s1.model::<H1, H2>()?;
+    let imitation = match &s2 {
+        Some(s2) => Some(export::controller::<13, H1, H2, P1, P2>(cfg, &model, &*s2.policy::<P1, P2>()?)?),
+        None => None,
+    };
+    let final_ctl = match (&s3, &imitation) {
+        (Some(s3), Some(c)) => Some(stage3::run::export_policy(c, s3)?.0),
+        _ => None,
+    };
+    let tune = |mut s: Settings| {
+        if let Some(std) = opts.std {
+            s.std = std;
+        }
+        s.budget = opts.budget.unwrap_or(s.budget);
+        s
+    };
+    let mut agents: Vec<(&str, Agent<'_, H1, H2, P1, P2>)> = Vec::new();
+    for w in [Which::Hcmpc, Which::Imitation, Which::SafeMpc] {
+        if !wants(w) {
+            continue;
+        }
+        match w {
+            Which::Hcmpc => {
+                let layer = stage3::train::effective_layer(cfg, Some(&s1));
+                let c = final_ctl.as_deref().context("stage 3's controller")?;
+                agents.push(("hcmpc", Agent::Deployed(c, tune(Settings::policy(cfg, layer)))));
+            }
+            Which::Imitation => {
+                let c = imitation.as_deref().context("stage 2's controller")?;
+                agents.push(("imitation", Agent::Alone(c)));
+                let layer = vec![cfg.stage3.delta];
+                agents.push(("imitation-filtered", Agent::Deployed(c, tune(Settings::policy(cfg, layer)))));
+            }
+            Which::SafeMpc => {
+                let k = opts.candidates.unwrap_or(cfg.stage1.mpc.candidates);
+                let s = tune(Settings::safe_mpc(cfg, k));
+                if (s.budget as usize) < k {
+                    bail!("--budget {} is below safe MPC's K = {k}", s.budget);
+                }
+                agents.push(("safe-mpc", Agent::SafeMpc(&model, s, cfg.stage1.mpc.control_weight as f32)));
+            }
+        }
+    }
+    // Every deployed controller must be accepted by the core before anything runs.
+    for (name, a) in &agents {
+        if let Agent::Deployed(_, s) | Agent::SafeMpc(_, s, _) = a {
+            deploy::supervisor(cfg, s, geometry).with_context(|| format!("--controller {name}"))?;
+        }
+    }
+
+    let seeds = evaluation_seeds(cfg, opts.episodes);
+    let scenario = ecfg.task.scenario;
+    let plant = ecfg.plant;
+    let mut out = Vec::new();
+    let mut files: Vec<(PathBuf, Vec<u8>)> = Vec::new();
+    let mut pictures: Vec<(PathBuf, Played, f64)> = Vec::new();
+    for (name, agent) in &agents {
+        let label = match &opts.label {
+            Some(l) if agents.len() == 1 => l.clone(),
+            Some(l) => format!("{l}_{name}"),
+            None => format!("{name}_{}_{}", plant.label(), scenario_name(scenario)),
+        };
+        let delta = match agent {
+            Agent::Alone(_) => cfg.stage3.delta,
+            Agent::Deployed(_, s) | Agent::SafeMpc(_, s, _) => {
+                s.layer.first().copied().unwrap_or(cfg.stage3.delta)
+            }
+        };
+        let etask = TaskConfig { delta, ..task.clone() };
+        let played = par_map(seeds.len(), cfg.threads, |e| -> anyhow::Result<Played> {
+            let env_seed = seeds[e];
+            // A stream per controller and episode: the same whatever else is evaluated.
+            let mut rng =
+                ControlRng::seed_from_u64(derive(cfg.seed, &format!("evaluate-{name}"), e as u64, 0));
+            match agent {
+                Agent::Alone(c) => play(&etask, env_seed, e, |s, t| {
+                    let action = c.policy.mean_action(&c.geometry, s, t);
+                    Ok(Decision { action, mark: Mark::Plan, certified: true, degraded: false })
+                }),
+                Agent::Deployed(c, set) => {
+                    let mut sup = deploy::supervisor(cfg, set, geometry)?;
+                    let mut ws = boxed_zeroed::<Workspace>();
+                    play(&etask, env_seed, e, |s, t| {
+                        let d =
+                            sup.step(*c, s, t, &mut rng, &mut *ws).map_err(|e| anyhow!("{name}: {e:?}"))?;
+                        Ok(decision(&d))
+                    })
+                }
+                Agent::SafeMpc(m, set, w) => {
+                    let mut sup = deploy::supervisor(cfg, set, geometry)?;
+                    let mut ws = boxed_zeroed::<Workspace>();
+                    play(&etask, env_seed, e, |s, t| {
+                        let cost =
+                            ReacherCost::new(geometry, t.goal, *w).map_err(|e| anyhow!("cost: {e:?}"))?;
+                        let d = sup
+                            .step_shooting(*m, geometry, ActionBounds::UNIT, &cost, s, t, &mut rng, &mut *ws)
+                            .map_err(|e| anyhow!("{name}: {e:?}"))?;
+                        Ok(decision(&d))
+                    })
+                }
+            }
+        });
+        let played = played.into_iter().collect::<anyhow::Result<Vec<_>>>()?;
+        let rows: Vec<Row> = played.iter().map(|p| p.row.clone()).collect();
+        let summary = Summary::of(name, &plant, scenario, &label, &rows);
+        files.push((
+            dir.path(&format!("evaluation/{label}.csv")),
+            crate::report::csv(&COLUMNS, rows.iter().map(Row::values)).into_bytes(),
+        ));
+        files.push((
+            dir.path(&format!("evaluation/{label}.json")),
+            format!("{}\n", summary.json()).into_bytes(),
+        ));
+        for (i, p) in played.into_iter().enumerate() {
+            let flagged = p.row.violations > 0 || p.row.backup > 0 || p.row.brake > 0;
+            if opts.render > 0 && (i < opts.render || flagged) {
+                pictures.push((dir.path(&format!("evaluation/{label}_ep{i:03}.png")), p, delta));
+            }
+        }
+        out.push(summary);
+    }
+    // Outputs: all of them or none.
+    std::fs::create_dir_all(dir.path("evaluation"))
+        .with_context(|| format!("cannot create {root}/evaluation"))?;
+    for (p, bytes) in &files {
+        write_atomic(p, bytes)?;
+    }
+    let arm = crate::sim::Arm::try_new(task.arm.clone()).map_err(|e| anyhow!("evaluation arm: {e}"))?;
+    let geo = task.geometry();
+    for (path, p, delta) in &pictures {
+        let steps: Vec<(Safety, [f64; 2])> = p
+            .states
+            .iter()
+            .zip(&p.actions)
+            .map(|(s, a)| {
+                let (c, q) = sweep::step_clearance(&arm, &geo, &p.world.obstacles, *s, *a, task.sweep_tol);
+                (Safety::new(c, *delta), q)
+            })
+            .collect();
+        let pic = Picture {
+            geo,
+            scenario: &p.world,
+            delta: *delta,
+            prox_radius: task.reward.prox_radius,
+            states: &p.states,
+            steps: &steps,
+            marks: &p.marks,
+        };
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("picture.png");
+        let tmp = path.with_file_name(format!(".{name}.{}.tmp.png", std::process::id()));
+        render::png(&pic, &tmp).map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
+        std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(out)
+}
+
+fn decision(d: &hcmpc_core::supervisor::Supervised) -> Decision {
+    use hcmpc_core::supervisor::Mode;
+    let certified = match d.mode {
+        Mode::NewPlan(_) => true,
+        Mode::Backup { certified, .. } => certified,
+        Mode::Brake => false,
+    };
+    Decision { action: d.action, mark: deploy::mark(&d.mode), certified, degraded: d.degraded }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Profile;
+
+    #[test]
+    fn evaluation_seeds_are_disjoint_from_training_and_distinct() {
+        let cfg = Config::profile(Profile::Embedded);
+        let train = training_env_seeds(&cfg);
+        assert!(train.len() > 1000, "{}", train.len());
+        let eval = evaluation_seeds(&cfg, 500);
+        assert_eq!(eval.len(), 500);
+        assert!(eval.iter().all(|s| !train.contains(s)));
+        assert_eq!(eval.iter().collect::<HashSet<_>>().len(), 500);
+        assert_eq!(eval, evaluation_seeds(&cfg, 500), "deterministic");
+        assert_eq!(eval[..10], evaluation_seeds(&cfg, 10)[..], "a prefix of the longer list");
+    }
+
+    #[test]
+    fn every_action_drives_the_arm_and_every_step_is_counted() {
+        // The "controller" brakes from the first step: the arm still moves (it starts with
+        // a speed), the brake steps are counted, nothing is frozen.
+        let task = TaskConfig { episode_len: 12, ..TaskConfig::default() };
+        let mut env = ReachEnv::new(task.clone()).unwrap();
+        env.reset(3);
+        let start = *env.state();
+        let mut n = 0;
+        let p = play(&task, 3, 0, |s, _| {
+            n += 1;
+            let mark = if n % 3 == 0 { Mark::Backup } else { Mark::Brake };
+            let action = if n < 4 { [1.0, -1.0] } else { [-0.25 * s.qd[0], -0.25 * s.qd[1]] };
+            Ok(Decision { action, mark, certified: false, degraded: false })
+        })
+        .unwrap();
+        assert_eq!(p.actions.len(), 12);
+        assert_eq!(p.states.len(), 13);
+        assert_eq!(p.states[0], start);
+        assert_eq!(p.actions[0], [1.0, -1.0]);
+        assert!(p.states[3].qd[0] > 1.0, "the arm was driven: {:?}", p.states[3]);
+        assert_eq!((p.row.brake, p.row.backup, p.row.new_plan, p.row.uncertified), (8, 4, 0, 12));
+        // The same physics as a plain env stepped with the same actions.
+        let mut env = ReachEnv::new(task.clone()).unwrap();
+        env.reset(3);
+        for (a, s) in p.actions.iter().zip(&p.states[1..]) {
+            env.step(*a);
+            assert_eq!(env.state(), s);
+        }
+        assert_eq!(p.row.final_distance, env.distance());
+    }
+
+    #[test]
+    fn the_summary_prints_as_one_json_object() {
+        let rows = vec![
+            Row { ret: -1.0, final_distance: 0.01, success: true, min_clearance: 0.004, ..Row::default() },
+            Row {
+                ret: -3.0,
+                final_distance: 0.05,
+                violations: 2,
+                boundary: 3,
+                backup: 4,
+                brake: 1,
+                min_clearance: -0.001,
+                ..Row::default()
+            },
+        ];
+        let s = Summary::of(
+            "hcmpc",
+            &PlantScale { gear: 0.8, ..PlantScale::NOMINAL },
+            Scenario::Fixed,
+            "x",
+            &rows,
+        );
+        assert_eq!((s.return_mean, s.return_std, s.success_rate), (-2.0, 1.0, 0.5));
+        assert_eq!((s.actual_violations, s.boundary_violations, s.backup_steps, s.brake_steps), (2, 3, 4, 1));
+        assert!((s.final_distance_mm_mean - 30.0).abs() < 1e-9 && (s.min_clearance_mm + 1.0).abs() < 1e-9);
+        let j = s.json();
+        assert!(j.starts_with("{\"controller\": \"hcmpc\", \"plant\": \"gear=0.8\""), "{j}");
+        assert!(
+            j.contains("\"success_rate\": 0.5") && j.contains("\"brake_steps\": 1") && j.ends_with('}'),
+            "{j}"
+        );
+        assert!(!j.contains('\n'));
+    }
+}
