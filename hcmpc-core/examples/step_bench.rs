@@ -141,13 +141,14 @@ fn run<const N: usize>(a: &Args) {
             Evaluation::Lazy => "lazy",
         };
         println!(
-            "{{\"mode\":\"{mode}\",\"plant\":{},\"k\":{},\"h\":{},\"hidden\":{N},\"us_per_step\":{:.1},\"gflops\":{:.2},\"candidates_per_step\":{:.1},\"safe_steps\":{safe},\"lanes\":{LANES},\"rustflags\":\"{flags}\"}}",
+            "{{\"mode\":\"{mode}\",\"plant\":{},\"k\":{},\"h\":{},\"hidden\":{N},\"us_per_step\":{:.1},\"gflops\":{:.2},\"candidates_per_step\":{:.1},\"safe_steps\":{safe},\"lanes\":{LANES},\"kernel\":\"{}\",\"rustflags\":\"{flags}\"}}",
             a.plant,
             a.k,
             a.h,
             med * 1e6,
             gflops,
-            cand
+            cand,
+            hcmpc_core::mlp::kernel()
         );
     }
 }

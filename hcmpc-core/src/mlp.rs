@@ -16,30 +16,44 @@
 //! (`x[i][lane]`): one weight is broadcast against a vector of candidates, so the
 //! summation order per output stays the contract's while the lanes vectorise.
 
-/// Candidates evaluated together by the block kernel: one SIMD register row per output on
-/// x86, four scalar accumulators per row on a core without float SIMD.
-#[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
+/// Candidates evaluated together by the block kernel: two zmm (or four ymm) registers per
+/// output row on x86-64, whichever kernel runs (a plain build asks the CPU at run time),
+/// four scalar accumulators per row on a core without float SIMD.
+#[cfg(target_arch = "x86_64")]
 pub const LANES: usize = 32;
-/// Candidates evaluated together by the block kernel.
-#[cfg(all(target_arch = "x86_64", target_feature = "avx2", not(target_feature = "avx512f")))]
-pub const LANES: usize = 16;
-/// Candidates evaluated together by the block kernel.
-#[cfg(all(target_arch = "x86_64", not(target_feature = "avx2")))]
-pub const LANES: usize = 8;
 /// Candidates evaluated together by the block kernel.
 #[cfg(not(target_arch = "x86_64"))]
 pub const LANES: usize = 4;
 
-/// Output rows per pass of the block kernel (register blocking: `ROWS x LANES` accumulators).
-#[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
-const ROWS: usize = 6;
-#[cfg(all(target_arch = "x86_64", not(target_feature = "avx512f")))]
-const ROWS: usize = 4;
+/// Output rows per pass of the portable block kernel (register blocking: `ROWS x LANES`
+/// accumulators); x86-64 picks its own per kernel.
 /// Cortex-M (and other 32-bit Arm with a VFP): two rows x four lanes, see `arm::tile2`.
 #[cfg(all(target_arch = "arm", target_feature = "vfp2"))]
 const ROWS: usize = 2;
 #[cfg(not(any(target_arch = "x86_64", all(target_arch = "arm", target_feature = "vfp2"))))]
 const ROWS: usize = 4;
+
+/// The block kernel this build runs on this CPU: `"avx512"`, `"avx2"` (x86-64; a plain
+/// build asks the CPU), `"cortex-m7"` (32-bit Arm with FPv5), or `"portable"`. Benchmarks
+/// print it beside their figures.
+pub fn kernel() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        match x86::detect() {
+            x86::Isa::Avx512 => "avx512",
+            x86::Isa::Avx2 => "avx2",
+            x86::Isa::Sse2 => "portable",
+        }
+    }
+    #[cfg(all(target_arch = "arm", target_feature = "vfp2"))]
+    {
+        "cortex-m7"
+    }
+    #[cfg(not(any(target_arch = "x86_64", all(target_arch = "arm", target_feature = "vfp2"))))]
+    {
+        "portable"
+    }
+}
 
 /// A block of activations: `x[feature][lane]`.
 pub type Block<const N: usize> = [[f32; LANES]; N];
@@ -197,31 +211,55 @@ impl<const I: usize, const O: usize> Dense<I, O> {
     }
 
     /// y = W x + b for a block of [`LANES`] inputs stored feature-major. Register-blocked
-    /// over `ROWS` outputs x `LANES` candidates; the per-output order is the single kernel's.
-    /// `act` is applied to the accumulators before they are stored (fused, branch-free).
+    /// over several outputs x `LANES` candidates; the per-output order is the single
+    /// kernel's. `act` is applied to the accumulators before they are stored (fused).
     pub fn forward_block(&self, x: &Block<I>, y: &mut Block<O>, act: Activation) {
-        let (rows_n, rows_rest) = self.weight.as_chunks::<ROWS>();
-        let (b_n, b_rest) = self.bias.as_chunks::<ROWS>();
-        let (y_n, y_rest) = y.as_chunks_mut::<ROWS>();
-        for ((rows, b), y) in rows_n.iter().zip(b_n).zip(y_n) {
-            block_tile::<I, ROWS>(rows, b, x, y, act);
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
+        self.layer_with::<x86::Avx512, 6>(x, y, act);
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx2", not(target_feature = "avx512f")))]
+        self.layer_with::<x86::Avx2, 2>(x, y, act);
+        #[cfg(all(target_arch = "x86_64", not(target_feature = "avx2")))]
+        match x86::detect() {
+            // SAFETY: `detect` found AVX-512F usable on this CPU and OS.
+            x86::Isa::Avx512 => unsafe { x86::layer_avx512(self, x, y, act) },
+            // SAFETY: `detect` found AVX2 usable on this CPU and OS.
+            x86::Isa::Avx2 => unsafe { x86::layer_avx2(self, x, y, act) },
+            x86::Isa::Sse2 => self.layer_with::<Portable, 4>(x, y, act),
         }
-        // Tails (the 4- and 2-output layers are all tail) in tiles of 4, 2, 1 rows: enough
-        // independent accumulator chains to hide the add latency.
+        #[cfg(not(target_arch = "x86_64"))]
+        self.layer_with::<Portable, ROWS>(x, y, act);
+    }
+
+    /// The layer in tiles of `RW` output rows through the tile `T`; the tails (the 4- and
+    /// 2-output layers are all tail) in tiles of 4, 2, 1 rows: enough independent
+    /// accumulator chains to hide the add latency.
+    #[inline(always)]
+    pub(crate) fn layer_with<T: Tile, const RW: usize>(
+        &self,
+        x: &Block<I>,
+        y: &mut Block<O>,
+        act: Activation,
+    ) {
+        let (rows_n, rows_rest) = self.weight.as_chunks::<RW>();
+        let (b_n, b_rest) = self.bias.as_chunks::<RW>();
+        let (y_n, y_rest) = y.as_chunks_mut::<RW>();
+        for ((rows, b), y) in rows_n.iter().zip(b_n).zip(y_n) {
+            T::tile::<I, RW>(rows, b, x, y, act);
+        }
         let (rows4, rows_rest) = rows_rest.as_chunks::<4>();
         let (b4, b_rest) = b_rest.as_chunks::<4>();
         let (y4, y_rest) = y_rest.as_chunks_mut::<4>();
         for ((rows, b), y) in rows4.iter().zip(b4).zip(y4) {
-            block_tile::<I, 4>(rows, b, x, y, act);
+            T::tile::<I, 4>(rows, b, x, y, act);
         }
         let (rows2, rows_rest) = rows_rest.as_chunks::<2>();
         let (b2, b_rest) = b_rest.as_chunks::<2>();
         let (y2, y_rest) = y_rest.as_chunks_mut::<2>();
         for ((rows, b), y) in rows2.iter().zip(b2).zip(y2) {
-            block_tile::<I, 2>(rows, b, x, y, act);
+            T::tile::<I, 2>(rows, b, x, y, act);
         }
         for ((row, b), y) in rows_rest.iter().zip(b_rest).zip(y_rest.iter_mut()) {
-            block_tile::<I, 1>(
+            T::tile::<I, 1>(
                 core::array::from_ref(row),
                 core::array::from_ref(b),
                 x,
@@ -237,24 +275,32 @@ impl<const I: usize, const O: usize> Dense<I, O> {
 /// LLVM would vectorise the portable loop over `i` (the contiguous weight row) as an
 /// in-order reduction with gathers, so x86 gets the lane loop written out in `core::arch`
 /// (separate multiply and add: the arithmetic contract forbids FMA).
-#[inline(always)]
-fn block_tile<const I: usize, const R: usize>(
-    rows: &[[f32; I]; R],
-    bias: &[f32; R],
-    x: &Block<I>,
-    y: &mut [[f32; LANES]; R],
-    act: Activation,
-) {
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
-    x86::tile_avx512(rows, bias, x, y, act == Activation::Relu);
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2", not(target_feature = "avx512f")))]
-    x86::tile_avx2(rows, bias, x, y, act == Activation::Relu);
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    if act == Activation::Tanh {
-        y.iter_mut().flatten().for_each(|v| *v = tanh(*v));
+pub(crate) trait Tile {
+    /// `y = act(W x + b)` for the `R` rows.
+    fn tile<const I: usize, const R: usize>(
+        rows: &[[f32; I]; R],
+        bias: &[f32; R],
+        x: &Block<I>,
+        y: &mut [[f32; LANES]; R],
+        act: Activation,
+    );
+}
+
+/// The plain-Rust tile (and, on 32-bit Arm, the M7 tile behind it).
+#[cfg_attr(all(target_arch = "x86_64", target_feature = "avx2"), allow(dead_code))]
+pub(crate) struct Portable;
+
+impl Tile for Portable {
+    #[inline(always)]
+    fn tile<const I: usize, const R: usize>(
+        rows: &[[f32; I]; R],
+        bias: &[f32; R],
+        x: &Block<I>,
+        y: &mut [[f32; LANES]; R],
+        act: Activation,
+    ) {
+        tile_portable(rows, bias, x, y, act);
     }
-    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
-    tile_portable(rows, bias, x, y, act);
 }
 
 /// The tile in plain Rust: targets without an explicit kernel. On 32-bit Arm it hands
@@ -744,14 +790,26 @@ mod arm {
     }
 }
 
-#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+/// The x86-64 tiles. A build with AVX-512F or AVX2 enabled at compile time (e.g. `-C
+/// target-cpu=native`) inlines its tile into every layer; a plain build (SSE2 only) asks
+/// the CPU once (`cpuid`, `xgetbv`; no std needed) and runs each layer through the widest
+/// kernel it has: the same tiles, compiled with the feature enabled for that one function.
+/// The per-output order is the contract's in every one of them, so they agree bit for bit.
+#[cfg(target_arch = "x86_64")]
+// A build with a feature compiled in uses one kernel; the others stay for the plain build.
+#[allow(dead_code)]
 mod x86 {
-    use super::{Block, LANES};
+    use super::{Activation, Block, LANES};
     use core::arch::x86_64::*;
 
-    #[cfg(target_feature = "avx512f")]
+    /// 512-bit registers per block row.
+    const Z: usize = LANES / 16;
+    /// 256-bit registers per block row.
+    const Y: usize = LANES / 8;
+    const _: () = assert!(LANES.is_multiple_of(16));
+
     #[inline(always)]
-    #[allow(clippy::indexing_slicing)] // r < R, i < I: loop ranges are the array lengths.
+    #[allow(clippy::indexing_slicing, clippy::needless_range_loop)] // r < R, i < I, k < Z: loop ranges are the array lengths.
     pub(super) fn tile_avx512<const I: usize, const R: usize>(
         rows: &[[f32; I]; R],
         bias: &[f32; R],
@@ -759,24 +817,26 @@ mod x86 {
         y: &mut [[f32; LANES]; R],
         relu: bool,
     ) {
-        const { assert!(LANES == 32) };
-        // SAFETY: every pointer below is into a `[f32; 32]` at offset 0 or 16, so each
-        // 16-float unaligned load/store stays inside its array; avx512f is enabled at
-        // compile time (this module is cfg'd on it).
+        // SAFETY: every pointer below is into a `[f32; LANES]` at offset 16k < LANES, so each
+        // 16-float unaligned load/store stays inside its array. Callers run this only where
+        // avx512f is enabled (at compile time, or in a function that enables it after the
+        // CPU said it has it).
         unsafe {
-            let mut acc = [[_mm512_setzero_ps(); 2]; R];
+            let mut acc = [[_mm512_setzero_ps(); Z]; R];
             for r in 0..R {
-                let b = _mm512_set1_ps(bias[r]);
-                acc[r] = [b, b];
+                acc[r] = [_mm512_set1_ps(bias[r]); Z];
             }
             for i in 0..I {
                 let p = x[i].as_ptr();
-                let x0 = _mm512_loadu_ps(p);
-                let x1 = _mm512_loadu_ps(p.add(16));
+                let mut xs = [_mm512_setzero_ps(); Z];
+                for (k, v) in xs.iter_mut().enumerate() {
+                    *v = _mm512_loadu_ps(p.add(16 * k));
+                }
                 for r in 0..R {
                     let w = _mm512_set1_ps(rows[r][i]);
-                    acc[r][0] = _mm512_add_ps(acc[r][0], _mm512_mul_ps(w, x0));
-                    acc[r][1] = _mm512_add_ps(acc[r][1], _mm512_mul_ps(w, x1));
+                    for k in 0..Z {
+                        acc[r][k] = _mm512_add_ps(acc[r][k], _mm512_mul_ps(w, xs[k]));
+                    }
                 }
             }
             if relu {
@@ -788,15 +848,15 @@ mod x86 {
             }
             for r in 0..R {
                 let p = y[r].as_mut_ptr();
-                _mm512_storeu_ps(p, acc[r][0]);
-                _mm512_storeu_ps(p.add(16), acc[r][1]);
+                for k in 0..Z {
+                    _mm512_storeu_ps(p.add(16 * k), acc[r][k]);
+                }
             }
         }
     }
 
-    #[cfg(not(target_feature = "avx512f"))]
     #[inline(always)]
-    #[allow(clippy::indexing_slicing)] // r < R, i < I: loop ranges are the array lengths.
+    #[allow(clippy::indexing_slicing, clippy::needless_range_loop)] // r < R, i < I, k < Y: loop ranges are the array lengths.
     pub(super) fn tile_avx2<const I: usize, const R: usize>(
         rows: &[[f32; I]; R],
         bias: &[f32; R],
@@ -804,22 +864,24 @@ mod x86 {
         y: &mut [[f32; LANES]; R],
         relu: bool,
     ) {
-        const { assert!(LANES == 16) };
-        // SAFETY: as for avx512: 8-float loads/stores at offsets 0 and 8 of `[f32; 16]`.
+        // SAFETY: as for avx512: 8-float loads/stores at offsets 8k < LANES of
+        // `[f32; LANES]`; run only where avx2 is enabled.
         unsafe {
-            let mut acc = [[_mm256_setzero_ps(); 2]; R];
+            let mut acc = [[_mm256_setzero_ps(); Y]; R];
             for r in 0..R {
-                let b = _mm256_set1_ps(bias[r]);
-                acc[r] = [b, b];
+                acc[r] = [_mm256_set1_ps(bias[r]); Y];
             }
             for i in 0..I {
                 let p = x[i].as_ptr();
-                let x0 = _mm256_loadu_ps(p);
-                let x1 = _mm256_loadu_ps(p.add(8));
+                let mut xs = [_mm256_setzero_ps(); Y];
+                for (k, v) in xs.iter_mut().enumerate() {
+                    *v = _mm256_loadu_ps(p.add(8 * k));
+                }
                 for r in 0..R {
                     let w = _mm256_set1_ps(rows[r][i]);
-                    acc[r][0] = _mm256_add_ps(acc[r][0], _mm256_mul_ps(w, x0));
-                    acc[r][1] = _mm256_add_ps(acc[r][1], _mm256_mul_ps(w, x1));
+                    for k in 0..Y {
+                        acc[r][k] = _mm256_add_ps(acc[r][k], _mm256_mul_ps(w, xs[k]));
+                    }
                 }
             }
             if relu {
@@ -831,10 +893,145 @@ mod x86 {
             }
             for r in 0..R {
                 let p = y[r].as_mut_ptr();
-                _mm256_storeu_ps(p, acc[r][0]);
-                _mm256_storeu_ps(p.add(8), acc[r][1]);
+                for k in 0..Y {
+                    _mm256_storeu_ps(p.add(8 * k), acc[r][k]);
+                }
             }
         }
+    }
+
+    /// The AVX-512F tile (tanh, when asked, after the stores).
+    pub(crate) struct Avx512;
+    impl super::Tile for Avx512 {
+        #[inline(always)]
+        fn tile<const I: usize, const R: usize>(
+            rows: &[[f32; I]; R],
+            bias: &[f32; R],
+            x: &Block<I>,
+            y: &mut [[f32; LANES]; R],
+            act: Activation,
+        ) {
+            tile_avx512(rows, bias, x, y, act == Activation::Relu);
+            if act == Activation::Tanh {
+                y.iter_mut().flatten().for_each(|v| *v = super::tanh(*v));
+            }
+        }
+    }
+
+    /// The AVX2 tile (tanh, when asked, after the stores).
+    pub(crate) struct Avx2;
+    impl super::Tile for Avx2 {
+        #[inline(always)]
+        fn tile<const I: usize, const R: usize>(
+            rows: &[[f32; I]; R],
+            bias: &[f32; R],
+            x: &Block<I>,
+            y: &mut [[f32; LANES]; R],
+            act: Activation,
+        ) {
+            tile_avx2(rows, bias, x, y, act == Activation::Relu);
+            if act == Activation::Tanh {
+                y.iter_mut().flatten().for_each(|v| *v = super::tanh(*v));
+            }
+        }
+    }
+
+    /// The widest kernel this CPU runs, asked once.
+    #[derive(Clone, Copy, PartialEq, Eq, Debug)]
+    pub(crate) enum Isa {
+        /// Neither AVX2 nor AVX-512F usable (the plain Rust tile).
+        Sse2,
+        /// AVX2 (and the OS saves the ymm state).
+        Avx2,
+        /// AVX-512F (and the OS saves the zmm and opmask state).
+        Avx512,
+    }
+
+    #[cfg(not(target_feature = "avx2"))]
+    static ISA: core::sync::atomic::AtomicU8 = core::sync::atomic::AtomicU8::new(0);
+
+    /// What the CPU and the OS allow: cpuid leaf 1 (OSXSAVE, AVX) and leaf 7 (AVX2,
+    /// AVX-512F), and XCR0 (the OS saves the xmm/ymm state: bits 1-2; opmask and zmm: 5-7).
+    #[cfg(not(target_feature = "avx2"))]
+    pub(crate) fn detect() -> Isa {
+        use core::sync::atomic::Ordering;
+        match ISA.load(Ordering::Relaxed) {
+            1 => return Isa::Sse2,
+            2 => return Isa::Avx2,
+            3 => return Isa::Avx512,
+            _ => {}
+        }
+        // SAFETY: cpuid exists on every x86-64 CPU; xgetbv is executed only when cpuid says
+        // the OS enabled it (OSXSAVE).
+        let isa = unsafe {
+            let l1 = __cpuid(1);
+            let osxsave = l1.ecx & (1 << 27) != 0;
+            let avx = l1.ecx & (1 << 28) != 0;
+            let l7 = if __get_cpuid_max(0).0 >= 7 {
+                __cpuid_count(7, 0)
+            } else {
+                CpuidResult { eax: 0, ebx: 0, ecx: 0, edx: 0 }
+            };
+            let xcr0 = if osxsave {
+                let (lo, _hi): (u32, u32);
+                core::arch::asm!("xgetbv", in("ecx") 0u32, out("eax") lo, out("edx") _hi, options(nomem, nostack, preserves_flags));
+                lo
+            } else {
+                0
+            };
+            let ymm = osxsave && avx && xcr0 & 0b110 == 0b110;
+            let zmm = ymm && xcr0 & 0b1110_0000 == 0b1110_0000;
+            if zmm && l7.ebx & (1 << 16) != 0 {
+                Isa::Avx512
+            } else if ymm && l7.ebx & (1 << 5) != 0 {
+                Isa::Avx2
+            } else {
+                Isa::Sse2
+            }
+        };
+        let code = match isa {
+            Isa::Sse2 => 1,
+            Isa::Avx2 => 2,
+            Isa::Avx512 => 3,
+        };
+        ISA.store(code, Ordering::Relaxed);
+        isa
+    }
+
+    /// The kernel that runs (a build with the feature compiled in always runs it).
+    #[cfg(target_feature = "avx2")]
+    pub(crate) fn detect() -> Isa {
+        if cfg!(target_feature = "avx512f") { Isa::Avx512 } else { Isa::Avx2 }
+    }
+
+    /// A layer through the AVX-512F tile, compiled with the feature enabled.
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F and the OS save its state ([`detect`] said so).
+    #[cfg(not(target_feature = "avx512f"))]
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn layer_avx512<const I: usize, const O: usize>(
+        d: &super::Dense<I, O>,
+        x: &Block<I>,
+        y: &mut Block<O>,
+        act: Activation,
+    ) {
+        d.layer_with::<Avx512, 6>(x, y, act);
+    }
+
+    /// A layer through the AVX2 tile, compiled with the feature enabled.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and the OS save its state ([`detect`] said so).
+    #[cfg(not(target_feature = "avx2"))]
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn layer_avx2<const I: usize, const O: usize>(
+        d: &super::Dense<I, O>,
+        x: &Block<I>,
+        y: &mut Block<O>,
+        act: Activation,
+    ) {
+        d.layer_with::<Avx2, 2>(x, y, act);
     }
 }
 
