@@ -1197,6 +1197,59 @@ mod tests {
         }
     }
 
+    /// Every x86-64 kernel the dispatcher may pick (this CPU permitting) gives the portable
+    /// tile's bits, for every activation and for layer sizes that exercise every tail.
+    #[cfg(all(target_arch = "x86_64", not(target_feature = "avx2")))]
+    #[test]
+    fn every_x86_kernel_gives_the_portable_bits() {
+        fn check<const I: usize, const O: usize>(seed: u64) {
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+            let mut d = Dense::<I, O>::ZERO;
+            fill(&mut rng, d.weight.as_flattened_mut(), 0.7);
+            fill(&mut rng, &mut d.bias, 0.2);
+            let mut x: Block<I> = [[0.0; LANES]; I];
+            fill(&mut rng, x.as_flattened_mut(), 3.0);
+            let isa = x86::detect();
+            for act in [Activation::Identity, Activation::Relu, Activation::Tanh] {
+                let mut want: Block<O> = [[0.0; LANES]; O];
+                d.layer_with::<Portable, 4>(&x, &mut want, act);
+                let mut got: Block<O> = [[0.0; LANES]; O];
+                if isa != x86::Isa::Sse2 {
+                    // SAFETY: detect() said AVX2 (at least) is usable.
+                    unsafe { x86::layer_avx2(&d, &x, &mut got, act) };
+                    assert!(
+                        got.as_flattened()
+                            .iter()
+                            .zip(want.as_flattened())
+                            .all(|(a, b)| a.to_bits() == b.to_bits())
+                    );
+                }
+                if isa == x86::Isa::Avx512 {
+                    // SAFETY: detect() said AVX-512F is usable.
+                    unsafe { x86::layer_avx512(&d, &x, &mut got, act) };
+                    assert!(
+                        got.as_flattened()
+                            .iter()
+                            .zip(want.as_flattened())
+                            .all(|(a, b)| a.to_bits() == b.to_bits())
+                    );
+                }
+                d.forward_block(&x, &mut got, act);
+                assert!(
+                    got.as_flattened()
+                        .iter()
+                        .zip(want.as_flattened())
+                        .all(|(a, b)| a.to_bits() == b.to_bits())
+                );
+            }
+        }
+        check::<7, 13>(1);
+        check::<64, 64>(2);
+        check::<13, 3>(3);
+        check::<5, 1>(4);
+        check::<33, 15>(5);
+    }
+
     #[test]
     fn forward_with_tanh_is_within_the_stated_bound() {
         let m = random_mlp::<10, 32, 32, 2>(3, Activation::Tanh, Activation::Tanh);
