@@ -5,6 +5,12 @@
 //! obstacles, ground-truth sweep), policies (random and adversarial), and a closed loop that
 //! applies whatever the controller returns to the simulated arm and counts what the arm did.
 
+/// A checked-in export of a fixed controller (`tests/export_source.rs` checks that the
+/// exporter still writes it and that its `static` is the controller bit for bit).
+#[rustfmt::skip]
+#[allow(missing_docs, clippy::all)]
+pub mod controller_tiny;
+
 use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
 use hcmpc_core::controller::Controller;
 use hcmpc_core::mlp::{Activation, Mlp};

@@ -12,11 +12,10 @@ use hcmpc_train::config::{Config, Profile};
 use hcmpc_train::export;
 use hcmpc_train::nn::{Net, boxed_zeroed};
 
-#[rustfmt::skip]
-#[path = "data/controller_tiny.rs"]
-mod generated;
+use hcmpc_tests::controller_tiny as generated;
 
-const GOLDEN: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/controller_tiny.rs");
+/// The checked-in export, compiled as the module `hcmpc_tests::controller_tiny`.
+const GOLDEN: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/src/controller_tiny.rs");
 
 fn fixture() -> Box<Controller<13, 16, 16, 16, 16>> {
     let mut r = ControlRng::seed_from_u64(42);
