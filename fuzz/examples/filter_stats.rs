@@ -36,7 +36,9 @@ fn main() {
         }
         if i.in_sane_box() && !obs.is_empty() {
             in_box += 1;
-            margins.push(filter::oracle_margin(&g, &obs, &layer, i.tolerance, &i.start, &i.states).margin);
+            margins.push(
+                filter::oracle_margin(&g, &obs, &layer, i.tolerance, f.slack(), &i.start, &i.states).margin,
+            );
         }
     }
     margins.sort_by(f64::total_cmp);
@@ -51,4 +53,30 @@ fn main() {
     );
     let tight = margins.iter().filter(|m| **m < 1e-4).count();
     println!("margins below 0.1 mm: {tight}, below 1 µm: {}", margins.iter().filter(|m| **m < 1e-6).count());
+    // The properties over the same inputs: how many F9 completeness checks and plant-bound
+    // acceptances they made, and how many violations they tolerated as finding 2.
+    let (mut large, mut plant) = (0usize, 0usize);
+    for e in std::fs::read_dir(std::env::args().nth(1).unwrap()).unwrap() {
+        let data = std::fs::read(e.unwrap().path()).unwrap();
+        if let Some(x) = decode::<filter::FilterInput>(&data) {
+            let i = x.decode();
+            large += usize::from(
+                i.start
+                    .q
+                    .iter()
+                    .chain(i.states.iter().flat_map(|s| s.q.iter()))
+                    .any(|q| q.abs() > 4.0 * core::f32::consts::PI),
+            );
+            plant += usize::from(i.plant.is_some());
+        }
+        hcmpc_fuzz::run_target("safety_filter", &data);
+    }
+    let ld = |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
+    println!(
+        "inputs with |q| > 4π {large}, with plant bounds {plant}: accepted under plant bounds {}, F9 checks {}, tolerated as finding 2 {}",
+        ld(&filter::PLANT_ACCEPTED),
+        ld(&filter::COMPLETENESS_CHECKS),
+        ld(&filter::TOLERATED)
+    );
+    println!("F9 skipped: {:?}", filter::F9_SKIP.each_ref().map(ld));
 }

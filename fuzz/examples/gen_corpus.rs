@@ -1,4 +1,5 @@
-//! Writes the committed seed corpus: `cargo run --release --example gen_corpus` in `fuzz/`.
+//! Writes the committed seed corpus: `cargo run --release --example gen_corpus [TARGET…]` in
+//! `fuzz/` (replaces the `seed-*` files of the named targets, default all).
 //!
 //! Random byte strings from a fixed seed are decoded as each target's input; the first input of
 //! every distinct "signature" (which variants and outcomes it exercises) is kept, up to a few
@@ -27,17 +28,32 @@ fn filter_signature(data: &[u8]) -> Option<String> {
         .ok()?;
         Some(f.check(&i.start, &i.states))
     });
+    let plant_verdict = g.zip(i.plant).and_then(|(g, (p, gain))| {
+        let f = SafetyFilter::new(
+            g,
+            &obs,
+            i.layer().ok()?,
+            SweepConfig { tolerance: i.tolerance, max_checks: i.max_checks },
+        )
+        .ok()?
+        .with_plant(filter::make_plant(&p).ok()?, gain)
+        .ok()?;
+        Some(f.check(&i.start, &i.states).safe)
+    });
     let touch = x.obstacles.iter().any(|o| matches!(o, filter::ObstacleIn::Touch { .. }));
-    let large = x.steps.iter().any(|s| matches!(s, filter::StepIn::Large(_)));
+    let large = x.steps.iter().any(|s| matches!(s, filter::StepIn::Large(_) | filter::StepIn::Curved(_)));
+    let big_angles = x.offset.iter().any(Option::is_some);
     Some(format!(
-        "{}-{}-{}-{}-{}-{}-{}-{}",
+        "{}-{}-{}-{}-{}-{}-{}-{}-{}-{}",
         verdict.map_or("refused".into(), |v| format!("{}{}", v.safe, v.sweep_checks > 0)),
+        plant_verdict.map_or("none".into(), |v| format!("plant{v}")),
         obs.len().min(2),
         i.states.len().min(3),
         touch,
         large,
-        !x.nonfinite.is_empty(),
-        !x.wild.is_empty(),
+        big_angles,
+        !x.nonfinite.is_empty() || !x.wild.is_empty(),
+        x.start_v.is_some(),
         !i.schedule.is_empty()
     ))
 }
@@ -73,26 +89,59 @@ fn planner_signature(data: &[u8]) -> Option<String> {
     let steps = x.ops.iter().filter(|o| matches!(o, planner::Op::Step)).count().min(2);
     let shoot = x.ops.iter().any(|o| matches!(o, planner::Op::Shoot(_)));
     let ensemble = x.ops.iter().any(|o| matches!(o, planner::Op::Ensemble { n, .. } if n % 3 > 0));
-    Some(format!("{model}-{}-{}-{steps}-{shoot}-{ensemble}-{}", x.small_ws, x.lazy, x.obstacles.len().min(2)))
+    let supervise = x.ops.iter().position(|o| matches!(o, planner::Op::Supervise(_)));
+    // Deployed loops are the most valuable seeds: sign them by where they come and by
+    // whether the loop gets to a certified step.
+    let sup = supervise.map(|p| {
+        let before = planner::STATS[6].load(std::sync::atomic::Ordering::Relaxed);
+        planner::run(&x);
+        let after = planner::STATS[6].load(std::sync::atomic::Ordering::Relaxed);
+        format!("sup{}{}", p.min(1), after > before)
+    });
+    let plant = x.ops.iter().any(|o| matches!(o, planner::Op::SetPlant(Some(_))));
+    let big = x.ops.iter().any(|o| matches!(o, planner::Op::SetStateLarge(..)));
+    Some(format!(
+        "{model}-{}-{}-{steps}-{shoot}-{ensemble}-{}-{}-{plant}-{big}",
+        x.small_ws,
+        x.lazy,
+        x.obstacles.len().min(2),
+        sup.unwrap_or_default()
+    ))
 }
 
 fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("corpus");
-    let mut x = 0x2545_F491_4F6C_DD1Du64;
-    let mut next = move || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        x
-    };
+    // Targets named on the command line (default: all); each has its own random stream, so
+    // regenerating one never changes another's seeds.
+    let only: Vec<String> = std::env::args().skip(1).collect();
     type Sig = fn(&[u8]) -> Option<String>;
     let targets: [(&str, Sig, usize, usize); 3] = [
-        ("safety_filter", filter_signature, 40, 300),
+        ("safety_filter", filter_signature, 60, 300),
         ("blob", blob_signature, 30, 400),
-        ("planner_step", planner_signature, 30, 400),
+        ("planner_step", planner_signature, 50, 400),
     ];
     for (name, sig, keep, max_len) in targets {
+        if !only.is_empty() && !only.iter().any(|t| t == name) {
+            continue;
+        }
+        let mut x = name
+            .bytes()
+            .fold(0x2545_F491_4F6C_DD1Du64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x100_0000_01B3));
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
         let dir = root.join(name);
+        // Only the generated seeds are replaced (harvested ones, `harvest-*`, stay).
+        if let Ok(entries) = std::fs::read_dir(&dir) {
+            for e in entries.flatten() {
+                if e.file_name().to_string_lossy().starts_with("seed-") {
+                    std::fs::remove_file(e.path()).unwrap();
+                }
+            }
+        }
         std::fs::create_dir_all(&dir).unwrap();
         let mut kept: BTreeMap<String, Vec<u8>> = BTreeMap::new();
         for _ in 0..200_000 {

@@ -10,8 +10,8 @@ fn main() {
         n += 1;
     }
     let s = hcmpc_fuzz::planner::STATS.each_ref().map(|a| a.load(Ordering::Relaxed));
-    println!(
-        "inputs {n}: SafeSampler ok {} (Safe {}, NoSafeTrajectory {}), errors {}, RandomShooting {}, oracle-confirmed {}",
-        s[0], s[1], s[2], s[3], s[4], s[5]
-    );
+    println!("inputs {n}");
+    for (name, v) in hcmpc_fuzz::planner::STAT_NAMES.iter().zip(s) {
+        println!("  {name}: {v}");
+    }
 }

@@ -116,7 +116,7 @@ pub fn set_strict(on: bool) {
     STRICT_OVERRIDE.store(on, Ordering::Relaxed);
 }
 
-fn strict() -> bool {
+pub fn strict() -> bool {
     static STRICT: OnceLock<bool> = OnceLock::new();
     STRICT_OVERRIDE.load(Ordering::Relaxed)
         || *STRICT.get_or_init(|| std::env::var_os("HCMPC_FUZZ_STRICT").is_some_and(|v| v == "1"))

@@ -1,29 +1,54 @@
-//! Target `planner_step`: sequences of `SafeSampler::step` (and `RandomShooting::step`) calls.
+//! Target `planner_step`: sequences of `SafeSampler::step` (and `RandomShooting::step`) calls,
+//! and deployed closed loops through `Supervisor::step`.
 //!
 //! # Properties (each a panic when violated)
-//! * **P1 no panic**, whatever the weights (NaN, ∞, 1e38 included), states, goals, obstacles.
+//! * **P1 no panic**, whatever the weights (NaN, ∞, 1e38 included), states (angles up to 1e6
+//!   rad, huge speeds), goals, obstacles.
 //! * **P2 errors exactly as documented**: `Err(Config(Candidates | Horizon))` when k or h exceeds
 //!   the workspace, else `Err(NonFiniteState)` for a non-finite measured state, else
-//!   `Err(NonFiniteGoal)`; otherwise `Ok`.
-//! * **P3 every action is finite and inside the actuator range** (SafeSampler and
-//!   RandomShooting, fallback included).
+//!   `Err(NonFiniteGoal)`, else `Err(Config(Weights))` when the controller's own model or an
+//!   ensemble member has a non-finite weight (`Model::is_valid`); otherwise `Ok`. ρ outside
+//!   [0, 1] and, with plant bounds, a brake gain they cannot certify (`check_brake`) are
+//!   refused by `SafeSampler::new`.
+//! * **P3 every action is finite and inside the actuator range** (SafeSampler, RandomShooting,
+//!   the deployed mode; fallbacks included).
 //! * **P4 "safe" is never a lie**: for `Status::Safe(chosen)`, the chosen candidate's stored
 //!   trajectory (`ws.trajectory(slot, h)`) passes a fresh `SafetyFilter` built from the
-//!   controller's geometry, the task's obstacles, δ and the sweep settings; it is exactly what the
-//!   learned model predicts for the stored action sequence (re-rolled with the scalar
-//!   `LearnedDynamics::predict`, bit for bit); the returned action is that sequence's first
-//!   action; `chosen.min_clearance` is the fresh verdict's and ≥ δ + FP_SLACK; and, inside the
-//!   sane box of the `safety_filter` target, the f64 oracle confirms the motion clearance (F5).
+//!   controller's geometry, the task's obstacles, δ, the sweep settings and the plant bounds
+//!   (when set), checked from the measured state with its angles reduced (`ArmState::wrapped`,
+//!   where the planner rolls out from); the stored stop box is the fresh verdict's; the
+//!   trajectory is exactly what the learned model predicts for the stored action sequence
+//!   (re-rolled with the scalar `LearnedDynamics::predict`, bit for bit); the returned action
+//!   is that sequence's first action; `chosen.min_clearance` is the fresh verdict's and
+//!   ≥ δ + slack; and, inside the sane box, the f64 oracle confirms it (F5 along the lines,
+//!   or F8 for the tube and the stop box under plant bounds).
 //! * **P4e an ensemble's "safe" holds under every member**: after `Op::Ensemble`, steps go
 //!   through `SafeSampler::step_ensemble` with 0-2 members (the controller's model with joint 1
 //!   drifting); a chosen trajectory's action sequence, replayed through each member with the
 //!   scalar `predict`, passes a fresh filter too, and `chosen.min_clearance` is the minimum of
-//!   the verdicts; a non-finite member is `Err(Config(Weights))` (after the state and goal
-//!   checks).
+//!   the verdicts.
 //! * **P5 the fallback is the documented brake**: `NoSafeTrajectory` ⇒ action =
 //!   `brake(state, gain, bounds)` after `N_r + 1` rounds of k candidates, all rejected.
 //! * **P6 RandomShooting**: a chosen candidate has a finite cost and finite states, the action is
 //!   its clipped first action; none ⇒ brake.
+//! * **P7 the deployed mode** (`Op::Supervise`, a `Supervisor<10>` run for 10-20 periods, the
+//!   plant being the controller's own model: the next measured state is
+//!   `dynamics.predict(measured, action)`): `Supervisor::new` refuses exactly a brake gain the
+//!   plant bounds cannot certify, a horizon above H, and no plant bounds; each step errs
+//!   exactly as P2 says (a refused step changes nothing); every action is finite and in range
+//!   and `telemetry.candidates ≤ budget`; a `NewPlan` passes a fresh filter with the plant
+//!   bounds and the layer widened by the sensing error, is the model's prediction, and the
+//!   oracle confirms it (F8); and **recursive feasibility** (the theorem of
+//!   `hcmpc_core::supervisor`): after a `NewPlan` or certified `Backup`, with the plant having
+//!   moved by the model, the next step is a `NewPlan` or certified `Backup`, not degraded, and
+//!   the state reached keeps δ. Injections (a wild or non-finite state or goal at one period)
+//!   must give typed errors or valid actions, never a panic; an injected finite state is a
+//!   teleport, after which the property re-arms at the next certified step. Not asserted:
+//!   transitions whose states have |q| > 4π (the plant's own f32 `q + Δq` rounds differently
+//!   from the controller's reduced prediction there), and, out of the brake phase, transitions
+//!   whose plant bounds do not describe the model (anything but the toy model with its own
+//!   parameters and the actuator range [-1, 1]): the theorem's brake phase needs the model to
+//!   brake within the bounds (finding 3; `HCMPC_FUZZ_STRICT=1` asserts it for every model).
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -37,12 +62,16 @@ use hcmpc_core::planner::{
     Evaluation, LAZY_CHUNK, RandomShooting, RandomShootingConfig, ReacherCost, Rollouts, SafeSampler,
     SafeSamplerConfig, Status, brake,
 };
+use hcmpc_core::plant::PlantBounds;
 use hcmpc_core::policy::{ActionBounds, GaussianPolicy, ObservationKind, PolicyStd, Task};
 use hcmpc_core::rng::{ControlRng, Rng, SeedableRng};
-use hcmpc_core::safety::{BoundaryLayer, FP_SLACK, SafetyFilter, SweepConfig};
+use hcmpc_core::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
+use hcmpc_core::supervisor::{
+    DeployConfig, Mode, MonitorConfig, RECHECK_MARGIN, Response, SensingError, Supervisor,
+};
 
-use crate::filter::{Injection, oracle_check};
-use crate::values::{Wild, log_unit, unit};
+use crate::filter::{Injection, OffsetIn, oracle_check, plant_check};
+use crate::values::{NonFinite, Wild, log_unit, unit};
 
 /// The controller under test (the integration tests' size).
 pub type Ctl = Controller<13, 8, 8, 16, 16>;
@@ -54,8 +83,24 @@ pub const MAX_STEPS: usize = 6;
 const PI: f32 = core::f32::consts::PI;
 
 /// Outcome counters (for `examples/planner_stats.rs`): SafeSampler Ok, Safe, NoSafeTrajectory,
-/// Err, RandomShooting steps, chosen trajectories confirmed by the oracle (F5).
-pub static STATS: [AtomicU64; 6] = [const { AtomicU64::new(0) }; 6];
+/// Err, RandomShooting steps, chosen trajectories confirmed by the oracle (F5/F8), then the
+/// deployed loops' steps: NewPlan, certified Backup, uncertified Backup, Brake, Err, and the
+/// transitions P7 asserted.
+pub static STATS: [AtomicU64; 12] = [const { AtomicU64::new(0) }; 12];
+pub const STAT_NAMES: [&str; 12] = [
+    "SafeSampler Ok",
+    "Safe",
+    "NoSafeTrajectory",
+    "SafeSampler Err",
+    "RandomShooting steps",
+    "oracle-confirmed plans",
+    "deployed NewPlan",
+    "deployed Backup (certified)",
+    "deployed Backup (uncertified)",
+    "deployed Brake",
+    "deployed Err",
+    "P7 transitions asserted",
+];
 
 fn count(i: usize) {
     STATS[i].fetch_add(1, Ordering::Relaxed);
@@ -126,6 +171,53 @@ pub enum Op {
         n: u8,
         drift: u16,
     },
+    /// A state with large angles: `SetState`'s, plus an offset of up to 1e6 rad per joint.
+    SetStateLarge([u16; 4], [Option<OffsetIn>; 2]),
+    /// Plant bounds for the SafeSampler's filter (None: the thesis' filter).
+    SetPlant(Option<PlantSel>),
+    /// A deployed closed loop through `Supervisor::step` (P7); at most one per input.
+    Supervise(SuperviseIn),
+}
+
+/// Plant bounds.
+#[derive(Arbitrary, Clone, Debug)]
+pub enum PlantSel {
+    /// `PlantBounds::REACHER`.
+    Reacher,
+    /// The toy model's own (dt, gain, damping) with uncertainty in [0.05, 0.5] and v_max in
+    /// [5, 150] (other models: dt = 0.02, torque 40, damping 1).
+    Model { uncertainty: u16, v_max: u16 },
+    /// Sane parameters as the `safety_filter` target's `PlantIn::General`.
+    General([u16; 12]),
+}
+
+/// A deployed closed loop: 10 + `steps % 11` periods, the plant being the controller's own
+/// model (`dynamics.predict` of the measured state and the applied action).
+#[derive(Arbitrary, Clone, Debug)]
+pub struct SuperviseIn {
+    pub steps: u8,
+    /// Candidate budget: 32 · (1 + `budget % 3`).
+    pub budget: u8,
+    pub plant: PlantSel,
+    /// Monitor tolerances (angle in [1e-4, 0.05] rad, speed in [1e-3, 1] rad/s) and response.
+    pub monitor: [u16; 2],
+    pub response: u8,
+    pub widen: u16,
+    /// Sensing error: angles in [0, 0.01] rad, obstacles in [0, 5] mm.
+    pub sensing: Option<[u16; 3]>,
+    /// One disturbance: at period `at % steps`, replace what the step sees.
+    pub inject: Option<(u8, SupInject)>,
+}
+
+#[derive(Arbitrary, Clone, Debug)]
+pub enum SupInject {
+    /// State component `i % 4` becomes a wild value (huge, denormal, NaN …); a finite one
+    /// teleports the arm there.
+    State(u8, Wild),
+    /// State component `i % 4` becomes non-finite for this step only.
+    NonFinite(u8, NonFinite),
+    /// Goal coordinate `i % 2` becomes a wild value for this step only.
+    Goal(u8, Wild),
 }
 
 #[derive(Arbitrary, Clone, Debug)]
@@ -312,6 +404,12 @@ struct Session<'a> {
     last_action: [f32; 2],
     rng: ControlRng,
     members: Vec<Box<hcmpc_core::dynamics::LearnedDynamics<8, 8>>>,
+    plant: Option<PlantBounds>,
+    /// The toy model's (dt, gain, damping), when it is the toy model.
+    toy: Option<[f32; 3]>,
+    /// The actuator range is [-1, 1] (what plant bounds assume of the brake).
+    unit_bounds: bool,
+    supervised: bool,
 }
 
 pub fn run(input: &PlannerInput) {
@@ -354,6 +452,15 @@ pub fn run(input: &PlannerInput) {
         last_action: [0.0; 2],
         rng: ControlRng::seed_from_u64(input.seed),
         members: Vec::new(),
+        plant: None,
+        toy: match input.model {
+            ModelIn::Toy { gain, dt, damping } => {
+                Some([unit(dt, 0.001, 0.05), unit(gain, 0.0, 80.0), unit(damping, 0.0, 2.0)])
+            }
+            _ => None,
+        },
+        unit_bounds: matches!(input.bounds, BoundsIn::Unit),
+        supervised: false,
     };
     let mut big = if input.small_ws { None } else { Some(boxed::<BigWs>()) };
     let mut small = if input.small_ws { Some(boxed::<SmallWs>()) } else { None };
@@ -386,6 +493,22 @@ pub fn run(input: &PlannerInput) {
                 s.state = ArmState::from_array(core::array::from_fn(|i| n[i] + d[i]));
             }
             Op::SetState(u) => s.state = state_from(*u),
+            Op::SetStateLarge(u, off) => {
+                let base = state_from(*u);
+                let q = core::array::from_fn(|j| {
+                    (f64::from(base.q[j]) + off[j].map_or(0.0, OffsetIn::value)) as f32
+                });
+                s.state = ArmState { q, qd: base.qd };
+            }
+            Op::SetPlant(p) => s.plant = p.as_ref().and_then(|p| s.plant_bounds(p)),
+            Op::Supervise(x) => {
+                if s.supervised || steps == MAX_STEPS {
+                    continue;
+                }
+                s.supervised = true;
+                steps += 1;
+                s.supervise(x);
+            }
             Op::Inject(inj) => {
                 let mut a = s.state.to_array();
                 a[inj.component as usize % 4] = inj.value.value();
@@ -436,7 +559,7 @@ impl Session<'_> {
             rho: if (0.0..=1.0).contains(&self.rho) { self.rho } else { 0.0 },
             brake_gain: self.brake_gain,
             evaluation: if self.lazy { Evaluation::Lazy } else { Evaluation::Full },
-            plant: None,
+            plant: self.plant,
         }
     }
 
@@ -449,8 +572,27 @@ impl Session<'_> {
         let rho_ok = (0.0..=1.0).contains(&self.rho);
         cfg.rho = self.rho;
         let sampler = SafeSampler::new(cfg);
+        // With plant bounds, a brake gain they cannot certify is refused (after ρ).
+        let brake_ok = self.plant.is_none_or(|p| p.check_brake(self.brake_gain).is_ok());
+        let expected = if !rho_ok {
+            Some(ConfigError::ExplorationProbability)
+        } else if !brake_ok {
+            Some(ConfigError::BrakeGain)
+        } else {
+            None
+        };
+        assert_eq!(
+            sampler.err(),
+            expected,
+            "P2: SafeSampler::new(ρ = {:e}, gain {:e}, plant {:?})",
+            self.rho,
+            self.brake_gain,
+            self.plant
+        );
+        if !brake_ok {
+            return;
+        }
         if !rho_ok {
-            assert_eq!(sampler.err(), Some(ConfigError::ExplorationProbability), "ρ = {:e}", self.rho);
             cfg.rho = 0.0;
         }
         let mut sampler = SafeSampler::new(cfg).expect("valid config");
@@ -470,7 +612,8 @@ impl Session<'_> {
             Some(StepError::NonFiniteState)
         } else if !(self.goal[0].is_finite() && self.goal[1].is_finite()) {
             Some(StepError::NonFiniteGoal)
-        } else if members.iter().any(|m| !m.is_finite()) {
+        } else if !self.c.dynamics.is_finite() || members.iter().any(|m| !m.is_finite()) {
+            // The controller's own model is checked as the members are (`Model::is_valid`).
             Some(StepError::Config(ConfigError::Weights))
         } else {
             None
@@ -493,28 +636,30 @@ impl Session<'_> {
                 let index = ch.index as usize;
                 assert!(index < k && ch.round <= self.rounds && ch.safe_candidates >= 1, "P4: chosen {ch:?}");
                 let slot = index % chunk;
-                let filter =
-                    SafetyFilter::new(self.c.geometry, &self.obstacles, cfg.layer, cfg.sweep).expect("valid");
+                // The planner rolls out from the state with its angles reduced.
+                let start = self.state.wrapped();
+                let filter = self.fresh_filter(cfg.layer, cfg.sweep);
                 let traj: Vec<ArmState> = ws.trajectory(slot, h).copied().collect();
                 assert_eq!(traj.len(), h);
-                let v = filter.check(&self.state, &traj);
+                let v = filter.check(&start, &traj);
                 assert!(
                     v.safe,
                     "P4: Safe returned but a fresh filter rejects the chosen trajectory: {v:?}\nchosen {ch:?}\n\
-                     state {:?}\ntrajectory {traj:?}\nobstacles {:?}",
-                    self.state, self.obstacles
+                     state {:?}\ntrajectory {traj:?}\nobstacles {:?}\nplant {:?}",
+                    self.state, self.obstacles, self.plant
                 );
+                assert_eq!(ws.stop[slot], v.stop, "P4: stored stop box vs a fresh verdict's");
                 // P4e: safe under every member as well; the score is the minimum.
                 let mut min_clearance = v.min_clearance;
                 for (e, m) in members.iter().enumerate() {
-                    let mut x = self.state;
+                    let mut x = start;
                     let path: Vec<ArmState> = (0..h)
                         .map(|t| {
                             x = m.predict(&x, &ws.actions[t][slot]);
                             x
                         })
                         .collect();
-                    let vm = filter.check(&self.state, &path);
+                    let vm = filter.check(&start, &path);
                     assert!(vm.safe, "P4e: Safe returned but member {e} rejects the chosen actions: {vm:?}");
                     min_clearance = min_clearance.min(vm.min_clearance);
                 }
@@ -523,36 +668,14 @@ impl Session<'_> {
                     min_clearance.to_bits(),
                     "P4: min clearance {ch:?} vs {v:?} (and the members')"
                 );
-                assert!(ch.min_clearance >= self.delta + FP_SLACK, "P4: {ch:?}");
-                // The stored trajectory is the learned model's, for the stored actions.
-                let mut x = self.state;
-                for t in 0..h {
-                    let a = ws.actions[t][slot];
-                    assert!(in_range(&a, &bounds), "P4: stored action {a:?} at t = {t} outside {bounds:?}");
-                    x = self.c.dynamics.predict(&x, &a);
-                    assert_eq!(
-                        x.to_array().map(f32::to_bits),
-                        traj[t].to_array().map(f32::to_bits),
-                        "P4: stored state at t = {t} is not the model's prediction (block vs scalar)"
-                    );
-                }
+                assert!(ch.min_clearance >= self.delta + filter.slack(), "P4: {ch:?}");
+                self.check_plan(ws, slot, h, &start, &traj, "P4");
                 assert_eq!(
                     d.action,
                     bounds.clip(ws.actions[0][slot]),
                     "P4: applied action is not the chosen first action"
                 );
-                if self.in_sane_box(&traj) {
-                    oracle_check(
-                        &self.c.geometry,
-                        &self.obstacles,
-                        &cfg.layer,
-                        self.sweep.tolerance,
-                        &self.state,
-                        &traj,
-                    )
-                    .unwrap_or_else(|e| panic!("P4/F5: {e}\nchosen {ch:?}"));
-                    count(5);
-                }
+                self.oracle(&filter, cfg.layer, &start, &traj, &format!("P4 (chosen {ch:?})"));
             }
             Status::NoSafeTrajectory => {
                 count(2);
@@ -570,8 +693,302 @@ impl Session<'_> {
         }
     }
 
-    fn in_sane_box(&self, traj: &[ArmState]) -> bool {
-        core::iter::once(&self.state).chain(traj).all(|s| s.q.iter().all(|q| q.abs() <= 4.0 * PI))
+    /// The `safety_filter` target's box for the angles (the geometry and obstacles are in
+    /// it by construction); finding 2's allowance applies beyond 4π.
+    fn in_sane_box(start: &ArmState, traj: &[ArmState]) -> bool {
+        core::iter::once(start).chain(traj).all(|s| s.q.iter().all(|q| q.abs() <= crate::filter::ANGLE_BOX))
+    }
+
+    /// A fresh filter as the planner builds it: the controller's geometry, the task's
+    /// obstacles, the layer and sweep settings, and the plant bounds when set.
+    fn fresh_filter(&self, layer: BoundaryLayer, sweep: SweepConfig) -> SafetyFilter<'_> {
+        let f = SafetyFilter::new(self.c.geometry, &self.obstacles, layer, sweep).expect("valid");
+        match self.plant {
+            Some(p) => f.with_plant(p, self.brake_gain).expect("gain checked"),
+            None => f,
+        }
+    }
+
+    /// The stored plan of `slot` is the learned model's prediction for the stored actions,
+    /// bit for bit (block versus scalar kernels), and every action is in the range.
+    fn check_plan<const K: usize, const H: usize>(
+        &self,
+        ws: &Rollouts<K, H>,
+        slot: usize,
+        h: usize,
+        start: &ArmState,
+        traj: &[ArmState],
+        what: &str,
+    ) {
+        let bounds = self.c.bounds;
+        let mut x = *start;
+        for t in 0..h {
+            let a = ws.actions[t][slot];
+            assert!(in_range(&a, &bounds), "{what}: stored action {a:?} at t = {t} outside {bounds:?}");
+            x = self.c.dynamics.predict(&x, &a);
+            assert_eq!(
+                x.to_array().map(f32::to_bits),
+                traj[t].to_array().map(f32::to_bits),
+                "{what}: stored state at t = {t} is not the model's prediction (block vs scalar)"
+            );
+        }
+    }
+
+    /// In the sane box, the f64 oracle confirms a certified trajectory: F5 along the lines,
+    /// or with plant bounds F8 (tube and stop box).
+    fn oracle(
+        &self,
+        filter: &SafetyFilter<'_>,
+        layer: BoundaryLayer,
+        start: &ArmState,
+        traj: &[ArmState],
+        what: &str,
+    ) {
+        if !Self::in_sane_box(start, traj) {
+            return;
+        }
+        let r = match self.plant {
+            None => oracle_check(
+                &self.c.geometry,
+                &self.obstacles,
+                &layer,
+                self.sweep.tolerance,
+                filter.slack(),
+                start,
+                traj,
+            ),
+            Some(p) => plant_check(
+                &self.c.geometry,
+                &self.obstacles,
+                &layer,
+                self.sweep.tolerance,
+                filter.slack(),
+                &p,
+                self.brake_gain,
+                start,
+                traj,
+            ),
+        };
+        r.unwrap_or_else(|e| {
+            panic!(
+                "{what}: F5/F8: {e}\nstart {start:?}\ntrajectory {traj:?}\nobstacles {:?}\nplant {:?}",
+                self.obstacles, self.plant
+            )
+        });
+        count(5);
+    }
+
+    /// P7: a deployed closed loop, the plant being the model (see the module doc).
+    fn supervise(&mut self, x: &SuperviseIn) {
+        let Some(plant) = self.plant_bounds(&x.plant) else { return };
+        // Plant bounds that describe the model itself, also under the brake: the toy model's
+        // own parameters, with the actuator range the bounds assume. The theorem's brake phase
+        // relies on them (finding 3); strict runs check it as stated, for any model.
+        let consistent = crate::blob::strict()
+            || (matches!(x.plant, PlantSel::Model { .. }) && self.toy.is_some() && self.unit_bounds);
+        let budget = 32 * (1 + u32::from(x.budget % 3));
+        let response = match x.response % 3 {
+            0 => Response::KeepBackup,
+            1 => Response::WidenLayer(unit(x.widen, 0.0, 0.01)),
+            _ => Response::Stop,
+        };
+        let sensing = x.sensing.map_or(SensingError::NONE, |u| SensingError {
+            q: [unit(u[0], 0.0, 0.01), unit(u[1], 0.0, 0.01)],
+            obstacle: unit(u[2], 0.0, 0.005),
+        });
+        let sampler = SafeSamplerConfig { plant: Some(plant), ..self.config() };
+        let monitor = MonitorConfig {
+            max_error_q: log_unit(x.monitor[0], 1e-4, 0.05),
+            max_error_qd: log_unit(x.monitor[1], 1e-3, 1.0),
+            response,
+        };
+        let cfg = DeployConfig { sampler, budget, monitor, sensing };
+        let geometry = self.c.geometry;
+        // Without plant bounds the deployed mode is refused.
+        let bare = DeployConfig { sampler: SafeSamplerConfig { plant: None, ..sampler }, ..cfg };
+        assert_eq!(
+            Supervisor::<10>::new(bare, geometry).err(),
+            Some(ConfigError::Deployment),
+            "P7: no plant bounds"
+        );
+        let sup = Supervisor::<10>::new(cfg, geometry);
+        let expected = if plant.check_brake(self.brake_gain).is_err() {
+            Some(ConfigError::BrakeGain)
+        } else if self.h > 10 {
+            Some(ConfigError::Deployment)
+        } else {
+            None
+        };
+        assert_eq!(sup.as_ref().err().copied(), expected, "P7: Supervisor::new({cfg:?})");
+        let Ok(mut sup) = sup else { return };
+        // The layer the supervisor checks with: δ widened by what the sensing error can hide.
+        let extra = geometry.sweep_bound(sensing.q) + sensing.obstacle;
+        let delta_w = if extra == 0.0 { self.delta } else { self.delta + extra };
+        let mut ws = boxed::<BigWs>();
+        let n = 10 + usize::from(x.steps % 11);
+        let (k, h) = (self.k, self.h);
+        let bounds = self.c.bounds;
+        let mut s = self.state;
+        // The last Ok step was certified and the plant has moved by the model since.
+        let mut armed = false;
+        for t in 0..n {
+            let (mut seen, mut goal) = (s, self.goal);
+            if let Some((at, inj)) = &x.inject
+                && t == usize::from(*at) % n
+            {
+                match *inj {
+                    SupInject::State(i, w) => {
+                        let mut a = seen.to_array();
+                        a[i as usize % 4] = w.value();
+                        seen = ArmState::from_array(a);
+                        if seen.is_finite() {
+                            // The arm was moved by hand: no transition of the model.
+                            s = seen;
+                            armed = false;
+                        }
+                    }
+                    SupInject::NonFinite(i, v) => {
+                        let mut a = seen.to_array();
+                        a[i as usize % 4] = v.value();
+                        seen = ArmState::from_array(a);
+                    }
+                    SupInject::Goal(i, w) => goal[i as usize % 2] = w.value(),
+                }
+            }
+            let task = Task { goal, obstacles: &self.obstacles };
+            let r = sup.step(self.c, &seen, &task, &mut self.rng, &mut *ws);
+            // P2 for the deployed step.
+            let expected_err = if k > 32 {
+                Some(StepError::Config(ConfigError::Candidates))
+            } else if !seen.is_finite() {
+                Some(StepError::NonFiniteState)
+            } else if !(goal[0].is_finite() && goal[1].is_finite()) {
+                Some(StepError::NonFiniteGoal)
+            } else if !self.c.dynamics.is_finite() {
+                Some(StepError::Config(ConfigError::Weights))
+            } else {
+                None
+            };
+            assert_eq!(r.as_ref().err().copied(), expected_err, "P7: deployed step {t}: {r:?}");
+            let d = match r {
+                Ok(d) => d,
+                Err(StepError::Config(_)) => {
+                    count(10);
+                    return;
+                }
+                // A refused step changes nothing: the plant stays, the supervisor too, so the
+                // next step continues the same transition.
+                Err(_) => {
+                    count(10);
+                    continue;
+                }
+            };
+            count(match d.mode {
+                Mode::NewPlan(_) => 6,
+                Mode::Backup { certified: true, .. } => 7,
+                Mode::Backup { certified: false, .. } => 8,
+                Mode::Brake => 9,
+            });
+            assert!(
+                in_range(&d.action, &bounds),
+                "P7/P3: deployed action {:?} outside {bounds:?}: {d:?}",
+                d.action
+            );
+            assert!(
+                d.telemetry.candidates <= budget,
+                "P7: {} candidates > budget {budget}: {d:?}",
+                d.telemetry.candidates
+            );
+            let certified = matches!(d.mode, Mode::NewPlan(_) | Mode::Backup { certified: true, .. });
+            if armed {
+                count(11);
+                assert!(
+                    certified && !d.degraded,
+                    "P7: step {t} after a certified step under plant = model is {:?} (degraded {}, errors {:e} rad, \
+                     {:e} rad/s)\nstate {seen:?}\nobstacles {:?}\nplant {plant:?}\nconsistent {consistent}",
+                    d.mode,
+                    d.degraded,
+                    d.error_q,
+                    d.error_qd,
+                    self.obstacles
+                );
+            }
+            if let Mode::NewPlan(ch) = d.mode
+                && !d.degraded
+            {
+                // The new plan: certified by a fresh filter with the plant bounds and the
+                // supervisor's layer, (H + 1)·RECHECK_MARGIN deeper (so that its re-checks
+                // pass under rounding), the model's prediction, confirmed by the oracle (F8).
+                let slot = ch.index as usize % LAZY_CHUNK.min(k);
+                let start = seen.wrapped();
+                let traj: Vec<ArmState> = ws.trajectory(slot, h).copied().collect();
+                let deeper = BoundaryLayer::new(delta_w + RECHECK_MARGIN * (h as f32 + 1.0)).expect("finite");
+                let f = SafetyFilter::new(geometry, &self.obstacles, deeper, self.sweep)
+                    .and_then(|f| f.with_plant(plant, self.brake_gain))
+                    .expect("valid");
+                let v = f.check(&start, &traj);
+                assert!(
+                    v.safe,
+                    "P7: NewPlan {ch:?} but a fresh filter rejects it: {v:?}\nstart {start:?}\n{traj:?}"
+                );
+                assert!(ch.min_clearance >= deeper.delta() + f.slack(), "P7: {ch:?}");
+                assert_eq!(ws.stop[slot], v.stop, "P7: stored stop box vs a fresh verdict's");
+                self.check_plan(&*ws, slot, h, &start, &traj, "P7");
+                assert_eq!(
+                    d.action,
+                    bounds.clip(ws.actions[0][slot]),
+                    "P7: the action is not the plan's first"
+                );
+                if Self::in_sane_box(&start, &traj) {
+                    plant_check(&geometry, &self.obstacles, &deeper, self.sweep.tolerance, f.slack(), &plant, self.brake_gain, &start, &traj)
+                        .unwrap_or_else(|e| panic!("P7/F8: {e}\nchosen {ch:?}\nstart {start:?}\n{traj:?}\nobstacles {:?}\nplant {plant:?}", self.obstacles));
+                    count(5);
+                }
+            }
+            // The plant: the model, from the measured state, under the applied action.
+            let next = self.c.dynamics.predict(&seen, &d.action);
+            let braking = matches!(d.mode, Mode::Backup { braking: true, .. });
+            // Beyond 4π the plant's own f32 q + Δq rounds differently from the controller's
+            // reduced prediction: plant = model holds only up to that rounding.
+            let small =
+                core::iter::once(&seen).chain([&next]).all(|x| x.q.iter().all(|q| q.abs() <= 4.0 * PI));
+            // The brake phase relies on the plant bounds describing the model's braking.
+            armed = certified && small && next.is_finite() && (consistent || !braking);
+            if armed {
+                let c = geometry.clearance(next.q, &self.obstacles);
+                assert!(
+                    c >= delta_w,
+                    "P7: a certified step led to clearance {c:e} < δ {delta_w:e}: {d:?}\n{next:?}"
+                );
+            }
+            s = next;
+            if !s.is_finite() {
+                return;
+            }
+        }
+    }
+
+    fn plant_bounds(&self, p: &PlantSel) -> Option<PlantBounds> {
+        match *p {
+            PlantSel::Reacher => Some(PlantBounds::REACHER),
+            PlantSel::Model { uncertainty, v_max } => {
+                let [dt, g, c] = self.toy.unwrap_or([0.02, 40.0, 1.0]);
+                PlantBounds::new(
+                    dt,
+                    [g; 2],
+                    [c; 2],
+                    0.0,
+                    0.0,
+                    unit(uncertainty, 0.05, 0.5),
+                    unit(v_max, 5.0, 150.0),
+                    f32::INFINITY,
+                    0.0,
+                    0.0,
+                )
+                .ok()
+            }
+            PlantSel::General(u) => crate::filter::make_plant(&crate::filter::general_plant(u)).ok(),
+        }
     }
 
     fn shoot<const K: usize, const H: usize>(&mut self, ws: &mut Rollouts<K, H>, control_weight: f32) {
