@@ -58,6 +58,22 @@ impl ArmState {
     }
 }
 
+/// Both joint angles reduced into [−π, π] (angles within it kept bit for bit): the same
+/// pose, for geometry only (joint 2's limit is not periodic; see [`ArmState::wrapped`]).
+/// Arithmetic on the reduced angles (a midpoint `q + u·Δq`) keeps the low bits that f32
+/// drops at the size of a large angle.
+pub fn reduced_pose(q: [f32; 2]) -> [f32; 2] {
+    let r = |q: f32| {
+        if libm::fabsf(q) <= core::f32::consts::PI || !q.is_finite() {
+            q
+        } else {
+            let (s, c) = libm::sincosf(q);
+            libm::atan2f(s, c)
+        }
+    };
+    [r(q[0]), r(q[1])]
+}
+
 /// A point in the arm's plane, m.
 pub type Point = [f32; 2];
 

@@ -531,7 +531,7 @@ impl SafeSampler {
         };
         // Lazy: the round's K candidates are consumed chunk by chunk; a chunk lives in the
         // workspace slots [0, chunk).
-        let chunks_per_round = k.div_ceil(chunk);
+        let chunks_per_round = k.div_ceil(chunk.max(1));
         for round in 0..=cfg.resample_rounds {
             tel.rounds = round + 1;
             let round_seed = rng.next_u64();

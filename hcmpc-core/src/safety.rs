@@ -57,7 +57,7 @@
 //! [`crate::supervisor`] monitors it. [`SafetyFilter::admits`] is the same argument without
 //! any model: one period under a given action, then the brake.
 
-use crate::arm::{ArmGeometry, ArmState, Obstacle, min_nan};
+use crate::arm::{ArmGeometry, ArmState, Obstacle, min_nan, reduced_pose};
 use crate::error::ConfigError;
 use crate::plant::PlantBounds;
 
@@ -439,9 +439,12 @@ impl<'a> SafetyFilter<'a> {
     /// and the clearance cost of the tube that holds the real path around it. `None` when
     /// the tube is not finite (speeds outside the bounds): nothing can be certified.
     fn motion(&self, a: &ArmState, b: &ArmState) -> Option<Motion> {
+        // The curve starts at the reduced pose: its points `qa + u·Δq` are then computed at
+        // the size of a small angle (Δq of two nearby angles is exact in f32, Sterbenz).
         let dq = [b.q[0] - a.q[0], b.q[1] - a.q[1]];
+        let qa = reduced_pose(a.q);
         let Some(p) = self.plant else {
-            return Some(Motion { qa: a.q, dq, kappa: [0.0; 2], margin: 0.0 });
+            return Some(Motion { qa, dq, kappa: [0.0; 2], margin: 0.0 });
         };
         let dt = p.bounds.dt();
         // r(u) = chord + u(u−1)·ā·dt²/2 with ā = (v_b − v_a)/dt.
@@ -465,7 +468,7 @@ impl<'a> SafetyFilter<'a> {
         if !margin.is_finite() {
             return None;
         }
-        Some(Motion { qa: a.q, dq, kappa, margin })
+        Some(Motion { qa, dq, kappa, margin })
     }
 
     /// Certifies that the motion keeps clearance ≥ the requirement, which runs linearly
@@ -544,6 +547,8 @@ impl<'a> SafetyFilter<'a> {
         if !(half[0].is_finite() && half[1].is_finite()) {
             return false;
         }
+        // Cells around the reduced pose: their centres keep their low bits (see `motion`).
+        let centre = reduced_pose(centre);
         let mut stack = [Cell { q: centre, c: c_centre, half, depth: 0 }; MAX_BOX_DEPTH + 2];
         let mut n = 1usize;
         let (l1, l2) = (self.geometry.l1(), self.geometry.l2());

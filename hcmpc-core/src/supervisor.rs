@@ -35,9 +35,11 @@
 //!
 //! # Recursive feasibility
 //! **Theorem.** Let the plant be the model (the measured state at t + 1 is the model's
-//! prediction from s_t and the applied action) and let the layer be constant (or
-//! non-decreasing along the horizon). If the step at t returns `NewPlan` or a certified
-//! `Backup`, the step at t + 1 returns `NewPlan` or a certified `Backup`.
+//! prediction from s_t and the applied action), let the model's motion keep within the
+//! plant bounds (as the real arm's must: the brake phase's stop boxes are the bounds', not
+//! the model's), and let the layer be constant (or non-decreasing along the horizon). If
+//! the step at t returns `NewPlan` or a certified `Backup`, the step at t + 1 returns
+//! `NewPlan` or a certified `Backup`.
 //!
 //! *Proof.* Let the plan certified at t (or re-certified) be a_0 … a_{n−1} with predicted
 //! states ŝ_1 … ŝ_n and stop box B around ŝ_n. At t + 1 the state is ŝ_1. If a new plan is
@@ -49,7 +51,13 @@
 //! stop box from ŝ_1 is B's own (same state, same bound), so it is contained: certified. In
 //! the brake phase, the stop box of the next state lies inside the current one (the bound
 //! on the path from the next state is the bound from the current state minus the path
-//! already travelled), so containment holds at every later step. ∎
+//! already travelled, which needs the model's brake to obey the bounds), so containment
+//! holds at every later step. Re-checks ask a little less than the check before them
+//! ([`RECHECK_MARGIN`]) and containment allows [`CONTAIN_TOL`], so rounding (a measured
+//! state whose last bits differ from the prediction's) does not break the chain. ∎
+//!
+//! A learned model need not brake within the bounds; the monitor then sees the arm leave
+//! the prediction, and a brake phase whose box is not contained is reported uncertified.
 //!
 //! For the arm itself the certificate holds as long as the arm moves within the plant
 //! bounds ([`crate::plant`]) and the model predicts the sampled states within what the

@@ -479,3 +479,24 @@ fn deployed_safe_mpc_keeps_its_plans_certified_under_the_model() {
     let mut sup = Supervisor::<10>::new(deploy(128, 6, 0.003, 64), g).unwrap();
     assert!(sup.step_shooting(&c.dynamics, g, c.bounds, &cost, &s, &task, &mut rng, &mut *ws).is_err());
 }
+
+/// Fuzz finding 2: at q1 ≈ 7.6e5 rad the f32 grid is 0.0625 rad, so bisection midpoints
+/// computed at that size named other configurations and a motion through the obstacle was
+/// accepted. The filter now bisects around the reduced pose.
+#[test]
+fn a_motion_at_a_huge_angle_is_checked_where_it_is() {
+    let g = reacher();
+    let obs = [Obstacle::new([-0.21110305, -0.05704826], 0.0023375857).unwrap()];
+    let f = SafetyFilter::new(g, &obs, BoundaryLayer::new(0.0).unwrap(), SweepConfig::DEFAULT).unwrap();
+    let a = ArmState { q: [758075.8, -0.30495194], qd: [0.0; 2] };
+    let b = ArmState { q: [758076.44, -0.30495194], qd: [0.0; 2] };
+    // The same motion from the reduced pose: it passes through the obstacle.
+    let aw = a.wrapped();
+    let bw = ArmState { q: [aw.q[0] + (b.q[0] - a.q[0]), b.q[1]], qd: [0.0; 2] };
+    assert!(oracle_sweep(&g, aw.q, bw.q, &obs, 4000) < 0.0);
+    assert!(!f.check(&aw, [bw].iter()).safe);
+    assert!(!f.check(&a, [b].iter()).safe, "accepted at the huge angle");
+    // And with plant bounds (the curve and the stop box around the reduced pose too).
+    let fp = f.with_plant(PlantBounds::REACHER, 0.25).unwrap();
+    assert!(!fp.check(&a, [b].iter()).safe);
+}

@@ -302,7 +302,10 @@ proptest! {
         prop_assert!(v.safe, "each motion clear of its layer by the tolerance, but rejected: {margins:?}");
     }
 
-    /// Growing δ never turns a rejected trajectory into an accepted one.
+    /// Growing δ never turns a rejected trajectory into an accepted one, as long as the start
+    /// is on the same side of both layers. (Across the boundary it may: a start inside the
+    /// thicker layer is held only to c(s_t) − tol on its first motion, a start outside the
+    /// thinner one to its δ, which can be more. Both are the documented first-motion rule.)
     #[test]
     fn monotone_in_delta(
         (start, states) in arb_state(3.2, 0.8),
@@ -310,8 +313,12 @@ proptest! {
         d1 in 0.0f32..0.03, extra in 0.0f32..0.03,
     ) {
         let g = reacher();
-        let small = filter(g, &obs, d1).check(&start, &states).safe;
-        let large = filter(g, &obs, d1 + extra).check(&start, &states).safe;
+        let (thin, thick) = (filter(g, &obs, d1), filter(g, &obs, d1 + extra));
+        let c0 = thin.clearance(start.q);
+        let outside = |f: &SafetyFilter<'_>| c0 >= f.delta() + f.slack();
+        prop_assume!(outside(&thin) == outside(&thick));
+        let small = thin.check(&start, &states).safe;
+        let large = thick.check(&start, &states).safe;
         prop_assert!(small || !large);
     }
 }
