@@ -201,7 +201,7 @@ impl PlantBounds {
             jerk * self.dt
         });
         let pen = q2_reach - self.q2_limit;
-        if pen >= 0.0 || !pen.is_finite() {
+        if pen >= 0.0 || pen.is_nan() {
             let pen = if pen > 0.0 { pen } else { 0.0 };
             let reaction = hi * (self.limit_damping * v + self.limit_stiffness * pen);
             w[1] = 2.0 * (a[1] + reaction);
@@ -269,7 +269,7 @@ impl PlantBounds {
             if j == 1 {
                 let reach = max2(fabs(q2 + lo_j), fabs(q2 + hi_j));
                 let pen = reach - self.q2_limit;
-                if pen >= 0.0 || !pen.is_finite() {
+                if pen >= 0.0 || pen.is_nan() {
                     let push = hi
                         * (self.limit_damping * vb + self.limit_stiffness * max2(pen, 0.0))
                         * 0.5

@@ -190,6 +190,9 @@ pub struct SafetyFilter<'a> {
     layer: BoundaryLayer,
     sweep: SweepConfig,
     slack: f32,
+    /// Added to every requirement, but not to the test of whether the start is outside the
+    /// layer (see [`SafetyFilter::with_margin`]).
+    margin: f32,
     plant: Option<Plant>,
 }
 
@@ -274,7 +277,7 @@ impl<'a> SafetyFilter<'a> {
         });
         let extent = geometry.l1() + geometry.l2() + geometry.radius() + far;
         let slack = FP_SLACK * if extent > 1.0 { extent } else { 1.0 };
-        Ok(Self { geometry, obstacles, layer, sweep, slack, plant: None })
+        Ok(Self { geometry, obstacles, layer, sweep, slack, margin: 0.0, plant: None })
     }
 
     /// Certifies the real arm under `bounds`, not only the prediction (see the module docs):
@@ -285,6 +288,19 @@ impl<'a> SafetyFilter<'a> {
     pub fn with_plant(mut self, bounds: PlantBounds, brake_gain: f32) -> Result<Self, ConfigError> {
         bounds.check_brake(brake_gain)?;
         self.plant = Some(Plant { bounds, brake_gain });
+        Ok(self)
+    }
+
+    /// Asks `margin` metres more of every state, motion and stop box than the layer, while
+    /// whether the start is outside the layer is still decided against the layer itself: so
+    /// an arm outside the layer stays outside it (the first-motion rule), and a plan certified
+    /// with a margin passes a later check without it (the supervisor's re-checks). Checked:
+    /// finite, ≥ 0.
+    pub fn with_margin(mut self, margin: f32) -> Result<Self, ConfigError> {
+        if !(margin.is_finite() && margin >= 0.0) {
+            return Err(ConfigError::BoundaryLayer);
+        }
+        self.margin = margin;
         Ok(self)
     }
 
@@ -340,8 +356,9 @@ impl<'a> SafetyFilter<'a> {
         // An arm outside the layer is held to it from the first instant; one that mismatch
         // pushed inside may only leave: its first motion keeps c ≥ c(s_t) − tol (and ≥ 0),
         // and its first predicted state must be outside (checked below like every state).
+        let m = self.margin;
         let first_req = if c0 >= d0 + self.slack {
-            d0
+            d0 + m
         } else {
             let r = c0 - tol;
             if r > 0.0 { r } else { 0.0 }
@@ -360,12 +377,13 @@ impl<'a> SafetyFilter<'a> {
             let cb = self.clearance(s.q);
             v.min_clearance = min_nan(v.min_clearance, cb);
             // Negated comparison: NaN fails.
-            if !(cb >= delta + self.slack) {
+            if !(cb >= delta + m + self.slack) {
                 return v;
             }
             // The first motion holds one requirement throughout; later ones run from the
             // layer of the state they leave to that of the state they reach.
-            let (ra, rb) = if i == 0 { (first_req, first_req) } else { (self.layer.at(i - 1), delta) };
+            let (ra, rb) =
+                if i == 0 { (first_req, first_req) } else { (self.layer.at(i - 1) + m, delta + m) };
             let Some(motion) = self.motion(&prev, s) else { return v };
             if !self.certify(&motion, ca, ra + self.slack, cb, rb + self.slack, &mut v.sweep_checks) {
                 return v;
@@ -380,7 +398,7 @@ impl<'a> SafetyFilter<'a> {
             Some(p) => {
                 let b = stop_box(&p.bounds, p.brake_gain, &prev);
                 let cc = self.clearance(b.centre);
-                if !self.certify_box(b.centre, cc, b.half, last_delta + self.slack, &mut v.sweep_checks) {
+                if !self.certify_box(b.centre, cc, b.half, last_delta + m + self.slack, &mut v.sweep_checks) {
                     return v;
                 }
                 v.stop = b;
@@ -423,14 +441,14 @@ impl<'a> SafetyFilter<'a> {
             *h = 0.5 * (hi - lo);
         }
         let cc = self.clearance(centre);
-        self.certify_box(centre, cc, half, self.layer.at(0) + self.slack, checks)
+        self.certify_box(centre, cc, half, self.layer.at(0) + self.margin + self.slack, checks)
     }
 
     /// True when every configuration of the box keeps the layer δ_1 (+ slack): the
     /// brake-phase check of a stop box.
     pub fn box_is_clear(&self, b: &StopBox, checks: &mut u32) -> bool {
         let c = self.clearance(b.centre);
-        self.certify_box(b.centre, c, b.half, self.layer.at(0) + self.slack, checks)
+        self.certify_box(b.centre, c, b.half, self.layer.at(0) + self.margin + self.slack, checks)
     }
 
     /// The reference curve and tube of the motion from `a` to `b`: a straight joint-space

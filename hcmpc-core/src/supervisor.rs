@@ -491,9 +491,9 @@ impl<const H: usize> Supervisor<H> {
         // less than the check before it, so a state whose last bits differ from the
         // prediction (an angle reduced, a sum rounded another way) does not fail it.
         if !(degraded && cfg.monitor.response == Response::KeepBackup && self.has_plan()) {
-            let deeper = widened(&layer, RECHECK_MARGIN * (h as f32 + 1.0))?;
-            let plan_filter =
-                SafetyFilter::new(geometry, task.obstacles, deeper, sweep)?.with_plant(plant, gain)?;
+            let plan_filter = SafetyFilter::new(geometry, task.obstacles, layer, sweep)?
+                .with_plant(plant, gain)?
+                .with_margin(RECHECK_MARGIN * (h as f32 + 1.0))?;
             let (t, found) = propose(&plan_filter, &state, ws);
             tel = t;
             if tel.budget_spent {
@@ -538,9 +538,9 @@ impl<const H: usize> Supervisor<H> {
                 cur = model.predict(&cur, a);
                 *dst = cur;
             }
-            let level = widened(&layer, RECHECK_MARGIN * (h + 1 - next) as f32)?;
-            let recheck =
-                SafetyFilter::new(geometry, task.obstacles, level, sweep)?.with_plant(plant, gain)?;
+            let recheck = SafetyFilter::new(geometry, task.obstacles, layer, sweep)?
+                .with_plant(plant, gain)?
+                .with_margin(RECHECK_MARGIN * (h + 1 - next) as f32)?;
             let v = recheck.check(&state, states.iter().take(n));
             tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
             let action = bounds.clip(self.plan.get(next).copied().unwrap_or([0.0; 2]));

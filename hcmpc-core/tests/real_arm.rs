@@ -500,3 +500,31 @@ fn a_motion_at_a_huge_angle_is_checked_where_it_is() {
     let fp = f.with_plant(PlantBounds::REACHER, 0.25).unwrap();
     assert!(!fp.check(&a, [b].iter()).safe);
 }
+
+/// Review finding: a new plan is certified with a margin above the layer; an arm between the
+/// layer and layer + margin was taken for "inside" and allowed a first motion 1 mm deep
+/// into the layer. Whether the start is outside is now decided against the layer itself.
+#[test]
+fn a_certification_margin_does_not_move_the_layer_boundary() {
+    let g = reacher();
+    let mid = [0.3f32, 0.0];
+    let tip = g.fingertip(mid);
+    let r = (tip[0] * tip[0] + tip[1] * tip[1]).sqrt();
+    let d = r + 0.01 + 0.02 + 0.0026;
+    let obs = [obstacle(tip[0] / r * d, tip[1] / r * d, 0.02)];
+    let (mut lo, mut hi) = (0.0f32, 0.2f32);
+    for _ in 0..60 {
+        let m = 0.5 * (lo + hi);
+        if g.clearance([mid[0] + m, 0.0], &obs) < 0.003 + 6e-6 { lo = m } else { hi = m }
+    }
+    let a = state(mid[0] - hi, 0.0, 0.0, 0.0);
+    let b = state(mid[0] + hi, 0.0, 0.0, 0.0);
+    let c0 = g.clearance(a.q, &obs);
+    assert!((0.003 + FP..0.003 + 1e-5).contains(&c0), "{c0}");
+    assert!(oracle_sweep(&g, a.q, b.q, &obs, 2000) < 0.0027);
+    let f = SafetyFilter::new(g, &obs, BoundaryLayer::new(0.003).unwrap(), SweepConfig::DEFAULT).unwrap();
+    assert!(!f.check(&a, [b].iter()).safe);
+    assert!(!f.with_margin(18e-6).unwrap().check(&a, [b].iter()).safe);
+    assert!(f.with_margin(-1.0).is_err() && f.with_margin(f32::NAN).is_err());
+}
+const FP: f32 = hcmpc_core::safety::FP_SLACK;
