@@ -2,7 +2,9 @@
 # The Cortex-M7 firmware in CI: builds the firmware and the no-panic binary for
 # thumbv7em-none-eabihf, runs the firmware under QEMU (mps2-an500, cortex-m7, -icount shift=0),
 # checks its decisions against the host reference and its figures against the budgets of
-# issue 6, prints them, and exits non-zero on any failure. Called by .ci/run; runs alone too:
+# issues 6 and 11 (the deployed mode: Supervisor::step with 64 candidates per step at most, its
+# worst step within the step budget), prints them, and exits non-zero on any failure. Called
+# by .ci/run; runs alone too:
 #
 #     bash examples/firmware/ci.sh
 #
@@ -20,7 +22,8 @@ elf_dir="$target_dir/thumbv7em-none-eabihf/release"
 out="$target_dir/ci"
 
 # Budgets (issue 6): 50 Hz on a 480 MHz Cortex-M7 at one instruction per cycle.
-BUDGET_STEP=9600000          # instructions per full-K round
+BUDGET_STEP=9600000          # instructions per full-K round; per deployed step, all included
+DEPLOY_BUDGET=64             # the deployed mode's candidates per step (scenario::DEPLOY_BUDGET)
 BUDGET_MAC_MILLI=1300        # dense kernel, instructions per multiply-accumulate x 1000
 BUDGET_STACK=16384           # bytes of stack for one control step
 # The full profile (K=128, H=10) does not fit BUDGET_STEP (see README.md); this ceiling only
@@ -81,8 +84,10 @@ ref_bin="$root/target/release/examples/firmware_reference"
 
 step "build: firmware and no-panic binary (LTO, panic handler calls an undefined symbol)"
 fw_cargo build --release --locked --target-dir "$target_dir" --bin hcmpc-firmware
+# A binary left by an earlier build must not stand in for one that no longer links.
+rm -f "$elf_dir/nopanic"
 if fw_cargo build --release --locked --target-dir "$target_dir" --bin nopanic 2>"$out/nopanic.log"; then
-  echo "no-panic check: nopanic links, so no panicking branch is reachable from the control step, the blob loader or the filter"
+  echo "no-panic check: nopanic links, so no panicking branch is reachable from the control steps (training and deployed), the blob loader or the filter"
 else
   cat "$out/nopanic.log"
   fail "no-panic check: nopanic does not link (a panicking branch is reachable, see the undefined symbol above)"
@@ -120,7 +125,8 @@ step "the flash static: checked, equal to the blob's controller bit for bit"
   fail "weights::CONTROLLER differs from the blob's controller"
 
 step "decisions: firmware = host (same weights, same seed)"
-for mode in full lazy; do
+deployed="deployed-easy deployed-adversarial"
+for mode in full lazy $deployed; do
   ref="$(grep -m1 "^ref $mode checksum=" "$out/reference.txt" | cut -d' ' -f3-)"
   fw="$(grep -m1 "^fw $mode checksum=" "$out/firmware.txt" | cut -d' ' -f3- || true)"
   if [ -n "$ref" ] && [ "$ref" = "$fw" ]; then
@@ -128,9 +134,37 @@ for mode in full lazy; do
   else
     fail "$mode: firmware '$fw' != host '$ref'"
   fi
-  for k in errors violations; do
+  case "$mode" in
+    full | lazy) zero="errors violations" ;;
+    *) zero="errors uncertified_after delta_violations collisions bad_actions odd_candidates degraded" ;;
+  esac
+  for k in $zero; do
     [ "$(field "fw $mode checksum" $k "$out/firmware.txt")" = 0 ] || fail "$mode: $k != 0"
   done
+done
+
+step "the deployed mode (Supervisor::step under plant = model): certified, within its budget, exercised"
+for mode in $deployed; do
+  line="fw $mode checksum"
+  first="$(field "$line" first_certified "$out/firmware.txt")"
+  cmax="$(field "$line" candidates_max "$out/firmware.txt")"
+  [ -n "$first" ] && [ "$first" != none ] || fail "$mode: no step was ever certified"
+  { [ -n "$cmax" ] && [ "$cmax" -le "$DEPLOY_BUDGET" ]; } ||
+    fail "$mode: a step rolled out ${cmax:-?} > $DEPLOY_BUDGET candidates"
+  echo "$mode: first certified step $first; after it every step certified" \
+    "(uncertified_after=$(field "$line" uncertified_after "$out/firmware.txt")), 0 states closer than δ," \
+    "0 collisions; candidates per step at most $cmax"
+done
+# The adversarial scenario must keep exercising what the budget is about: steps that spend
+# the whole budget (two chunks), backups that re-check the plan's remainder, and brake phases.
+line="fw deployed-adversarial checksum"
+[ "$(field "$line" first_certified "$out/firmware.txt")" = 0 ] ||
+  fail "deployed-adversarial: the first step is not certified (pick a recoverable start, scenario.rs)"
+[ "$(field "$line" candidates_max "$out/firmware.txt")" = "$DEPLOY_BUDGET" ] ||
+  fail "deployed-adversarial: no step spent the whole budget (scenario no longer adversarial)"
+for k in new_plan backup brake_phase; do
+  n="$(field "$line" $k "$out/firmware.txt")"
+  [ -n "$n" ] && [ "$n" -gt 0 ] || fail "deployed-adversarial: no $k step (scenario no longer exercises it)"
 done
 for mode in full lazy; do
   ref="$(field "ref short $mode" checksum "$out/reference.txt")"
@@ -157,7 +191,7 @@ if le "$mac" "$BUDGET_MAC_MILLI"; then v=ok; else v=EXCEEDED; fail "dense kernel
 report "dense kernel 64x64 block, instructions/MAC (<= 1.300)" "$(awk -v v="$mac" 'BEGIN { printf "%.3f", v / 1000 }')" "$v"
 
 stack=0
-for mode in full lazy; do
+for mode in full lazy $deployed; do
   s="$(field "fw $mode steps" stack_peak_bytes "$out/firmware.txt")"
   [ -n "$s" ] && [ "$s" -gt "$stack" ] && stack="$s"
 done
@@ -183,6 +217,20 @@ else
   le "$per_round" "$PROFILE_CEILING" || fail "full K=128 H=10: $per_round instructions per round > regression ceiling $PROFILE_CEILING"
 fi
 report "full K=128 H=10 worst round (<= 9.60 M)" "$(millions "$per_round")" "$v"
+# The deployed mode: the worst single step, everything included (both chunks, the backup's
+# re-check or the brake phase's box), against the step budget; beside it the full-K worst step.
+full_k_worst="$(field "fw compare" full_k_worst_step "$out/firmware.txt")"
+for mode in $deployed; do
+  line="fw $mode steps"
+  med="$(field "$line" instructions_median "$out/firmware.txt")"
+  max="$(field "$line" instructions_max "$out/firmware.txt")"
+  cmed="$(field "fw $mode checksum" candidates_median "$out/firmware.txt")"
+  cmax="$(field "fw $mode checksum" candidates_max "$out/firmware.txt")"
+  if le "$max" "$BUDGET_STEP"; then v=ok; else v=EXCEEDED; fail "$mode K=128 H=10: worst step $max > $BUDGET_STEP instructions"; fi
+  report "$mode K=128 H=10 budget 64: median step" "$(millions "$med")" "($cmed candidates median)"
+  report "$mode worst step, all included (<= 9.60 M)" "$(millions "$max")" "$v ($cmax candidates max; $(field "$line" worst_mode "$out/firmware.txt") at step $(field "$line" worst_step "$out/firmware.txt"))"
+done
+report "  beside it: full-K K=128 H=10 worst step (training mode)" "$(millions "$full_k_worst")" ""
 while read -r line; do
   k="$(echo "$line" | grep -o ' k=[0-9]*' | cut -d= -f2)"
   h="$(echo "$line" | grep -o ' h=[0-9]*' | cut -d= -f2)"
@@ -195,6 +243,12 @@ while read -r line; do
 done < <(grep "^fw fit " "$out/firmware.txt")
 
 step "footprint (arm-none-eabi-size; nopanic holds the core, cortex-m-rt, the blob and the flash static)"
+if [ ! -f "$elf_dir/nopanic" ]; then
+  fail "nopanic: no binary to measure (it did not link, see above)"
+  echo
+  echo "firmware: $failures check(s) failed"
+  exit 1
+fi
 arm-none-eabi-size "$elf_dir/hcmpc-firmware" "$elf_dir/nopanic"
 np_text="$(arm-none-eabi-size "$elf_dir/nopanic" | awk 'NR == 2 { print $1 }')"
 np_bss="$(arm-none-eabi-size "$elf_dir/nopanic" | awk 'NR == 2 { print $2 + $3 }')"

@@ -5,11 +5,15 @@
 //!     cargo run --release -p hcmpc-core --example firmware_reference -- run examples/firmware/controller.blob
 //!
 //! `run` loads a blob (the firmware's is the trainer's export, `examples/firmware/regenerate.sh`)
-//! through the checked view and runs the firmware's closed loop (the same source file,
-//! `examples/firmware/src/scenario.rs`), full-K and lazy, and prints one line per mode:
-//! `ref MODE checksum=… safe=… fallback=… errors=… violations=… candidates=… sweep_checks=…`,
-//! and the checksum of the short loop (`ref short MODE steps=… checksum=…`). The firmware
-//! prints the same fields; `examples/firmware/ci.sh` compares them.
+//! through the checked view (for Reacher's geometry, as the firmware does) and runs the
+//! firmware's closed loops (the same source file, `examples/firmware/src/scenario.rs`):
+//! training mode full-K and lazy, one line per mode,
+//! `ref MODE checksum=… safe=… fallback=… errors=… violations=… candidates=… sweep_checks=…`;
+//! the deployed mode (`Supervisor::step`) on both scenarios,
+//! `ref deployed-easy checksum=… steps=… new_plan=… backup=… …` and `ref deployed-adversarial …`
+//! (the fields of `scenario::DeploySummary`'s `Display`); and the checksum of the short loop
+//! (`ref short MODE steps=… checksum=…`). The firmware prints the same fields through the same
+//! formatters; `examples/firmware/ci.sh` compares them.
 //!
 //! `write-blob` (a tool, not used by CI) draws a deterministic random `EmbeddedController`
 //! (seed `scenario::WEIGHT_SEED`) and writes it in the blob format, for trying the firmware on
@@ -103,12 +107,16 @@ fn run(path: &str) -> Result<(), String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{path}: {e}"))?;
     let view = BlobView::new_checked(&bytes).map_err(|e| format!("{path}: {e}"))?;
     let mut ctl = boxed::<EmbeddedController>();
-    view.load_into(&mut *ctl).map_err(|e| format!("{path}: {e}"))?;
+    view.load_into_for(&mut *ctl, &ArmGeometry::REACHER).map_err(|e| format!("{path}: {e}"))?;
     println!("ref blob bytes={} payload_crc={:#010x}", bytes.len(), view.payload_crc());
     let mut ws = boxed::<Rollouts<{ scenario::K }, { scenario::H }>>();
     for evaluation in [Evaluation::Full, Evaluation::Lazy] {
         let s = scenario::run(&ctl, &mut ws, scenario::Setup::profile(evaluation), &mut NoProbe);
         println!("ref {} {s}", scenario::mode_name(evaluation));
+    }
+    for sc in scenario::DEPLOYED {
+        let s = scenario::run_deployed(&ctl, &mut ws, &sc, &mut NoProbe);
+        println!("ref {} {s}", sc.name);
     }
     for evaluation in [Evaluation::Full, Evaluation::Lazy] {
         let setup = scenario::Setup { steps: scenario::SHORT_STEPS, ..scenario::Setup::profile(evaluation) };

@@ -4,8 +4,10 @@
 //! a `static` in flash built at compile time) and the weight blob (`controller.blob`, in
 //! flash), which it loads through the checked view into RAM. It checks the static, checks that
 //! both are the same controller bit for bit, runs the SafeSampler in closed loop on the static
-//! (K = 128, H = 10, the embedded profile; full-K, then lazy), and a short loop on each to show
-//! they decide the same. It prints over semihosting, one `fw …` line per
+//! (K = 128, H = 10, the embedded profile; full-K, then lazy), the deployed mode
+//! (`Supervisor::step`, a budget of 64 candidates per step) on an easy and an adversarial
+//! scenario, and a short loop on each copy to show they decide the same. It prints over
+//! semihosting, one `fw …` line per
 //! figure: instructions per control step (SysTick under `qemu -icount shift=0`: one count is
 //! 40 instructions), instructions per multiply-accumulate of the dense block kernel, peak stack
 //! of the control step (painted), and a checksum of the decisions that
@@ -23,7 +25,7 @@ use cortex_m::peripheral::SYST;
 use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
-use hcmpc_core::arm::ArmState;
+use hcmpc_core::arm::{ArmGeometry, ArmState};
 use hcmpc_core::blob::{self, BlobView};
 use hcmpc_core::controller::EmbeddedController;
 use hcmpc_core::mlp::{Activation, Block, Dense, LANES, Mlp, tanh};
@@ -35,7 +37,7 @@ use hcmpc_core::safety::SafetyFilter;
 // Shared with the host reference; the firmware does not use every item.
 #[allow(dead_code)]
 mod scenario;
-use scenario::{H, K, SHORT_STEPS, STEPS};
+use scenario::{H, K, MAX_STEPS, ModeKind, SHORT_STEPS, STEPS};
 
 // The trainer's export (examples/firmware/regenerate.sh); the firmware uses `CONTROLLER`.
 #[allow(dead_code)]
@@ -94,11 +96,25 @@ fn sp() -> usize {
     cortex_m::register::msp::read() as usize
 }
 
-/// Times each control step and measures its stack.
+/// Times each control step and measures its stack; keeps what each deployed step did.
 struct Meter {
-    instructions: [u32; STEPS],
+    instructions: [u32; MAX_STEPS],
+    candidates: [u32; MAX_STEPS],
+    modes: [Option<ModeKind>; MAX_STEPS],
     stack_peak: usize,
     overhead: u32,
+}
+
+impl Meter {
+    fn new(overhead: u32) -> Self {
+        Self {
+            instructions: [0; MAX_STEPS],
+            candidates: [0; MAX_STEPS],
+            modes: [None; MAX_STEPS],
+            stack_peak: 0,
+            overhead,
+        }
+    }
 }
 
 impl scenario::Probe for Meter {
@@ -128,6 +144,12 @@ impl scenario::Probe for Meter {
             *slot = instructions(t0, t1).saturating_sub(self.overhead);
         }
         r
+    }
+    fn record(&mut self, step: usize, record: &scenario::StepRecord) {
+        if let (Some(c), Some(m)) = (self.candidates.get_mut(step), self.modes.get_mut(step)) {
+            *c = record.candidates;
+            *m = Some(record.mode);
+        }
     }
 }
 
@@ -241,8 +263,9 @@ fn main() -> ! {
         Err(_) => fail("blob refused by new_checked"),
     };
     let t1 = ticks();
-    if view.load_into(loaded).is_err() {
-        fail("blob refused by load_into");
+    // The firmware is built for Reacher's arm: a blob trained for another is refused.
+    if view.load_into_for(loaded, &ArmGeometry::REACHER).is_err() {
+        fail("blob refused by load_into_for (Reacher's geometry)");
     }
     let t2 = ticks();
     hprintln!(
@@ -447,11 +470,15 @@ fn main() -> ! {
     let mut ok = same;
 
     let mut stack_peak = 0;
+    let mut full_k_worst = 0;
     for evaluation in [Evaluation::Full, Evaluation::Lazy] {
         let setup = scenario::Setup::profile(evaluation);
-        let mut meter = Meter { instructions: [0; STEPS], stack_peak: 0, overhead };
+        let mut meter = Meter::new(overhead);
         let s = scenario::run(ctl, ws, setup, &mut meter);
-        let (min, median, max) = stats(&mut meter.instructions);
+        let (min, median, max) = stats(meter.instructions.get_mut(..STEPS).unwrap_or(&mut []));
+        if evaluation == Evaluation::Full {
+            full_k_worst = max;
+        }
         let mode = scenario::mode_name(evaluation);
         hprintln!("fw {} {}", mode, s);
         hprintln!(
@@ -469,12 +496,92 @@ fn main() -> ! {
         stack_peak = stack_peak.max(meter.stack_peak);
     }
 
+    // The deployed mode (Supervisor::step, 64 candidates per step at most): every step
+    // timed whole (its chunks, the backup's re-check or the brake phase's box).
+    let mut deployed_worst = 0;
+    for sc in scenario::DEPLOYED {
+        let mut meter = Meter::new(overhead);
+        let s = scenario::run_deployed(ctl, ws, &sc, &mut meter);
+        let n = (s.steps as usize).min(MAX_STEPS);
+        hprintln!("fw {} {}", sc.name, s);
+        // The worst step, and the worst step of each mode and of each candidate count.
+        let mut worst = (0usize, 0u32);
+        let mut by_mode = [0u32; 5];
+        let mut by_chunks = [0u32; scenario::CHUNK_SLOTS];
+        for t in 0..n {
+            let (Some(&i), Some(&c), Some(&m)) =
+                (meter.instructions.get(t), meter.candidates.get(t), meter.modes.get(t))
+            else {
+                continue;
+            };
+            if i > worst.1 {
+                worst = (t, i);
+            }
+            if let Some(w) = m.and_then(|m| by_mode.get_mut(m as usize)) {
+                *w = (*w).max(i);
+            }
+            if let Some(w) = by_chunks.get_mut(c as usize / hcmpc_core::planner::LAZY_CHUNK) {
+                *w = (*w).max(i);
+            }
+        }
+        let (wt, _) = worst;
+        let worst_mode = meter.modes.get(wt).copied().flatten().map_or("none", ModeKind::name);
+        let worst_candidates = meter.candidates.get(wt).copied().unwrap_or(0);
+        let (min, median, max) = stats(meter.instructions.get_mut(..n).unwrap_or(&mut []));
+        hprintln!(
+            "fw {} steps={} k={} h={} budget={} instructions_min={} instructions_median={} instructions_max={} worst_step={} worst_mode={} worst_candidates={} stack_peak_bytes={}",
+            sc.name,
+            n,
+            K,
+            H,
+            scenario::DEPLOY_BUDGET,
+            min,
+            median,
+            max,
+            wt,
+            worst_mode,
+            worst_candidates,
+            meter.stack_peak
+        );
+        let [np, bk, bp, bu, br] = by_mode;
+        hprintln!(
+            "fw {} worst_by_mode new_plan={} backup={} brake_phase={} backup_uncertified={} brake={}",
+            sc.name,
+            np,
+            bk,
+            bp,
+            bu,
+            br
+        );
+        hprintln!(
+            "fw {} worst_by_candidates c0={} c32={} c64={}",
+            sc.name,
+            by_chunks.first().copied().unwrap_or(0),
+            by_chunks.get(1).copied().unwrap_or(0),
+            by_chunks.get(2).copied().unwrap_or(0)
+        );
+        ok &= s.errors == 0
+            && s.delta_violations == 0
+            && s.collisions == 0
+            && s.bad_actions == 0
+            && s.uncertified_after == 0
+            && s.odd_candidates == 0;
+        stack_peak = stack_peak.max(meter.stack_peak);
+        deployed_worst = deployed_worst.max(max);
+    }
+    hprintln!(
+        "fw compare deployed_worst_step={} full_k_worst_step={} deployed_per_full_milli={}",
+        deployed_worst,
+        full_k_worst,
+        (u64::from(deployed_worst) * 1000 / u64::from(full_k_worst.max(1))) as u32
+    );
+
     // The blob's RAM copy decides as the flash static does: a short loop on each. (Timed too:
     // under QEMU the same instructions; on a board, flash against RAM.)
     for evaluation in [Evaluation::Full, Evaluation::Lazy] {
         let setup = scenario::Setup { steps: SHORT_STEPS, ..scenario::Setup::profile(evaluation) };
-        let mut meter_static = Meter { instructions: [0; STEPS], stack_peak: 0, overhead };
-        let mut meter_blob = Meter { instructions: [0; STEPS], stack_peak: 0, overhead };
+        let mut meter_static = Meter::new(overhead);
+        let mut meter_blob = Meter::new(overhead);
         let from_static = scenario::run(ctl, ws, setup, &mut meter_static);
         let from_blob = scenario::run(loaded, ws, setup, &mut meter_blob);
         let identical = from_static.checksum == from_blob.checksum;
@@ -493,10 +600,10 @@ fn main() -> ! {
     }
 
     // What fits a budget: full-K steps of smaller k x h on the same workspace.
-    for (k, h) in [(64, 10), (88, 8), (128, 6)] {
+    for (k, h) in [(64, 10), (88, 8), (120, 6)] {
         let steps = 20;
         let setup = scenario::Setup { evaluation: Evaluation::Full, k, h, steps };
-        let mut meter = Meter { instructions: [0; STEPS], stack_peak: 0, overhead };
+        let mut meter = Meter::new(overhead);
         let s = scenario::run(ctl, ws, setup, &mut meter);
         let (min, median, max) = stats(meter.instructions.get_mut(..steps).unwrap_or(&mut []));
         hprintln!(

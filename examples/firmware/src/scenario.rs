@@ -5,14 +5,23 @@
 //! The arm is simulated on the target by the learned model itself (`LearnedDynamics::predict`,
 //! the single-input kernel): the plant is what the planner predicts, so a safe decision keeps
 //! the simulated arm out of the boundary layer, and the loop exercises both kernels.
+//!
+//! Two kinds of loop: the training mode's `SafeSampler::step` ([`run`], full-K and lazy), and
+//! the deployed mode's `Supervisor::step` ([`run_deployed`]: mean first, lazy chunks, a
+//! budget of [`DEPLOY_BUDGET`] candidates per step, the certified backup plan and its brake
+//! phase, plant bounds, the runtime monitor) on two scenarios, [`EASY`] and [`ADVERSARIAL`].
 
-use hcmpc_core::arm::{ArmState, Obstacle};
+use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
 use hcmpc_core::controller::EmbeddedController;
 use hcmpc_core::error::ConfigError;
-use hcmpc_core::planner::{Decision, Evaluation, Rollouts, SafeSampler, SafeSamplerConfig, Status};
+use hcmpc_core::planner::{
+    Chosen, Decision, Evaluation, LAZY_CHUNK, Rollouts, SafeSampler, SafeSamplerConfig, Status, Telemetry,
+};
+use hcmpc_core::plant::PlantBounds;
 use hcmpc_core::policy::{PolicyStd, Task};
 use hcmpc_core::rng::{ControlRng, SeedableRng};
 use hcmpc_core::safety::{BoundaryLayer, SweepConfig};
+use hcmpc_core::supervisor::{DeployConfig, Mode, MonitorConfig, SensingError, Supervised, Supervisor};
 
 /// K: candidates per round (the embedded profile).
 pub const K: usize = 128;
@@ -82,16 +91,47 @@ impl Checksum {
         match d.status {
             Status::Safe(c) => {
                 self.word(1);
-                self.word(c.index);
-                self.word(c.round);
-                self.word(c.safe_candidates);
-                self.word(c.raw[0].to_bits());
-                self.word(c.raw[1].to_bits());
-                self.word(c.min_clearance.to_bits());
+                self.chosen(&c);
             }
             Status::NoSafeTrajectory => self.word(2),
         }
-        let t = &d.telemetry;
+        self.telemetry(&d.telemetry);
+    }
+    /// Folds a deployed step in: action, mode (with the choice or the backup's state), the
+    /// monitor's verdict and errors, and the counters, every float as its bits.
+    pub fn supervised(&mut self, d: &Supervised) {
+        self.word(d.action[0].to_bits());
+        self.word(d.action[1].to_bits());
+        match d.mode {
+            Mode::NewPlan(c) => {
+                self.word(1);
+                self.chosen(&c);
+                self.word(c.mean[0].to_bits());
+                self.word(c.mean[1].to_bits());
+            }
+            Mode::Backup { remaining, braking, certified } => {
+                self.word(2);
+                self.word(u32::from(remaining));
+                self.word(u32::from(braking));
+                self.word(u32::from(certified));
+            }
+            Mode::Brake => self.word(3),
+        }
+        self.word(u32::from(d.degraded));
+        self.word(d.error_q.to_bits());
+        self.word(d.error_qd.to_bits());
+        self.telemetry(&d.telemetry);
+        self.word(u32::from(d.telemetry.budget_spent));
+    }
+    fn chosen(&mut self, c: &Chosen) {
+        self.word(c.index);
+        self.word(c.round);
+        self.word(c.safe_candidates);
+        self.word(c.raw[0].to_bits());
+        self.word(c.raw[1].to_bits());
+        self.word(c.min_clearance.to_bits());
+    }
+    fn telemetry(&mut self, t: &Telemetry) {
         for w in [t.candidates, t.rejected, t.rounds, t.sweep_checks, t.best_min_clearance.to_bits()] {
             self.word(w);
         }
@@ -143,6 +183,8 @@ impl core::fmt::Display for Summary {
 pub trait Probe {
     /// Runs `f` (one control step), the `step`-th of the loop.
     fn around<R, F: FnOnce() -> R>(&mut self, step: usize, f: F) -> R;
+    /// What the `step`-th deployed step did (after [`around`](Self::around)).
+    fn record(&mut self, _step: usize, _record: &StepRecord) {}
 }
 
 /// What to run: the embedded profile is `Setup::profile(evaluation)`; smaller `k`, `h`
@@ -235,4 +277,344 @@ pub fn mode_name(evaluation: Evaluation) -> &'static str {
         Evaluation::Full => "full",
         Evaluation::Lazy => "lazy",
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The deployed mode.
+
+/// Deployed mode: candidates per step at most (the deadline), two lazy chunks of
+/// [`LAZY_CHUNK`]. With K = 128 that is half a round: the budget, not N_r, ends a step.
+pub const DEPLOY_BUDGET: u32 = 64;
+/// Most control steps of any loop (what a probe stores).
+pub const MAX_STEPS: usize = 80;
+/// Slots of the candidates-per-step histogram: 0, 1 … DEPLOY_BUDGET / LAZY_CHUNK chunks.
+pub const CHUNK_SLOTS: usize = DEPLOY_BUDGET as usize / LAZY_CHUNK + 1;
+
+/// The deployed mode of the embedded profile: K = [`K`], H = [`H`], δ = [`DELTA`], the
+/// deployment Σ `std` (the firmware passes the controller's own, the embedded profile's
+/// POLICY_STD), brake gain 0.25, Reacher's plant bounds and monitor, exact sensing,
+/// [`DEPLOY_BUDGET`] candidates per step.
+pub fn deploy_config(std: [f32; 2]) -> Result<DeployConfig, ConfigError> {
+    Ok(DeployConfig {
+        sampler: SafeSamplerConfig {
+            std: PolicyStd::new(std)?,
+            plant: Some(PlantBounds::REACHER),
+            ..config(Evaluation::Lazy, K, H)?
+        },
+        budget: DEPLOY_BUDGET,
+        monitor: MonitorConfig::REACHER,
+        sensing: SensingError::NONE,
+    })
+}
+
+/// A deployed closed loop: where it starts and for how long.
+#[derive(Clone, Copy, Debug)]
+pub struct Deployed {
+    /// The line's name (`fw NAME …`, `ref NAME …`).
+    pub name: &'static str,
+    /// Initial state [q1, q2, q̇1, q̇2].
+    pub start: [f32; 4],
+    /// Control steps, at most [`MAX_STEPS`].
+    pub steps: usize,
+}
+
+/// The easy loop: the training loops' start (the outstretched arm, at rest) towards the goal.
+pub const EASY: Deployed = Deployed { name: "deployed-easy", start: START, steps: STEPS };
+
+/// The adversarial loop, built to make the planner fail: the nearly outstretched arm swings
+/// at the obstacle at 4 rad/s (fingertip 0.84 m/s) from [`ADVERSARIAL_START`]. Over 60
+/// steps it has to brake at once (no new plan is certified until the arm has slowed down),
+/// spends the whole budget step after step, and runs a plan's remainder and then its brake
+/// phase as the backup.
+pub const ADVERSARIAL: Deployed =
+    Deployed { name: "deployed-adversarial", start: ADVERSARIAL_START, steps: 60 };
+
+/// [`ADVERSARIAL`]'s start: q = (0.29, −0.05) rad, q̇ = (4, 0) rad/s. Clearance 20.1 mm;
+/// one period of coasting would end 9.3 mm from the obstacle (6.3 mm outside the layer),
+/// the next inside it. Still recoverable: the brake's stop box from here is certified, so the
+/// first step is a certified brake phase; from q1 ≥ 0.305 rad at this speed it is not (the
+/// brake's stop box from 4 rad/s is ±0.11 rad of joint 1 under the plant bounds). Of the starts
+/// closer to the obstacle (4 to 12 mm, approaching by ≥ 3 mm per period at ≥ 3 rad/s, on a
+/// 0.05 rad, 1 rad/s grid), about 3 % have a certified first step, all of them a brake, none
+/// a new plan, and only a handful go on to exercise new plans, backups and brake phases.
+pub const ADVERSARIAL_START: [f32; 4] = [0.29, -0.05, 4.0, 0.0];
+
+/// Both deployed loops, in the order the firmware and the host run them.
+pub const DEPLOYED: [Deployed; 2] = [EASY, ADVERSARIAL];
+
+/// What a deployed step did, for counting.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ModeKind {
+    /// A new certified plan.
+    NewPlan,
+    /// The last plan's remainder, re-checked and certified.
+    Backup,
+    /// The last plan's brake phase, certified.
+    BrakePhase,
+    /// The last plan's remainder or brake phase, not certified by the re-check.
+    BackupUncertified,
+    /// The uncertified brake (no plan held).
+    Brake,
+}
+
+impl ModeKind {
+    /// Of a step's mode.
+    pub fn of(mode: &Mode) -> Self {
+        match mode {
+            Mode::NewPlan(_) => Self::NewPlan,
+            Mode::Backup { certified: false, .. } => Self::BackupUncertified,
+            Mode::Backup { braking: true, .. } => Self::BrakePhase,
+            Mode::Backup { .. } => Self::Backup,
+            Mode::Brake => Self::Brake,
+        }
+    }
+    /// Certified: a new plan or a certified backup.
+    pub fn certified(self) -> bool {
+        matches!(self, Self::NewPlan | Self::Backup | Self::BrakePhase)
+    }
+    /// Short name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::NewPlan => "new_plan",
+            Self::Backup => "backup",
+            Self::BrakePhase => "brake_phase",
+            Self::BackupUncertified => "backup_uncertified",
+            Self::Brake => "brake",
+        }
+    }
+}
+
+/// One deployed step, as a probe sees it.
+#[derive(Clone, Copy, Debug)]
+pub struct StepRecord {
+    /// Candidates rolled out (`telemetry.candidates`).
+    pub candidates: u32,
+    /// Its mode.
+    pub mode: ModeKind,
+    /// The monitor's verdict.
+    pub degraded: bool,
+}
+
+/// What a deployed loop did.
+#[derive(Clone, Copy, Debug)]
+pub struct DeploySummary {
+    /// FNV-1a of every step's output and every plant state.
+    pub checksum: u64,
+    /// Steps run.
+    pub steps: u32,
+    /// Steps per [`ModeKind`], in its order.
+    pub modes: [u32; 5],
+    /// Steps the monitor marked degraded.
+    pub degraded: u32,
+    /// Steps whose candidate budget ran out.
+    pub deadline: u32,
+    /// Steps refused (must be 0).
+    pub errors: u32,
+    /// The first certified step (`None`: never).
+    pub first_certified: Option<u32>,
+    /// Steps after the first certified one that were not certified (the supervisor's theorem
+    /// under plant = model: must be 0).
+    pub uncertified_after: u32,
+    /// Reached states closer than δ from the first certified step on (must be 0).
+    pub delta_violations: u32,
+    /// Reached states inside an obstacle (clearance < 0), any step (must be 0).
+    pub collisions: u32,
+    /// Actions out of range or not finite (must be 0).
+    pub bad_actions: u32,
+    /// Candidates rolled out over the loop.
+    pub candidates: u32,
+    /// Steps by candidates rolled out: slot i counts the steps that rolled out i chunks.
+    pub by_chunks: [u32; CHUNK_SLOTS],
+    /// Steps whose candidate count is not a multiple of the chunk within the budget (must be 0).
+    pub odd_candidates: u32,
+    /// Filter checks beyond the predicted states (bisections, stop boxes, re-checks).
+    pub sweep_checks: u32,
+    /// Clearance of the start, m.
+    pub start_clearance: f32,
+    /// Smallest clearance of a reached state, m.
+    pub min_clearance: f32,
+    /// Fingertip-goal distance at the end, m.
+    pub goal_distance: f32,
+}
+
+impl DeploySummary {
+    /// Most candidates one step rolled out.
+    pub fn max_candidates(&self) -> u32 {
+        let top = self.by_chunks.iter().rposition(|n| *n > 0).unwrap_or(0);
+        (top * LAZY_CHUNK) as u32
+    }
+    /// Median candidates per step (the upper one of an even count, as the firmware's
+    /// instruction statistics).
+    pub fn median_candidates(&self) -> u32 {
+        let mid = self.steps / 2;
+        let mut seen = 0;
+        for (i, n) in self.by_chunks.iter().enumerate() {
+            seen += n;
+            if seen > mid {
+                return (i * LAZY_CHUNK) as u32;
+            }
+        }
+        0
+    }
+}
+
+/// The fields `ci.sh` compares between the firmware and the host, in one format for both.
+impl core::fmt::Display for DeploySummary {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let [new_plan, backup, brake_phase, uncertified, brake] = self.modes;
+        write!(
+            f,
+            "checksum={:#018x} steps={} new_plan={} backup={} brake_phase={} backup_uncertified={} brake={} degraded={} deadline={} errors={}",
+            self.checksum,
+            self.steps,
+            new_plan,
+            backup,
+            brake_phase,
+            uncertified,
+            brake,
+            self.degraded,
+            self.deadline,
+            self.errors
+        )?;
+        match self.first_certified {
+            Some(t) => write!(f, " first_certified={t}")?,
+            None => write!(f, " first_certified=none")?,
+        }
+        write!(
+            f,
+            " uncertified_after={} delta_violations={} collisions={} bad_actions={} candidates={} candidates_median={} candidates_max={} steps_by_candidates=",
+            self.uncertified_after,
+            self.delta_violations,
+            self.collisions,
+            self.bad_actions,
+            self.candidates,
+            self.median_candidates(),
+            self.max_candidates()
+        )?;
+        for (i, n) in self.by_chunks.iter().enumerate() {
+            write!(f, "{}{}:{}", if i == 0 { "" } else { "," }, i * LAZY_CHUNK, n)?;
+        }
+        write!(
+            f,
+            " odd_candidates={} sweep_checks={} start_clearance_mm={:.3} min_clearance_mm={:.3} goal_distance_mm={:.1}",
+            self.odd_candidates,
+            self.sweep_checks,
+            self.start_clearance * 1e3,
+            self.min_clearance * 1e3,
+            self.goal_distance * 1e3
+        )
+    }
+}
+
+/// Runs a deployed loop: `Supervisor::<H>::step` in closed loop with the plant (the learned
+/// model), from `scenario.start`.
+pub fn run_deployed<P: Probe>(
+    ctl: &EmbeddedController,
+    ws: &mut Rollouts<K, H>,
+    scenario: &Deployed,
+    probe: &mut P,
+) -> DeploySummary {
+    let mut sum = DeploySummary {
+        checksum: 0,
+        steps: 0,
+        modes: [0; 5],
+        degraded: 0,
+        deadline: 0,
+        errors: 0,
+        first_certified: None,
+        uncertified_after: 0,
+        delta_violations: 0,
+        collisions: 0,
+        bad_actions: 0,
+        candidates: 0,
+        by_chunks: [0; CHUNK_SLOTS],
+        odd_candidates: 0,
+        sweep_checks: 0,
+        start_clearance: f32::NAN,
+        min_clearance: f32::INFINITY,
+        goal_distance: f32::NAN,
+    };
+    let mut hash = Checksum::NEW;
+    let setup = deploy_config(ctl.policy_std).and_then(|c| Supervisor::<H>::new(c, ArmGeometry::REACHER));
+    let (mut sup, obstacles) = match (setup, obstacles()) {
+        (Ok(s), Ok(o)) => (s, o),
+        _ => {
+            sum.errors = 1;
+            return sum;
+        }
+    };
+    let task = Task { goal: GOAL, obstacles: &obstacles };
+    let mut rng = ControlRng::seed_from_u64(PLANNER_SEED);
+    let mut state = ArmState::from_array(scenario.start);
+    let (g, bounds) = (ctl.geometry, ctl.bounds);
+    sum.start_clearance = g.clearance(state.q, &obstacles);
+    for step in 0..scenario.steps.min(MAX_STEPS) {
+        let d = probe.around(step, || sup.step(ctl, &state, &task, &mut rng, ws));
+        let d = match d {
+            Ok(d) => d,
+            Err(_) => {
+                sum.errors += 1;
+                break;
+            }
+        };
+        sum.steps += 1;
+        hash.supervised(&d);
+        let kind = ModeKind::of(&d.mode);
+        if let Some(n) = sum.modes.get_mut(kind as usize) {
+            *n += 1;
+        }
+        if kind.certified() {
+            sum.first_certified.get_or_insert(step as u32);
+        } else if sum.first_certified.is_some() {
+            sum.uncertified_after += 1;
+        }
+        sum.degraded += u32::from(d.degraded);
+        let in_range = d
+            .action
+            .iter()
+            .zip(bounds.low().iter().zip(&bounds.high()))
+            .all(|(a, (lo, hi))| a.is_finite() && *lo <= *a && *a <= *hi);
+        sum.bad_actions += u32::from(!in_range);
+        let n = d.telemetry.candidates;
+        sum.candidates = sum.candidates.saturating_add(n);
+        sum.sweep_checks = sum.sweep_checks.saturating_add(d.telemetry.sweep_checks);
+        match sum.by_chunks.get_mut(n as usize / LAZY_CHUNK) {
+            Some(slot) if (n as usize).is_multiple_of(LAZY_CHUNK) => *slot += 1,
+            _ => sum.odd_candidates += 1,
+        }
+        probe.record(step, &StepRecord { candidates: n, mode: kind, degraded: d.degraded });
+        state = ctl.dynamics.predict(&state, &d.action);
+        for v in state.to_array() {
+            hash.word(v.to_bits());
+        }
+        let c = g.clearance(state.q, &obstacles);
+        // Negated so that a NaN clearance counts.
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
+        {
+            sum.collisions += u32::from(!(c >= 0.0));
+            sum.delta_violations += u32::from(sum.first_certified.is_some() && !(c >= DELTA));
+        }
+        // A NaN clearance is kept (and was counted above).
+        if c < sum.min_clearance || c.is_nan() {
+            sum.min_clearance = c;
+        }
+    }
+    sum.deadline = sup.counts().deadline;
+    let tip = g.fingertip(state.q);
+    let (dx, dy) = (tip[0] - GOAL[0], tip[1] - GOAL[1]);
+    sum.goal_distance = sqrt(dx * dx + dy * dy);
+    sum.checksum = hash.0;
+    sum
+}
+
+/// √v by Newton's method (the firmware has no libm of its own; only printed).
+fn sqrt(v: f32) -> f32 {
+    if !(v > 0.0 && v.is_finite()) {
+        return v;
+    }
+    let mut x = if v > 1.0 { v } else { 1.0 };
+    for _ in 0..40 {
+        x = 0.5 * (x + v / x);
+    }
+    x
 }

@@ -2,7 +2,8 @@
 //! nowhere, so this binary links only if LTO removed every panicking branch reachable from
 //! what `main` calls: the blob's checked view and loader, `check` of the generated source's
 //! flash static `CONTROLLER` (what the firmware's control loop runs on), the SafeSampler
-//! control step (full and lazy) on it and the safety filter on its own. Inputs, the static's
+//! control step (full and lazy) on it, the deployed mode's `Supervisor::step` (new plan,
+//! backup re-check, brake phase, monitor) on it and the safety filter on its own. Inputs, the static's
 //! address included, go through `black_box`, so nothing is decided at compile time from the
 //! weights' values. Never run; it only has to link.
 #![no_std]
@@ -13,13 +14,15 @@ use core::mem::MaybeUninit;
 use core::ptr::addr_of_mut;
 
 use cortex_m_rt::entry;
-use hcmpc_core::arm::{ArmState, Obstacle};
+use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
 use hcmpc_core::blob::{self, BlobView};
 use hcmpc_core::controller::EmbeddedController;
 use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler, SafeSamplerConfig, Status};
+use hcmpc_core::plant::PlantBounds;
 use hcmpc_core::policy::{PolicyStd, Task};
 use hcmpc_core::rng::{ControlRng, SeedableRng};
 use hcmpc_core::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
+use hcmpc_core::supervisor::{DeployConfig, Mode, MonitorConfig, SensingError, Supervisor};
 
 #[allow(dead_code)]
 #[rustfmt::skip]
@@ -64,7 +67,7 @@ fn main() -> ! {
     // The blob loader, on bytes the optimiser cannot see.
     let bytes: &[u8] = black_box(&BLOB[..]);
     if let Ok(view) = BlobView::new_checked(bytes) {
-        sink(view.load_into(loaded));
+        sink(view.load_into_for(loaded, &black_box(ArmGeometry::REACHER)));
     }
     let ctl: &EmbeddedController = black_box(&weights::CONTROLLER);
     sink(ctl.check());
@@ -82,6 +85,25 @@ fn main() -> ! {
     };
     let sweep = SweepConfig { tolerance: black_box(1e-3), max_checks: black_box(256) };
     let mut rng = ControlRng::seed_from_u64(black_box(1));
+    // The deployed mode, as the firmware runs it: K = 128, H = 10, 64 candidates per step.
+    let deploy = DeployConfig {
+        sampler: SafeSamplerConfig {
+            candidates: black_box(K),
+            horizon: black_box(H),
+            resample_rounds: black_box(0),
+            layer,
+            sweep,
+            std,
+            rho: black_box(0.0),
+            brake_gain: black_box(0.25),
+            evaluation: black_box(Evaluation::Lazy),
+            plant: Some(black_box(PlantBounds::REACHER)),
+        },
+        budget: black_box(64),
+        monitor: black_box(MonitorConfig::REACHER),
+        sensing: black_box(SensingError::NONE),
+    };
+    let Ok(mut supervisor) = Supervisor::<H>::new(deploy, black_box(ArmGeometry::REACHER)) else { loop {} };
     loop {
         for evaluation in [Evaluation::Full, Evaluation::Lazy] {
             let config = SafeSamplerConfig {
@@ -107,6 +129,23 @@ fn main() -> ! {
                 Err(e) => sink(e),
             }
         }
+        // The deployed step; its state (plan, stop box, monitor) carries over between calls,
+        // so every path (new plan, backup re-check, brake phase, uncertified brake) is live.
+        let measured = black_box(state);
+        match supervisor.step(ctl, &measured, &task, &mut rng, ws) {
+            Ok(d) => {
+                sink(d.action);
+                sink(d.degraded);
+                if let Mode::NewPlan(c) = d.mode {
+                    sink(c.min_clearance);
+                }
+            }
+            Err(e) => sink(e),
+        }
+        if black_box(false) {
+            supervisor.reset();
+        }
+        sink(supervisor.counts());
         // The filter on its own, over the workspace's first trajectory.
         if let Ok(filter) = SafetyFilter::new(ctl.geometry, &obstacles, layer, sweep) {
             sink(filter.check(&state, ws.trajectory(black_box(0), black_box(H))));
