@@ -525,7 +525,7 @@ impl<'a> SafetyFilter<'a> {
             // Exactly the requirement itself when it is constant (0.5 · (r + r) = r).
             let rm = 0.5 * (iv.ra + iv.rb);
             let cm = self.clearance(qm);
-            *checks += 1;
+            *checks = checks.saturating_add(1);
             if !(cm >= rm + m.margin_at(um)) {
                 return false;
             }
@@ -582,7 +582,7 @@ impl<'a> SafetyFilter<'a> {
             }
             if b <= self.sweep.tolerance
                 || cell.depth as usize >= MAX_BOX_DEPTH
-                || *checks + 2 > self.sweep.max_checks
+                || checks.saturating_add(2) > self.sweep.max_checks
             {
                 return false;
             }
@@ -599,7 +599,7 @@ impl<'a> SafetyFilter<'a> {
                 *b += off;
             }
             let (ca, cb) = (self.clearance(qa), self.clearance(qb));
-            *checks += 2;
+            *checks = checks.saturating_add(2);
             let d = cell.depth + 1;
             match stack.get_mut(n) {
                 Some(slot) => *slot = Cell { q: qa, c: ca, half: h, depth: d },

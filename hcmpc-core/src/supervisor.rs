@@ -242,14 +242,16 @@ impl<const H: usize> Supervisor<H> {
             evaluation: crate::planner::Evaluation::Lazy,
             resample_rounds: config
                 .budget
-                .div_ceil(config.sampler.candidates.max(1) as u32)
+                .div_ceil(u32::try_from(config.sampler.candidates).unwrap_or(u32::MAX).max(1))
                 .saturating_sub(1),
             ..config.sampler
         };
         let sampler = SafeSampler::new(sampler_cfg)?;
         let finite_nonneg = |v: f32| v.is_finite() && v >= 0.0;
+        // A widened layer must itself be a layer (δ + w finite), or a degraded step could
+        // not run.
         let widen = match cfg.monitor.response {
-            Response::WidenLayer(w) => finite_nonneg(w),
+            Response::WidenLayer(w) => finite_nonneg(w) && widened(&cfg.sampler.layer, w).is_ok(),
             _ => true,
         };
         let ok = cfg.sampler.plant.is_some()

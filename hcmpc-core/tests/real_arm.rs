@@ -316,6 +316,14 @@ fn deployment_settings_are_checked() {
     let mut bad = deploy(64, 10, 0.003, 64);
     bad.sampler.brake_gain = 40.0;
     assert!(Supervisor::<10>::new(bad, g).is_err());
+    // Review findings: a candidate count of 2^32 (0 as u32) must not divide by zero, and a
+    // widening that overflows the layer is refused up front, not at a degraded step.
+    let mut huge = deploy(64, 10, 0.003, 64);
+    huge.sampler.candidates = 1usize << 32;
+    let _ = Supervisor::<10>::new(huge, g);
+    let mut over = deploy(64, 10, f32::MAX, 64);
+    over.monitor.response = Response::WidenLayer(f32::MAX);
+    assert!(Supervisor::<10>::new(over, g).is_err());
 }
 
 #[test]
