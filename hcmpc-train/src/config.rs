@@ -292,11 +292,6 @@ pub struct Stage1 {
     pub episodes_per_iter: usize,
     /// Retrain from the previous weights (true) or from a fresh initialisation.
     pub warm_start: bool,
-    /// Safe exploration from the first sample: D_RAND's random actions pass the model-free
-    /// shield (the brake otherwise) and the MPC is safe MPC in the deployed mode (the
-    /// cheapest certified sequence, the backup plan, the brake). `false`: the thesis'
-    /// unconstrained π_RAND and random shooting.
-    pub safe: bool,
     pub mpc: Mpc,
     pub eval: ModelEval,
 }
@@ -342,18 +337,6 @@ pub struct Stage2 {
     pub dagger_epochs: usize,
     /// Episodes on which MPC, imitation policy and random policy are compared.
     pub eval_episodes: usize,
-    /// The expert D* imitates (and DAgger's labeller): "safe-mpc" (safe MPC on the final
-    /// stage-1 model in the deployed mode, its fallback physical) or "thesis" (the
-    /// unconstrained random shooting, which drives through obstacles; its violations count).
-    pub expert: Expert,
-}
-
-/// Stage 2's expert.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Expert {
-    SafeMpc,
-    Thesis,
 }
 
 /// Alg. 2's hyperparameters (used by stage 3; validated and recorded now).
@@ -404,20 +387,6 @@ pub struct Stage3 {
     /// The TRPO baseline's cost per violating step (`hcmpc-train baseline`; the thesis'
     /// fig. 3.9-3.10 use 20 and 100).
     pub violation_cost: f64,
-    /// When no trajectory is safe: "physical" (the failure cost, then the arm keeps moving
-    /// until it is at rest, every step counted: the brake as soon as the model-free shield
-    /// admits it, the last plan's remainder before that; the filter certifies the real arm
-    /// under the plant bounds) or "reset" (the thesis: its filter, the episode ends where the
-    /// arm is).
-    pub on_failure: OnFailure,
-}
-
-/// What stage 3 does when no trajectory is safe.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum OnFailure {
-    Physical,
-    Reset,
 }
 
 /// Where stage 3's δ comes from.
@@ -456,7 +425,6 @@ impl Config {
                 maxiter: 6,
                 episodes_per_iter: 10,
                 warm_start: true,
-                safe: false,
                 mpc: Mpc { candidates: 1000, horizon: 10, control_weight: 0.0, brake_gain: 0.25 },
                 eval: ModelEval { horizon: 10, segments: 200 },
             },
@@ -471,7 +439,6 @@ impl Config {
                 dagger_episodes: 5,
                 dagger_epochs: 40,
                 eval_episodes: 10,
-                expert: Expert::Thesis,
             },
             stage3: Stage3 {
                 candidates: 128,
@@ -496,7 +463,6 @@ impl Config {
                 ensemble: 1,
                 failure_cost_weight: 1.0,
                 violation_cost: 20.0,
-                on_failure: OnFailure::Reset,
             },
             plant: PlantScale::NOMINAL,
             safety: SafetySection { uncertainty: 0.25, v_max: 100.0 },
@@ -655,7 +621,6 @@ impl Config {
         unit("stage3.rho", s3.rho, false)?;
         unit("stage3.rho_decay", s3.rho_decay, false)?;
         unit("stage3.rho_decrement", s3.rho_decrement, false)?;
-
         range("stage3.cg_iterations", s3.cg_iterations, 1, 1000)?;
         nonneg("stage3.cg_damping", s3.cg_damping)?;
         nonneg("stage3.brake_gain", s3.brake_gain)?;

@@ -78,9 +78,8 @@ impl Settings {
     }
 }
 
-/// A deployed controller told `plant` ([`plant_bounds`]) and `geometry` (reset: no plan
-/// yet).
-pub fn supervisor(plant: PlantBounds, s: &Settings, geometry: ArmGeometry) -> anyhow::Result<Deployed> {
+/// A deployed controller for the nominal arm of `cfg` (reset: no plan yet).
+pub fn supervisor(cfg: &Config, s: &Settings, geometry: ArmGeometry) -> anyhow::Result<Deployed> {
     let layer = BoundaryLayer::per_step(&s.layer.iter().map(|d| *d as f32).collect::<Vec<_>>())
         .map_err(|e| anyhow!("boundary layer {:?}: {e:?}", s.layer))?;
     let std = PolicyStd::new(s.std.map(|v| v as f32)).map_err(|e| anyhow!("Σ = {:?}: {e:?}", s.std))?;
@@ -95,7 +94,7 @@ pub fn supervisor(plant: PlantBounds, s: &Settings, geometry: ArmGeometry) -> an
             rho: 0.0,
             brake_gain: s.brake_gain as f32,
             evaluation: Evaluation::Lazy,
-            plant: Some(plant),
+            plant: Some(plant_bounds(cfg)?),
         },
         budget: s.budget,
         monitor: MonitorConfig::REACHER,

@@ -525,11 +525,10 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
             }
         }
     }
-    let plant_bounds = deploy::plant_bounds(cfg)?;
     // Every deployed controller must be accepted by the core before anything runs.
     for (name, a) in &agents {
         if let Agent::Deployed(_, s) | Agent::SafeMpc(_, s, _) = a {
-            deploy::supervisor(plant_bounds, s, geometry).with_context(|| format!("--controller {name}"))?;
+            deploy::supervisor(cfg, s, geometry).with_context(|| format!("--controller {name}"))?;
         }
     }
 
@@ -563,7 +562,7 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
                     Ok(Decision { action, mark: Mark::Plan, certified: true, degraded: false })
                 }),
                 Agent::Deployed(c, set) => {
-                    let mut sup = deploy::supervisor(plant_bounds, set, geometry)?;
+                    let mut sup = deploy::supervisor(cfg, set, geometry)?;
                     let mut ws = boxed_zeroed::<Workspace>();
                     play(&etask, env_seed, e, |s, t| {
                         let d =
@@ -572,7 +571,7 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
                     })
                 }
                 Agent::SafeMpc(m, set, w) => {
-                    let mut sup = deploy::supervisor(plant_bounds, set, geometry)?;
+                    let mut sup = deploy::supervisor(cfg, set, geometry)?;
                     let mut ws = boxed_zeroed::<Workspace>();
                     play(&etask, env_seed, e, |s, t| {
                         let cost =

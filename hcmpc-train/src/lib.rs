@@ -5,7 +5,6 @@
 //! ([`export`]), configuration ([`config`]), run directories ([`run`]) and the thesis'
 //! chapter-3 experiments ([`experiment`]).
 
-pub mod accounting;
 pub mod bridge;
 pub mod config;
 pub mod data;
