@@ -46,15 +46,7 @@ impl ArmState {
     /// pressed a little beyond ±π on a hard impact): its angle is kept as it is, so the limit
     /// keeps its side; the geometry is exact for any size of either angle.
     pub fn wrapped(&self) -> Self {
-        let wrap = |q: f32| {
-            if libm::fabsf(q) <= core::f32::consts::PI || !q.is_finite() {
-                q
-            } else {
-                let (s, c) = libm::sincosf(q);
-                libm::atan2f(s, c)
-            }
-        };
-        Self { q: [wrap(self.q[0]), self.q[1]], qd: self.qd }
+        Self { q: [reduce_angle(self.q[0]), self.q[1]], qd: self.qd }
     }
 }
 
@@ -63,15 +55,19 @@ impl ArmState {
 /// Arithmetic on the reduced angles (a midpoint `q + u·Δq`) keeps the low bits that f32
 /// drops at the size of a large angle.
 pub fn reduced_pose(q: [f32; 2]) -> [f32; 2] {
-    let r = |q: f32| {
-        if libm::fabsf(q) <= core::f32::consts::PI || !q.is_finite() {
-            q
-        } else {
-            let (s, c) = libm::sincosf(q);
-            libm::atan2f(s, c)
-        }
-    };
-    [r(q[0]), r(q[1])]
+    [reduce_angle(q[0]), reduce_angle(q[1])]
+}
+
+/// One angle reduced into [−π, π], kept bit for bit when already there (or not finite):
+/// `sincosf` reduces its argument exactly, `atan2f` of the result is within an ulp of π.
+#[inline]
+pub fn reduce_angle(q: f32) -> f32 {
+    if libm::fabsf(q) <= core::f32::consts::PI || !q.is_finite() {
+        q
+    } else {
+        let (s, c) = libm::sincosf(q);
+        libm::atan2f(s, c)
+    }
 }
 
 /// A point in the arm's plane, m.

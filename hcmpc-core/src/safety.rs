@@ -646,12 +646,7 @@ impl StopBox {
 /// a − b reduced into [−π, π].
 #[inline]
 pub(crate) fn angle_diff(a: f32, b: f32) -> f32 {
-    let d = a - b;
-    if libm::fabsf(d) <= core::f32::consts::PI {
-        d
-    } else {
-        ArmState { q: [d, 0.0], qd: [0.0; 2] }.wrapped().q[0]
-    }
+    crate::arm::reduce_angle(a - b)
 }
 
 /// The stop box of `s`: how far each joint may travel under the brake, per direction.
