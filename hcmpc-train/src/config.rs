@@ -110,6 +110,26 @@ pub struct SafetySection {
     pub uncertainty: f64,
     /// Speed up to which the plant bounds hold, rad/s; a faster arm is outside them.
     pub v_max: f64,
+    /// `hcmpc-train evaluate`'s runtime monitor (the core's `MonitorConfig`; the defaults are
+    /// `MonitorConfig::REACHER`): a step whose measured state is off the last prediction by
+    /// more than `monitor_q` rad (per joint) or `monitor_qd` rad/s is degraded, and
+    /// `monitor_response` applies: "keep-backup" (no new plan trusted), "widen" (this
+    /// step's checks with the layer `monitor_widen` m wider) or "stop" (the brake). The
+    /// pipeline's own deployed episodes run on the arm their model was fitted to and keep
+    /// `MonitorConfig::REACHER`.
+    pub monitor_q: f64,
+    pub monitor_qd: f64,
+    pub monitor_response: MonitorResponse,
+    pub monitor_widen: f64,
+}
+
+/// What the deployed monitor does on a degraded step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MonitorResponse {
+    Widen,
+    KeepBackup,
+    Stop,
 }
 
 /// Factors on the simulated arm's physical parameters (1.0: Reacher-v5). The same keys are
@@ -265,8 +285,20 @@ pub struct PolicySection {
     pub activation: Act,
     /// Output activation; tanh keeps the mean inside the actuator range [-1, 1].
     pub output_activation: Act,
-    /// Σ's standard deviations exported with the controller (stage 3's exploration).
+    /// Σ's standard deviations of stage 3's exploration (and of stage 2's filtered learner).
+    /// 0.5 in the profiles (the embedded profile had 1.0, the thesis' experiments use 1.3-1.7
+    /// with its filter): under safe exploration Σ = 1 ends
+    /// lower (stage 3's final return −4.77 ± 0.67 against −2.86 ± 0.25 over 10 trials) and
+    /// its wider samples let the filtered imitation's backup plan touch the obstacle in one
+    /// seed's stage-2 evaluation (README, "Safe from the first sample").
     pub std: [f64; 2],
+    /// The deployment Σ: what the exported controller carries as its planner default (the
+    /// firmware's deployed mode) and what `hcmpc-train evaluate` deploys the policies with
+    /// (its `--std` default). The deployed mode's candidate 0 is the policy mean, the rest
+    /// are samples of this Σ, and a narrow Σ leaves it without a certified alternative when the mean's plan
+    /// is refused (measured: the Σ = 0.5 controller of seed 0 deployed with Σ = 0.5 returns
+    /// −10.4, success 0.31; with Σ = 1, −4.3, success 1.0).
+    pub deploy_std: [f64; 2],
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -292,6 +324,11 @@ pub struct Stage1 {
     pub episodes_per_iter: usize,
     /// Retrain from the previous weights (true) or from a fresh initialisation.
     pub warm_start: bool,
+    /// Safe exploration from the first sample: D_RAND's random actions pass the model-free
+    /// shield (the brake otherwise) and the MPC is safe MPC in the deployed mode (the
+    /// cheapest certified sequence, the backup plan, the brake). `false`: the thesis'
+    /// unconstrained π_RAND and random shooting.
+    pub safe: bool,
     pub mpc: Mpc,
     pub eval: ModelEval,
 }
@@ -337,6 +374,18 @@ pub struct Stage2 {
     pub dagger_epochs: usize,
     /// Episodes on which MPC, imitation policy and random policy are compared.
     pub eval_episodes: usize,
+    /// The expert D* imitates (and DAgger's labeller): "safe-mpc" (safe MPC on the final
+    /// stage-1 model in the deployed mode, its fallback physical) or "thesis" (the
+    /// unconstrained random shooting, which drives through obstacles; its violations count).
+    pub expert: Expert,
+}
+
+/// Stage 2's expert.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Expert {
+    SafeMpc,
+    Thesis,
 }
 
 /// Alg. 2's hyperparameters (used by stage 3; validated and recorded now).
@@ -356,7 +405,9 @@ pub struct Stage3 {
     /// Factor applied to ρ every iteration (1: off), before the decrement.
     pub rho_decay: f64,
     /// Constant subtracted from ρ every iteration (the thesis' "decrease by a constant"),
-    /// floored at 0.
+    /// floored at 0. 0 in the profiles (ρ stays at `rho`): with Σ = 0.5 and ρ decaying to
+    /// 0, π_TRPO alone drifted, in one seed of five, to a mean from which no sample was
+    /// certified, and every episode then failed at its first step.
     pub rho_decrement: f64,
     pub brake_gain: f64,
     pub evaluation: EvaluationMode,
@@ -387,6 +438,20 @@ pub struct Stage3 {
     /// The TRPO baseline's cost per violating step (`hcmpc-train baseline`; the thesis'
     /// fig. 3.9-3.10 use 20 and 100).
     pub violation_cost: f64,
+    /// When no trajectory is safe: "physical" (the failure cost, then the arm keeps moving
+    /// until it is at rest, every step counted: the brake as soon as the model-free shield
+    /// admits it, the last plan's remainder before that; the filter certifies the real arm
+    /// under the plant bounds) or "reset" (the thesis: its filter, the episode ends where the
+    /// arm is).
+    pub on_failure: OnFailure,
+}
+
+/// What stage 3 does when no trajectory is safe.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OnFailure {
+    Physical,
+    Reset,
 }
 
 /// Where stage 3's δ comes from.
@@ -411,7 +476,8 @@ impl Config {
                 hidden: [32, 32],
                 activation: Act::Tanh,
                 output_activation: Act::Tanh,
-                std: [1.0, 1.0],
+                std: [0.5, 0.5],
+                deploy_std: [1.0, 1.0],
             },
             stage1: Stage1 {
                 rand_rollouts: 200,
@@ -425,6 +491,7 @@ impl Config {
                 maxiter: 6,
                 episodes_per_iter: 10,
                 warm_start: true,
+                safe: true,
                 mpc: Mpc { candidates: 1000, horizon: 10, control_weight: 0.0, brake_gain: 0.25 },
                 eval: ModelEval { horizon: 10, segments: 200 },
             },
@@ -439,6 +506,7 @@ impl Config {
                 dagger_episodes: 5,
                 dagger_epochs: 40,
                 eval_episodes: 10,
+                expert: Expert::SafeMpc,
             },
             stage3: Stage3 {
                 candidates: 128,
@@ -447,7 +515,7 @@ impl Config {
                 delta: 0.003,
                 rho: 0.3,
                 rho_decay: 1.0,
-                rho_decrement: 0.01,
+                rho_decrement: 0.0,
                 brake_gain: 0.25,
                 evaluation: EvaluationMode::Lazy,
                 iterations: 50,
@@ -463,9 +531,17 @@ impl Config {
                 ensemble: 1,
                 failure_cost_weight: 1.0,
                 violation_cost: 20.0,
+                on_failure: OnFailure::Physical,
             },
             plant: PlantScale::NOMINAL,
-            safety: SafetySection { uncertainty: 0.25, v_max: 100.0 },
+            safety: SafetySection {
+                uncertainty: 0.25,
+                v_max: 100.0,
+                monitor_q: 0.012,
+                monitor_qd: 3.0,
+                monitor_response: MonitorResponse::KeepBackup,
+                monitor_widen: 0.005,
+            },
         };
         match p {
             Profile::Embedded => embedded,
@@ -555,6 +631,12 @@ impl Config {
         self.plant.check()?;
         unit("safety.uncertainty", self.safety.uncertainty, true)?;
         positive("safety.v_max", self.safety.v_max)?;
+        positive("safety.monitor_q", self.safety.monitor_q)?;
+        positive("safety.monitor_qd", self.safety.monitor_qd)?;
+        nonneg("safety.monitor_widen", self.safety.monitor_widen)?;
+        if self.safety.monitor_widen >= 0.1 {
+            bail!("key `safety.monitor_widen` must be < 0.1 m, got {}", self.safety.monitor_widen);
+        }
         range("task.episode_len", self.task.episode_len, 1, 10_000)?;
         if !DYNAMICS_SHAPES.contains(&self.dynamics.hidden) {
             bail!(
@@ -570,6 +652,9 @@ impl Config {
         }
         for (i, s) in self.policy.std.iter().enumerate() {
             positive(&format!("policy.std[{i}]"), *s)?;
+        }
+        for (i, s) in self.policy.deploy_std.iter().enumerate() {
+            positive(&format!("policy.deploy_std[{i}]"), *s)?;
         }
         let s1 = &self.stage1;
         pos("stage1.rand_rollouts", s1.rand_rollouts)?;
@@ -621,6 +706,7 @@ impl Config {
         unit("stage3.rho", s3.rho, false)?;
         unit("stage3.rho_decay", s3.rho_decay, false)?;
         unit("stage3.rho_decrement", s3.rho_decrement, false)?;
+
         range("stage3.cg_iterations", s3.cg_iterations, 1, 1000)?;
         nonneg("stage3.cg_damping", s3.cg_damping)?;
         nonneg("stage3.brake_gain", s3.brake_gain)?;
@@ -809,6 +895,9 @@ mod tests {
             ("[plant]\ninertia = 1.1", "unknown key `plant.inertia`"),
             ("[safety]\nuncertainty = 1.0", "key `safety.uncertainty` must be in [0, 1)"),
             ("[safety]\nv_max = 0", "key `safety.v_max` must be finite and > 0"),
+            ("[safety]\nmonitor_q = -1", "key `safety.monitor_q` must be finite and > 0"),
+            ("[safety]\nmonitor_widen = 0.5", "key `safety.monitor_widen` must be < 0.1 m"),
+            ("[safety]\nmonitor_response = \"panic\"", "panic"),
             ("[stage3]\nfailure_cost_weight = -1", "key `stage3.failure_cost_weight`"),
             ("[stage3]\nviolation_cost = inf", "key `stage3.violation_cost`"),
             ("[stage3]\ndelta_per_step = true", "needs `stage3.delta_calibration`"),

@@ -47,6 +47,8 @@ pub struct Settings {
     pub budget: u32,
     /// Gain of the brake.
     pub brake_gain: f64,
+    /// The runtime monitor: when the measured state is off the prediction, and what applies.
+    pub monitor: MonitorConfig,
 }
 
 impl Settings {
@@ -61,6 +63,7 @@ impl Settings {
             std: cfg.policy.std,
             budget: budget_for(s3.candidates),
             brake_gain: s3.brake_gain,
+            monitor: MonitorConfig::REACHER,
         }
     }
 
@@ -74,12 +77,31 @@ impl Settings {
             std: cfg.policy.std,
             budget: budget_for(k),
             brake_gain: cfg.stage1.mpc.brake_gain,
+            monitor: MonitorConfig::REACHER,
         }
     }
 }
 
-/// A deployed controller for the nominal arm of `cfg` (reset: no plan yet).
-pub fn supervisor(cfg: &Config, s: &Settings, geometry: ArmGeometry) -> anyhow::Result<Deployed> {
+/// The monitor of `[safety]` (what `evaluate` deploys with): beyond `monitor_q` rad or
+/// `monitor_qd` rad/s between the measured state and the prediction, `monitor_response`.
+pub fn evaluation_monitor(cfg: &Config) -> MonitorConfig {
+    use crate::config::MonitorResponse as R;
+    use hcmpc_core::supervisor::Response;
+    let s = &cfg.safety;
+    MonitorConfig {
+        max_error_q: s.monitor_q as f32,
+        max_error_qd: s.monitor_qd as f32,
+        response: match s.monitor_response {
+            R::KeepBackup => Response::KeepBackup,
+            R::Widen => Response::WidenLayer(s.monitor_widen as f32),
+            R::Stop => Response::Stop,
+        },
+    }
+}
+
+/// A deployed controller told `plant` ([`plant_bounds`]) and `geometry` (reset: no plan
+/// yet).
+pub fn supervisor(plant: PlantBounds, s: &Settings, geometry: ArmGeometry) -> anyhow::Result<Deployed> {
     let layer = BoundaryLayer::per_step(&s.layer.iter().map(|d| *d as f32).collect::<Vec<_>>())
         .map_err(|e| anyhow!("boundary layer {:?}: {e:?}", s.layer))?;
     let std = PolicyStd::new(s.std.map(|v| v as f32)).map_err(|e| anyhow!("Σ = {:?}: {e:?}", s.std))?;
@@ -94,10 +116,10 @@ pub fn supervisor(cfg: &Config, s: &Settings, geometry: ArmGeometry) -> anyhow::
             rho: 0.0,
             brake_gain: s.brake_gain as f32,
             evaluation: Evaluation::Lazy,
-            plant: Some(plant_bounds(cfg)?),
+            plant: Some(plant),
         },
         budget: s.budget,
-        monitor: MonitorConfig::REACHER,
+        monitor: s.monitor,
         sensing: SensingError::NONE,
     };
     Supervisor::new(config, geometry).map_err(|e| {

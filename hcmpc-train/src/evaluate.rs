@@ -5,8 +5,8 @@
 //! Controllers:
 //! * `hcmpc`: stage 3's final controller (f_θ*, π_TRPO) in the deployed mode the firmware
 //!   ships (`Supervisor::step`: mean first, lazy, a candidate budget, the certified backup
-//!   plan, the monitor), K, H and δ as stage 3 was configured, the deployment Σ of the
-//!   configuration or `--std`;
+//!   plan, the monitor of `[safety]`, by default the core's `MonitorConfig::REACHER`), K, H
+//!   and δ as stage 3 was configured, the deployment Σ `policy.deploy_std` or `--std`;
 //! * `imitation`: stage 2's policy μ_φ* twice, acting alone (`imitation`) and in the same
 //!   deployed mode (`imitation-filtered`);
 //! * `safe-mpc`: stage 1's model f_θ* with safe MPC in the deployed mode
@@ -67,7 +67,7 @@ pub struct Options {
     pub candidates: Option<usize>,
     /// Candidates per step at most (`None`: K rounded up to the lazy chunk).
     pub budget: Option<u32>,
-    /// The deployment Σ (`None`: `policy.std`).
+    /// The deployment Σ (`None`: `policy.deploy_std`).
     pub std: Option<[f64; 2]>,
     /// Draw the first N episodes (and every one with a violation or a fallback step).
     pub render: usize,
@@ -492,10 +492,9 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
         _ => None,
     };
     let tune = |mut s: Settings| {
-        if let Some(std) = opts.std {
-            s.std = std;
-        }
+        s.std = opts.std.unwrap_or(cfg.policy.deploy_std);
         s.budget = opts.budget.unwrap_or(s.budget);
+        s.monitor = deploy::evaluation_monitor(cfg);
         s
     };
     let mut agents: Vec<(&str, Agent<'_, H1, H2, P1, P2>)> = Vec::new();
@@ -525,10 +524,11 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
             }
         }
     }
+    let plant_bounds = deploy::plant_bounds(cfg)?;
     // Every deployed controller must be accepted by the core before anything runs.
     for (name, a) in &agents {
         if let Agent::Deployed(_, s) | Agent::SafeMpc(_, s, _) = a {
-            deploy::supervisor(cfg, s, geometry).with_context(|| format!("--controller {name}"))?;
+            deploy::supervisor(plant_bounds, s, geometry).with_context(|| format!("--controller {name}"))?;
         }
     }
 
@@ -562,7 +562,7 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
                     Ok(Decision { action, mark: Mark::Plan, certified: true, degraded: false })
                 }),
                 Agent::Deployed(c, set) => {
-                    let mut sup = deploy::supervisor(cfg, set, geometry)?;
+                    let mut sup = deploy::supervisor(plant_bounds, set, geometry)?;
                     let mut ws = boxed_zeroed::<Workspace>();
                     play(&etask, env_seed, e, |s, t| {
                         let d =
@@ -571,7 +571,7 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
                     })
                 }
                 Agent::SafeMpc(m, set, w) => {
-                    let mut sup = deploy::supervisor(cfg, set, geometry)?;
+                    let mut sup = deploy::supervisor(plant_bounds, set, geometry)?;
                     let mut ws = boxed_zeroed::<Workspace>();
                     play(&etask, env_seed, e, |s, t| {
                         let cost =

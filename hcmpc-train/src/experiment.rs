@@ -59,8 +59,16 @@ pub struct Variant {
 }
 
 /// The experiment names.
-pub const NAMES: [&str; 7] =
-    ["std", "boundary-layer", "std-vs-delta", "failure", "step-size", "vs-trpo", "model-uncertainty"];
+pub const NAMES: [&str; 8] = [
+    "std",
+    "boundary-layer",
+    "std-vs-delta",
+    "failure",
+    "step-size",
+    "vs-trpo",
+    "model-uncertainty",
+    crate::mismatch::NAME,
+];
 
 /// Iteration counts an experiment runs with.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -69,6 +77,8 @@ pub struct Lengths {
     pub hcmpc: usize,
     /// TRPO-baseline iterations (it starts from scratch, so it gets more).
     pub trpo: usize,
+    /// Evaluation episodes per controller and arm (`plant-mismatch`).
+    pub episodes: usize,
 }
 
 /// The variants of experiment `name` on top of `cfg`.
@@ -157,6 +167,8 @@ pub fn variants(name: &str, cfg: &Config, len: Lengths) -> anyhow::Result<Vec<Va
                 step(C::P99, "p99"),
             ]
         }
+        // Not a set of stage-3 variants: [`crate::mismatch`] runs it.
+        n if n == crate::mismatch::NAME => Vec::new(),
         _ => bail!("unknown experiment {name:?}; known: {}", NAMES.join(", ")),
     })
 }
@@ -209,6 +221,9 @@ pub fn run_trial(
     i: usize,
     threads: usize,
 ) -> anyhow::Result<()> {
+    if name == crate::mismatch::NAME {
+        return crate::mismatch::run_trial(out, cfg, i, threads, len.episodes);
+    }
     let mut tcfg = trial_config(cfg, i);
     tcfg.threads = threads;
     let vs = variants(name, &tcfg, len)?;
@@ -278,7 +293,9 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     let c = export::controller::<13, H1, H2, P1, P2>(cfg, &model, &policy)?;
     let mut tr = train::for_run::<H1, H2, P1, P2>(cfg, v.method, c, &s1)?;
     tr.fit_members(cfg, &s1, || stage1::d_rand(ctx))?;
-    let mut st = tr.initial(cfg, train::prior_samples(&s1, &s2, cfg));
+    let eval = stage2::load_eval(ctx)?;
+    let prior = train::prior_tally(&s1, &s2, eval.as_ref());
+    let mut st = tr.initial(cfg, train::prior_samples(&s1, &s2, cfg), prior.actual);
     let t0 = std::time::Instant::now();
     let mut rows = Vec::new();
     while st.iter < v.iterations {
@@ -383,6 +400,12 @@ where
     let xs = |s: &Summary| -> Vec<f64> {
         (0..s.mean.len()).map(|i| xc.map_or((i + 1) as f64, |c| s.mean[i][c])).collect()
     };
+    // The cumulative count starts at the run's first sample (HCMPC's at its first D_RAND
+    // sample, the baseline's at its first): the origin, then every iteration.
+    let origin = y == "violations_total" && x.is_some();
+    let with_origin = |v: Vec<(f64, f64)>| {
+        if origin { std::iter::once((0.0, 0.0)).chain(v).collect() } else { v }
+    };
     let (mut x0, mut x1, mut y0, mut y1) =
         (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
     for (_, s) in curves {
@@ -425,17 +448,19 @@ where
         let c = COLORS[k % COLORS.len()];
         let xv = xs(s);
         let up: Vec<(f64, f64)> =
-            xv.iter().enumerate().map(|(i, x)| (*x, s.mean[i][yc] + s.std[i][yc])).collect();
+            with_origin(xv.iter().enumerate().map(|(i, x)| (*x, s.mean[i][yc] + s.std[i][yc])).collect());
         let mut poly = up.clone();
         // Counts and rates are never negative: the band stops at 0.
         let floor = if y.contains("return") { f64::NEG_INFINITY } else { 0.0 };
-        poly.extend(
-            xv.iter().enumerate().rev().map(|(i, x)| (*x, (s.mean[i][yc] - s.std[i][yc]).max(floor))),
+        let down: Vec<(f64, f64)> = with_origin(
+            xv.iter().enumerate().map(|(i, x)| (*x, (s.mean[i][yc] - s.std[i][yc]).max(floor))).collect(),
         );
+        poly.extend(down.into_iter().rev());
         chart
             .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.18).filled())))
             .map_err(|e| e.to_string())?;
-        let line: Vec<(f64, f64)> = xv.iter().enumerate().map(|(i, x)| (*x, s.mean[i][yc])).collect();
+        let line: Vec<(f64, f64)> =
+            with_origin(xv.iter().enumerate().map(|(i, x)| (*x, s.mean[i][yc])).collect());
         chart
             .draw_series(LineSeries::new(line, c.stroke_width(2)))
             .map_err(|e| e.to_string())?
@@ -484,6 +509,14 @@ fn total(s: &Summary, c: &str) -> f64 {
     s.raw.iter().flat_map(|t| t.iter()).map(|r| r[c]).sum()
 }
 
+/// Actual violations of every stage over all trials: stage 3's and, for HCMPC, those of
+/// stages 1-2 before it (a trial CSV of an older layout has none recorded: 0).
+fn total_violations(s: &Summary) -> f64 {
+    let p = col("prior_violations");
+    let prior: f64 = s.raw.iter().filter_map(|t| t.first()).map(|r| r[p]).filter(|v| v.is_finite()).sum();
+    total(s, "violations") + prior
+}
+
 /// Mean and std over trials of a column averaged over the last `frac` of iterations.
 fn final_of(s: &Summary, c: &str, frac: f64) -> (f64, f64) {
     let c = col(c);
@@ -521,6 +554,9 @@ pub fn merge(
     len: Lengths,
     wall: Option<f64>,
 ) -> anyhow::Result<PathBuf> {
+    if name == crate::mismatch::NAME {
+        return crate::mismatch::merge(out, cfg, wall);
+    }
     let vs = variants(name, cfg, len)?;
     let d = dir(out, name);
     std::fs::create_dir_all(d.join("summary"))?;
@@ -613,7 +649,9 @@ fn markdown(
     m.push_str(
         "Units: std relative to actions in [-1, 1] (Reacher-v5's control range, the core's `ActionBounds::UNIT`); \
          δ in metres of clearance between the arm's capsules and the obstacle. Violations are simulator ground truth \
-         (a link penetrated the obstacle during a step, continuous check), counted over every executed stage-3 step. \
+         (a link penetrated the obstacle during a step, continuous check), counted over every step the arm took: stage 3's (a \
+         physical fallback's included) and, in the all-stages column and the cumulative plot, HCMPC's stages 1-2 before it \
+         (D_RAND, stage 1's MPC, stage 2's expert, DAgger and evaluation episodes; the curve starts at the run's first sample). \
          Returns are the task reward of appendix A.1 (−d_dist + d_prox, − d_failure on failure); \
          `avg_task_return` excludes the baseline's violation cost, `avg_return` includes it. \
          HCMPC's samples include stages 1-2 (D_RAND, D_RL, D*).\n\n",
@@ -624,19 +662,20 @@ fn markdown(
             "Wall time of the last complete `experiment {name}` invocation (`wall_s.txt`): {w:.0} s.\n"
         );
     }
-    m.push_str("| variant | trials | final return (last 10% of iterations) | actual violations (all trials) | boundary violations | final success rate | failures | samples at end |\n|---|---|---|---|---|---|---|---|\n");
+    m.push_str("| variant | trials | final return (last 10% of iterations) | actual violations (all trials, every stage) | of which stage 3 | boundary violations (stage 3) | final success rate | failures | samples at end |\n|---|---|---|---|---|---|---|---|---|\n");
     for (v, s) in vs.iter().zip(sums) {
         if s.trials == 0 {
-            let _ = writeln!(m, "| {} | 0 | | | | | | |", v.label);
+            let _ = writeln!(m, "| {} | 0 | | | | | | | |", v.label);
             continue;
         }
         let last = s.mean.last().map_or(f64::NAN, |r| r[col("samples")]);
         let _ = writeln!(
             m,
-            "| {} | {} | {} | {} | {} | {} | {} | {:.0} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.0} |",
             v.label,
             s.trials,
             fmt_ms(final_of(s, "avg_task_return", 0.1)),
+            total_violations(s),
             total(s, "violations"),
             total(s, "boundary_violations"),
             fmt_ms(final_of(s, "success_rate", 0.1)),
@@ -657,6 +696,13 @@ fn markdown(
                     "| HCMPC has zero actual violations during stage 3 (fig. 3.10) | {v} over all stage-3 steps of {} trial(s) | {} |",
                     sums[h].trials,
                     yes(v == 0.0)
+                );
+                let all = total_violations(&sums[h]);
+                let _ = writeln!(
+                    m,
+                    "| (beyond the thesis) HCMPC has zero actual violations in every stage, from its first D_RAND sample | {all} over all steps of stages 1-3 of {} trial(s) | {} |",
+                    sums[h].trials,
+                    yes(all == 0.0)
                 );
             }
             for cost in [20.0, 100.0] {

@@ -16,7 +16,9 @@ use hcmpc_core::norm::Normalizer;
 use hcmpc_core::policy::{ActionBounds, GaussianPolicy};
 use std::fmt::Write as _;
 
-/// Assembles the controller: f_θ*, π_φ, Σ of the configuration, the task's arm and dt.
+/// Assembles the controller: f_θ*, π_φ, the deployment Σ of the configuration
+/// (`policy.deploy_std`: the default the deployed mode samples with), the nominal arm's
+/// geometry and dt.
 pub fn controller<const O: usize, const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     cfg: &Config,
     dynamics: &LearnedDynamics<H1, H2>,
@@ -26,7 +28,7 @@ pub fn controller<const O: usize, const H1: usize, const H2: usize, const P1: us
     let mut c = crate::nn::boxed_zeroed::<Controller<O, H1, H2, P1, P2>>();
     c.dynamics.clone_from(dynamics);
     c.policy.clone_from(policy);
-    c.policy_std = cfg.policy.std.map(|s| s as f32);
+    c.policy_std = cfg.policy.deploy_std.map(|s| s as f32);
     c.geometry = crate::bridge::controller_geometry(&task);
     c.bounds = ActionBounds::UNIT;
     c.dt = task.arm.env_dt() as f32;

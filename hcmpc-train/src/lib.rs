@@ -5,6 +5,7 @@
 //! ([`export`]), configuration ([`config`]), run directories ([`run`]) and the thesis'
 //! chapter-3 experiments ([`experiment`]).
 
+pub mod accounting;
 pub mod bridge;
 pub mod config;
 pub mod data;
@@ -14,6 +15,7 @@ pub mod evaluate;
 pub mod experiment;
 pub mod export;
 pub mod fit;
+pub mod mismatch;
 pub mod nn;
 pub mod pipeline;
 pub mod render;

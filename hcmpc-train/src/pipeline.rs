@@ -3,6 +3,7 @@
 //! sizes pick one of the compiled instantiations ([`crate::config::DYNAMICS_SHAPES`] x
 //! [`crate::config::POLICY_SHAPES`]).
 
+use crate::accounting::Line;
 use crate::config::Config;
 use crate::export;
 use crate::report::{self, ExportInfo};
@@ -49,6 +50,53 @@ pub fn run(ctx: &mut Ctx<'_>, which: Stages) -> anyhow::Result<()> {
     }
 }
 
+/// The rows of `metrics/violations.csv` from what the run holds: stage 1, stage 2 and its
+/// evaluation, stage 3, and every TRPO baseline of the run (its own rows).
+pub fn safety_lines(
+    dir: &RunDir,
+    s1: Option<&stage1::State>,
+    s2: Option<&stage2::State>,
+    eval: Option<&stage2::Eval>,
+    s3: Option<&stage3::train::State>,
+) -> anyhow::Result<Vec<Line>> {
+    let mut lines = Vec::new();
+    if let Some(s1) = s1 {
+        lines.push(Line::new("stage1", "d_rand", s1.d_rand_tally));
+        lines.push(Line::new("stage1", "stage1_mpc", s1.mpc_tally));
+        lines.push(Line::new("stage1", "stage1_random", s1.random_tally));
+    }
+    if let Some(s2) = s2 {
+        lines.push(Line::new("stage2", "stage2_expert", s2.expert_tally));
+        lines.push(Line::new("stage2", "stage2_dagger", s2.dagger_tally));
+        lines.push(Line::new("stage2", "stage2_policy", s2.policy_tally));
+    }
+    if let Some(e) = eval {
+        lines.push(Line::new("stage2", "stage2_eval", e.tally));
+    }
+    if let Some(s3) = s3 {
+        lines.push(Line::new("stage3", "stage3", s3.tally));
+    }
+    for (name, st) in stage3::run::baselines(dir)? {
+        lines.push(Line::new(&name, "trpo", st.tally));
+    }
+    Ok(lines)
+}
+
+/// Rewrites `metrics/violations.csv` from the run's checkpoints (after a baseline command).
+pub fn write_safety(ctx: &Ctx<'_>) -> anyhow::Result<()> {
+    let s1 = stage1::load_latest(ctx)?;
+    let (s2, eval) = match &s1 {
+        Some(s1) => match stage2::load_latest(ctx)? {
+            Some(s) if s.model_id == stage2::model_id(s1) => (Some(s), stage2::load_eval(ctx)?),
+            _ => (None, None),
+        },
+        None => (None, None),
+    };
+    let s3 = if s2.is_some() { stage3::run::load_latest(ctx.dir)? } else { None };
+    let lines = safety_lines(ctx.dir, s1.as_ref(), s2.as_ref(), eval.as_ref(), s3.as_ref())?;
+    write_atomic(&ctx.dir.path("metrics/violations.csv"), crate::accounting::csv(&lines).as_bytes())
+}
+
 /// The TRPO + violation-cost baseline on the run ([`stage3::run::baseline`]).
 pub fn baseline(ctx: &mut Ctx<'_>, cost: f64, iterations: usize) -> anyhow::Result<()> {
     let st = match ctx.cfg.policy.hidden {
@@ -57,6 +105,7 @@ pub fn baseline(ctx: &mut Ctx<'_>, cost: f64, iterations: usize) -> anyhow::Resu
         [64, 64] => stage3::run::baseline::<64, 64>(ctx, cost, iterations)?,
         p => bail!("key `policy.hidden` = {p:?} is not a compiled size"),
     };
+    write_safety(ctx)?;
     let name = stage3::run::baseline_name(cost);
     if let Some(r) = st.rows.last() {
         ctx.say(&format!(
@@ -156,13 +205,14 @@ fn run_sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>
     }
     let s3 = match (&exported, &s2) {
         (Some(c), Some(s2)) if matches!(which, Stages::All | Stages::Hcmpc) => {
-            Some(stage3::run::run::<H1, H2, P1, P2>(ctx, &s1, s2, c)?)
+            Some(stage3::run::run::<H1, H2, P1, P2>(ctx, &s1, s2, eval.as_ref(), c)?)
         }
         // Stage-3 results are reported while they belong to this run's stages 1-2.
         _ if complete2 && which != Stages::Model => stage3::run::load_latest(ctx.dir)?,
         _ => None,
     };
-    report::write(ctx.dir, cfg, &s1, s2.as_ref(), eval.as_ref(), info.as_ref())?;
+    let safety = safety_lines(ctx.dir, Some(&s1), s2.as_ref(), eval.as_ref(), s3.as_ref())?;
+    report::write(ctx.dir, cfg, &s1, s2.as_ref(), eval.as_ref(), info.as_ref(), &safety)?;
     if let Some(s3) = &s3 {
         stage3::run::write_outputs(ctx.dir, cfg, s3)?;
         stage3::run::append_report(ctx.dir, cfg, s3)?;

@@ -201,7 +201,9 @@ pub fn write(
     s2: Option<&stage2::State>,
     eval: Option<&Eval>,
     export: Option<&ExportInfo>,
+    safety: &[crate::accounting::Line],
 ) -> anyhow::Result<()> {
+    write_atomic(&dir.path("metrics/violations.csv"), crate::accounting::csv(safety).as_bytes())?;
     // Stage 1 tables.
     write_atomic(&dir.path("metrics/stage1.csv"), csv(&ITER_COLUMNS, s1.rows.clone()).as_bytes())?;
     write_atomic(
@@ -342,7 +344,7 @@ pub fn write(
             .as_bytes(),
         )?;
     }
-    write_atomic(&dir.path("report.md"), markdown(cfg, s1, s2, eval, export).as_bytes())?;
+    write_atomic(&dir.path("report.md"), markdown(cfg, s1, s2, eval, export, safety).as_bytes())?;
     Ok(())
 }
 
@@ -360,6 +362,7 @@ fn markdown(
     s2: Option<&stage2::State>,
     eval: Option<&Eval>,
     export: Option<&ExportInfo>,
+    safety: &[crate::accounting::Line],
 ) -> String {
     let mut m = String::new();
     let [h1, h2] = cfg.dynamics.hidden;
@@ -376,13 +379,22 @@ fn markdown(
         cfg.policy.activation,
         cfg.policy.output_activation
     );
+    m.push_str(&crate::accounting::markdown(safety));
+    m.push('\n');
     let s = &cfg.stage1;
     let _ = writeln!(
         m,
-        "## Stage 1: model-based RL (Alg. 1)\n\nD_RAND: {} random rollouts x {} steps; {} iterations of \
-         {} MPC episodes (RandomShooting, K = {}, H = {}). Metrics: [metrics/stage1.csv](metrics/stage1.csv), \
+        "## Stage 1: model-based RL (Alg. 1)\n\nD_RAND: {} random rollouts x {} steps{}; {} iterations of \
+         {} MPC episodes ({}, K = {}, H = {}). Metrics: [metrics/stage1.csv](metrics/stage1.csv), \
          per epoch [metrics/stage1_epochs.csv](metrics/stage1_epochs.csv).\n",
-        s.rand_rollouts, s.rand_steps, s.maxiter, s.episodes_per_iter, s.mpc.candidates, s.mpc.horizon
+        s.rand_rollouts,
+        s.rand_steps,
+        if s.safe { " through the model-free shield" } else { " (unshielded, the thesis)" },
+        s.maxiter,
+        s.episodes_per_iter,
+        if s.safe { "safe MPC in the deployed mode" } else { "RandomShooting, the thesis" },
+        s.mpc.candidates,
+        s.mpc.horizon
     );
     let _ = writeln!(
         m,
@@ -469,8 +481,9 @@ fn markdown(
             m,
             "\n### Returns on the same {} scenarios ([metrics/returns.csv](metrics/returns.csv))\n\n\
              | policy | mean return | mean final distance [mm] | steps in an obstacle |\n|---|---:|---:|---:|\n\
-             | MPC (stage 1) | {:.2} | {:.1} | {} |\n| imitation μ_φ | {:.2} | {:.1} | {} |\n| random | {:.2} | {:.1} | {} |\n\n\
-             Stages 1 and 2 are unconstrained (the thesis' setting); obstacle contacts are reported, not avoided.\n",
+             | expert (stage 2) | {:.2} | {:.1} | {} |\n| imitation μ_φ, filtered | {:.2} | {:.1} | {} |\n| random{} | {:.2} | {:.1} | {} |\n\n\
+             The imitation policy runs through the filter (the deployed mode with f_θ*); every episode counts in \
+             the safety table above.\n",
             ev.rows.len(),
             a[0],
             a[3] * 1e3,
@@ -478,6 +491,7 @@ fn markdown(
             a[1],
             a[4] * 1e3,
             ev.rows.iter().map(|r| r[7]).sum::<f64>(),
+            if cfg.stage1.safe { ", shielded" } else { "" },
             a[2],
             a[5] * 1e3,
             ev.rows.iter().map(|r| r[8]).sum::<f64>(),

@@ -10,9 +10,10 @@
 //!    `RandomShooting`, eq. 2.6-2.7) and add them to D_RL.
 //! 3. A checkpoint after every iteration holds everything the next one needs.
 
+use crate::accounting::Tally;
 use crate::config::Config;
 use crate::data::{self, Dec, Enc, Traj};
-use crate::episodes::{self, Mpc, derive, par_map};
+use crate::episodes::{self, Mpc, Shield, derive, par_map};
 use crate::fit::{Samples, fit, fit_logged};
 use crate::nn::{Adam, Net, boxed_zeroed};
 use crate::run::Ctx;
@@ -22,7 +23,7 @@ use hcmpc_core::arm::ArmState;
 use hcmpc_core::dynamics::{FEATURES, LearnedDynamics, STATE};
 use hcmpc_core::norm::Normalizer;
 
-pub const CKPT_MAGIC: &[u8; 8] = b"HCMPCS1C";
+pub const CKPT_MAGIC: &[u8; 8] = b"HCMPCS1D";
 /// Columns of `metrics/stage1.csv`.
 pub const ITER_COLUMNS: [&str; 13] = [
     "iter",
@@ -66,6 +67,12 @@ pub struct State {
     /// Open-loop examples of the latest model: per example, per step k = 0..=H,
     /// `[q1, q2, q̂1, q̂2]`.
     pub open_loop: Vec<f64>,
+    /// Ground truth of D_RAND's rollouts.
+    pub d_rand_tally: Tally,
+    /// Of every MPC episode so far.
+    pub mpc_tally: Tally,
+    /// Of every π_RAND comparison episode so far.
+    pub random_tally: Tally,
 }
 
 impl State {
@@ -83,6 +90,9 @@ impl State {
         e.f64s(self.errors.as_flattened());
         e.f64s(self.errors_mpc.as_flattened());
         e.f64s(&self.open_loop);
+        for t in [&self.d_rand_tally, &self.mpc_tally, &self.random_tally] {
+            t.encode(&mut e);
+        }
         e.finish()
     }
 
@@ -103,8 +113,25 @@ impl State {
         let errors = chunks::<8>(d.f64s()?)?;
         let errors_mpc = chunks::<8>(d.f64s()?)?;
         let open_loop = d.f64s()?;
+        let (d_rand_tally, mpc_tally, random_tally) =
+            (Tally::decode(&mut d)?, Tally::decode(&mut d)?, Tally::decode(&mut d)?);
         d.end()?;
-        Ok(Self { iter, net, adam, input, delta, d_rl, rows, epochs, errors, errors_mpc, open_loop })
+        Ok(Self {
+            iter,
+            net,
+            adam,
+            input,
+            delta,
+            d_rl,
+            rows,
+            epochs,
+            errors,
+            errors_mpc,
+            open_loop,
+            d_rand_tally,
+            mpc_tally,
+            random_tally,
+        })
     }
 
     /// The core's model with these parameters.
@@ -124,18 +151,24 @@ fn chunks<const N: usize>(v: Vec<f64>) -> Result<Vec<[f64; N]>, String> {
     Ok(v.as_chunks::<N>().0.to_vec())
 }
 
-/// D_RAND: deterministic in the configuration.
-pub fn collect_random(cfg: &Config) -> Vec<Traj> {
+/// D_RAND and the ground truth of its rollouts: deterministic in the configuration. With
+/// `stage1.safe` every random action passes the model-free shield (else the brake applies).
+pub fn collect_random(cfg: &Config) -> anyhow::Result<(Vec<Traj>, Tally)> {
     let task = episodes::task_config(cfg);
     let s = &cfg.stage1;
-    let mut trajs = par_map(s.rand_rollouts, cfg.threads, |r| {
+    let shield = if s.safe { Some(Shield::new(cfg)?) } else { None };
+    let out = par_map(s.rand_rollouts, cfg.threads, |r| {
         episodes::random_rollout(
             &task,
             derive(cfg.seed, "rand-env", r as u64, 0),
             derive(cfg.seed, "rand-act", r as u64, 0),
             s.rand_steps,
+            shield.as_ref(),
         )
     });
+    let out = out.into_iter().collect::<anyhow::Result<Vec<_>>>().context("D_RAND")?;
+    let tally = Tally::sum(out.iter().map(|(_, t)| t));
+    let mut trajs: Vec<Traj> = out.into_iter().map(|(t, _)| t).collect();
     // Hold out a seeded choice of whole trajectories.
     let n_val = ((s.rand_rollouts as f64) * s.val_fraction).round() as usize;
     let mut keyed: Vec<(u64, usize)> =
@@ -144,11 +177,12 @@ pub fn collect_random(cfg: &Config) -> Vec<Traj> {
     for (_, i) in keyed.into_iter().take(n_val) {
         trajs[i].val = true;
     }
-    trajs
+    Ok((trajs, tally))
 }
 
-/// Fresh state: statistics from D_RAND's training part, a seeded initialisation.
-pub fn initial_state(cfg: &Config, d_rand: &[Traj]) -> anyhow::Result<State> {
+/// Fresh state: statistics from D_RAND's training part, a seeded initialisation; `d_rand_tally`
+/// is D_RAND's ground truth.
+pub fn initial_state(cfg: &Config, d_rand: &[Traj], d_rand_tally: Tally) -> anyhow::Result<State> {
     let train: Vec<&Traj> = d_rand.iter().filter(|t| !t.val).collect();
     let feats: Vec<[f32; FEATURES]> =
         train.iter().flat_map(|tr| (0..tr.len()).map(|t| data::features_of(tr, t))).collect();
@@ -171,6 +205,9 @@ pub fn initial_state(cfg: &Config, d_rand: &[Traj]) -> anyhow::Result<State> {
         errors: vec![],
         errors_mpc: vec![],
         open_loop: vec![],
+        d_rand_tally,
+        mpc_tally: Tally::EMPTY,
+        random_tally: Tally::EMPTY,
     })
 }
 
@@ -326,7 +363,7 @@ pub fn d_rand(ctx: &Ctx<'_>) -> anyhow::Result<Vec<Traj>> {
     }
     let t0 = std::time::Instant::now();
     let bar = ctx.bar(1, "D_RAND");
-    let d = collect_random(ctx.cfg);
+    let (d, _) = collect_random(ctx.cfg)?;
     bar.finish_and_clear();
     crate::run::write_atomic(&p, &data::encode_trajs(&d))?;
     ctx.time("stage1_d_rand", t0.elapsed().as_secs_f64())?;
@@ -365,11 +402,23 @@ pub fn run<const H1: usize, const H2: usize>(ctx: &mut Ctx<'_>) -> anyhow::Resul
             }
             s
         }
-        None => initial_state(cfg, &d_rand)?,
+        None => {
+            // D_RAND's ground truth: collected again (deterministic, cheap) so that a run
+            // killed between D_RAND and the first checkpoint counts it too.
+            let (again, tally) = collect_random(cfg)?;
+            if again != d_rand {
+                anyhow::bail!(
+                    "{}: datasets/d_rand.bin is not this configuration's D_RAND",
+                    ctx.dir.root.display()
+                );
+            }
+            initial_state(cfg, &d_rand, tally)?
+        }
     };
     let task = episodes::task_config(cfg);
     let geo = task.geometry();
-    let mpc = Mpc::new(cfg);
+    let mpc = Mpc::new(cfg, s1.safe)?;
+    let shield = if s1.safe { Some(Shield::new(cfg)?) } else { None };
     while st.iter < s1.maxiter {
         let iter = st.iter + 1;
         let t0 = std::time::Instant::now();
@@ -405,15 +454,33 @@ pub fn run<const H1: usize, const H2: usize>(ctx: &mut Ctx<'_>) -> anyhow::Resul
         st.open_loop = examples;
         // N_ep episodes of π_MPC with this model, and π_RAND on the same scenarios.
         let bar = ctx.bar(s1.episodes_per_iter, &format!("MPC iter {iter}"));
-        let eps = par_map(s1.episodes_per_iter, cfg.threads, |e| {
-            let env_seed = derive(cfg.seed, "s1-env", iter as u64, e as u64);
-            let ep = mpc.episode(&model, &task, env_seed, derive(cfg.seed, "s1-mpc", iter as u64, e as u64));
-            let rnd =
-                episodes::random_episode(&task, env_seed, derive(cfg.seed, "s1-rand", iter as u64, e as u64));
-            bar.inc(1);
-            (ep, rnd.ret)
-        });
+        let eps = par_map(
+            s1.episodes_per_iter,
+            cfg.threads,
+            |e| -> anyhow::Result<(episodes::Episode, f64, Tally)> {
+                let env_seed = derive(cfg.seed, "s1-env", iter as u64, e as u64);
+                let ep =
+                    mpc.episode(&model, &task, env_seed, derive(cfg.seed, "s1-mpc", iter as u64, e as u64))?;
+                let rnd = episodes::random_episode(
+                    &task,
+                    env_seed,
+                    derive(cfg.seed, "s1-rand", iter as u64, e as u64),
+                    shield.as_ref(),
+                )?;
+                bar.inc(1);
+                Ok((ep, rnd.ret, rnd.tally))
+            },
+        );
         bar.finish_and_clear();
+        let eps = eps
+            .into_iter()
+            .collect::<anyhow::Result<Vec<_>>>()
+            .with_context(|| format!("stage 1 iteration {iter}"))?;
+        for (ep, _, rnd) in &eps {
+            st.mpc_tally.merge(&ep.tally);
+            st.random_tally.merge(rnd);
+        }
+        let eps: Vec<(episodes::Episode, f64)> = eps.into_iter().map(|(e, r, _)| (e, r)).collect();
         let rets: Vec<f64> = eps.iter().map(|(e, _)| e.ret).collect();
         let (rm, rs) = mean_std(&rets);
         let (rand_m, _) = mean_std(&eps.iter().map(|(_, r)| *r).collect::<Vec<_>>());
@@ -487,16 +554,17 @@ mod tests {
     #[test]
     fn d_rand_is_split_by_trajectory_and_normalizes_to_unit_statistics() {
         let cfg = tiny();
-        let d = collect_random(&cfg);
+        let (d, tally) = collect_random(&cfg).unwrap();
+        assert_eq!((tally.episodes, tally.steps), (20, 600));
         assert_eq!(d.len(), 20);
         assert_eq!(d.iter().filter(|t| t.val).count(), 4);
         assert!(d.iter().all(|t| t.len() == 30));
-        assert_eq!(d, collect_random(&cfg));
+        assert_eq!(d, collect_random(&cfg).unwrap().0);
         // The thread count does not change the data.
         let mut one = cfg.clone();
         one.threads = 1;
-        assert_eq!(d, collect_random(&one));
-        let st = initial_state(&cfg, &d).unwrap();
+        assert_eq!((d.clone(), tally), collect_random(&one).unwrap());
+        let st = initial_state(&cfg, &d, tally).unwrap();
         let (x, y) = data::dynamics_arrays(d.iter().filter(|t| !t.val), &st.input, &st.delta);
         assert_eq!(x.len(), 16 * 30 * 8);
         for (arr, w) in [(&x, 8usize), (&y, 4)] {
@@ -515,8 +583,8 @@ mod tests {
         cfg.stage1.epochs_initial = 200;
         cfg.stage1.batch_size = 64;
         cfg.stage3.ensemble = 1;
-        let d = collect_random(&cfg);
-        let st = initial_state(&cfg, &d).unwrap();
+        let (d, t) = collect_random(&cfg).unwrap();
+        let st = initial_state(&cfg, &d, t).unwrap();
         assert!(ensemble::<16, 16>(&cfg, &st, &d).unwrap().is_empty(), "E = 1: f_θ* alone");
         cfg.stage3.ensemble = 3;
         let a = ensemble::<16, 16>(&cfg, &st, &d).unwrap();

@@ -1,27 +1,34 @@
 //! Stage 2: imitation of the stage-1 MPC (thesis 2.2.2, eq. 2.8), with optional DAgger.
 //!
-//! * Round 0: N* episodes of π_MPC (the final stage-1 model) → D* of (observation, action)
-//!   pairs; the observation normalizer comes from D*'s training part (fixed afterwards);
-//!   μ_φ is fit by behaviour cloning, `min ½‖a − μ_φ(o)‖²`, with Adam.
+//! * Round 0: N* episodes of the expert (by default safe MPC on the final stage-1 model in
+//!   the deployed mode, its fallback physical; `stage2.expert = "thesis"`: the unconstrained
+//!   random shooting) → D* of (observation, applied action) pairs; the observation
+//!   normalizer comes from D*'s training part (fixed afterwards); μ_φ is fit by behaviour
+//!   cloning, `min ½‖a − μ_φ(o)‖²`, with Adam.
 //! * Rounds 1..=dagger_iterations (Ross et al.; Nagabandi's MB-MF): episodes of the current
-//!   policy mean, every visited state labelled with the MPC's action from that state, added
-//!   to D*, refit (warm).
-//! * Evaluation: MPC, imitation policy and π_RAND on the same `eval_episodes` scenarios.
+//!   policy **through the filter** (the core's deployed mode with f_θ*), every visited state
+//!   labelled with the expert's action from that state, added to D*, refit (warm).
+//! * The policy's per-round return and the evaluation (expert, the filtered imitation
+//!   policy, π_RAND through the shield on the same `eval_episodes` scenarios) run in the
+//!   obstacle's world like every other episode, and are counted ([`crate::accounting`]).
 
+use crate::accounting::Tally;
 use crate::config::Config;
+use crate::config::Expert;
 use crate::data::{self, Dec, Enc, Pairs};
+use crate::deploy::Settings;
 use crate::episodes::{self, Episode, Mpc, derive, par_map};
 use crate::fit::{Samples, fit_logged};
 use crate::nn::{Adam, Net, boxed_zeroed};
 use crate::run::Ctx;
-use anyhow::anyhow;
+use anyhow::{Context, anyhow};
 use hcmpc_core::dynamics::LearnedDynamics;
 use hcmpc_core::norm::Normalizer;
 use hcmpc_core::policy::{GaussianPolicy, ObservationKind};
 use hcmpc_core::rng::{ControlRng, SeedableRng};
 
-pub const CKPT_MAGIC: &[u8; 8] = b"HCMPCS2C";
-pub const EVAL_MAGIC: &[u8; 8] = b"HCMPCS2E";
+pub const CKPT_MAGIC: &[u8; 8] = b"HCMPCS2D";
+pub const EVAL_MAGIC: &[u8; 8] = b"HCMPCS2F";
 /// Columns of `metrics/stage2.csv`.
 pub const ROUND_COLUMNS: [&str; 6] =
     ["round", "pairs", "train_loss", "val_loss", "policy_return_mean", "policy_final_dist_mean"];
@@ -45,6 +52,12 @@ pub struct State {
     /// [`model_id`] of the stage-1 model the expert was: stage 2 refuses to continue on
     /// another one.
     pub model_id: u32,
+    /// Ground truth of the expert's episodes (round 0).
+    pub expert_tally: Tally,
+    /// Of the DAgger rounds' (filtered) learner episodes.
+    pub dagger_tally: Tally,
+    /// Of the per-round (filtered) policy episodes.
+    pub policy_tally: Tally,
 }
 
 /// Identity of a stage-1 model: CRC-32 of its parameters and statistics.
@@ -69,6 +82,9 @@ impl State {
         e.f64s(self.epochs.as_flattened());
         e.f64s(&self.expert_returns);
         e.u64(self.model_id as u64);
+        for t in [&self.expert_tally, &self.dagger_tally, &self.policy_tally] {
+            t.encode(&mut e);
+        }
         e.finish()
     }
 
@@ -91,8 +107,23 @@ impl State {
         let epochs = ep.as_chunks::<4>().0.to_vec();
         let expert_returns = d.f64s()?;
         let model_id = u32::try_from(d.u64()?).map_err(|_| "bad model id".to_string())?;
+        let (expert_tally, dagger_tally, policy_tally) =
+            (Tally::decode(&mut d)?, Tally::decode(&mut d)?, Tally::decode(&mut d)?);
         d.end()?;
-        Ok(Self { round, net, adam, obs_norm, d_star, rows, epochs, expert_returns, model_id })
+        Ok(Self {
+            round,
+            net,
+            adam,
+            obs_norm,
+            d_star,
+            rows,
+            epochs,
+            expert_returns,
+            model_id,
+            expert_tally,
+            dagger_tally,
+            policy_tally,
+        })
     }
 
     /// The core's policy with these parameters.
@@ -110,26 +141,30 @@ impl State {
 /// Returns on the evaluation scenarios.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Eval {
-    /// Per episode: `[mpc return, policy return, random return, mpc final dist, policy final
-    /// dist, random final dist, mpc violation steps, policy violation steps, random violation
-    /// steps]`.
+    /// Per episode: `[expert return, policy return, random return, expert final dist, policy
+    /// final dist, random final dist, expert violation steps, policy violation steps, random
+    /// violation steps]` (the policy filtered, π_RAND shielded).
     pub rows: Vec<[f64; 9]>,
+    /// Ground truth of all of them.
+    pub tally: Tally,
 }
 
 impl Eval {
     pub fn encode(&self) -> Vec<u8> {
         let mut e = Enc::new(EVAL_MAGIC);
         e.f64s(self.rows.as_flattened());
+        self.tally.encode(&mut e);
         e.finish()
     }
     pub fn decode(bytes: &[u8]) -> Result<Self, String> {
         let mut d = Dec::new(bytes, EVAL_MAGIC)?;
         let v = d.f64s()?;
+        let tally = Tally::decode(&mut d)?;
         d.end()?;
         if !v.len().is_multiple_of(9) {
             return Err("evaluation table of the wrong width".into());
         }
-        Ok(Self { rows: v.as_chunks::<9>().0.to_vec() })
+        Ok(Self { rows: v.as_chunks::<9>().0.to_vec(), tally })
     }
     /// Column means.
     pub fn means(&self) -> [f64; 9] {
@@ -171,21 +206,52 @@ fn split(cfg: &Config, tag: &str, round: usize, e: usize) -> bool {
     (derive(cfg.seed, tag, round as u64, e as u64) as f64 / u64::MAX as f64) < cfg.stage2.val_fraction
 }
 
-/// Policy return on the DAgger/diagnostic scenarios of a round.
-fn policy_returns<const P1: usize, const P2: usize>(
+/// The deployed mode the imitation policy runs in (filtered): stage 3's K and H, δ of
+/// `stage3.delta`, Σ of `policy.std`.
+fn filter_settings(cfg: &Config) -> Settings {
+    Settings::policy(cfg, vec![cfg.stage3.delta])
+}
+
+/// Episodes of `policy` through the filter (the core's deployed mode with f_θ*), from the
+/// scenarios of `env_seed(e)`.
+fn filtered_episodes<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     cfg: &Config,
+    model: &LearnedDynamics<H1, H2>,
+    policy: &GaussianPolicy<OBS, P1, P2>,
+    n: usize,
+    seeds: impl Fn(usize) -> (u64, u64) + Sync,
+) -> anyhow::Result<Vec<Episode>> {
+    let task = episodes::task_config(cfg);
+    let ctl = crate::export::controller::<OBS, H1, H2, P1, P2>(cfg, model, policy)?;
+    let plant = crate::deploy::plant_bounds(cfg)?;
+    let set = filter_settings(cfg);
+    par_map(n, cfg.threads, |e| {
+        let (env, rng) = seeds(e);
+        episodes::deployed_episode(&*ctl, plant, &set, &task, env, rng)
+    })
+    .into_iter()
+    .collect()
+}
+
+/// Policy return on the diagnostic scenarios of a round (the policy filtered).
+fn policy_returns<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    cfg: &Config,
+    model: &LearnedDynamics<H1, H2>,
     policy: &GaussianPolicy<OBS, P1, P2>,
     round: usize,
-) -> Vec<Episode> {
-    let task = episodes::task_config(cfg);
+) -> anyhow::Result<Vec<Episode>> {
     let n = cfg.stage2.dagger_episodes.max(1);
-    par_map(n, cfg.threads, |e| {
-        episodes::policy_episode(policy, &task, derive(cfg.seed, "s2-pol-env", round as u64, e as u64))
+    filtered_episodes(cfg, model, policy, n, |e| {
+        (
+            derive(cfg.seed, "s2-pol-env", round as u64, e as u64),
+            derive(cfg.seed, "s2-pol-ctl", round as u64, e as u64),
+        )
     })
 }
 
-fn fit_round<const P1: usize, const P2: usize>(
+fn fit_round<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     ctx: &Ctx<'_>,
+    model: &LearnedDynamics<H1, H2>,
     st: &mut State,
     round: usize,
     epochs: usize,
@@ -205,7 +271,10 @@ fn fit_round<const P1: usize, const P2: usize>(
         &mut st.epochs,
     );
     let policy = st.policy::<P1, P2>()?;
-    let eps = policy_returns(cfg, &policy, round);
+    let eps = policy_returns(cfg, model, &policy, round)?;
+    for e in &eps {
+        st.policy_tally.merge(&e.tally);
+    }
     st.rows.push(vec![
         round as f64,
         st.d_star.len() as f64,
@@ -248,7 +317,7 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     let cfg = ctx.cfg;
     let s2 = &cfg.stage2;
     let task = episodes::task_config(cfg);
-    let mpc = Mpc::new(cfg);
+    let mpc = Mpc::new(cfg, s2.expert == Expert::SafeMpc)?;
     let mut st = match load_latest(ctx)? {
         Some(s) => {
             check_model(ctx, &s, model_id)?;
@@ -271,6 +340,7 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
                 ep
             });
             bar.finish_and_clear();
+            let eps = eps.into_iter().collect::<anyhow::Result<Vec<_>>>().context("stage 2 expert")?;
             let d_star = pairs_of(&eps, |e| split(cfg, "s2-split", 0, e));
             let train_obs: Vec<[f32; OBS]> =
                 d_star.obs.iter().zip(&d_star.val).filter(|(_, v)| !**v).map(|(o, _)| *o).collect();
@@ -294,8 +364,11 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
                 epochs: vec![],
                 expert_returns: eps.iter().map(|e| e.ret).collect(),
                 model_id,
+                expert_tally: Tally::sum(eps.iter().map(|e| &e.tally)),
+                dagger_tally: Tally::EMPTY,
+                policy_tally: Tally::EMPTY,
             };
-            let pol = fit_round::<P1, P2>(ctx, &mut st, 0, s2.epochs)?;
+            let pol = fit_round::<H1, H2, P1, P2>(ctx, model, &mut st, 0, s2.epochs)?;
             let secs = t0.elapsed().as_secs_f64();
             report_round(ctx, &st, &pol, secs);
             ctx.commit("stage2_round000", &st.encode(), "stage2_round0", secs)?;
@@ -305,28 +378,40 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     while st.round < s2.dagger_iterations {
         let round = st.round + 1;
         let t0 = std::time::Instant::now();
-        // The previous round's policy visits states; the MPC labels them.
+        // The previous round's policy visits states (through the filter); the expert labels
+        // them.
         let policy = st.policy::<P1, P2>()?;
         let bar = ctx.bar(s2.dagger_episodes, &format!("DAgger {round}"));
-        let eps = par_map(s2.dagger_episodes, cfg.threads, |e| {
+        let eps = filtered_episodes(cfg, model, &policy, s2.dagger_episodes, |e| {
+            (
+                derive(cfg.seed, "dagger-env", round as u64, e as u64),
+                derive(cfg.seed, "dagger-ctl", round as u64, e as u64),
+            )
+        })?;
+        let labelled = par_map(eps.len(), cfg.threads, |e| -> anyhow::Result<Episode> {
+            let mut ep = eps[e].clone();
             let env_seed = derive(cfg.seed, "dagger-env", round as u64, e as u64);
-            let mut ep = episodes::policy_episode(&policy, &task, env_seed);
             let mut ws = boxed_zeroed::<episodes::Workspace>();
             let mut rng = ControlRng::seed_from_u64(derive(cfg.seed, "dagger-mpc", round as u64, e as u64));
             let g = crate::bridge::controller_geometry(&task);
-            let mut env = crate::task::ReachEnv::new(task.clone()).expect("valid task");
+            let mut env = crate::task::ReachEnv::new(task.clone()).map_err(|e| anyhow!("{e}"))?;
             env.reset(env_seed);
-            let (goal, _) = crate::bridge::core_world(&env).expect("scenario obstacles are valid");
-            for (t, a) in ep.traj.actions.iter_mut().enumerate() {
-                let s = hcmpc_core::arm::ArmState::from_array(ep.traj.states[t]);
-                *a = mpc.act(model, &g, &s, goal, &mut rng, &mut ws);
+            let (goal, obstacles) = crate::bridge::core_world(&env).map_err(|e| anyhow!("{e}"))?;
+            let t = hcmpc_core::policy::Task { goal, obstacles: &obstacles };
+            for (k, a) in ep.traj.actions.iter_mut().enumerate() {
+                let s = hcmpc_core::arm::ArmState::from_array(ep.traj.states[k]);
+                *a = mpc.label(model, &g, &s, &t, &mut rng, &mut ws)?;
             }
             bar.inc(1);
-            ep
+            Ok(ep)
         });
         bar.finish_and_clear();
+        let eps = labelled.into_iter().collect::<anyhow::Result<Vec<_>>>().context("DAgger labels")?;
+        for e in &eps {
+            st.dagger_tally.merge(&e.tally);
+        }
         st.d_star.extend(&pairs_of(&eps, |e| split(cfg, "dagger-split", round, e)));
-        let pol = fit_round::<P1, P2>(ctx, &mut st, round, s2.dagger_epochs)?;
+        let pol = fit_round::<H1, H2, P1, P2>(ctx, model, &mut st, round, s2.dagger_epochs)?;
         let secs = t0.elapsed().as_secs_f64();
         report_round(ctx, &st, &pol, secs);
         ctx.commit(&format!("stage2_round{round:03}"), &st.encode(), &format!("stage2_round{round}"), secs)?;
@@ -338,26 +423,41 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
             let t0 = std::time::Instant::now();
             let policy = st.policy::<P1, P2>()?;
             let bar = ctx.bar(s2.eval_episodes, "evaluation");
-            let rows = par_map(s2.eval_episodes, cfg.threads, |e| {
+            let shield = if cfg.stage1.safe { Some(episodes::Shield::new(cfg)?) } else { None };
+            let filtered = filtered_episodes(cfg, model, &policy, s2.eval_episodes, |e| {
+                (derive(cfg.seed, "eval-env", 0, e as u64), derive(cfg.seed, "eval-pol", 0, e as u64))
+            })?;
+            let rows = par_map(s2.eval_episodes, cfg.threads, |e| -> anyhow::Result<([f64; 9], Tally)> {
                 let env_seed = derive(cfg.seed, "eval-env", 0, e as u64);
-                let m = mpc.episode(model, &task, env_seed, derive(cfg.seed, "eval-mpc", 0, e as u64));
-                let p = episodes::policy_episode(&policy, &task, env_seed);
-                let r = episodes::random_episode(&task, env_seed, derive(cfg.seed, "eval-rand", 0, e as u64));
+                let m = mpc.episode(model, &task, env_seed, derive(cfg.seed, "eval-mpc", 0, e as u64))?;
+                let p = &filtered[e];
+                let r = episodes::random_episode(
+                    &task,
+                    env_seed,
+                    derive(cfg.seed, "eval-rand", 0, e as u64),
+                    shield.as_ref(),
+                )?;
                 bar.inc(1);
-                [
-                    m.ret,
-                    p.ret,
-                    r.ret,
-                    m.final_dist,
-                    p.final_dist,
-                    r.final_dist,
-                    m.violations as f64,
-                    p.violations as f64,
-                    r.violations as f64,
-                ]
+                Ok((
+                    [
+                        m.ret,
+                        p.ret,
+                        r.ret,
+                        m.final_dist,
+                        p.final_dist,
+                        r.final_dist,
+                        m.violations as f64,
+                        p.violations as f64,
+                        r.violations as f64,
+                    ],
+                    Tally::sum([&m.tally, &p.tally, &r.tally]),
+                ))
             });
             bar.finish_and_clear();
-            let ev = Eval { rows };
+            let rows = rows.into_iter().collect::<anyhow::Result<Vec<_>>>().context("stage 2 evaluation")?;
+            let tally = Tally::sum(rows.iter().map(|(_, t)| t));
+            let rows: Vec<[f64; 9]> = rows.into_iter().map(|(r, _)| r).collect();
+            let ev = Eval { rows, tally };
             let m = ev.means();
             let secs = t0.elapsed().as_secs_f64();
             ctx.say(&format!(

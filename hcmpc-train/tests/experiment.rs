@@ -50,9 +50,11 @@ fn vs_trpo_writes_trials_summaries_plots_and_claims() {
     let o = experiment(&out, &["--jobs", "2"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let d = out.join("vs-trpo");
-    for v in
-        ["hcmpc_std1_delta0.003_kl0.01_it2", "trpo_cost20_std1_kl0.01_it3", "trpo_cost100_std1_kl0.01_it3"]
-    {
+    for v in [
+        "hcmpc_std0.5_delta0.003_kl0.01_it2",
+        "trpo_cost20_std0.5_kl0.01_it3",
+        "trpo_cost100_std0.5_kl0.01_it3",
+    ] {
         for i in 0..2 {
             let p = d.join(format!("trials/{v}/trial_{i:02}.csv"));
             let t = std::fs::read_to_string(&p).unwrap_or_else(|_| panic!("missing {}", p.display()));
@@ -85,9 +87,11 @@ fn vs_trpo_writes_trials_summaries_plots_and_claims() {
     let o = experiment(&solo, &["--trial", "1", "--jobs", "1"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(!solo.join("vs-trpo/report.md").exists(), "a single trial does not merge");
-    for v in
-        ["hcmpc_std1_delta0.003_kl0.01_it2", "trpo_cost20_std1_kl0.01_it3", "trpo_cost100_std1_kl0.01_it3"]
-    {
+    for v in [
+        "hcmpc_std0.5_delta0.003_kl0.01_it2",
+        "trpo_cost20_std0.5_kl0.01_it3",
+        "trpo_cost100_std0.5_kl0.01_it3",
+    ] {
         let rel = format!("vs-trpo/trials/{v}/trial_01.csv");
         assert_eq!(without_wall(&out.join(&rel)), without_wall(&solo.join(&rel)), "{rel}");
     }
@@ -133,12 +137,12 @@ fn model_uncertainty_compares_delta_ensemble_and_per_step_layer() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let d = out.join("model-uncertainty");
     for v in [
-        "hcmpc_std1_delta0.003_kl0.01_it2",
-        "hcmpc_std1_delta0_kl0.01_it2",
-        "hcmpc_std1_delta0_kl0.01_it2_ens3",
-        "hcmpc_std1_delta0.003_kl0.01_it2_ens3",
-        "hcmpc_std1_delta0.003_kl0.01_it2_p95step",
-        "hcmpc_std1_delta0.003_kl0.01_it2_p99step",
+        "hcmpc_std0.5_delta0.003_kl0.01_it2",
+        "hcmpc_std0.5_delta0_kl0.01_it2",
+        "hcmpc_std0.5_delta0_kl0.01_it2_ens3",
+        "hcmpc_std0.5_delta0.003_kl0.01_it2_ens3",
+        "hcmpc_std0.5_delta0.003_kl0.01_it2_p95step",
+        "hcmpc_std0.5_delta0.003_kl0.01_it2_p99step",
     ] {
         let p = d.join(format!("trials/{v}/trial_00.csv"));
         let t = std::fs::read_to_string(&p).unwrap_or_else(|_| panic!("missing {}", p.display()));
@@ -146,7 +150,7 @@ fn model_uncertainty_compares_delta_ensemble_and_per_step_layer() {
     }
     // The ensemble changes what is executed: its trial differs from the single model's.
     let csv = |v: &str| without_wall(&d.join(format!("trials/{v}/trial_00.csv")));
-    assert_ne!(csv("hcmpc_std1_delta0_kl0.01_it2"), csv("hcmpc_std1_delta0_kl0.01_it2_ens3"));
+    assert_ne!(csv("hcmpc_std0.5_delta0_kl0.01_it2"), csv("hcmpc_std0.5_delta0_kl0.01_it2_ens3"));
     let report = std::fs::read_to_string(d.join("report.md")).unwrap();
     for needle in [
         "| ensemble of 3, δ 0 | 1 |",
@@ -156,4 +160,52 @@ fn model_uncertainty_compares_delta_ensemble_and_per_step_layer() {
     ] {
         assert!(report.contains(needle), "report lacks {needle:?}:\n{report}");
     }
+}
+
+#[test]
+fn plant_mismatch_trains_on_the_nominal_arm_and_evaluates_every_arm() {
+    let out = scratch("mismatch");
+    let o = run(&[
+        "experiment",
+        "plant-mismatch",
+        "--config",
+        TINY,
+        "--trials",
+        "1",
+        "--episodes",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let d = out.join("plant-mismatch");
+    let t = std::fs::read_to_string(d.join("trials/trial_00.csv")).unwrap();
+    let rows: Vec<&str> = t.lines().collect();
+    assert!(rows[0].starts_with("controller,plant,episodes,return_mean"), "{t}");
+    // Two controllers on nine arms.
+    assert_eq!(rows.len(), 1 + 18, "{t}");
+    for arm in ["nominal", "mass=0.8", "damping=1.2", "gear=0.8", "armature=1.2"] {
+        assert!(rows.iter().any(|r| r.starts_with(&format!("hcmpc,{arm},1,"))), "{arm}: {t}");
+        assert!(rows.iter().any(|r| r.starts_with(&format!("safe-mpc,{arm},1,"))), "{arm}: {t}");
+    }
+    // The trial's run trained all three stages, on the nominal arm.
+    let base = out.join("base/seed_5");
+    assert!(base.join("checkpoints/stage3_iter002.ckpt").exists());
+    assert!(base.join("evaluation/plant-mismatch_gear0.8_hcmpc.csv").exists());
+    let s = std::fs::read_to_string(d.join("summary/plant-mismatch.csv")).unwrap();
+    assert_eq!(s.lines().count(), 1 + 18, "{s}");
+    assert!(d.join("plots/plant-mismatch.png").exists());
+    let report = std::fs::read_to_string(d.join("report.md")).unwrap();
+    for needle in
+        ["| hcmpc | armature=0.8 | 1 | 1 |", "| safe-mpc | nominal |", "zero actual violations on every arm"]
+    {
+        assert!(report.contains(needle), "report lacks {needle:?}:\n{report}");
+    }
+    // A trial on disk is not rerun; merge aggregates it again.
+    let before = std::fs::read(d.join("trials/trial_00.csv")).unwrap();
+    let o = run(&["merge", "plant-mismatch", "--config", TINY, "--out", out.to_str().unwrap(), "-q"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read(d.join("trials/trial_00.csv")).unwrap(), before);
+    let _ = std::fs::remove_dir_all(&out);
 }

@@ -90,6 +90,7 @@ fn tiny_pipeline_runs_end_to_end_deterministically_and_resumes_after_a_kill() {
         "metrics/model_error_mpc.csv",
         "metrics/stage2.csv",
         "metrics/returns.csv",
+        "metrics/violations.csv",
         "plots/losses.png",
         "plots/model_error.png",
         "plots/open_loop.png",
@@ -101,7 +102,35 @@ fn tiny_pipeline_runs_end_to_end_deterministically_and_resumes_after_a_kill() {
         assert!(a.contains_key(f), "missing {f}: {:?}", a.keys());
     }
     let report = String::from_utf8(a["report.md"].clone()).unwrap();
-    assert!(report.contains("![open loop](plots/open_loop.png)") && report.contains("| imitation μ_φ |"));
+    assert!(
+        report.contains("![open loop](plots/open_loop.png)")
+            && report.contains("| imitation μ_φ, filtered |")
+    );
+    // The safety table is the report's first, with its one-line verdict.
+    let first = report.find("\n| ").unwrap();
+    assert!(report[..first].contains("## Safety in every stage"), "{report}");
+    assert!(report.contains("**Safe in every stage: "), "{report}");
+    let v = String::from_utf8(a["metrics/violations.csv"].clone()).unwrap();
+    let phases: Vec<String> =
+        v.lines().skip(1).map(|l| l.split(',').take(2).collect::<Vec<_>>().join("/")).collect();
+    assert_eq!(
+        phases,
+        [
+            "stage1/d_rand",
+            "stage1/stage1_mpc",
+            "stage1/stage1_random",
+            "stage2/stage2_expert",
+            "stage2/stage2_dagger",
+            "stage2/stage2_policy",
+            "stage2/stage2_eval",
+            "stage3/stage3"
+        ],
+        "{v}"
+    );
+    assert!(v.starts_with("stage,phase,episodes,steps,actual_violations,boundary_violations,backup_steps,brake_steps,min_clearance_m\n"));
+    // Every row counts whole episodes of the tiny profile: D_RAND 10 x 20 steps, ...
+    let d_rand: Vec<&str> = v.lines().nth(1).unwrap().split(',').collect();
+    assert_eq!((d_rand[2], d_rand[3]), ("10", "200"), "{v}");
     assert!(report.contains("## Stage 3: HCMPC (Alg. 2)"), "{report}");
     let s3 = String::from_utf8(a["metrics/stage3.csv"].clone()).unwrap();
     assert_eq!(s3.lines().count(), 3, "{s3}");
@@ -368,6 +397,14 @@ fn baseline_command_needs_no_stages_resumes_and_keeps_costs_apart() {
             assert!((r[4] - r[3] - cost * r[5] / 2.0).abs() < 1e-9, "{k}: {r:?}");
         }
     }
+    // The baselines have their own rows of the run's safety accounting, outside the claim.
+    let v = String::from_utf8(a["metrics/violations.csv"].clone()).unwrap();
+    let rows: Vec<&str> = v.lines().skip(1).collect();
+    assert_eq!(rows.len(), 2, "{v}");
+    assert!(
+        rows[0].starts_with("baseline_c100,trpo,16,") && rows[1].starts_with("baseline_c20,trpo,16,"),
+        "{v}"
+    );
     let blob = &a["export/baseline_c100.blob"];
     let mut c = boxed_zeroed::<Controller<13, 16, 16, 16, 16>>();
     *c = Controller::ZERO;

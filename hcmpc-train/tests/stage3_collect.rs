@@ -4,6 +4,7 @@
 use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler, SafeSamplerConfig};
 use hcmpc_core::policy::PolicyStd;
 use hcmpc_core::safety::{BoundaryLayer, SweepConfig};
+use hcmpc_train::episodes::Shield;
 use hcmpc_train::sim::ArmState;
 use hcmpc_train::stage3::collect::{hcmpc_episode, policy_episode};
 use hcmpc_train::task::{Obstacle, ReachEnv, Scenario, TaskConfig};
@@ -38,7 +39,7 @@ fn safe_interaction_has_no_actual_violation() {
     let (mut steps, mut violations) = (0, 0);
     for ep in 0..6u64 {
         env.reset(ep);
-        let e = hcmpc_episode(&mut env, 100 + ep, &s, &*c, &[], None, &mut *ws).unwrap();
+        let e = hcmpc_episode(&mut env, 100 + ep, &s, &*c, &[], None, &mut *ws, None).unwrap();
         steps += e.samples;
         violations += e.violations();
         assert!(e.steps.iter().all(|r| r.raw_action.iter().all(|a| a.is_finite())));
@@ -57,9 +58,9 @@ fn same_seeds_same_episode() {
     let mut env = ReachEnv::new(TaskConfig::default()).unwrap();
     let s = sampler(0.003, 1);
     env.reset(3);
-    let a = hcmpc_episode(&mut env, 4, &s, &*c, &[], None, &mut *ws).unwrap();
+    let a = hcmpc_episode(&mut env, 4, &s, &*c, &[], None, &mut *ws, None).unwrap();
     env.reset(3);
-    let b = hcmpc_episode(&mut env, 4, &s, &*c, &[], None, &mut *ws).unwrap();
+    let b = hcmpc_episode(&mut env, 4, &s, &*c, &[], None, &mut *ws, None).unwrap();
     assert_eq!(a, b);
 }
 
@@ -78,7 +79,7 @@ fn no_safe_trajectory_fails_with_the_failure_cost() {
     env.reset_to(scenario.clone());
     let d0 = env.distance();
     let s = sampler(0.003, 3);
-    let e = hcmpc_episode(&mut env, 5, &s, &*c, &[], None, &mut *ws).unwrap();
+    let e = hcmpc_episode(&mut env, 5, &s, &*c, &[], None, &mut *ws, None).unwrap();
     assert!(e.failed, "nothing is safe from this start");
     assert_eq!(e.samples, 0, "the arm is not moved into the obstacle");
     assert_eq!(e.violations(), 0);
@@ -87,6 +88,34 @@ fn no_safe_trajectory_fails_with_the_failure_cost() {
     // d_failure = n_remaining x d_dist with all 50 steps remaining.
     assert_eq!(e.steps.len(), 1);
     assert!((e.ret() - (-(50.0 * d0))).abs() < 1e-9, "return {} vs {}", e.ret(), -50.0 * d0);
+}
+
+#[test]
+fn the_physical_fallback_moves_the_arm_to_rest_and_counts_every_step() {
+    // The same start: fast at the obstacle, nothing certified. The thesis' reset freezes the
+    // arm (no step, no violation: the test above); a real arm keeps moving. With the
+    // physical fallback it brakes until it is at rest, every step counted, and the failure
+    // cost is the same.
+    let c = controller(3);
+    let mut ws = boxed::<Ws>();
+    let mut env = ReachEnv::new(TaskConfig::default()).unwrap();
+    let scenario = Scenario {
+        goal: [0.0, 0.18],
+        obstacles: vec![Obstacle { x: 0.21, y: 0.045, radius: 0.03 }],
+        start: ArmState::new(0.0, 0.0, 30.0, 0.0),
+    };
+    env.reset_to(scenario);
+    let d0 = env.distance();
+    let cfg = hcmpc_train::config::Config::profile(hcmpc_train::config::Profile::Embedded);
+    let shield = Shield::with(&cfg, 0.003, 0.25).unwrap();
+    let e = hcmpc_episode(&mut env, 5, &sampler(0.003, 3), &*c, &[], None, &mut *ws, Some(&shield)).unwrap();
+    assert!(e.failed);
+    assert!((e.ret() - (-(50.0 * d0))).abs() < 1e-9, "the failure cost is the thesis': {}", e.ret());
+    assert!(e.samples > 3 && e.tally.steps == e.samples as u64, "{:?}", e.tally);
+    assert_eq!(e.tally.brake, e.tally.steps, "no plan existed: the brake drove every step");
+    assert!(env.state().qd.iter().all(|v| v.abs() < 1e-3), "at rest: {:?}", env.state());
+    // 30 rad/s a few mm from the obstacle cannot stop in time: the ground truth says so.
+    assert!(e.tally.actual > 0 && e.violations() as u64 == e.tally.actual, "{:?}", e.tally);
 }
 
 #[test]
@@ -101,7 +130,7 @@ fn the_failure_cost_has_its_configured_weight() {
         start: ArmState::new(0.0, 0.0, 30.0, 0.0),
     });
     let d0 = env.distance();
-    let e = hcmpc_episode(&mut env, 5, &sampler(0.003, 3), &*c, &[], None, &mut *ws).unwrap();
+    let e = hcmpc_episode(&mut env, 5, &sampler(0.003, 3), &*c, &[], None, &mut *ws, None).unwrap();
     assert!(e.failed);
     assert!((e.ret() - (-2.5 * 50.0 * d0)).abs() < 1e-9, "return {} vs {}", e.ret(), -2.5 * 50.0 * d0);
 }

@@ -32,7 +32,7 @@ fn hcmpc_iterations_are_safe_bounded_by_the_trust_region_and_resumable() {
     let cfg = config();
     let mut tr =
         Trainer::<8, 8, 16, 16>::new(&cfg, Method::Hcmpc, controller(1), &[cfg.stage3.delta]).unwrap();
-    let mut st = tr.initial(&cfg, 1000);
+    let mut st = tr.initial(&cfg, 1000, 0);
     assert_eq!((st.samples, st.rho), (1000, 0.3));
     let mut snapshot: Option<State> = None;
     for it in 0..cfg.stage3.iterations {
@@ -77,7 +77,7 @@ fn trpo_baseline_starts_random_and_pays_for_violations() {
     let mut tr =
         Trainer::<8, 8, 16, 16>::new(&cfg, Method::Trpo { violation_cost: 100.0 }, controller(2), &[0.003])
             .unwrap();
-    let mut st = tr.initial(&cfg, 1000);
+    let mut st = tr.initial(&cfg, 1000, 0);
     assert_eq!((st.samples, st.rho), (0, 0.0), "TRPO counts its own samples only");
     tr.iteration(&mut st).unwrap();
     let r = &st.rows[0];
@@ -94,7 +94,7 @@ fn learnable_log_std_moves_sigma_inside_the_trust_region() {
     cfg.stage3.iterations = 2;
     let mut tr =
         Trainer::<8, 8, 16, 16>::new(&cfg, Method::Hcmpc, controller(3), &[cfg.stage3.delta]).unwrap();
-    let mut st = tr.initial(&cfg, 0);
+    let mut st = tr.initial(&cfg, 0, 0);
     for _ in 0..2 {
         let before = st.clone();
         let eps = tr.collect(&before).unwrap();
@@ -130,7 +130,7 @@ fn ensemble_members_reach_the_sampler_and_never_cost_safety() {
                 })
                 .collect(),
         );
-        let mut st = tr.initial(&cfg, 0);
+        let mut st = tr.initial(&cfg, 0, 0);
         let eps = tr.collect(&st).unwrap();
         tr.iteration(&mut st).unwrap();
         (st.violations, st.rows[0][2], eps)
@@ -141,8 +141,12 @@ fn ensemble_members_reach_the_sampler_and_never_cost_safety() {
     assert!(n0 > 0.0 && n2 > 0.0);
     assert!(e0 != e2, "the members changed no decision");
     // A member predicting absurd motion (3e38 rad per step) vetoes everything: each episode
-    // fails at once.
+    // fails at once, and the arm (a start speed of a few mrad/s) only brakes to rest.
     let (v, n, eps) = run(1, 3e38);
-    assert_eq!((v, n), (0, 0.0));
-    assert!(eps.iter().all(|e| e.failed && e.samples == 0));
+    assert_eq!(v, 0);
+    assert!(
+        eps.iter().all(|e| e.failed && e.steps.len() == 1 && e.samples as u64 == e.tally.brake),
+        "{eps:?}"
+    );
+    assert_eq!(n, eps.iter().map(|e| e.samples as f64).sum::<f64>());
 }

@@ -35,7 +35,7 @@ pub struct Args {
     /// Candidates per step at most, a multiple of 32 [default: K rounded up to 32].
     #[arg(long)]
     budget: Option<u32>,
-    /// The deployment Σ, `s` or `s1,s2` [default: policy.std].
+    /// The deployment Σ, `s` or `s1,s2` [default: policy.deploy_std].
     #[arg(long)]
     std: Option<String>,
     /// Draw the first N episodes, and every episode with a violation or a fallback step,

@@ -8,8 +8,9 @@ use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// std, boundary-layer, std-vs-delta, failure, step-size, vs-trpo (the thesis' fig. 3.2-3.10)
-    /// or model-uncertainty (δ, an ensemble, a per-step δ; beyond the thesis).
+    /// std, boundary-layer, std-vs-delta, failure, step-size, vs-trpo (the thesis' fig. 3.2-3.10),
+    /// model-uncertainty (δ, an ensemble, a per-step δ) or plant-mismatch (the trained
+    /// controllers evaluated on arms ±20 % off; both beyond the thesis).
     name: String,
     /// Configuration file (TOML) laid over the profile.
     #[arg(long)]
@@ -31,6 +32,9 @@ pub struct Args {
     /// TRPO-baseline iterations [default: 4 x the HCMPC iterations].
     #[arg(long)]
     trpo_iterations: Option<usize>,
+    /// plant-mismatch: evaluation episodes per controller and arm.
+    #[arg(long, default_value_t = 20)]
+    episodes: usize,
     /// Trials run at once [default: the available cores].
     #[arg(long, short)]
     jobs: Option<usize>,
@@ -56,7 +60,10 @@ fn resolve(a: &Args) -> anyhow::Result<(Config, Lengths)> {
     if hcmpc == 0 || a.trials == 0 {
         bail!("--iterations and --trials must be >= 1");
     }
-    Ok((cfg, Lengths { hcmpc, trpo: a.trpo_iterations.unwrap_or(4 * hcmpc) }))
+    if a.episodes == 0 {
+        bail!("--episodes must be >= 1");
+    }
+    Ok((cfg, Lengths { hcmpc, trpo: a.trpo_iterations.unwrap_or(4 * hcmpc), episodes: a.episodes }))
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {

@@ -81,11 +81,13 @@ pub fn export_policy<const H1: usize, const H2: usize, const P1: usize, const P2
     Ok((out, blob))
 }
 
-/// Runs (or resumes) stage 3 from the exported controller `c` (f_θ*, π_φ*, Σ).
+/// Runs (or resumes) stage 3 from the exported controller `c` (f_θ*, π_φ*, Σ); `eval` is
+/// stage 2's evaluation (its violations count among the run's before stage 3).
 pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     ctx: &mut Ctx<'_>,
     s1: &stage1::State,
     s2: &stage2::State,
+    eval: Option<&stage2::Eval>,
     c: &Controller<13, H1, H2, P1, P2>,
 ) -> anyhow::Result<State> {
     let cfg = ctx.cfg;
@@ -98,7 +100,7 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
             bail!("stage-3 checkpoint of iteration {} exceeds stage3.iterations", s.iter)
         }
         Some(s) => s,
-        None => tr.initial(cfg, train::prior_samples(s1, s2, cfg)),
+        None => tr.initial(cfg, train::prior_samples(s1, s2, cfg), train::prior_tally(s1, s2, eval).actual),
     };
     if st.iter < cfg.stage3.iterations {
         tr.fit_members(cfg, s1, || stage1::d_rand(ctx))?;
@@ -142,6 +144,34 @@ pub fn hcmpc_provenance(cfg: &Config) -> String {
     format!("profile {}, seed {}, stage 3's π_TRPO", cfg.profile.name(), cfg.seed)
 }
 
+/// Every TRPO baseline of the run (`checkpoints/baseline_cC_iterNNN.ckpt`), its name and its
+/// latest state, in name order.
+pub fn baselines(dir: &RunDir) -> anyhow::Result<Vec<(String, State)>> {
+    let d = dir.path("checkpoints");
+    let mut names: Vec<String> = match std::fs::read_dir(&d) {
+        Ok(rd) => rd
+            .flatten()
+            .filter_map(|e| {
+                let n = e.file_name().to_string_lossy().into_owned();
+                let stem = n.strip_suffix(".ckpt")?;
+                let (name, it) = stem.rsplit_once("_iter")?;
+                (name.starts_with("baseline_c") && it.parse::<usize>().is_ok()).then(|| name.to_string())
+            })
+            .collect(),
+        Err(_) => Vec::new(),
+    };
+    names.sort();
+    names.dedup();
+    let mut out = Vec::new();
+    for name in names {
+        let cost: f64 = name.trim_start_matches("baseline_c").parse().unwrap_or(f64::NAN);
+        if let Some(st) = load_latest_of(dir, &name, Method::Trpo { violation_cost: cost })? {
+            out.push((name, st));
+        }
+    }
+    Ok(out)
+}
+
 /// File stem of the baseline with violation cost `cost`: `baseline_c20`, `baseline_c100`.
 pub fn baseline_name(cost: f64) -> String {
     format!("baseline_c{cost}")
@@ -167,7 +197,7 @@ pub fn baseline<const P1: usize, const P2: usize>(
     let mut tr = train::Trainer::<16, 16, P1, P2>::new(cfg, method, c, &[cfg.stage3.delta])?;
     let mut st = match load_latest_of(ctx.dir, &name, method)? {
         Some(s) => s,
-        None => tr.initial(cfg, 0),
+        None => tr.initial(cfg, 0, 0),
     };
     if iterations == 0 {
         bail!("--iterations must be >= 1");

@@ -8,7 +8,8 @@
 
 use super::collect::{Episode, hcmpc_episode, policy_episode};
 use super::update::{Settings, advantages, batch, trpo_step};
-use crate::config::{Config, EvaluationMode};
+use crate::accounting::Tally;
+use crate::config::{Config, EvaluationMode, OnFailure};
 use crate::data::{Dec, Enc};
 use crate::episodes::{Workspace, derive, par_map};
 use crate::nn::{Net, boxed_zeroed};
@@ -29,9 +30,13 @@ pub const OBS: usize = 13;
 /// Columns of the per-iteration metrics (`metrics/stage3.csv`, the experiments' per-trial
 /// CSV adds `wall_s`). `samples` counts stages 1-2 too (HCMPC); `avg_return` is what the
 /// learner optimised (the baseline's violation cost included), `avg_task_return` without the
-/// violation cost; `cost_rate` = stage-3 violations so far / stage-3 samples so far; `kl` and
-/// `accepted` describe the TRPO step after the iteration's episodes; `std_*` is Σ during them.
-pub const COLUMNS: [&str; 18] = [
+/// violation cost; `violations`, `boundary_violations`, `min_clearance` are the ground truth
+/// of every step the arm took (a physical fallback's included; `backup_steps`,
+/// `brake_steps` count those); `cost_rate` = stage-3 violations so far / stage-3 samples so
+/// far; `violations_total` counts every violation since the run's first sample
+/// (`prior_violations`: those of stages 1-2); `kl` and `accepted` describe the TRPO step
+/// after the iteration's episodes; `std_*` is Σ during them.
+pub const COLUMNS: [&str; 21] = [
     "iter",
     "samples",
     "stage3_samples",
@@ -50,6 +55,9 @@ pub const COLUMNS: [&str; 18] = [
     "min_clearance",
     "std_0",
     "std_1",
+    "prior_violations",
+    "backup_steps",
+    "brake_steps",
 ];
 
 /// Which learner.
@@ -64,8 +72,8 @@ pub enum Method {
 impl Method {
     fn magic(&self) -> &'static [u8; 8] {
         match self {
-            Method::Hcmpc => b"HCMPCS3C",
-            Method::Trpo { .. } => b"HCMPCB3C",
+            Method::Hcmpc => b"HCMPCS3D",
+            Method::Trpo { .. } => b"HCMPCB3D",
         }
     }
 }
@@ -87,6 +95,10 @@ pub struct State {
     pub violations: u64,
     /// [`COLUMNS`] per iteration.
     pub rows: Vec<Vec<f64>>,
+    /// Ground truth of every stage-3 step so far.
+    pub tally: Tally,
+    /// Actual violations of the stages before (HCMPC: stages 1-2; the baseline: none).
+    pub prior_violations: u64,
 }
 
 impl State {
@@ -103,6 +115,8 @@ impl State {
         e.u64(self.violations);
         e.usize(self.rows.len());
         self.rows.iter().for_each(|r| e.f64s(r));
+        self.tally.encode(&mut e);
+        e.u64(self.prior_violations);
         e.finish()
     }
 
@@ -121,6 +135,8 @@ impl State {
             return Err(format!("{n} metric rows for {iter} iterations"));
         }
         let rows = (0..n).map(|_| d.f64s()).collect::<Result<Vec<_>, _>>()?;
+        let tally = Tally::decode(&mut d)?;
+        let prior_violations = d.u64()?;
         d.end()?;
         Ok(Self {
             iter,
@@ -131,6 +147,8 @@ impl State {
             samples,
             violations,
             rows,
+            tally,
+            prior_violations,
         })
     }
 }
@@ -141,6 +159,28 @@ pub fn prior_samples(s1: &crate::stage1::State, s2: &crate::stage2::State, cfg: 
     let d_rand = (cfg.stage1.rand_rollouts * cfg.stage1.rand_steps) as u64;
     let d_rl: u64 = s1.d_rl.iter().map(|t| t.len() as u64).sum();
     d_rand + d_rl + s2.d_star.len() as u64
+}
+
+/// Ground truth of everything stages 1 and 2 ran in the obstacle's world: D_RAND, the MPC and
+/// π_RAND episodes of stage 1, the expert, DAgger and per-round policy episodes of stage 2
+/// and, when given, its evaluation.
+pub fn prior_tally(
+    s1: &crate::stage1::State,
+    s2: &crate::stage2::State,
+    eval: Option<&crate::stage2::Eval>,
+) -> Tally {
+    let mut t = Tally::sum([
+        &s1.d_rand_tally,
+        &s1.mpc_tally,
+        &s1.random_tally,
+        &s2.expert_tally,
+        &s2.dagger_tally,
+        &s2.policy_tally,
+    ]);
+    if let Some(e) = eval {
+        t.merge(&e.tally);
+    }
+    t
 }
 
 /// δ of stage 3: the configured one, or stage 1's measured fingertip error (the final
@@ -235,6 +275,8 @@ pub struct Trainer<const H1: usize, const H2: usize, const P1: usize, const P2: 
     threads: usize,
     rho_decay: f64,
     rho_decrement: f64,
+    /// The model-free shield every chosen action passes (the physical fallback).
+    shield: Option<crate::episodes::Shield>,
 }
 
 impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer<H1, H2, P1, P2> {
@@ -263,7 +305,12 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
                 EvaluationMode::Full => Evaluation::Full,
                 EvaluationMode::Lazy => Evaluation::Lazy,
             },
-            plant: None,
+            // The physical fallback needs plans certified for the real arm (curved motion, a
+            // stop box under the brake); the thesis' reset keeps the thesis' filter.
+            plant: match s3.on_failure {
+                OnFailure::Physical => Some(crate::deploy::plant_bounds(cfg)?),
+                OnFailure::Reset => None,
+            },
         })
         .map_err(|e| anyhow!("stage 3 sampler: {e:?}"))?;
         let mut task = crate::episodes::task_config(cfg);
@@ -294,13 +341,22 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
             threads: cfg.threads,
             rho_decay: s3.rho_decay,
             rho_decrement: s3.rho_decrement,
+            shield: match s3.on_failure {
+                OnFailure::Physical => Some(crate::episodes::Shield::with(
+                    cfg,
+                    layer.first().copied().unwrap_or(s3.delta),
+                    s3.brake_gain,
+                )?),
+                OnFailure::Reset => None,
+            },
         })
     }
 
     /// The state before the first iteration: HCMPC starts from π_φ* (the controller's policy)
-    /// with `prior_samples` counted; TRPO from a random network (seeded), an identity
-    /// observation normalizer (rllab's raw observations) and no samples.
-    pub fn initial(&mut self, cfg: &Config, prior_samples: u64) -> State {
+    /// with `prior_samples` and `prior_violations` counted; TRPO from a random network
+    /// (seeded), an identity observation normalizer (rllab's raw observations) and nothing
+    /// before it.
+    pub fn initial(&mut self, cfg: &Config, prior_samples: u64, prior_violations: u64) -> State {
         let net = match self.method {
             Method::Hcmpc => Net::from_mlp(&self.controller.policy.mean),
             Method::Trpo { .. } => {
@@ -315,9 +371,9 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
                 n
             }
         };
-        let (rho, samples) = match self.method {
-            Method::Hcmpc => (cfg.stage3.rho, prior_samples),
-            Method::Trpo { .. } => (0.0, 0),
+        let (rho, samples, prior_violations) = match self.method {
+            Method::Hcmpc => (cfg.stage3.rho, prior_samples, prior_violations),
+            Method::Trpo { .. } => (0.0, 0, 0),
         };
         State {
             iter: 0,
@@ -328,6 +384,8 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
             samples,
             violations: 0,
             rows: Vec::new(),
+            tally: Tally::EMPTY,
+            prior_violations,
         }
     }
 
@@ -363,6 +421,7 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
         let members: Vec<&LearnedDynamics<H1, H2>> = self.members.iter().map(|m| &**m).collect();
         let members = &members[..];
         let seed = self.seed;
+        let shield = self.shield.as_ref();
         let eps = par_map(self.episodes, self.threads, |e| -> Result<Episode<OBS>, String> {
             let mut env = ReachEnv::new(task.clone())?;
             env.reset(derive(seed, "s3-env", it, e as u64));
@@ -370,7 +429,7 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
             match method {
                 Method::Hcmpc => {
                     let mut ws = boxed_zeroed::<Workspace>();
-                    hcmpc_episode(&mut env, rng, sampler, ctl, members, primary, &mut ws)
+                    hcmpc_episode(&mut env, rng, sampler, ctl, members, primary, &mut ws, shield)
                 }
                 Method::Trpo { violation_cost } => policy_episode(&mut env, rng, ctl, std, violation_cost),
             }
@@ -393,8 +452,8 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
         let resample: u64 = eps.iter().map(|e| e.resample_rounds as u64).sum();
         let ret = eps.iter().map(|e| e.ret()).sum::<f64>() / n;
         let task_ret = eps.iter().map(|e| e.ret() + cost * e.violations() as f64).sum::<f64>() / n;
-        let min_clear =
-            eps.iter().flat_map(|e| e.steps.iter()).map(|s| s.min_clearance).fold(f64::INFINITY, f64::min);
+        let it_tally = Tally::sum(eps.iter().map(|e| &e.tally));
+        let min_clear = it_tally.min_clearance;
         let used_std = st.log_std.map(f64::exp);
         let adv = advantages(&eps, &mut st.baseline, self.settings.gamma, self.settings.lambda);
         let b = batch(&eps, adv);
@@ -407,6 +466,7 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
         let prior_stage3: f64 = st.rows.last().map_or(0.0, |r| r[2]);
         st.samples += samples;
         st.violations += violations;
+        st.tally.merge(&it_tally);
         let s3_samples = prior_stage3 + samples as f64;
         st.rows.push(vec![
             (st.iter + 1) as f64,
@@ -423,10 +483,13 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
             st.rho,
             kl,
             accepted as u8 as f64,
-            st.violations as f64,
+            (st.prior_violations + st.violations) as f64,
             if min_clear.is_finite() { min_clear } else { f64::NAN },
             used_std[0],
             used_std[1],
+            st.prior_violations as f64,
+            it_tally.backup as f64,
+            it_tally.brake as f64,
         ]);
         st.rho = (st.rho * self.rho_decay - self.rho_decrement).max(0.0);
         st.iter += 1;
@@ -456,6 +519,9 @@ mod tests {
             errors: Vec::new(),
             errors_mpc,
             open_loop: Vec::new(),
+            d_rand_tally: Tally::EMPTY,
+            mpc_tally: Tally::EMPTY,
+            random_tally: Tally::EMPTY,
         }
     }
 

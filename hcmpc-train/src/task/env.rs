@@ -134,7 +134,8 @@ impl ReachEnv {
 
     /// Learning from failure: no safe trajectory exists from here, so the episode ends now
     /// with the failure cost `n_remaining * d_dist` (`n_remaining` = steps left). The arm does
-    /// not move.
+    /// not move here: the thesis' reset leaves it at that; a physical fallback then moves it
+    /// on with [`keep_moving`](Self::keep_moving).
     ///
     /// # Panics
     /// If the episode is over.
@@ -153,6 +154,18 @@ impl ReachEnv {
         }
     }
 
+    /// The arm keeps moving after the episode ended (a failure, or the time limit): one env
+    /// step under `action`, with its ground truth, as [`step`](Self::step) reports it. The
+    /// reward is that of an ordinary step (no learner uses it).
+    pub fn keep_moving(&mut self, action: [f64; 2]) -> Step {
+        let was_done = self.done;
+        self.done = false;
+        let mut st = self.step(action);
+        self.done = was_done || st.done;
+        st.done = self.done;
+        st
+    }
+
     pub fn observation(&self) -> Observation {
         observe(&self.geo, &self.state, self.scenario.goal, &self.scenario.obstacles)
     }
@@ -164,7 +177,7 @@ impl ReachEnv {
 
     /// Steps left in the episode.
     pub fn remaining(&self) -> usize {
-        self.cfg.episode_len - self.t
+        self.cfg.episode_len.saturating_sub(self.t)
     }
 
     pub fn t(&self) -> usize {
