@@ -5,7 +5,7 @@
 //! from failure: the failing transition pays the failure cost `w · n_remaining · d_dist`
 //! and the episode is over for the learner. What the arm does next:
 //!
-//! * [`OnFailure::Physical`] (the default): the fallback is physical. The filter certifies
+//! * [`OnFailure::Physical`](crate::config::OnFailure::Physical) (the default): the fallback is physical. The filter certifies
 //!   the real arm under the plant bounds (curved motion, a stop box under the brake after
 //!   every plan), so under the model the last chosen plan's remainder and then the brake
 //!   are a certified way to rest. After a failure the arm keeps moving until it is at rest,
@@ -18,7 +18,7 @@
 //!   otherwise the plan's next action applies (the backup, certified under the model only),
 //!   and without one the brake. The deployed `Supervisor` applies the remainder first; its
 //!   backup has no shield (see the README).
-//! * [`OnFailure::Reset`] (the thesis): the thesis' filter, the episode ends where the arm
+//! * [`OnFailure::Reset`](crate::config::OnFailure::Reset) (the thesis): the thesis' filter, the episode ends where the arm
 //!   is.
 //!
 //! The baseline runs the policy alone.
