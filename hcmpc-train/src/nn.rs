@@ -4,9 +4,9 @@
 //!
 //! # Why hand-written, not candle/burn/dfdx
 //! * **The exported network is the one the core runs.** The forward pass here follows the
-//!   core's arithmetic contract (`hcmpc_core::mlp`): every pre-activation is
-//!   `((b + w₀x₀) + w₁x₁) + …`, each multiply and add rounded separately (no FMA), ReLU as the
-//!   core's (NaN passes), tanh = [`hcmpc_core::mlp::tanh`]. Activations are stored
+//!   core's arithmetic contract (`hcmpc_core::mlp`): every pre-activation is the chain
+//!   `fma(w₁, x₁, fma(w₀, x₀, b))…` of correctly rounded fused multiply-adds (`f32::mul_add`)
+//!   in input order, ReLU as the core's (NaN passes), tanh = [`hcmpc_core::mlp::tanh`]. Activations are stored
 //!   feature-major (`x[i][n]`, one row per feature over the minibatch), so the inner loop runs
 //!   over samples and vectorises while each sample's summation order stays the contract's: the
 //!   training forward equals `Mlp::forward` **bit for bit** (tested on random networks), so the
@@ -103,6 +103,29 @@ fn sum(a: &[f32]) -> f32 {
 fn axpy(w: f32, x: &[f32], y: &mut [f32]) {
     for (y, x) in y.iter_mut().zip(x) {
         *y += w * x;
+    }
+}
+
+/// `y = fma(w, x, y)` elementwise: the core's contract per sample. `f32::mul_add` is a call
+/// into the C library's `fmaf` unless FMA is enabled where it is inlined, so on x86-64 the
+/// loop runs in an FMA-enabled copy (vectorised `vfmadd`) when the CPU has FMA; the result is
+/// the same correctly rounded value either way.
+#[inline]
+fn fused_axpy(w: f32, x: &[f32], y: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("fma") && std::arch::is_x86_feature_detected!("avx2") {
+        #[target_feature(enable = "avx2,fma")]
+        fn with_fma(w: f32, x: &[f32], y: &mut [f32]) {
+            for (y, x) in y.iter_mut().zip(x) {
+                *y = w.mul_add(*x, *y);
+            }
+        }
+        // SAFETY: the CPU has AVX2 and FMA (checked just above).
+        unsafe { with_fma(w, x, y) };
+        return;
+    }
+    for (y, x) in y.iter_mut().zip(x) {
+        *y = w.mul_add(*x, *y);
     }
 }
 
@@ -225,7 +248,7 @@ impl Net {
                 acc.fill(b[o]);
                 let row = &w[o * s.inputs..(o + 1) * s.inputs];
                 for (i, &wi) in row.iter().enumerate() {
-                    axpy(wi, &input[i * batch..(i + 1) * batch], acc);
+                    fused_axpy(wi, &input[i * batch..(i + 1) * batch], acc);
                 }
             }
             activate(self.act_of(l), out);

@@ -1,0 +1,278 @@
+//! The x86-64 kernels: each dense output a chain of `vfmadd` (one rounding per
+//! multiply-add), in the contract's order. A build with AVX2 and FMA enabled at compile time
+//! (e.g. `-C target-cpu=native`) inlines its tile into every layer; a plain build (SSE2 only)
+//! asks the CPU once (`cpuid`, `xgetbv`; no std needed) and runs each layer through the widest
+//! kernel it has: the same tiles, compiled with the features enabled for that one function. A
+//! CPU without FMA gets the portable tile with the software `libm::fmaf`: the same bits, slowly.
+
+use super::{Activation, Block, LANES};
+use core::arch::x86_64::*;
+
+/// 512-bit registers per block row.
+const Z: usize = LANES / 16;
+/// 256-bit registers per block row.
+const Y: usize = LANES / 8;
+const _: () = assert!(LANES.is_multiple_of(16));
+
+/// Output rows per AVX-512 tile: 12 x 2 accumulators (24 of the 32 zmm; the FMA latency
+/// needs 8). Per input, 2 loads of the candidates' values and 12 weight broadcasts feed 24
+/// FMAs: the load ports, not the FMA ports, bound a tile with fewer rows. Measured on the
+/// Xeon (same run, best of 10): 64x64 layer 131 / 140 / 155 / 153 GFLOP/s with 4 / 6 / 8 /
+/// 12 rows, 500x500 148 / 164 / 170 / 179.
+pub(super) const AVX512_ROWS: usize = 12;
+/// Output rows per AVX2 tile: 2 x 4 accumulators, the 4 inputs and the broadcast weight fit
+/// the 16 ymm (AVX2 has no broadcast memory operand).
+pub(super) const AVX2_ROWS: usize = 2;
+
+/// The hardware `vfmadd` on one float. Only inside functions with `fma` enabled.
+pub(super) struct Hw;
+impl super::Fma for Hw {
+    #[inline(always)]
+    fn fma(a: f32, b: f32, c: f32) -> f32 {
+        // SAFETY: register-only; used only where `fma` is enabled (at compile time, or in a
+        // `#[target_feature]` function run after `detect` found it).
+        unsafe { _mm_cvtss_f32(_mm_fmadd_ss(_mm_set_ss(a), _mm_set_ss(b), _mm_set_ss(c))) }
+    }
+}
+
+#[inline(always)]
+#[allow(clippy::indexing_slicing, clippy::needless_range_loop)] // r < R, i < I, k < Z: loop ranges are the array lengths.
+fn tile_avx512<const I: usize, const R: usize>(
+    rows: &[[f32; I]; R],
+    bias: &[f32; R],
+    x: &Block<I>,
+    y: &mut [[f32; LANES]; R],
+    relu: bool,
+) {
+    // SAFETY: every pointer below is into a `[f32; LANES]` at offset 16k < LANES, so each
+    // 16-float unaligned load/store stays inside its array. Callers run this only where
+    // avx512f is enabled (at compile time, or in a function that enables it after the
+    // CPU said it has it).
+    unsafe {
+        let mut acc = [[_mm512_setzero_ps(); Z]; R];
+        for r in 0..R {
+            acc[r] = [_mm512_set1_ps(bias[r]); Z];
+        }
+        for i in 0..I {
+            let p = x[i].as_ptr();
+            let mut xs = [_mm512_setzero_ps(); Z];
+            for (k, v) in xs.iter_mut().enumerate() {
+                *v = _mm512_loadu_ps(p.add(16 * k));
+            }
+            for r in 0..R {
+                let w = _mm512_set1_ps(rows[r][i]);
+                for k in 0..Z {
+                    acc[r][k] = _mm512_fmadd_ps(w, xs[k], acc[r][k]);
+                }
+            }
+        }
+        if relu {
+            // max(0, x) returns its second operand for NaN and for ±0: exactly `relu`.
+            let z = _mm512_setzero_ps();
+            for a in acc.iter_mut().flatten() {
+                *a = _mm512_max_ps(z, *a);
+            }
+        }
+        for r in 0..R {
+            let p = y[r].as_mut_ptr();
+            for k in 0..Z {
+                _mm512_storeu_ps(p.add(16 * k), acc[r][k]);
+            }
+        }
+    }
+}
+
+#[inline(always)]
+#[allow(clippy::indexing_slicing, clippy::needless_range_loop)] // r < R, i < I, k < Y: loop ranges are the array lengths.
+fn tile_avx2<const I: usize, const R: usize>(
+    rows: &[[f32; I]; R],
+    bias: &[f32; R],
+    x: &Block<I>,
+    y: &mut [[f32; LANES]; R],
+    relu: bool,
+) {
+    // SAFETY: as for avx512: 8-float loads/stores at offsets 8k < LANES of
+    // `[f32; LANES]`; run only where avx2 and fma are enabled.
+    unsafe {
+        let mut acc = [[_mm256_setzero_ps(); Y]; R];
+        for r in 0..R {
+            acc[r] = [_mm256_set1_ps(bias[r]); Y];
+        }
+        for i in 0..I {
+            let p = x[i].as_ptr();
+            let mut xs = [_mm256_setzero_ps(); Y];
+            for (k, v) in xs.iter_mut().enumerate() {
+                *v = _mm256_loadu_ps(p.add(8 * k));
+            }
+            for r in 0..R {
+                let w = _mm256_set1_ps(rows[r][i]);
+                for k in 0..Y {
+                    acc[r][k] = _mm256_fmadd_ps(w, xs[k], acc[r][k]);
+                }
+            }
+        }
+        if relu {
+            // max(0, x) returns its second operand for NaN and for ±0: exactly `relu`.
+            let z = _mm256_setzero_ps();
+            for a in acc.iter_mut().flatten() {
+                *a = _mm256_max_ps(z, *a);
+            }
+        }
+        for r in 0..R {
+            let p = y[r].as_mut_ptr();
+            for k in 0..Y {
+                _mm256_storeu_ps(p.add(8 * k), acc[r][k]);
+            }
+        }
+    }
+}
+
+/// The AVX-512F tile (tanh, when asked, after the stores).
+pub(super) struct Avx512;
+impl super::Tile for Avx512 {
+    #[inline(always)]
+    fn tile<const I: usize, const R: usize>(
+        rows: &[[f32; I]; R],
+        bias: &[f32; R],
+        x: &Block<I>,
+        y: &mut [[f32; LANES]; R],
+        act: Activation,
+    ) {
+        tile_avx512(rows, bias, x, y, act == Activation::Relu);
+        if act == Activation::Tanh {
+            y.iter_mut().flatten().for_each(|v| *v = super::tanh(*v));
+        }
+    }
+}
+
+/// The AVX2 + FMA tile (tanh, when asked, after the stores).
+pub(super) struct Avx2;
+impl super::Tile for Avx2 {
+    #[inline(always)]
+    fn tile<const I: usize, const R: usize>(
+        rows: &[[f32; I]; R],
+        bias: &[f32; R],
+        x: &Block<I>,
+        y: &mut [[f32; LANES]; R],
+        act: Activation,
+    ) {
+        tile_avx2(rows, bias, x, y, act == Activation::Relu);
+        if act == Activation::Tanh {
+            y.iter_mut().flatten().for_each(|v| *v = super::tanh(*v));
+        }
+    }
+}
+
+/// The widest kernel this CPU runs, asked once.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub(crate) enum Isa {
+    /// No usable FMA (or AVX2): the portable tile with the software `fmaf`.
+    Portable,
+    /// AVX2 and FMA (and the OS saves the ymm state).
+    Avx2,
+    /// AVX-512F, AVX2 and FMA (and the OS saves the zmm and opmask state).
+    Avx512,
+}
+
+#[cfg(not(all(target_feature = "avx2", target_feature = "fma")))]
+static ISA: core::sync::atomic::AtomicU8 = core::sync::atomic::AtomicU8::new(0);
+
+/// What the CPU and the OS allow: cpuid leaf 1 (OSXSAVE, AVX, FMA) and leaf 7 (AVX2,
+/// AVX-512F), and XCR0 (the OS saves the xmm/ymm state: bits 1-2; opmask and zmm: 5-7).
+#[cfg(not(all(target_feature = "avx2", target_feature = "fma")))]
+pub(crate) fn detect() -> Isa {
+    use core::sync::atomic::Ordering;
+    match ISA.load(Ordering::Relaxed) {
+        1 => return Isa::Portable,
+        2 => return Isa::Avx2,
+        3 => return Isa::Avx512,
+        _ => {}
+    }
+    // SAFETY: cpuid exists on every x86-64 CPU; xgetbv is executed only when cpuid says
+    // the OS enabled it (OSXSAVE).
+    let isa = unsafe {
+        let l1 = __cpuid(1);
+        let fma = l1.ecx & (1 << 12) != 0;
+        let osxsave = l1.ecx & (1 << 27) != 0;
+        let avx = l1.ecx & (1 << 28) != 0;
+        let l7 = if __get_cpuid_max(0).0 >= 7 {
+            __cpuid_count(7, 0)
+        } else {
+            CpuidResult { eax: 0, ebx: 0, ecx: 0, edx: 0 }
+        };
+        let xcr0 = if osxsave {
+            let (lo, _hi): (u32, u32);
+            core::arch::asm!("xgetbv", in("ecx") 0u32, out("eax") lo, out("edx") _hi, options(nomem, nostack, preserves_flags));
+            lo
+        } else {
+            0
+        };
+        let ymm = osxsave && avx && xcr0 & 0b110 == 0b110;
+        let zmm = ymm && xcr0 & 0b1110_0000 == 0b1110_0000;
+        let avx2_fma = ymm && fma && l7.ebx & (1 << 5) != 0;
+        if avx2_fma && zmm && l7.ebx & (1 << 16) != 0 {
+            Isa::Avx512
+        } else if avx2_fma {
+            Isa::Avx2
+        } else {
+            Isa::Portable
+        }
+    };
+    let code = match isa {
+        Isa::Portable => 1,
+        Isa::Avx2 => 2,
+        Isa::Avx512 => 3,
+    };
+    ISA.store(code, Ordering::Relaxed);
+    isa
+}
+
+/// The kernel that runs (a build with the features compiled in always runs it).
+#[cfg(all(target_feature = "avx2", target_feature = "fma"))]
+#[inline(always)]
+pub(crate) fn detect() -> Isa {
+    if cfg!(target_feature = "avx512f") { Isa::Avx512 } else { Isa::Avx2 }
+}
+
+/// A layer through the AVX-512F tile, compiled with the features enabled.
+///
+/// # Safety
+/// The CPU must support AVX-512F, AVX2 and FMA and the OS save their state ([`detect`] said
+/// `Avx512`).
+#[target_feature(enable = "avx512f,avx2,fma")]
+pub(super) unsafe fn layer_avx512<const I: usize, const O: usize>(
+    d: &super::Dense<I, O>,
+    x: &Block<I>,
+    y: &mut Block<O>,
+    act: Activation,
+) {
+    d.layer_with::<Avx512, AVX512_ROWS>(x, y, act);
+}
+
+/// A layer through the AVX2 tile, compiled with the features enabled.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA and the OS save their state ([`detect`] said `Avx2` or
+/// `Avx512`).
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn layer_avx2<const I: usize, const O: usize>(
+    d: &super::Dense<I, O>,
+    x: &Block<I>,
+    y: &mut Block<O>,
+    act: Activation,
+) {
+    d.layer_with::<Avx2, AVX2_ROWS>(x, y, act);
+}
+
+/// The single-input kernel with the hardware FMA.
+///
+/// # Safety
+/// The CPU must support FMA ([`detect`] said `Avx2` or `Avx512`).
+#[target_feature(enable = "fma")]
+pub(super) unsafe fn forward_fma<const I: usize, const O: usize>(
+    d: &super::Dense<I, O>,
+    x: &[f32; I],
+    y: &mut [f32; O],
+) {
+    d.forward_with::<Hw>(x, y);
+}
