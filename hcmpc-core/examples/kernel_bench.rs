@@ -218,8 +218,13 @@ fn peak256(fused: bool, n: u64) -> f64 {
     2.0 * 8.0 * 12.0 * n as f64 / t0.elapsed().as_secs_f64() / 1e9
 }
 
+/// A peak loop: `(fused, iterations)` to GFLOP/s.
+type PeakLoop = fn(bool, u64) -> f64;
+/// A layer's short run, GFLOP/s.
+type LayerRun = Box<dyn FnMut() -> f64>;
+
 /// The widest peak loop this CPU runs, by name.
-fn peak_loop() -> Option<(&'static str, fn(bool, u64) -> f64)> {
+fn peak_loop() -> Option<(&'static str, PeakLoop)> {
     #[cfg(target_arch = "x86_64")]
     {
         if is_x86_feature_detected!("avx512f") {
@@ -241,7 +246,7 @@ const ROUNDS: usize = 15;
 
 fn main() {
     let peak = peak_loop();
-    let mut layers: [(&str, Box<dyn FnMut() -> f64>); 3] = [
+    let mut layers: [(&str, LayerRun); 3] = [
         ("64x64", Box::new(layer::<64>())),
         ("128x128", Box::new(layer::<128>())),
         ("500x500", Box::new(layer::<500>())),

@@ -687,6 +687,7 @@ mod tests {
                 d.forward_block(&x, &mut got, act);
                 assert!(same_bits(got.as_flattened(), want.as_flattened()));
             }
+            #[allow(clippy::needless_range_loop)] // l indexes every row of the block.
             for l in 0..LANES {
                 let xl: [f32; I] = core::array::from_fn(|i| x[i][l]);
                 let mut want = [0.0; O];
