@@ -329,15 +329,15 @@ pub const EASY: Deployed = Deployed { name: "deployed-easy", start: START, steps
 pub const ADVERSARIAL: Deployed =
     Deployed { name: "deployed-adversarial", start: ADVERSARIAL_START, steps: 60 };
 
-/// [`ADVERSARIAL`]'s start: q = (0.29, −0.05) rad, q̇ = (4, 0) rad/s. Clearance 20.1 mm;
-/// one period of coasting would end 9.3 mm from the obstacle (6.3 mm outside the layer),
-/// the next inside it. Still recoverable: the brake's stop box from here is certified, so the
-/// first step is a certified brake phase; from q1 ≥ 0.305 rad at this speed it is not (the
-/// brake's stop box from 4 rad/s is ±0.11 rad of joint 1 under the plant bounds). Of the starts
-/// closer to the obstacle (4 to 12 mm, approaching by ≥ 3 mm per period at ≥ 3 rad/s, on a
-/// 0.05 rad, 1 rad/s grid), about 3 % have a certified first step, all of them a brake, none
-/// a new plan, and only a handful go on to exercise new plans, backups and brake phases.
-pub const ADVERSARIAL_START: [f32; 4] = [0.29, -0.05, 4.0, 0.0];
+/// [`ADVERSARIAL`]'s start: q = (0.27, 0) rad, q̇ = (4, 0) rad/s, clearance 21.1 mm, swinging
+/// at the obstacle. Still recoverable: the brake's stop box from here is certified, so the
+/// first step is a certified brake phase (the brake's stop box from 4 rad/s is about
+/// ±0.11 rad of joint 1 under the plant bounds). Which starts exercise every mode depends on
+/// the trained weights: of a grid near the obstacle (q1 0.22-0.30 rad, q2 −0.1-0 rad, 3-4
+/// rad/s), this one, with the committed controller, runs new plans, a backup and brake
+/// phases and spends the whole budget (examples/firmware/ci.sh checks that it still does;
+/// after a regeneration that breaks it, search the grid again with the host reference).
+pub const ADVERSARIAL_START: [f32; 4] = [0.27, 0.0, 4.0, 0.0];
 
 /// Both deployed loops, in the order the firmware and the host run them.
 pub const DEPLOYED: [Deployed; 2] = [EASY, ADVERSARIAL];
