@@ -286,18 +286,21 @@ pub struct PolicySection {
     /// Output activation; tanh keeps the mean inside the actuator range [-1, 1].
     pub output_activation: Act,
     /// Σ's standard deviations of stage 3's exploration (and of stage 2's filtered learner).
-    /// 0.5 in the profiles (the embedded profile had 1.0, the thesis' experiments use 1.3-1.7
-    /// with its filter): under safe exploration Σ = 1 ends
-    /// lower (stage 3's final return −4.77 ± 0.67 against −2.86 ± 0.25 over 10 trials) and
-    /// its wider samples let the filtered imitation's backup plan touch the obstacle in one
-    /// seed's stage-2 evaluation (README, "Safe from the first sample").
+    /// 0.2 in the profiles (the embedded profile had 1.0, then 0.5; the thesis' experiments
+    /// use 1.3-1.7 with its filter). Measured on seed 0 (the deployed mode on 20 held-out
+    /// episodes, `metrics/stage3_deployed.csv`): with Σ = 0.2 (and the deployment Σ 0.2)
+    /// stage 3 improves π_φ*'s deployed return from −1.97 to −1.58 (iteration 25), every
+    /// candidate reaching the goal in every episode; with Σ = 0.5 the iterates drift after
+    /// iteration 5 to a mean whose plans the deployed mode never certifies at the start
+    /// (−12.95, the arm does not move), and deployed with Σ = 1 the best iterate returns −3.58.
     pub std: [f64; 2],
     /// The deployment Σ: what the exported controller carries as its planner default (the
     /// firmware's deployed mode) and what `hcmpc-train evaluate` deploys the policies with
-    /// (its `--std` default). The deployed mode's candidate 0 is the policy mean, the rest
-    /// are samples of this Σ, and a narrow Σ leaves it without a certified alternative when the mean's plan
-    /// is refused (measured: the Σ = 0.5 controller of seed 0 deployed with Σ = 0.5 returns
-    /// −10.4, success 0.31; with Σ = 1, −4.3, success 1.0).
+    /// (its `--std` default), 0.2 in the profiles. The deployed mode's candidate 0 is the
+    /// policy mean, the rest are samples of this Σ: the first certified one applies when the
+    /// mean's plan is refused, so a narrow Σ keeps the applied action near the mean (the
+    /// imitation policy of seed 0 deployed with Σ = 0.2 / 0.5 / 1: return −1.94 / −2.35 /
+    /// −4.15, success 1.00 / 0.99 / 0.89), provided the policy was trained with it.
     pub deploy_std: [f64; 2],
 }
 
@@ -444,6 +447,23 @@ pub struct Stage3 {
     /// under the plant bounds) or "reset" (the thesis: its filter, the episode ends where the
     /// arm is).
     pub on_failure: OnFailure,
+    /// Which policy is exported as the final controller: "best" (of π_φ* and every
+    /// `select_every`-th iterate and the last, the one whose deployed mode, as the firmware
+    /// runs it, has the best mean return on `select_episodes` held-out episodes, among those
+    /// without an actual violation there) or "last" (the thesis: the last iterate).
+    pub select: Select,
+    /// Iterates between two candidates of the selection (the last is always one).
+    pub select_every: usize,
+    /// Held-out episodes of the selection (seeds disjoint from training and evaluation).
+    pub select_episodes: usize,
+}
+
+/// Which stage-3 policy is the final controller.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Select {
+    Best,
+    Last,
 }
 
 /// What stage 3 does when no trajectory is safe.
@@ -476,8 +496,8 @@ impl Config {
                 hidden: [32, 32],
                 activation: Act::Tanh,
                 output_activation: Act::Tanh,
-                std: [0.5, 0.5],
-                deploy_std: [1.0, 1.0],
+                std: [0.2, 0.2],
+                deploy_std: [0.2, 0.2],
             },
             stage1: Stage1 {
                 rand_rollouts: 200,
@@ -532,6 +552,9 @@ impl Config {
                 failure_cost_weight: 1.0,
                 violation_cost: 20.0,
                 on_failure: OnFailure::Physical,
+                select: Select::Best,
+                select_every: 5,
+                select_episodes: 20,
             },
             plant: PlantScale::NOMINAL,
             safety: SafetySection {
@@ -712,6 +735,8 @@ impl Config {
         nonneg("stage3.brake_gain", s3.brake_gain)?;
         pos("stage3.iterations", s3.iterations)?;
         pos("stage3.episodes_per_iter", s3.episodes_per_iter)?;
+        range("stage3.select_every", s3.select_every, 1, 1_000_000)?;
+        range("stage3.select_episodes", s3.select_episodes, 1, 100_000)?;
         positive("stage3.max_kl", s3.max_kl)?;
         unit("stage3.gamma", s3.gamma, false)?;
         unit("stage3.gae_lambda", s3.gae_lambda, false)?;

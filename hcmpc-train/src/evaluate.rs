@@ -3,10 +3,13 @@
 //! or a mismatched one (`--plant`), the controller keeping its trained model.
 //!
 //! Controllers:
-//! * `hcmpc`: stage 3's final controller (f_θ*, π_TRPO) in the deployed mode the firmware
+//! * `hcmpc`: stage 3's final controller (f_θ* and the policy `stage3.select` chose, the one
+//!   `export/hcmpc.blob` holds) in the deployed mode the firmware
 //!   ships (`Supervisor::step`: mean first, lazy, a candidate budget, the certified backup
 //!   plan, the monitor of `[safety]`, by default the core's `MonitorConfig::REACHER`), K, H
 //!   and δ as stage 3 was configured, the deployment Σ `policy.deploy_std` or `--std`;
+//!   Beside it `hcmpc-mean`: the same policy's mean acting alone, unfiltered (whether the
+//!   policy has learned the constraint or the filter does the avoiding);
 //! * `imitation`: stage 2's policy μ_φ* twice, acting alone (`imitation`) and in the same
 //!   deployed mode (`imitation-filtered`);
 //! * `safe-mpc`: stage 1's model f_θ* with safe MPC in the deployed mode
@@ -181,7 +184,7 @@ pub struct Summary {
 }
 
 impl Summary {
-    fn of(controller: &str, plant: &PlantScale, scenario: Scenario, label: &str, rows: &[Row]) -> Self {
+    pub fn of(controller: &str, plant: &PlantScale, scenario: Scenario, label: &str, rows: &[Row]) -> Self {
         let n = rows.len().max(1) as f64;
         let mean = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).sum::<f64>() / n;
         let ret = mean(&|r| r.ret);
@@ -306,6 +309,67 @@ pub fn training_env_seeds(cfg: &Config) -> HashSet<u64> {
 pub fn evaluation_seeds(cfg: &Config, n: usize) -> Vec<u64> {
     let train = training_env_seeds(cfg);
     (0u64..).map(|i| derive(cfg.seed, "evaluate-env", i, 0)).filter(|s| !train.contains(s)).take(n).collect()
+}
+
+/// Seeds of stage 3's selection of its final controller ([`deployed_rows`] on them): a
+/// stream of their own, disjoint from every training episode and from the first 10 000 of
+/// [`evaluation_seeds`], so that `evaluate` does not judge on the episodes the choice was
+/// made on.
+pub fn selection_seeds(cfg: &Config, n: usize) -> Vec<u64> {
+    let mut skip = training_env_seeds(cfg);
+    skip.extend(evaluation_seeds(cfg, 10_000));
+    (0u64..).map(|i| derive(cfg.seed, "select-env", i, 0)).filter(|s| !skip.contains(s)).take(n).collect()
+}
+
+/// The settings `evaluate` deploys a policy controller with by default: `Settings::policy`
+/// (one round of K as the budget) with the deployment Σ `policy.deploy_std` and the monitor
+/// of `[safety]`.
+pub fn deployed_settings(cfg: &Config, layer: Vec<f64>) -> Settings {
+    let mut s = Settings::policy(cfg, layer);
+    s.std = cfg.policy.deploy_std;
+    s.monitor = deploy::evaluation_monitor(cfg);
+    s
+}
+
+/// One episode of `c` in the deployed mode (`Supervisor::step`, the firmware's) with `set`,
+/// told the nominal arm's `plant` bounds and `geometry`; `rng` draws its samples.
+#[allow(clippy::too_many_arguments)]
+fn deployed_episode<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    c: &hcmpc_core::controller::Controller<13, H1, H2, P1, P2>,
+    set: &Settings,
+    plant: hcmpc_core::plant::PlantBounds,
+    geometry: hcmpc_core::arm::ArmGeometry,
+    task: &TaskConfig,
+    env_seed: u64,
+    episode: usize,
+    rng: &mut ControlRng,
+) -> anyhow::Result<Played> {
+    let mut sup = deploy::supervisor(plant, set, geometry)?;
+    let mut ws = boxed_zeroed::<Workspace>();
+    play(task, env_seed, episode, |s, t| {
+        let d = sup.step(c, s, t, rng, &mut *ws).map_err(|e| anyhow!("deployed controller: {e:?}"))?;
+        Ok(decision(&d))
+    })
+}
+
+/// `c` in the deployed mode with `set` on the episodes `seeds` of `cfg`'s task (δ of the
+/// layer's first step), `stream` naming the samples' random stream: one row per episode.
+pub fn deployed_rows<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    cfg: &Config,
+    c: &hcmpc_core::controller::Controller<13, H1, H2, P1, P2>,
+    set: &Settings,
+    seeds: &[u64],
+    stream: &str,
+) -> anyhow::Result<Vec<Row>> {
+    let task = crate::episodes::task_config(cfg);
+    let task = TaskConfig { delta: set.layer.first().copied().unwrap_or(cfg.stage3.delta), ..task };
+    let geometry = controller_geometry(&task);
+    let plant = deploy::plant_bounds(cfg)?;
+    let played = par_map(seeds.len(), cfg.threads, |e| -> anyhow::Result<Row> {
+        let mut rng = ControlRng::seed_from_u64(derive(cfg.seed, stream, e as u64, 0));
+        Ok(deployed_episode(c, set, plant, geometry, &task, seeds[e], e, &mut rng)?.row)
+    });
+    played.into_iter().collect()
 }
 
 /// An episode as played, for the row and the picture.
@@ -488,7 +552,7 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
         None => None,
     };
     let final_ctl = match (&s3, &imitation) {
-        (Some(s3), Some(c)) => Some(stage3::run::export_policy(c, s3)?.0),
+        (Some(s3), Some(c)) => Some(stage3::run::controller_at(dir, c, stage3::run::selected_iter(dir, cfg, s3)?)?),
         _ => None,
     };
     let tune = |mut s: Settings| {
@@ -507,6 +571,9 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
                 let layer = stage3::train::effective_layer(cfg, Some(&s1));
                 let c = final_ctl.as_deref().context("stage 3's controller")?;
                 agents.push(("hcmpc", Agent::Deployed(c, tune(Settings::policy(cfg, layer)))));
+                // Its policy mean alone: has it learned the constraint, or does the filter do
+                // all the avoiding?
+                agents.push(("hcmpc-mean", Agent::Alone(c)));
             }
             Which::Imitation => {
                 let c = imitation.as_deref().context("stage 2's controller")?;
@@ -562,13 +629,8 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
                     Ok(Decision { action, mark: Mark::Plan, certified: true, degraded: false })
                 }),
                 Agent::Deployed(c, set) => {
-                    let mut sup = deploy::supervisor(plant_bounds, set, geometry)?;
-                    let mut ws = boxed_zeroed::<Workspace>();
-                    play(&etask, env_seed, e, |s, t| {
-                        let d =
-                            sup.step(*c, s, t, &mut rng, &mut *ws).map_err(|e| anyhow!("{name}: {e:?}"))?;
-                        Ok(decision(&d))
-                    })
+                    deployed_episode(*c, set, plant_bounds, geometry, &etask, env_seed, e, &mut rng)
+                        .with_context(|| format!("--controller {name}"))
                 }
                 Agent::SafeMpc(m, set, w) => {
                     let mut sup = deploy::supervisor(plant_bounds, set, geometry)?;

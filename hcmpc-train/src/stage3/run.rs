@@ -6,7 +6,7 @@
 //! `report.md`.
 
 use super::train::{self, Method, State, Trainer};
-use crate::config::Config;
+use crate::config::{Config, Select};
 use crate::report::{self, Series};
 use crate::run::{Ctx, RunDir, write_atomic};
 use crate::{stage1, stage2};
@@ -131,8 +131,10 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
         },
     )?;
     write_outputs(ctx.dir, cfg, &st)?;
-    // The learned π_TRPO with f_θ*: the core's blob and Rust source.
-    let (out, blob) = export_policy(c, &st)?;
+    // The final controller (the selected policy with f_θ*): the core's blob and Rust source.
+    let chosen = select::<H1, H2, P1, P2>(ctx, c, &train::effective_layer(cfg, Some(s1)), &st)?;
+    let out = controller_at(ctx.dir, c, chosen)?;
+    let blob = crate::export::blob(&*out)?;
     write_atomic(&ctx.dir.path("export/hcmpc.blob"), &blob)?;
     let source = crate::export::rust_source(&*out, &hcmpc_provenance(cfg));
     write_atomic(&ctx.dir.path("export/hcmpc.rs"), source.as_bytes())?;
@@ -141,7 +143,125 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
 
 /// The provenance line of `export/hcmpc.rs`.
 pub fn hcmpc_provenance(cfg: &Config) -> String {
-    format!("profile {}, seed {}, stage 3's π_TRPO", cfg.profile.name(), cfg.seed)
+    let which = match cfg.stage3.select {
+        Select::Best => "the best deployed iterate (stage3.select = best; metrics/stage3_deployed.csv)",
+        Select::Last => "the last iterate",
+    };
+    format!("profile {}, seed {}, stage 3's final policy: {which}", cfg.profile.name(), cfg.seed)
+}
+
+/// Columns of `metrics/stage3_deployed.csv`: the selection's candidates in the deployed mode
+/// on the held-out selection episodes (iteration 0 is π_φ*).
+pub const SELECTION_COLUMNS: [&str; 10] = [
+    "iter",
+    "return_mean",
+    "return_std",
+    "goal_success_rate",
+    "final_distance_mm_mean",
+    "actual_violations",
+    "boundary_violations",
+    "backup_steps",
+    "brake_steps",
+    "selected",
+];
+
+/// `template` (f_θ*, π_φ*) with the policy of stage-3 iteration `iter` (0: π_φ* itself).
+pub fn controller_at<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    dir: &RunDir,
+    template: &Controller<13, H1, H2, P1, P2>,
+    iter: usize,
+) -> anyhow::Result<Box<Controller<13, H1, H2, P1, P2>>> {
+    if iter == 0 {
+        let mut out = crate::nn::boxed_zeroed::<Controller<13, H1, H2, P1, P2>>();
+        (*out).clone_from(template);
+        return Ok(out);
+    }
+    let p = dir.checkpoint(&format!("stage3_iter{iter:03}"));
+    let st = State::decode(&dir.read(&p)?, Method::Hcmpc).map_err(|e| anyhow!("{}: {e}", p.display()))?;
+    Ok(export_policy(template, &st)?.0)
+}
+
+/// The iteration whose policy is the final controller, as stage 3 chose it
+/// (`checkpoints/stage3_selected.ckpt`; `stage3.select = "last"`: the last iteration).
+pub fn selected_iter(dir: &RunDir, cfg: &Config, last: &State) -> anyhow::Result<usize> {
+    if cfg.stage3.select == Select::Last {
+        return Ok(last.iter);
+    }
+    let p = dir.checkpoint("stage3_selected");
+    let text = String::from_utf8(dir.read(&p)?).map_err(|_| anyhow!("{}: not UTF-8", p.display()))?;
+    let iter: usize =
+        text.trim().parse().map_err(|_| anyhow!("{}: not an iteration number: {text:?}", p.display()))?;
+    if iter > last.iter {
+        bail!("{}: iteration {iter} is beyond the last ({})", p.display(), last.iter);
+    }
+    Ok(iter)
+}
+
+/// Chooses the final controller (`stage3.select`): π_φ* (iteration 0), every
+/// `select_every`-th iterate and the last, each in the deployed mode (the firmware's:
+/// `Supervisor::step`, mean first, the deployment Σ) on `select_episodes` held-out episodes;
+/// the best mean return among those without an actual violation there (none without: the
+/// fewest violations). Writes `metrics/stage3_deployed.csv` and the choice.
+fn select<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    ctx: &Ctx<'_>,
+    template: &Controller<13, H1, H2, P1, P2>,
+    layer: &[f64],
+    last: &State,
+) -> anyhow::Result<usize> {
+    let cfg = ctx.cfg;
+    let s3 = &cfg.stage3;
+    if s3.select == Select::Last {
+        return Ok(last.iter);
+    }
+    let mut iters: Vec<usize> = (0..=last.iter).filter(|i| i % s3.select_every == 0).collect();
+    if iters.last() != Some(&last.iter) {
+        iters.push(last.iter);
+    }
+    let seeds = crate::evaluate::selection_seeds(cfg, s3.select_episodes);
+    let set = crate::evaluate::deployed_settings(cfg, layer.to_vec());
+    let mut rows = Vec::with_capacity(iters.len());
+    for &i in &iters {
+        let c = controller_at(ctx.dir, template, i)?;
+        let r = crate::evaluate::deployed_rows(cfg, &*c, &set, &seeds, "select")?;
+        let sum = crate::evaluate::Summary::of("hcmpc", &cfg.plant, cfg.task.scenario, "select", &r);
+        rows.push((i, sum));
+    }
+    // Fewest violations first, then the best return; ties: the earlier iterate.
+    let best = rows
+        .iter()
+        .min_by(|a, b| {
+            (a.1.actual_violations, -a.1.return_mean)
+                .partial_cmp(&(b.1.actual_violations, -b.1.return_mean))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        })
+        .map(|r| r.0)
+        .unwrap_or(last.iter);
+    let table: Vec<Vec<f64>> = rows
+        .iter()
+        .map(|(i, m)| {
+            vec![
+                *i as f64,
+                m.return_mean,
+                m.return_std,
+                m.success_rate,
+                m.final_distance_mm_mean,
+                m.actual_violations as f64,
+                m.boundary_violations as f64,
+                m.backup_steps as f64,
+                m.brake_steps as f64,
+                (*i == best) as u8 as f64,
+            ]
+        })
+        .collect();
+    write_atomic(&ctx.dir.path("metrics/stage3_deployed.csv"), report::csv(&SELECTION_COLUMNS, table).as_bytes())?;
+    write_atomic(&ctx.dir.checkpoint("stage3_selected"), format!("{best}\n").as_bytes())?;
+    if let Some((_, m)) = rows.iter().find(|r| r.0 == best) {
+        ctx.say(&format!(
+            "stage 3: final controller = iteration {best} (deployed, {} held-out episodes: return {:.3}, goal {:.2}, violations {})",
+            s3.select_episodes, m.return_mean, m.success_rate, m.actual_violations
+        ));
+    }
+    Ok(best)
 }
 
 /// Every TRPO baseline of the run (`checkpoints/baseline_cC_iterNNN.ckpt`), its name and its
