@@ -1,7 +1,7 @@
 //! Puts the memory layout where cortex-m-rt's link.x finds it, as `memory.x` in OUT_DIR:
 //! `memory-mps2-an500.x` (QEMU) or, with the `board` feature, `memory-stm32h743.x`. (No file in
-//! the crate root is called `memory.x`: the linker would take it first.) Rebuilds when they or
-//! the blob change.
+//! the crate root is called `memory.x`: the linker would take it first.) Rebuilds when they
+//! change.
 use std::{env, fs, path::PathBuf};
 
 fn main() {
@@ -13,7 +13,7 @@ fn main() {
     };
     fs::copy(layout, out.join("memory.x")).unwrap();
     println!("cargo:rustc-link-search={}", out.display());
-    for f in ["memory-mps2-an500.x", "memory-stm32h743.x", "controller.blob"] {
+    for f in ["memory-mps2-an500.x", "memory-stm32h743.x"] {
         println!("cargo:rerun-if-changed={f}");
     }
 }

@@ -19,6 +19,7 @@ qemu_timeout="${QEMU_TIMEOUT:-300}"
 strict_profile="${STRICT_PROFILE:-0}"
 provenance="${PROVENANCE:-1}"
 elf_dir="$target_dir/thumbv7em-none-eabihf/release"
+controller="$root/examples/firmware-controller"
 out="$target_dir/ci"
 
 # Budgets (issue 6): 50 Hz on a 480 MHz Cortex-M7 at one instruction per cycle.
@@ -56,15 +57,15 @@ host_cargo() { env -u RUSTC -u RUSTC_BOOTSTRAP cargo "$@"; }
 fw_cargo() { (cd "$here" && RUSTC=/usr/bin/rustc RUSTC_BOOTSTRAP=1 /usr/bin/cargo "$@"); }
 
 if [ "$provenance" = 1 ]; then
-  step "provenance: the trainer regenerates controller.blob and src/controller.rs (regenerate.sh)"
+  step "provenance: the trainer regenerates the controller crate's controller.blob and src/weights.rs (regenerate.sh)"
   t0=$SECONDS
   rm -rf "$out/provenance"
   if RUNS_DIR="$out/provenance/runs" bash "$here/regenerate.sh" "$out/provenance" >"$out/provenance.log" 2>&1; then
-    for f in controller.blob src/controller.rs; do
-      if cmp -s "$out/provenance/$f" "$here/$f"; then
-        echo "examples/firmware/$f is what the trainer exports"
+    for f in controller.blob src/weights.rs; do
+      if cmp -s "$out/provenance/$f" "$controller/$f"; then
+        echo "examples/firmware-controller/$f is what the trainer exports"
       else
-        fail "examples/firmware/$f differs from the trainer's export; regenerate with: bash examples/firmware/regenerate.sh (and review the diff)"
+        fail "examples/firmware-controller/$f differs from the trainer's export; regenerate with: bash examples/firmware/regenerate.sh (and review the diff)"
       fi
     done
   else
@@ -76,11 +77,11 @@ else
   step "provenance: skipped (PROVENANCE=0)"
 fi
 
-step "host reference (hcmpc-core/examples/firmware_reference.rs)"
-host_cargo build --release -q -p hcmpc-core --example firmware_reference --manifest-path "$root/Cargo.toml"
+step "host reference (tests/examples/firmware_reference.rs)"
+host_cargo build --release -q -p hcmpc-tests --example firmware_reference --manifest-path "$root/Cargo.toml"
 ref_bin="$root/target/release/examples/firmware_reference"
 [ -n "${CARGO_TARGET_DIR:-}" ] && ref_bin="$CARGO_TARGET_DIR/release/examples/firmware_reference"
-"$ref_bin" run "$here/controller.blob" | tee "$out/reference.txt"
+"$ref_bin" run "$controller/controller.blob" | tee "$out/reference.txt"
 
 step "build: firmware and no-panic binary (LTO, panic handler calls an undefined symbol)"
 fw_cargo build --release --locked --target-dir "$target_dir" --bin hcmpc-firmware
@@ -159,7 +160,7 @@ done
 # the whole budget (two chunks), backups that re-check the plan's remainder, and brake phases.
 line="fw deployed-adversarial checksum"
 [ "$(field "$line" first_certified "$out/firmware.txt")" = 0 ] ||
-  fail "deployed-adversarial: the first step is not certified (pick a recoverable start, scenario.rs)"
+  fail "deployed-adversarial: the first step is not certified (pick a recoverable start, examples/firmware-scenario)"
 [ "$(field "$line" candidates_max "$out/firmware.txt")" = "$DEPLOY_BUDGET" ] ||
   fail "deployed-adversarial: no step spent the whole budget (scenario no longer adversarial)"
 for k in new_plan backup brake_phase; do
@@ -254,8 +255,8 @@ np_text="$(arm-none-eabi-size "$elf_dir/nopanic" | awk 'NR == 2 { print $1 }')"
 np_bss="$(arm-none-eabi-size "$elf_dir/nopanic" | awk 'NR == 2 { print $2 + $3 }')"
 # `sym NAME`: size in bytes and nm type letter of a symbol of nopanic.
 sym() { arm-none-eabi-nm -S -C "$elf_dir/nopanic" | awk -v s="$1" '$4 == s { print $2, $3; exit }'; }
-read -r h_static t_static < <(sym "nopanic::weights::CONTROLLER") || true
-read -r h_blob _ < <(sym "nopanic::BLOB") || true
+read -r h_static t_static < <(sym "hcmpc_firmware_controller::weights::CONTROLLER") || true
+read -r h_blob _ < <(sym "hcmpc_firmware_controller::BLOB") || true
 read -r h_loaded _ < <(sym "nopanic::LOADED") || true
 read -r h_ws _ < <(sym "nopanic::WORKSPACE") || true
 if [ -n "${h_static:-}" ] && [ -n "${h_blob:-}" ] && [ -n "${h_loaded:-}" ] && [ -n "${h_ws:-}" ]; then

@@ -4,17 +4,18 @@
 # whose final controller (f_θ* and stage 3's π_TRPO: export/hcmpc.*) is copied to
 #
 #     OUT/controller.blob        the weight blob (docs/blob-format.md)
-#     OUT/src/controller.rs      the Rust source with the `static CONTROLLER`
+#     OUT/src/weights.rs         the Rust source with the `static CONTROLLER`
 #
-# OUT defaults to examples/firmware (rewrites the committed files); ci.sh passes a scratch
-# directory and compares. RUNS_DIR (default: a new temporary directory) holds the run; it
-# must not hold another run of the same name.
+# OUT defaults to examples/firmware-controller (the crate the firmware and the host tests
+# depend on: rewrites the committed files); ci.sh passes a scratch directory and compares.
+# RUNS_DIR (default: a new temporary directory) holds the run; it must not hold another run
+# of the same name.
 #
 #     bash examples/firmware/regenerate.sh [OUT]
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/../.." && pwd)"
-out="${1:-$here}"
+out="${1:-$root/examples/firmware-controller}"
 runs="${RUNS_DIR:-$(mktemp -d)}"
 command="cargo run --release -p hcmpc-train -- pipeline --profile embedded --seed 0 --name embedded"
 
@@ -26,5 +27,5 @@ cp "$runs/embedded/export/hcmpc.blob" "$out/controller.blob"
 {
   echo "// Committed by examples/firmware/regenerate.sh: \`$command\`, then its export/hcmpc.rs."
   cat "$runs/embedded/export/hcmpc.rs"
-} >"$out/src/controller.rs"
-echo "regenerated $out/controller.blob and $out/src/controller.rs from $runs/embedded"
+} >"$out/src/weights.rs"
+echo "regenerated $out/controller.blob and $out/src/weights.rs from $runs/embedded"

@@ -1,8 +1,8 @@
 //! hcmpc-core's control step on a Cortex-M7, measured.
 //!
-//! Embeds the trained controller twice: the generated source's `CONTROLLER` (`controller.rs`,
-//! a `static` in flash built at compile time) and the weight blob (`controller.blob`, in
-//! flash), which it loads through the checked view into RAM. It checks the static, checks that
+//! Embeds the trained controller twice (both from `examples/firmware-controller`): the
+//! generated source's `CONTROLLER` (a `static` in flash built at compile time) and the weight
+//! blob (`BLOB`, in flash), which it loads through the checked view into RAM. It checks the static, checks that
 //! both are the same controller bit for bit, runs the SafeSampler in closed loop on the static
 //! (K = 128, H = 10, the embedded profile; full-K, then lazy), the deployed mode
 //! (`Supervisor::step`, a budget of 64 candidates per step) on an easy and an adversarial
@@ -11,7 +11,7 @@
 //! figure: instructions per control step (SysTick under `qemu -icount shift=0`: one count is
 //! 40 instructions), instructions per multiply-accumulate of the dense block kernel, peak stack
 //! of the control step (painted), and a checksum of the decisions that
-//! `hcmpc-core/examples/firmware_reference.rs` reproduces on the host. Exits with failure if the
+//! `tests/examples/firmware_reference.rs` reproduces on the host. Exits with failure if the
 //! blob or the static is refused, they differ, or a decision breaks the contract.
 #![no_std]
 #![no_main]
@@ -26,7 +26,7 @@ use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
 use hcmpc_core::arm::{ArmGeometry, ArmState};
-use hcmpc_core::blob::{self, BlobView};
+use hcmpc_core::blob::BlobView;
 use hcmpc_core::controller::EmbeddedController;
 use hcmpc_core::mlp::{Activation, Block, Dense, LANES, Mlp, tanh};
 use hcmpc_core::planner::{Evaluation, Rollouts};
@@ -34,20 +34,12 @@ use hcmpc_core::policy::{PolicyStd, Task, sample_gaussian};
 use hcmpc_core::rng::{ControlRng, SeedableRng};
 use hcmpc_core::safety::SafetyFilter;
 
-// Shared with the host reference; the firmware does not use every item.
-#[allow(dead_code)]
-mod scenario;
+// The loops, shared with the host reference.
+use hcmpc_firmware_scenario as scenario;
 use scenario::{H, K, MAX_STEPS, ModeKind, SHORT_STEPS, STEPS};
 
-// The trainer's export (examples/firmware/regenerate.sh); the firmware uses `CONTROLLER`.
-#[allow(dead_code)]
-#[rustfmt::skip]
-#[path = "controller.rs"]
-mod weights;
-
-const BLOB_LEN: usize = blob::encoded_len::<13, 64, 64, 32, 32>();
-/// The weights, in flash. A blob of another size does not compile.
-static BLOB: [u8; BLOB_LEN] = *include_bytes!("../controller.blob");
+// The trainer's export (examples/firmware/regenerate.sh): `CONTROLLER` and `BLOB`, in flash.
+use hcmpc_firmware_controller::{self as weights, BLOB, BLOB_LEN};
 
 /// The blob's controller and the workspace: static RAM (.bss), nothing on the stack. (The
 /// flash static `weights::CONTROLLER` needs no RAM; this copy is only the blob's path.)

@@ -15,7 +15,7 @@ use core::ptr::addr_of_mut;
 
 use cortex_m_rt::entry;
 use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
-use hcmpc_core::blob::{self, BlobView};
+use hcmpc_core::blob::BlobView;
 use hcmpc_core::controller::EmbeddedController;
 use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler, SafeSamplerConfig, Status};
 use hcmpc_core::plant::PlantBounds;
@@ -24,15 +24,10 @@ use hcmpc_core::rng::{ControlRng, SeedableRng};
 use hcmpc_core::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
 use hcmpc_core::supervisor::{DeployConfig, Mode, MonitorConfig, SensingError, Supervisor};
 
-#[allow(dead_code)]
-#[rustfmt::skip]
-#[path = "../controller.rs"]
-mod weights;
+use hcmpc_firmware_controller::{self as weights, BLOB};
 
 const K: usize = 128;
 const H: usize = 10;
-const BLOB_LEN: usize = blob::encoded_len::<13, 64, 64, 32, 32>();
-static BLOB: [u8; BLOB_LEN] = *include_bytes!("../../controller.blob");
 /// The blob's controller (RAM); the control step runs on `weights::CONTROLLER` (flash).
 static mut LOADED: MaybeUninit<EmbeddedController> = MaybeUninit::zeroed();
 static mut WORKSPACE: MaybeUninit<Rollouts<K, H>> = MaybeUninit::zeroed();

@@ -1,6 +1,6 @@
-//! The closed loop the firmware runs and the host reference replays: one source file, compiled
-//! into both (`hcmpc-core/examples/firmware_reference.rs` includes it with `#[path]`), so the
-//! host's expected checksum comes from the very same loop.
+//! The closed loop the firmware runs and the host reference replays: one crate that both
+//! depend on (the firmware, `examples/firmware`; the host, `tests/examples/firmware_reference.rs`),
+//! so the host's expected checksum comes from the very same loop.
 //!
 //! The arm is simulated on the target by the learned model itself (`LearnedDynamics::predict`,
 //! the single-input kernel): the plant is what the planner predicts, so a safe decision keeps
@@ -10,6 +10,8 @@
 //! the deployed mode's `Supervisor::step` ([`run_deployed`]: mean first, lazy chunks, a
 //! budget of [`DEPLOY_BUDGET`] candidates per step, the certified backup plan and its brake
 //! phase, plant bounds, the runtime monitor) on two scenarios, [`EASY`] and [`ADVERSARIAL`].
+
+#![no_std]
 
 use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
 use hcmpc_core::controller::EmbeddedController;
@@ -36,7 +38,7 @@ pub const SHORT_STEPS: usize = 8;
 pub const PLANNER_SEED: u64 = 0x4843_4D50_4331;
 /// Seed the reference tool draws the random weights from.
 pub const WEIGHT_SEED: u64 = 6;
-/// δ [m].
+/// δ, m.
 pub const DELTA: f32 = 0.003;
 /// N_r: resampling rounds after the first (hcmpc-train's embedded profile). A full-K step
 /// that finds nothing safe in a round pays for another round of K candidates, so its worst

@@ -1,12 +1,12 @@
 //! Host reference for the Cortex-M7 firmware (`examples/firmware/`): what the firmware must
 //! print for the same weights and seed.
 //!
-//!     cargo run --release -p hcmpc-core --example firmware_reference -- write-blob examples/firmware/controller.blob
-//!     cargo run --release -p hcmpc-core --example firmware_reference -- run examples/firmware/controller.blob
+//!     cargo run --release -p hcmpc-tests --example firmware_reference -- write-blob PATH
+//!     cargo run --release -p hcmpc-tests --example firmware_reference -- run examples/firmware-controller/controller.blob
 //!
 //! `run` loads a blob (the firmware's is the trainer's export, `examples/firmware/regenerate.sh`)
 //! through the checked view (for Reacher's geometry, as the firmware does) and runs the
-//! firmware's closed loops (the same source file, `examples/firmware/src/scenario.rs`):
+//! firmware's closed loops (the same crate, `hcmpc-firmware-scenario`):
 //! training mode full-K and lazy, one line per mode,
 //! `ref MODE checksum=… safe=… fallback=… errors=… violations=… candidates=… sweep_checks=…`;
 //! the deployed mode (`Supervisor::step`) on both scenarios,
@@ -22,26 +22,15 @@
 use hcmpc_core::arm::ArmGeometry;
 use hcmpc_core::blob::{self, BlobView};
 use hcmpc_core::controller::EmbeddedController;
-use hcmpc_core::mlp::{Activation, Dense, Mlp, Zeroable};
+use hcmpc_core::mlp::{Activation, Dense, Mlp};
 use hcmpc_core::norm::Normalizer;
 use hcmpc_core::planner::{Evaluation, Rollouts};
 use hcmpc_core::policy::{ActionBounds, ObservationKind};
 use hcmpc_core::rng::{ControlRng, Rng, SeedableRng};
-
-#[path = "../../examples/firmware/src/scenario.rs"]
-#[allow(dead_code)]
-mod scenario;
+use hcmpc_core::zeroable::boxed;
+use hcmpc_firmware_scenario as scenario;
 
 const BLOB_LEN: usize = blob::encoded_len::<13, 64, 64, 32, 32>();
-
-fn boxed<T: Zeroable>() -> Box<T> {
-    let mut b = Box::<T>::new_uninit();
-    // SAFETY: T: Zeroable, so all-zero bytes are a valid T.
-    unsafe {
-        core::ptr::write_bytes(b.as_mut_ptr(), 0, 1);
-        b.assume_init()
-    }
-}
 
 fn uniform(rng: &mut ControlRng) -> f32 {
     (rng.next_u32() >> 8) as f32 / 16_777_216.0 * 2.0 - 1.0

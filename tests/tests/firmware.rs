@@ -1,24 +1,27 @@
-//! The firmware's committed controller (`examples/firmware/`, written by its `regenerate.sh`
+//! The firmware's committed controller and scenario, on the host.
+//!
+//! The controller (`hcmpc-firmware-controller`, written by `examples/firmware/regenerate.sh`
 //! from the trainer's pipeline): the generated source's `CONTROLLER` static, built at compile
 //! time by the core's const constructors, is the blob's controller bit for bit, and the
-//! exporter still writes exactly that source for that blob.
+//! exporter still writes exactly that source for that blob. The scenario
+//! (`hcmpc-firmware-scenario`, the loops the firmware runs): on the static and on the blob it
+//! decides the same, and keeps the contract the firmware's `ci.sh` checks under QEMU.
 
 use hcmpc_core::blob::BlobView;
 use hcmpc_core::controller::EmbeddedController;
+use hcmpc_core::planner::{Evaluation, Rollouts};
+use hcmpc_firmware_controller::{BLOB, CONTROLLER};
+use hcmpc_firmware_scenario as scenario;
+use hcmpc_tests::boxed;
 use hcmpc_train::config::{Config, Profile};
 use hcmpc_train::export;
-use hcmpc_train::nn::boxed_zeroed;
 
-#[rustfmt::skip]
-#[path = "../../examples/firmware/src/controller.rs"]
-mod firmware;
-
-const BLOB: &[u8] = include_bytes!("../../examples/firmware/controller.blob");
-const SOURCE: &str = include_str!("../../examples/firmware/src/controller.rs");
+/// The generated source, as regenerate.sh committed it.
+const SOURCE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/firmware-controller/src/weights.rs");
 
 fn loaded() -> Box<EmbeddedController> {
-    let view = BlobView::new_checked(BLOB).expect("the committed blob passes the checked view");
-    let mut c = boxed_zeroed::<EmbeddedController>();
+    let view = BlobView::new_checked(&BLOB).expect("the committed blob passes the checked view");
+    let mut c = boxed::<EmbeddedController>();
     *c = EmbeddedController::ZERO;
     view.load_into(&mut c).expect("the committed blob loads");
     c
@@ -63,7 +66,7 @@ fn fields(c: &EmbeddedController) -> Vec<Vec<f32>> {
 
 #[test]
 fn static_controller_is_the_blobs_bit_for_bit() {
-    let (s, b): (&EmbeddedController, _) = (&firmware::CONTROLLER, loaded());
+    let (s, b): (&EmbeddedController, _) = (&CONTROLLER, loaded());
     s.check().unwrap();
     assert_eq!(*s, *b);
     // Field by field, as bits (== would let -0 pass for +0). The normalizers' 1/(σ+ε) is
@@ -83,7 +86,47 @@ fn committed_source_is_what_the_exporter_writes_for_the_blob() {
     let provenance = hcmpc_train::stage3::run::hcmpc_provenance(&cfg);
     let generated = export::rust_source(&*loaded(), &provenance);
     // regenerate.sh puts one line naming its command above the exporter's output.
-    let (first, rest) = SOURCE.split_once('\n').unwrap();
+    let source = std::fs::read_to_string(SOURCE).expect("the committed source");
+    let (first, rest) = source.split_once('\n').unwrap();
     assert!(first.starts_with("// Committed by examples/firmware/regenerate.sh"), "{first}");
     assert!(rest == generated, "the exporter's output changed: run `bash examples/firmware/regenerate.sh`");
+}
+
+struct NoProbe;
+
+impl scenario::Probe for NoProbe {
+    fn around<R, F: FnOnce() -> R>(&mut self, _step: usize, f: F) -> R {
+        f()
+    }
+}
+
+#[test]
+fn scenario_decides_the_same_on_the_static_and_the_blob_and_keeps_the_contract() {
+    let (s, b): (&EmbeddedController, _) = (&CONTROLLER, loaded());
+    let mut ws = boxed::<Rollouts<{ scenario::K }, { scenario::H }>>();
+    for evaluation in [Evaluation::Full, Evaluation::Lazy] {
+        let setup = scenario::Setup::profile(evaluation);
+        let x = scenario::run(s, &mut ws, setup, &mut NoProbe);
+        let y = scenario::run(&b, &mut ws, setup, &mut NoProbe);
+        assert_eq!(x.to_string(), y.to_string(), "{}", scenario::mode_name(evaluation));
+        assert_eq!((x.errors, x.violations), (0, 0), "{}: {x}", scenario::mode_name(evaluation));
+        assert_eq!(x.safe + x.fallback, scenario::STEPS as u32);
+    }
+    for sc in scenario::DEPLOYED {
+        let x = scenario::run_deployed(s, &mut ws, &sc, &mut NoProbe);
+        let y = scenario::run_deployed(&b, &mut ws, &sc, &mut NoProbe);
+        assert_eq!(x.to_string(), y.to_string(), "{}", sc.name);
+        assert_eq!(x.steps, sc.steps as u32, "{}: {x}", sc.name);
+        assert!(x.first_certified.is_some(), "{}: never certified: {x}", sc.name);
+        let zero = [
+            x.errors,
+            x.uncertified_after,
+            x.delta_violations,
+            x.collisions,
+            x.bad_actions,
+            x.odd_candidates,
+        ];
+        assert_eq!(zero, [0; 6], "{}: {x}", sc.name);
+        assert!(x.max_candidates() <= scenario::DEPLOY_BUDGET, "{}: {x}", sc.name);
+    }
 }
