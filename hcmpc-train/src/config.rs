@@ -12,6 +12,7 @@
 //! candidates = 2000
 //! ```
 
+use crate::shapes::{DYNAMICS_SHAPES, POLICY_SHAPES};
 use anyhow::{Context, anyhow, bail};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -20,10 +21,6 @@ use std::path::Path;
 pub const MAX_CANDIDATES: usize = 4096;
 /// Largest MPC / open-loop horizon H.
 pub const MAX_HORIZON: usize = 50;
-/// Dynamics hidden sizes the trainer is compiled for (const generics of the core).
-pub const DYNAMICS_SHAPES: [[usize; 2]; 3] = [[16, 16], [64, 64], [500, 500]];
-/// Policy hidden sizes the trainer is compiled for.
-pub const POLICY_SHAPES: [[usize; 2]; 3] = [[16, 16], [32, 32], [64, 64]];
 
 /// A named set of defaults.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]

@@ -5,6 +5,7 @@
 //! rounded once. Model inputs are always the core's `dynamics::features`, observations the
 //! core's `ObservationKind::observe`, so training and control read the same numbers.
 
+use crate::shapes::OBS;
 use hcmpc_core::arm::ArmState;
 use hcmpc_core::dynamics::{self, FEATURES, STATE};
 use hcmpc_core::norm::Normalizer;
@@ -32,7 +33,7 @@ impl Traj {
 /// Observation-action pairs of D* (behaviour cloning, eq. 2.8).
 #[derive(Clone, Debug, PartialEq, Default)]
 pub struct Pairs {
-    pub obs: Vec<[f32; 13]>,
+    pub obs: Vec<[f32; OBS]>,
     pub actions: Vec<[f32; 2]>,
     pub val: Vec<bool>,
 }
@@ -269,7 +270,7 @@ impl<'a> Dec<'a> {
         Ok(out)
     }
     pub fn pairs(&mut self) -> Result<Pairs, String> {
-        let obs = Self::chunks::<13>(self.f32s()?, "observations")?;
+        let obs = Self::chunks::<OBS>(self.f32s()?, "observations")?;
         let actions = Self::chunks::<2>(self.f32s()?, "actions")?;
         let n = self.len(1)?;
         let val = (0..n).map(|_| self.bool()).collect::<Result<Vec<_>, _>>()?;
@@ -354,7 +355,7 @@ mod tests {
         assert!(decode_trajs(&bad).unwrap_err().contains("CRC"));
         assert!(decode_pairs(&bytes).unwrap_err().contains("magic"));
         let p =
-            Pairs { obs: vec![[0.25; 13]; 3], actions: vec![[1.0, 0.0]; 3], val: vec![true, false, false] };
+            Pairs { obs: vec![[0.25; OBS]; 3], actions: vec![[1.0, 0.0]; 3], val: vec![true, false, false] };
         assert_eq!(decode_pairs(&encode_pairs(&p)).unwrap(), p);
     }
 }

@@ -28,6 +28,7 @@ use crate::config::Config;
 use crate::pipeline::{self, Stages};
 use crate::report::{self, csv};
 use crate::run::{Ctx, RunDir, write_atomic};
+use crate::shapes::{self, AtShapes, OBS};
 use crate::stage3::train::{self, Method};
 use crate::{export, stage1, stage2};
 use anyhow::{Context, anyhow, bail};
@@ -262,23 +263,18 @@ pub fn run_trial(
     Ok(())
 }
 
+/// One trial of a variant at the configuration's network sizes.
 fn dispatch(ctx: &Ctx<'_>, cfg: &Config, v: &Variant) -> anyhow::Result<Vec<Vec<f64>>> {
-    macro_rules! policy {
-        ($h1:literal, $h2:literal) => {
-            match cfg.policy.hidden {
-                [16, 16] => sized::<$h1, $h2, 16, 16>(ctx, cfg, v),
-                [32, 32] => sized::<$h1, $h2, 32, 32>(ctx, cfg, v),
-                [64, 64] => sized::<$h1, $h2, 64, 64>(ctx, cfg, v),
-                p => bail!("key `policy.hidden` = {p:?} is not a compiled size"),
-            }
-        };
+    struct Job<'a, 'b>(&'a Ctx<'b>, &'a Config, &'a Variant);
+    impl AtShapes for Job<'_, '_> {
+        type Output = Vec<Vec<f64>>;
+        fn at<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+            self,
+        ) -> anyhow::Result<Vec<Vec<f64>>> {
+            sized::<H1, H2, P1, P2>(self.0, self.1, self.2)
+        }
     }
-    match cfg.dynamics.hidden {
-        [16, 16] => policy!(16, 16),
-        [64, 64] => policy!(64, 64),
-        [500, 500] => policy!(500, 500),
-        d => bail!("key `dynamics.hidden` = {d:?} is not a compiled size"),
-    }
+    shapes::dispatch(cfg.dynamics.hidden, cfg.policy.hidden, Job(ctx, cfg, v))
 }
 
 fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
@@ -290,7 +286,7 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     let s2 = stage2::load_latest(ctx)?.ok_or_else(|| anyhow!("stage 2 missing"))?;
     let model = s1.model::<H1, H2>()?;
     let policy = s2.policy::<P1, P2>()?;
-    let c = export::controller::<13, H1, H2, P1, P2>(cfg, &model, &policy)?;
+    let c = export::controller::<OBS, H1, H2, P1, P2>(cfg, &model, &policy)?;
     let mut tr = train::for_run::<H1, H2, P1, P2>(cfg, v.method, c, &s1)?;
     tr.fit_members(cfg, &s1, || stage1::d_rand(ctx))?;
     let eval = stage2::load_eval(ctx)?;

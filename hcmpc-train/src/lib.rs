@@ -2,7 +2,7 @@
 //! and its pictures, and the training pipeline: stage 1 (model-based RL, Alg. 1: [`stage1`]),
 //! stage 2 (imitation, eq. 2.8: [`stage2`]), stage 3 (HCMPC with TRPO, Alg. 2: [`stage3`],
 //! [`trpo`]), the training mathematics ([`nn`], [`fit`]), the export into the core
-//! ([`export`]), configuration ([`config`]), run directories ([`run`]) and the thesis'
+//! ([`export`]), configuration ([`config`]), the compiled network shapes ([`shapes`]), run directories ([`run`]) and the thesis'
 //! chapter-3 experiments ([`experiment`]).
 
 pub mod accounting;
@@ -22,6 +22,7 @@ pub mod render;
 pub mod report;
 pub mod rng;
 pub mod run;
+pub mod shapes;
 pub mod sim;
 pub mod stage1;
 pub mod stage2;

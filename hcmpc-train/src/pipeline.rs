@@ -1,13 +1,14 @@
 //! The stages in order, on one run directory: stage 1 (model), stage 2 (imitate), export,
 //! stage 3 (HCMPC, Alg. 2) and the report. The network sizes are the core's const generics, so the configuration's
-//! sizes pick one of the compiled instantiations ([`crate::config::DYNAMICS_SHAPES`] x
-//! [`crate::config::POLICY_SHAPES`]).
+//! sizes pick one of the compiled instantiations ([`crate::shapes::DYNAMICS_SHAPES`] x
+//! [`crate::shapes::POLICY_SHAPES`], [`crate::shapes::dispatch`]).
 
 use crate::accounting::Line;
 use crate::config::Config;
 use crate::export;
 use crate::report::{self, ExportInfo};
 use crate::run::{Ctx, RunDir, write_atomic};
+use crate::shapes::{self, AtShapes, OBS};
 use crate::{stage1, stage2, stage3};
 use anyhow::{anyhow, bail};
 use hcmpc_core::blob::BlobView;
@@ -32,22 +33,17 @@ pub enum Stages {
 
 /// Runs the stages for the configuration's network sizes.
 pub fn run(ctx: &mut Ctx<'_>, which: Stages) -> anyhow::Result<()> {
-    macro_rules! policy {
-        ($h1:literal, $h2:literal) => {
-            match ctx.cfg.policy.hidden {
-                [16, 16] => run_sized::<$h1, $h2, 16, 16>(ctx, which),
-                [32, 32] => run_sized::<$h1, $h2, 32, 32>(ctx, which),
-                [64, 64] => run_sized::<$h1, $h2, 64, 64>(ctx, which),
-                p => bail!("key `policy.hidden` = {p:?} is not a compiled size"),
-            }
-        };
+    struct Job<'a, 'b>(&'a mut Ctx<'b>, Stages);
+    impl AtShapes for Job<'_, '_> {
+        type Output = ();
+        fn at<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+            self,
+        ) -> anyhow::Result<()> {
+            run_sized::<H1, H2, P1, P2>(self.0, self.1)
+        }
     }
-    match ctx.cfg.dynamics.hidden {
-        [16, 16] => policy!(16, 16),
-        [64, 64] => policy!(64, 64),
-        [500, 500] => policy!(500, 500),
-        d => bail!("key `dynamics.hidden` = {d:?} is not a compiled size"),
-    }
+    let (d, p) = (ctx.cfg.dynamics.hidden, ctx.cfg.policy.hidden);
+    shapes::dispatch(d, p, Job(ctx, which))
 }
 
 /// The rows of `metrics/violations.csv` from what the run holds: stage 1, stage 2 and its
@@ -99,12 +95,17 @@ pub fn write_safety(ctx: &Ctx<'_>) -> anyhow::Result<()> {
 
 /// The TRPO + violation-cost baseline on the run ([`stage3::run::baseline`]).
 pub fn baseline(ctx: &mut Ctx<'_>, cost: f64, iterations: usize) -> anyhow::Result<()> {
-    let st = match ctx.cfg.policy.hidden {
-        [16, 16] => stage3::run::baseline::<16, 16>(ctx, cost, iterations)?,
-        [32, 32] => stage3::run::baseline::<32, 32>(ctx, cost, iterations)?,
-        [64, 64] => stage3::run::baseline::<64, 64>(ctx, cost, iterations)?,
-        p => bail!("key `policy.hidden` = {p:?} is not a compiled size"),
-    };
+    struct Job<'a, 'b>(&'a mut Ctx<'b>, f64, usize);
+    impl AtShapes for Job<'_, '_> {
+        type Output = stage3::train::State;
+        fn at<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+            self,
+        ) -> anyhow::Result<stage3::train::State> {
+            stage3::run::baseline::<P1, P2>(self.0, self.1, self.2)
+        }
+    }
+    let (d, p) = (ctx.cfg.dynamics.hidden, ctx.cfg.policy.hidden);
+    let st = shapes::dispatch(d, p, Job(ctx, cost, iterations))?;
     write_safety(ctx)?;
     let name = stage3::run::baseline_name(cost);
     if let Some(r) = st.rows.last() {
@@ -171,18 +172,18 @@ fn run_sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>
     let complete2 = s2.as_ref().is_some_and(|s| s.round == cfg.stage2.dagger_iterations) && eval.is_some();
     if complete2 && matches!(which, Stages::All | Stages::Base | Stages::Export | Stages::Hcmpc) {
         let policy = s2.as_ref().expect("complete").policy::<P1, P2>()?;
-        let c = export::controller::<13, H1, H2, P1, P2>(cfg, &model, &policy)?;
+        let c = export::controller::<OBS, H1, H2, P1, P2>(cfg, &model, &policy)?;
         let bytes = export::blob(&c)?;
         // The exported bytes must load through the firmware's path into the same controller.
         let view =
             BlobView::new_checked(&bytes).map_err(|e| anyhow!("exported blob refused by the core: {e:?}"))?;
-        let mut back = crate::nn::boxed_zeroed::<Controller<13, H1, H2, P1, P2>>();
+        let mut back = crate::nn::boxed_zeroed::<Controller<OBS, H1, H2, P1, P2>>();
         *back = Controller::ZERO;
         view.load_into(&mut back).map_err(|e| anyhow!("exported blob does not load: {e:?}"))?;
         if *back != *c {
             bail!("exported blob does not reproduce the controller");
         }
-        let ty = format!("Controller<13, {H1}, {H2}, {P1}, {P2}>");
+        let ty = format!("Controller<{OBS}, {H1}, {H2}, {P1}, {P2}>");
         let provenance = format!("profile {}, seed {}", cfg.profile.name(), cfg.seed);
         write_atomic(&ctx.dir.path("export/controller.blob"), &bytes)?;
         write_atomic(&ctx.dir.path("export/controller.rs"), export::rust_source(&c, &provenance).as_bytes())?;
@@ -199,7 +200,7 @@ fn run_sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>
             info = Some(ExportInfo {
                 blob_len: bytes.len(),
                 payload_crc: v.payload_crc(),
-                controller_type: format!("Controller<13, {H1}, {H2}, {P1}, {P2}>"),
+                controller_type: format!("Controller<{OBS}, {H1}, {H2}, {P1}, {P2}>"),
             });
         }
     }

@@ -6,6 +6,7 @@
 
 use crate::config::Config;
 use crate::run::{RunDir, write_atomic};
+use crate::shapes::OBS;
 use crate::stage1::{self, ERROR_COLUMNS, ITER_COLUMNS};
 use crate::stage2::{self, Eval, ROUND_COLUMNS};
 use anyhow::{Context, anyhow};
@@ -370,7 +371,7 @@ fn markdown(
     let _ = writeln!(m, "# hcmpc-train run report\n");
     let _ = writeln!(
         m,
-        "Profile `{}`, seed {}; dynamics 8→{h1}→{h2}→4 ({:?}), policy 13→{p1}→{p2}→2 ({:?}/{:?}). \
+        "Profile `{}`, seed {}; dynamics 8→{h1}→{h2}→4 ({:?}), policy {OBS}→{p1}→{p2}→2 ({:?}/{:?}). \
          Resolved configuration: [config.toml](config.toml). Wall times: [timing.csv](timing.csv) \
          (the only file of a run that is not reproducible bit for bit).\n",
         cfg.profile.name(),

@@ -21,10 +21,11 @@ use crate::episodes::{self, Episode, Mpc, derive, par_map};
 use crate::fit::{Samples, fit_logged};
 use crate::nn::{Adam, Net, boxed_zeroed};
 use crate::run::Ctx;
+use crate::shapes::{OBS, OBSERVATION};
 use anyhow::{Context, anyhow};
 use hcmpc_core::dynamics::LearnedDynamics;
 use hcmpc_core::norm::Normalizer;
-use hcmpc_core::policy::{GaussianPolicy, ObservationKind};
+use hcmpc_core::policy::GaussianPolicy;
 use hcmpc_core::rng::{ControlRng, SeedableRng};
 
 pub const CKPT_MAGIC: &[u8; 8] = b"HCMPCS2D";
@@ -32,9 +33,6 @@ pub const EVAL_MAGIC: &[u8; 8] = b"HCMPCS2F";
 /// Columns of `metrics/stage2.csv`.
 pub const ROUND_COLUMNS: [&str; 6] =
     ["round", "pairs", "train_loss", "val_loss", "policy_return_mean", "policy_final_dist_mean"];
-/// Observation size (the core's Reacher13).
-pub const OBS: usize = 13;
-
 /// Everything after `round + 1` fits.
 #[derive(Clone, Debug, PartialEq)]
 pub struct State {
@@ -133,7 +131,7 @@ impl State {
         let mut p = boxed_zeroed::<GaussianPolicy<OBS, P1, P2>>();
         self.net.write_mlp(&mut p.mean).map_err(|e| anyhow!("policy checkpoint: {e}"))?;
         p.obs_norm = self.obs_norm.clone();
-        p.obs = ObservationKind::Reacher13;
+        p.obs = OBSERVATION;
         Ok(p)
     }
 }

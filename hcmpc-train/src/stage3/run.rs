@@ -9,6 +9,7 @@ use super::train::{self, Method, State, Trainer};
 use crate::config::Config;
 use crate::report::{self, Series};
 use crate::run::{Ctx, RunDir, write_atomic};
+use crate::shapes::{OBS, OBSERVATION};
 use crate::{stage1, stage2};
 use anyhow::{anyhow, bail};
 use hcmpc_core::controller::Controller;
@@ -70,10 +71,10 @@ fn iterate<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
 
 /// `template` with `st`'s μ_φ, checked, as the core's blob.
 pub fn export_policy<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
-    template: &Controller<13, H1, H2, P1, P2>,
+    template: &Controller<OBS, H1, H2, P1, P2>,
     st: &State,
-) -> anyhow::Result<(Box<Controller<13, H1, H2, P1, P2>>, Vec<u8>)> {
-    let mut out = crate::nn::boxed_zeroed::<Controller<13, H1, H2, P1, P2>>();
+) -> anyhow::Result<(Box<Controller<OBS, H1, H2, P1, P2>>, Vec<u8>)> {
+    let mut out = crate::nn::boxed_zeroed::<Controller<OBS, H1, H2, P1, P2>>();
     (*out).clone_from(template);
     st.net.write_mlp(&mut out.policy.mean).map_err(|e| anyhow!("the learned policy: {e}"))?;
     out.check().map_err(|e| anyhow!("the learned controller is not valid: {e:?}"))?;
@@ -88,10 +89,10 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     s1: &stage1::State,
     s2: &stage2::State,
     eval: Option<&stage2::Eval>,
-    c: &Controller<13, H1, H2, P1, P2>,
+    c: &Controller<OBS, H1, H2, P1, P2>,
 ) -> anyhow::Result<State> {
     let cfg = ctx.cfg;
-    let mut ctl = crate::nn::boxed_zeroed::<Controller<13, H1, H2, P1, P2>>();
+    let mut ctl = crate::nn::boxed_zeroed::<Controller<OBS, H1, H2, P1, P2>>();
     (*ctl).clone_from(c);
     let mut tr = train::for_run::<H1, H2, P1, P2>(cfg, Method::Hcmpc, ctl, s1)?;
     let layer = tr.layer().schedule().to_vec();
@@ -225,7 +226,7 @@ pub fn baseline<const P1: usize, const P2: usize>(
 }
 
 /// The baseline's dynamics slot is never used: the smallest compiled size holds it.
-type BaselineController<const P1: usize, const P2: usize> = Controller<13, 16, 16, P1, P2>;
+type BaselineController<const P1: usize, const P2: usize> = Controller<OBS, 16, 16, P1, P2>;
 
 /// The baseline's controller: the policy layout of the configuration (weights come from
 /// TRPO), the task's arm, no model.
@@ -233,7 +234,7 @@ fn baseline_controller<const P1: usize, const P2: usize>(cfg: &Config) -> Box<Ba
     let task = crate::episodes::task_config(cfg);
     let mut c = crate::nn::boxed_zeroed::<BaselineController<P1, P2>>();
     *c = BaselineController::ZERO;
-    c.policy.obs = hcmpc_core::policy::ObservationKind::Reacher13;
+    c.policy.obs = OBSERVATION;
     c.policy.mean.hidden = cfg.policy.activation.core();
     c.policy.mean.output = cfg.policy.output_activation.core();
     c.policy_std = cfg.policy.std.map(|s| s as f32);

@@ -13,6 +13,7 @@ use crate::config::{Config, EvaluationMode, OnFailure};
 use crate::data::{Dec, Enc};
 use crate::episodes::{Workspace, derive, par_map};
 use crate::nn::{Net, boxed_zeroed};
+use crate::shapes::OBS;
 use crate::task::{ReachEnv, TaskConfig};
 use crate::trpo::baseline::LinearFeatureBaseline;
 use anyhow::anyhow;
@@ -23,9 +24,6 @@ use hcmpc_core::planner::{Evaluation, SafeSampler, SafeSamplerConfig};
 use hcmpc_core::policy::{GaussianPolicy, PolicyStd};
 use hcmpc_core::rng::{ControlRng, SeedableRng};
 use hcmpc_core::safety::{BoundaryLayer, SweepConfig};
-
-/// Observation size (Reacher13).
-pub const OBS: usize = 13;
 
 /// Columns of the per-iteration metrics (`metrics/stage3.csv`, the experiments' per-trial
 /// CSV adds `wall_s`). `samples` counts stages 1-2 too (HCMPC); `avg_return` is what the

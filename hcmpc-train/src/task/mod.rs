@@ -10,7 +10,7 @@ pub mod sweep;
 
 pub use env::{ReachEnv, Safety, Step};
 pub use geometry::{ArmGeometry, Obstacle};
-pub use observation::{OBS_DIM, Observation, REACHER_OBS_DIM};
+pub use observation::{Observation, REACHER_OBS_DIM};
 pub use reward::{RewardParams, RewardTerms};
 pub use scenario::{Scenario, ScenarioKind, ScenarioParams};
 

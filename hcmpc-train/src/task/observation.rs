@@ -18,10 +18,8 @@ use crate::sim::ArmState;
 
 /// Length of Reacher-v5's observation.
 pub const REACHER_OBS_DIM: usize = 10;
-/// Length of the observation with the first obstacle.
-pub const OBS_DIM: usize = 13;
-
-pub type Observation = [f64; OBS_DIM];
+/// The observation with the first obstacle (`shapes::OBS` long: the policy's input).
+pub type Observation = [f64; crate::shapes::OBS];
 
 /// The observation of state `s` in a world with `goal` and `obstacles`.
 pub fn observe(geo: &ArmGeometry, s: &ArmState, goal: [f64; 2], obstacles: &[Obstacle]) -> Observation {
