@@ -26,13 +26,13 @@
 
 use crate::config::Config;
 use crate::pipeline::{self, Stages};
-use crate::report::{self, csv};
+use crate::plot::{self, Band, BandPanel};
+use crate::report::csv;
 use crate::run::{Ctx, RunDir, write_atomic};
 use crate::shapes::{self, AtShapes, OBS};
 use crate::stage3::train::{self, Method};
 use crate::{export, stage1, stage2};
 use anyhow::{Context, anyhow, bail};
-use plotters::prelude::*;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -363,141 +363,48 @@ pub fn summarize(out: &Path, name: &str, v: &Variant) -> anyhow::Result<Summary>
     Ok(Summary { trials: raw.len(), mean, std, raw })
 }
 
-const COLORS: [RGBColor; 9] = [
-    RGBColor(30, 90, 210),
-    RGBColor(200, 40, 40),
-    RGBColor(40, 150, 60),
-    RGBColor(235, 120, 20),
-    RGBColor(130, 60, 170),
-    RGBColor(20, 160, 170),
-    RGBColor(120, 120, 120),
-    RGBColor(180, 140, 20),
-    RGBColor(220, 80, 160),
-];
-
 /// Column index by name.
 fn col(name: &str) -> usize {
     trial_columns().iter().position(|c| *c == name).expect("known column")
 }
 
-/// A panel of mean curves with ±1 std bands: `y` column against `x` column (None: iteration).
-fn band_panel<DB: DrawingBackend>(
-    area: &DrawingArea<DB, plotters::coord::Shift>,
-    title: &str,
-    x: Option<&str>,
-    y: &str,
-    curves: &[(&Variant, &Summary)],
-) -> Result<(), String>
-where
-    DB::ErrorType: 'static,
-{
-    let yc = col(y);
-    let xc = x.map(col);
-    let xs = |s: &Summary| -> Vec<f64> {
-        (0..s.mean.len()).map(|i| xc.map_or((i + 1) as f64, |c| s.mean[i][c])).collect()
-    };
-    // The cumulative count starts at the run's first sample (HCMPC's at its first D_RAND
-    // sample, the baseline's at its first): the origin, then every iteration.
-    let origin = y == "violations_total" && x.is_some();
-    let with_origin = |v: Vec<(f64, f64)>| {
-        if origin { std::iter::once((0.0, 0.0)).chain(v).collect() } else { v }
-    };
-    let (mut x0, mut x1, mut y0, mut y1) =
-        (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-    for (_, s) in curves {
-        for (i, xv) in xs(s).iter().enumerate() {
-            let (m, d) = (s.mean[i][yc], s.std[i][yc]);
-            if xv.is_finite() && m.is_finite() {
-                x0 = x0.min(*xv);
-                x1 = x1.max(*xv);
-                y0 = y0.min(if y.contains("return") { m - d } else { (m - d).max(0.0) });
-                y1 = y1.max(m + d);
-            }
-        }
-    }
-    if !x0.is_finite() {
-        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
-    }
-    if x1 - x0 < 1e-12 {
-        x1 = x0 + 1.0;
-    }
-    if y1 - y0 < 1e-12 {
-        (y0, y1) = (y0 - 0.5, y1 + 0.5);
-    }
-    let pad = 0.05 * (y1 - y0);
-    let mut chart = ChartBuilder::on(area)
-        .caption(title, ("sans-serif", 18))
-        .margin(10)
-        .x_label_area_size(36)
-        .y_label_area_size(60)
-        .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
-        .map_err(|e| e.to_string())?;
-    chart
-        .configure_mesh()
-        .x_desc(x.map_or("iteration", |_| "environment samples (HCMPC: all stages)"))
-        .y_desc(y)
-        .label_style(("sans-serif", 12))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(|e| e.to_string())?;
-    for (k, (v, s)) in curves.iter().enumerate() {
-        let c = COLORS[k % COLORS.len()];
-        let xv = xs(s);
-        let up: Vec<(f64, f64)> =
-            with_origin(xv.iter().enumerate().map(|(i, x)| (*x, s.mean[i][yc] + s.std[i][yc])).collect());
-        let mut poly = up.clone();
-        // Counts and rates are never negative: the band stops at 0.
-        let floor = if y.contains("return") { f64::NEG_INFINITY } else { 0.0 };
-        let down: Vec<(f64, f64)> = with_origin(
-            xv.iter().enumerate().map(|(i, x)| (*x, (s.mean[i][yc] - s.std[i][yc]).max(floor))).collect(),
-        );
-        poly.extend(down.into_iter().rev());
-        chart
-            .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.18).filled())))
-            .map_err(|e| e.to_string())?;
-        let line: Vec<(f64, f64)> =
-            with_origin(xv.iter().enumerate().map(|(i, x)| (*x, s.mean[i][yc])).collect());
-        chart
-            .draw_series(LineSeries::new(line, c.stroke_width(2)))
-            .map_err(|e| e.to_string())?
-            .label(format!("{} (n={})", v.label, s.trials))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
-    }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(200, 200, 200))
-        .label_font(("sans-serif", 12))
-        .position(SeriesLabelPosition::LowerRight)
-        .draw()
-        .map_err(|e| e.to_string())?;
-    Ok(())
-}
-
+/// Draws the experiment's figure: one panel per (title, x column, y column) of mean curves
+/// with ±1 std bands, one curve per variant (x column `None`: the iteration).
 fn plot(
     path: &Path,
     panels: &[(&str, Option<&str>, &str)],
     curves: &[(&Variant, &Summary)],
 ) -> anyhow::Result<()> {
-    report::font()?;
-    let name = path.file_name().and_then(|n| n.to_str()).context("plot path")?;
-    let tmp = path.with_file_name(format!(".{name}.{}.tmp.png", std::process::id()));
-    let cols = 2usize;
-    let rows = panels.len().div_ceil(cols) as u32;
-    let res = (|| -> Result<(), String> {
-        let root = BitMapBackend::new(&tmp, (1400, 420 * rows)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
-        let areas = root.split_evenly((rows as usize, cols));
-        for (a, (t, x, y)) in areas.iter().zip(panels) {
-            band_panel(a, t, *x, y, curves)?;
-        }
-        root.present().map_err(|e| e.to_string())
-    })();
-    if let Err(e) = res {
-        let _ = std::fs::remove_file(&tmp);
-        bail!("cannot draw {}: {e}", path.display());
-    }
-    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))
+    let panels: Vec<BandPanel<'_>> = panels
+        .iter()
+        .map(|&(title, x, y)| {
+            let (xc, yc) = (x.map(col), col(y));
+            let bands = curves
+                .iter()
+                .enumerate()
+                .map(|(k, (v, s))| Band {
+                    label: format!("{} (n={})", v.label, s.trials),
+                    color: plot::CYCLE[k % plot::CYCLE.len()],
+                    points: (0..s.mean.len())
+                        .map(|i| (xc.map_or((i + 1) as f64, |c| s.mean[i][c]), s.mean[i][yc], s.std[i][yc]))
+                        .collect(),
+                })
+                .collect();
+            BandPanel {
+                title,
+                xlabel: x.map_or("iteration", |_| "environment samples (HCMPC: all stages)"),
+                ylabel: y,
+                bands,
+                // Returns may be negative; counts and rates are not.
+                floor: if y.contains("return") { None } else { Some(0.0) },
+                // The cumulative count starts at the run's first sample (HCMPC's at its first
+                // D_RAND sample, the baseline's at its first).
+                origin: y == "violations_total" && x.is_some(),
+            }
+        })
+        .collect();
+    let rows = panels.len().div_ceil(2) as u32;
+    plot::bands(path, (1400, 420 * rows), 2, &panels)
 }
 
 fn total(s: &Summary, c: &str) -> f64 {

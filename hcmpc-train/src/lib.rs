@@ -18,6 +18,7 @@ pub mod fit;
 pub mod mismatch;
 pub mod nn;
 pub mod pipeline;
+pub mod plot;
 pub mod render;
 pub mod report;
 pub mod rng;

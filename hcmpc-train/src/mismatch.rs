@@ -18,10 +18,9 @@
 use crate::config::{Config, PlantScale};
 use crate::evaluate::{self, Options, Summary, Which};
 use crate::pipeline::{self, Stages};
-use crate::report::{self, Series};
+use crate::plot::{self, BLUE, GREEN, Series};
 use crate::run::{Ctx, RunDir, write_atomic};
 use anyhow::{Context, anyhow, bail};
-use plotters::style::RGBColor;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -253,7 +252,7 @@ pub fn merge(out: &Path, cfg: &Config, wall: Option<f64>) -> anyhow::Result<Path
         None => std::fs::read_to_string(&wall_file).ok().and_then(|t| t.trim().parse().ok()),
     };
     // Per arm (x = its index in `arms()`), per controller.
-    let colors = [RGBColor(30, 90, 210), RGBColor(40, 150, 60)];
+    let colors = [BLUE, GREEN];
     let series = |f: &dyn Fn(&Agg) -> f64| -> Vec<Series> {
         ["hcmpc", "safe-mpc"]
             .iter()
@@ -275,7 +274,7 @@ pub fn merge(out: &Path, cfg: &Config, wall: Option<f64>) -> anyhow::Result<Path
             .collect()
     };
     let xlabel = "arm: 0 nominal, 1-2 mass x0.8/x1.2, 3-4 damping, 5-6 gear, 7-8 armature";
-    report::plot(
+    plot::lines(
         &d.join("plots").join(format!("{NAME}.png")),
         (1400, 900),
         2,

@@ -1,27 +1,15 @@
-//! What a run shows a person: CSV metrics, PNG plots and `report.md`, all regenerated from
-//! the checkpoints (so they are reproducible bit for bit, and a resumed run writes the same).
-//!
-//! Plots carry axis labels and legends in DejaVu Sans Mono (embedded from Debian's
-//! fonts-dejavu-core, Bitstream Vera licence, `assets/DejaVu-LICENSE.txt`).
+//! What a run shows a person: CSV metrics, PNG plots ([`crate::plot`]) and `report.md`, all
+//! regenerated from the checkpoints (so they are reproducible bit for bit, and a resumed run
+//! writes the same).
 
 use crate::config::Config;
+use crate::plot::{self, BLUE, GREEN, GREY, ORANGE, RED, Series};
 use crate::run::{RunDir, write_atomic};
 use crate::shapes::OBS;
 use crate::stage1::{self, ERROR_COLUMNS, ITER_COLUMNS};
 use crate::stage2::{self, Eval, ROUND_COLUMNS};
-use anyhow::{Context, anyhow};
-use plotters::prelude::*;
+use plotters::style::RGBColor;
 use std::fmt::Write as _;
-use std::path::Path;
-
-static FONT: &[u8] = include_bytes!("../assets/DejaVuSansMono.ttf");
-
-pub(crate) fn font() -> anyhow::Result<()> {
-    static ONCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    let ok =
-        *ONCE.get_or_init(|| plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok());
-    if ok { Ok(()) } else { Err(anyhow!("the embedded plot font is invalid")) }
-}
 
 /// A CSV table: header and rows of numbers in shortest round-trip form.
 pub fn csv(header: &[&str], rows: impl IntoIterator<Item = Vec<f64>>) -> String {
@@ -33,161 +21,6 @@ pub fn csv(header: &[&str], rows: impl IntoIterator<Item = Vec<f64>>) -> String 
         s.push('\n');
     }
     s
-}
-
-/// One curve.
-pub struct Series {
-    pub name: String,
-    pub color: RGBColor,
-    pub points: Vec<(f64, f64)>,
-    pub dashed: bool,
-    pub markers: bool,
-}
-
-impl Series {
-    pub fn line(name: &str, color: RGBColor, points: Vec<(f64, f64)>) -> Self {
-        Self { name: name.into(), color, points, dashed: false, markers: false }
-    }
-    fn dashed(mut self) -> Self {
-        self.dashed = true;
-        self
-    }
-    fn markers(mut self) -> Self {
-        self.markers = true;
-        self
-    }
-}
-
-const BLUE: RGBColor = RGBColor(30, 90, 210);
-const ORANGE: RGBColor = RGBColor(235, 120, 20);
-const GREEN: RGBColor = RGBColor(40, 150, 60);
-const GREY: RGBColor = RGBColor(130, 130, 130);
-const RED: RGBColor = RGBColor(200, 40, 40);
-
-fn bounds(series: &[Series]) -> ((f64, f64), (f64, f64)) {
-    let pts = series.iter().flat_map(|s| s.points.iter()).filter(|(x, y)| x.is_finite() && y.is_finite());
-    let (mut x0, mut x1, mut y0, mut y1) =
-        (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-    for &(x, y) in pts {
-        x0 = x0.min(x);
-        x1 = x1.max(x);
-        y0 = y0.min(y);
-        y1 = y1.max(y);
-    }
-    if !x0.is_finite() {
-        return ((0.0, 1.0), (0.0, 1.0));
-    }
-    let pad = |a: f64, b: f64| if b - a < 1e-12 { (a - 0.5, b + 0.5) } else { (a, b + 1e-9 * (b - a)) };
-    let (x0, x1) = pad(x0, x1);
-    let (y0, y1) = pad(y0, y1);
-    let m = 0.05 * (y1 - y0);
-    ((x0, x1), (y0 - m, y1 + m))
-}
-
-fn draw_chart<DB: DrawingBackend>(
-    area: &DrawingArea<DB, plotters::coord::Shift>,
-    title: &str,
-    xlabel: &str,
-    ylabel: &str,
-    series: &[Series],
-) -> Result<(), String>
-where
-    DB::ErrorType: 'static,
-{
-    let ((x0, x1), (y0, y1)) = bounds(series);
-    let mut chart = ChartBuilder::on(area)
-        .caption(title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| e.to_string())?;
-    chart
-        .configure_mesh()
-        .x_desc(xlabel)
-        .y_desc(ylabel)
-        .label_style(("sans-serif", 13))
-        .axis_desc_style(("sans-serif", 14))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(|e| e.to_string())?;
-    for s in series {
-        let pts: Vec<(f64, f64)> =
-            s.points.iter().copied().filter(|(x, y)| x.is_finite() && y.is_finite()).collect();
-        let style = s.color.stroke_width(2);
-        let anno = if s.dashed {
-            chart.draw_series(DashedLineSeries::new(pts.clone(), 6, 4, style)).map_err(|e| e.to_string())?
-        } else {
-            chart.draw_series(LineSeries::new(pts.clone(), style)).map_err(|e| e.to_string())?
-        };
-        let c = s.color;
-        anno.label(s.name.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
-        if s.markers {
-            chart
-                .draw_series(pts.iter().map(|&(x, y)| Circle::new((x, y), 3, s.color.filled())))
-                .map_err(|e| e.to_string())?;
-        }
-    }
-    // The legend goes where the curves are not: the emptier band of the plot (top, middle or
-    // bottom), on the side the curves leave free (left when they rise).
-    let ends: Vec<(f64, f64)> =
-        series.iter().filter_map(|s| Some((s.points.first()?.1, s.points.last()?.1))).collect();
-    let rising = ends.iter().map(|(a, b)| b - a).filter(|d| d.is_finite()).sum::<f64>() > 0.0;
-    let band = |lo: f64, hi: f64| {
-        series
-            .iter()
-            .flat_map(|s| s.points.iter())
-            .filter(|(_, y)| *y >= y0 + lo * (y1 - y0) && *y <= y0 + hi * (y1 - y0))
-            .count()
-    };
-    let (top, mid, bottom) = (band(0.6, 1.0), band(0.3, 0.7), band(0.0, 0.4));
-    let position = if top <= mid.min(bottom) {
-        if rising { SeriesLabelPosition::UpperLeft } else { SeriesLabelPosition::UpperRight }
-    } else if bottom <= mid {
-        if rising { SeriesLabelPosition::LowerRight } else { SeriesLabelPosition::LowerLeft }
-    } else if rising {
-        SeriesLabelPosition::MiddleLeft
-    } else {
-        SeriesLabelPosition::MiddleRight
-    };
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(200, 200, 200))
-        .label_font(("sans-serif", 13))
-        .position(position)
-        .draw()
-        .map_err(|e| e.to_string())?;
-    Ok(())
-}
-
-/// Draws panels (title, x label, y label, series) in a grid of `cols` columns into a PNG,
-/// atomically.
-pub fn plot(
-    path: &Path,
-    size: (u32, u32),
-    cols: usize,
-    panels: &[(String, &str, &str, Vec<Series>)],
-) -> anyhow::Result<()> {
-    font()?;
-    let name = path.file_name().and_then(|n| n.to_str()).context("plot path")?;
-    let tmp = path.with_file_name(format!(".{name}.{}.tmp.png", std::process::id()));
-    let res = (|| -> Result<(), String> {
-        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
-        let rows = panels.len().div_ceil(cols).max(1);
-        let areas = root.split_evenly((rows, cols));
-        for (area, (title, xl, yl, series)) in areas.iter().zip(panels) {
-            draw_chart(area, title, xl, yl, series)?;
-        }
-        root.present().map_err(|e| e.to_string())
-    })();
-    if let Err(e) = res {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(anyhow!("cannot draw {}: {e}", path.display()));
-    }
-    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))
 }
 
 fn pts(rows: &[Vec<f64>], x: usize, y: usize) -> Vec<(f64, f64)> {
@@ -242,7 +75,7 @@ pub fn write(
             vec![Series::line("train", BLUE, tr), Series::line("validation", ORANGE, va)],
         ));
     }
-    plot(&dir.path("plots/losses.png"), (1000, 420 * loss_panels.len() as u32), 1, &loss_panels)?;
+    plot::lines(&dir.path("plots/losses.png"), (1000, 420 * loss_panels.len() as u32), 1, &loss_panels)?;
 
     // Open-loop error per horizon step, every iteration (fingertip mm), on held-out random
     // trajectories and on each iteration's fresh MPC episodes.
@@ -270,7 +103,7 @@ pub fn write(
         panels.push((format!("Open-loop fingertip error, {on}"), "horizon step", "error [mm]", tip));
         panels.push((format!("Open-loop joint error, {on}"), "horizon step", "|q_hat - q| [rad]", joint));
     }
-    plot(&dir.path("plots/model_error.png"), (1000, 840), 2, &panels)?;
+    plot::lines(&dir.path("plots/model_error.png"), (1000, 840), 2, &panels)?;
 
     // Predicted vs true open-loop trajectories of the final model.
     let per = (h + 1) * 4;
@@ -290,7 +123,7 @@ pub fn write(
         ));
     }
     if !panels.is_empty() {
-        plot(&dir.path("plots/open_loop.png"), (1000, 800), 2, &panels)?;
+        plot::lines(&dir.path("plots/open_loop.png"), (1000, 800), 2, &panels)?;
     }
 
     // Returns.
@@ -306,7 +139,7 @@ pub fn write(
         ret.push(Series::line("evaluation: imitation", GREEN, flat(m[1])).dashed());
         ret.push(Series::line("evaluation: random", GREY, flat(m[2])).dashed());
     }
-    plot(
+    plot::lines(
         &dir.path("plots/returns.png"),
         (1000, 450),
         1,

@@ -7,18 +7,13 @@
 
 use super::train::{self, Method, State, Trainer};
 use crate::config::Config;
-use crate::report::{self, Series};
+use crate::plot::{self, BLUE, GREEN, ORANGE, RED, Series};
+use crate::report;
 use crate::run::{Ctx, RunDir, write_atomic};
 use crate::shapes::{OBS, OBSERVATION};
 use crate::{stage1, stage2};
 use anyhow::{anyhow, bail};
 use hcmpc_core::controller::Controller;
-use plotters::style::RGBColor;
-
-const BLUE: RGBColor = RGBColor(30, 90, 210);
-const RED: RGBColor = RGBColor(200, 40, 40);
-const ORANGE: RGBColor = RGBColor(235, 120, 20);
-const GREEN: RGBColor = RGBColor(40, 150, 60);
 
 /// The latest stage-3 checkpoint, if any.
 pub fn load_latest(dir: &RunDir) -> anyhow::Result<Option<State>> {
@@ -249,7 +244,7 @@ fn write_baseline_outputs(dir: &RunDir, name: &str, st: &State) -> anyhow::Resul
         report::csv(&train::COLUMNS, st.rows.clone()).as_bytes(),
     )?;
     let col = |y: usize| st.rows.iter().map(|r| (r[1], r[y])).collect::<Vec<_>>();
-    report::plot(
+    plot::lines(
         &dir.path(&format!("plots/{name}.png")),
         (1200, 400),
         2,
@@ -275,7 +270,7 @@ pub fn write_outputs(dir: &RunDir, cfg: &Config, st: &State) -> anyhow::Result<(
     write_atomic(&dir.path("metrics/stage3.csv"), report::csv(&train::COLUMNS, st.rows.clone()).as_bytes())?;
     let col = |y: usize| st.rows.iter().map(|r| (r[1], r[y])).collect::<Vec<_>>();
     let _ = cfg;
-    report::plot(
+    plot::lines(
         &dir.path("plots/stage3.png"),
         (1200, 800),
         2,
