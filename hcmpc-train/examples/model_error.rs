@@ -9,8 +9,8 @@
 
 use hcmpc_train::config::Config;
 use hcmpc_train::data::Traj;
-use hcmpc_train::run::{Ctx, RunDir};
-use hcmpc_train::{episodes, pipeline, stage1};
+use hcmpc_train::run::{self, Ctx, RunDir};
+use hcmpc_train::{episodes, stage1};
 
 fn held_out(cfg: &Config, shield: bool, n: usize) -> anyhow::Result<Vec<Traj>> {
     let mut c = cfg.clone();
@@ -50,12 +50,12 @@ fn main() -> anyhow::Result<()> {
         anyhow::bail!("usage: model_error RUN_A RUN_B [ROLLOUTS]");
     }
     let n: usize = args.get(2).map_or(Ok(200), |s| s.parse())?;
-    let cfg0 = pipeline::existing(&RunDir::new(&args[0]))?;
+    let cfg0 = run::existing(&RunDir::new(&args[0]))?;
     let h = cfg0.stage1.eval.horizon;
     let sets = [("unshielded", held_out(&cfg0, false, n)?), ("shielded", held_out(&cfg0, true, n)?)];
     for run in &args[..2] {
         let dir = RunDir::new(run);
-        let cfg = pipeline::existing(&dir)?;
+        let cfg = run::existing(&dir)?;
         if cfg.dynamics.hidden != [64, 64] {
             anyhow::bail!("{run}: the example reads the embedded profile's 2x64 dynamics");
         }

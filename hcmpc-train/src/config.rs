@@ -804,6 +804,33 @@ fn merge(base: &mut toml::Table, user: toml::Table, prefix: &str, origin: &str) 
     Ok(())
 }
 
+/// The first key whose value differs between two configurations (for "exists with a
+/// different configuration" errors).
+pub fn first_difference(a: &Config, b: &Config) -> Option<String> {
+    fn walk(a: &toml::Value, b: &toml::Value, path: &str) -> Option<String> {
+        match (a, b) {
+            (toml::Value::Table(x), toml::Value::Table(y)) => {
+                for (k, va) in x {
+                    let p = if path.is_empty() { k.clone() } else { format!("{path}.{k}") };
+                    match y.get(k) {
+                        Some(vb) => {
+                            if let Some(d) = walk(va, vb, &p) {
+                                return Some(d);
+                            }
+                        }
+                        None => return Some(p),
+                    }
+                }
+                None
+            }
+            _ if a == b => None,
+            _ => Some(format!("{path} ({a} vs {b})")),
+        }
+    }
+    let (x, y) = (toml::Value::try_from(a).ok()?, toml::Value::try_from(b).ok()?);
+    walk(&x, &y, "")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,14 +1,19 @@
 //! Export of the trained controller into the core: the weight blob
 //! (`hcmpc_core::blob::write`, `docs/blob-format.md`) and Rust source that defines the
 //! controller as a `static`, built at compile time by the core's `const` checked constructors,
-//! for firmware that keeps its weights in flash.
+//! for firmware that keeps its weights in flash; and the pipeline's export stage, which writes
+//! both into a run directory and verifies the blob ([`write_run`]).
 //!
 //! Floats in the source are Rust's shortest round-trip form (`{:e}`, then `_f32`): the
 //! compiler parses each back to the same bits (tested), so the embedded network is the
 //! trained one bit for bit.
 
 use crate::config::Config;
+use crate::run::{Ctx, RunDir, write_atomic};
+use crate::shapes::OBS;
+use anyhow::{anyhow, bail};
 use hcmpc_core::arm::ArmGeometry;
+use hcmpc_core::blob::BlobView;
 use hcmpc_core::controller::Controller;
 use hcmpc_core::dynamics::LearnedDynamics;
 use hcmpc_core::mlp::{Activation, Dense, Mlp};
@@ -229,6 +234,70 @@ pub fn rust_source<const O: usize, const H1: usize, const H2: usize, const P1: u
         normalizer_expr("POLICY_OBS", "        "),
     );
     s
+}
+
+// ---------------------------------------------------------------------------------------------
+// The export stage on a run directory.
+
+/// What the export wrote (for the report).
+#[derive(Clone, Debug)]
+pub struct ExportInfo {
+    pub blob_len: usize,
+    pub payload_crc: u32,
+    pub controller_type: String,
+}
+
+fn controller_type<const O: usize, const H1: usize, const H2: usize, const P1: usize, const P2: usize>()
+-> String {
+    format!("Controller<{O}, {H1}, {H2}, {P1}, {P2}>")
+}
+
+/// The export stage: stage 2's controller (f_θ*, π_φ*) as `export/controller.blob` and
+/// `export/controller.rs`, after checking that the blob loads through the firmware's path (the
+/// checked view) into the same controller.
+pub fn write_run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    ctx: &Ctx<'_>,
+    model: &LearnedDynamics<H1, H2>,
+    policy: &GaussianPolicy<OBS, P1, P2>,
+) -> anyhow::Result<(Box<Controller<OBS, H1, H2, P1, P2>>, ExportInfo)> {
+    let cfg = ctx.cfg;
+    let c = controller::<OBS, H1, H2, P1, P2>(cfg, model, policy)?;
+    let bytes = blob(&c)?;
+    let view =
+        BlobView::new_checked(&bytes).map_err(|e| anyhow!("exported blob refused by the core: {e:?}"))?;
+    let mut back = crate::nn::boxed_zeroed::<Controller<OBS, H1, H2, P1, P2>>();
+    *back = Controller::ZERO;
+    view.load_into(&mut back).map_err(|e| anyhow!("exported blob does not load: {e:?}"))?;
+    if *back != *c {
+        bail!("exported blob does not reproduce the controller");
+    }
+    let ty = controller_type::<OBS, H1, H2, P1, P2>();
+    let provenance = format!("profile {}, seed {}", cfg.profile.name(), cfg.seed);
+    write_atomic(&ctx.dir.path("export/controller.blob"), &bytes)?;
+    write_atomic(&ctx.dir.path("export/controller.rs"), rust_source(&c, &provenance).as_bytes())?;
+    ctx.say(&format!(
+        "export: {ty}, {} bytes -> {}/export/controller.blob, controller.rs",
+        bytes.len(),
+        ctx.dir.root.display()
+    ));
+    let info = ExportInfo { blob_len: bytes.len(), payload_crc: view.payload_crc(), controller_type: ty };
+    Ok((c, info))
+}
+
+/// What an earlier export stage left in `dir`, if its blob passes the checked view.
+pub fn existing_info<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    dir: &RunDir,
+) -> anyhow::Result<Option<ExportInfo>> {
+    let p = dir.path("export/controller.blob");
+    if !p.exists() {
+        return Ok(None);
+    }
+    let bytes = dir.read(&p)?;
+    Ok(BlobView::new_checked(&bytes).ok().map(|v| ExportInfo {
+        blob_len: bytes.len(),
+        payload_crc: v.payload_crc(),
+        controller_type: controller_type::<OBS, H1, H2, P1, P2>(),
+    }))
 }
 
 #[cfg(test)]

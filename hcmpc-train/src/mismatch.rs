@@ -97,9 +97,9 @@ pub fn run_trial(out: &Path, cfg: &Config, i: usize, threads: usize, episodes: u
     }
     let base = RunDir::new(out.join("base").join(format!("seed_{}", tcfg.seed)));
     if base.config().exists() {
-        tcfg.threads = pipeline::existing(&base)?.threads;
+        tcfg.threads = crate::run::existing(&base)?.threads;
     }
-    pipeline::open(&base, &tcfg)?;
+    crate::run::open(&base, &tcfg)?;
     let mut ctx = Ctx::new(&tcfg, &base);
     ctx.verbose = false;
     pipeline::run(&mut ctx, Stages::All).with_context(|| format!("trial {i}: stages 1-3"))?;

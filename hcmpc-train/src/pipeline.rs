@@ -1,18 +1,17 @@
-//! The stages in order, on one run directory: stage 1 (model), stage 2 (imitate), export,
-//! stage 3 (HCMPC, Alg. 2) and the report. The network sizes are the core's const generics, so the configuration's
-//! sizes pick one of the compiled instantiations ([`crate::shapes::DYNAMICS_SHAPES`] x
+//! The stages in order, on one run directory: stage 1 (model), stage 2 (imitate), export
+//! ([`crate::export::write_run`]), stage 3 (HCMPC, Alg. 2) and the report. The run directory
+//! itself is [`crate::run`]'s ([`crate::run::open`], [`crate::run::existing`]). The network
+//! sizes are the core's const generics, so the configuration's sizes pick one of the compiled
+//! instantiations ([`crate::shapes::DYNAMICS_SHAPES`] x
 //! [`crate::shapes::POLICY_SHAPES`], [`crate::shapes::dispatch`]).
 
 use crate::accounting::Line;
-use crate::config::Config;
 use crate::export;
-use crate::report::{self, ExportInfo};
+use crate::report;
 use crate::run::{Ctx, RunDir, write_atomic};
-use crate::shapes::{self, AtShapes, OBS};
+use crate::shapes::{self, AtShapes};
 use crate::{stage1, stage2, stage3};
-use anyhow::{anyhow, bail};
-use hcmpc_core::blob::BlobView;
-use hcmpc_core::controller::Controller;
+use anyhow::bail;
 
 /// Which stages a command runs; the others are loaded from the run directory.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -167,43 +166,15 @@ fn run_sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>
             (s, e)
         }
     };
-    let mut info = None;
-    let mut exported = None;
     let complete2 = s2.as_ref().is_some_and(|s| s.round == cfg.stage2.dagger_iterations) && eval.is_some();
-    if complete2 && matches!(which, Stages::All | Stages::Base | Stages::Export | Stages::Hcmpc) {
-        let policy = s2.as_ref().expect("complete").policy::<P1, P2>()?;
-        let c = export::controller::<OBS, H1, H2, P1, P2>(cfg, &model, &policy)?;
-        let bytes = export::blob(&c)?;
-        // The exported bytes must load through the firmware's path into the same controller.
-        let view =
-            BlobView::new_checked(&bytes).map_err(|e| anyhow!("exported blob refused by the core: {e:?}"))?;
-        let mut back = crate::nn::boxed_zeroed::<Controller<OBS, H1, H2, P1, P2>>();
-        *back = Controller::ZERO;
-        view.load_into(&mut back).map_err(|e| anyhow!("exported blob does not load: {e:?}"))?;
-        if *back != *c {
-            bail!("exported blob does not reproduce the controller");
-        }
-        let ty = format!("Controller<{OBS}, {H1}, {H2}, {P1}, {P2}>");
-        let provenance = format!("profile {}, seed {}", cfg.profile.name(), cfg.seed);
-        write_atomic(&ctx.dir.path("export/controller.blob"), &bytes)?;
-        write_atomic(&ctx.dir.path("export/controller.rs"), export::rust_source(&c, &provenance).as_bytes())?;
-        ctx.say(&format!(
-            "export: {ty}, {} bytes -> {dir}/export/controller.blob, controller.rs",
-            bytes.len()
-        ));
-        info =
-            Some(ExportInfo { blob_len: bytes.len(), payload_crc: view.payload_crc(), controller_type: ty });
-        exported = Some(c);
-    } else if ctx.dir.path("export/controller.blob").exists() {
-        let bytes = ctx.dir.read(&ctx.dir.path("export/controller.blob"))?;
-        if let Ok(v) = BlobView::new_checked(&bytes) {
-            info = Some(ExportInfo {
-                blob_len: bytes.len(),
-                payload_crc: v.payload_crc(),
-                controller_type: format!("Controller<{OBS}, {H1}, {H2}, {P1}, {P2}>"),
-            });
-        }
-    }
+    let (info, exported) =
+        if complete2 && matches!(which, Stages::All | Stages::Base | Stages::Export | Stages::Hcmpc) {
+            let policy = s2.as_ref().expect("complete").policy::<P1, P2>()?;
+            let (c, info) = export::write_run(ctx, &model, &policy)?;
+            (Some(info), Some(c))
+        } else {
+            (export::existing_info::<H1, H2, P1, P2>(ctx.dir)?, None)
+        };
     let s3 = match (&exported, &s2) {
         (Some(c), Some(s2)) if matches!(which, Stages::All | Stages::Hcmpc) => {
             Some(stage3::run::run::<H1, H2, P1, P2>(ctx, &s1, s2, eval.as_ref(), c)?)
@@ -220,64 +191,4 @@ fn run_sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>
     }
     ctx.say(&format!("report: {dir}/report.md"));
     Ok(())
-}
-
-/// The first key whose value differs between two configurations (for "exists with a
-/// different configuration" errors).
-pub fn first_difference(a: &Config, b: &Config) -> Option<String> {
-    fn walk(a: &toml::Value, b: &toml::Value, path: &str) -> Option<String> {
-        match (a, b) {
-            (toml::Value::Table(x), toml::Value::Table(y)) => {
-                for (k, va) in x {
-                    let p = if path.is_empty() { k.clone() } else { format!("{path}.{k}") };
-                    match y.get(k) {
-                        Some(vb) => {
-                            if let Some(d) = walk(va, vb, &p) {
-                                return Some(d);
-                            }
-                        }
-                        None => return Some(p),
-                    }
-                }
-                None
-            }
-            _ if a == b => None,
-            _ => Some(format!("{path} ({a} vs {b})")),
-        }
-    }
-    let (x, y) = (toml::Value::try_from(a).ok()?, toml::Value::try_from(b).ok()?);
-    walk(&x, &y, "")
-}
-
-/// Opens (creating if needed) the run directory for `cfg`: a new directory gets
-/// `config.toml`; an existing one must hold the same configuration.
-pub fn open(dir: &RunDir, cfg: &Config) -> anyhow::Result<()> {
-    let p = dir.config();
-    if p.exists() {
-        let stored = Config::load(&p, None)?;
-        if let Some(d) = first_difference(&stored, cfg) {
-            bail!(
-                "{} holds a run with a different configuration (first difference: {d}); choose another --name or remove it",
-                dir.root.display()
-            );
-        }
-        dir.create()?;
-        return Ok(());
-    }
-    dir.create()?;
-    write_atomic(&p, cfg.to_toml().as_bytes())
-}
-
-/// The configuration of an existing run directory.
-pub fn existing(dir: &RunDir) -> anyhow::Result<Config> {
-    let p = dir.config();
-    if !dir.root.is_dir() {
-        bail!("{}: no such run directory", dir.root.display());
-    }
-    if !p.exists() {
-        bail!("{}: not a run directory (no config.toml)", dir.root.display());
-    }
-    let c = Config::load(&p, None)?;
-    dir.create()?;
-    Ok(c)
 }

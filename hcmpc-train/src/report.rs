@@ -3,6 +3,7 @@
 //! writes the same).
 
 use crate::config::Config;
+use crate::export::ExportInfo;
 use crate::plot::{self, BLUE, GREEN, GREY, ORANGE, RED, Series};
 use crate::run::{RunDir, write_atomic};
 use crate::shapes::OBS;
@@ -180,14 +181,6 @@ pub fn write(
     }
     write_atomic(&dir.path("report.md"), markdown(cfg, s1, s2, eval, export, safety).as_bytes())?;
     Ok(())
-}
-
-/// What the export wrote.
-#[derive(Clone, Debug)]
-pub struct ExportInfo {
-    pub blob_len: usize,
-    pub payload_crc: u32,
-    pub controller_type: String,
 }
 
 fn markdown(

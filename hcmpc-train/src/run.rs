@@ -20,6 +20,7 @@
 //! | `report.md` | the summary with the plots |
 //! | `timing.csv` | wall time of each step (appended) |
 
+use crate::config::{Config, first_difference};
 use anyhow::{Context, anyhow, bail};
 use std::path::{Path, PathBuf};
 
@@ -191,4 +192,37 @@ impl<'a> Ctx<'a> {
         b.set_prefix(what.to_string());
         b
     }
+}
+
+/// Opens (creating if needed) the run directory for `cfg`: a new directory gets
+/// `config.toml`; an existing one must hold the same configuration.
+pub fn open(dir: &RunDir, cfg: &Config) -> anyhow::Result<()> {
+    let p = dir.config();
+    if p.exists() {
+        let stored = Config::load(&p, None)?;
+        if let Some(d) = first_difference(&stored, cfg) {
+            bail!(
+                "{} holds a run with a different configuration (first difference: {d}); choose another --name or remove it",
+                dir.root.display()
+            );
+        }
+        dir.create()?;
+        return Ok(());
+    }
+    dir.create()?;
+    write_atomic(&p, cfg.to_toml().as_bytes())
+}
+
+/// The configuration of an existing run directory.
+pub fn existing(dir: &RunDir) -> anyhow::Result<Config> {
+    let p = dir.config();
+    if !dir.root.is_dir() {
+        bail!("{}: no such run directory", dir.root.display());
+    }
+    if !p.exists() {
+        bail!("{}: not a run directory (no config.toml)", dir.root.display());
+    }
+    let c = Config::load(&p, None)?;
+    dir.create()?;
+    Ok(c)
 }

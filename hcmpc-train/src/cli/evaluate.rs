@@ -4,7 +4,6 @@
 use super::parse;
 use hcmpc_train::config::{PlantScale, Scenario};
 use hcmpc_train::evaluate::{self, Options, Which};
-use hcmpc_train::pipeline;
 use hcmpc_train::run::RunDir;
 use std::path::PathBuf;
 
@@ -65,7 +64,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         Some(s) => Some(parse::numbers::<2>(s, "--std (s1,s2)")?),
     };
     let dir = RunDir::new(&a.run);
-    let cfg = pipeline::existing(&dir)?;
+    let cfg = hcmpc_train::run::existing(&dir)?;
     let opts = Options {
         controllers: a.controller,
         plant,

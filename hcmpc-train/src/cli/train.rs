@@ -92,7 +92,7 @@ fn run_job(a: Args, job: Job) -> anyhow::Result<std::process::ExitCode> {
     let (dir, cfg) = match &a.run {
         Some(d) => {
             let dir = RunDir::new(d);
-            let cfg = pipeline::existing(&dir)?;
+            let cfg = hcmpc_train::run::existing(&dir)?;
             (dir, cfg)
         }
         None => {
@@ -109,7 +109,7 @@ fn run_job(a: Args, job: Job) -> anyhow::Result<std::process::ExitCode> {
                     dir.root.display()
                 );
             }
-            pipeline::open(&dir, &cfg)?;
+            hcmpc_train::run::open(&dir, &cfg)?;
             (dir, cfg)
         }
     };

@@ -6,7 +6,7 @@ use super::variants::{Lengths, NAMES, Variant, variant_config, variants};
 use crate::config::Config;
 use crate::pipeline::{self, Stages};
 use crate::report::csv;
-use crate::run::{Ctx, RunDir, write_atomic};
+use crate::run::{self, Ctx, RunDir, write_atomic};
 use crate::shapes::{self, AtShapes, OBS};
 use crate::stage3::train;
 use crate::{export, stage1, stage2};
@@ -60,9 +60,9 @@ pub fn run_trial(
     let base = RunDir::new(out.join("base").join(format!("seed_{}", tcfg.seed)));
     let mut bcfg = tcfg.clone();
     if base.config().exists() {
-        bcfg.threads = pipeline::existing(&base)?.threads;
+        bcfg.threads = run::existing(&base)?.threads;
     }
-    pipeline::open(&base, &bcfg)?;
+    run::open(&base, &bcfg)?;
     let mut ctx = Ctx::new(&bcfg, &base);
     ctx.verbose = false;
     let t0 = std::time::Instant::now();
