@@ -29,6 +29,7 @@ use hcmpc_core::policy::{ActionBounds, ObservationKind};
 use hcmpc_core::rng::{ControlRng, Rng, SeedableRng};
 use hcmpc_core::zeroable::boxed;
 use hcmpc_firmware_scenario as scenario;
+use hcmpc_tests::NoProbe;
 
 const BLOB_LEN: usize = blob::encoded_len::<13, 64, 64, 32, 32>();
 
@@ -82,14 +83,6 @@ fn random_controller(seed: u64) -> Box<EmbeddedController> {
     c.dt = 0.02;
     c.check().unwrap();
     c
-}
-
-struct NoProbe;
-
-impl scenario::Probe for NoProbe {
-    fn around<R, F: FnOnce() -> R>(&mut self, _step: usize, f: F) -> R {
-        f()
-    }
 }
 
 fn run(path: &str) -> Result<(), String> {

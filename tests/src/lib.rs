@@ -3,7 +3,8 @@
 //!
 //! The tests live in `tests/tests/`; this library holds what they share: a world (arm,
 //! obstacles, ground-truth sweep), policies (random and adversarial), and a closed loop that
-//! applies whatever the controller returns to the simulated arm and counts what the arm did.
+//! applies whatever the controller returns to the simulated arm and counts what the arm did;
+//! and the host's probe of the firmware's closed loops.
 
 /// A checked-in export of a fixed controller (`tests/export_source.rs` checks that the
 /// exporter still writes it and that its `static` is the controller bit for bit).
@@ -97,6 +98,16 @@ pub fn swept_clearance(arm: &Arm, obstacles: &[task::Obstacle], s: &ArmState, ac
     let geo = task::ArmGeometry::default();
     let a = [action[0] as f64, action[1] as f64];
     sweep::step_clearance(arm, &geo, obstacles, from_core(s), a, 1e-5).0
+}
+
+/// The host's probe of the firmware's loops (`hcmpc-firmware-scenario`): the firmware times
+/// each control step and measures its stack; the host only runs it.
+pub struct NoProbe;
+
+impl hcmpc_firmware_scenario::Probe for NoProbe {
+    fn around<R, F: FnOnce() -> R>(&mut self, _step: usize, f: F) -> R {
+        f()
+    }
 }
 
 /// Reacher's geometry in the core.

@@ -12,7 +12,7 @@ use hcmpc_core::controller::EmbeddedController;
 use hcmpc_core::planner::{Evaluation, Rollouts};
 use hcmpc_firmware_controller::{BLOB, CONTROLLER};
 use hcmpc_firmware_scenario as scenario;
-use hcmpc_tests::boxed;
+use hcmpc_tests::{NoProbe, boxed};
 use hcmpc_train::config::{Config, Profile};
 use hcmpc_train::export;
 
@@ -90,14 +90,6 @@ fn committed_source_is_what_the_exporter_writes_for_the_blob() {
     let (first, rest) = source.split_once('\n').unwrap();
     assert!(first.starts_with("// Committed by examples/firmware/regenerate.sh"), "{first}");
     assert!(rest == generated, "the exporter's output changed: run `bash examples/firmware/regenerate.sh`");
-}
-
-struct NoProbe;
-
-impl scenario::Probe for NoProbe {
-    fn around<R, F: FnOnce() -> R>(&mut self, _step: usize, f: F) -> R {
-        f()
-    }
 }
 
 #[test]
