@@ -12,6 +12,7 @@
 //! candidates = 2000
 //! ```
 
+use crate::shapes::{DYNAMICS_SHAPES, POLICY_SHAPES};
 use anyhow::{Context, anyhow, bail};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -20,10 +21,6 @@ use std::path::Path;
 pub const MAX_CANDIDATES: usize = 4096;
 /// Largest MPC / open-loop horizon H.
 pub const MAX_HORIZON: usize = 50;
-/// Dynamics hidden sizes the trainer is compiled for (const generics of the core).
-pub const DYNAMICS_SHAPES: [[usize; 2]; 3] = [[16, 16], [64, 64], [500, 500]];
-/// Policy hidden sizes the trainer is compiled for.
-pub const POLICY_SHAPES: [[usize; 2]; 3] = [[16, 16], [32, 32], [64, 64]];
 
 /// A named set of defaults.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -830,6 +827,33 @@ fn merge(base: &mut toml::Table, user: toml::Table, prefix: &str, origin: &str) 
         }
     }
     Ok(())
+}
+
+/// The first key whose value differs between two configurations (for "exists with a
+/// different configuration" errors).
+pub fn first_difference(a: &Config, b: &Config) -> Option<String> {
+    fn walk(a: &toml::Value, b: &toml::Value, path: &str) -> Option<String> {
+        match (a, b) {
+            (toml::Value::Table(x), toml::Value::Table(y)) => {
+                for (k, va) in x {
+                    let p = if path.is_empty() { k.clone() } else { format!("{path}.{k}") };
+                    match y.get(k) {
+                        Some(vb) => {
+                            if let Some(d) = walk(va, vb, &p) {
+                                return Some(d);
+                            }
+                        }
+                        None => return Some(p),
+                    }
+                }
+                None
+            }
+            _ if a == b => None,
+            _ => Some(format!("{path} ({a} vs {b})")),
+        }
+    }
+    let (x, y) = (toml::Value::try_from(a).ok()?, toml::Value::try_from(b).ok()?);
+    walk(&x, &y, "")
 }
 
 #[cfg(test)]

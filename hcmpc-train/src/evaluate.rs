@@ -33,6 +33,7 @@ use crate::episodes::{Workspace, derive, par_map};
 use crate::nn::boxed_zeroed;
 use crate::render::{self, Mark, Picture};
 use crate::run::{Ctx, RunDir, write_atomic};
+use crate::shapes::OBS;
 use crate::sim::ArmState as SimState;
 use crate::task::{ReachEnv, Safety, Scenario as World, TaskConfig, sweep};
 use crate::{export, stage1, stage2, stage3};
@@ -335,7 +336,7 @@ pub fn deployed_settings(cfg: &Config, layer: Vec<f64>) -> Settings {
 /// told the nominal arm's `plant` bounds and `geometry`; `rng` draws its samples.
 #[allow(clippy::too_many_arguments)]
 fn deployed_episode<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
-    c: &hcmpc_core::controller::Controller<13, H1, H2, P1, P2>,
+    c: &hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>,
     set: &Settings,
     plant: hcmpc_core::plant::PlantBounds,
     geometry: hcmpc_core::arm::ArmGeometry,
@@ -356,7 +357,7 @@ fn deployed_episode<const H1: usize, const H2: usize, const P1: usize, const P2:
 /// layer's first step), `stream` naming the samples' random stream: one row per episode.
 pub fn deployed_rows<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     cfg: &Config,
-    c: &hcmpc_core::controller::Controller<13, H1, H2, P1, P2>,
+    c: &hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>,
     set: &Settings,
     seeds: &[u64],
     stream: &str,
@@ -483,8 +484,8 @@ pub fn run(dir: &RunDir, cfg: &Config, opts: &Options) -> anyhow::Result<Vec<Sum
 
 /// A controller to evaluate, ready to build one deployed copy per episode.
 enum Agent<'a, const H1: usize, const H2: usize, const P1: usize, const P2: usize> {
-    Alone(&'a hcmpc_core::controller::Controller<13, H1, H2, P1, P2>),
-    Deployed(&'a hcmpc_core::controller::Controller<13, H1, H2, P1, P2>, Settings),
+    Alone(&'a hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>),
+    Deployed(&'a hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>, Settings),
     SafeMpc(&'a hcmpc_core::dynamics::LearnedDynamics<H1, H2>, Settings, f32),
 }
 
@@ -548,7 +549,7 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     let geometry = controller_geometry(&task);
     let model = s1.model::<H1, H2>()?;
     let imitation = match &s2 {
-        Some(s2) => Some(export::controller::<13, H1, H2, P1, P2>(cfg, &model, &*s2.policy::<P1, P2>()?)?),
+        Some(s2) => Some(export::controller::<OBS, H1, H2, P1, P2>(cfg, &model, &*s2.policy::<P1, P2>()?)?),
         None => None,
     };
     let final_ctl = match (&s3, &imitation) {

@@ -7,17 +7,13 @@
 
 use super::train::{self, Method, State, Trainer};
 use crate::config::{Config, Select};
-use crate::report::{self, Series};
+use crate::plot::{self, BLUE, GREEN, ORANGE, RED, Series};
+use crate::report;
 use crate::run::{Ctx, RunDir, write_atomic};
+use crate::shapes::{OBS, OBSERVATION};
 use crate::{stage1, stage2};
 use anyhow::{anyhow, bail};
 use hcmpc_core::controller::Controller;
-use plotters::style::RGBColor;
-
-const BLUE: RGBColor = RGBColor(30, 90, 210);
-const RED: RGBColor = RGBColor(200, 40, 40);
-const ORANGE: RGBColor = RGBColor(235, 120, 20);
-const GREEN: RGBColor = RGBColor(40, 150, 60);
 
 /// The latest stage-3 checkpoint, if any.
 pub fn load_latest(dir: &RunDir) -> anyhow::Result<Option<State>> {
@@ -70,10 +66,10 @@ fn iterate<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
 
 /// `template` with `st`'s μ_φ, checked, as the core's blob.
 pub fn export_policy<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
-    template: &Controller<13, H1, H2, P1, P2>,
+    template: &Controller<OBS, H1, H2, P1, P2>,
     st: &State,
-) -> anyhow::Result<(Box<Controller<13, H1, H2, P1, P2>>, Vec<u8>)> {
-    let mut out = crate::nn::boxed_zeroed::<Controller<13, H1, H2, P1, P2>>();
+) -> anyhow::Result<(Box<Controller<OBS, H1, H2, P1, P2>>, Vec<u8>)> {
+    let mut out = crate::nn::boxed_zeroed::<Controller<OBS, H1, H2, P1, P2>>();
     (*out).clone_from(template);
     st.net.write_mlp(&mut out.policy.mean).map_err(|e| anyhow!("the learned policy: {e}"))?;
     out.check().map_err(|e| anyhow!("the learned controller is not valid: {e:?}"))?;
@@ -88,10 +84,10 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     s1: &stage1::State,
     s2: &stage2::State,
     eval: Option<&stage2::Eval>,
-    c: &Controller<13, H1, H2, P1, P2>,
+    c: &Controller<OBS, H1, H2, P1, P2>,
 ) -> anyhow::Result<State> {
     let cfg = ctx.cfg;
-    let mut ctl = crate::nn::boxed_zeroed::<Controller<13, H1, H2, P1, P2>>();
+    let mut ctl = crate::nn::boxed_zeroed::<Controller<OBS, H1, H2, P1, P2>>();
     (*ctl).clone_from(c);
     let mut tr = train::for_run::<H1, H2, P1, P2>(cfg, Method::Hcmpc, ctl, s1)?;
     let layer = tr.layer().schedule().to_vec();
@@ -124,7 +120,7 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
         cfg.stage3.iterations,
         |ctx, st, r| {
             ctx.say(&format!(
-                "stage 3 iter {:>3}: return {:>8.3}, violations {}, boundary {}, success {:.2}, samples {}",
+                "stage 3 iter {:>3}: return {:>8.3}, violations {}, boundary {}, no failure {:.2}, samples {}",
                 st.iter, r[3], r[5], r[6], r[7], st.samples
             ));
             write_outputs(ctx.dir, cfg, st)
@@ -168,11 +164,11 @@ pub const SELECTION_COLUMNS: [&str; 10] = [
 /// `template` (f_θ*, π_φ*) with the policy of stage-3 iteration `iter` (0: π_φ* itself).
 pub fn controller_at<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     dir: &RunDir,
-    template: &Controller<13, H1, H2, P1, P2>,
+    template: &Controller<OBS, H1, H2, P1, P2>,
     iter: usize,
-) -> anyhow::Result<Box<Controller<13, H1, H2, P1, P2>>> {
+) -> anyhow::Result<Box<Controller<OBS, H1, H2, P1, P2>>> {
     if iter == 0 {
-        let mut out = crate::nn::boxed_zeroed::<Controller<13, H1, H2, P1, P2>>();
+        let mut out = crate::nn::boxed_zeroed::<Controller<OBS, H1, H2, P1, P2>>();
         (*out).clone_from(template);
         return Ok(out);
     }
@@ -204,7 +200,7 @@ pub fn selected_iter(dir: &RunDir, cfg: &Config, last: &State) -> anyhow::Result
 /// fewest violations). Writes `metrics/stage3_deployed.csv` and the choice.
 fn select<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     ctx: &Ctx<'_>,
-    template: &Controller<13, H1, H2, P1, P2>,
+    template: &Controller<OBS, H1, H2, P1, P2>,
     layer: &[f64],
     last: &State,
 ) -> anyhow::Result<usize> {
@@ -345,7 +341,7 @@ pub fn baseline<const P1: usize, const P2: usize>(
 }
 
 /// The baseline's dynamics slot is never used: the smallest compiled size holds it.
-type BaselineController<const P1: usize, const P2: usize> = Controller<13, 16, 16, P1, P2>;
+type BaselineController<const P1: usize, const P2: usize> = Controller<OBS, 16, 16, P1, P2>;
 
 /// The baseline's controller: the policy layout of the configuration (weights come from
 /// TRPO), the task's arm, no model.
@@ -353,7 +349,7 @@ fn baseline_controller<const P1: usize, const P2: usize>(cfg: &Config) -> Box<Ba
     let task = crate::episodes::task_config(cfg);
     let mut c = crate::nn::boxed_zeroed::<BaselineController<P1, P2>>();
     *c = BaselineController::ZERO;
-    c.policy.obs = hcmpc_core::policy::ObservationKind::Reacher13;
+    c.policy.obs = OBSERVATION;
     c.policy.mean.hidden = cfg.policy.activation.core();
     c.policy.mean.output = cfg.policy.output_activation.core();
     c.policy_std = cfg.policy.std.map(|s| s as f32);
@@ -368,7 +364,7 @@ fn write_baseline_outputs(dir: &RunDir, name: &str, st: &State) -> anyhow::Resul
         report::csv(&train::COLUMNS, st.rows.clone()).as_bytes(),
     )?;
     let col = |y: usize| st.rows.iter().map(|r| (r[1], r[y])).collect::<Vec<_>>();
-    report::plot(
+    plot::lines(
         &dir.path(&format!("plots/{name}.png")),
         (1200, 400),
         2,
@@ -394,7 +390,7 @@ pub fn write_outputs(dir: &RunDir, cfg: &Config, st: &State) -> anyhow::Result<(
     write_atomic(&dir.path("metrics/stage3.csv"), report::csv(&train::COLUMNS, st.rows.clone()).as_bytes())?;
     let col = |y: usize| st.rows.iter().map(|r| (r[1], r[y])).collect::<Vec<_>>();
     let _ = cfg;
-    report::plot(
+    plot::lines(
         &dir.path("plots/stage3.png"),
         (1200, 800),
         2,
@@ -418,10 +414,10 @@ pub fn write_outputs(dir: &RunDir, cfg: &Config, st: &State) -> anyhow::Result<(
                 vec![Series::line("boundary", ORANGE, col(6))],
             ),
             (
-                "Stage 3: success rate".to_string(),
+                "Stage 3: episodes without a failure (the thesis' success rate)".to_string(),
                 "environment samples (all stages)",
                 "episodes without failure",
-                vec![Series::line("success", GREEN, col(7))],
+                vec![Series::line("no failure", GREEN, col(7))],
             ),
         ],
     )
@@ -465,10 +461,36 @@ pub fn markdown(cfg: &Config, st: &State) -> String {
     m
 }
 
+/// The selection's table (`metrics/stage3_deployed.csv`) as markdown.
+fn selection_markdown(cfg: &Config, csv: &str) -> String {
+    let mut m = format!(
+        "\n### The final controller\n\nThe deployed mode (the firmware's `Supervisor::step`, deployment Σ {:?}) of π_φ* \
+         (iteration 0), every {}th iterate and the last, on {} held-out episodes; the best mean return among those \
+         without a violation is exported (`stage3.select = \"best\"`). Goal: final fingertip distance < 2 cm, no contact.\n\n\
+         | iteration | return | goal reached | final distance [mm] | actual viol. | boundary viol. | backup steps | |\n\
+         |---:|---:|---:|---:|---:|---:|---:|---|\n",
+        cfg.policy.deploy_std, cfg.stage3.select_every, cfg.stage3.select_episodes
+    );
+    for line in csv.lines().skip(1) {
+        let f: Vec<f64> = line.split(',').filter_map(|v| v.parse().ok()).collect();
+        if let [it, ret, sd, goal, dist, viol, bnd, backup, _brake, sel] = f[..] {
+            m.push_str(&format!(
+                "| {it} | {ret:.3} ± {sd:.3} | {goal:.2} | {dist:.1} | {viol} | {bnd} | {backup} | {} |\n",
+                if sel > 0.5 { "**exported**" } else { "" }
+            ));
+        }
+    }
+    m
+}
+
 /// Appends the stage-3 section to `report.md`.
 pub fn append_report(dir: &RunDir, cfg: &Config, st: &State) -> anyhow::Result<()> {
     let p = dir.path("report.md");
     let mut text = String::from_utf8(dir.read(&p)?).map_err(|_| anyhow!("report.md is not UTF-8"))?;
     text.push_str(&markdown(cfg, st));
+    let sel = dir.path("metrics/stage3_deployed.csv");
+    if cfg.stage3.select == Select::Best && sel.exists() {
+        text.push_str(&selection_markdown(cfg, &String::from_utf8_lossy(&dir.read(&sel)?)));
+    }
     write_atomic(&p, text.as_bytes())
 }
