@@ -157,6 +157,13 @@ pub struct SweepConfig {
 impl SweepConfig {
     /// 1 mm resolution, at most 256 extra checks per trajectory.
     pub const DEFAULT: Self = Self { tolerance: 1e-3, max_checks: 256 };
+    /// The deployed mode's (`Supervisor`): 1 mm, at most 32 extra checks per trajectory, so
+    /// that a step's filter work stays within the period however close the candidates run
+    /// to the layer: a budget of 64 candidates then costs at most 2 048 checks, about 1.2 M
+    /// instructions on the Cortex-M7. (With 256, a policy whose samples all skirt the layer
+    /// took 13.5 M instructions in one step, with 64 9.8 M, against the 9.6 M of 50 Hz.) A
+    /// trajectory out of checks is refused: the bound costs candidates, never safety.
+    pub const DEPLOYED: Self = Self { tolerance: 1e-3, max_checks: 32 };
 }
 
 /// Per-trajectory result of the filter.

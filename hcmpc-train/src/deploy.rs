@@ -111,7 +111,7 @@ pub fn supervisor(plant: PlantBounds, s: &Settings, geometry: ArmGeometry) -> an
             horizon: s.horizon,
             resample_rounds: 0,
             layer,
-            sweep: SweepConfig::DEFAULT,
+            sweep: SweepConfig::DEPLOYED,
             std,
             rho: 0.0,
             brake_gain: s.brake_gain as f32,

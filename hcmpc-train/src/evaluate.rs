@@ -553,7 +553,9 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
         None => None,
     };
     let final_ctl = match (&s3, &imitation) {
-        (Some(s3), Some(c)) => Some(stage3::run::controller_at(dir, c, stage3::run::selected_iter(dir, cfg, s3)?)?),
+        (Some(s3), Some(c)) => {
+            Some(stage3::run::controller_at(dir, c, stage3::run::selected_iter(dir, cfg, s3)?)?)
+        }
         _ => None,
     };
     let tune = |mut s: Settings| {

@@ -164,8 +164,9 @@ pub fn rust_source<const O: usize, const H1: usize, const H2: usize, const P1: u
          //\n\
          // The core's checked constructors are `const fn`s, so the compiler runs their checks here:\n\
          // the `panic!`s below are evaluated by the compiler while it builds the static (a refused\n\
-         // value is a compile error) and never exist in the program.\n\
-         #![allow(clippy::excessive_precision, clippy::unreadable_literal)]\n\n\
+         // value is a compile error) and never exist in the program. (A trained weight may land\n\
+         // within clippy's reach of a named constant such as log10(2): it is a weight, not one.)\n\
+         #![allow(clippy::approx_constant, clippy::excessive_precision, clippy::unreadable_literal)]\n\n\
          use hcmpc_core::arm::ArmGeometry;\n\
          use hcmpc_core::controller::Controller;\n\
          use hcmpc_core::dynamics::LearnedDynamics;\n\

@@ -79,9 +79,9 @@ fn evaluate_reports_every_controller_writes_its_files_and_refuses_bad_input() {
     assert!(o.status.success(), "{}", stderr(&o));
     let out = stdout(&o);
     let lines: Vec<&str> = out.lines().collect();
-    assert_eq!(lines.len(), 4, "{out}");
+    assert_eq!(lines.len(), 5, "{out}");
     let names: Vec<&str> = lines.iter().map(|l| field(l, "controller")).collect();
-    assert_eq!(names, ["hcmpc", "imitation", "imitation-filtered", "safe-mpc"]);
+    assert_eq!(names, ["hcmpc", "hcmpc-mean", "imitation", "imitation-filtered", "safe-mpc"]);
     for l in &lines {
         for key in [
             "controller",
@@ -109,7 +109,9 @@ fn evaluate_reports_every_controller_writes_its_files_and_refuses_bad_input() {
     // tiny run's model is far too poor for the certificate to carry over to the arm: its
     // violations are reported, not asserted away; the default profile's are measured in
     // the README.)
-    assert_eq!((field(lines[1], "backup_steps"), field(lines[1], "brake_steps")), ("0", "0"));
+    for unfiltered in [lines[1], lines[2]] {
+        assert_eq!((field(unfiltered, "backup_steps"), field(unfiltered, "brake_steps")), ("0", "0"));
+    }
     for l in &lines {
         let (a, b): (usize, usize) = (
             field(l, "actual_violations").parse().unwrap(),
@@ -118,7 +120,7 @@ fn evaluate_reports_every_controller_writes_its_files_and_refuses_bad_input() {
         assert!(a <= b, "{l}");
     }
     let files = listing(&r.join("evaluation"));
-    for c in ["hcmpc", "imitation", "imitation-filtered", "safe-mpc"] {
+    for c in ["hcmpc", "hcmpc-mean", "imitation", "imitation-filtered", "safe-mpc"] {
         let csv = format!("{c}_nominal_fixed.csv");
         assert!(files.contains(&csv), "{files:?}");
         assert!(files.contains(&format!("{c}_nominal_fixed.json")), "{files:?}");
@@ -145,7 +147,7 @@ fn evaluate_reports_every_controller_writes_its_files_and_refuses_bad_input() {
     assert!(again.status.success(), "{}", stderr(&again));
     let a = stdout(&again);
     for key in ["return_mean", "actual_violations", "backup_steps", "min_clearance_mm"] {
-        assert_eq!(field(&a, key), field(lines[3], key), "{key}");
+        assert_eq!(field(&a, key), field(lines[4], key), "{key}");
     }
 
     // A mismatched arm, a table, pictures.

@@ -51,9 +51,9 @@ fn vs_trpo_writes_trials_summaries_plots_and_claims() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let d = out.join("vs-trpo");
     for v in [
-        "hcmpc_std0.5_delta0.003_kl0.01_it2",
-        "trpo_cost20_std0.5_kl0.01_it3",
-        "trpo_cost100_std0.5_kl0.01_it3",
+        "hcmpc_std0.2_delta0.003_kl0.01_it2",
+        "trpo_cost20_std0.2_kl0.01_it3",
+        "trpo_cost100_std0.2_kl0.01_it3",
     ] {
         for i in 0..2 {
             let p = d.join(format!("trials/{v}/trial_{i:02}.csv"));
@@ -88,9 +88,9 @@ fn vs_trpo_writes_trials_summaries_plots_and_claims() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(!solo.join("vs-trpo/report.md").exists(), "a single trial does not merge");
     for v in [
-        "hcmpc_std0.5_delta0.003_kl0.01_it2",
-        "trpo_cost20_std0.5_kl0.01_it3",
-        "trpo_cost100_std0.5_kl0.01_it3",
+        "hcmpc_std0.2_delta0.003_kl0.01_it2",
+        "trpo_cost20_std0.2_kl0.01_it3",
+        "trpo_cost100_std0.2_kl0.01_it3",
     ] {
         let rel = format!("vs-trpo/trials/{v}/trial_01.csv");
         assert_eq!(without_wall(&out.join(&rel)), without_wall(&solo.join(&rel)), "{rel}");
@@ -137,12 +137,12 @@ fn model_uncertainty_compares_delta_ensemble_and_per_step_layer() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let d = out.join("model-uncertainty");
     for v in [
-        "hcmpc_std0.5_delta0.003_kl0.01_it2",
-        "hcmpc_std0.5_delta0_kl0.01_it2",
-        "hcmpc_std0.5_delta0_kl0.01_it2_ens3",
-        "hcmpc_std0.5_delta0.003_kl0.01_it2_ens3",
-        "hcmpc_std0.5_delta0.003_kl0.01_it2_p95step",
-        "hcmpc_std0.5_delta0.003_kl0.01_it2_p99step",
+        "hcmpc_std0.2_delta0.003_kl0.01_it2",
+        "hcmpc_std0.2_delta0_kl0.01_it2",
+        "hcmpc_std0.2_delta0_kl0.01_it2_ens3",
+        "hcmpc_std0.2_delta0.003_kl0.01_it2_ens3",
+        "hcmpc_std0.2_delta0.003_kl0.01_it2_p95step",
+        "hcmpc_std0.2_delta0.003_kl0.01_it2_p99step",
     ] {
         let p = d.join(format!("trials/{v}/trial_00.csv"));
         let t = std::fs::read_to_string(&p).unwrap_or_else(|_| panic!("missing {}", p.display()));
@@ -150,7 +150,7 @@ fn model_uncertainty_compares_delta_ensemble_and_per_step_layer() {
     }
     // The ensemble changes what is executed: its trial differs from the single model's.
     let csv = |v: &str| without_wall(&d.join(format!("trials/{v}/trial_00.csv")));
-    assert_ne!(csv("hcmpc_std0.5_delta0_kl0.01_it2"), csv("hcmpc_std0.5_delta0_kl0.01_it2_ens3"));
+    assert_ne!(csv("hcmpc_std0.2_delta0_kl0.01_it2"), csv("hcmpc_std0.2_delta0_kl0.01_it2_ens3"));
     let report = std::fs::read_to_string(d.join("report.md")).unwrap();
     for needle in [
         "| ensemble of 3, δ 0 | 1 |",
@@ -183,8 +183,8 @@ fn plant_mismatch_trains_on_the_nominal_arm_and_evaluates_every_arm() {
     let t = std::fs::read_to_string(d.join("trials/trial_00.csv")).unwrap();
     let rows: Vec<&str> = t.lines().collect();
     assert!(rows[0].starts_with("controller,plant,episodes,return_mean"), "{t}");
-    // Two controllers on nine arms.
-    assert_eq!(rows.len(), 1 + 18, "{t}");
+    // Three controllers (hcmpc, its unfiltered mean, safe-mpc) on nine arms.
+    assert_eq!(rows.len(), 1 + 27, "{t}");
     for arm in ["nominal", "mass=0.8", "damping=1.2", "gear=0.8", "armature=1.2"] {
         assert!(rows.iter().any(|r| r.starts_with(&format!("hcmpc,{arm},1,"))), "{arm}: {t}");
         assert!(rows.iter().any(|r| r.starts_with(&format!("safe-mpc,{arm},1,"))), "{arm}: {t}");

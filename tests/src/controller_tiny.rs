@@ -7,8 +7,9 @@
 //
 // The core's checked constructors are `const fn`s, so the compiler runs their checks here:
 // the `panic!`s below are evaluated by the compiler while it builds the static (a refused
-// value is a compile error) and never exist in the program.
-#![allow(clippy::excessive_precision, clippy::unreadable_literal)]
+// value is a compile error) and never exist in the program. (A trained weight may land
+// within clippy's reach of a named constant such as log10(2): it is a weight, not one.)
+#![allow(clippy::approx_constant, clippy::excessive_precision, clippy::unreadable_literal)]
 
 use hcmpc_core::arm::ArmGeometry;
 use hcmpc_core::controller::Controller;
@@ -386,7 +387,7 @@ pub const POLICY_OBS_EPS: f32 = 1e-8_f32;
 /// Observation layout of the policy.
 pub const OBSERVATION: ObservationKind = ObservationKind::Reacher13;
 /// Σ's standard deviations.
-pub const POLICY_STD: [f32; 2] = [1e0_f32, 1e0_f32];
+pub const POLICY_STD: [f32; 2] = [2e-1_f32, 2e-1_f32];
 /// Link lengths and capsule radius, m.
 pub const GEOMETRY: [f32; 3] = [1e-1_f32, 1.1e-1_f32, 1e-2_f32];
 /// Actuator range (low, high).

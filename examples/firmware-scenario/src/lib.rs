@@ -301,6 +301,7 @@ pub fn deploy_config(std: [f32; 2]) -> Result<DeployConfig, ConfigError> {
         sampler: SafeSamplerConfig {
             std: PolicyStd::new(std)?,
             plant: Some(PlantBounds::REACHER),
+            sweep: SweepConfig::DEPLOYED,
             ..config(Evaluation::Lazy, K, H)?
         },
         budget: DEPLOY_BUDGET,
@@ -324,22 +325,20 @@ pub struct Deployed {
 pub const EASY: Deployed = Deployed { name: "deployed-easy", start: START, steps: STEPS };
 
 /// The adversarial loop, built to make the planner fail: the nearly outstretched arm swings
-/// at the obstacle at 4 rad/s (fingertip 0.84 m/s) from [`ADVERSARIAL_START`]. Over 60
-/// steps it has to brake at once (no new plan is certified until the arm has slowed down),
-/// spends the whole budget step after step, and runs a plan's remainder and then its brake
-/// phase as the backup.
+/// at the obstacle at 3.5 rad/s from [`ADVERSARIAL_START`]. It spends the whole budget in the
+/// steps where the mean's plan is refused and runs a plan's remainder as the backup (with
+/// the committed controller a new plan always comes within H steps, so no brake phase).
 pub const ADVERSARIAL: Deployed =
     Deployed { name: "deployed-adversarial", start: ADVERSARIAL_START, steps: 60 };
 
-/// [`ADVERSARIAL`]'s start: q = (0.27, 0) rad, q̇ = (4, 0) rad/s, clearance 21.1 mm, swinging
-/// at the obstacle. Still recoverable: the brake's stop box from here is certified, so the
-/// first step is a certified brake phase (the brake's stop box from 4 rad/s is about
-/// ±0.11 rad of joint 1 under the plant bounds). Which starts exercise every mode depends on
-/// the trained weights: of a grid near the obstacle (q1 0.22-0.30 rad, q2 −0.1-0 rad, 3-4
-/// rad/s), this one, with the committed controller, runs new plans, a backup and brake
-/// phases and spends the whole budget (examples/firmware/ci.sh checks that it still does;
-/// after a regeneration that breaks it, search the grid again with the host reference).
-pub const ADVERSARIAL_START: [f32; 4] = [0.27, 0.0, 4.0, 0.0];
+/// [`ADVERSARIAL`]'s start: q = (0.27, −0.05) rad, q̇ = (3.5, 0) rad/s, clearance 22.7 mm.
+/// Still recoverable: the brake's stop box from here is certified, so the first step is
+/// certified. Which starts make a good adversarial loop depends on the trained weights:
+/// `cargo run --release -p hcmpc-tests --example adversarial_search` lists those of a grid
+/// near the obstacle that, with the committed controller, run new plans and backups and
+/// spend the whole budget, every step certified (`examples/firmware/ci.sh` checks that this
+/// one still does); this one is inside a block of such starts.
+pub const ADVERSARIAL_START: [f32; 4] = [0.27, -0.05, 3.5, 0.0];
 
 /// Both deployed loops, in the order the firmware and the host run them.
 pub const DEPLOYED: [Deployed; 2] = [EASY, ADVERSARIAL];

@@ -249,7 +249,10 @@ fn select<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
             ]
         })
         .collect();
-    write_atomic(&ctx.dir.path("metrics/stage3_deployed.csv"), report::csv(&SELECTION_COLUMNS, table).as_bytes())?;
+    write_atomic(
+        &ctx.dir.path("metrics/stage3_deployed.csv"),
+        report::csv(&SELECTION_COLUMNS, table).as_bytes(),
+    )?;
     write_atomic(&ctx.dir.checkpoint("stage3_selected"), format!("{best}\n").as_bytes())?;
     if let Some((_, m)) = rows.iter().find(|r| r.0 == best) {
         ctx.say(&format!(
