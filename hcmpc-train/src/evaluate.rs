@@ -373,6 +373,33 @@ pub fn deployed_rows<const H1: usize, const H2: usize, const P1: usize, const P2
     played.into_iter().collect()
 }
 
+/// `c`'s policy mean acting alone, unfiltered, on the episodes `seeds` of `cfg`'s task (δ of
+/// `stage3.delta`): one row per episode.
+pub fn mean_rows<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    cfg: &Config,
+    c: &hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>,
+    seeds: &[u64],
+) -> anyhow::Result<Vec<Row>> {
+    let task = crate::episodes::task_config(cfg);
+    let played = par_map(seeds.len(), cfg.threads, |e| -> anyhow::Result<Row> {
+        Ok(mean_episode(c, &task, seeds[e], e)?.row)
+    });
+    played.into_iter().collect()
+}
+
+/// One episode of `c`'s policy mean alone.
+fn mean_episode<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    c: &hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>,
+    task: &TaskConfig,
+    env_seed: u64,
+    episode: usize,
+) -> anyhow::Result<Played> {
+    play(task, env_seed, episode, |s, t| {
+        let action = c.policy.mean_action(&c.geometry, s, t);
+        Ok(Decision { action, mark: Mark::Plan, certified: true, degraded: false })
+    })
+}
+
 /// An episode as played, for the row and the picture.
 struct Played {
     row: Row,
@@ -627,10 +654,7 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
             let mut rng =
                 ControlRng::seed_from_u64(derive(cfg.seed, &format!("evaluate-{name}"), e as u64, 0));
             match agent {
-                Agent::Alone(c) => play(&etask, env_seed, e, |s, t| {
-                    let action = c.policy.mean_action(&c.geometry, s, t);
-                    Ok(Decision { action, mark: Mark::Plan, certified: true, degraded: false })
-                }),
+                Agent::Alone(c) => mean_episode(*c, &etask, env_seed, e),
                 Agent::Deployed(c, set) => {
                     deployed_episode(*c, set, plant_bounds, geometry, &etask, env_seed, e, &mut rng)
                         .with_context(|| format!("--controller {name}"))

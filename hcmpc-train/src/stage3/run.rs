@@ -148,7 +148,7 @@ pub fn hcmpc_provenance(cfg: &Config) -> String {
 
 /// Columns of `metrics/stage3_deployed.csv`: the selection's candidates in the deployed mode
 /// on the held-out selection episodes (iteration 0 is π_φ*).
-pub const SELECTION_COLUMNS: [&str; 10] = [
+pub const SELECTION_COLUMNS: [&str; 11] = [
     "iter",
     "return_mean",
     "return_std",
@@ -158,6 +158,7 @@ pub const SELECTION_COLUMNS: [&str; 10] = [
     "boundary_violations",
     "backup_steps",
     "brake_steps",
+    "mean_alone_contact_episodes",
     "selected",
 ];
 
@@ -220,21 +221,26 @@ fn select<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
         let c = controller_at(ctx.dir, template, i)?;
         let r = crate::evaluate::deployed_rows(cfg, &*c, &set, &seeds, "select")?;
         let sum = crate::evaluate::Summary::of("hcmpc", &cfg.plant, cfg.task.scenario, "select", &r);
-        rows.push((i, sum));
+        // Whether the policy has learned the constraint or leaves the avoiding to the filter.
+        let alone = crate::evaluate::mean_rows(cfg, &*c, &seeds)?;
+        let contacts = alone.iter().filter(|r| r.violations > 0).count();
+        rows.push((i, sum, contacts));
     }
-    // Fewest violations first, then the best return; ties: the earlier iterate.
+    // Fewest deployed violations first, then the fewest episodes in which the mean alone
+    // touches the obstacle (a policy that needs the filter less is the safer one to ship: the
+    // filter's certificate rests on the model), then the best return; ties: the earlier.
     let best = rows
         .iter()
         .min_by(|a, b| {
-            (a.1.actual_violations, -a.1.return_mean)
-                .partial_cmp(&(b.1.actual_violations, -b.1.return_mean))
+            (a.1.actual_violations, a.2, -a.1.return_mean)
+                .partial_cmp(&(b.1.actual_violations, b.2, -b.1.return_mean))
                 .unwrap_or(std::cmp::Ordering::Equal)
         })
         .map(|r| r.0)
         .unwrap_or(last.iter);
     let table: Vec<Vec<f64>> = rows
         .iter()
-        .map(|(i, m)| {
+        .map(|(i, m, contacts)| {
             vec![
                 *i as f64,
                 m.return_mean,
@@ -245,6 +251,7 @@ fn select<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
                 m.boundary_violations as f64,
                 m.backup_steps as f64,
                 m.brake_steps as f64,
+                *contacts as f64,
                 (*i == best) as u8 as f64,
             ]
         })
@@ -254,7 +261,7 @@ fn select<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
         report::csv(&SELECTION_COLUMNS, table).as_bytes(),
     )?;
     write_atomic(&ctx.dir.checkpoint("stage3_selected"), format!("{best}\n").as_bytes())?;
-    if let Some((_, m)) = rows.iter().find(|r| r.0 == best) {
+    if let Some((_, m, _)) = rows.iter().find(|r| r.0 == best) {
         ctx.say(&format!(
             "stage 3: final controller = iteration {best} (deployed, {} held-out episodes: return {:.3}, goal {:.2}, violations {})",
             s3.select_episodes, m.return_mean, m.success_rate, m.actual_violations
@@ -469,16 +476,16 @@ fn selection_markdown(cfg: &Config, csv: &str) -> String {
     let mut m = format!(
         "\n### The final controller\n\nThe deployed mode (the firmware's `Supervisor::step`, deployment Σ {:?}) of π_φ* \
          (iteration 0), every {}th iterate and the last, on {} held-out episodes; the best mean return among those \
-         without a violation is exported (`stage3.select = \"best\"`). Goal: final fingertip distance < 2 cm, no contact.\n\n\
-         | iteration | return | goal reached | final distance [mm] | actual viol. | boundary viol. | backup steps | |\n\
-         |---:|---:|---:|---:|---:|---:|---:|---|\n",
+         without a violation is exported, fewer episodes in which the mean alone touches the obstacle first (`stage3.select = \"best\"`). Goal: final fingertip distance < 2 cm, no contact.\n\n\
+         | iteration | return | goal reached | final distance [mm] | actual viol. | boundary viol. | backup steps | episodes the mean alone touches the obstacle | |\n\
+         |---:|---:|---:|---:|---:|---:|---:|---:|---|\n",
         cfg.policy.deploy_std, cfg.stage3.select_every, cfg.stage3.select_episodes
     );
     for line in csv.lines().skip(1) {
         let f: Vec<f64> = line.split(',').filter_map(|v| v.parse().ok()).collect();
-        if let [it, ret, sd, goal, dist, viol, bnd, backup, _brake, sel] = f[..] {
+        if let [it, ret, sd, goal, dist, viol, bnd, backup, _brake, alone, sel] = f[..] {
             m.push_str(&format!(
-                "| {it} | {ret:.3} ± {sd:.3} | {goal:.2} | {dist:.1} | {viol} | {bnd} | {backup} | {} |\n",
+                "| {it} | {ret:.3} ± {sd:.3} | {goal:.2} | {dist:.1} | {viol} | {bnd} | {backup} | {alone} | {} |\n",
                 if sel > 0.5 { "**exported**" } else { "" }
             ));
         }
