@@ -12,6 +12,7 @@ use crate::data::Traj;
 use crate::deploy::Settings;
 use crate::nn::boxed_zeroed;
 use crate::render::Mark;
+use crate::shapes::OBS;
 use crate::task::{ReachEnv, ScenarioKind, TaskConfig};
 use anyhow::anyhow;
 use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
@@ -69,8 +70,8 @@ pub fn nominal_task(cfg: &Config) -> TaskConfig {
 }
 
 /// Observation (the core's Reacher13 layout, unnormalized) of a state.
-pub fn observe(g: &ArmGeometry, s: &ArmState, goal: [f32; 2], obstacles: &[Obstacle]) -> [f32; 13] {
-    let mut o = [0.0f32; 13];
+pub fn observe(g: &ArmGeometry, s: &ArmState, goal: [f32; 2], obstacles: &[Obstacle]) -> [f32; OBS] {
+    let mut o = [0.0f32; OBS];
     ObservationKind::Reacher13.observe(g, s, goal, obstacles, &mut o);
     o
 }
@@ -81,7 +82,7 @@ pub struct Episode {
     /// The applied actions (whatever mode chose them) and the states they led to.
     pub traj: Traj,
     /// Observation of every state but the last (D* inputs).
-    pub obs: Vec<[f32; 13]>,
+    pub obs: Vec<[f32; OBS]>,
     /// Per step, the mode that chose the action.
     pub marks: Vec<Mark>,
     /// Sum of the task's rewards.
@@ -325,7 +326,7 @@ impl Mpc {
 
 /// An episode of the policy mean μ_φ acting alone (the core's `mean_action`; no filter).
 pub fn policy_episode<const P1: usize, const P2: usize>(
-    policy: &GaussianPolicy<13, P1, P2>,
+    policy: &GaussianPolicy<OBS, P1, P2>,
     task: &TaskConfig,
     env_seed: u64,
 ) -> anyhow::Result<Episode> {
@@ -337,7 +338,7 @@ pub fn policy_episode<const P1: usize, const P2: usize>(
 /// the mean first, the certified backup, the brake): the policy filtered, the fallback
 /// physical.
 pub fn deployed_episode<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
-    controller: &Controller<13, H1, H2, P1, P2>,
+    controller: &Controller<OBS, H1, H2, P1, P2>,
     plant: PlantBounds,
     settings: &Settings,
     task: &TaskConfig,

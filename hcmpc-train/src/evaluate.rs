@@ -491,22 +491,16 @@ pub fn run(dir: &RunDir, cfg: &Config, opts: &Options) -> anyhow::Result<Vec<Sum
     {
         bail!("--label {l:?}: letters, digits, '.', '_' and '-' only");
     }
-    macro_rules! policy {
-        ($h1:literal, $h2:literal) => {
-            match cfg.policy.hidden {
-                [16, 16] => sized::<$h1, $h2, 16, 16>(dir, cfg, opts),
-                [32, 32] => sized::<$h1, $h2, 32, 32>(dir, cfg, opts),
-                [64, 64] => sized::<$h1, $h2, 64, 64>(dir, cfg, opts),
-                p => bail!("key `policy.hidden` = {p:?} is not a compiled size"),
-            }
-        };
+    struct Job<'a>(&'a RunDir, &'a Config, &'a Options);
+    impl crate::shapes::AtShapes for Job<'_> {
+        type Output = Vec<Summary>;
+        fn at<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+            self,
+        ) -> anyhow::Result<Vec<Summary>> {
+            sized::<H1, H2, P1, P2>(self.0, self.1, self.2)
+        }
     }
-    match cfg.dynamics.hidden {
-        [16, 16] => policy!(16, 16),
-        [64, 64] => policy!(64, 64),
-        [500, 500] => policy!(500, 500),
-        d => bail!("key `dynamics.hidden` = {d:?} is not a compiled size"),
-    }
+    crate::shapes::dispatch(cfg.dynamics.hidden, cfg.policy.hidden, Job(dir, cfg, opts))
 }
 
 /// A controller to evaluate, ready to build one deployed copy per episode.
