@@ -97,7 +97,7 @@ impl Tally {
         e.f64(self.min_clearance);
     }
 
-    pub fn decode(d: &mut Dec<'_>) -> Result<Self, String> {
+    pub fn decode(d: &mut Dec<'_>) -> Result<Self, crate::data::DecodeError> {
         Ok(Self {
             episodes: d.u64()?,
             steps: d.u64()?,

@@ -172,6 +172,74 @@ impl Enc {
     }
 }
 
+/// Why a run file (checkpoint or dataset) was refused: each variant names what is wrong.
+#[derive(Clone, Debug, PartialEq)]
+pub enum DecodeError {
+    /// Shorter than a header.
+    Header,
+    /// The CRC does not match (truncated or damaged).
+    Crc,
+    /// Another kind of file (its magic).
+    Magic(&'static [u8; 8]),
+    /// A field runs past the end.
+    Truncated,
+    /// A length that does not fit this machine.
+    Length,
+    /// A flag byte other than 0 or 1.
+    Flag(u8),
+    /// `what` has `got` values, `want` expected.
+    Count { what: &'static str, got: usize, want: usize },
+    /// `what` has `got` values, not a multiple of `of`.
+    Chunks { what: &'static str, got: usize, of: usize },
+    /// Normalizer statistics the core refuses.
+    Normalizer,
+    /// A trajectory whose states are not one more than its actions.
+    Trajectory,
+    /// Expert pairs whose columns differ in length.
+    Pairs,
+    /// Bytes after the last field.
+    Trailing,
+    /// `rows` metric rows for `iters` iterations (or rounds).
+    Rows { rows: usize, iters: usize },
+    /// A table of another width: which one.
+    Width(&'static str),
+    /// A network with this many layer sizes.
+    NetDepth(usize),
+    /// Network layer sizes out of range.
+    NetSizes(Vec<usize>),
+    /// An activation code the core does not know.
+    Activation(usize),
+    /// A model id out of range.
+    ModelId,
+}
+
+impl std::fmt::Display for DecodeError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Header => write!(f, "truncated (shorter than a header)"),
+            Self::Crc => write!(f, "corrupt (CRC mismatch: truncated or damaged)"),
+            Self::Magic(m) => write!(f, "not a {} file (wrong magic)", String::from_utf8_lossy(&m[..])),
+            Self::Truncated => write!(f, "truncated"),
+            Self::Length => write!(f, "length out of range"),
+            Self::Flag(b) => write!(f, "bad flag byte {b}"),
+            Self::Count { what, got, want } => write!(f, "{what}: {got} values, expected {want}"),
+            Self::Chunks { what, got, of } => write!(f, "{what}: {got} values, not a multiple of {of}"),
+            Self::Normalizer => write!(f, "invalid normalizer statistics"),
+            Self::Trajectory => write!(f, "trajectory with mismatched states and actions"),
+            Self::Pairs => write!(f, "pairs with mismatched lengths"),
+            Self::Trailing => write!(f, "trailing bytes"),
+            Self::Rows { rows, iters } => write!(f, "{rows} metric rows for {iters} iterations"),
+            Self::Width(what) => write!(f, "{what} of the wrong width"),
+            Self::NetDepth(n) => write!(f, "network with {n} sizes"),
+            Self::NetSizes(s) => write!(f, "network sizes {s:?} out of range"),
+            Self::Activation(c) => write!(f, "bad activation code {c}"),
+            Self::ModelId => write!(f, "bad model id"),
+        }
+    }
+}
+
+impl std::error::Error for DecodeError {}
+
 /// Reads what [`Enc`] wrote; every error says what is wrong.
 pub struct Dec<'a> {
     rest: &'a [u8],
@@ -179,83 +247,83 @@ pub struct Dec<'a> {
 
 impl<'a> Dec<'a> {
     /// Checks length, CRC and magic.
-    pub fn new(bytes: &'a [u8], magic: &[u8; 8]) -> Result<Self, String> {
+    pub fn new(bytes: &'a [u8], magic: &'static [u8; 8]) -> Result<Self, DecodeError> {
         if bytes.len() < 12 {
-            return Err("truncated (shorter than a header)".into());
+            return Err(DecodeError::Header);
         }
         let (body, crc) = bytes.split_at(bytes.len() - 4);
         let want = u32::from_le_bytes(crc.try_into().expect("4 bytes"));
         if hcmpc_core::blob::crc32(body) != want {
-            return Err("corrupt (CRC mismatch: truncated or damaged)".into());
+            return Err(DecodeError::Crc);
         }
         if &body[..8] != magic {
-            return Err(format!("not a {} file (wrong magic)", String::from_utf8_lossy(magic)));
+            return Err(DecodeError::Magic(magic));
         }
         Ok(Self { rest: &body[8..] })
     }
-    fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8], DecodeError> {
         if self.rest.len() < n {
-            return Err("truncated".into());
+            return Err(DecodeError::Truncated);
         }
         let (a, b) = self.rest.split_at(n);
         self.rest = b;
         Ok(a)
     }
-    pub fn u64(&mut self) -> Result<u64, String> {
+    pub fn u64(&mut self) -> Result<u64, DecodeError> {
         Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8")))
     }
-    pub fn usize(&mut self) -> Result<usize, String> {
-        usize::try_from(self.u64()?).map_err(|_| "length out of range".to_string())
+    pub fn usize(&mut self) -> Result<usize, DecodeError> {
+        usize::try_from(self.u64()?).map_err(|_| DecodeError::Length)
     }
-    pub fn bool(&mut self) -> Result<bool, String> {
+    pub fn bool(&mut self) -> Result<bool, DecodeError> {
         match self.take(1)?[0] {
             0 => Ok(false),
             1 => Ok(true),
-            b => Err(format!("bad flag byte {b}")),
+            b => Err(DecodeError::Flag(b)),
         }
     }
-    pub fn f32(&mut self) -> Result<f32, String> {
+    pub fn f32(&mut self) -> Result<f32, DecodeError> {
         Ok(f32::from_le_bytes(self.take(4)?.try_into().expect("4")))
     }
-    pub fn f64(&mut self) -> Result<f64, String> {
+    pub fn f64(&mut self) -> Result<f64, DecodeError> {
         Ok(f64::from_le_bytes(self.take(8)?.try_into().expect("8")))
     }
-    fn len(&mut self, elem: usize) -> Result<usize, String> {
+    fn len(&mut self, elem: usize) -> Result<usize, DecodeError> {
         let n = self.usize()?;
         if n.checked_mul(elem).is_none_or(|b| b > self.rest.len()) {
-            return Err("truncated (length past the end)".into());
+            return Err(DecodeError::Truncated);
         }
         Ok(n)
     }
-    pub fn f32s(&mut self) -> Result<Vec<f32>, String> {
+    pub fn f32s(&mut self) -> Result<Vec<f32>, DecodeError> {
         let n = self.len(4)?;
         (0..n).map(|_| self.f32()).collect()
     }
-    pub fn f64s(&mut self) -> Result<Vec<f64>, String> {
+    pub fn f64s(&mut self) -> Result<Vec<f64>, DecodeError> {
         let n = self.len(8)?;
         (0..n).map(|_| self.f64()).collect()
     }
-    pub fn f32s_exact(&mut self, n: usize, what: &str) -> Result<Vec<f32>, String> {
+    pub fn f32s_exact(&mut self, n: usize, what: &'static str) -> Result<Vec<f32>, DecodeError> {
         let v = self.f32s()?;
         if v.len() != n {
-            return Err(format!("{what}: {} values, expected {n}", v.len()));
+            return Err(DecodeError::Count { what, got: v.len(), want: n });
         }
         Ok(v)
     }
-    fn chunks<const N: usize>(v: Vec<f32>, what: &str) -> Result<Vec<[f32; N]>, String> {
+    fn chunks<const N: usize>(v: Vec<f32>, what: &'static str) -> Result<Vec<[f32; N]>, DecodeError> {
         if !v.len().is_multiple_of(N) {
-            return Err(format!("{what}: {} values, not a multiple of {N}", v.len()));
+            return Err(DecodeError::Chunks { what, got: v.len(), of: N });
         }
         Ok(v.as_chunks::<N>().0.to_vec())
     }
-    pub fn normalizer<const N: usize>(&mut self) -> Result<Normalizer<N>, String> {
+    pub fn normalizer<const N: usize>(&mut self) -> Result<Normalizer<N>, DecodeError> {
         let m = self.f32s_exact(N, "normalizer mean")?;
         let s = self.f32s_exact(N, "normalizer std")?;
         let e = self.f32()?;
         Normalizer::new(m.try_into().expect("N"), s.try_into().expect("N"), e)
-            .map_err(|_| "invalid normalizer statistics".to_string())
+            .map_err(|_| DecodeError::Normalizer)
     }
-    pub fn trajs(&mut self) -> Result<Vec<Traj>, String> {
+    pub fn trajs(&mut self) -> Result<Vec<Traj>, DecodeError> {
         let n = self.len(1)?;
         let mut out = Vec::with_capacity(n);
         for _ in 0..n {
@@ -263,25 +331,25 @@ impl<'a> Dec<'a> {
             let states = Self::chunks::<4>(self.f32s()?, "states")?;
             let actions = Self::chunks::<2>(self.f32s()?, "actions")?;
             if states.len() != actions.len() + 1 {
-                return Err("trajectory with mismatched states and actions".into());
+                return Err(DecodeError::Trajectory);
             }
             out.push(Traj { states, actions, val });
         }
         Ok(out)
     }
-    pub fn pairs(&mut self) -> Result<Pairs, String> {
+    pub fn pairs(&mut self) -> Result<Pairs, DecodeError> {
         let obs = Self::chunks::<OBS>(self.f32s()?, "observations")?;
         let actions = Self::chunks::<2>(self.f32s()?, "actions")?;
         let n = self.len(1)?;
         let val = (0..n).map(|_| self.bool()).collect::<Result<Vec<_>, _>>()?;
         if obs.len() != actions.len() || obs.len() != val.len() {
-            return Err("pairs with mismatched lengths".into());
+            return Err(DecodeError::Pairs);
         }
         Ok(Pairs { obs, actions, val })
     }
     /// Everything consumed.
-    pub fn end(self) -> Result<(), String> {
-        if self.rest.is_empty() { Ok(()) } else { Err("trailing bytes".into()) }
+    pub fn end(self) -> Result<(), DecodeError> {
+        if self.rest.is_empty() { Ok(()) } else { Err(DecodeError::Trailing) }
     }
 }
 
@@ -296,7 +364,7 @@ pub fn encode_trajs(t: &[Traj]) -> Vec<u8> {
     e.finish()
 }
 
-pub fn decode_trajs(bytes: &[u8]) -> Result<Vec<Traj>, String> {
+pub fn decode_trajs(bytes: &[u8]) -> Result<Vec<Traj>, DecodeError> {
     let mut d = Dec::new(bytes, TRAJ_MAGIC)?;
     let t = d.trajs()?;
     d.end()?;
@@ -309,7 +377,7 @@ pub fn encode_pairs(p: &Pairs) -> Vec<u8> {
     e.finish()
 }
 
-pub fn decode_pairs(bytes: &[u8]) -> Result<Pairs, String> {
+pub fn decode_pairs(bytes: &[u8]) -> Result<Pairs, DecodeError> {
     let mut d = Dec::new(bytes, PAIRS_MAGIC)?;
     let p = d.pairs()?;
     d.end()?;

@@ -376,20 +376,20 @@ impl Net {
     }
 
     /// Reads what [`encode`](Self::encode) wrote.
-    pub fn decode(d: &mut crate::data::Dec<'_>) -> Result<Self, String> {
+    pub fn decode(d: &mut crate::data::Dec<'_>) -> Result<Self, crate::data::DecodeError> {
         let n = d.usize()?;
         if !(2..=8).contains(&n) {
-            return Err(format!("network with {n} sizes"));
+            return Err(crate::data::DecodeError::NetDepth(n));
         }
         let sizes = (0..n).map(|_| d.usize()).collect::<Result<Vec<_>, _>>()?;
         if sizes.iter().any(|s| !(1..=100_000).contains(s)) {
-            return Err(format!("network sizes {sizes:?} out of range"));
+            return Err(crate::data::DecodeError::NetSizes(sizes));
         }
         let act = |c: usize| {
             u8::try_from(c)
                 .ok()
                 .and_then(Activation::from_code)
-                .ok_or_else(|| format!("bad activation code {c}"))
+                .ok_or(crate::data::DecodeError::Activation(c))
         };
         let (hidden, output) = (act(d.usize()?)?, act(d.usize()?)?);
         let mut net = Net::new(&sizes, hidden, output);
@@ -456,7 +456,7 @@ impl Adam {
     }
 
     /// Reads what [`encode`](Self::encode) wrote, for `n` parameters.
-    pub fn decode(d: &mut crate::data::Dec<'_>, n: usize) -> Result<Self, String> {
+    pub fn decode(d: &mut crate::data::Dec<'_>, n: usize) -> Result<Self, crate::data::DecodeError> {
         let (lr, beta1, beta2, eps) = (d.f32()?, d.f32()?, d.f32()?, d.f32()?);
         let t = d.u64()?;
         let m = d.f32s_exact(n, "Adam first moments")?;

@@ -96,7 +96,7 @@ impl State {
         e.finish()
     }
 
-    pub fn decode(bytes: &[u8]) -> Result<Self, String> {
+    pub fn decode(bytes: &[u8]) -> Result<Self, crate::data::DecodeError> {
         let mut d = Dec::new(bytes, CKPT_MAGIC)?;
         let iter = d.usize()?;
         let net = Net::decode(&mut d)?;
@@ -106,7 +106,7 @@ impl State {
         let d_rl = d.trajs()?;
         let n = d.usize()?;
         if n != iter {
-            return Err(format!("{n} metric rows for {iter} iterations"));
+            return Err(crate::data::DecodeError::Rows { rows: n, iters: iter });
         }
         let rows = (0..n).map(|_| d.f64s()).collect::<Result<Vec<_>, _>>()?;
         let epochs = chunks::<4>(d.f64s()?)?;
@@ -144,9 +144,9 @@ impl State {
     }
 }
 
-fn chunks<const N: usize>(v: Vec<f64>) -> Result<Vec<[f64; N]>, String> {
+fn chunks<const N: usize>(v: Vec<f64>) -> Result<Vec<[f64; N]>, crate::data::DecodeError> {
     if !v.len().is_multiple_of(N) {
-        return Err("table of the wrong width".into());
+        return Err(crate::data::DecodeError::Width("table"));
     }
     Ok(v.as_chunks::<N>().0.to_vec())
 }

@@ -86,7 +86,7 @@ impl State {
         e.finish()
     }
 
-    pub fn decode(bytes: &[u8]) -> Result<Self, String> {
+    pub fn decode(bytes: &[u8]) -> Result<Self, crate::data::DecodeError> {
         let mut d = Dec::new(bytes, CKPT_MAGIC)?;
         let round = d.usize()?;
         let net = Net::decode(&mut d)?;
@@ -95,16 +95,16 @@ impl State {
         let d_star = d.pairs()?;
         let n = d.usize()?;
         if n != round + 1 {
-            return Err(format!("{n} metric rows for round {round}"));
+            return Err(crate::data::DecodeError::Rows { rows: n, iters: round });
         }
         let rows = (0..n).map(|_| d.f64s()).collect::<Result<Vec<_>, _>>()?;
         let ep = d.f64s()?;
         if !ep.len().is_multiple_of(4) {
-            return Err("epoch table of the wrong width".into());
+            return Err(crate::data::DecodeError::Width("epoch table"));
         }
         let epochs = ep.as_chunks::<4>().0.to_vec();
         let expert_returns = d.f64s()?;
-        let model_id = u32::try_from(d.u64()?).map_err(|_| "bad model id".to_string())?;
+        let model_id = u32::try_from(d.u64()?).map_err(|_| crate::data::DecodeError::ModelId)?;
         let (expert_tally, dagger_tally, policy_tally) =
             (Tally::decode(&mut d)?, Tally::decode(&mut d)?, Tally::decode(&mut d)?);
         d.end()?;
@@ -154,13 +154,13 @@ impl Eval {
         self.tally.encode(&mut e);
         e.finish()
     }
-    pub fn decode(bytes: &[u8]) -> Result<Self, String> {
+    pub fn decode(bytes: &[u8]) -> Result<Self, crate::data::DecodeError> {
         let mut d = Dec::new(bytes, EVAL_MAGIC)?;
         let v = d.f64s()?;
         let tally = Tally::decode(&mut d)?;
         d.end()?;
         if !v.len().is_multiple_of(9) {
-            return Err("evaluation table of the wrong width".into());
+            return Err(crate::data::DecodeError::Width("evaluation table"));
         }
         Ok(Self { rows: v.as_chunks::<9>().0.to_vec(), tally })
     }

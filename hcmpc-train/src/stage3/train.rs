@@ -118,7 +118,7 @@ impl State {
         e.finish()
     }
 
-    pub fn decode(bytes: &[u8], method: Method) -> Result<Self, String> {
+    pub fn decode(bytes: &[u8], method: Method) -> Result<Self, crate::data::DecodeError> {
         let mut d = Dec::new(bytes, method.magic())?;
         let iter = d.usize()?;
         let net = Net::decode(&mut d)?;
@@ -130,7 +130,7 @@ impl State {
         let violations = d.u64()?;
         let n = d.usize()?;
         if n != iter {
-            return Err(format!("{n} metric rows for {iter} iterations"));
+            return Err(crate::data::DecodeError::Rows { rows: n, iters: iter });
         }
         let rows = (0..n).map(|_| d.f64s()).collect::<Result<Vec<_>, _>>()?;
         let tally = Tally::decode(&mut d)?;
