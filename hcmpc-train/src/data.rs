@@ -420,8 +420,8 @@ mod tests {
         }
         let mut bad = bytes.clone();
         bad[20] ^= 1;
-        assert!(decode_trajs(&bad).unwrap_err().contains("CRC"));
-        assert!(decode_pairs(&bytes).unwrap_err().contains("magic"));
+        assert_eq!(decode_trajs(&bad).unwrap_err(), DecodeError::Crc);
+        assert_eq!(decode_pairs(&bytes).unwrap_err(), DecodeError::Magic(PAIRS_MAGIC));
         let p =
             Pairs { obs: vec![[0.25; OBS]; 3], actions: vec![[1.0, 0.0]; 3], val: vec![true, false, false] };
         assert_eq!(decode_pairs(&encode_pairs(&p)).unwrap(), p);
