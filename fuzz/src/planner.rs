@@ -56,7 +56,7 @@ use arbitrary::Arbitrary;
 use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
 use hcmpc_core::controller::Controller;
 use hcmpc_core::error::{ConfigError, StepError};
-use hcmpc_core::mlp::{Activation, Mlp, Zeroable};
+use hcmpc_core::mlp::{Activation, Mlp};
 use hcmpc_core::norm::Normalizer;
 use hcmpc_core::planner::{
     Evaluation, LAZY_CHUNK, RandomShooting, RandomShootingConfig, ReacherCost, Rollouts, SafeSampler,
@@ -106,15 +106,8 @@ fn count(i: usize) {
     STATS[i].fetch_add(1, Ordering::Relaxed);
 }
 
-/// Heap-allocated zeroed value.
-pub fn boxed<T: Zeroable>() -> Box<T> {
-    let mut b = Box::<T>::new_uninit();
-    // SAFETY: T: Zeroable says the all-zero bit pattern is a valid T.
-    unsafe {
-        core::ptr::write_bytes(b.as_mut_ptr(), 0, 1);
-        b.assume_init()
-    }
-}
+/// Heap-allocated zeroed value (the core's one helper, feature `alloc`).
+pub use hcmpc_core::zeroable::boxed;
 
 #[derive(Arbitrary, Clone, Debug)]
 pub enum ModelIn {
