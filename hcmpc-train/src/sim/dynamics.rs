@@ -57,7 +57,7 @@ impl Arm {
         }
     }
 
-    pub fn try_new(params: ArmParams) -> Result<Self, String> {
+    pub fn try_new(params: ArmParams) -> Result<Self, super::params::ParamError> {
         params.validate()?;
         let p = &params;
         let a = p.i1 + p.m1 * p.lc1 * p.lc1 + p.i2 + p.m2 * (p.l1 * p.l1 + p.lc2 * p.lc2);

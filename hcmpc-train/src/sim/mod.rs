@@ -10,7 +10,7 @@ mod params;
 pub mod parity;
 
 pub use dynamics::{Arm, ArmState};
-pub use params::ArmParams;
+pub use params::{ArmParams, ParamError};
 
 #[cfg(test)]
 mod tests;

@@ -81,7 +81,7 @@ impl ArmParams {
     }
 
     /// Rejects parameters that would make the model meaningless (non-positive inertia etc.).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         let positive = [
             ("l1", self.l1),
             ("l2", self.l2),
@@ -99,7 +99,7 @@ impl ArmParams {
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} must be finite and > 0, got {v}"));
+                return Err(ParamError::NotPositive { name, value: v });
             }
         }
         for (name, v) in [
@@ -111,12 +111,38 @@ impl ArmParams {
             ("armature[1]", self.armature[1]),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{name} must be finite and >= 0, got {v}"));
+                return Err(ParamError::Negative { name, value: v });
             }
         }
         if self.frame_skip == 0 {
-            return Err("frame_skip must be >= 1".into());
+            return Err(ParamError::FrameSkip);
         }
         Ok(())
     }
 }
+
+/// A parameter the simulator (or the task on it) refuses, named.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ParamError {
+    /// Must be finite and > 0.
+    NotPositive { name: &'static str, value: f64 },
+    /// Must be finite and >= 0.
+    Negative { name: &'static str, value: f64 },
+    /// `frame_skip` = 0.
+    FrameSkip,
+    /// The task's δ not finite or negative, or an episode of no steps.
+    Task,
+}
+
+impl std::fmt::Display for ParamError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::NotPositive { name, value } => write!(f, "{name} must be finite and > 0, got {value}"),
+            Self::Negative { name, value } => write!(f, "{name} must be finite and >= 0, got {value}"),
+            Self::FrameSkip => write!(f, "frame_skip must be >= 1"),
+            Self::Task => write!(f, "delta must be finite and >= 0, episode_len >= 1"),
+        }
+    }
+}
+
+impl std::error::Error for ParamError {}

@@ -161,7 +161,7 @@ fn batched_rollout_equals_plain_stepping() {
 #[test]
 fn invalid_parameters_are_rejected() {
     let bad = ArmParams { m2: -1.0, ..ArmParams::default() };
-    assert!(Arm::try_new(bad).unwrap_err().contains("m2"));
+    assert_eq!(Arm::try_new(bad).unwrap_err(), super::ParamError::NotPositive { name: "m2", value: -1.0 });
     let bad = ArmParams { timestep: f64::NAN, ..ArmParams::default() };
     assert!(Arm::try_new(bad).is_err());
 }

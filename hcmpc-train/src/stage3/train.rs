@@ -421,7 +421,7 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
         let seed = self.seed;
         let shield = self.shield.as_ref();
         let eps = par_map(self.episodes, self.threads, |e| -> Result<Episode<OBS>, String> {
-            let mut env = ReachEnv::new(task.clone())?;
+            let mut env = ReachEnv::new(task.clone()).map_err(|e| e.to_string())?;
             env.reset(derive(seed, "s3-env", it, e as u64));
             let rng = derive(seed, "s3-ctl", it, e as u64);
             match method {

@@ -60,15 +60,15 @@ pub struct ReachEnv {
 
 impl ReachEnv {
     /// An environment for `cfg`, reset with seed 0.
-    pub fn new(cfg: TaskConfig) -> Result<Self, String> {
+    pub fn new(cfg: TaskConfig) -> Result<Self, crate::sim::ParamError> {
         let arm = Arm::try_new(cfg.arm.clone())?;
         for (name, v) in [("capsule_radius", cfg.capsule_radius), ("sweep_tol", cfg.sweep_tol)] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} must be finite and > 0, got {v}"));
+                return Err(crate::sim::ParamError::NotPositive { name, value: v });
             }
         }
         if !cfg.delta.is_finite() || cfg.delta < 0.0 || cfg.episode_len == 0 {
-            return Err("delta must be finite and >= 0, episode_len >= 1".into());
+            return Err(crate::sim::ParamError::Task);
         }
         let geo = cfg.geometry();
         let scenario = Scenario { goal: [0.0; 2], obstacles: vec![], start: ArmState::default() };
