@@ -140,6 +140,7 @@ pub fn fit_logged(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::shapes::OBS;
     use hcmpc_core::mlp::Activation;
     use hcmpc_core::rng::uniform;
 
@@ -151,17 +152,17 @@ mod tests {
         let w: Vec<f32> = (0..26).map(|_| uniform(&mut r, -1.0, 1.0)).collect();
         let expert = |o: &[f32]| -> [f32; 2] {
             core::array::from_fn(|k| {
-                hcmpc_core::mlp::tanh((0..13).map(|i| w[k * 13 + i] * o[i]).sum::<f32>())
+                hcmpc_core::mlp::tanh((0..OBS).map(|i| w[k * OBS + i] * o[i]).sum::<f32>())
             })
         };
         let make = |n: usize, r: &mut ControlRng| {
-            let x: Vec<f32> = (0..n * 13).map(|_| uniform(r, -1.0, 1.0)).collect();
-            let y: Vec<f32> = x.chunks(13).flat_map(expert).collect();
-            Samples::new(x, y, 13, 2)
+            let x: Vec<f32> = (0..n * OBS).map(|_| uniform(r, -1.0, 1.0)).collect();
+            let y: Vec<f32> = x.chunks(OBS).flat_map(expert).collect();
+            Samples::new(x, y, OBS, 2)
         };
         let (train, val) = (make(2000, &mut r), make(300, &mut r));
         let run = || {
-            let mut net = Net::new(&[13, 32, 32, 2], Activation::Tanh, Activation::Tanh);
+            let mut net = Net::new(&[OBS, 32, 32, 2], Activation::Tanh, Activation::Tanh);
             net.init(&mut ControlRng::seed_from_u64(9), 1.0);
             let before = evaluate(&net, &val);
             let mut adam = Adam::new(net.len(), 3e-3);

@@ -48,11 +48,11 @@ pub const SIZE: u32 = 800;
 const HALF: f64 = 0.24;
 
 const WORKSPACE: RGBColor = RGBColor(244, 244, 246);
-const OBSTACLE: RGBColor = RGBColor(200, 40, 40);
+const OBSTACLE: RGBColor = crate::plot::RED;
 const LAYER: RGBColor = RGBColor(255, 190, 120);
 const GOAL: RGBColor = RGBColor(40, 160, 60);
-const PATH: RGBColor = RGBColor(30, 90, 210);
-const START: RGBColor = RGBColor(130, 130, 130);
+const PATH: RGBColor = crate::plot::BLUE;
+const START: RGBColor = crate::plot::GREY;
 const END: RGBColor = RGBColor(20, 45, 120);
 const BOUNDARY: RGBColor = RGBColor(240, 140, 0);
 const BACKUP: RGBColor = RGBColor(130, 40, 170);
