@@ -31,6 +31,8 @@
 #[cfg(target_arch = "x86_64")]
 mod x86;
 
+pub mod fixed;
+
 #[cfg(all(
     target_arch = "arm",
     target_feature = "vfp2",

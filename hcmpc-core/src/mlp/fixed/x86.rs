@@ -1,0 +1,168 @@
+//! The AVX-512 VNNI block kernel: `vpdpwssd` does two int16 multiply-accumulates per 32-bit
+//! lane (32 per instruction), with the wrapping int32 adds of the format.
+//!
+//! The block is feature-major (`x[i][lane]`, 32 lanes: one zmm per input), and `vpdpwssd`
+//! wants pairs of inputs in each 32-bit lane, so each pair of input rows is interleaved in
+//! registers (`vpunpcklwd` / `vpunpckhwd`, once per pair for the whole tile). That permutes
+//! the candidates within each 128-bit lane; `vpackssdw` (the saturation to i16 the format
+//! needs anyway) undoes exactly that permutation, so the stores are in candidate order.
+//! Chosen at run time (`cpuid`), like the f32 kernels.
+
+use super::{LANES, QBlock, QDense, Requant};
+use crate::mlp::Activation;
+use core::arch::x86_64::*;
+
+const _: () = assert!(LANES == 32);
+
+/// Output rows per tile: 12 x 2 accumulators (24 of the 32 zmm), as the f32 AVX-512 tile.
+const ROWS: usize = 12;
+
+/// Two weights as one 32-bit lane: `lo` in the low half, as `vpdpwssd` pairs them.
+#[inline(always)]
+fn pair(lo: i16, hi: i16) -> i32 {
+    (lo as u16 as u32 | (hi as u16 as u32) << 16) as i32
+}
+
+#[inline(always)]
+#[allow(clippy::indexing_slicing, clippy::needless_range_loop)] // r < R, 2k + 1 < I, j, t < 4: loop ranges are the array lengths.
+fn tile<const I: usize, const R: usize>(
+    rows: &[[i16; I]; R],
+    bias: &[i32; R],
+    x: &QBlock<I>,
+    y: &mut [[i16; LANES]; R],
+    rq: Requant,
+) {
+    // SAFETY: every load and store is of one `[i16; 32]` (64 bytes, one zmm, unaligned
+    // access); callers run this only where avx512f, avx512bw and avx512vnni are enabled.
+    unsafe {
+        let mut lo = [_mm512_setzero_si512(); R];
+        let mut hi = [_mm512_setzero_si512(); R];
+        for r in 0..R {
+            lo[r] = _mm512_set1_epi32(bias[r]);
+            hi[r] = lo[r];
+        }
+        let (pairs, rest) = x.as_chunks::<2>();
+        for (k, p) in pairs.iter().enumerate() {
+            let a = _mm512_loadu_si512(p[0].as_ptr().cast());
+            let b = _mm512_loadu_si512(p[1].as_ptr().cast());
+            let (xl, xh) = (_mm512_unpacklo_epi16(a, b), _mm512_unpackhi_epi16(a, b));
+            for r in 0..R {
+                let w = _mm512_set1_epi32(pair(rows[r][2 * k], rows[r][2 * k + 1]));
+                lo[r] = _mm512_dpwssd_epi32(lo[r], xl, w);
+                hi[r] = _mm512_dpwssd_epi32(hi[r], xh, w);
+            }
+        }
+        if let [last] = rest {
+            // An odd input count: the last input paired with a zero weight.
+            let a = _mm512_loadu_si512(last.as_ptr().cast());
+            let z = _mm512_setzero_si512();
+            let (xl, xh) = (_mm512_unpacklo_epi16(a, z), _mm512_unpackhi_epi16(a, z));
+            for r in 0..R {
+                let w = _mm512_set1_epi32(pair(rows[r][I - 1], 0));
+                lo[r] = _mm512_dpwssd_epi32(lo[r], xl, w);
+                hi[r] = _mm512_dpwssd_epi32(hi[r], xh, w);
+            }
+        }
+        if rq.act == Activation::Tanh {
+            // 128-bit lane j of `lo` holds candidates 8j..8j+3, of `hi` 8j+4..8j+7.
+            for r in 0..R {
+                let (mut al, mut ah) = ([0i32; 16], [0i32; 16]);
+                _mm512_storeu_si512(al.as_mut_ptr().cast(), lo[r]);
+                _mm512_storeu_si512(ah.as_mut_ptr().cast(), hi[r]);
+                for j in 0..4 {
+                    for t in 0..4 {
+                        y[r][8 * j + t] = rq.apply(al[4 * j + t]);
+                        y[r][8 * j + 4 + t] = rq.apply(ah[4 * j + t]);
+                    }
+                }
+            }
+            return;
+        }
+        let half = _mm512_set1_epi32(rq.half);
+        let count = _mm_cvtsi32_si128(rq.shift as i32);
+        let zero = _mm512_setzero_si512();
+        for r in 0..R {
+            let mut l = _mm512_sra_epi32(_mm512_add_epi32(lo[r], half), count);
+            let mut h = _mm512_sra_epi32(_mm512_add_epi32(hi[r], half), count);
+            if rq.act == Activation::Relu {
+                l = _mm512_max_epi32(l, zero);
+                h = _mm512_max_epi32(h, zero);
+            }
+            _mm512_storeu_si512(y[r].as_mut_ptr().cast(), _mm512_packs_epi32(l, h));
+        }
+    }
+}
+
+/// A layer in tiles of [`ROWS`], then 4, 2, 1 rows.
+///
+/// # Safety
+/// The CPU must support AVX-512F, AVX-512BW and AVX-512 VNNI and the OS save the zmm state
+/// ([`vnni`] said so).
+#[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+pub(super) unsafe fn layer_vnni<const I: usize, const O: usize>(
+    d: &QDense<I, O>,
+    x: &QBlock<I>,
+    y: &mut QBlock<O>,
+    rq: Requant,
+) {
+    let (rows_n, rows_rest) = d.weight.as_chunks::<ROWS>();
+    let (b_n, b_rest) = d.bias.as_chunks::<ROWS>();
+    let (y_n, y_rest) = y.as_chunks_mut::<ROWS>();
+    for ((rows, b), y) in rows_n.iter().zip(b_n).zip(y_n) {
+        tile::<I, ROWS>(rows, b, x, y, rq);
+    }
+    let (rows4, rows_rest) = rows_rest.as_chunks::<4>();
+    let (b4, b_rest) = b_rest.as_chunks::<4>();
+    let (y4, y_rest) = y_rest.as_chunks_mut::<4>();
+    for ((rows, b), y) in rows4.iter().zip(b4).zip(y4) {
+        tile::<I, 4>(rows, b, x, y, rq);
+    }
+    let (rows2, rows_rest) = rows_rest.as_chunks::<2>();
+    let (b2, b_rest) = b_rest.as_chunks::<2>();
+    let (y2, y_rest) = y_rest.as_chunks_mut::<2>();
+    for ((rows, b), y) in rows2.iter().zip(b2).zip(y2) {
+        tile::<I, 2>(rows, b, x, y, rq);
+    }
+    for ((row, b), y) in rows_rest.iter().zip(b_rest).zip(y_rest.iter_mut()) {
+        tile::<I, 1>(core::array::from_ref(row), core::array::from_ref(b), x, core::array::from_mut(y), rq);
+    }
+}
+
+static VNNI: core::sync::atomic::AtomicU8 = core::sync::atomic::AtomicU8::new(0);
+
+/// True when the CPU has AVX-512F, AVX-512BW and AVX-512 VNNI and the OS saves the opmask
+/// and zmm state (cpuid leaf 7: EBX bits 16, 30, ECX bit 11; XCR0 bits 1-2 and 5-7). Asked
+/// once.
+pub(super) fn vnni() -> bool {
+    use core::sync::atomic::Ordering;
+    match VNNI.load(Ordering::Relaxed) {
+        1 => return false,
+        2 => return true,
+        _ => {}
+    }
+    // SAFETY: cpuid exists on every x86-64 CPU; xgetbv runs only when cpuid says the OS
+    // enabled it (OSXSAVE).
+    let has = unsafe {
+        let l1 = __cpuid(1);
+        let osxsave = l1.ecx & (1 << 27) != 0;
+        let l7 = if __get_cpuid_max(0).0 >= 7 {
+            __cpuid_count(7, 0)
+        } else {
+            CpuidResult { eax: 0, ebx: 0, ecx: 0, edx: 0 }
+        };
+        let xcr0 = if osxsave {
+            let (lo, _hi): (u32, u32);
+            core::arch::asm!("xgetbv", in("ecx") 0u32, out("eax") lo, out("edx") _hi, options(nomem, nostack, preserves_flags));
+            lo
+        } else {
+            0
+        };
+        osxsave
+            && xcr0 & 0b1110_0110 == 0b1110_0110
+            && l7.ebx & (1 << 16) != 0
+            && l7.ebx & (1 << 30) != 0
+            && l7.ecx & (1 << 11) != 0
+    };
+    VNNI.store(if has { 2 } else { 1 }, Ordering::Relaxed);
+    has
+}
