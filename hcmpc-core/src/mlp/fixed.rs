@@ -11,8 +11,8 @@
 //!   `acc_frac = in_frac + w_frac`.
 //! - The accumulator is i32: `acc = b + Σ w·x` with wrapping adds (two's complement, what
 //!   `vpdpwssd` and `smlad` do). Addition modulo 2³² is associative, so every kernel, in any
-//!   order, gives the same bits; the loader's proof ([`QMlp::from_parts`]) shows no partial
-//!   sum leaves the i32 range, so those bits are also the exact integer sum.
+//!   order, gives the same bits; the loader's proof ([`QMlp::from_parts`]) shows the sum
+//!   cannot leave the i32 range, so those bits are also the exact integer sum.
 //! - Requantization: `sat16((acc + 2^(s−1)) >> s)` with `s = acc_frac − out_frac` in
 //!   `0..=30` (round half up, arithmetic shift, saturation to i16). ReLU is `max(q, 0)` on
 //!   the result.
@@ -25,12 +25,17 @@
 //! every target gives the same bits by construction, not by a contract on rounding.
 //!
 //! # Overflow proof
-//! Every activation a layer reads is an i16 (inputs saturate, requantization saturates), and
-//! after ReLU or tanh at most 32 767 in magnitude, so for output `o` every partial sum of
-//! `b + Σ w·x`, in any order, is at most `|b| + Σ |w|·max|x|` in magnitude. The loader
-//! refuses a network unless that bound plus the rounding term `2^(s−1)` is ≤ 2³¹ − 1 for
-//! every output of every layer ([`QuantError::Overflow`]). The bound needs no calibration:
-//! saturation makes `max|x|` a fact of the format.
+//! Every kernel adds modulo 2³², so wrap-arounds of partial sums cancel and only the final
+//! value `b + Σ w·x` (plus the rounding term `2^(s−1)`) must lie in the i32 range for the
+//! result to be the exact sum. Every activation a layer reads is an i16 (inputs saturate,
+//! requantization saturates): in `[-32 768, 32 767]`, or in `[0, 32 767]` after ReLU, where
+//! each product has its weight's sign. So for output `o` the loader bounds
+//! - signed inputs: `|b| + Σ|w|·32 768 + 2^(s−1)`,
+//! - ReLU inputs: `max(b + 32 767·Σ_{w>0} w + 2^(s−1), −(b + 32 767·Σ_{w<0} w))`,
+//!
+//! and refuses the network unless the bound is ≤ 2³¹ − 1 for every output of every layer
+//! ([`QuantError::Overflow`]). The bound needs no calibration: saturation makes the input
+//! range a fact of the format.
 
 #[cfg(target_arch = "x86_64")]
 mod x86;
@@ -52,6 +57,11 @@ pub const MAX_SHIFT: u8 = 30;
 /// output's Q15 rounding, 1.5e-5 each, and the interpolation's 2.4e-5), with margin.
 pub const TANH_Q_MAX_ABS_ERROR: f32 = 7.0e-5;
 
+/// The quantizer sizes each activation scale for this multiple of the largest value the
+/// calibration set reached, so that inputs and activations somewhat beyond it (a state the
+/// calibration did not visit) do not saturate; one bit of resolution is its price.
+pub const HEADROOM: f32 = 2.0;
+
 /// A block of int16 activations: `x[feature][lane]`, as [`super::Block`].
 pub type QBlock<const N: usize> = [[i16; LANES]; N];
 
@@ -60,8 +70,8 @@ pub type QBlock<const N: usize> = [[i16; LANES]; N];
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum QuantError {
-    /// Output `output` of layer `layer` could overflow its int32 accumulator:
-    /// `|b| + Σ|w|·max|x| + 2^(s−1) = bound` exceeds 2³¹ − 1.
+    /// Output `output` of layer `layer` could overflow its int32 accumulator: the bound of
+    /// the module docs ("Overflow proof"), `bound`, exceeds 2³¹ − 1.
     Overflow {
         /// The layer.
         layer: u8,
@@ -283,9 +293,9 @@ impl<const I: usize, const O: usize> QDense<I, O> {
         }
     }
 
-    /// The loader's checks of one layer: scales, and the overflow bound with `max_x` the
-    /// largest |input| the format allows.
-    fn check(&self, layer: u8, act: Activation, max_x: u64) -> Result<(), QuantError> {
+    /// The loader's checks of one layer: scales, and the overflow bound for inputs in
+    /// `input` (module docs, "Overflow proof").
+    fn check(&self, layer: u8, act: Activation, input: InputRange) -> Result<(), QuantError> {
         let (fi, fw, fo) = (self.in_frac as u32, self.w_frac as u32, self.out_frac as u32);
         let max = MAX_FRAC as u32;
         let acc = fi + fw;
@@ -295,11 +305,19 @@ impl<const I: usize, const O: usize> QDense<I, O> {
         if act == Activation::Tanh && self.out_frac != TANH_FRAC {
             return Err(QuantError::Scale { layer });
         }
-        let half = if acc == fo { 0 } else { 1u64 << (acc - fo - 1) };
-        for (o, (row, b)) in self.weight.iter().zip(&self.bias).enumerate() {
-            let bound = row.iter().fold(b.unsigned_abs() as u64 + half, |s, w| {
-                s.saturating_add(w.unsigned_abs() as u64 * max_x)
-            });
+        let half = if acc == fo { 0 } else { 1i64 << (acc - fo - 1) };
+        for (o, (row, &b)) in self.weight.iter().zip(&self.bias).enumerate() {
+            // Σ of the positive and of the negative weights (|Σ| < 2^15 · I: no overflow).
+            let (pos, neg) = row
+                .iter()
+                .fold((0i64, 0i64), |(p, n), &w| if w > 0 { (p + w as i64, n) } else { (p, n + w as i64) });
+            let (hi, lo) = match input {
+                // x in [0, max]: each term has its weight's sign.
+                InputRange::NonNegative(m) => (b as i64 + pos * m + half, b as i64 + neg * m),
+                // x in [-max, max]: each term up to |w|·max either way.
+                InputRange::Signed(m) => (b as i64 + (pos - neg) * m + half, b as i64 - (pos - neg) * m),
+            };
+            let bound = hi.max(-lo).unsigned_abs();
             if bound > i32::MAX as u64 {
                 return Err(QuantError::Overflow {
                     layer,
@@ -310,6 +328,15 @@ impl<const I: usize, const O: usize> QDense<I, O> {
         }
         Ok(())
     }
+}
+
+/// What a layer's inputs can be, by the format (saturation) and the activation before it.
+#[derive(Clone, Copy, Debug)]
+enum InputRange {
+    /// In `[-m, m]`.
+    Signed(i64),
+    /// In `[0, m]` (after ReLU).
+    NonNegative(i64),
 }
 
 /// `R` rows for `LANES` candidates.
@@ -342,11 +369,12 @@ fn tile_portable<const I: usize, const R: usize>(
     }
 }
 
-/// The largest |x| a layer can read after `act` (inputs and identity: any i16).
-fn max_input(act: Activation) -> u64 {
+/// The range of a layer's inputs after `act` (and of the network's inputs: `Identity`).
+fn input_range(act: Activation) -> InputRange {
     match act {
-        Activation::Identity => 32_768,
-        Activation::Relu | Activation::Tanh => 32_767,
+        Activation::Identity => InputRange::Signed(32_768),
+        Activation::Relu => InputRange::NonNegative(32_767),
+        Activation::Tanh => InputRange::Signed(32_767),
     }
 }
 
@@ -402,9 +430,9 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
         if self.l3.in_frac != self.l2.out_frac {
             return Err(QuantError::Scale { layer: 2 });
         }
-        self.l1.check(0, self.hidden, max_input(Activation::Identity))?;
-        self.l2.check(1, self.hidden, max_input(self.hidden))?;
-        self.l3.check(2, self.output, max_input(self.hidden))
+        self.l1.check(0, self.hidden, input_range(Activation::Identity))?;
+        self.l2.check(1, self.hidden, input_range(self.hidden))?;
+        self.l3.check(2, self.output, input_range(self.hidden))
     }
 
     /// Input to first hidden layer.
@@ -526,13 +554,13 @@ fn quantize_layer<const I: usize, const O: usize>(
     in_frac: u8,
     out_abs: f32,
     act: Activation,
-    max_x: u64,
+    input: InputRange,
     layer: u8,
 ) -> Result<QDense<I, O>, QuantError> {
     let w_abs = d.weight.iter().flatten().fold(0.0f32, |m, w| m.max(w.abs()));
     let want_out = match act {
         Activation::Tanh => TANH_FRAC,
-        _ => frac_for(out_abs).ok_or(QuantError::Range { layer })?,
+        _ => frac_for(out_abs * HEADROOM).ok_or(QuantError::Range { layer })?,
     };
     let mut fw = frac_for(w_abs).ok_or(QuantError::Range { layer })?;
     loop {
@@ -544,7 +572,7 @@ fn quantize_layer<const I: usize, const O: usize>(
             _ => want_out.min(acc).max(acc.saturating_sub(MAX_SHIFT)),
         };
         let res = match quantize_dense(d, in_frac, fw, out) {
-            Some(q) => q.check(layer, act, max_x).map(|()| q),
+            Some(q) => q.check(layer, act, input).map(|()| q),
             None => Err(QuantError::Range { layer }),
         };
         match res {
@@ -561,7 +589,8 @@ fn quantize_layer<const I: usize, const O: usize>(
 }
 
 /// The f32 network quantized: the input scale from the calibration inputs' range, each
-/// layer's output scale from the range of its (activated) outputs over them, each weight
+/// layer's output scale from the range of its (activated) outputs over them (both times
+/// [`HEADROOM`]), each weight
 /// scale the finest that fits i16 and passes the overflow proof. Refuses a non-finite
 /// network or calibration value, or a range no scale can hold.
 pub fn quantize<const I: usize, const H1: usize, const H2: usize, const O: usize>(
@@ -591,10 +620,10 @@ pub fn quantize<const I: usize, const H1: usize, const H2: usize, const O: usize
         }
     }
     let [rx, r1, r2, ry] = range;
-    let f0 = frac_for(rx).ok_or(QuantError::Range { layer: 0 })?;
-    let l1 = quantize_layer(&m.l1, f0, r1, m.hidden, max_input(Activation::Identity), 0)?;
-    let l2 = quantize_layer(&m.l2, l1.out_frac, r2, m.hidden, max_input(m.hidden), 1)?;
-    let l3 = quantize_layer(&m.l3, l2.out_frac, ry, m.output, max_input(m.hidden), 2)?;
+    let f0 = frac_for(rx * HEADROOM).ok_or(QuantError::Range { layer: 0 })?;
+    let l1 = quantize_layer(&m.l1, f0, r1, m.hidden, input_range(Activation::Identity), 0)?;
+    let l2 = quantize_layer(&m.l2, l1.out_frac, r2, m.hidden, input_range(m.hidden), 1)?;
+    let l3 = quantize_layer(&m.l3, l2.out_frac, ry, m.output, input_range(m.hidden), 2)?;
     QMlp::from_parts(l1, l2, l3, m.hidden, m.output)
 }
 

@@ -196,7 +196,7 @@ fn every_kernel_equals_the_integer_reference() {
     check::<10, 37, 33, 4>(5, Identity, Tanh);
 }
 
-/// Full-range weights and inputs (the proof would refuse most of these rows): the kernels
+/// Full-range weights and inputs (the proof refuses such rows): the kernels
 /// still agree with each other bit for bit, because int32 addition wraps the same way in
 /// any order; where no sum leaves the i32 range they also equal the reference.
 #[test]
@@ -268,6 +268,41 @@ fn the_loader_refuses_a_network_that_can_overflow() {
     // The same weights at 1/4 the size pass.
     big.weight[2] = [500; 64];
     assert!(QMlp::from_parts(first, mid, big, Activation::Relu, Activation::Identity).is_ok());
+}
+
+/// The ReLU bound is the sign-split one, and it is sharp: a row of mixed signs that the
+/// |w| bound would refuse is accepted, and the inputs that reach each end of its range (ReLU
+/// outputs at 0 or at 32 767 by the weight's sign) give the exact sum on every kernel.
+#[test]
+fn the_relu_bound_is_sharp_and_sound() {
+    // 32 weights of +1 000 and 32 of -1 000: Σ|w|·32 767 = 2.1e9 > 2³¹ − 1, but each side
+    // alone is 1.05e9.
+    let mut l3 = QDense::<64, 4> { in_frac: 12, w_frac: 12, out_frac: 12, ..QDense::ZERO };
+    for (i, w) in l3.weight[1].iter_mut().enumerate() {
+        *w = if i % 2 == 0 { 1000 } else { -1000 };
+    }
+    l3.bias[1] = -1_000_000_000;
+    let first = QDense::<8, 64> { in_frac: 12, w_frac: 12, out_frac: 12, ..QDense::ZERO };
+    let mid = QDense::<64, 64> { in_frac: 12, w_frac: 12, out_frac: 12, ..QDense::ZERO };
+    let relu = Activation::Relu;
+    assert!(QMlp::from_parts(first.clone(), mid.clone(), l3.clone(), relu, Activation::Identity).is_ok());
+    // The same row after a tanh (signed inputs) is refused.
+    let midt = QDense { in_frac: 15, out_frac: 15, ..mid.clone() };
+    let l3t = QDense { in_frac: 15, w_frac: 9, ..l3.clone() };
+    assert!(matches!(
+        QMlp::from_parts(QDense { out_frac: 15, ..first }, midt, l3t, Activation::Tanh, Activation::Identity),
+        Err(QuantError::Overflow { layer: 2, output: 1, .. })
+    ));
+    // Both ends: inputs at 32 767 where the weight is positive (or negative), 0 elsewhere.
+    for sign in [1i16, -1] {
+        let xr: [i16; 64] = core::array::from_fn(|i| if l3.weight[1][i] * sign > 0 { 32767 } else { 0 });
+        let want = reference_layer(&pad(&l3), &l3.bias, &xr, (12, 12, 12), Activation::Identity)
+            .expect("the exact sum stays in the i32 range");
+        let xb: QBlock<64> = core::array::from_fn(|i| [xr[i]; LANES]);
+        for k in all_block_kernels(&l3, &xb, Activation::Identity) {
+            assert!(k[1].iter().all(|&v| v == want[1]));
+        }
+    }
 }
 
 #[test]
@@ -346,8 +381,8 @@ fn quantization_error_is_bounded() {
         let q = quantize(&m, &calib).unwrap();
         let (max, rms, scale) = error(&m, &q, &held_out);
         std::println!("8-64-64-4 relu seed {seed}: max {max:.2e} rms {rms:.2e} (output rms {scale:.3})");
-        // Measured: rms 4.1e-4 to 6.7e-4 of the output rms, max 3.7e-3 of it (seed 1).
-        assert!(rms <= 1e-3 * scale && max <= 5e-3 * scale, "{max} {rms} {scale}");
+        // Measured: rms 2.5e-4 to 5.2e-4 of the output rms, max 2.1e-3 of it (seed 1).
+        assert!(rms <= 8e-4 * scale && max <= 4e-3 * scale, "{max} {rms} {scale}");
     }
     let calib = inputs::<13>(22, 1000);
     let held_out = inputs::<13>(23, 2000);
