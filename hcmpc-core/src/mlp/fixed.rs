@@ -177,7 +177,11 @@ const TANH_STEP_BITS: u32 = 6;
 const TANH_N: usize = 8 << TANH_STEP_BITS;
 /// Fraction bits of tanh's internal argument.
 const TANH_ARG_FRAC: u32 = 16;
-static TANH_TABLE: [i16; TANH_N + 1] = tanh_table();
+/// Shift from the argument to the table index.
+const TANH_SHIFT: u32 = TANH_ARG_FRAC - TANH_STEP_BITS;
+/// The table and one copy of its last entry, so that the entry pair at any index ≤
+/// `TANH_N` is one 32-bit read (the AVX-512 kernel gathers them so).
+static TANH_TABLE: [i16; TANH_N + 2] = tanh_table();
 
 /// e^y for 0 ≤ y ≤ 16 at compile time: a Taylor series on y/256, squared eight times
 /// (relative error ~1e-14, far below the table's Q15 rounding). Const evaluation of floats
@@ -199,10 +203,10 @@ const fn exp_const(y: f64) -> f64 {
     sum
 }
 
-/// `round(tanh(k / 64) · 2¹⁵)`, at most 32 767.
+/// `round(tanh(k / 64) · 2¹⁵)`, at most 32 767, and the last entry once more.
 #[allow(clippy::indexing_slicing)] // const evaluation: an out-of-range index fails the build.
-const fn tanh_table() -> [i16; TANH_N + 1] {
-    let mut t = [0i16; TANH_N + 1];
+const fn tanh_table() -> [i16; TANH_N + 2] {
+    let mut t = [0i16; TANH_N + 2];
     let mut k = 0;
     while k <= TANH_N {
         let x = k as f64 / (1 << TANH_STEP_BITS) as f64;
@@ -211,6 +215,7 @@ const fn tanh_table() -> [i16; TANH_N + 1] {
         t[k] = if q >= 32767.0 { 32767 } else { q as i16 };
         k += 1;
     }
+    t[TANH_N + 1] = t[TANH_N];
     t
 }
 
@@ -224,7 +229,7 @@ pub fn tanh_q(acc: i32, acc_frac: u32) -> i16 {
     } else {
         a << (TANH_ARG_FRAC - acc_frac).min(31)
     };
-    let step = TANH_ARG_FRAC - TANH_STEP_BITS;
+    let step = TANH_SHIFT;
     // Clamped before the index is formed: usize is 32 bits on the M7.
     let t = t.min((TANH_N as i64) << step);
     let idx = (t >> step) as usize;

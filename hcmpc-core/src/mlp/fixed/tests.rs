@@ -155,6 +155,32 @@ fn tanh_q_error_bound() {
     assert_eq!(tanh_q(1 << 16, 16), TANH_TABLE[64]);
 }
 
+/// The vectorised tanh gives the scalar one's bits at every accumulator scale the format
+/// allows (both shift directions), at the ends of the i32 range and in between.
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn vector_tanh_equals_scalar_tanh() {
+    if !x86::vnni() {
+        return;
+    }
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
+    let edges = [i32::MIN, i32::MIN + 1, -1, 0, 1, i32::MAX, 1 << 19, -(1 << 19), 65_535, -65_536];
+    for acc_frac in 0..=2 * MAX_FRAC as u32 {
+        for round in 0..200 {
+            let acc: [i32; 16] = core::array::from_fn(|l| match (round, l) {
+                (0, l) if l < edges.len() => edges[l],
+                // Values spread over every magnitude.
+                _ => (rng.next_u32() as i32) >> (rng.next_u32() % 32),
+            });
+            // SAFETY: vnni() said AVX-512F is usable.
+            let got = unsafe { x86::tanh_lanes(&acc, acc_frac) };
+            for (a, g) in acc.iter().zip(got) {
+                assert_eq!(g, tanh_q(*a, acc_frac) as i32, "acc {a} frac {acc_frac}");
+            }
+        }
+    }
+}
+
 /// Equal to the integer reference bit for bit: quantized random networks of the trained
 /// sizes and of sizes that exercise every tile tail and odd input counts, every kernel,
 /// single and block.

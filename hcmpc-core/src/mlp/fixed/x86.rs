@@ -6,6 +6,7 @@
 //! registers (`vpunpcklwd` / `vpunpckhwd`, once per pair for the whole tile). That permutes
 //! the candidates within each 128-bit lane; `vpackssdw` (the saturation to i16 the format
 //! needs anyway) undoes exactly that permutation, so the stores are in candidate order.
+//! tanh is vectorised too: the table's entry pairs are gathered (`vpgatherdd`).
 //! Chosen at run time (`cpuid`), like the f32 kernels.
 
 use super::{LANES, QBlock, QDense, Requant};
@@ -24,7 +25,7 @@ fn pair(lo: i16, hi: i16) -> i32 {
 }
 
 #[inline(always)]
-#[allow(clippy::indexing_slicing, clippy::needless_range_loop)] // r < R, 2k + 1 < I, j, t < 4: loop ranges are the array lengths.
+#[allow(clippy::indexing_slicing, clippy::needless_range_loop)] // r < R, 2k + 1 < I: loop ranges are the array lengths.
 fn tile<const I: usize, const R: usize>(
     rows: &[[i16; I]; R],
     bias: &[i32; R],
@@ -63,33 +64,58 @@ fn tile<const I: usize, const R: usize>(
                 hi[r] = _mm512_dpwssd_epi32(hi[r], xh, w);
             }
         }
-        if rq.act == Activation::Tanh {
-            // 128-bit lane j of `lo` holds candidates 8j..8j+3, of `hi` 8j+4..8j+7.
-            for r in 0..R {
-                let (mut al, mut ah) = ([0i32; 16], [0i32; 16]);
-                _mm512_storeu_si512(al.as_mut_ptr().cast(), lo[r]);
-                _mm512_storeu_si512(ah.as_mut_ptr().cast(), hi[r]);
-                for j in 0..4 {
-                    for t in 0..4 {
-                        y[r][8 * j + t] = rq.apply(al[4 * j + t]);
-                        y[r][8 * j + 4 + t] = rq.apply(ah[4 * j + t]);
-                    }
-                }
-            }
-            return;
-        }
         let half = _mm512_set1_epi32(rq.half);
         let count = _mm_cvtsi32_si128(rq.shift as i32);
         let zero = _mm512_setzero_si512();
         for r in 0..R {
-            let mut l = _mm512_sra_epi32(_mm512_add_epi32(lo[r], half), count);
-            let mut h = _mm512_sra_epi32(_mm512_add_epi32(hi[r], half), count);
-            if rq.act == Activation::Relu {
-                l = _mm512_max_epi32(l, zero);
-                h = _mm512_max_epi32(h, zero);
-            }
+            let (l, h) = match rq.act {
+                Activation::Tanh => (tanh16(lo[r], rq.acc_frac), tanh16(hi[r], rq.acc_frac)),
+                act => {
+                    let mut l = _mm512_sra_epi32(_mm512_add_epi32(lo[r], half), count);
+                    let mut h = _mm512_sra_epi32(_mm512_add_epi32(hi[r], half), count);
+                    if act == Activation::Relu {
+                        l = _mm512_max_epi32(l, zero);
+                        h = _mm512_max_epi32(h, zero);
+                    }
+                    (l, h)
+                }
+            };
             _mm512_storeu_si512(y[r].as_mut_ptr().cast(), _mm512_packs_epi32(l, h));
         }
+    }
+}
+
+/// [`super::tanh_q`] of 16 accumulators, in u32 lanes: |i32::MIN| = 2³¹ is exact unsigned,
+/// and clamping before a left shift (by k ≤ 16, of the limit 2¹⁹) equals the scalar
+/// function's shift in i64 then clamp. The table's entry pair at `idx` is one gathered
+/// 32-bit word.
+#[inline(always)]
+fn tanh16(acc: __m512i, acc_frac: u32) -> __m512i {
+    use super::{TANH_ARG_FRAC, TANH_N, TANH_SHIFT, TANH_TABLE};
+    let lim = (TANH_N as u32) << TANH_SHIFT;
+    // SAFETY: register-only operations, and a gather of 32-bit words at byte offsets
+    // 2·idx with idx ≤ TANH_N: inside the TANH_N + 2 entries of the table. Runs only where
+    // avx512f is enabled.
+    unsafe {
+        let a = _mm512_abs_epi32(acc);
+        let t = if acc_frac >= TANH_ARG_FRAC {
+            let c = _mm_cvtsi32_si128((acc_frac - TANH_ARG_FRAC) as i32);
+            _mm512_min_epu32(_mm512_srl_epi32(a, c), _mm512_set1_epi32(lim as i32))
+        } else {
+            let k = TANH_ARG_FRAC - acc_frac;
+            let c = _mm_cvtsi32_si128(k as i32);
+            _mm512_sll_epi32(_mm512_min_epu32(a, _mm512_set1_epi32((lim >> k) as i32)), c)
+        };
+        let idx = _mm512_srli_epi32::<TANH_SHIFT>(t);
+        let frac = _mm512_and_si512(t, _mm512_set1_epi32((1 << TANH_SHIFT) - 1));
+        let g = _mm512_i32gather_epi32::<2>(idx, TANH_TABLE.as_ptr().cast());
+        let y0 = _mm512_and_si512(g, _mm512_set1_epi32(0xffff));
+        let y1 = _mm512_srli_epi32::<16>(g);
+        let d = _mm512_mullo_epi32(_mm512_sub_epi32(y1, y0), frac);
+        let round = _mm512_set1_epi32(1 << (TANH_SHIFT - 1));
+        let y = _mm512_add_epi32(y0, _mm512_srai_epi32::<TANH_SHIFT>(_mm512_add_epi32(d, round)));
+        let neg = _mm512_cmplt_epi32_mask(acc, _mm512_setzero_si512());
+        _mm512_mask_sub_epi32(y, neg, _mm512_setzero_si512(), y)
     }
 }
 
@@ -126,6 +152,22 @@ pub(super) unsafe fn layer_vnni<const I: usize, const O: usize>(
     for ((row, b), y) in rows_rest.iter().zip(b_rest).zip(y_rest.iter_mut()) {
         tile::<I, 1>(core::array::from_ref(row), core::array::from_ref(b), x, core::array::from_mut(y), rq);
     }
+}
+
+/// [`tanh16`] on an array, for the tests.
+///
+/// # Safety
+/// The CPU must support AVX-512F.
+#[cfg(test)]
+#[target_feature(enable = "avx512f")]
+pub(super) unsafe fn tanh_lanes(acc: &[i32; 16], acc_frac: u32) -> [i32; 16] {
+    let mut out = [0i32; 16];
+    // SAFETY: 64-byte loads and stores of 16-element i32 arrays.
+    unsafe {
+        let y = tanh16(_mm512_loadu_si512(acc.as_ptr().cast()), acc_frac);
+        _mm512_storeu_si512(out.as_mut_ptr().cast(), y);
+    }
+    out
 }
 
 static VNNI: core::sync::atomic::AtomicU8 = core::sync::atomic::AtomicU8::new(0);
