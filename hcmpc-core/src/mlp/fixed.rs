@@ -220,23 +220,27 @@ const fn tanh_table() -> [i16; TANH_N + 2] {
 }
 
 /// Fixed-point tanh of an accumulator with `acc_frac` fraction bits, Q15 out; odd:
-/// `tanh_q(−a) = −tanh_q(a)`.
+/// `tanh_q(−a) = −tanh_q(a)`. 32-bit arithmetic only (the M7 has no cheap 64-bit shifts):
+/// |i32::MIN| = 2³¹ is exact as a u32, and clamping to the table's end before a left shift
+/// (the end, 2¹⁹, is a multiple of 2^k) equals shifting then clamping.
 #[inline]
 pub fn tanh_q(acc: i32, acc_frac: u32) -> i16 {
-    let a = (acc as i64).abs();
+    let a = acc.unsigned_abs();
+    let lim = (TANH_N as u32) << TANH_SHIFT;
     let t = if acc_frac >= TANH_ARG_FRAC {
-        a >> (acc_frac - TANH_ARG_FRAC).min(63)
+        a.checked_shr(acc_frac - TANH_ARG_FRAC).unwrap_or(0).min(lim)
     } else {
-        a << (TANH_ARG_FRAC - acc_frac).min(31)
+        let k = TANH_ARG_FRAC - acc_frac;
+        a.min(lim >> k) << k
     };
-    let step = TANH_SHIFT;
-    // Clamped before the index is formed: usize is 32 bits on the M7.
-    let t = t.min((TANH_N as i64) << step);
-    let idx = (t >> step) as usize;
-    let frac = t & ((1 << step) - 1);
+    let idx = (t >> TANH_SHIFT) as usize;
+    let frac = (t & ((1 << TANH_SHIFT) - 1)) as i32;
     let y = match (TANH_TABLE.get(idx), TANH_TABLE.get(idx + 1)) {
-        (Some(&y0), Some(&y1)) => y0 as i64 + (((y1 as i64 - y0 as i64) * frac + (1 << (step - 1))) >> step),
-        _ => TANH_TABLE.last().map_or(0, |&y| y as i64),
+        // |y1 − y0| · frac < 2¹⁵ · 2¹⁰: no overflow.
+        (Some(&y0), Some(&y1)) => {
+            y0 as i32 + (((y1 as i32 - y0 as i32) * frac + (1 << (TANH_SHIFT - 1))) >> TANH_SHIFT)
+        }
+        _ => TANH_TABLE.last().map_or(0, |&y| y as i32),
     };
     (if acc < 0 { -y } else { y }) as i16
 }
@@ -276,10 +280,14 @@ impl<const I: usize, const O: usize> QDense<I, O> {
             unsafe { x86::layer_vnni(self, x, y, rq) };
             return;
         }
+        #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+        arm::layer(self, x, y, rq);
+        #[cfg(not(all(target_arch = "arm", target_feature = "dsp")))]
         self.layer_portable(x, y, rq);
     }
 
     /// The block layer in plain Rust, four rows per tile.
+    #[cfg_attr(all(target_arch = "arm", target_feature = "dsp"), allow(dead_code))]
     pub(crate) fn layer_portable(&self, x: &QBlock<I>, y: &mut QBlock<O>, rq: Requant) {
         let (rows4, rows_rest) = self.weight.as_chunks::<4>();
         let (b4, b_rest) = self.bias.as_chunks::<4>();
