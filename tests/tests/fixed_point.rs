@@ -169,3 +169,43 @@ fn the_trained_policy_quantizes_within_the_proof() {
     // The actions are in (-1, 1); measured: max 1.3e-3, rms 1.8e-4.
     assert!(max <= 5e-3 && rms <= 1e-3, "{max} {rms}");
 }
+
+/// The host's half of the firmware's `fixed` check (`hcmpc_firmware_scenario::fixed`): the
+/// quantizer and both kernels give the figures the Cortex-M7 must give too.
+#[test]
+fn the_fixed_point_scenario_gives_the_expected_bits() {
+    use hcmpc_core::mlp::Activation::{Identity, Relu, Tanh};
+    use hcmpc_core::mlp::Mlp;
+    use hcmpc_firmware_scenario::fixed::{self, EXPECTED, INPUTS, RELU_SCALE, TANH_SCALE};
+    let clock = |f: &mut dyn FnMut()| {
+        f();
+        0
+    };
+    let mut m1 = hcmpc_tests::boxed::<Mlp<8, 64, 64, 4>>();
+    let mut q1 = Box::new(QMlp::<8, 64, 64, 4>::ZERO);
+    let mut x1 = Box::new([[0.0f32; 8]; INPUTS]);
+    let r1 = fixed::run(&mut m1, &mut q1, &mut x1, 1, RELU_SCALE, (Relu, Identity), clock);
+    let mut m2 = hcmpc_tests::boxed::<Mlp<13, 32, 32, 2>>();
+    let mut q2 = Box::new(QMlp::<13, 32, 32, 2>::ZERO);
+    let mut x2 = Box::new([[0.0f32; 13]; INPUTS]);
+    let r2 = fixed::run(&mut m2, &mut q2, &mut x2, 2, TANH_SCALE, (Tanh, Tanh), clock);
+    println!(
+        "{} relu {:#018x} {:#018x} {:#018x}",
+        hcmpc_core::mlp::fixed::kernel(),
+        r1.weights,
+        r1.single,
+        r1.block
+    );
+    println!(
+        "{} tanh {:#018x} {:#018x} {:#018x}",
+        hcmpc_core::mlp::fixed::kernel(),
+        r2.weights,
+        r2.single,
+        r2.block
+    );
+    assert_ne!(*q1, QMlp::ZERO, "the quantizer accepted the network");
+    assert_ne!(*q2, QMlp::ZERO, "the quantizer accepted the network");
+    assert_eq!(r1.single, r1.block);
+    assert_eq!(r2.single, r2.block);
+    assert_eq!([(r1.weights, r1.single), (r2.weights, r2.single)], EXPECTED);
+}

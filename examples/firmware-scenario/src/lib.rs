@@ -13,6 +13,8 @@
 
 #![no_std]
 
+pub mod fixed;
+
 use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
 use hcmpc_core::controller::EmbeddedController;
 use hcmpc_core::error::ConfigError;
