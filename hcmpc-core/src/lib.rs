@@ -16,6 +16,7 @@
 //! | [`mlp`] | f_θ, μ_φ | fixed-size dense networks, single and block (SIMD) kernels, fast tanh |
 //! | [`norm`] | eq. 2.3 | normalization of inputs and deltas with ε |
 //! | [`dynamics`] | eq. 2.2 | the learned model: features → normalized Δ → ŝ_{t+1} = s_t + Δ̂ |
+//! | [`qdynamics`] | | the learned model with its network in int16 fixed point ([`mlp::fixed`]) |
 //! | [`policy`] | eq. 2.9 | Gaussian policy N(μ_φ(o(s)), Σ), observation layouts, actuator range |
 //! | [`arm`] | fig. 3.1 | 2-link arm kinematics (exact for angles of any size), sphere obstacles, clearance; actions, actuator range, the task |
 //! | [`plant`] | | what the guarantee assumes of the real arm: acceleration, its spread in a period, braking, ±u |
@@ -176,6 +177,7 @@ pub mod norm;
 pub mod planner;
 pub mod plant;
 pub mod policy;
+pub mod qdynamics;
 pub mod rng;
 pub mod safety;
 pub mod supervisor;

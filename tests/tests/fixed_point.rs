@@ -209,3 +209,73 @@ fn the_fixed_point_scenario_gives_the_expected_bits() {
     assert_eq!(r2.single, r2.block);
     assert_eq!([(r1.weights, r1.single), (r2.weights, r2.single)], EXPECTED);
 }
+
+/// The deployed mode on the int16 model: `Supervisor::step_model` with the trained
+/// controller's dynamics quantized, on both of the firmware's deployed scenarios, the plant
+/// being that model (plant = model: the recursive-feasibility theorem's setting). Every step
+/// runs, every action is in range, and once a step was certified the arm never enters the
+/// boundary layer.
+#[test]
+fn the_deployed_mode_runs_on_the_int16_model() {
+    use hcmpc_core::dynamics::Model;
+    use hcmpc_core::planner::Rollouts;
+    use hcmpc_core::policy::Task;
+    use hcmpc_core::qdynamics::QuantizedDynamics;
+    use hcmpc_core::rng::{ControlRng, SeedableRng};
+    use hcmpc_core::supervisor::{Mode, Supervisor};
+    use hcmpc_firmware_scenario as scenario;
+
+    let ctl = &CONTROLLER;
+    let calib: Vec<[f32; 8]> = mixed(70_000, 100)
+        .iter()
+        .flat_map(|e| {
+            let t = &e.traj;
+            t.actions
+                .iter()
+                .zip(&t.states)
+                .map(|(a, s)| {
+                    QuantizedDynamics::calibration_input(&ctl.dynamics, &ArmState::from_array(*s), a)
+                })
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let q = Box::new(QuantizedDynamics::<64, 64>::quantize(&ctl.dynamics, &calib).expect("quantizable"));
+    let mut ws = hcmpc_tests::boxed::<Rollouts<{ scenario::K }, { scenario::H }>>();
+    let obstacles = scenario::obstacles().unwrap();
+    let task = Task { goal: scenario::GOAL, obstacles: &obstacles };
+    for sc in scenario::DEPLOYED {
+        let mut sup = Supervisor::<{ scenario::H }>::new(
+            scenario::deploy_config(ctl.policy_std).unwrap(),
+            ArmGeometry::REACHER,
+        )
+        .unwrap();
+        let mut rng = ControlRng::seed_from_u64(scenario::PLANNER_SEED);
+        let mut state = ArmState::from_array(sc.start);
+        let (mut certified, mut min_clear, mut modes) = (false, f32::INFINITY, [0u32; 3]);
+        for _ in 0..sc.steps {
+            let d = sup.step_model(&*q, ctl, &state, &task, &mut rng, &mut ws).expect("the step runs");
+            match d.mode {
+                Mode::NewPlan(_) => modes[0] += 1,
+                Mode::Backup { certified: true, .. } => modes[1] += 1,
+                _ => modes[2] += 1,
+            }
+            certified |= !matches!(d.mode, Mode::Backup { certified: false, .. });
+            assert!(d.action.iter().all(|a| a.is_finite() && (-1.0..=1.0).contains(a)));
+            state = q.predict(&state, &d.action);
+            let c = ArmGeometry::REACHER.clearance(state.q, &obstacles);
+            if certified {
+                min_clear = min_clear.min(c);
+                assert!(c >= scenario::DELTA, "{}: clearance {c} inside the layer", sc.name);
+            }
+        }
+        let goal = ArmGeometry::REACHER.fingertip(state.q);
+        println!(
+            "{}: {} steps on the int16 model, new plan / certified backup / other {:?}, min clearance after the first certified step {:.2} mm, goal distance {:.1} mm",
+            sc.name,
+            sc.steps,
+            modes,
+            min_clear * 1e3,
+            (goal[0] - scenario::GOAL[0]).hypot(goal[1] - scenario::GOAL[1]) * 1e3
+        );
+    }
+}
