@@ -3,6 +3,9 @@
 //! `RUSTFLAGS="-C target-cpu=native" cargo run --release -p hcmpc-core --example step_bench -- --k 256 --h 10 --hidden 64 [--plant]`
 //!
 //! `--plant` certifies the real arm under Reacher's plant bounds (curved motion, stop box).
+//! `--precision i16` rolls the candidates out through the dynamics quantized to int16
+//! (`hcmpc_core::qdynamics`, calibrated on 4 096 random state-action pairs; the policy stays
+//! f32, through `SafeSampler::step_model`); `f32` (the default) is the controller's own.
 //!
 //! Prints one JSON line per mode: k, h, hidden, us_per_step (median over the steps),
 //! gflops (2 x MACs of both MLPs x K x H / time), rustflags. Policy 10 -> N -> N -> 2
@@ -12,10 +15,12 @@ use std::time::Instant;
 
 use hcmpc_core::arm::{ArmState, Obstacle};
 use hcmpc_core::controller::Controller;
+use hcmpc_core::dynamics::Model;
 use hcmpc_core::mlp::{Activation, Dense, LANES, Mlp};
 use hcmpc_core::norm::Normalizer;
 use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler, SafeSamplerConfig, Status};
 use hcmpc_core::policy::{ObservationKind, PolicyStd, Task};
+use hcmpc_core::qdynamics::QuantizedDynamics;
 use hcmpc_core::rng::{ControlRng, Rng, SeedableRng};
 use hcmpc_core::safety::{BoundaryLayer, SweepConfig};
 
@@ -51,10 +56,12 @@ struct Args {
     steps: usize,
     /// Certify the real arm under Reacher's plant bounds (curved motion, stop box).
     plant: bool,
+    /// Roll out through the int16 dynamics.
+    i16: bool,
 }
 
 fn parse() -> Result<Args, String> {
-    let mut a = Args { k: 256, h: 10, hidden: 64, steps: 60, plant: false };
+    let mut a = Args { k: 256, h: 10, hidden: 64, steps: 60, plant: false, i16: false };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
         if flag == "--plant" {
@@ -62,6 +69,14 @@ fn parse() -> Result<Args, String> {
             continue;
         }
         let v = it.next().ok_or(format!("{flag} needs a value"))?;
+        if flag == "--precision" {
+            a.i16 = match v.as_str() {
+                "f32" => false,
+                "i16" => true,
+                _ => return Err(format!("--precision: f32 or i16, not {v}")),
+            };
+            continue;
+        }
         let n: usize = v.parse().map_err(|_| format!("{flag}: not a number: {v}"))?;
         match flag.as_str() {
             "--k" => a.k = n,
@@ -93,6 +108,16 @@ fn run<const N: usize>(a: &Args) {
     c.policy.obs_norm = Normalizer::new([0.0; 10], [1.0; 10], 1e-8).unwrap();
     c.check().unwrap();
 
+    let q = a.i16.then(|| {
+        let calib: Vec<[f32; 8]> = (0..4096)
+            .map(|_| {
+                let mut u = || (rng.next_u32() >> 8) as f32 / 16_777_216.0 * 2.0 - 1.0;
+                let s = ArmState::from_array([u() * 3.2, u() * 3.2, u() * 10.0, u() * 10.0]);
+                QuantizedDynamics::calibration_input(&c.dynamics, &s, &[u(), u()])
+            })
+            .collect();
+        Box::new(QuantizedDynamics::quantize(&c.dynamics, &calib).expect("quantizable"))
+    });
     let obstacles = [Obstacle::new([0.1, 0.1], 0.03).unwrap()];
     let task = Task { goal: [0.0, 0.18], obstacles: &obstacles };
     let mut ws = boxed::<Rollouts<K_MAX, H_MAX>>();
@@ -117,7 +142,13 @@ fn run<const N: usize>(a: &Args) {
         let (mut safe, mut candidates) = (0, 0u64);
         for step in 0..a.steps + 3 {
             let t0 = Instant::now();
-            let d = sampler.step(&*c, None, &s, &task, &mut rng, &mut *ws).unwrap();
+            let d = match &q {
+                None => sampler.step(&*c, None, &s, &task, &mut rng, &mut *ws).unwrap(),
+                Some(q) => {
+                    let members: &[&QuantizedDynamics<N, N>] = &[];
+                    sampler.step_model(&**q, &*c, members, None, &s, &task, &mut rng, &mut *ws).unwrap()
+                }
+            };
             let dt = t0.elapsed().as_secs_f64();
             if step >= 3 {
                 times.push(dt);
@@ -126,7 +157,10 @@ fn run<const N: usize>(a: &Args) {
             if let Status::Safe(_) = d.status {
                 safe += 1;
             }
-            s = c.dynamics.predict(&s, &d.action);
+            s = match &q {
+                None => c.dynamics.predict(&s, &d.action),
+                Some(q) => q.predict(&s, &d.action),
+            };
             if !s.is_finite() || s.qd.iter().any(|v| v.abs() > 50.0) {
                 s = ArmState::from_array([-1.2, 0.4, 0.0, 0.0]);
             }
@@ -141,14 +175,16 @@ fn run<const N: usize>(a: &Args) {
             Evaluation::Lazy => "lazy",
         };
         println!(
-            "{{\"mode\":\"{mode}\",\"plant\":{},\"k\":{},\"h\":{},\"hidden\":{N},\"us_per_step\":{:.1},\"gflops\":{:.2},\"candidates_per_step\":{:.1},\"safe_steps\":{safe},\"lanes\":{LANES},\"kernel\":\"{}\",\"rustflags\":\"{flags}\"}}",
+            "{{\"mode\":\"{mode}\",\"precision\":\"{}\",\"plant\":{},\"k\":{},\"h\":{},\"hidden\":{N},\"us_per_step\":{:.1},\"gflops\":{:.2},\"candidates_per_step\":{:.1},\"safe_steps\":{safe},\"lanes\":{LANES},\"kernel\":\"{}\",\"i16_kernel\":\"{}\",\"rustflags\":\"{flags}\"}}",
+            if a.i16 { "i16" } else { "f32" },
             a.plant,
             a.k,
             a.h,
             med * 1e6,
             gflops,
             cand,
-            hcmpc_core::mlp::kernel()
+            hcmpc_core::mlp::kernel(),
+            hcmpc_core::mlp::fixed::kernel()
         );
     }
 }
