@@ -900,6 +900,23 @@ fn state_margins(
     }
 }
 
+impl Margin {
+    /// Nothing checked yet: an infinite margin at the start.
+    fn none(start: &ArmState, layer: &BoundaryLayer, c0: f64) -> Self {
+        Self {
+            margin: f64::INFINITY,
+            what: Place::Motion(0),
+            from: start.q,
+            to: start.q,
+            u: 0.0,
+            q: [0.0; 2],
+            clearance: f64::INFINITY,
+            required: f64::from(layer.at(0)),
+            c0,
+        }
+    }
+}
+
 pub fn oracle_margin(
     geometry: &ArmGeometry,
     obstacles: &[Obstacle],
@@ -912,17 +929,7 @@ pub fn oracle_margin(
     let arm = oracle_arm(geometry);
     let circles = circles(obstacles);
     let c0 = arm.clearance(q64(start.q), &circles);
-    let mut worst = Margin {
-        margin: f64::INFINITY,
-        what: Place::Motion(0),
-        from: start.q,
-        to: start.q,
-        u: 0.0,
-        q: [0.0; 2],
-        clearance: f64::INFINITY,
-        required: f64::from(layer.at(0)),
-        c0,
-    };
+    let mut worst = Margin::none(start, layer, c0);
     let mut qa = start.q;
     for (i, s) in states.iter().enumerate() {
         let (ra, rb) = requirements(layer, tolerance, slack, c0, i);
@@ -973,17 +980,7 @@ pub fn plant_margin(
     let arm = oracle_arm(geometry);
     let circles = circles(obstacles);
     let c0 = arm.clearance(q64(start.q), &circles);
-    let mut worst = Margin {
-        margin: f64::INFINITY,
-        what: Place::Motion(0),
-        from: start.q,
-        to: start.q,
-        u: 0.0,
-        q: [0.0; 2],
-        clearance: f64::INFINITY,
-        required: f64::from(layer.at(0)),
-        c0,
-    };
+    let mut worst = Margin::none(start, layer, c0);
     let dt = f64::from(bounds.dt());
     let mut a = *start;
     for (i, b) in states.iter().enumerate() {

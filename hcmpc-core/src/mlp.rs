@@ -29,7 +29,7 @@
 //! order per output stays the contract's while the lanes vectorise.
 
 #[cfg(target_arch = "x86_64")]
-mod x86;
+pub(crate) mod x86;
 
 pub mod fixed;
 

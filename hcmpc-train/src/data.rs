@@ -199,8 +199,10 @@ pub enum DecodeError {
     Pairs,
     /// Bytes after the last field.
     Trailing,
-    /// `rows` metric rows for `iters` iterations (or rounds).
+    /// `rows` metric rows for `iters` iterations.
     Rows { rows: usize, iters: usize },
+    /// `rows` metric rows for DAgger round `round`.
+    RoundRows { rows: usize, round: usize },
     /// A table of another width: which one.
     Width(&'static str),
     /// A network with this many layer sizes.
@@ -229,6 +231,7 @@ impl std::fmt::Display for DecodeError {
             Self::Pairs => write!(f, "pairs with mismatched lengths"),
             Self::Trailing => write!(f, "trailing bytes"),
             Self::Rows { rows, iters } => write!(f, "{rows} metric rows for {iters} iterations"),
+            Self::RoundRows { rows, round } => write!(f, "{rows} metric rows for round {round}"),
             Self::Width(what) => write!(f, "{what} of the wrong width"),
             Self::NetDepth(n) => write!(f, "network with {n} sizes"),
             Self::NetSizes(s) => write!(f, "network sizes {s:?} out of range"),

@@ -322,14 +322,19 @@ pub fn selection_seeds(cfg: &Config, n: usize) -> Vec<u64> {
     (0u64..).map(|i| derive(cfg.seed, "select-env", i, 0)).filter(|s| !skip.contains(s)).take(n).collect()
 }
 
-/// The settings `evaluate` deploys a policy controller with by default: `Settings::policy`
-/// (one round of K as the budget) with the deployment Σ `policy.deploy_std` and the monitor
-/// of `[safety]`.
-pub fn deployed_settings(cfg: &Config, layer: Vec<f64>) -> Settings {
-    let mut s = Settings::policy(cfg, layer);
-    s.std = cfg.policy.deploy_std;
+/// `s` as `evaluate` deploys it: the deployment Σ (`std`, else `policy.deploy_std`), the
+/// candidate budget (`budget`, else `s`'s) and the monitor of `[safety]`.
+pub fn deployed(cfg: &Config, mut s: Settings, std: Option<[f64; 2]>, budget: Option<u32>) -> Settings {
+    s.std = std.unwrap_or(cfg.policy.deploy_std);
+    s.budget = budget.unwrap_or(s.budget);
     s.monitor = deploy::evaluation_monitor(cfg);
     s
+}
+
+/// The settings `evaluate` deploys a policy controller with by default: `Settings::policy`
+/// (one round of K as the budget), [`deployed`].
+pub fn deployed_settings(cfg: &Config, layer: Vec<f64>) -> Settings {
+    deployed(cfg, Settings::policy(cfg, layer), None, None)
 }
 
 /// One episode of `c` in the deployed mode (`Supervisor::step`, the firmware's) with `set`,
@@ -579,12 +584,7 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
         }
         _ => None,
     };
-    let tune = |mut s: Settings| {
-        s.std = opts.std.unwrap_or(cfg.policy.deploy_std);
-        s.budget = opts.budget.unwrap_or(s.budget);
-        s.monitor = deploy::evaluation_monitor(cfg);
-        s
-    };
+    let tune = |s: Settings| deployed(cfg, s, opts.std, opts.budget);
     let mut agents: Vec<(&str, Agent<'_, H1, H2, P1, P2>)> = Vec::new();
     for w in [Which::Hcmpc, Which::Imitation, Which::SafeMpc] {
         if !wants(w) {

@@ -95,7 +95,7 @@ impl State {
         let d_star = d.pairs()?;
         let n = d.usize()?;
         if n != round + 1 {
-            return Err(crate::data::DecodeError::Rows { rows: n, iters: round });
+            return Err(crate::data::DecodeError::RoundRows { rows: n, round });
         }
         let rows = (0..n).map(|_| d.f64s()).collect::<Result<Vec<_>, _>>()?;
         let ep = d.f64s()?;

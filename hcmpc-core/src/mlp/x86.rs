@@ -163,6 +163,40 @@ impl super::Tile for Avx2 {
     }
 }
 
+/// What the CPU and the OS report: cpuid leaf 1 ECX, leaf 7 EBX and ECX, and XCR0 (0 when
+/// the OS has not enabled xgetbv, OSXSAVE clear). The one place the core asks; the f32 and
+/// int16 dispatchers read their bits from it and cache their verdicts.
+#[derive(Clone, Copy, Debug)]
+#[allow(dead_code)] // with AVX2 and FMA compiled in, the int16 dispatcher reads only leaf 7 and XCR0
+pub(crate) struct Cpu {
+    pub l1_ecx: u32,
+    pub l7_ebx: u32,
+    pub l7_ecx: u32,
+    pub xcr0: u32,
+}
+
+#[allow(dead_code)] // with AVX2 and FMA compiled in, only the int16 dispatcher asks
+pub(crate) fn cpu() -> Cpu {
+    // SAFETY: cpuid exists on every x86-64 CPU; xgetbv is executed only when cpuid says
+    // the OS enabled it (OSXSAVE).
+    unsafe {
+        let l1 = __cpuid(1);
+        let l7 = if __get_cpuid_max(0).0 >= 7 {
+            __cpuid_count(7, 0)
+        } else {
+            CpuidResult { eax: 0, ebx: 0, ecx: 0, edx: 0 }
+        };
+        let xcr0 = if l1.ecx & (1 << 27) != 0 {
+            let (lo, _hi): (u32, u32);
+            core::arch::asm!("xgetbv", in("ecx") 0u32, out("eax") lo, out("edx") _hi, options(nomem, nostack, preserves_flags));
+            lo
+        } else {
+            0
+        };
+        Cpu { l1_ecx: l1.ecx, l7_ebx: l7.ebx, l7_ecx: l7.ecx, xcr0 }
+    }
+}
+
 /// The widest kernel this CPU runs, asked once.
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
 pub(crate) enum Isa {
@@ -188,35 +222,18 @@ pub(crate) fn detect() -> Isa {
         3 => return Isa::Avx512,
         _ => {}
     }
-    // SAFETY: cpuid exists on every x86-64 CPU; xgetbv is executed only when cpuid says
-    // the OS enabled it (OSXSAVE).
-    let isa = unsafe {
-        let l1 = __cpuid(1);
-        let fma = l1.ecx & (1 << 12) != 0;
-        let osxsave = l1.ecx & (1 << 27) != 0;
-        let avx = l1.ecx & (1 << 28) != 0;
-        let l7 = if __get_cpuid_max(0).0 >= 7 {
-            __cpuid_count(7, 0)
-        } else {
-            CpuidResult { eax: 0, ebx: 0, ecx: 0, edx: 0 }
-        };
-        let xcr0 = if osxsave {
-            let (lo, _hi): (u32, u32);
-            core::arch::asm!("xgetbv", in("ecx") 0u32, out("eax") lo, out("edx") _hi, options(nomem, nostack, preserves_flags));
-            lo
-        } else {
-            0
-        };
-        let ymm = osxsave && avx && xcr0 & 0b110 == 0b110;
-        let zmm = ymm && xcr0 & 0b1110_0000 == 0b1110_0000;
-        let avx2_fma = ymm && fma && l7.ebx & (1 << 5) != 0;
-        if avx2_fma && zmm && l7.ebx & (1 << 16) != 0 {
-            Isa::Avx512
-        } else if avx2_fma {
-            Isa::Avx2
-        } else {
-            Isa::Portable
-        }
+    let c = cpu();
+    let fma = c.l1_ecx & (1 << 12) != 0;
+    let avx = c.l1_ecx & (1 << 28) != 0;
+    let ymm = avx && c.xcr0 & 0b110 == 0b110;
+    let zmm = ymm && c.xcr0 & 0b1110_0000 == 0b1110_0000;
+    let avx2_fma = ymm && fma && c.l7_ebx & (1 << 5) != 0;
+    let isa = if avx2_fma && zmm && c.l7_ebx & (1 << 16) != 0 {
+        Isa::Avx512
+    } else if avx2_fma {
+        Isa::Avx2
+    } else {
+        Isa::Portable
     };
     let code = match isa {
         Isa::Portable => 1,

@@ -182,29 +182,11 @@ pub(super) fn vnni() -> bool {
         2 => return true,
         _ => {}
     }
-    // SAFETY: cpuid exists on every x86-64 CPU; xgetbv runs only when cpuid says the OS
-    // enabled it (OSXSAVE).
-    let has = unsafe {
-        let l1 = __cpuid(1);
-        let osxsave = l1.ecx & (1 << 27) != 0;
-        let l7 = if __get_cpuid_max(0).0 >= 7 {
-            __cpuid_count(7, 0)
-        } else {
-            CpuidResult { eax: 0, ebx: 0, ecx: 0, edx: 0 }
-        };
-        let xcr0 = if osxsave {
-            let (lo, _hi): (u32, u32);
-            core::arch::asm!("xgetbv", in("ecx") 0u32, out("eax") lo, out("edx") _hi, options(nomem, nostack, preserves_flags));
-            lo
-        } else {
-            0
-        };
-        osxsave
-            && xcr0 & 0b1110_0110 == 0b1110_0110
-            && l7.ebx & (1 << 16) != 0
-            && l7.ebx & (1 << 30) != 0
-            && l7.ecx & (1 << 11) != 0
-    };
+    let c = crate::mlp::x86::cpu();
+    let has = c.xcr0 & 0b1110_0110 == 0b1110_0110
+        && c.l7_ebx & (1 << 16) != 0
+        && c.l7_ebx & (1 << 30) != 0
+        && c.l7_ecx & (1 << 11) != 0;
     VNNI.store(if has { 2 } else { 1 }, Ordering::Relaxed);
     has
 }
