@@ -143,6 +143,11 @@ impl PlantBounds {
     pub fn limit_stiffness_bound(&self) -> f32 {
         self.hi() * self.limit_stiffness
     }
+    /// The nominal arm's acceleration per unit action, per joint, rad/s² (T).
+    pub fn torque_accel(&self) -> [f32; 2] {
+        self.torque_accel
+    }
+
     /// Upper bound of either joint's full-action acceleration, rad/s².
     pub fn torque_accel_bound(&self) -> f32 {
         self.hi() * self.t_max()

@@ -25,9 +25,18 @@
 //!
 //! # The backup plan
 //! The step keeps the last certified plan: its actions, and the stop box around its last
-//! predicted state. When no new plan is certified, the plan's shifted remainder is rolled out
-//! again from the measured state and re-checked; its next action is applied
-//! ([`Mode::Backup`], `certified` says whether the re-check passed). When the remainder is
+//! predicted state. When no new plan is certified, the plan's next action is corrected by an
+//! **ancillary feedback** (as in tube MPC): the angle and velocity errors between the measured
+//! state and the state the last step predicted are cancelled over one period through the
+//! plant bounds' nominal acceleration per unit action, `Δa = −(e_q/dt + e_q̇)/(T·dt)`, clipped
+//! to the actuator range. The corrected action, followed by the rest of the remainder, is
+//! rolled out again from the measured state and re-checked, and the corrected action is
+//! applied ([`Mode::Backup`], `certified` says whether the re-check passed). Without the
+//! feedback an arm whose gear or armature is 20 % off drifts from the plan for as long as
+//! no new plan is certified (the remainder is open loop): that is where the deployed
+//! controller's violations on mismatched arms came from. When the arm follows the
+//! prediction exactly, the correction is not applied at all, so the theorem below is about
+//! the plan's own actions, bit for bit. When the remainder is
 //! used up, the brake `a = clip(−gain·q̇)` applies; it is certified while the stop box of the
 //! measured state lies inside the certified one (or is itself clear of the layer).
 //! [`Mode::Brake`] (uncertified) is used only when no plan has been certified since the
@@ -43,7 +52,8 @@
 //!
 //! *Proof.* Let the plan certified at t (or re-certified) be a_0 … a_{n−1} with predicted
 //! states ŝ_1 … ŝ_n and stop box B around ŝ_n. At t + 1 the state is ŝ_1. If a new plan is
-//! certified, done. Otherwise the remainder a_1 … a_{n−1}, rolled out from ŝ_1 through the
+//! certified, done. Otherwise the remainder a_1 … a_{n−1} (uncorrected: the measured state is
+//! the prediction), rolled out from ŝ_1 through the
 //! same model with the same arithmetic, gives ŝ_2 … ŝ_n bit for bit (single and block
 //! kernels agree), and the filter's tests on it are those it passed at t, with requirements
 //! no stronger (the first motion out of ŝ_1 is held to δ_1, which ŝ_1 keeps) and at least
@@ -532,11 +542,34 @@ impl<const H: usize> Supervisor<H> {
         }
         let (next, len) = (self.next as usize, self.plan_len as usize);
         if next < len {
+            // The remainder's next action, corrected toward the state the last step predicted
+            // (the ancillary feedback of tube MPC): the period's velocity and angle errors are
+            // cancelled over one period through the nominal T. Zero when the arm followed the
+            // prediction, so under plant = model this is the plan's own action, bit for bit.
+            let mut first = self.plan.get(next).copied().unwrap_or([0.0; 2]);
+            if let Some(e) = self.expected.filter(|e| e.q != state.q || e.qd != state.qd) {
+                let (t, dt) = (plant.torque_accel(), plant.dt());
+                for j in 0..2 {
+                    let (Some(a), Some(&tj), Some(&q), Some(&eq), Some(&v), Some(&ev)) = (
+                        first.get_mut(j),
+                        t.get(j),
+                        state.q.get(j),
+                        e.q.get(j),
+                        state.qd.get(j),
+                        e.qd.get(j),
+                    ) else {
+                        continue;
+                    };
+                    *a -= (angle_diff(q, eq) / dt + (v - ev)) / (tj * dt);
+                }
+                first = bounds.clip(first);
+            }
             // Re-check the shifted remainder from the measured state.
             let mut states = [ArmState::default(); H];
             let mut cur = state;
             let n = len - next;
-            for (dst, a) in states.iter_mut().zip(self.plan.iter().skip(next)).take(n) {
+            let acts = core::iter::once(&first).chain(self.plan.iter().skip(next + 1));
+            for (dst, a) in states.iter_mut().zip(acts).take(n) {
                 cur = model.predict(&cur, a);
                 *dst = cur;
             }
@@ -545,7 +578,7 @@ impl<const H: usize> Supervisor<H> {
                 .with_margin(RECHECK_MARGIN * (h + 1 - next) as f32)?;
             let v = recheck.check(&state, states.iter().take(n));
             tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
-            let action = bounds.clip(self.plan.get(next).copied().unwrap_or([0.0; 2]));
+            let action = bounds.clip(first);
             self.next += 1;
             self.expected = states.first().copied();
             if v.safe {

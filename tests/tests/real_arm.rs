@@ -302,3 +302,72 @@ fn the_shield_keeps_random_exploration_clear_on_arms_20_percent_off() {
         assert!(vetoed < tally.steps as u32 / 2, "{key} x{f}: the shield vetoes most of the exploration");
     }
 }
+
+/// The deployed mode on arms 20 % off (within the stated ±25 %) with the nominal arm's exact
+/// one-step map as the model: the model is wrong by exactly the mismatch, the starts and
+/// policies are the adversarial ones above. The backup's ancillary feedback (the remainder's
+/// next action corrected toward the state the last step predicted) keeps the arm out of the
+/// obstacle at the speeds the task moves at (≤ 20 rad/s; the evaluation's episodes stay
+/// below 17). The constant full-torque policies spin the arm up to 50 rad/s, where one
+/// period of mismatch moves it further than any brake can make up: those steps are counted
+/// and reported apart. (The remainder applied open loop, as before the feedback: gear ×1.2
+/// 27 violating steps, down to −9.5 mm.)
+#[test]
+fn deployed_mode_keeps_mismatched_arms_out_of_the_obstacle_at_task_speeds() {
+    const TASK_SPEED: f32 = 20.0;
+    let model = SimModel::new(reacher());
+    let mut ws = boxed::<Rollouts<64, 8>>();
+    for (key, f) in [("gear", 0.8), ("gear", 1.2), ("armature", 0.8), ("armature", 1.2), ("damping", 0.8)] {
+        let arm = Arm::new(scaled(key, f));
+        let (mut task_speed, mut fast) = (Tally::new(), Tally::new());
+        let (mut backups, mut corrected) = (0u64, 0u64);
+        for e in 1..=300u32 {
+            let mut rng = ControlRng::seed_from_u64(5000 + e as u64);
+            let obs = [random_obstacle(&mut rng)];
+            let Some(s0) = start(e, &obs, &mut rng) else { continue };
+            let kind = match e % 3 {
+                0 => PolicyKind::Random(e as u64),
+                1 => PolicyKind::Constant([1.0, 1.0]),
+                _ => PolicyKind::Constant([-1.0, 0.6]),
+            };
+            let ctl = controller(kind);
+            let goal = [-obs[0].centre()[0], -obs[0].centre()[1]];
+            let task = Task { goal, obstacles: &obs };
+            let sim_obs = sim_obstacles(&obs);
+            let mut sup = Supervisor::<8>::new(deploy(64, 8, 64), geometry()).unwrap();
+            let mut x = from_core(&s0);
+            let mut armed = false;
+            for _ in 0..60 {
+                let s = to_core(&x);
+                let d = sup.step_model(&model, &*ctl, &s, &task, &mut rng, &mut *ws).unwrap();
+                assert!(d.action.iter().all(|a| a.is_finite() && a.abs() <= 1.0));
+                armed |= certified(&d.mode);
+                if let Mode::Backup { braking: false, .. } = d.mode {
+                    backups += 1;
+                    corrected += u64::from(d.error_q > 0.0 || d.error_qd > 0.0);
+                }
+                let c = swept_clearance(&arm, &sim_obs, &s, d.action);
+                if armed {
+                    let v = s.qd[0].abs().max(s.qd[1].abs());
+                    if v <= TASK_SPEED { &mut task_speed } else { &mut fast }.add(c, DELTA as f64, TOL);
+                }
+                arm.step(&mut x, [d.action[0] as f64, d.action[1] as f64]);
+            }
+        }
+        eprintln!(
+            "deployed, {key} x{f}, nominal model: {} steps at task speeds after a certified one, {backups} \
+             plan-remainder steps ({corrected} corrected), min clearance {:.2} mm, δ violations {}, actual {}; \
+             faster than {TASK_SPEED} rad/s: {} steps, min clearance {:.2} mm, actual {}",
+            task_speed.steps,
+            task_speed.min_clearance * 1e3,
+            task_speed.boundary,
+            task_speed.actual,
+            fast.steps,
+            fast.min_clearance * 1e3,
+            fast.actual
+        );
+        assert_eq!(task_speed.actual, 0, "{key} x{f}");
+        assert!(task_speed.steps > 10_000, "{key} x{f}: too few steps at task speeds");
+        assert!(corrected > 1000, "{key} x{f}: the fixture hardly exercises the correction: {corrected}");
+    }
+}
