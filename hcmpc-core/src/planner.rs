@@ -447,7 +447,7 @@ impl SafeSampler {
         let state = self.admit::<K, H, _>(model, members, state, task)?;
         let filter = self.filter(controller, task, self.config.layer)?;
         let primary = if self.config.rho > 0.0 { primary } else { None };
-        let run = Run { mean_first: false, budget: u32::MAX };
+        let run = Run { mean_first: false, budget: u32::MAX, probe: false };
         Ok(self.run(model, controller, members, primary, &state, task, rng, ws, &filter, &run).0)
     }
 
@@ -535,6 +535,20 @@ impl SafeSampler {
         for round in 0..=cfg.resample_rounds {
             tel.rounds = round + 1;
             let round_seed = rng.next_u64();
+            // Deployed: the mean alone first. Its candidate is lane 0 of the first chunk, so
+            // if it is certified the chunk would choose it too (the same bits: single and
+            // block kernels agree, and the round's seed is drawn either way); if not, the
+            // chunk runs as it always did, the probe uncharged to the budget.
+            let plain = primary.is_none() && members.is_empty();
+            if opts.mean_first
+                && opts.probe
+                && round == 0
+                && plain
+                && opts.budget > 0
+                && let Some(d) = self.probe_mean(model, controller, state, task, ws, filter, &mut tel)
+            {
+                return (d, Some(0));
+            }
             for c in 0..chunks_per_round {
                 let first = c * chunk;
                 let n = chunk.min(k - first);
@@ -613,6 +627,78 @@ impl SafeSampler {
         }
         tel.budget_spent = tel.candidates >= opts.budget;
         (self.fallback(controller, state, tel), None)
+    }
+
+    /// Candidate 0 of the deployed mode (the policy mean's closed-loop rollout) alone,
+    /// through the single-state kernels, into workspace slot 0, and its check. `Some` with
+    /// the decision when it is certified (one candidate spent); `None` leaves `tel`'s
+    /// counts as they were (its sweep checks are kept: they were done).
+    #[allow(clippy::too_many_arguments)]
+    fn probe_mean<
+        const K: usize,
+        const H: usize,
+        const O: usize,
+        const H1: usize,
+        const H2: usize,
+        const P1: usize,
+        const P2: usize,
+        M: Model + ?Sized,
+    >(
+        &self,
+        model: &M,
+        controller: &Controller<O, H1, H2, P1, P2>,
+        state: &ArmState,
+        task: &Task<'_>,
+        ws: &mut Rollouts<K, H>,
+        filter: &SafetyFilter<'_>,
+        tel: &mut Telemetry,
+    ) -> Option<Decision> {
+        let h = self.config.horizon;
+        let g = controller.geometry;
+        let mut cur = *state;
+        let mut first = None;
+        for t in 0..h {
+            let mu = controller.policy.mean_action(&g, &cur, task);
+            let a = controller.bounds.clip(mu);
+            cur = model.predict(&cur, &a);
+            let (Some(srow), Some(arow)) = (ws.states.get_mut(t), ws.actions.get_mut(t)) else { return None };
+            let (Some(s), Some(x)) = (srow.first_mut(), arow.first_mut()) else { return None };
+            (*s, *x) = (cur, a);
+            first = first.or(Some((a, mu)));
+        }
+        let (action, mu) = first?;
+        let v = filter.check(state, ws.trajectory(0, h));
+        tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
+        if !v.safe {
+            return None;
+        }
+        let (Some(raw), Some(mean), Some(prim), Some(acc), Some(score), Some(stop)) = (
+            ws.first_raw.first_mut(),
+            ws.first_mean.first_mut(),
+            ws.primary.first_mut(),
+            ws.accepted.first_mut(),
+            ws.score.first_mut(),
+            ws.stop.first_mut(),
+        ) else {
+            return None;
+        };
+        (*raw, *mean, *prim, *acc, *score, *stop) = (mu, mu, false, true, v.min_clearance, v.stop);
+        tel.candidates = 1;
+        tel.best_min_clearance = v.min_clearance;
+        let chosen = Chosen {
+            index: 0,
+            round: 0,
+            safe_candidates: 1,
+            from_primary: false,
+            raw: mu,
+            mean: mu,
+            min_clearance: v.min_clearance,
+        };
+        Some(Decision {
+            action: controller.bounds.clip(action),
+            status: Status::Safe(chosen),
+            telemetry: *tel,
+        })
     }
 
     fn fallback<const O: usize, const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
@@ -708,6 +794,9 @@ pub(crate) struct Run {
     pub mean_first: bool,
     /// Candidates the step may roll out; a chunk that would exceed it is not started.
     pub budget: u32,
+    /// With `mean_first`: roll the mean out alone first ([`SafeSampler::probe_mean`]). The
+    /// decision is the same with or without; tests turn it off to compare.
+    pub probe: bool,
 }
 
 /// C(τ) = Σ_{t'} c(ŝ_{t'+1}, a_{t'}): a cost per predicted step.
@@ -1003,5 +1092,119 @@ impl RandomShooting {
                 cost: f32::INFINITY,
             },
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arm::Obstacle;
+    use crate::mlp::Activation;
+    use crate::norm::Normalizer;
+    use crate::policy::ObservationKind;
+
+    type Small = Controller<13, 16, 16, 16, 16>;
+
+    /// Random tanh nets for both the dynamics (small deltas: a smooth, made-up arm) and the
+    /// policy, on Reacher's geometry and actuator range.
+    fn small(seed: u64) -> Small {
+        let mut c = Small::ZERO;
+        let mut rng = ControlRng::seed_from_u64(seed);
+        let mut u = |s: f32| ((rng.next_u32() >> 8) as f32 / 16_777_216.0 * 2.0 - 1.0) * s;
+        let d = &mut c.dynamics;
+        d.input = Normalizer::new([0.0; 8], [1.0; 8], 1e-8).unwrap();
+        d.delta = Normalizer::new([0.0; 4], [0.05, 0.05, 1.0, 1.0], 1e-8).unwrap();
+        d.net.hidden = Activation::Tanh;
+        d.net.l1.weight.iter_mut().flatten().for_each(|w| *w = u(0.8));
+        d.net.l2.weight.iter_mut().flatten().for_each(|w| *w = u(0.8));
+        d.net.l3.weight.iter_mut().flatten().for_each(|w| *w = u(0.5));
+        let p = &mut c.policy;
+        p.obs = ObservationKind::Reacher13;
+        p.obs_norm = Normalizer::new([0.0; 13], [1.0; 13], 1e-8).unwrap();
+        p.mean.hidden = Activation::Tanh;
+        p.mean.output = Activation::Tanh;
+        p.mean.l1.weight.iter_mut().flatten().for_each(|w| *w = u(0.8));
+        p.mean.l2.weight.iter_mut().flatten().for_each(|w| *w = u(0.8));
+        p.mean.l3.weight.iter_mut().flatten().for_each(|w| *w = u(1.5));
+        c.check().unwrap();
+        c
+    }
+
+    /// The deployed mode's mean-alone probe changes what a step costs, never what it decides:
+    /// over random states, obstacles and policies, with and without it, the same action and
+    /// status, the same plan in slot 0 when it was chosen, and the RNG left in the same state.
+    #[test]
+    fn the_mean_probe_decides_as_the_chunk_does() {
+        let sampler = SafeSampler::new(SafeSamplerConfig {
+            candidates: 64,
+            horizon: 8,
+            resample_rounds: 1,
+            layer: BoundaryLayer::new(0.003).unwrap(),
+            sweep: SweepConfig::DEPLOYED,
+            std: PolicyStd::new([0.3, 0.3]).unwrap(),
+            rho: 0.0,
+            brake_gain: 0.25,
+            evaluation: Evaluation::Lazy,
+            plant: Some(PlantBounds::REACHER),
+        })
+        .unwrap();
+        let none: &[&LearnedDynamics<16, 16>] = &[];
+        let mut ws_a = Rollouts::<64, 8>::ZERO;
+        let mut ws_b = Rollouts::<64, 8>::ZERO;
+        let (mut probed, mut chunked, mut failed) = (0, 0, 0);
+        for case in 0..400u64 {
+            let c = small(case / 20);
+            let mut r = ControlRng::seed_from_u64(case);
+            let mut u = |lo: f32, hi: f32| lo + (hi - lo) * ((r.next_u32() >> 8) as f32 / 16_777_216.0);
+            let obs = [Obstacle::new([u(-0.2, 0.2), u(-0.2, 0.2)], u(0.01, 0.05)).unwrap()];
+            let task = Task { goal: [u(-0.2, 0.2), u(-0.2, 0.2)], obstacles: &obs };
+            let s = ArmState { q: [u(-3.0, 3.0), u(-2.5, 2.5)], qd: [u(-3.0, 3.0), u(-3.0, 3.0)] };
+            let filter = sampler.filter(&c, &task, sampler.config().layer).unwrap();
+            let (mut rng_a, mut rng_b) = (ControlRng::seed_from_u64(case), ControlRng::seed_from_u64(case));
+            let a = sampler.run(
+                &c.dynamics,
+                &c,
+                none,
+                None,
+                &s,
+                &task,
+                &mut rng_a,
+                &mut ws_a,
+                &filter,
+                &Run { mean_first: true, budget: 64, probe: true },
+            );
+            let b = sampler.run(
+                &c.dynamics,
+                &c,
+                none,
+                None,
+                &s,
+                &task,
+                &mut rng_b,
+                &mut ws_b,
+                &filter,
+                &Run { mean_first: true, budget: 64, probe: false },
+            );
+            assert_eq!(a.0.action.map(f32::to_bits), b.0.action.map(f32::to_bits), "case {case}");
+            assert_eq!(a.0.status, b.0.status, "case {case}");
+            assert_eq!(a.1, b.1, "case {case}");
+            assert_eq!(rng_a.next_u64(), rng_b.next_u64(), "case {case}");
+            match (a.1, a.0.telemetry.candidates) {
+                (Some(j), n) => {
+                    for t in 0..8 {
+                        assert_eq!(ws_a.states[t][j], ws_b.states[t][j], "case {case} step {t}");
+                        assert_eq!(ws_a.actions[t][j], ws_b.actions[t][j], "case {case} step {t}");
+                    }
+                    assert_eq!(ws_a.stop[j], ws_b.stop[j], "case {case}");
+                    if n == 1 { probed += 1 } else { chunked += 1 }
+                }
+                (None, _) => failed += 1,
+            }
+        }
+        // The fixture exercises all three: the mean certified alone, a sample of a chunk, none.
+        assert!(
+            probed > 40 && chunked > 5 && failed > 20,
+            "probed {probed}, chunked {chunked}, none {failed}"
+        );
     }
 }

@@ -16,7 +16,12 @@
 //!   training's). The lowest-index certified candidate is chosen: the mean when it is safe,
 //!   otherwise the first safe sample (of i.i.d. samples, the first safe one is a uniformly
 //!   random safe one).
-//! * Candidates are evaluated lazily, a chunk of [`LAZY_CHUNK`] at a time.
+//! * Candidates are evaluated lazily, a chunk of [`LAZY_CHUNK`] at a time. The mean is
+//!   first rolled out alone, through the single-state kernels: when it is certified (most
+//!   steps of a trained policy) the step costs one rollout instead of a chunk. This changes
+//!   no decision (the mean is lane 0 of the first chunk, the kernels agree bit for bit, and
+//!   the round's seed is drawn either way) and is not charged to the budget when refused;
+//!   the telemetry then counts 1 candidate.
 //! * **Deadline**: at most `config.budget` candidates per step (a multiple of the chunk, so a
 //!   host and a Cortex-M7 make the same decisions whatever their SIMD width). When it runs
 //!   out, or no candidate is certified, the backup applies and sampling resumes next step.
@@ -357,7 +362,7 @@ impl<const H: usize> Supervisor<H> {
         let sampler = self.sampler;
         let budget = self.config.budget;
         let mut propose = |filter: &SafetyFilter<'_>, s: &ArmState, ws: &mut Rollouts<K, H>| {
-            let run = Run { mean_first: true, budget };
+            let run = Run { mean_first: true, budget, probe: true };
             let members: &[&crate::dynamics::LearnedDynamics<H1, H2>] = &[];
             let (d, slot) = sampler.run(model, controller, members, None, s, task, rng, ws, filter, &run);
             let found = match (d.status, slot) {
