@@ -176,7 +176,7 @@ fn the_trained_policy_quantizes_within_the_proof() {
 fn the_fixed_point_scenario_gives_the_expected_bits() {
     use hcmpc_core::mlp::Activation::{Identity, Relu, Tanh};
     use hcmpc_core::mlp::Mlp;
-    use hcmpc_firmware_scenario::fixed::{self, EXPECTED, INPUTS, RELU_SCALE, TANH_SCALE};
+    use hcmpc_firmware_scenario::fixed::{self, EXPECTED, INPUTS, RELU_SCALE, TANH_SCALE, WIDE_SCALE};
     let clock = |f: &mut dyn FnMut()| {
         f();
         0
@@ -189,6 +189,10 @@ fn the_fixed_point_scenario_gives_the_expected_bits() {
     let mut q2 = Box::new(QMlp::<13, 32, 32, 2>::ZERO);
     let mut x2 = Box::new([[0.0f32; 13]; INPUTS]);
     let r2 = fixed::run(&mut m2, &mut q2, &mut x2, 2, TANH_SCALE, (Tanh, Tanh), clock);
+    let mut m3 = hcmpc_tests::boxed::<Mlp<64, 64, 64, 64>>();
+    let mut q3 = Box::new(QMlp::<64, 64, 64, 64>::ZERO);
+    let mut x3 = Box::new([[0.0f32; 64]; INPUTS]);
+    let r3 = fixed::run(&mut m3, &mut q3, &mut x3, 3, WIDE_SCALE, (Relu, Identity), clock);
     println!(
         "{} relu {:#018x} {:#018x} {:#018x}",
         hcmpc_core::mlp::fixed::kernel(),
@@ -203,11 +207,14 @@ fn the_fixed_point_scenario_gives_the_expected_bits() {
         r2.single,
         r2.block
     );
+    println!("{} wide {:#018x} {:#018x} {:#018x}", hcmpc_core::mlp::fixed::kernel(), r3.weights, r3.single, r3.block);
     assert_ne!(*q1, QMlp::ZERO, "the quantizer accepted the network");
     assert_ne!(*q2, QMlp::ZERO, "the quantizer accepted the network");
+    assert_ne!(*q3, QMlp::ZERO, "the quantizer accepted the network");
     assert_eq!(r1.single, r1.block);
     assert_eq!(r2.single, r2.block);
-    assert_eq!([(r1.weights, r1.single), (r2.weights, r2.single)], EXPECTED);
+    assert_eq!(r3.single, r3.block);
+    assert_eq!([(r1.weights, r1.single), (r2.weights, r2.single), (r3.weights, r3.single)], EXPECTED);
 }
 
 /// The deployed mode on the int16 model: `Supervisor::step_model` with the trained

@@ -48,10 +48,14 @@ pub struct Report {
     pub t_block: u32,
 }
 
-/// The figures both targets must give: (weights, single = block) of the ReLU network, then
-/// of the tanh one.
-pub const EXPECTED: [(u64, u64); 2] =
-    [(0x4533_5705_54c3_c82f, 0xbfc9_37ed_2a0c_27be), (0xb723_49e5_bff4_74e5, 0xbfac_9dfc_0380_5938)];
+/// The figures both targets must give: (weights, single = block) of the ReLU network, of
+/// the tanh one, then of the 64-64-64-64 ReLU network (three 64x64 layers: the block
+/// kernel's figure for a 64x64 layer, as the f32 one).
+pub const EXPECTED: [(u64, u64); 3] = [
+    (0x4533_5705_54c3_c82f, 0xbfc9_37ed_2a0c_27be),
+    (0xb723_49e5_bff4_74e5, 0xbfac_9dfc_0380_5938),
+    (0x137b_932d_b470_a9d2, 0x6862_714e_4739_df45),
+];
 
 /// Weights uniform with the standard deviation `gain / sqrt(fan_in)` (`scale` per layer is
 /// `gain · sqrt(3 / fan_in)`), biases ±0.1, inputs sums of three uniforms; quantized on
@@ -117,5 +121,7 @@ pub fn run<const I: usize, const H1: usize, const H2: usize, const O: usize>(
 
 /// `gain · sqrt(3 / fan_in)` for 8-64-64-4 ReLU (gain √2) and 13-32-32-2 tanh (gain 1).
 pub const RELU_SCALE: [f32; 3] = [0.866_025_4, 0.306_186_2, 0.306_186_2];
+/// `gain · sqrt(3 / fan_in)` for 64-64-64-64 ReLU (gain √2).
+pub const WIDE_SCALE: [f32; 3] = [0.306_186_2; 3];
 /// See [`RELU_SCALE`].
 pub const TANH_SCALE: [f32; 3] = [0.480_384_5, 0.306_186_2, 0.306_186_2];

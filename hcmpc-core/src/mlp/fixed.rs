@@ -402,10 +402,13 @@ pub struct QMlp<const I: usize, const H1: usize, const H2: usize, const O: usize
     l3: QDense<H2, O>,
     hidden: Activation,
     output: Activation,
+    /// The layers in the M7 network kernel's order, built by the checked constructor.
+    #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+    tiled: arm::TiledMlp<I, H1, H2, O>,
 }
 
 // SAFETY: QDense is Zeroable and Activation's discriminant 0 (Identity) exists; all zero
-// is a network the proof accepts.
+// is a network the proof accepts (and an all-zero `tiled` is off, so it is never read).
 unsafe impl<const I: usize, const H1: usize, const H2: usize, const O: usize> Zeroable
     for QMlp<I, H1, H2, O>
 {
@@ -419,6 +422,8 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
         l3: QDense::ZERO,
         hidden: Activation::Identity,
         output: Activation::Identity,
+        #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+        tiled: arm::TiledMlp::ZERO,
     };
 
     /// The loader: accepts the layers only if the scales chain (each `in_frac` is the
@@ -431,7 +436,17 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
         hidden: Activation,
         output: Activation,
     ) -> Result<Self, QuantError> {
-        let m = Self { l1, l2, l3, hidden, output };
+        #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+        let tiled = arm::TiledMlp::new(&l1, &l2, &l3, hidden, output);
+        let m = Self {
+            l1,
+            l2,
+            l3,
+            hidden,
+            output,
+            #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+            tiled,
+        };
         m.check()?;
         Ok(m)
     }
@@ -512,6 +527,10 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
     /// [`forward_q`](Self::forward_q) lane by lane. Hidden activations on the stack:
     /// `(H1 + H2) x LANES x 2` bytes.
     pub fn forward_block_q(&self, x: &QBlock<I>, y: &mut QBlock<O>) {
+        #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+        if self.tiled.forward((&self.l1, &self.l2, &self.l3), (self.hidden, self.output), x, y) {
+            return;
+        }
         let mut h1 = [[0i16; LANES]; H1];
         let mut h2 = [[0i16; LANES]; H2];
         self.l1.forward_block(x, &mut h1, self.hidden);

@@ -19,7 +19,7 @@ use cortex_m_semihosting::{debug, hprintln};
 use hcmpc_core::mlp::Activation::{Identity, Relu, Tanh};
 use hcmpc_core::mlp::Mlp;
 use hcmpc_core::mlp::fixed::{QMlp, kernel};
-use hcmpc_firmware_scenario::fixed::{self, EXPECTED, INPUTS, RELU_SCALE, Report, TANH_SCALE};
+use hcmpc_firmware_scenario::fixed::{self, EXPECTED, INPUTS, RELU_SCALE, Report, TANH_SCALE, WIDE_SCALE};
 
 static mut M1: MaybeUninit<Mlp<8, 64, 64, 4>> = MaybeUninit::zeroed();
 static mut Q1: MaybeUninit<QMlp<8, 64, 64, 4>> = MaybeUninit::zeroed();
@@ -27,6 +27,9 @@ static mut X1: [[f32; 8]; INPUTS] = [[0.0; 8]; INPUTS];
 static mut M2: MaybeUninit<Mlp<13, 32, 32, 2>> = MaybeUninit::zeroed();
 static mut Q2: MaybeUninit<QMlp<13, 32, 32, 2>> = MaybeUninit::zeroed();
 static mut X2: [[f32; 13]; INPUTS] = [[0.0; 13]; INPUTS];
+static mut M3: MaybeUninit<Mlp<64, 64, 64, 64>> = MaybeUninit::zeroed();
+static mut Q3: MaybeUninit<QMlp<64, 64, 64, 64>> = MaybeUninit::zeroed();
+static mut X3: [[f32; 64]; INPUTS] = [[0.0; 64]; INPUTS];
 
 #[panic_handler]
 fn panic(_: &core::panic::PanicInfo) -> ! {
@@ -67,7 +70,7 @@ fn main() -> ! {
     p.SYST.enable_counter();
     // SAFETY: the statics are used only here, once each, on one core; all-zero is a valid
     // Mlp and QMlp (both Zeroable) and the arrays are initialised.
-    let (r1, r2) = unsafe {
+    let (r1, r2, r3) = unsafe {
         let (m1, q1, x1) = (
             (*addr_of_mut!(M1)).assume_init_mut(),
             (*addr_of_mut!(Q1)).assume_init_mut(),
@@ -80,10 +83,18 @@ fn main() -> ! {
             &mut *addr_of_mut!(X2),
         );
         let r2 = fixed::run(m2, q2, x2, 2, TANH_SCALE, (Tanh, Tanh), instructions);
-        (r1, r2)
+        let (m3, q3, x3) = (
+            (*addr_of_mut!(M3)).assume_init_mut(),
+            (*addr_of_mut!(Q3)).assume_init_mut(),
+            &mut *addr_of_mut!(X3),
+        );
+        let r3 = fixed::run(m3, q3, x3, 3, WIDE_SCALE, (Relu, Identity), instructions);
+        (r1, r2, r3)
     };
     let ok1 = print("8-64-64-4-relu", Mlp::<8, 64, 64, 4>::MACS, &r1, EXPECTED[0]);
     let ok2 = print("13-32-32-2-tanh", Mlp::<13, 32, 32, 2>::MACS, &r2, EXPECTED[1]);
-    debug::exit(if ok1 && ok2 { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
+    // Three 64x64 layers: the block kernel's figure for one, as the f32 kernel's.
+    let ok3 = print("64-64-64-64-relu", Mlp::<64, 64, 64, 64>::MACS, &r3, EXPECTED[2]);
+    debug::exit(if ok1 && ok2 && ok3 { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
     loop {}
 }

@@ -3,8 +3,9 @@
 //! sets the Q flag on overflow and keeps the low 32 bits: the format's wrapping add).
 //! `core::arch::arm`'s `__smlad` is unstable, so it is one instruction in `asm!`.
 
-use super::{LANES, QBlock, QDense, Requant};
+use super::{Activation, LANES, QBlock, QDense, Requant};
 use core::arch::asm;
+use core::mem::MaybeUninit;
 
 /// `acc + lo(a)·lo(b) + hi(a)·hi(b)`, wrapping: one `smlad`.
 #[inline(always)]
@@ -128,4 +129,326 @@ fn row4<const I: usize>(row: &[i16; I], b: i32, xp: &[[u32; LANES]]) -> [i32; LA
         }
     }
     acc
+}
+
+/// One output row's share of a layer's [`Tiled`] stream: storage only, two of them hold a
+/// row pair's stream (`4 + I` words for an even `I`; no padding).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(C)]
+pub(super) struct Slot<const I: usize> {
+    head: [u32; 2],
+    body: [i16; I],
+}
+
+/// A layer's weights in the order of the network kernel ([`layer_tiled`]), built by the
+/// checked constructor from the row-major [`QDense`]: per row pair (rows `2j`, `2j + 1`) the
+/// four initial accumulators `b + 2^(s−1)` (the rounding term folded in, wrapping: the same
+/// sum modulo 2³²; one per row and lane of a lane pair), then per step of two input pairs
+/// `w[2j][2t]`, `w[2j][2t+1]`, `w[2j+1][2t]`, `w[2j+1][2t+1]` (pair words), then an odd last
+/// pair of both rows. One `ldm` fetches a step's four weight words; the row-major layout
+/// would need two loads (the rows are `2I` bytes apart).
+#[derive(Clone, Debug, PartialEq, Eq)]
+#[repr(C)]
+pub(super) struct Tiled<const I: usize, const O: usize> {
+    slots: [Slot<I>; O],
+}
+
+/// A place of one word of a [`Slot`].
+enum Dst<'a> {
+    Word(&'a mut u32),
+    Pair(&'a mut [i16; 2]),
+}
+
+impl<const I: usize, const O: usize> Tiled<I, O> {
+    pub(super) const ZERO: Self = Self { slots: [Slot { head: [0; 2], body: [0; I] }; O] };
+
+    /// Whether [`layer_tiled`] takes this shape: even sizes (row pairs, input pairs), the
+    /// immediate offsets of its `add`/`strd` (`4I < 4096`, `4O ≤ 1020`) and a bound on the
+    /// unrolled code (`I/4` steps of 40 bytes, written out twice).
+    pub(super) const FITS: bool = I % 2 == 0 && O % 2 == 0 && I >= 2 && O >= 2 && I <= 256 && O <= 255;
+
+    /// The stream of `d` with rounding term `half`; all zero where `FITS` is false.
+    pub(super) fn new(d: &QDense<I, O>, half: i32) -> Self {
+        let mut t = Self::ZERO;
+        if !Self::FITS {
+            return t;
+        }
+        let rows = d.weight.as_chunks::<2>().0.iter().zip(d.bias.as_chunks::<2>().0);
+        for (slots, (rows, b)) in t.slots.as_chunks_mut::<2>().0.iter_mut().zip(rows) {
+            let dst = slots.iter_mut().flat_map(|Slot { head, body }| {
+                head.iter_mut().map(Dst::Word).chain(body.as_chunks_mut::<2>().0.iter_mut().map(Dst::Pair))
+            });
+            for (d, w) in dst.zip(stream(rows, b, half)) {
+                match d {
+                    Dst::Word(d) => *d = w,
+                    Dst::Pair(d) => *d = [w as u16 as i16, (w >> 16) as u16 as i16],
+                }
+            }
+        }
+        t
+    }
+}
+
+/// A row pair's words in [`Tiled`] order.
+fn stream<'a, const I: usize>(
+    [r0, r1]: &'a [[i16; I]; 2],
+    &[b0, b1]: &[i32; 2],
+    half: i32,
+) -> impl Iterator<Item = u32> + 'a {
+    let (b0, b1) = (b0.wrapping_add(half) as u32, b1.wrapping_add(half) as u32);
+    let (p0, p1) = (r0.as_chunks::<2>().0, r1.as_chunks::<2>().0);
+    let ((q0, t0), (q1, t1)) = (p0.as_chunks::<2>(), p1.as_chunks::<2>());
+    let steps = q0.iter().zip(q1).flat_map(|([a, b], [c, d])| [word(a), word(b), word(c), word(d)]);
+    let tail = t0.iter().zip(t1).flat_map(|(a, c)| [word(a), word(c)]);
+    [b0, b0, b1, b1].into_iter().chain(steps).chain(tail)
+}
+
+/// A block's activations as the network kernel reads and writes them: lane pair `m`'s
+/// words of input pair `k` at `[m · I/2 + k]`, one word per lane (`x[2k]` low, `x[2k+1]`
+/// high), so that one `ldm` fetches two input pairs of two lanes.
+pub(super) type Packed<const I: usize> = [[u32; 2]; I];
+
+/// `x` in [`Packed`] order, every word of `xp` written (even `I`).
+///
+/// # Safety
+/// `xp` is valid for writes of a `Packed<I>`.
+unsafe fn pack<const I: usize>(x: &QBlock<I>, xp: *mut Packed<I>) {
+    let xp = xp.cast::<[u32; 2]>();
+    for (k, [[a0, a1, a2, a3], [b0, b1, b2, b3]]) in x.as_chunks::<2>().0.iter().enumerate() {
+        // SAFETY: k < I/2, so entries k and I/2 + k are within the I entries of xp.
+        unsafe {
+            xp.add(k).write([word(&[*a0, *b0]), word(&[*a1, *b1])]);
+            xp.add(I / 2 + k).write([word(&[*a2, *b2]), word(&[*a3, *b3])]);
+        }
+    }
+}
+
+/// The three tiled layers of a network (ReLU or identity activations).
+#[derive(Clone, Debug, PartialEq, Eq)]
+#[repr(C)]
+pub(super) struct TiledMlp<const I: usize, const H1: usize, const H2: usize, const O: usize> {
+    t1: Tiled<I, H1>,
+    t2: Tiled<H1, H2>,
+    t3: Tiled<H2, O>,
+    /// Whether the network kernel runs this network (shapes and activations).
+    on: bool,
+}
+
+impl<const I: usize, const H1: usize, const H2: usize, const O: usize> TiledMlp<I, H1, H2, O> {
+    pub(super) const ZERO: Self = Self { t1: Tiled::ZERO, t2: Tiled::ZERO, t3: Tiled::ZERO, on: false };
+
+    /// The tiled copy of a checked network; off (and all zero) for tanh or a shape
+    /// [`Tiled::FITS`] refuses.
+    pub(super) fn new(
+        l1: &QDense<I, H1>,
+        l2: &QDense<H1, H2>,
+        l3: &QDense<H2, O>,
+        hidden: Activation,
+        output: Activation,
+    ) -> Self {
+        let fits = Tiled::<I, H1>::FITS && Tiled::<H1, H2>::FITS && Tiled::<H2, O>::FITS;
+        if !fits || hidden == Activation::Tanh || output == Activation::Tanh {
+            return Self::ZERO;
+        }
+        let half = |rq: Requant| rq.half;
+        Self {
+            t1: Tiled::new(l1, half(Requant::of(l1, hidden))),
+            t2: Tiled::new(l2, half(Requant::of(l2, hidden))),
+            t3: Tiled::new(l3, half(Requant::of(l3, output))),
+            on: true,
+        }
+    }
+
+    /// The network for a block through [`layer_tiled`], if it runs this network; activations
+    /// stay packed between the layers (`(I + H1 + H2) x 8` bytes of stack).
+    pub(super) fn forward(
+        &self,
+        (l1, l2, l3): (&QDense<I, H1>, &QDense<H1, H2>, &QDense<H2, O>),
+        (hidden, output): (Activation, Activation),
+        x: &QBlock<I>,
+        y: &mut QBlock<O>,
+    ) -> bool {
+        if !self.on {
+            return false;
+        }
+        // Not zeroed first (that cost about 1 000 instructions per block, as much as the
+        // packing and all the tiles' epilogues): `pack` and every layer write each word.
+        let mut xp = MaybeUninit::<Packed<I>>::uninit();
+        let mut h1 = MaybeUninit::<Packed<H1>>::uninit();
+        let mut h2 = MaybeUninit::<Packed<H2>>::uninit();
+        let relu = |a: Activation| a == Activation::Relu;
+        let shift = |s: Requant| s.shift;
+        // SAFETY: `pack` writes all 2·I words of xp; `layer_tiled` with PACKED writes all
+        // 2·O words of its output (words 2j, 2j + 1, O + 2j, O + 2j + 1 of every row pair
+        // j < O/2), so each buffer is initialised before it is read; the pointers are the
+        // buffers' own (8·N bytes, word-aligned).
+        let (xp, h1, h2) = unsafe {
+            pack(x, xp.as_mut_ptr());
+            let xp = xp.assume_init_ref();
+            layer_packed(&self.t1, shift(Requant::of(l1, hidden)), relu(hidden), xp, h1.as_mut_ptr());
+            let h1 = h1.assume_init_ref();
+            layer_packed(&self.t2, shift(Requant::of(l2, hidden)), relu(hidden), h1, h2.as_mut_ptr());
+            (xp, h1, h2.assume_init_ref())
+        };
+        let _ = (xp, h1);
+        let s3 = shift(Requant::of(l3, output));
+        // SAFETY: a QBlock<O> is 8·O bytes, as many as Packed<O>; the plain epilogue writes
+        // it with `str` (the M7 allows the 2-byte alignment of an i16 array).
+        unsafe {
+            if relu(output) {
+                layer_tiled::<H2, O, false, true>(&self.t3, s3, h2, y.as_mut_ptr().cast());
+            } else {
+                layer_tiled::<H2, O, false, false>(&self.t3, s3, h2, y.as_mut_ptr().cast());
+            }
+        }
+        true
+    }
+}
+
+/// A hidden layer, packed in and out.
+///
+/// # Safety
+/// `y` is valid for writes of a `Packed<O>` (8·O bytes, word-aligned).
+#[inline(always)]
+unsafe fn layer_packed<const I: usize, const O: usize>(
+    t: &Tiled<I, O>,
+    shift: u32,
+    relu: bool,
+    x: &Packed<I>,
+    y: *mut Packed<O>,
+) {
+    // SAFETY: the caller's promise about y is the one `layer_tiled` needs for PACKED.
+    unsafe {
+        if relu {
+            layer_tiled::<I, O, true, true>(t, shift, x, y.cast());
+        } else {
+            layer_tiled::<I, O, true, false>(t, shift, x, y.cast());
+        }
+    }
+}
+
+/// The network kernel: one layer for the four lanes, tiles of two rows by two lanes, all of
+/// it in one `asm!` (its 14 registers leave LLVM none to spill around a per-tile block).
+/// Per step of two input pairs: one `ldm` of the lane pair's four packed words, one `ldm` of
+/// the row pair's four weight words, eight `smlad` (10 instructions per 16
+/// multiply-accumulates; the steps written out by `.rept`, no loop counter). Per tile the
+/// initial accumulators are one `ldm` from the stream; the epilogue is `asr` by the layer's
+/// shift (the rounding term is in the accumulator), `usat #15` (ReLU: `max(sat16(v), 0)`)
+/// or `ssat #16`, and `pkhbt` to the next layer's [`Packed`] words (`PACKED`) or the
+/// [`QBlock`] rows. The loop state lives in five stack words.
+///
+/// # Safety
+/// `FITS` holds for `I`, `O` (checked here), and `y` is valid for writes of `8·O` bytes,
+/// word-aligned if `PACKED`.
+#[inline(always)]
+unsafe fn layer_tiled<const I: usize, const O: usize, const PACKED: bool, const RELU: bool>(
+    t: &Tiled<I, O>,
+    shift: u32,
+    x: &Packed<I>,
+    y: *mut u32,
+) {
+    if !Tiled::<I, O>::FITS {
+        return;
+    }
+    let w = t.slots.as_ptr().cast::<u32>();
+    // One past the stream: O/2 row pairs of 4 + I words, the size of `slots`.
+    let wend = w.wrapping_add(O / 2 * (4 + I));
+    let state: [u32; 5] = [x.as_ptr() as u32, w as u32, y as u32, shift, wend as u32];
+    // SAFETY: each tile reads one row pair's 4 + I stream words (the O/2 row pairs are
+    // `slots`, word-aligned through `head`) and the I packed words of one lane pair (`x` has
+    // 2·I, word-aligned); the loop ends when the weight pointer reaches `wend` (O ≥ 2, so at
+    // least one pass). The stores of row pair j are words 2j, 2j + 1 and O + 2j, O + 2j + 1
+    // (packed) or bytes 16j..16j + 16 (plain) of y's 8·O bytes. r6 and r7 (LLVM's base and
+    // frame pointers) are saved and restored on the stack, with the five state words; every
+    // other register it writes is declared.
+    unsafe {
+        asm!(
+            "push {{r6, r7}}",
+            "ldm r0, {{r1, r2, r3, r4, r5}}",
+            "push {{r1, r2, r3, r4, r5}}",
+            // [sp]: x of lane pair 0, row pair's stream, y, shift, end of the stream
+            "3:",
+            ".irp m, 0, 1",
+            "ldm sp, {{r8, r9}}",
+            ".if \\m",
+            "add r8, r8, #{xoff}",
+            ".endif",
+            "ldm r9!, {{r10, r11, r12, lr}}",
+            ".rept {steps}",
+            "ldm r8!, {{r0, r1, r2, r3}}",
+            "ldm r9!, {{r4, r5, r6, r7}}",
+            "smlad r10, r4, r0, r10",
+            "smlad r11, r4, r1, r11",
+            "smlad r12, r6, r0, r12",
+            "smlad lr, r6, r1, lr",
+            "smlad r10, r5, r2, r10",
+            "smlad r11, r5, r3, r11",
+            "smlad r12, r7, r2, r12",
+            "smlad lr, r7, r3, lr",
+            ".endr",
+            ".if {tail}",
+            "ldm r8!, {{r0, r1}}",
+            "ldm r9!, {{r4, r6}}",
+            "smlad r10, r4, r0, r10",
+            "smlad r11, r4, r1, r11",
+            "smlad r12, r6, r0, r12",
+            "smlad lr, r6, r1, lr",
+            ".endif",
+            ".if \\m",
+            "str r9, [sp, #4]",
+            ".endif",
+            "ldrd r0, r1, [sp, #8]",
+            "asr r10, r10, r1",
+            "asr r11, r11, r1",
+            "asr r12, r12, r1",
+            "asr lr, lr, r1",
+            ".if {relu}",
+            "usat r10, #15, r10",
+            "usat r11, #15, r11",
+            "usat r12, #15, r12",
+            "usat lr, #15, lr",
+            ".else",
+            "ssat r10, #16, r10",
+            "ssat r11, #16, r11",
+            "ssat r12, #16, r12",
+            "ssat lr, #16, lr",
+            ".endif",
+            ".if {packed}",
+            // lanes 2m and 2m + 1, rows 2j (low) and 2j + 1 (high)
+            "pkhbt r2, r10, r12, lsl #16",
+            "pkhbt r3, r11, lr, lsl #16",
+            ".if \\m",
+            "strd r2, r3, [r0, #{yoff}]",
+            "add r0, r0, #8",
+            ".else",
+            "strd r2, r3, [r0]",
+            ".endif",
+            ".else",
+            // rows 2j and 2j + 1, lanes 2m (low) and 2m + 1 (high)
+            "pkhbt r2, r10, r11, lsl #16",
+            "pkhbt r3, r12, lr, lsl #16",
+            "str r2, [r0, #(4 * \\m)]",
+            "str r3, [r0, #(8 + 4 * \\m)]",
+            ".if \\m",
+            "add r0, r0, #16",
+            ".endif",
+            ".endif",
+            ".endr",
+            "str r0, [sp, #8]",
+            "ldr r3, [sp, #16]",
+            "cmp r9, r3",
+            "bne 3b",
+            "add sp, sp, #20",
+            "pop {{r6, r7}}",
+            xoff = const 4 * I,
+            yoff = const 4 * O,
+            steps = const I / 4,
+            tail = const (I / 2) % 2,
+            relu = const RELU as u32,
+            packed = const PACKED as u32,
+            inout("r0") state.as_ptr() => _,
+            out("r1") _, out("r2") _, out("r3") _, out("r4") _, out("r5") _,
+            out("r8") _, out("r9") _, out("r10") _, out("r11") _, out("r12") _, out("lr") _,
+        );
+    }
 }
