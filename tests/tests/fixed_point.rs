@@ -207,7 +207,13 @@ fn the_fixed_point_scenario_gives_the_expected_bits() {
         r2.single,
         r2.block
     );
-    println!("{} wide {:#018x} {:#018x} {:#018x}", hcmpc_core::mlp::fixed::kernel(), r3.weights, r3.single, r3.block);
+    println!(
+        "{} wide {:#018x} {:#018x} {:#018x}",
+        hcmpc_core::mlp::fixed::kernel(),
+        r3.weights,
+        r3.single,
+        r3.block
+    );
     assert_ne!(*q1, QMlp::ZERO, "the quantizer accepted the network");
     assert_ne!(*q2, QMlp::ZERO, "the quantizer accepted the network");
     assert_ne!(*q3, QMlp::ZERO, "the quantizer accepted the network");
@@ -215,6 +221,14 @@ fn the_fixed_point_scenario_gives_the_expected_bits() {
     assert_eq!(r2.single, r2.block);
     assert_eq!(r3.single, r3.block);
     assert_eq!([(r1.weights, r1.single), (r2.weights, r2.single), (r3.weights, r3.single)], EXPECTED);
+}
+
+/// The host's half of the firmware's edge-case check: block = single-input kernel.
+#[test]
+fn the_block_kernel_equals_the_single_input_kernel_at_the_edges() {
+    let n = hcmpc_firmware_scenario::fixed::edge_cases();
+    println!("{} edge cases: {n:?} outputs", hcmpc_core::mlp::fixed::kernel());
+    assert!(n.is_some_and(|n| n > 0));
 }
 
 /// The deployed mode on the int16 model: `Supervisor::step_model` with the trained

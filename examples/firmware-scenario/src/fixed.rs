@@ -5,7 +5,7 @@
 //! must both reproduce [`EXPECTED`]: integer arithmetic gives the same bits everywhere, and
 //! the quantizer's f32 forward follows the core's contract.
 
-use hcmpc_core::mlp::fixed::{QBlock, QMlp, quantize};
+use hcmpc_core::mlp::fixed::{QBlock, QDense, QMlp, quantize};
 use hcmpc_core::mlp::{Activation, LANES, Mlp};
 
 /// Calibration (and test) inputs per network.
@@ -125,3 +125,79 @@ pub const RELU_SCALE: [f32; 3] = [0.866_025_4, 0.306_186_2, 0.306_186_2];
 pub const WIDE_SCALE: [f32; 3] = [0.306_186_2; 3];
 /// See [`RELU_SCALE`].
 pub const TANH_SCALE: [f32; 3] = [0.480_384_5, 0.306_186_2, 0.306_186_2];
+
+/// Fraction bits `(in, w, out)` of each layer of the edge-case networks: requantization
+/// shifts 12, 0, 30 and 16, 1, 7 (the extremes of `0..=MAX_SHIFT` and both sides of 16).
+const EDGE_FRACS: [[(u8, u8, u8); 3]; 2] =
+    [[(12, 12, 12), (12, 6, 18), (18, 12, 0)], [(10, 10, 4), (4, 20, 23), (23, 0, 16)]];
+
+/// A layer of random weights as large as the overflow proof admits for full-range inputs
+/// (`I · |w| · 2¹⁵ ≤ 2³⁰`), biases up to ±2²⁰: most outputs saturate one way or the other.
+fn edge_layer<const I: usize, const O: usize>(
+    r: &mut Lcg,
+    (in_frac, w_frac, out_frac): (u8, u8, u8),
+) -> QDense<I, O> {
+    let w = (32_767 / I) as f32;
+    let mut d = QDense::<I, O> { in_frac, w_frac, out_frac, ..QDense::ZERO };
+    d.weight.iter_mut().flatten().for_each(|x| *x = (r.next() * w) as i16);
+    d.bias.iter_mut().for_each(|b| *b = (r.next() * 1_048_576.0) as i32);
+    d
+}
+
+/// One edge-case network: the block kernel against the single-input one on full-range
+/// random inputs, for both scale sets; the number of outputs compared, `None` on a mismatch
+/// or a network the loader refused.
+fn edge<const I: usize, const H1: usize, const H2: usize, const O: usize>(
+    seed: u64,
+    (hidden, output): (Activation, Activation),
+) -> Option<usize> {
+    let mut r = Lcg(seed);
+    let mut n = 0;
+    for fr in EDGE_FRACS {
+        let (fr, fo) = (fr, if output == Activation::Tanh { 15 } else { fr[2].2 });
+        let fh = |f: (u8, u8, u8)| if hidden == Activation::Tanh { (f.0, f.1, 15) } else { f };
+        let (f1, f2) = (fh(fr[0]), fh(fr[1]));
+        let f2 = (f1.2, f2.1, f2.2);
+        // (tanh hidden: Q15 in, so at least 15 fraction bits for the accumulator's 16 out)
+        let f3 = (f2.2, fr[2].1.max(fo.saturating_sub(f2.2)), fo);
+        let l1 = edge_layer::<I, H1>(&mut r, f1);
+        let l2 = edge_layer::<H1, H2>(&mut r, f2);
+        let l3 = edge_layer::<H2, O>(&mut r, f3);
+        let q = QMlp::from_parts(l1, l2, l3, hidden, output).ok()?;
+        for _ in 0..4 {
+            let mut xb: QBlock<I> = [[0; LANES]; I];
+            xb.iter_mut().flatten().for_each(|x| *x = (r.next() * 32_768.0) as i16);
+            let mut yb: QBlock<O> = [[0; LANES]; O];
+            q.forward_block_q(&xb, &mut yb);
+            for l in 0..LANES {
+                let x: [i16; I] =
+                    core::array::from_fn(|i| xb.get(i).and_then(|r| r.get(l)).copied().unwrap_or(0));
+                let y = q.forward_q(&x);
+                for (o, y) in y.iter().enumerate() {
+                    if yb.get(o).and_then(|r| r.get(l)) != Some(y) {
+                        return None;
+                    }
+                    n += 1;
+                }
+            }
+        }
+    }
+    Some(n)
+}
+
+/// Block kernel = single-input kernel where the block kernels have their edges: odd pair
+/// counts (a tail step), the smallest shapes, an odd input count and tanh (the generic
+/// kernel), identity and ReLU hidden layers, shifts 0 to 30 with saturation both ways. The
+/// number of outputs compared, or `None` on the first mismatch.
+pub fn edge_cases() -> Option<usize> {
+    use Activation::{Identity, Relu, Tanh};
+    let n = [
+        edge::<6, 10, 6, 2>(11, (Relu, Identity))?,
+        edge::<8, 16, 12, 4>(12, (Identity, Relu))?,
+        edge::<2, 2, 2, 2>(13, (Relu, Relu))?,
+        edge::<4, 6, 8, 6>(14, (Identity, Identity))?,
+        edge::<5, 8, 4, 2>(15, (Relu, Identity))?,
+        edge::<8, 16, 12, 4>(16, (Tanh, Identity))?,
+    ];
+    Some(n.iter().sum())
+}

@@ -95,6 +95,12 @@ fn main() -> ! {
     let ok2 = print("13-32-32-2-tanh", Mlp::<13, 32, 32, 2>::MACS, &r2, EXPECTED[1]);
     // Three 64x64 layers: the block kernel's figure for one, as the f32 kernel's.
     let ok3 = print("64-64-64-64-relu", Mlp::<64, 64, 64, 64>::MACS, &r3, EXPECTED[2]);
-    debug::exit(if ok1 && ok2 && ok3 { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
+    let edges = fixed::edge_cases();
+    hprintln!(
+        "fw fixed edge_cases outputs={} {}",
+        edges.unwrap_or(0),
+        if edges.is_some() { "ok" } else { "MISMATCH" }
+    );
+    debug::exit(if ok1 && ok2 && ok3 && edges.is_some() { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
     loop {}
 }

@@ -17,6 +17,8 @@ use cortex_m_rt::entry;
 use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
 use hcmpc_core::blob::BlobView;
 use hcmpc_core::controller::EmbeddedController;
+use hcmpc_core::mlp::fixed::{QDense, QMlp};
+use hcmpc_core::mlp::{Activation, LANES};
 use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler, SafeSamplerConfig, Status};
 use hcmpc_core::plant::PlantBounds;
 use hcmpc_core::policy::{PolicyStd, Task};
@@ -145,6 +147,21 @@ fn main() -> ! {
         if let Ok(filter) = SafetyFilter::new(ctl.geometry, &obstacles, layer, sweep) {
             sink(filter.check(&state, ws.trajectory(black_box(0), black_box(H))));
             sink(filter.state_is_safe(&state));
+        }
+        // The int16 network (issue 14): the checked constructor (which lays out the M7
+        // block kernel's weights), the block kernel and the single-input one.
+        let q = QMlp::<8, 64, 64, 4>::from_parts(
+            black_box(QDense::ZERO),
+            black_box(QDense::ZERO),
+            black_box(QDense::ZERO),
+            black_box(Activation::Relu),
+            black_box(Activation::Identity),
+        );
+        if let Ok(q) = q {
+            let mut y = [[0i16; LANES]; 4];
+            q.forward_block_q(black_box(&[[0i16; LANES]; 8]), &mut y);
+            sink(y);
+            sink(q.forward_q(black_box(&[0i16; 8])));
         }
     }
 }

@@ -214,11 +214,18 @@ pub(super) type Packed<const I: usize> = [[u32; 2]; I];
 /// `xp` is valid for writes of a `Packed<I>`.
 unsafe fn pack<const I: usize>(x: &QBlock<I>, xp: *mut Packed<I>) {
     let xp = xp.cast::<[u32; 2]>();
-    for (k, [[a0, a1, a2, a3], [b0, b1, b2, b3]]) in x.as_chunks::<2>().0.iter().enumerate() {
-        // SAFETY: k < I/2, so entries k and I/2 + k are within the I entries of xp.
+    // Low halves of two words, then high halves (`pkhbt`, `pkhtb`).
+    let lo = |a: u32, b: u32| (a & 0xFFFF) | (b << 16);
+    let hi = |a: u32, b: u32| (a >> 16) | (b & 0xFFFF_0000);
+    for (k, [a, b]) in x.as_chunks::<2>().0.iter().enumerate() {
+        // SAFETY: a and b are [i16; 4], 8 bytes each, read as two words (`ldr`, which the
+        // M7 allows at their 2-byte alignment); k < I/2, so entries k and I/2 + k are
+        // within the I entries of xp.
         unsafe {
-            xp.add(k).write([word(&[*a0, *b0]), word(&[*a1, *b1])]);
-            xp.add(I / 2 + k).write([word(&[*a2, *b2]), word(&[*a3, *b3])]);
+            let [a01, a23] = core::ptr::read_unaligned(a.as_ptr().cast::<[u32; 2]>());
+            let [b01, b23] = core::ptr::read_unaligned(b.as_ptr().cast::<[u32; 2]>());
+            xp.add(k).write([lo(a01, b01), hi(a01, b01)]);
+            xp.add(I / 2 + k).write([lo(a23, b23), hi(a23, b23)]);
         }
     }
 }
@@ -340,7 +347,9 @@ unsafe fn layer_packed<const I: usize, const O: usize>(
 /// # Safety
 /// `FITS` holds for `I`, `O` (checked here), and `y` is valid for writes of `8·O` bytes,
 /// word-aligned if `PACKED`.
-#[inline(always)]
+// Not inlined: LLVM sizes an `asm!` by its lines, not by what `.rept` and `.irp` expand to
+// (about 3 KB here), so a branch of the caller's around it could be emitted out of range.
+#[inline(never)]
 unsafe fn layer_tiled<const I: usize, const O: usize, const PACKED: bool, const RELU: bool>(
     t: &Tiled<I, O>,
     shift: u32,
@@ -353,7 +362,9 @@ unsafe fn layer_tiled<const I: usize, const O: usize, const PACKED: bool, const 
     let w = t.slots.as_ptr().cast::<u32>();
     // One past the stream: O/2 row pairs of 4 + I words, the size of `slots`.
     let wend = w.wrapping_add(O / 2 * (4 + I));
-    let state: [u32; 5] = [x.as_ptr() as u32, w as u32, y as u32, shift, wend as u32];
+    // The shift indexes the epilogue's jump table: at most MAX_SHIFT (`Requant::of` clamps).
+    let shift = shift.min(super::MAX_SHIFT as u32);
+    let state: [u32; 5] = [y as u32, shift, wend as u32, x.as_ptr() as u32, w as u32];
     // SAFETY: each tile reads one row pair's 4 + I stream words (the O/2 row pairs are
     // `slots`, word-aligned through `head`) and the I packed words of one lane pair (`x` has
     // 2·I, word-aligned); the loop ends when the weight pointer reaches `wend` (O ≥ 2, so at
@@ -366,12 +377,17 @@ unsafe fn layer_tiled<const I: usize, const O: usize, const PACKED: bool, const 
             "push {{r6, r7}}",
             "ldm r0, {{r1, r2, r3, r4, r5}}",
             "push {{r1, r2, r3, r4, r5}}",
-            // [sp]: x of lane pair 0, row pair's stream, y, shift, end of the stream
+            // [sp]: y, shift, end of the stream, x of lane pair 0, the row pair's stream
+            "mov r8, r4",
+            "mov r9, r5",
             "3:",
             ".irp m, 0, 1",
-            "ldm sp, {{r8, r9}}",
+            // r8 is lane pair m's x: lane pair 0's stream ends where lane pair 1's begins,
+            // and the last epilogue reloads lane pair 0's
             ".if \\m",
-            "add r8, r8, #{xoff}",
+            "ldr r9, [sp, #16]",
+            ".else",
+            "str r9, [sp, #16]",
             ".endif",
             "ldm r9!, {{r10, r11, r12, lr}}",
             ".rept {steps}",
@@ -395,52 +411,72 @@ unsafe fn layer_tiled<const I: usize, const O: usize, const PACKED: bool, const 
             "smlad lr, r6, r1, lr",
             ".endif",
             ".if \\m",
-            "str r9, [sp, #4]",
+            "ldm sp, {{r0, r1, r2, r8}}",
+            ".else",
+            "ldm sp, {{r0, r1}}",
             ".endif",
-            "ldrd r0, r1, [sp, #8]",
-            "asr r10, r10, r1",
-            "asr r11, r11, r1",
-            "asr r12, r12, r1",
-            "asr lr, lr, r1",
+            // sat(acc >> s): `tbh` into the variant of this shift (s ≤ 30, the variants
+            // 20 bytes each), whose `usat`/`ssat` shift by an immediate: 6 instructions
+            // per tile against 8 for `asr` by register and the saturations
+            "tbh [pc, r1, lsl #1]",
+            "0:",
+            ".irp s, 0,1,2,3,4,5,6,7,8,9,10,11,12,13,14,15,16,17,18,19,20,21,22,23,24,25,26,27,28,29,30",
+            ".hword 31 + 10 * \\s",
+            ".endr",
+            "1:",
+            ".irp s, 0,1,2,3,4,5,6,7,8,9,10,11,12,13,14,15,16,17,18,19,20,21,22,23,24,25,26,27,28,29,30",
+            ".irp r, r10, r11, r12, lr",
             ".if {relu}",
-            "usat r10, #15, r10",
-            "usat r11, #15, r11",
-            "usat r12, #15, r12",
-            "usat lr, #15, lr",
+            ".if \\s",
+            "usat \\r, #15, \\r, asr #\\s",
             ".else",
-            "ssat r10, #16, r10",
-            "ssat r11, #16, r11",
-            "ssat r12, #16, r12",
-            "ssat lr, #16, lr",
-            ".endif",
-            ".if {packed}",
-            // lanes 2m and 2m + 1, rows 2j (low) and 2j + 1 (high)
-            "pkhbt r2, r10, r12, lsl #16",
-            "pkhbt r3, r11, lr, lsl #16",
-            ".if \\m",
-            "strd r2, r3, [r0, #{yoff}]",
-            "add r0, r0, #8",
-            ".else",
-            "strd r2, r3, [r0]",
+            "usat \\r, #15, \\r",
             ".endif",
             ".else",
-            // rows 2j and 2j + 1, lanes 2m (low) and 2m + 1 (high)
-            "pkhbt r2, r10, r11, lsl #16",
-            "pkhbt r3, r12, lr, lsl #16",
-            "str r2, [r0, #(4 * \\m)]",
-            "str r3, [r0, #(8 + 4 * \\m)]",
-            ".if \\m",
-            "add r0, r0, #16",
+            ".if \\s",
+            "ssat \\r, #16, \\r, asr #\\s",
+            ".else",
+            "ssat \\r, #16, \\r",
             ".endif",
             ".endif",
             ".endr",
-            "str r0, [sp, #8]",
-            "ldr r3, [sp, #16]",
-            "cmp r9, r3",
-            "bne 3b",
+            "b.w 2f",
+            ".endr",
+            "2:",
+            // the offsets of the table above assume these sizes
+            ".if (1b - 0b) - 62",
+            ".error \"epilogue table: 31 half-words\"",
+            ".endif",
+            ".if (2b - 1b) - 620",
+            ".error \"epilogue variants: 20 bytes each\"",
+            ".endif",
+            ".if {packed}",
+            // lanes 2m and 2m + 1, rows 2j (low) and 2j + 1 (high); y advances after
+            // lane pair 0's store
+            "pkhbt r4, r10, r12, lsl #16",
+            "pkhbt r5, r11, lr, lsl #16",
+            ".if \\m",
+            "strd r4, r5, [r0, #({yoff} - 8)]",
+            ".else",
+            "strd r4, r5, [r0], #8",
+            "str r0, [sp]",
+            ".endif",
+            ".else",
+            // rows 2j and 2j + 1, lanes 2m (low) and 2m + 1 (high)
+            "pkhbt r4, r10, r11, lsl #16",
+            "pkhbt r5, r12, lr, lsl #16",
+            "str r4, [r0, #(4 * \\m)]",
+            "str r5, [r0, #(8 + 4 * \\m)]",
+            ".if \\m",
+            "add r0, r0, #16",
+            "str r0, [sp]",
+            ".endif",
+            ".endif",
+            ".endr",
+            "cmp r9, r2",
+            "bne.w 3b",
             "add sp, sp, #20",
             "pop {{r6, r7}}",
-            xoff = const 4 * I,
             yoff = const 4 * O,
             steps = const I / 4,
             tail = const (I / 2) % 2,
