@@ -26,6 +26,7 @@ out="$target_dir/ci"
 BUDGET_STEP=9600000          # instructions per full-K round; per deployed step, all included
 DEPLOY_BUDGET=64             # the deployed mode's candidates per step (scenario::DEPLOY_BUDGET)
 BUDGET_MAC_MILLI=1300        # dense kernel, instructions per multiply-accumulate x 1000
+BUDGET_I16_MAC_MILLI=700     # int16 block kernel, 64x64 layers (issue 14), the same unit
 BUDGET_STACK=16384           # bytes of stack for one control step
 # The full profile (K=128, H=10) does not fit BUDGET_STEP (see README.md); this ceiling only
 # catches regressions of it.
@@ -102,6 +103,13 @@ elif grep -q "undefined symbol: hcmpc_panic_is_reachable" "$out/canary.log"; the
 else
   cat "$out/canary.log"
   fail "no-panic canary failed for another reason than the undefined symbol"
+fi
+# The int16 network's paths (issue 14) through the same check.
+if fw_cargo build --release --locked --target-dir "$target_dir" --bin nopanic --features int16 2>"$out/nopanic-int16.log"; then
+  echo "no-panic check, int16: nopanic --features int16 links (QMlp::from_parts, forward_block_q, forward_q)"
+else
+  cat "$out/nopanic-int16.log"
+  fail "no-panic check, int16: nopanic --features int16 does not link (a panicking branch is reachable)"
 fi
 # Leave the real nopanic binary in place (the canary build overwrote it).
 fw_cargo build --release --locked --target-dir "$target_dir" --bin nopanic 2>/dev/null || true
@@ -247,6 +255,24 @@ while read -r line; do
   echo "$line" | grep -q ' errors=0 violations=0' || fail "full K=$k H=$h: errors or violations"
   report "full K=$k H=$h worst round (<= 9.60 M)" "$(millions "$max")" "$v"
 done < <(grep "^fw fit " "$out/firmware.txt")
+
+step "int16 fixed point (bin fixed): the target's bits = the host's (EXPECTED), block = single input, the kernel's figure"
+fw_cargo build --release --locked --target-dir "$target_dir" --bin fixed
+set +e
+timeout "$qemu_timeout" qemu-system-arm -cpu cortex-m7 -machine mps2-an500 -nographic \
+  -semihosting-config enable=on,target=native -icount shift=0 \
+  -kernel "$elf_dir/fixed" </dev/null >"$out/fixed.txt" 2>&1
+rc=$?
+set -e
+cat "$out/fixed.txt"
+[ "$rc" = 0 ] || fail "fixed exited with status $rc (a hash differs, or the block kernel differs from the single-input one)"
+n_ok="$(grep -c '^fw fixed .* ok$' "$out/fixed.txt" || true)"
+{ [ "$n_ok" -ge 5 ] && [ "$n_ok" = "$(grep -c '^fw fixed ' "$out/fixed.txt")" ]; } ||
+  fail "fixed: not every network, the dynamics and the edge cases ok"
+i16="$(field "fw fixed 64-64-64-64-relu" instr_per_mac_block "$out/fixed.txt" | awk '{ printf "%d", $1 * 1000 + 0.5 }')"
+if le "$i16" "$BUDGET_I16_MAC_MILLI"; then v=ok; else v=EXCEEDED; fail "int16 kernel $i16/1000 > $BUDGET_I16_MAC_MILLI/1000 instructions per MAC"; fi
+report "int16 block kernel, 64x64 layers, instructions/MAC (<= 0.700)" "$(field "fw fixed 64-64-64-64-relu" instr_per_mac_block "$out/fixed.txt")" "$v"
+report "  int16 8-64-64-4 ReLU / 13-32-32-2 tanh network, instructions/MAC" "$(field "fw fixed 8-64-64-4-relu" instr_per_mac_block "$out/fixed.txt")" "/ $(field "fw fixed 13-32-32-2-tanh" instr_per_mac_block "$out/fixed.txt")"
 
 step "footprint (arm-none-eabi-size; nopanic holds the core, cortex-m-rt, the blob and the flash static)"
 if [ ! -f "$elf_dir/nopanic" ]; then

@@ -393,7 +393,8 @@ fn input_range(act: Activation) -> InputRange {
 
 /// A fixed-point perceptron `I -> H1 -> H2 -> O`, proven free of accumulator overflow:
 /// the only constructors are the checked [`from_parts`](Self::from_parts) and
-/// [`quantize`].
+/// [`quantize`]. On Arm with the DSP extension it also holds its weights in the order of
+/// the M7 network kernel (built by `from_parts`; about twice the weights' bytes).
 #[derive(Clone, Debug, PartialEq, Eq)]
 #[repr(C)]
 pub struct QMlp<const I: usize, const H1: usize, const H2: usize, const O: usize> {
@@ -525,7 +526,7 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
 
     /// A block of [`LANES`] inputs (feature-major), bit-identical to
     /// [`forward_q`](Self::forward_q) lane by lane. Hidden activations on the stack:
-    /// `(H1 + H2) x LANES x 2` bytes.
+    /// `(H1 + H2) x LANES x 2` bytes (on the M7's network kernel `(I + H1 + H2) x 8`).
     pub fn forward_block_q(&self, x: &QBlock<I>, y: &mut QBlock<O>) {
         #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
         if self.tiled.forward((&self.l1, &self.l2, &self.l3), (self.hidden, self.output), x, y) {

@@ -1,9 +1,11 @@
 //! The int16 fixed-point path on the Cortex-M7 (`hcmpc_firmware_scenario::fixed`): quantizes
-//! two networks of the embedded controller's shapes on the target, evaluates them one input
-//! at a time (`smlad` dot) and in blocks (the `smlad` block kernel), checks the bits against
-//! the host's [`EXPECTED`] and prints instructions per multiply-accumulate (SysTick under
-//! `qemu -icount shift=0`, 40 instructions per count, see docs/cortex-m7.md). Exits with
-//! failure if a hash differs.
+//! two networks of the embedded controller's shapes and one of three 64x64 layers on the
+//! target, evaluates them one input at a time (`smlad` dot) and in blocks (the network block
+//! kernel, or the row kernel for tanh), checks the bits against the host's [`EXPECTED`] and
+//! prints instructions per multiply-accumulate (SysTick under `qemu -icount shift=0`, 40
+//! instructions per count, see docs/cortex-m7.md); then the trained f_θ's instructions per
+//! candidate-step in f32 and int16, and the block = single-input check on edge cases. Exits
+//! with failure if a hash or a check differs (`ci.sh` runs it).
 //!
 //!     cd examples/firmware && RUSTC=/usr/bin/rustc RUSTC_BOOTSTRAP=1 /usr/bin/cargo run --release --bin fixed
 #![no_std]
@@ -16,9 +18,13 @@ use cortex_m::peripheral::SYST;
 use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
+use hcmpc_core::arm::ArmState;
+use hcmpc_core::dynamics::Model;
 use hcmpc_core::mlp::Activation::{Identity, Relu, Tanh};
+use hcmpc_core::mlp::LANES;
 use hcmpc_core::mlp::Mlp;
 use hcmpc_core::mlp::fixed::{QMlp, kernel};
+use hcmpc_core::qdynamics::QuantizedDynamics;
 use hcmpc_firmware_scenario::fixed::{self, EXPECTED, INPUTS, RELU_SCALE, Report, TANH_SCALE, WIDE_SCALE};
 
 static mut M1: MaybeUninit<Mlp<8, 64, 64, 4>> = MaybeUninit::zeroed();
@@ -27,6 +33,7 @@ static mut X1: [[f32; 8]; INPUTS] = [[0.0; 8]; INPUTS];
 static mut M2: MaybeUninit<Mlp<13, 32, 32, 2>> = MaybeUninit::zeroed();
 static mut Q2: MaybeUninit<QMlp<13, 32, 32, 2>> = MaybeUninit::zeroed();
 static mut X2: [[f32; 13]; INPUTS] = [[0.0; 13]; INPUTS];
+static mut QD: MaybeUninit<QuantizedDynamics<64, 64>> = MaybeUninit::zeroed();
 static mut M3: MaybeUninit<Mlp<64, 64, 64, 64>> = MaybeUninit::zeroed();
 static mut Q3: MaybeUninit<QMlp<64, 64, 64, 64>> = MaybeUninit::zeroed();
 static mut X3: [[f32; 64]; INPUTS] = [[0.0; 64]; INPUTS];
@@ -95,12 +102,43 @@ fn main() -> ! {
     let ok2 = print("13-32-32-2-tanh", Mlp::<13, 32, 32, 2>::MACS, &r2, EXPECTED[1]);
     // Three 64x64 layers: the block kernel's figure for one, as the f32 kernel's.
     let ok3 = print("64-64-64-64-relu", Mlp::<64, 64, 64, 64>::MACS, &r3, EXPECTED[2]);
+    // The trained f_θ (the flash static's) in int16 beside f32: instructions per
+    // candidate-step of `Model::predict_block` (features, normalization, the network, the
+    // int16 model's per-lane quantization and dequantization), the candidates' dynamics in a
+    // round. Quantized on the 8-64-64-4 network's inputs (sums of three uniforms, the scale
+    // of normalized features): the cost does not depend on the scales.
+    let f = &hcmpc_firmware_controller::CONTROLLER.dynamics;
+    // SAFETY: used only here, once, on one core; all-zero is a valid QuantizedDynamics
+    // (Zeroable).
+    let qd = unsafe { (*addr_of_mut!(QD)).assume_init_mut() };
+    // SAFETY: X1 is only read here, after `fixed::run` filled it; one core.
+    let calibration = unsafe { &*core::ptr::addr_of!(X1) };
+    let quantized = QuantizedDynamics::quantize(f, calibration).map(|q| *qd = q).is_ok();
+    let s: [ArmState; LANES] =
+        core::array::from_fn(|l| ArmState::from_array([0.27 - 0.1 * l as f32, -0.05, 3.5, 0.5 * l as f32]));
+    let a = [[0.3f32, -0.2]; LANES];
+    let (mut y32, mut y16) =
+        ([ArmState::from_array([0.0; 4]); LANES], [ArmState::from_array([0.0; 4]); LANES]);
+    let t32 = instructions(&mut || f.predict_block(core::hint::black_box(&s), &a, &mut y32));
+    let t16 = instructions(&mut || qd.predict_block(core::hint::black_box(&s), &a, &mut y16));
+    let finite = y16.iter().chain(&y32).all(|s| s.to_array().iter().all(|v| v.is_finite()));
+    let ok4 = quantized && finite;
+    hprintln!(
+        "fw fixed dynamics per_candidate_step_f32={} per_candidate_step_i16={} {}",
+        t32 / LANES as u32,
+        t16 / LANES as u32,
+        if ok4 { "ok" } else { "FAILED" }
+    );
     let edges = fixed::edge_cases();
     hprintln!(
         "fw fixed edge_cases outputs={} {}",
         edges.unwrap_or(0),
         if edges.is_some() { "ok" } else { "MISMATCH" }
     );
-    debug::exit(if ok1 && ok2 && ok3 && edges.is_some() { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
+    debug::exit(if ok1 && ok2 && ok3 && ok4 && edges.is_some() {
+        debug::EXIT_SUCCESS
+    } else {
+        debug::EXIT_FAILURE
+    });
     loop {}
 }

@@ -17,7 +17,9 @@ use cortex_m_rt::entry;
 use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
 use hcmpc_core::blob::BlobView;
 use hcmpc_core::controller::EmbeddedController;
+#[cfg(feature = "int16")]
 use hcmpc_core::mlp::fixed::{QDense, QMlp};
+#[cfg(feature = "int16")]
 use hcmpc_core::mlp::{Activation, LANES};
 use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler, SafeSamplerConfig, Status};
 use hcmpc_core::plant::PlantBounds;
@@ -149,7 +151,10 @@ fn main() -> ! {
             sink(filter.state_is_safe(&state));
         }
         // The int16 network (issue 14): the checked constructor (which lays out the M7
-        // block kernel's weights), the block kernel and the single-input one.
+        // block kernel's weights), the block kernel and the single-input one. Behind a
+        // feature (ci.sh links both), so that this binary's footprint stays the f32
+        // product's.
+        #[cfg(feature = "int16")]
         let q = QMlp::<8, 64, 64, 4>::from_parts(
             black_box(QDense::ZERO),
             black_box(QDense::ZERO),
@@ -157,6 +162,7 @@ fn main() -> ! {
             black_box(Activation::Relu),
             black_box(Activation::Identity),
         );
+        #[cfg(feature = "int16")]
         if let Ok(q) = q {
             let mut y = [[0i16; LANES]; 4];
             q.forward_block_q(black_box(&[[0i16; LANES]; 8]), &mut y);

@@ -2,6 +2,17 @@
 //! multiply-accumulates per instruction, `acc + lo(a)·lo(b) + hi(a)·hi(b)` modulo 2³² (it
 //! sets the Q flag on overflow and keeps the low 32 bits: the format's wrapping add).
 //! `core::arch::arm`'s `__smlad` is unstable, so it is one instruction in `asm!`.
+//!
+//! Two block kernels: [`layer`] for any [`QDense`] (row-major weights, one row at a time,
+//! any activation), and the network kernel [`layer_tiled`] that `QMlp::forward_block_q`
+//! runs for ReLU and identity networks of even sizes: tiles of two rows by two lanes, the
+//! weights re-laid out once by the checked constructor ([`Tiled`], a second copy of the
+//! weights in the network: `2·(I·H1 + H1·H2 + H2·O)` bytes plus 8 per row), the activations
+//! handed packed from layer to layer ([`Packed`]), the requantization in the same `asm!`.
+//! 0.69 instructions per multiply-accumulate over 64x64 layers (`fw fixed` under QEMU), of
+//! which 0.625 are the loop's `ldm`/`smlad`. Under QEMU an `ldm` of four words counts as one
+//! instruction; a real M7 needs more than one cycle for it (it loads at most two words per
+//! cycle), so on a board the cycle count is higher than this figure.
 
 use super::{Activation, LANES, QBlock, QDense, Requant};
 use core::arch::asm;
@@ -339,10 +350,12 @@ unsafe fn layer_packed<const I: usize, const O: usize>(
 /// Per step of two input pairs: one `ldm` of the lane pair's four packed words, one `ldm` of
 /// the row pair's four weight words, eight `smlad` (10 instructions per 16
 /// multiply-accumulates; the steps written out by `.rept`, no loop counter). Per tile the
-/// initial accumulators are one `ldm` from the stream; the epilogue is `asr` by the layer's
-/// shift (the rounding term is in the accumulator), `usat #15` (ReLU: `max(sat16(v), 0)`)
-/// or `ssat #16`, and `pkhbt` to the next layer's [`Packed`] words (`PACKED`) or the
-/// [`QBlock`] rows. The loop state lives in five stack words.
+/// initial accumulators are one `ldm` from the stream; the epilogue (one `ldm` of the loop
+/// state, kept in five stack words) jumps by `tbh` to the variant for the layer's shift,
+/// `usat #15, asr #s` (ReLU: `max(sat16(v), 0)`) or `ssat #16, asr #s` (the rounding term
+/// is in the accumulator), then `pkhbt` to the next layer's [`Packed`] words (`PACKED`) or
+/// the [`QBlock`] rows. Per row pair of a 64x64 layer 2 x 16 x 10 + 27 instructions (0.678
+/// per multiply-accumulate, counted from the code).
 ///
 /// # Safety
 /// `FITS` holds for `I`, `O` (checked here), and `y` is valid for writes of `8·O` bytes,
@@ -367,8 +380,10 @@ unsafe fn layer_tiled<const I: usize, const O: usize, const PACKED: bool, const 
     let state: [u32; 5] = [y as u32, shift, wend as u32, x.as_ptr() as u32, w as u32];
     // SAFETY: each tile reads one row pair's 4 + I stream words (the O/2 row pairs are
     // `slots`, word-aligned through `head`) and the I packed words of one lane pair (`x` has
-    // 2·I, word-aligned); the loop ends when the weight pointer reaches `wend` (O ≥ 2, so at
-    // least one pass). The stores of row pair j are words 2j, 2j + 1 and O + 2j, O + 2j + 1
+    // 2·I, word-aligned; lane pair 0's tile leaves r8 at lane pair 1's, the epilogue of lane
+    // pair 1 reloads lane pair 0's); the loop ends when the weight pointer reaches `wend`
+    // (O ≥ 2, so at least one pass). `tbh` indexes its 31 entries by the shift, ≤ 30 (above);
+    // the assembler checks the table's and the variants' sizes its offsets assume. The stores of row pair j are words 2j, 2j + 1 and O + 2j, O + 2j + 1
     // (packed) or bytes 16j..16j + 16 (plain) of y's 8·O bytes. r6 and r7 (LLVM's base and
     // frame pointers) are saved and restored on the stack, with the five state words; every
     // other register it writes is declared.
