@@ -273,6 +273,10 @@ i16="$(field "fw fixed 64-64-64-64-relu" instr_per_mac_block "$out/fixed.txt" | 
 if le "$i16" "$BUDGET_I16_MAC_MILLI"; then v=ok; else v=EXCEEDED; fail "int16 kernel $i16/1000 > $BUDGET_I16_MAC_MILLI/1000 instructions per MAC"; fi
 report "int16 block kernel, 64x64 layers, instructions/MAC (<= 0.700)" "$(field "fw fixed 64-64-64-64-relu" instr_per_mac_block "$out/fixed.txt")" "$v"
 report "  int16 8-64-64-4 ReLU / 13-32-32-2 tanh network, instructions/MAC" "$(field "fw fixed 8-64-64-4-relu" instr_per_mac_block "$out/fixed.txt")" "/ $(field "fw fixed 13-32-32-2-tanh" instr_per_mac_block "$out/fixed.txt")"
+# The int16 dynamics in the control step (policy f32; reported, not budgeted: not yet the
+# product's path).
+report "  int16 f_theta: full K=128 H=10 worst round" "$(millions "$(field "fw fixed i16-full-k" worst_round_instructions "$out/fixed.txt")")" "(f32: see above)"
+report "  int16 f_theta: deployed-adversarial worst step, all included" "$(millions "$(field "fw fixed i16-deployed-adversarial" worst_step_instructions "$out/fixed.txt")")" "($(field "fw fixed i16-deployed-adversarial" backups "$out/fixed.txt") backups, $(field "fw fixed i16-deployed-adversarial" uncertified_after "$out/fixed.txt") uncertified after, $(field "fw fixed i16-deployed-adversarial" delta_violations "$out/fixed.txt") inside δ)"
 
 step "footprint (arm-none-eabi-size; nopanic holds the core, cortex-m-rt, the blob and the flash static)"
 if [ ! -f "$elf_dir/nopanic" ]; then

@@ -18,13 +18,21 @@ use cortex_m::peripheral::SYST;
 use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
+use hcmpc_core::arm::ArmGeometry;
 use hcmpc_core::arm::ArmState;
+use hcmpc_core::controller::EmbeddedController;
+use hcmpc_core::dynamics::LearnedDynamics;
 use hcmpc_core::dynamics::Model;
 use hcmpc_core::mlp::Activation::{Identity, Relu, Tanh};
 use hcmpc_core::mlp::LANES;
 use hcmpc_core::mlp::Mlp;
 use hcmpc_core::mlp::fixed::{QMlp, kernel};
+use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler};
+use hcmpc_core::policy::Task;
 use hcmpc_core::qdynamics::QuantizedDynamics;
+use hcmpc_core::rng::{ControlRng, SeedableRng};
+use hcmpc_core::supervisor::{Mode, Supervisor};
+use hcmpc_firmware_scenario as scenario;
 use hcmpc_firmware_scenario::fixed::{self, EXPECTED, INPUTS, RELU_SCALE, Report, TANH_SCALE, WIDE_SCALE};
 
 static mut M1: MaybeUninit<Mlp<8, 64, 64, 4>> = MaybeUninit::zeroed();
@@ -34,6 +42,7 @@ static mut M2: MaybeUninit<Mlp<13, 32, 32, 2>> = MaybeUninit::zeroed();
 static mut Q2: MaybeUninit<QMlp<13, 32, 32, 2>> = MaybeUninit::zeroed();
 static mut X2: [[f32; 13]; INPUTS] = [[0.0; 13]; INPUTS];
 static mut QD: MaybeUninit<QuantizedDynamics<64, 64>> = MaybeUninit::zeroed();
+static mut WS: MaybeUninit<Rollouts<{ scenario::K }, { scenario::H }>> = MaybeUninit::zeroed();
 static mut M3: MaybeUninit<Mlp<64, 64, 64, 64>> = MaybeUninit::zeroed();
 static mut Q3: MaybeUninit<QMlp<64, 64, 64, 64>> = MaybeUninit::zeroed();
 static mut X3: [[f32; 64]; INPUTS] = [[0.0; 64]; INPUTS];
@@ -66,6 +75,96 @@ fn print(name: &str, macs: usize, r: &Report, want: (u64, u64)) -> bool {
         if ok { "ok" } else { "MISMATCH" }
     );
     ok
+}
+
+/// The worst instructions of one step, over the steps, and what they were.
+#[derive(Default)]
+struct Worst {
+    instructions: u32,
+    step: usize,
+    candidates: u32,
+    rounds: u32,
+}
+
+impl Worst {
+    fn add(&mut self, t: u32, step: usize, candidates: u32, rounds: u32) {
+        if t > self.instructions {
+            *self = Self { instructions: t, step, candidates, rounds };
+        }
+    }
+}
+
+/// The training mode's full-K round on the int16 dynamics (`SafeSampler::step_model`,
+/// K = 128, H = 10, the f32 `fw full` loop's configuration and start, the plant the int16
+/// model): the worst step and its resampling rounds.
+fn full_k_i16(
+    ctl: &EmbeddedController,
+    q: &QuantizedDynamics<64, 64>,
+    ws: &mut Rollouts<128, 10>,
+) -> Option<(Worst, u32)> {
+    let sampler =
+        scenario::config(Evaluation::Full, scenario::K, scenario::H).and_then(SafeSampler::new).ok()?;
+    let obstacles = scenario::obstacles().ok()?;
+    let task = Task { goal: scenario::GOAL, obstacles: &obstacles };
+    let mut rng = ControlRng::seed_from_u64(scenario::PLANNER_SEED);
+    let mut state = ArmState::from_array(scenario::START);
+    let (mut worst, mut errors) = (Worst::default(), 0);
+    let none: &[&LearnedDynamics<64, 64>] = &[];
+    for step in 0..scenario::STEPS {
+        let mut d = None;
+        let t = instructions(&mut || {
+            d = Some(sampler.step_model(q, ctl, none, None, &state, &task, &mut rng, ws))
+        });
+        match d {
+            Some(Ok(d)) => {
+                worst.add(t, step, d.telemetry.candidates, d.telemetry.rounds);
+                state = q.predict(&state, &d.action);
+            }
+            _ => errors += 1,
+        }
+    }
+    Some((worst, errors))
+}
+
+/// The deployed mode's adversarial loop on the int16 dynamics (`Supervisor::step_model`,
+/// `scenario::deploy_config`, 60 steps from `ADVERSARIAL_START`, the plant the int16
+/// model): the worst step (both chunks, the backup's re-check included), and the steps
+/// that were backups, uncertified after a certified one, or closer than δ.
+fn deployed_i16(
+    ctl: &EmbeddedController,
+    q: &QuantizedDynamics<64, 64>,
+    ws: &mut Rollouts<128, 10>,
+) -> Option<(Worst, [u32; 4])> {
+    let config = scenario::deploy_config(ctl.policy_std).ok()?;
+    let mut sup = Supervisor::<{ scenario::H }>::new(config, ArmGeometry::REACHER).ok()?;
+    let obstacles = scenario::obstacles().ok()?;
+    let task = Task { goal: scenario::GOAL, obstacles: &obstacles };
+    let mut rng = ControlRng::seed_from_u64(scenario::PLANNER_SEED);
+    let sc = scenario::ADVERSARIAL;
+    let mut state = ArmState::from_array(sc.start);
+    let mut worst = Worst::default();
+    // backups, uncertified after the first certified step, states closer than δ, errors
+    let (mut counts, mut certified) = ([0u32; 4], false);
+    for step in 0..sc.steps {
+        let mut d = None;
+        let t = instructions(&mut || d = Some(sup.step_model(q, ctl, &state, &task, &mut rng, ws)));
+        let Some(Ok(d)) = d else {
+            counts[3] += 1;
+            break;
+        };
+        worst.add(t, step, d.telemetry.candidates, d.telemetry.rounds);
+        let ok = !matches!(d.mode, Mode::Backup { certified: false, .. });
+        counts[0] += u32::from(matches!(d.mode, Mode::Backup { .. }));
+        counts[1] += u32::from(certified && !ok);
+        certified |= ok;
+        state = q.predict(&state, &d.action);
+        let c = ArmGeometry::REACHER.clearance(state.q, &obstacles);
+        #[allow(clippy::neg_cmp_op_on_partial_ord)] // a NaN clearance counts
+        {
+            counts[2] += u32::from(certified && !(c >= scenario::DELTA));
+        }
+    }
+    Some((worst, counts))
 }
 
 #[entry]
@@ -129,13 +228,55 @@ fn main() -> ! {
         t16 / LANES as u32,
         if ok4 { "ok" } else { "FAILED" }
     );
+    // The int16 dynamics in the control step (the policy stays f32): a full-K round and the
+    // deployed adversarial loop, each step timed whole.
+    // SAFETY: used only here, on one core; all-zero is a valid Rollouts (Zeroable).
+    let ws = unsafe { (*addr_of_mut!(WS)).assume_init_mut() };
+    let ctl = &hcmpc_firmware_controller::CONTROLLER;
+    let full = if ok4 { full_k_i16(ctl, qd, ws) } else { None };
+    let ok5 = match &full {
+        Some((w, errors)) => {
+            hprintln!(
+                "fw fixed i16-full-k k=128 h=10 steps={} worst_step={} worst_step_instructions={} worst_rounds={} worst_round_instructions={} errors={} {}",
+                scenario::STEPS,
+                w.step,
+                w.instructions,
+                w.rounds,
+                w.instructions / w.rounds.max(1),
+                errors,
+                if *errors == 0 { "ok" } else { "FAILED" }
+            );
+            *errors == 0
+        }
+        None => false,
+    };
+    let deployed = if ok4 { deployed_i16(ctl, qd, ws) } else { None };
+    let ok6 = match &deployed {
+        Some((w, [backups, uncertified, close, errors])) => {
+            let ok = *uncertified == 0 && *close == 0 && *errors == 0;
+            hprintln!(
+                "fw fixed i16-deployed-adversarial steps={} worst_step={} worst_step_instructions={} worst_candidates={} backups={} uncertified_after={} delta_violations={} errors={} {}",
+                scenario::ADVERSARIAL.steps,
+                w.step,
+                w.instructions,
+                w.candidates,
+                backups,
+                uncertified,
+                close,
+                errors,
+                if ok { "ok" } else { "FAILED" }
+            );
+            ok
+        }
+        None => false,
+    };
     let edges = fixed::edge_cases();
     hprintln!(
         "fw fixed edge_cases outputs={} {}",
         edges.unwrap_or(0),
         if edges.is_some() { "ok" } else { "MISMATCH" }
     );
-    debug::exit(if ok1 && ok2 && ok3 && ok4 && edges.is_some() {
+    debug::exit(if ok1 && ok2 && ok3 && ok4 && ok5 && ok6 && edges.is_some() {
         debug::EXIT_SUCCESS
     } else {
         debug::EXIT_FAILURE
