@@ -174,8 +174,8 @@ impl<const I: usize, const O: usize> Tiled<I, O> {
     pub(super) const ZERO: Self = Self { slots: [Slot { head: [0; 2], body: [0; I] }; O] };
 
     /// Whether [`layer_tiled`] takes this shape: even sizes (row pairs, input pairs), the
-    /// immediate offsets of its `add`/`strd` (`4I < 4096`, `4O ≤ 1020`) and a bound on the
-    /// unrolled code (`I/4` steps of 40 bytes, written out twice).
+    /// immediate offset of its packed `strd` (`4O − 8 ≤ 1020`) and a bound on the unrolled
+    /// code (`I/4` steps of 40 bytes, written out twice).
     pub(super) const FITS: bool = I % 2 == 0 && O % 2 == 0 && I >= 2 && O >= 2 && I <= 256 && O <= 255;
 
     /// The stream of `d` with rounding term `half`; all zero where `FITS` is false.
@@ -255,8 +255,8 @@ pub(super) struct TiledMlp<const I: usize, const H1: usize, const H2: usize, con
 impl<const I: usize, const H1: usize, const H2: usize, const O: usize> TiledMlp<I, H1, H2, O> {
     pub(super) const ZERO: Self = Self { t1: Tiled::ZERO, t2: Tiled::ZERO, t3: Tiled::ZERO, on: false };
 
-    /// The tiled copy of a checked network; off (and all zero) for tanh or a shape
-    /// [`Tiled::FITS`] refuses.
+    /// The tiled copy of a checked network; off (and all zero, its bytes still part of the
+    /// network) for tanh or a shape [`Tiled::FITS`] refuses.
     pub(super) fn new(
         l1: &QDense<I, H1>,
         l2: &QDense<H1, H2>,
@@ -300,15 +300,13 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> TiledMlp<
         // 2·O words of its output (words 2j, 2j + 1, O + 2j, O + 2j + 1 of every row pair
         // j < O/2), so each buffer is initialised before it is read; the pointers are the
         // buffers' own (8·N bytes, word-aligned).
-        let (xp, h1, h2) = unsafe {
+        let h2 = unsafe {
             pack(x, xp.as_mut_ptr());
-            let xp = xp.assume_init_ref();
-            layer_packed(&self.t1, shift(Requant::of(l1, hidden)), relu(hidden), xp, h1.as_mut_ptr());
-            let h1 = h1.assume_init_ref();
-            layer_packed(&self.t2, shift(Requant::of(l2, hidden)), relu(hidden), h1, h2.as_mut_ptr());
-            (xp, h1, h2.assume_init_ref())
+            let (s1, s2) = (shift(Requant::of(l1, hidden)), shift(Requant::of(l2, hidden)));
+            layer_packed(&self.t1, s1, relu(hidden), xp.assume_init_ref(), h1.as_mut_ptr());
+            layer_packed(&self.t2, s2, relu(hidden), h1.assume_init_ref(), h2.as_mut_ptr());
+            h2.assume_init_ref()
         };
-        let _ = (xp, h1);
         let s3 = shift(Requant::of(l3, output));
         // SAFETY: a QBlock<O> is 8·O bytes, as many as Packed<O>; the plain epilogue writes
         // it with `str` (the M7 allows the 2-byte alignment of an i16 array).
