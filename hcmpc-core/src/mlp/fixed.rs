@@ -393,7 +393,8 @@ fn input_range(act: Activation) -> InputRange {
 
 /// A fixed-point perceptron `I -> H1 -> H2 -> O`, proven free of accumulator overflow:
 /// the only constructors are the checked [`from_parts`](Self::from_parts) and
-/// [`quantize`].
+/// [`quantize`]. On Arm with the DSP extension it also holds its weights in the order of
+/// the M7 network kernel (built by `from_parts`; about twice the weights' bytes).
 #[derive(Clone, Debug, PartialEq, Eq)]
 #[repr(C)]
 pub struct QMlp<const I: usize, const H1: usize, const H2: usize, const O: usize> {
@@ -402,10 +403,13 @@ pub struct QMlp<const I: usize, const H1: usize, const H2: usize, const O: usize
     l3: QDense<H2, O>,
     hidden: Activation,
     output: Activation,
+    /// The layers in the M7 network kernel's order, built by the checked constructor.
+    #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+    tiled: arm::TiledMlp<I, H1, H2, O>,
 }
 
 // SAFETY: QDense is Zeroable and Activation's discriminant 0 (Identity) exists; all zero
-// is a network the proof accepts.
+// is a network the proof accepts (and an all-zero `tiled` is off, so it is never read).
 unsafe impl<const I: usize, const H1: usize, const H2: usize, const O: usize> Zeroable
     for QMlp<I, H1, H2, O>
 {
@@ -419,6 +423,8 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
         l3: QDense::ZERO,
         hidden: Activation::Identity,
         output: Activation::Identity,
+        #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+        tiled: arm::TiledMlp::ZERO,
     };
 
     /// The loader: accepts the layers only if the scales chain (each `in_frac` is the
@@ -431,7 +437,17 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
         hidden: Activation,
         output: Activation,
     ) -> Result<Self, QuantError> {
-        let m = Self { l1, l2, l3, hidden, output };
+        #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+        let tiled = arm::TiledMlp::new(&l1, &l2, &l3, hidden, output);
+        let m = Self {
+            l1,
+            l2,
+            l3,
+            hidden,
+            output,
+            #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+            tiled,
+        };
         m.check()?;
         Ok(m)
     }
@@ -510,8 +526,12 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
 
     /// A block of [`LANES`] inputs (feature-major), bit-identical to
     /// [`forward_q`](Self::forward_q) lane by lane. Hidden activations on the stack:
-    /// `(H1 + H2) x LANES x 2` bytes.
+    /// `(H1 + H2) x LANES x 2` bytes (on the M7's network kernel `(I + H1 + H2) x 8`).
     pub fn forward_block_q(&self, x: &QBlock<I>, y: &mut QBlock<O>) {
+        #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+        if self.tiled.forward((&self.l1, &self.l2, &self.l3), (self.hidden, self.output), x, y) {
+            return;
+        }
         let mut h1 = [[0i16; LANES]; H1];
         let mut h2 = [[0i16; LANES]; H2];
         self.l1.forward_block(x, &mut h1, self.hidden);

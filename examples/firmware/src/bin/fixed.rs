@@ -1,9 +1,11 @@
 //! The int16 fixed-point path on the Cortex-M7 (`hcmpc_firmware_scenario::fixed`): quantizes
-//! two networks of the embedded controller's shapes on the target, evaluates them one input
-//! at a time (`smlad` dot) and in blocks (the `smlad` block kernel), checks the bits against
-//! the host's [`EXPECTED`] and prints instructions per multiply-accumulate (SysTick under
-//! `qemu -icount shift=0`, 40 instructions per count, see docs/cortex-m7.md). Exits with
-//! failure if a hash differs.
+//! two networks of the embedded controller's shapes and one of three 64x64 layers on the
+//! target, evaluates them one input at a time (`smlad` dot) and in blocks (the network block
+//! kernel, or the row kernel for tanh), checks the bits against the host's [`EXPECTED`] and
+//! prints instructions per multiply-accumulate (SysTick under `qemu -icount shift=0`, 40
+//! instructions per count, see docs/cortex-m7.md); then the trained f_θ's instructions per
+//! candidate-step in f32 and int16, and the block = single-input check on edge cases. Exits
+//! with failure if a hash or a check differs (`ci.sh` runs it).
 //!
 //!     cd examples/firmware && RUSTC=/usr/bin/rustc RUSTC_BOOTSTRAP=1 /usr/bin/cargo run --release --bin fixed
 #![no_std]
@@ -16,10 +18,22 @@ use cortex_m::peripheral::SYST;
 use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
+use hcmpc_core::arm::ArmGeometry;
+use hcmpc_core::arm::ArmState;
+use hcmpc_core::controller::EmbeddedController;
+use hcmpc_core::dynamics::LearnedDynamics;
+use hcmpc_core::dynamics::Model;
 use hcmpc_core::mlp::Activation::{Identity, Relu, Tanh};
+use hcmpc_core::mlp::LANES;
 use hcmpc_core::mlp::Mlp;
 use hcmpc_core::mlp::fixed::{QMlp, kernel};
-use hcmpc_firmware_scenario::fixed::{self, EXPECTED, INPUTS, RELU_SCALE, Report, TANH_SCALE};
+use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler};
+use hcmpc_core::policy::Task;
+use hcmpc_core::qdynamics::QuantizedDynamics;
+use hcmpc_core::rng::{ControlRng, SeedableRng};
+use hcmpc_core::supervisor::{Mode, Supervisor};
+use hcmpc_firmware_scenario as scenario;
+use hcmpc_firmware_scenario::fixed::{self, EXPECTED, INPUTS, RELU_SCALE, Report, TANH_SCALE, WIDE_SCALE};
 
 static mut M1: MaybeUninit<Mlp<8, 64, 64, 4>> = MaybeUninit::zeroed();
 static mut Q1: MaybeUninit<QMlp<8, 64, 64, 4>> = MaybeUninit::zeroed();
@@ -27,6 +41,11 @@ static mut X1: [[f32; 8]; INPUTS] = [[0.0; 8]; INPUTS];
 static mut M2: MaybeUninit<Mlp<13, 32, 32, 2>> = MaybeUninit::zeroed();
 static mut Q2: MaybeUninit<QMlp<13, 32, 32, 2>> = MaybeUninit::zeroed();
 static mut X2: [[f32; 13]; INPUTS] = [[0.0; 13]; INPUTS];
+static mut QD: MaybeUninit<QuantizedDynamics<64, 64>> = MaybeUninit::zeroed();
+static mut WS: MaybeUninit<Rollouts<{ scenario::K }, { scenario::H }>> = MaybeUninit::zeroed();
+static mut M3: MaybeUninit<Mlp<64, 64, 64, 64>> = MaybeUninit::zeroed();
+static mut Q3: MaybeUninit<QMlp<64, 64, 64, 64>> = MaybeUninit::zeroed();
+static mut X3: [[f32; 64]; INPUTS] = [[0.0; 64]; INPUTS];
 
 #[panic_handler]
 fn panic(_: &core::panic::PanicInfo) -> ! {
@@ -58,6 +77,96 @@ fn print(name: &str, macs: usize, r: &Report, want: (u64, u64)) -> bool {
     ok
 }
 
+/// The worst instructions of one step, over the steps, and what they were.
+#[derive(Default)]
+struct Worst {
+    instructions: u32,
+    step: usize,
+    candidates: u32,
+    rounds: u32,
+}
+
+impl Worst {
+    fn add(&mut self, t: u32, step: usize, candidates: u32, rounds: u32) {
+        if t > self.instructions {
+            *self = Self { instructions: t, step, candidates, rounds };
+        }
+    }
+}
+
+/// The training mode's full-K round on the int16 dynamics (`SafeSampler::step_model`,
+/// K = 128, H = 10, the f32 `fw full` loop's configuration and start, the plant the int16
+/// model): the worst step and its resampling rounds.
+fn full_k_i16(
+    ctl: &EmbeddedController,
+    q: &QuantizedDynamics<64, 64>,
+    ws: &mut Rollouts<128, 10>,
+) -> Option<(Worst, u32)> {
+    let sampler =
+        scenario::config(Evaluation::Full, scenario::K, scenario::H).and_then(SafeSampler::new).ok()?;
+    let obstacles = scenario::obstacles().ok()?;
+    let task = Task { goal: scenario::GOAL, obstacles: &obstacles };
+    let mut rng = ControlRng::seed_from_u64(scenario::PLANNER_SEED);
+    let mut state = ArmState::from_array(scenario::START);
+    let (mut worst, mut errors) = (Worst::default(), 0);
+    let none: &[&LearnedDynamics<64, 64>] = &[];
+    for step in 0..scenario::STEPS {
+        let mut d = None;
+        let t = instructions(&mut || {
+            d = Some(sampler.step_model(q, ctl, none, None, &state, &task, &mut rng, ws))
+        });
+        match d {
+            Some(Ok(d)) => {
+                worst.add(t, step, d.telemetry.candidates, d.telemetry.rounds);
+                state = q.predict(&state, &d.action);
+            }
+            _ => errors += 1,
+        }
+    }
+    Some((worst, errors))
+}
+
+/// The deployed mode's adversarial loop on the int16 dynamics (`Supervisor::step_model`,
+/// `scenario::deploy_config`, 60 steps from `ADVERSARIAL_START`, the plant the int16
+/// model): the worst step (both chunks, the backup's re-check included), and the steps
+/// that were backups, uncertified after a certified one, or closer than δ.
+fn deployed_i16(
+    ctl: &EmbeddedController,
+    q: &QuantizedDynamics<64, 64>,
+    ws: &mut Rollouts<128, 10>,
+) -> Option<(Worst, [u32; 4])> {
+    let config = scenario::deploy_config(ctl.policy_std).ok()?;
+    let mut sup = Supervisor::<{ scenario::H }>::new(config, ArmGeometry::REACHER).ok()?;
+    let obstacles = scenario::obstacles().ok()?;
+    let task = Task { goal: scenario::GOAL, obstacles: &obstacles };
+    let mut rng = ControlRng::seed_from_u64(scenario::PLANNER_SEED);
+    let sc = scenario::ADVERSARIAL;
+    let mut state = ArmState::from_array(sc.start);
+    let mut worst = Worst::default();
+    // backups, uncertified after the first certified step, states closer than δ, errors
+    let (mut counts, mut certified) = ([0u32; 4], false);
+    for step in 0..sc.steps {
+        let mut d = None;
+        let t = instructions(&mut || d = Some(sup.step_model(q, ctl, &state, &task, &mut rng, ws)));
+        let Some(Ok(d)) = d else {
+            counts[3] += 1;
+            break;
+        };
+        worst.add(t, step, d.telemetry.candidates, d.telemetry.rounds);
+        let ok = !matches!(d.mode, Mode::Backup { certified: false, .. });
+        counts[0] += u32::from(matches!(d.mode, Mode::Backup { .. }));
+        counts[1] += u32::from(certified && !ok);
+        certified |= ok;
+        state = q.predict(&state, &d.action);
+        let c = ArmGeometry::REACHER.clearance(state.q, &obstacles);
+        #[allow(clippy::neg_cmp_op_on_partial_ord)] // a NaN clearance counts
+        {
+            counts[2] += u32::from(certified && !(c >= scenario::DELTA));
+        }
+    }
+    Some((worst, counts))
+}
+
 #[entry]
 fn main() -> ! {
     let Some(mut p) = cortex_m::Peripherals::take() else { panic!() };
@@ -67,7 +176,7 @@ fn main() -> ! {
     p.SYST.enable_counter();
     // SAFETY: the statics are used only here, once each, on one core; all-zero is a valid
     // Mlp and QMlp (both Zeroable) and the arrays are initialised.
-    let (r1, r2) = unsafe {
+    let (r1, r2, r3) = unsafe {
         let (m1, q1, x1) = (
             (*addr_of_mut!(M1)).assume_init_mut(),
             (*addr_of_mut!(Q1)).assume_init_mut(),
@@ -80,10 +189,97 @@ fn main() -> ! {
             &mut *addr_of_mut!(X2),
         );
         let r2 = fixed::run(m2, q2, x2, 2, TANH_SCALE, (Tanh, Tanh), instructions);
-        (r1, r2)
+        let (m3, q3, x3) = (
+            (*addr_of_mut!(M3)).assume_init_mut(),
+            (*addr_of_mut!(Q3)).assume_init_mut(),
+            &mut *addr_of_mut!(X3),
+        );
+        let r3 = fixed::run(m3, q3, x3, 3, WIDE_SCALE, (Relu, Identity), instructions);
+        (r1, r2, r3)
     };
     let ok1 = print("8-64-64-4-relu", Mlp::<8, 64, 64, 4>::MACS, &r1, EXPECTED[0]);
     let ok2 = print("13-32-32-2-tanh", Mlp::<13, 32, 32, 2>::MACS, &r2, EXPECTED[1]);
-    debug::exit(if ok1 && ok2 { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
+    // Three 64x64 layers: the block kernel's figure for one, as the f32 kernel's.
+    let ok3 = print("64-64-64-64-relu", Mlp::<64, 64, 64, 64>::MACS, &r3, EXPECTED[2]);
+    // The trained f_θ (the flash static's) in int16 beside f32: instructions per
+    // candidate-step of `Model::predict_block` (features, normalization, the network, the
+    // int16 model's per-lane quantization and dequantization), the candidates' dynamics in a
+    // round. Quantized on the 8-64-64-4 network's inputs (sums of three uniforms, the scale
+    // of normalized features): the cost does not depend on the scales.
+    let f = &hcmpc_firmware_controller::CONTROLLER.dynamics;
+    // SAFETY: used only here, once, on one core; all-zero is a valid QuantizedDynamics
+    // (Zeroable).
+    let qd = unsafe { (*addr_of_mut!(QD)).assume_init_mut() };
+    // SAFETY: X1 is only read here, after `fixed::run` filled it; one core.
+    let calibration = unsafe { &*core::ptr::addr_of!(X1) };
+    let quantized = QuantizedDynamics::quantize(f, calibration).map(|q| *qd = q).is_ok();
+    let s: [ArmState; LANES] =
+        core::array::from_fn(|l| ArmState::from_array([0.27 - 0.1 * l as f32, -0.05, 3.5, 0.5 * l as f32]));
+    let a = [[0.3f32, -0.2]; LANES];
+    let (mut y32, mut y16) =
+        ([ArmState::from_array([0.0; 4]); LANES], [ArmState::from_array([0.0; 4]); LANES]);
+    let t32 = instructions(&mut || f.predict_block(core::hint::black_box(&s), &a, &mut y32));
+    let t16 = instructions(&mut || qd.predict_block(core::hint::black_box(&s), &a, &mut y16));
+    let finite = y16.iter().chain(&y32).all(|s| s.to_array().iter().all(|v| v.is_finite()));
+    let ok4 = quantized && finite;
+    hprintln!(
+        "fw fixed dynamics per_candidate_step_f32={} per_candidate_step_i16={} {}",
+        t32 / LANES as u32,
+        t16 / LANES as u32,
+        if ok4 { "ok" } else { "FAILED" }
+    );
+    // The int16 dynamics in the control step (the policy stays f32): a full-K round and the
+    // deployed adversarial loop, each step timed whole.
+    // SAFETY: used only here, on one core; all-zero is a valid Rollouts (Zeroable).
+    let ws = unsafe { (*addr_of_mut!(WS)).assume_init_mut() };
+    let ctl = &hcmpc_firmware_controller::CONTROLLER;
+    let full = if ok4 { full_k_i16(ctl, qd, ws) } else { None };
+    let ok5 = match &full {
+        Some((w, errors)) => {
+            hprintln!(
+                "fw fixed i16-full-k k=128 h=10 steps={} worst_step={} worst_step_instructions={} worst_rounds={} worst_round_instructions={} errors={} {}",
+                scenario::STEPS,
+                w.step,
+                w.instructions,
+                w.rounds,
+                w.instructions / w.rounds.max(1),
+                errors,
+                if *errors == 0 { "ok" } else { "FAILED" }
+            );
+            *errors == 0
+        }
+        None => false,
+    };
+    let deployed = if ok4 { deployed_i16(ctl, qd, ws) } else { None };
+    let ok6 = match &deployed {
+        Some((w, [backups, uncertified, close, errors])) => {
+            let ok = *uncertified == 0 && *close == 0 && *errors == 0;
+            hprintln!(
+                "fw fixed i16-deployed-adversarial steps={} worst_step={} worst_step_instructions={} worst_candidates={} backups={} uncertified_after={} delta_violations={} errors={} {}",
+                scenario::ADVERSARIAL.steps,
+                w.step,
+                w.instructions,
+                w.candidates,
+                backups,
+                uncertified,
+                close,
+                errors,
+                if ok { "ok" } else { "FAILED" }
+            );
+            ok
+        }
+        None => false,
+    };
+    let edges = fixed::edge_cases();
+    hprintln!(
+        "fw fixed edge_cases outputs={} {}",
+        edges.unwrap_or(0),
+        if edges.is_some() { "ok" } else { "MISMATCH" }
+    );
+    debug::exit(if ok1 && ok2 && ok3 && ok4 && ok5 && ok6 && edges.is_some() {
+        debug::EXIT_SUCCESS
+    } else {
+        debug::EXIT_FAILURE
+    });
     loop {}
 }
