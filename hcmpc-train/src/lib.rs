@@ -31,3 +31,4 @@ pub mod stage3;
 pub mod task;
 pub mod trajectory;
 pub mod trpo;
+pub mod vs_safe_mpc;

@@ -209,3 +209,192 @@ fn plant_mismatch_trains_on_the_nominal_arm_and_evaluates_every_arm() {
     assert_eq!(std::fs::read(d.join("trials/trial_00.csv")).unwrap(), before);
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// A CSV as rows of (column name -> field).
+fn table(p: &Path) -> Vec<std::collections::HashMap<String, String>> {
+    let t = std::fs::read_to_string(p).unwrap_or_else(|_| panic!("missing {}", p.display()));
+    let mut lines = t.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            assert_eq!(f.len(), header.len(), "{}: {l}", p.display());
+            header.iter().cloned().zip(f.iter().map(|x| x.to_string())).collect()
+        })
+        .collect()
+}
+
+fn num(row: &std::collections::HashMap<String, String>, c: &str) -> f64 {
+    row.get(c).unwrap_or_else(|| panic!("no column {c}")).parse().unwrap()
+}
+
+fn close(a: f64, b: f64, what: &str) {
+    assert!(
+        (a - b).abs() <= 1e-9 * (1.0 + a.abs().max(b.abs())) || (a.is_nan() && b.is_nan()),
+        "{what}: {a} vs {b}"
+    );
+}
+
+#[test]
+fn vs_safe_mpc_evaluates_both_scenarios_and_summarises_the_trials_paired() {
+    let out = scratch("vs-safe-mpc");
+    let o = run(&[
+        "experiment",
+        "vs-safe-mpc",
+        "--config",
+        TINY,
+        "--trials",
+        "2",
+        "--episodes",
+        "2",
+        "--jobs",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let d = out.join("vs-safe-mpc");
+    let want_cols = "scenario,controller,candidates,episodes,return_mean,return_std,success_rate,\
+                     final_distance_mm_mean,actual_violations,episodes_with_contact,episodes_far,\
+                     episodes_with_fallback,boundary_violations,backup_steps,brake_steps,min_clearance_mm,us_per_step";
+    let controllers = ["hcmpc", "hcmpc-mean", "safe-mpc-k1000", "safe-mpc-k32"];
+    let mut trials = Vec::new();
+    for i in 0..2 {
+        let p = d.join(format!("trials/trial_{i:02}.csv"));
+        let text = std::fs::read_to_string(&p).unwrap();
+        assert_eq!(text.lines().next().unwrap(), want_cols);
+        let rows = table(&p);
+        // Two scenarios, four controllers each (tiny: HCMPC's K is 32).
+        assert_eq!(rows.len(), 8, "{text}");
+        for (r, (sc, c)) in rows
+            .iter()
+            .zip(["fixed", "random"].iter().flat_map(|s| controllers.iter().map(move |c| (*s, *c))))
+        {
+            assert_eq!((r["scenario"].as_str(), r["controller"].as_str()), (sc, c), "{text}");
+            assert_eq!(num(r, "episodes"), 2.0);
+            let k = num(r, "candidates");
+            assert_eq!(k, [32.0, 0.0, 1000.0, 32.0][controllers.iter().position(|x| *x == c).unwrap()]);
+            for col in ["episodes_with_contact", "episodes_far", "episodes_with_fallback"] {
+                assert!((0.0..=2.0).contains(&num(r, col)), "{col}: {text}");
+            }
+            assert_eq!(num(r, "actual_violations") > 0.0, num(r, "episodes_with_contact") > 0.0, "{text}");
+        }
+        trials.push(rows);
+    }
+    // Each trial trained a run per scenario; the episode counts are the evaluation's episodes'.
+    let fixed = out.join("base/seed_6");
+    let random = out.join("base_random/seed_6");
+    assert!(fixed.join("checkpoints/stage3_iter002.ckpt").exists());
+    assert!(random.join("checkpoints/stage3_iter002.ckpt").exists());
+    let cfg = std::fs::read_to_string(random.join("config.toml")).unwrap();
+    assert!(cfg.contains("scenario = \"random\""), "{cfg}");
+    for (dir, sc) in [(&fixed, "fixed"), (&random, "random")] {
+        let eps = table(&dir.join("evaluation/vs-safe-mpc_safe-mpc-k1000.csv"));
+        assert_eq!(eps.len(), 2);
+        let r =
+            trials[1].iter().find(|r| r["scenario"] == sc && r["controller"] == "safe-mpc-k1000").unwrap();
+        let contact = eps.iter().filter(|e| num(e, "actual_violations") > 0.0).count() as f64;
+        let far = eps.iter().filter(|e| num(e, "final_distance_m") >= 0.02).count() as f64;
+        assert_eq!((num(r, "episodes_with_contact"), num(r, "episodes_far")), (contact, far), "{sc}");
+        let ret = eps.iter().map(|e| num(e, "return")).sum::<f64>() / 2.0;
+        close(num(r, "return_mean"), ret, "return of the episodes");
+    }
+    // The summary follows from the trial rows.
+    let summary = table(&d.join("summary/vs-safe-mpc.csv"));
+    assert_eq!(summary.len(), 8);
+    for s in &summary {
+        let (sc, c) = (s["scenario"].as_str(), s["controller"].as_str());
+        let mine: Vec<_> = trials
+            .iter()
+            .map(|t| t.iter().find(|r| r["scenario"] == sc && r["controller"] == c).unwrap())
+            .collect();
+        let reference: Vec<_> = trials
+            .iter()
+            .map(|t| t.iter().find(|r| r["scenario"] == sc && r["controller"] == "safe-mpc-k1000").unwrap())
+            .collect();
+        let mean = |xs: &[f64]| xs.iter().sum::<f64>() / xs.len() as f64;
+        let of = |col: &str| mine.iter().map(|r| num(r, col)).collect::<Vec<f64>>();
+        assert_eq!(num(s, "trials"), 2.0);
+        assert_eq!(num(s, "episodes"), 4.0);
+        close(num(s, "return_mean"), mean(&of("return_mean")), "return_mean");
+        let (r0, r1) = (of("return_mean")[0], of("return_mean")[1]);
+        close(num(s, "return_std"), (r0 - r1).abs() / 2.0, "return_std");
+        close(num(s, "success_rate_mean"), mean(&of("success_rate")), "success");
+        close(
+            num(s, "success_rate_min"),
+            of("success_rate").iter().copied().fold(1.0, f64::min),
+            "success min",
+        );
+        close(num(s, "final_distance_mm_mean"), mean(&of("final_distance_mm_mean")), "distance");
+        for col in ["actual_violations", "episodes_with_contact", "episodes_far", "episodes_with_fallback"] {
+            close(num(s, col), of(col).iter().sum(), col);
+        }
+        close(
+            num(s, "contact_share_max"),
+            of("episodes_with_contact").iter().copied().fold(0.0, f64::max) / 2.0,
+            "share",
+        );
+        close(num(s, "us_per_step_mean"), mean(&of("us_per_step")), "µs");
+        // Paired over the trials: two differences, SE = |d0 - d1| / 2.
+        let diffs: Vec<f64> =
+            mine.iter().zip(&reference).map(|(a, b)| num(a, "return_mean") - num(b, "return_mean")).collect();
+        close(num(s, "return_diff_mean"), mean(&diffs), "difference");
+        close(num(s, "return_diff_se"), (diffs[0] - diffs[1]).abs() / 2.0, "difference SE");
+        let ratios: Vec<f64> =
+            mine.iter().zip(&reference).map(|(a, b)| num(a, "us_per_step") / num(b, "us_per_step")).collect();
+        close(num(s, "us_ratio_mean"), mean(&ratios), "µs ratio");
+        close(num(s, "us_ratio_max"), ratios[0].max(ratios[1]), "µs ratio max");
+        if c == "safe-mpc-k1000" {
+            assert_eq!((num(s, "return_diff_mean"), num(s, "us_ratio_mean")), (0.0, 1.0));
+        }
+    }
+    assert!(d.join("plots/vs-safe-mpc.png").exists());
+    let report = std::fs::read_to_string(d.join("report.md")).unwrap();
+    for needle in [
+        "| fixed | hcmpc: success | ≥ 0.98 |",
+        "| fixed | hcmpc: return ≥ safe-mpc-k1000's − 1 SE of the paired differences |",
+        "| fixed | hcmpc: µs per step ≤ 1/10 of safe-mpc-k1000's | ratio ≤ 0.100 |",
+        "| fixed | hcmpc-mean (unfiltered): episodes with a contact | ≤ 5 % in every trial |",
+        "| random | hcmpc: success on held-out scenarios | ≥ 0.90 |",
+        "| random | hcmpc: actual violations | 0 |",
+        "| random | safe-mpc-k32 | 32 | 2 | 4 |",
+    ] {
+        assert!(report.contains(needle), "report lacks {needle:?}:\n{report}");
+    }
+    // One trial alone: the same rows (µs aside); a trial on disk is not rerun.
+    let solo = scratch("vs-safe-mpc-solo");
+    let o = run(&[
+        "experiment",
+        "vs-safe-mpc",
+        "--config",
+        TINY,
+        "--trial",
+        "1",
+        "--episodes",
+        "2",
+        "--out",
+        solo.to_str().unwrap(),
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let strip = |p: &Path| {
+        table(p)
+            .into_iter()
+            .map(|mut r| {
+                r.remove("us_per_step");
+                let mut v: Vec<_> = r.into_iter().collect();
+                v.sort();
+                v
+            })
+            .collect::<Vec<_>>()
+    };
+    let rel = "vs-safe-mpc/trials/trial_01.csv";
+    assert_eq!(strip(&out.join(rel)), strip(&solo.join(rel)));
+    let before = std::fs::read(d.join("trials/trial_00.csv")).unwrap();
+    let o = run(&["merge", "vs-safe-mpc", "--config", TINY, "--out", out.to_str().unwrap(), "-q"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read(d.join("trials/trial_00.csv")).unwrap(), before);
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(&solo);
+}

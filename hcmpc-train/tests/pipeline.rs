@@ -477,3 +477,21 @@ fn stage3_options_ensemble_per_step_delta_and_failure_weight_run_end_to_end() {
     assert_same(&files(&runs.join("a")), &files(&runs.join("b")), "second run with an ensemble");
     let _ = std::fs::remove_dir_all(&runs);
 }
+
+#[test]
+fn scenario_random_is_a_flag_with_a_run_of_its_own() {
+    let runs = scratch("random");
+    let rd = runs.to_str().unwrap();
+    // Without --name a random run does not land on the fixed run's directory.
+    let o = run(&["model", "--config", TINY, "--scenario", "random", "--runs-dir", rd, "-q"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let cfg = std::fs::read_to_string(runs.join("embedded-random/config.toml")).unwrap();
+    assert!(cfg.contains("scenario = \"random\""), "{cfg}");
+    assert!(runs.join("embedded-random/checkpoints/stage1_iter003.ckpt").exists());
+    assert!(!runs.join("embedded").exists());
+    let a = Config::load(&runs.join("embedded-random/config.toml"), None).unwrap();
+    assert_eq!(a.task.scenario, hcmpc_train::config::Scenario::Random);
+    let o = run(&["model", "--run", runs.join("embedded-random").to_str().unwrap(), "--scenario", "fixed"]);
+    assert!(!o.status.success() && stderr(&o).contains("cannot be used with"), "{}", stderr(&o));
+    let _ = std::fs::remove_dir_all(&runs);
+}

@@ -9,8 +9,10 @@ use std::path::PathBuf;
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// std, boundary-layer, std-vs-delta, failure, step-size, vs-trpo (the thesis' fig. 3.2-3.10),
-    /// model-uncertainty (δ, an ensemble, a per-step δ) or plant-mismatch (the trained
-    /// controllers evaluated on arms ±20 % off; both beyond the thesis).
+    /// model-uncertainty (δ, an ensemble, a per-step δ), plant-mismatch (the trained
+    /// controllers evaluated on arms ±20 % off) or vs-safe-mpc (HCMPC's final controller
+    /// against safe MPC at K = 1000 and at HCMPC's K, fixed and random scenarios; all three
+    /// beyond the thesis).
     name: String,
     /// Configuration file (TOML) laid over the profile.
     #[arg(long)]
@@ -32,9 +34,10 @@ pub struct Args {
     /// TRPO-baseline iterations [default: 4 x the HCMPC iterations].
     #[arg(long)]
     trpo_iterations: Option<usize>,
-    /// plant-mismatch: evaluation episodes per controller and arm.
-    #[arg(long, default_value_t = 20)]
-    episodes: usize,
+    /// Held-out evaluation episodes per controller and arm (plant-mismatch, default 20) or per
+    /// controller and scenario (vs-safe-mpc, default 100).
+    #[arg(long)]
+    episodes: Option<usize>,
     /// Trials run at once [default: the available cores].
     #[arg(long, short)]
     jobs: Option<usize>,
@@ -60,10 +63,11 @@ fn resolve(a: &Args) -> anyhow::Result<(Config, Lengths)> {
     if hcmpc == 0 || a.trials == 0 {
         bail!("--iterations and --trials must be >= 1");
     }
-    if a.episodes == 0 {
+    let episodes = a.episodes.unwrap_or(if a.name == hcmpc_train::vs_safe_mpc::NAME { 100 } else { 20 });
+    if episodes == 0 {
         bail!("--episodes must be >= 1");
     }
-    Ok((cfg, Lengths { hcmpc, trpo: a.trpo_iterations.unwrap_or(4 * hcmpc), episodes: a.episodes }))
+    Ok((cfg, Lengths { hcmpc, trpo: a.trpo_iterations.unwrap_or(4 * hcmpc), episodes }))
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {

@@ -2,7 +2,7 @@
 //! and the TRPO baseline, on a run directory.
 
 use anyhow::bail;
-use hcmpc_train::config::{Config, PlantScale, Profile};
+use hcmpc_train::config::{Config, PlantScale, Profile, Scenario};
 use hcmpc_train::pipeline::{self, Stages};
 use hcmpc_train::run::{Ctx, RunDir, Stopped};
 use std::path::PathBuf;
@@ -15,7 +15,8 @@ pub struct Args {
     /// Defaults to start from [default: the file's `profile` key, else embedded].
     #[arg(long, value_enum)]
     profile: Option<Profile>,
-    /// Run name: the run lives in `<runs-dir>/<name>/` [default: the profile's name].
+    /// Run name: the run lives in `<runs-dir>/<name>/` [default: the profile's name, with
+    /// `-random` appended on the random scenario].
     #[arg(long)]
     name: Option<String>,
     /// Master seed (overrides the file's `seed`).
@@ -25,11 +26,15 @@ pub struct Args {
     /// `mass=1.2,damping=0.8,gear=0.8,armature=1.2,l2=1.05` (overrides the file's `[plant]`).
     #[arg(long)]
     plant: Option<String>,
+    /// Train on the fixed scenario (fig. 3.1) or on random ones (goal and obstacle drawn per
+    /// episode) (overrides the file's `task.scenario`).
+    #[arg(long, value_enum)]
+    scenario: Option<Scenario>,
     /// Directory that holds the runs.
     #[arg(long, default_value = "runs")]
     runs_dir: PathBuf,
     /// An existing run directory (instead of --name; its config.toml is used).
-    #[arg(long, conflicts_with_all = ["config", "profile", "name", "seed", "plant", "runs_dir"])]
+    #[arg(long, conflicts_with_all = ["config", "profile", "name", "seed", "plant", "scenario", "runs_dir"])]
     run: Option<PathBuf>,
     /// No progress bars or summary lines.
     #[arg(long, short)]
@@ -50,7 +55,19 @@ fn resolve(a: &Args) -> anyhow::Result<Config> {
     if let Some(list) = &a.plant {
         cfg.plant = PlantScale::parse(list, "--plant")?;
     }
+    if let Some(s) = a.scenario {
+        cfg.task.scenario = s;
+    }
     Ok(cfg)
+}
+
+/// The run name without `--name`: the profile's, `-random` on the random scenario (so a
+/// random run does not land on the fixed one's directory).
+fn default_name(cfg: &Config) -> String {
+    match cfg.task.scenario {
+        Scenario::Fixed => cfg.profile.name().to_string(),
+        Scenario::Random => format!("{}-random", cfg.profile.name()),
+    }
 }
 
 #[derive(clap::Args, Debug)]
@@ -97,7 +114,7 @@ fn run_job(a: Args, job: Job) -> anyhow::Result<std::process::ExitCode> {
         }
         None => {
             let cfg = resolve(&a)?;
-            let name = a.name.clone().unwrap_or_else(|| cfg.profile.name().to_string());
+            let name = a.name.clone().unwrap_or_else(|| default_name(&cfg));
             if name.is_empty() || name.contains(['/', '\\']) || name == "." || name == ".." {
                 bail!("--name {name:?}: a run name is one path component");
             }

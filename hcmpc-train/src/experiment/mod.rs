@@ -6,6 +6,7 @@
 //! | path | what |
 //! |---|---|
 //! | `base/seed_<s>/` | a run directory with stages 1-2 and the export of trial seed `s` (shared by every experiment with the same configuration) |
+//! | `base_random/seed_<s>/` | the same on the random scenario, stages 1-3 ([`crate::vs_safe_mpc`]) |
 //! | `<name>/trials/<variant>/trial_<i>.csv` | per iteration: [`crate::stage3::train::COLUMNS`] + `wall_s` |
 //! | `<name>/summary/<variant>.csv` | per iteration: mean and std over the trials of each column |
 //! | `<name>/plots/*.png` | mean curves with ±1 std bands |
@@ -50,6 +51,9 @@ pub fn merge(
 ) -> anyhow::Result<PathBuf> {
     if name == crate::mismatch::NAME {
         return crate::mismatch::merge(out, cfg, wall);
+    }
+    if name == crate::vs_safe_mpc::NAME {
+        return crate::vs_safe_mpc::merge(out, cfg, wall);
     }
     let vs = variants(name, cfg, len)?;
     let d = dir(out, name);

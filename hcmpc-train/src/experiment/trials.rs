@@ -49,6 +49,9 @@ pub fn run_trial(
     if name == crate::mismatch::NAME {
         return crate::mismatch::run_trial(out, cfg, i, threads, len.episodes);
     }
+    if name == crate::vs_safe_mpc::NAME {
+        return crate::vs_safe_mpc::run_trial(out, cfg, i, threads, len.episodes);
+    }
     let mut tcfg = trial_config(cfg, i);
     tcfg.threads = threads;
     let vs = variants(name, &tcfg, len)?;

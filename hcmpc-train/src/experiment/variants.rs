@@ -29,7 +29,7 @@ pub struct Variant {
 }
 
 /// The experiment names.
-pub const NAMES: [&str; 8] = [
+pub const NAMES: [&str; 9] = [
     "std",
     "boundary-layer",
     "std-vs-delta",
@@ -38,6 +38,7 @@ pub const NAMES: [&str; 8] = [
     "vs-trpo",
     "model-uncertainty",
     crate::mismatch::NAME,
+    crate::vs_safe_mpc::NAME,
 ];
 
 /// Iteration counts an experiment runs with.
@@ -47,7 +48,8 @@ pub struct Lengths {
     pub hcmpc: usize,
     /// TRPO-baseline iterations (it starts from scratch, so it gets more).
     pub trpo: usize,
-    /// Evaluation episodes per controller and arm (`plant-mismatch`).
+    /// Evaluation episodes per controller and arm (`plant-mismatch`) or per controller and
+    /// scenario (`vs-safe-mpc`).
     pub episodes: usize,
 }
 
@@ -137,8 +139,8 @@ pub fn variants(name: &str, cfg: &Config, len: Lengths) -> anyhow::Result<Vec<Va
                 step(C::P99, "p99"),
             ]
         }
-        // Not a set of stage-3 variants: [`crate::mismatch`] runs it.
-        n if n == crate::mismatch::NAME => Vec::new(),
+        // Not sets of stage-3 variants: [`crate::mismatch`] and [`crate::vs_safe_mpc`] run them.
+        n if n == crate::mismatch::NAME || n == crate::vs_safe_mpc::NAME => Vec::new(),
         _ => bail!("unknown experiment {name:?}; known: {}", NAMES.join(", ")),
     })
 }
