@@ -426,9 +426,12 @@ pub struct DeploySummary {
     pub bad_actions: u32,
     /// Candidates rolled out over the loop.
     pub candidates: u32,
-    /// Steps by candidates rolled out: slot i counts the steps that rolled out i chunks.
+    /// Steps by candidates rolled out: slot i ≥ 1 counts the steps that rolled out i chunks,
+    /// slot 0 those that rolled out the policy mean alone (certified: the deployed mode's
+    /// probe) or nothing.
     pub by_chunks: [u32; CHUNK_SLOTS],
-    /// Steps whose candidate count is not a multiple of the chunk within the budget (must be 0).
+    /// Steps whose candidate count is neither 0, 1 nor a multiple of the chunk within the
+    /// budget (must be 0).
     pub odd_candidates: u32,
     /// Filter checks beyond the predicted states (bisections, stop boxes, re-checks).
     pub sweep_checks: u32,
@@ -444,7 +447,7 @@ impl DeploySummary {
     /// Most candidates one step rolled out.
     pub fn max_candidates(&self) -> u32 {
         let top = self.by_chunks.iter().rposition(|n| *n > 0).unwrap_or(0);
-        (top * LAZY_CHUNK) as u32
+        slot_candidates(top)
     }
     /// Median candidates per step (the upper one of an even count, as the firmware's
     /// instruction statistics).
@@ -454,11 +457,16 @@ impl DeploySummary {
         for (i, n) in self.by_chunks.iter().enumerate() {
             seen += n;
             if seen > mid {
-                return (i * LAZY_CHUNK) as u32;
+                return slot_candidates(i);
             }
         }
         0
     }
+}
+
+/// Candidates of a `by_chunks` slot: the mean alone for slot 0, else whole chunks.
+fn slot_candidates(slot: usize) -> u32 {
+    if slot == 0 { 1 } else { (slot * LAZY_CHUNK) as u32 }
 }
 
 /// The fields `ci.sh` compares between the firmware and the host, in one format for both.
@@ -495,7 +503,7 @@ impl core::fmt::Display for DeploySummary {
             self.max_candidates()
         )?;
         for (i, n) in self.by_chunks.iter().enumerate() {
-            write!(f, "{}{}:{}", if i == 0 { "" } else { "," }, i * LAZY_CHUNK, n)?;
+            write!(f, "{}{}:{}", if i == 0 { "" } else { "," }, slot_candidates(i), n)?;
         }
         write!(
             f,
@@ -581,9 +589,15 @@ pub fn run_deployed<P: Probe>(
         let n = d.telemetry.candidates;
         sum.candidates = sum.candidates.saturating_add(n);
         sum.sweep_checks = sum.sweep_checks.saturating_add(d.telemetry.sweep_checks);
-        match sum.by_chunks.get_mut(n as usize / LAZY_CHUNK) {
-            Some(slot) if (n as usize).is_multiple_of(LAZY_CHUNK) => *slot += 1,
-            _ => sum.odd_candidates += 1,
+        // Slot 0: the mean alone (the deployed mode's probe, one rollout) or nothing.
+        let chunks = match n as usize {
+            0 | 1 => Some(0),
+            n if n.is_multiple_of(LAZY_CHUNK) => Some(n / LAZY_CHUNK),
+            _ => None,
+        };
+        match chunks.and_then(|c| sum.by_chunks.get_mut(c)) {
+            Some(slot) => *slot += 1,
+            None => sum.odd_candidates += 1,
         }
         probe.record(step, &StepRecord { candidates: n, mode: kind, degraded: d.degraded });
         state = ctl.dynamics.predict(&state, &d.action);

@@ -546,7 +546,7 @@ fn main() -> ! {
             br
         );
         hprintln!(
-            "fw {} worst_by_candidates c0={} c32={} c64={}",
+            "fw {} worst_by_candidates c1={} c32={} c64={}",
             sc.name,
             by_chunks.first().copied().unwrap_or(0),
             by_chunks.get(1).copied().unwrap_or(0),
