@@ -550,7 +550,7 @@ impl Config {
                 violation_cost: 20.0,
                 on_failure: OnFailure::Physical,
                 select: Select::Best,
-                select_every: 5,
+                select_every: 1,
                 select_episodes: 20,
             },
             plant: PlantScale::NOMINAL,

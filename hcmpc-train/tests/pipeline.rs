@@ -134,6 +134,17 @@ fn tiny_pipeline_runs_end_to_end_deterministically_and_resumes_after_a_kill() {
     assert!(report.contains("## Stage 3: HCMPC (Alg. 2)"), "{report}");
     let s3 = String::from_utf8(a["metrics/stage3.csv"].clone()).unwrap();
     assert_eq!(s3.lines().count(), 3, "{s3}");
+    // Every iteration's deployed evaluation joined in (`stage3.select_every` = 1).
+    let header: Vec<&str> = s3.lines().next().unwrap().split(',').collect();
+    let at = header.iter().position(|c| *c == "deployed_return").expect("deployed columns");
+    assert_eq!(
+        &header[at..],
+        ["deployed_return", "deployed_goal_rate", "deployed_violations", "deployed_mean_alone_contacts"]
+    );
+    for row in s3.lines().skip(1) {
+        let f: Vec<f64> = row.split(',').map(|v| v.parse().unwrap()).collect();
+        assert!(f[at].is_finite() && f[at] < 0.0 && (0.0..=1.0).contains(&f[at + 1]), "{row}");
+    }
     let s1 = String::from_utf8(a["metrics/stage1.csv"].clone()).unwrap();
     assert_eq!(s1.lines().count(), 4, "{s1}");
     let errs = String::from_utf8(a["metrics/model_error.csv"].clone()).unwrap();

@@ -129,6 +129,8 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     write_outputs(ctx.dir, cfg, &st)?;
     // The final controller (the selected policy with f_θ*): the core's blob and Rust source.
     let chosen = select::<H1, H2, P1, P2>(ctx, c, &train::effective_layer(cfg, Some(s1)), &st)?;
+    // Again, with the selection's deployed evaluation of every iterate joined in.
+    write_outputs(ctx.dir, cfg, &st)?;
     let out = controller_at(ctx.dir, c, chosen)?;
     let blob = crate::export::blob(&*out)?;
     write_atomic(&ctx.dir.path("export/hcmpc.blob"), &blob)?;
@@ -396,9 +398,40 @@ fn write_baseline_outputs(dir: &RunDir, name: &str, st: &State) -> anyhow::Resul
 }
 
 /// Metrics CSV and plot from the state.
+/// Columns `metrics/stage3.csv` adds to [`train::COLUMNS`]: each iterate in the deployed mode
+/// on the held-out selection episodes (`metrics/stage3_deployed.csv`, written by the
+/// selection after the last iteration; NaN where it has not run, or for iterates it skips).
+pub const DEPLOYED_COLUMNS: [&str; 4] =
+    ["deployed_return", "deployed_goal_rate", "deployed_violations", "deployed_mean_alone_contacts"];
+
+/// The selection's deployed evaluation by iteration ([`DEPLOYED_COLUMNS`]), if written.
+fn deployed_by_iter(dir: &RunDir) -> anyhow::Result<std::collections::HashMap<usize, [f64; 4]>> {
+    let p = dir.path("metrics/stage3_deployed.csv");
+    let mut out = std::collections::HashMap::new();
+    if !p.exists() {
+        return Ok(out);
+    }
+    let text = String::from_utf8_lossy(&dir.read(&p)?).into_owned();
+    for line in text.lines().skip(1) {
+        let f: Vec<f64> = line.split(',').map(|v| v.parse().unwrap_or(f64::NAN)).collect();
+        if let [it, ret, _, goal, _, viol, _, _, _, alone, _] = f[..] {
+            out.insert(it as usize, [ret, goal, viol, alone]);
+        }
+    }
+    Ok(out)
+}
+
 pub fn write_outputs(dir: &RunDir, cfg: &Config, st: &State) -> anyhow::Result<()> {
-    write_atomic(&dir.path("metrics/stage3.csv"), report::csv(&train::COLUMNS, st.rows.clone()).as_bytes())?;
+    let deployed = deployed_by_iter(dir)?;
+    let columns: Vec<&str> = train::COLUMNS.iter().chain(&DEPLOYED_COLUMNS).copied().collect();
+    let rows = st.rows.iter().map(|r| {
+        let d = deployed.get(&(r[0] as usize)).copied().unwrap_or([f64::NAN; 4]);
+        r.iter().copied().chain(d).collect::<Vec<f64>>()
+    });
+    write_atomic(&dir.path("metrics/stage3.csv"), report::csv(&columns, rows).as_bytes())?;
     let col = |y: usize| st.rows.iter().map(|r| (r[1], r[y])).collect::<Vec<_>>();
+    let deployed_returns: Vec<(f64, f64)> =
+        st.rows.iter().filter_map(|r| deployed.get(&(r[0] as usize)).map(|d| (r[1], d[0]))).collect();
     let _ = cfg;
     plot::lines(
         &dir.path("plots/stage3.png"),
@@ -409,7 +442,10 @@ pub fn write_outputs(dir: &RunDir, cfg: &Config, st: &State) -> anyhow::Result<(
                 "Stage 3: average return".to_string(),
                 "environment samples (all stages)",
                 "return",
-                vec![Series::line("HCMPC", BLUE, col(3))],
+                vec![
+                    Series::line("exploration (Σ, filtered)", BLUE, col(3)),
+                    Series::line("deployed, held-out episodes", GREEN, deployed_returns),
+                ],
             ),
             (
                 "Stage 3: actual violations".to_string(),
@@ -476,7 +512,8 @@ fn selection_markdown(cfg: &Config, csv: &str) -> String {
     let mut m = format!(
         "\n### The final controller\n\nThe deployed mode (the firmware's `Supervisor::step`, deployment Σ {:?}) of π_φ* \
          (iteration 0), every {}th iterate and the last, on {} held-out episodes; the best mean return among those \
-         without a violation is exported, fewer episodes in which the mean alone touches the obstacle first (`stage3.select = \"best\"`). Goal: final fingertip distance < 2 cm, no contact.\n\n\
+         without a violation is exported, fewer episodes in which the mean alone touches the obstacle first (`stage3.select = \"best\"`). Goal: final fingertip distance < 2 cm, no contact. \
+         Shown: π_φ*, every 5th iteration, the last and the exported one (all: `metrics/stage3_deployed.csv`, and per iteration in `metrics/stage3.csv`).\n\n\
          | iteration | return | goal reached | final distance [mm] | actual viol. | boundary viol. | backup steps | episodes the mean alone touches the obstacle | |\n\
          |---:|---:|---:|---:|---:|---:|---:|---:|---|\n",
         cfg.policy.deploy_std, cfg.stage3.select_every, cfg.stage3.select_episodes
@@ -484,6 +521,9 @@ fn selection_markdown(cfg: &Config, csv: &str) -> String {
     for line in csv.lines().skip(1) {
         let f: Vec<f64> = line.split(',').filter_map(|v| v.parse().ok()).collect();
         if let [it, ret, sd, goal, dist, viol, bnd, backup, _brake, alone, sel] = f[..] {
+            if !(sel > 0.5 || it as usize % 5 == 0 || it as usize == cfg.stage3.iterations) {
+                continue;
+            }
             m.push_str(&format!(
                 "| {it} | {ret:.3} ± {sd:.3} | {goal:.2} | {dist:.1} | {viol} | {bnd} | {backup} | {alone} | {} |\n",
                 if sel > 0.5 { "**exported**" } else { "" }
