@@ -521,7 +521,7 @@ fn selection_markdown(cfg: &Config, csv: &str) -> String {
     for line in csv.lines().skip(1) {
         let f: Vec<f64> = line.split(',').filter_map(|v| v.parse().ok()).collect();
         if let [it, ret, sd, goal, dist, viol, bnd, backup, _brake, alone, sel] = f[..] {
-            if !(sel > 0.5 || it as usize % 5 == 0 || it as usize == cfg.stage3.iterations) {
+            if !(sel > 0.5 || (it as usize).is_multiple_of(5) || it as usize == cfg.stage3.iterations) {
                 continue;
             }
             m.push_str(&format!(
