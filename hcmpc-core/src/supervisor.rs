@@ -36,7 +36,10 @@
 //! plant bounds' nominal acceleration per unit action, `Δa = −(e_q/dt + e_q̇)/(T·dt)`, clipped
 //! to the actuator range. The corrected action, followed by the rest of the remainder, is
 //! rolled out again from the measured state and re-checked, and the corrected action is
-//! applied ([`Mode::Backup`], `certified` says whether the re-check passed). Without the
+//! applied ([`Mode::Backup`], `certified` says whether the re-check passed). When the
+//! re-check fails but the measured state's own stop box is clear, the brake phase starts
+//! instead (certified: the brake's box is the plant bounds', not the model's); only when
+//! neither holds is the uncertified remainder applied, as the best guess left. Without the
 //! feedback an arm whose gear or armature is 20 % off drifts from the plan for as long as
 //! no new plan is certified (the remainder is open loop): that is where the deployed
 //! controller's violations on mismatched arms came from. When the arm follows the
@@ -583,6 +586,24 @@ impl<const H: usize> Supervisor<H> {
                 .with_margin(RECHECK_MARGIN * (h + 1 - next) as f32)?;
             let v = recheck.check(&state, states.iter().take(n));
             tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
+            if !v.safe {
+                // The remainder no longer holds (the arm left the plan: a mismatch, a joint
+                // limit the model did not foresee). The brake is the certified choice when the
+                // measured state's own stop box is clear: its brake phase starts now.
+                let now = stop_box(&plant, gain, &state);
+                if filter.box_is_clear(&now, &mut tel.sweep_checks) {
+                    self.next = self.plan_len;
+                    self.stop = now;
+                    self.counts.backup = self.counts.backup.saturating_add(1);
+                    let action = brake(&state, gain, &bounds);
+                    self.expected = Some(model.predict(&state, &action));
+                    return Ok(out(
+                        action,
+                        Mode::Backup { remaining: 0, braking: true, certified: true },
+                        tel,
+                    ));
+                }
+            }
             let action = bounds.clip(first);
             self.next += 1;
             self.expected = states.first().copied();

@@ -371,3 +371,67 @@ fn deployed_mode_keeps_mismatched_arms_out_of_the_obstacle_at_task_speeds() {
         assert!(corrected > 1000, "{key} x{f}: the fixture hardly exercises the correction: {corrected}");
     }
 }
+
+/// A model that does not know joint 2's limit (a learned model that never saw it): at the
+/// limit the arm bounces and the plan's remainder no longer means anything. The deployed
+/// mode then starts the brake phase as soon as the measured state's own stop box is clear,
+/// instead of running the dead remainder (which, on the random scenario's trained
+/// controllers, swung the arm back into the obstacle: 27-31 violating steps, down to −36 mm;
+/// `evaluate --scenario random` of those runs is where that is measured). Here: the rule
+/// fires, and with it, 0 contacts at task speeds. (This fixture's policies do not swing back
+/// into the obstacle after the bounce, so it stays at 0 without the rule too.)
+#[test]
+fn deployed_mode_brakes_when_the_arm_leaves_the_plan_at_the_joint_limit() {
+    let mut unlimited = ArmParams::reacher_v5();
+    unlimited.q2_limit = 100.0;
+    let model = SimModel::new(Arm::new(unlimited));
+    let arm = reacher();
+    let mut ws = boxed::<Rollouts<64, 8>>();
+    let mut tally = Tally::new();
+    let (mut early_brakes, mut limit_steps) = (0u32, 0u32);
+    for e in 1..=400u32 {
+        let mut rng = ControlRng::seed_from_u64(9000 + e as u64);
+        let obs = [random_obstacle(&mut rng)];
+        // Half at joint 2's limit moving into it, half next to the obstacle moving at it.
+        let Some(s0) = start(if e % 2 == 0 { 2 } else { 1 }, &obs, &mut rng) else { continue };
+        let kind = if e % 3 == 0 { PolicyKind::Constant([-1.0, 0.6]) } else { PolicyKind::Random(e as u64) };
+        let ctl = controller(kind);
+        let goal = [-obs[0].centre()[0], -obs[0].centre()[1]];
+        let task = Task { goal, obstacles: &obs };
+        let sim_obs = sim_obstacles(&obs);
+        let mut sup = Supervisor::<8>::new(deploy(64, 8, 64), geometry()).unwrap();
+        let mut x = from_core(&s0);
+        let (mut armed, mut run) = (false, 0u32);
+        for _ in 0..60 {
+            let s = to_core(&x);
+            let d = sup.step_model(&model, &*ctl, &s, &task, &mut rng, &mut *ws).unwrap();
+            armed |= certified(&d.mode);
+            match d.mode {
+                Mode::Backup { braking: false, .. } => run += 1,
+                Mode::Backup { braking: true, remaining: 0, certified: true } if run > 0 && run < 7 => {
+                    early_brakes += 1;
+                    run = 0;
+                }
+                _ => run = 0,
+            }
+            limit_steps += u32::from(s.q[1].abs() > 2.9);
+            let c = swept_clearance(&arm, &sim_obs, &s, d.action);
+            if armed && s.qd[0].abs().max(s.qd[1].abs()) <= 20.0 {
+                tally.add(c, DELTA as f64, TOL);
+            }
+            arm.step(&mut x, [d.action[0] as f64, d.action[1] as f64]);
+        }
+    }
+    eprintln!(
+        "deployed, model without the joint limit: {} steps at task speeds after a certified one, {limit_steps} \
+         steps beyond |q2| = 2.9, {early_brakes} brake phases started on a failed re-check, min clearance \
+         {:.2} mm, δ violations {}, actual {}",
+        tally.steps,
+        tally.min_clearance * 1e3,
+        tally.boundary,
+        tally.actual
+    );
+    assert_eq!(tally.actual, 0);
+    assert!(early_brakes > 20, "the fixture hardly exercises the rule: {early_brakes}");
+    assert!(limit_steps > 1000, "the fixture hardly reaches the limit: {limit_steps}");
+}
