@@ -738,6 +738,20 @@ impl Config {
         unit("stage3.gamma", s3.gamma, false)?;
         unit("stage3.gae_lambda", s3.gae_lambda, false)?;
         range("stage3.ensemble", s3.ensemble, 1, 16)?;
+        // Every brake the filters certify (the shield, safe MPC, stage 3, the deployed mode)
+        // must be one the plant bounds can certify: refused here, before anything runs.
+        let bounds = crate::deploy::plant_bounds(self)?;
+        for (key, gain) in
+            [("stage1.mpc.brake_gain", s1.mpc.brake_gain), ("stage3.brake_gain", s3.brake_gain)]
+        {
+            if bounds.check_brake(gain as f32).is_err() {
+                bail!(
+                    "key `{key}` = {gain}: the plant bounds (`safety.uncertainty` {}) cannot certify this brake \
+                     (it must slow the arm every period whatever the arm within the bounds does; Reacher: 0.25)",
+                    self.safety.uncertainty
+                );
+            }
+        }
         nonneg("stage3.failure_cost_weight", s3.failure_cost_weight)?;
         nonneg("stage3.violation_cost", s3.violation_cost)?;
         if s3.delta_calibration != DeltaCalibration::Off {
@@ -949,6 +963,8 @@ mod tests {
             ("[safety]\nmonitor_response = \"panic\"", "panic"),
             ("[stage3]\nfailure_cost_weight = -1", "key `stage3.failure_cost_weight`"),
             ("[stage3]\nviolation_cost = inf", "key `stage3.violation_cost`"),
+            ("[stage3]\nbrake_gain = 0.5", "key `stage3.brake_gain` = 0.5: the plant bounds"),
+            ("[stage1.mpc]\nbrake_gain = 0", "key `stage1.mpc.brake_gain` = 0: the plant bounds"),
             ("[stage3]\ndelta_per_step = true", "needs `stage3.delta_calibration`"),
             (
                 "[stage3]\ndelta_calibration = \"p95\"\n[stage1.eval]\nhorizon = 5",
