@@ -31,10 +31,12 @@
 //! # The backup plan
 //! The step keeps the last certified plan: its actions, and the stop box around its last
 //! predicted state. When no new plan is certified, the plan's next action is corrected by an
-//! **ancillary feedback** (as in tube MPC): the angle and velocity errors between the measured
-//! state and the state the last step predicted are cancelled over one period through the
-//! plant bounds' nominal acceleration per unit action, `Δa = −(e_q/dt + e_q̇)/(T·dt)`, clipped
-//! to the actuator range. The corrected action, followed by the rest of the remainder, is
+//! **ancillary feedback** (as in tube MPC) against the errors e_q, e_q̇ between the measured
+//! state and the state the last step predicted, through the plant bounds' nominal
+//! acceleration per unit action T: `Δa = −(e_q/dt + e_q̇)/(T·dt)`, clipped to the actuator
+//! range. On the nominal arm it cancels the velocity error within the period and turns the
+//! angle error into a velocity back toward the prediction (one input per joint cannot
+//! cancel both in one period); on an arm within the bounds it is off by their factor. The corrected action, followed by the rest of the remainder, is
 //! rolled out again from the measured state and re-checked, and the corrected action is
 //! applied ([`Mode::Backup`], `certified` says whether the re-check passed). When the
 //! re-check fails but the measured state's own stop box is clear, the brake phase starts
@@ -551,8 +553,8 @@ impl<const H: usize> Supervisor<H> {
         let (next, len) = (self.next as usize, self.plan_len as usize);
         if next < len {
             // The remainder's next action, corrected toward the state the last step predicted
-            // (the ancillary feedback of tube MPC): the period's velocity and angle errors are
-            // cancelled over one period through the nominal T. Zero when the arm followed the
+            // (the ancillary feedback of tube MPC): the velocity error cancelled and the angle
+            // error steered back over one period, through the nominal T. Zero when the arm followed the
             // prediction, so under plant = model this is the plan's own action, bit for bit.
             let mut first = self.plan.get(next).copied().unwrap_or([0.0; 2]);
             if let Some(e) = self.expected.filter(|e| e.q != state.q || e.qd != state.qd) {
