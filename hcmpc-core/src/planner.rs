@@ -601,28 +601,12 @@ impl SafeSampler {
                 let pick = if opts.mean_first { 0 } else { below(rng, safe) };
                 let slot = ws.accepted.iter().take(n).enumerate().filter(|(_, a)| **a).nth(pick as usize);
                 let Some((j, _)) = slot else { continue };
-                let action = ws.actions.first().and_then(|row| row.get(j)).copied();
-                let (Some(action), Some(raw), Some(mean), Some(prim), Some(minc)) = (
-                    action,
-                    ws.first_raw.get(j).copied(),
-                    ws.first_mean.get(j).copied(),
-                    ws.primary.get(j).copied(),
-                    ws.score.get(j).copied(),
-                ) else {
+                let Some(d) =
+                    chosen_decision(ws, j, (first + j) as u32, round, safe, &controller.bounds, tel)
+                else {
                     continue;
                 };
-                // Belt and braces: never hand out a non-finite or out-of-range action.
-                let action = controller.bounds.clip(action);
-                let chosen = Chosen {
-                    index: (first + j) as u32,
-                    round,
-                    safe_candidates: safe,
-                    from_primary: prim,
-                    raw,
-                    mean,
-                    min_clearance: minc,
-                };
-                return (Decision { action, status: Status::Safe(chosen), telemetry: tel }, Some(j));
+                return (d, Some(j));
             }
         }
         tel.budget_spent = tel.candidates >= opts.budget;
@@ -656,7 +640,7 @@ impl SafeSampler {
         let h = self.config.horizon;
         let g = controller.geometry;
         let mut cur = *state;
-        let mut first = None;
+        let mut first_mean = None;
         for t in 0..h {
             let mu = controller.policy.mean_action(&g, &cur, task);
             let a = controller.bounds.clip(mu);
@@ -664,9 +648,9 @@ impl SafeSampler {
             let (Some(srow), Some(arow)) = (ws.states.get_mut(t), ws.actions.get_mut(t)) else { return None };
             let (Some(s), Some(x)) = (srow.first_mut(), arow.first_mut()) else { return None };
             (*s, *x) = (cur, a);
-            first = first.or(Some((a, mu)));
+            first_mean = first_mean.or(Some(mu));
         }
-        let (action, mu) = first?;
+        let mu = first_mean?;
         let v = filter.check(state, ws.trajectory(0, h));
         tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
         if !v.safe {
@@ -685,20 +669,7 @@ impl SafeSampler {
         (*raw, *mean, *prim, *acc, *score, *stop) = (mu, mu, false, true, v.min_clearance, v.stop);
         tel.candidates = 1;
         tel.best_min_clearance = v.min_clearance;
-        let chosen = Chosen {
-            index: 0,
-            round: 0,
-            safe_candidates: 1,
-            from_primary: false,
-            raw: mu,
-            mean: mu,
-            min_clearance: v.min_clearance,
-        };
-        Some(Decision {
-            action: controller.bounds.clip(action),
-            status: Status::Safe(chosen),
-            telemetry: *tel,
-        })
+        chosen_decision(ws, 0, 0, 0, 1, &controller.bounds, *tel)
     }
 
     fn fallback<const O: usize, const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
@@ -783,6 +754,32 @@ impl SafeSampler {
             });
         }
     }
+}
+
+/// The decision for the certified candidate in workspace slot `j` (candidate `index` of
+/// `round`, one of `safe`): its first action, clipped (belt and braces: never a non-finite
+/// or out-of-range action), and what the slot recorded of it. One place for both the
+/// chunks and the deployed mode's mean probe.
+fn chosen_decision<const K: usize, const H: usize>(
+    ws: &Rollouts<K, H>,
+    j: usize,
+    index: u32,
+    round: u32,
+    safe: u32,
+    bounds: &ActionBounds,
+    telemetry: Telemetry,
+) -> Option<Decision> {
+    let (Some(action), Some(raw), Some(mean), Some(from_primary), Some(min_clearance)) = (
+        ws.actions.first().and_then(|row| row.get(j)).copied(),
+        ws.first_raw.get(j).copied(),
+        ws.first_mean.get(j).copied(),
+        ws.primary.get(j).copied(),
+        ws.score.get(j).copied(),
+    ) else {
+        return None;
+    };
+    let chosen = Chosen { index, round, safe_candidates: safe, from_primary, raw, mean, min_clearance };
+    Some(Decision { action: bounds.clip(action), status: Status::Safe(chosen), telemetry })
 }
 
 /// How one step's rounds run: the training mode ([`SafeSampler::step`]) or the deployed one

@@ -20,7 +20,7 @@ use crate::evaluate::{self, Options, Summary, Which};
 use crate::pipeline::{self, Stages};
 use crate::plot::{self, BLUE, GREEN, Series};
 use crate::run::{Ctx, RunDir, write_atomic};
-use anyhow::{Context, anyhow, bail};
+use anyhow::{Context, bail};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -131,25 +131,14 @@ struct Cell {
 }
 
 fn read_trial(p: &Path) -> anyhow::Result<Vec<Cell>> {
-    let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
-    let mut lines = text.lines();
-    if lines.next() != Some(COLUMNS.join(",").as_str()) {
-        bail!("{}: not a {NAME} trial (header)", p.display());
-    }
-    lines
-        .filter(|l| !l.trim().is_empty())
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            if f.len() != COLUMNS.len() {
-                bail!("{}: a row of {} fields", p.display(), f.len());
-            }
-            let v = f[2..]
-                .iter()
-                .map(|x| x.parse::<f64>().map_err(|_| anyhow!("{}: bad number {x:?}", p.display())))
-                .collect::<anyhow::Result<Vec<f64>>>()?;
-            Ok(Cell { controller: f[0].to_string(), plant: f[1].replace(';', ","), v })
+    let rows = crate::report::read_keyed(p, &COLUMNS, 2, &format!("{NAME} trial"))?;
+    Ok(rows
+        .into_iter()
+        .map(|(k, v)| {
+            let [controller, plant]: [String; 2] = k.try_into().unwrap_or_default();
+            Cell { controller, plant: plant.replace(';', ","), v }
         })
-        .collect()
+        .collect())
 }
 
 /// Per controller and arm over the trials.

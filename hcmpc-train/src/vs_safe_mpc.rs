@@ -279,25 +279,14 @@ impl Cell {
 
 /// Reads a trial CSV (trial number `trial`).
 pub fn read_trial(p: &Path, trial: usize) -> anyhow::Result<Vec<Cell>> {
-    let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
-    let mut lines = text.lines();
-    if lines.next() != Some(COLUMNS.join(",").as_str()) {
-        bail!("{}: not a {NAME} trial (header)", p.display());
-    }
-    lines
-        .filter(|l| !l.trim().is_empty())
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            if f.len() != COLUMNS.len() {
-                bail!("{}: a row of {} fields", p.display(), f.len());
-            }
-            let v = f[2..]
-                .iter()
-                .map(|x| x.parse::<f64>().map_err(|_| anyhow!("{}: bad number {x:?}", p.display())))
-                .collect::<anyhow::Result<Vec<f64>>>()?;
-            Ok(Cell { trial, scenario: f[0].to_string(), controller: f[1].to_string(), v })
+    let rows = crate::report::read_keyed(p, &COLUMNS, 2, &format!("{NAME} trial"))?;
+    Ok(rows
+        .into_iter()
+        .map(|(k, v)| {
+            let [scenario, controller]: [String; 2] = k.try_into().unwrap_or_default();
+            Cell { trial, scenario, controller, v }
         })
-        .collect()
+        .collect())
 }
 
 /// One trial's figures of a controller, for the plot.
