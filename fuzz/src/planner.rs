@@ -553,6 +553,7 @@ impl Session<'_> {
             brake_gain: self.brake_gain,
             evaluation: if self.lazy { Evaluation::Lazy } else { Evaluation::Full },
             plant: self.plant,
+            brake_tail: false,
         }
     }
 

@@ -135,6 +135,7 @@ fn run<const N: usize>(a: &Args) {
             brake_gain: 0.25,
             evaluation,
             plant: a.plant.then_some(hcmpc_core::plant::PlantBounds::REACHER),
+            brake_tail: false,
         })
         .unwrap();
         let mut times = Vec::with_capacity(a.steps);

@@ -91,6 +91,7 @@
 //!     brake_gain: 0.25,
 //!     evaluation: Evaluation::Full,
 //!     plant: None,                                 // the thesis' filter (see supervisor for the robot's)
+//!     brake_tail: false,
 //! })
 //! .unwrap();
 //! let mut ws = Box::new(Rollouts::<64, 10>::ZERO);
@@ -131,6 +132,7 @@
 //!         brake_gain: 0.25,
 //!         evaluation: Evaluation::Lazy,
 //!         plant: Some(PlantBounds::REACHER),
+//!         brake_tail: false,
 //!     },
 //!     budget: 64,                                    // candidates per step at most
 //!     monitor: MonitorConfig::REACHER,

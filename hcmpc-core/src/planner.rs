@@ -75,6 +75,9 @@ pub struct Rollouts<const K: usize, const H: usize> {
     pub score: [f32; K],
     /// Each candidate's certified stop box (SafeSampler and SafeShooting with plant bounds).
     pub stop: [StopBox; K],
+    /// Each certified candidate's plan length: H, or with the brake tail the states its
+    /// certificate covers (its first `len` actions, then the brake).
+    pub len: [u32; K],
 }
 
 // SAFETY: f32 arrays, ArmState (Zeroable) and bool (0 = false).
@@ -91,6 +94,7 @@ impl<const K: usize, const H: usize> Rollouts<K, H> {
         accepted: [false; K],
         score: [0.0; K],
         stop: [StopBox { centre: [0.0; 2], half: [0.0; 2] }; K],
+        len: [0; K],
     };
 
     /// Predicted states ŝ_{t+1} … ŝ_{t+h} of candidate `j`.
@@ -195,6 +199,13 @@ pub struct SafeSamplerConfig {
     /// [`crate::safety`]). `None` is the thesis' filter (the prediction's samples and the
     /// straight joint-space lines between them).
     pub plant: Option<PlantBounds>,
+    /// With plant bounds: when no candidate of a round (a lazy chunk) is certified over the
+    /// whole horizon, a candidate is still certified on its first m predicted states if the
+    /// stop box of ŝ_{t+m} is clear (m tried from the longest certified prefix down, halving):
+    /// its plan is those m actions, then the brake. From rest, say, a policy that would be
+    /// too fast to stop at step H may still take its first steps. `false` is the thesis'
+    /// filter: the whole horizon or nothing.
+    pub brake_tail: bool,
 }
 
 /// What the sampler chose.
@@ -214,8 +225,10 @@ pub struct Chosen {
     /// Policy mean at s_t.
     pub mean: Action,
     /// Minimum predicted clearance of the chosen trajectory (over f_θ* and, with
-    /// [`SafeSampler::step_ensemble`], every member).
+    /// [`SafeSampler::step_ensemble`], every member; over its certified states).
     pub min_clearance: f32,
+    /// Predicted states its certificate covers: H, or fewer with the brake tail.
+    pub plan_len: u32,
 }
 
 /// Outcome of a control step.
@@ -564,12 +577,14 @@ impl SafeSampler {
                 for j in 0..n {
                     let v = filter.check(state, ws.trajectory(j, h));
                     tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
-                    if let (Some(acc), Some(score), Some(stop)) =
-                        (ws.accepted.get_mut(j), ws.score.get_mut(j), ws.stop.get_mut(j))
+                    if let (Some(acc), Some(score), Some(stop), Some(len)) =
+                        (ws.accepted.get_mut(j), ws.score.get_mut(j), ws.stop.get_mut(j), ws.len.get_mut(j))
                     {
                         *acc = v.safe;
                         *score = v.min_clearance;
                         *stop = v.stop;
+                        // Safe: the plan's length; not: the certified prefix, for the tail.
+                        *len = if v.safe { h as u32 } else { v.passed };
                     }
                     // Deployed: the lowest certified index is chosen, the rest need no check.
                     if opts.mean_first && v.safe {
@@ -592,6 +607,9 @@ impl SafeSampler {
                         tel.best_min_clearance = *score;
                     }
                     safe += *acc as u32;
+                }
+                if safe == 0 && cfg.brake_tail && members.is_empty() {
+                    safe = brake_tails(filter, ws, n, opts.mean_first, &mut tel.sweep_checks);
                 }
                 tel.candidates = tel.candidates.saturating_add(n as u32);
                 tel.rejected = tel.rejected.saturating_add(n as u32 - safe);
@@ -667,6 +685,9 @@ impl SafeSampler {
             return None;
         };
         (*raw, *mean, *prim, *acc, *score, *stop) = (mu, mu, false, true, v.min_clearance, v.stop);
+        if let Some(len) = ws.len.first_mut() {
+            *len = h as u32;
+        }
         tel.candidates = 1;
         tel.best_min_clearance = v.min_clearance;
         chosen_decision(ws, 0, 0, 0, 1, &controller.bounds, *tel)
@@ -769,17 +790,75 @@ fn chosen_decision<const K: usize, const H: usize>(
     bounds: &ActionBounds,
     telemetry: Telemetry,
 ) -> Option<Decision> {
-    let (Some(action), Some(raw), Some(mean), Some(from_primary), Some(min_clearance)) = (
+    let (Some(action), Some(raw), Some(mean), Some(from_primary), Some(min_clearance), Some(plan_len)) = (
         ws.actions.first().and_then(|row| row.get(j)).copied(),
         ws.first_raw.get(j).copied(),
         ws.first_mean.get(j).copied(),
         ws.primary.get(j).copied(),
         ws.score.get(j).copied(),
+        ws.len.get(j).copied(),
     ) else {
         return None;
     };
-    let chosen = Chosen { index, round, safe_candidates: safe, from_primary, raw, mean, min_clearance };
+    let chosen =
+        Chosen { index, round, safe_candidates: safe, from_primary, raw, mean, min_clearance, plan_len };
     Some(Decision { action: bounds.clip(action), status: Status::Safe(chosen), telemetry })
+}
+
+/// The brake-tail pass over workspace slots `0 .. n`, none of which is certified over the
+/// whole horizon: slot j's `len` holds its certified prefix p; m = p, p/2, … 1 is tried until
+/// the stop box of its m-th state is clear ([`SafetyFilter::tail_box`]). A slot that passes
+/// is accepted with `len = m`, that box, and the minimum clearance of its first m states.
+/// With `first_only` (the deployed mode: the lowest certified index is chosen) the pass
+/// stops at the first. Measured on seeds 3 and 5, that beat taking the longest tail (which
+/// would prefer a candidate that goes around the obstacle over the mean cut short in front
+/// of it): −1.66/−1.79 against −1.74/−1.83 on the exported controllers, −5.0 against −9.8
+/// on seed 3's last iterate. Returns the accepted.
+fn brake_tails<const K: usize, const H: usize>(
+    filter: &SafetyFilter<'_>,
+    ws: &mut Rollouts<K, H>,
+    n: usize,
+    first_only: bool,
+    checks: &mut u32,
+) -> u32 {
+    let mut safe = 0u32;
+    for j in 0..n {
+        let p = ws.len.get(j).copied().unwrap_or(0) as usize;
+        if let Some(len) = ws.len.get_mut(j) {
+            *len = 0;
+        }
+        let mut m = p;
+        while m >= 1 {
+            let Some(s) = ws.states.get(m - 1).and_then(|row| row.get(j)) else { break };
+            if let Some(b) = filter.tail_box(s, m - 1, checks) {
+                safe += accept_tail(filter, ws, j, m, b) as u32;
+                break;
+            }
+            m /= 2;
+        }
+        if first_only && safe > 0 {
+            break;
+        }
+    }
+    safe
+}
+
+/// Marks slot `j` certified on its first `m` states with the brake tail's box `b`.
+fn accept_tail<const K: usize, const H: usize>(
+    filter: &SafetyFilter<'_>,
+    ws: &mut Rollouts<K, H>,
+    j: usize,
+    m: usize,
+    b: StopBox,
+) -> bool {
+    let score = ws.trajectory(j, m).fold(f32::INFINITY, |c, s| min_nan(c, filter.clearance(s.q)));
+    if let (Some(acc), Some(sc), Some(stop), Some(len)) =
+        (ws.accepted.get_mut(j), ws.score.get_mut(j), ws.stop.get_mut(j), ws.len.get_mut(j))
+    {
+        (*acc, *sc, *stop, *len) = (true, score, b, m as u32);
+        return true;
+    }
+    false
 }
 
 /// How one step's rounds run: the training mode ([`SafeSampler::step`]) or the deployed one
@@ -1000,6 +1079,9 @@ impl SafeShooting {
             }
             if v.safe {
                 let first = ws.actions.first().and_then(|row| row.get(j)).copied();
+                if let Some(len) = ws.len.get_mut(j) {
+                    *len = h as u32;
+                }
                 if let Some(a) = first {
                     d.action = bounds.clip(a);
                     d.best = Some(j as u32);
@@ -1143,6 +1225,7 @@ mod tests {
             brake_gain: 0.25,
             evaluation: Evaluation::Lazy,
             plant: Some(PlantBounds::REACHER),
+            brake_tail: false,
         })
         .unwrap();
         let none: &[&LearnedDynamics<16, 16>] = &[];

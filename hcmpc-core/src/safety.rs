@@ -180,6 +180,10 @@ pub struct Verdict {
     /// With plant bounds: the stop box certified around the last predicted state (zero
     /// half-widths without plant bounds, ∞ when it was not certified).
     pub stop: StopBox,
+    /// Predicted states whose clearance and motion from the state before were certified
+    /// (all of them when safe): a plan cut after any of them is certified once the stop
+    /// box of its last state is ([`SafetyFilter::tail_box`]).
+    pub passed: u32,
 }
 
 /// What the filter needs of the plant to certify the real arm, not only the prediction.
@@ -352,6 +356,7 @@ impl<'a> SafetyFilter<'a> {
             min_clearance: f32::INFINITY,
             sweep_checks: 0,
             stop: StopBox { centre: [0.0; 2], half: [f32::INFINITY; 2] },
+            passed: 0,
         };
         if !start.is_finite() {
             v.min_clearance = f32::NAN;
@@ -396,6 +401,7 @@ impl<'a> SafetyFilter<'a> {
                 return v;
             }
             (prev, ca, last_delta) = (*s, cb, delta);
+            v.passed = v.passed.saturating_add(1);
         }
         if !any {
             return v;
@@ -413,6 +419,26 @@ impl<'a> SafetyFilter<'a> {
         }
         v.safe = true;
         v
+    }
+
+    /// The brake tail of a plan cut short: the stop box of `s`, the `i`-th predicted state
+    /// (0-based) of a trajectory whose [`Verdict::passed`] is more than `i`, when it is clear
+    /// of that state's layer (as [`check`](Self::check) requires of a plan's last state).
+    /// The plan's first `i + 1` actions, then the brake, are then certified exactly as
+    /// `check` over those `i + 1` states would certify them. `None` without plant bounds or
+    /// when the box is not clear; `checks` counts the evaluations spent.
+    pub fn tail_box(&self, s: &ArmState, i: usize, checks: &mut u32) -> Option<StopBox> {
+        let p = self.plant?;
+        if !s.is_finite() {
+            return None;
+        }
+        let b = stop_box(&p.bounds, p.brake_gain, s);
+        let cc = self.clearance(b.centre);
+        let mut spent = 0u32;
+        let ok =
+            self.certify_box(b.centre, cc, b.half, self.layer.at(i) + self.margin + self.slack, &mut spent);
+        *checks = checks.saturating_add(spent);
+        ok.then_some(b)
     }
 
     /// The model-free shield: true when applying `a` for one period from `s` provably keeps

@@ -434,6 +434,7 @@ impl<const H: usize> Supervisor<H> {
                     raw: d.action,
                     mean: [0.0; 2],
                     min_clearance: d.min_clearance,
+                    plan_len: cfg.horizon as u32,
                 };
                 (d.action, chosen, j as usize)
             });
@@ -525,11 +526,12 @@ impl<const H: usize> Supervisor<H> {
                 for (t, dst) in self.plan.iter_mut().enumerate().take(h) {
                     *dst = ws.actions.get(t).and_then(|row| row.get(j)).copied().unwrap_or([0.0; 2]);
                 }
-                let last = ws.states.get(h.saturating_sub(1)).and_then(|row| row.get(j)).copied();
+                // H, or with the brake tail the certified prefix (then the brake).
+                let len = ws.len.get(j).map_or(0, |l| (*l as usize).min(h));
                 let first = ws.states.first().and_then(|row| row.get(j)).copied();
                 let stop = ws.stop.get(j).copied();
-                if let (Some(_), Some(first), Some(stop)) = (last, first, stop) {
-                    self.plan_len = h as u8;
+                if let (true, Some(first), Some(stop)) = (len >= 1, first, stop) {
+                    self.plan_len = len as u8;
                     self.next = 1;
                     self.stop = stop;
                     self.expected = Some(first);

@@ -8,6 +8,7 @@ use common::*;
 use hcmpc_core::arm::{ArmState, Obstacle};
 use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler, SafeSamplerConfig, Status};
 use hcmpc_core::plant::PlantBounds;
+use hcmpc_core::policy::PolicyStd;
 use hcmpc_core::policy::Task;
 use hcmpc_core::rng::{ControlRng, SeedableRng};
 use hcmpc_core::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
@@ -231,23 +232,87 @@ fn finding3_a_certified_step_is_followed_by_a_certified_action() {
     }
 }
 
+/// The brake tail: where no candidate of the round is certified over the whole horizon, the
+/// one chosen on its first m < H states is exactly what the filter certifies over those m
+/// states (the same verdict, the same stop box), and without the tail that step has no safe
+/// trajectory at all. Starts at rest and in motion, fast policies (Σ = 1.3 on the toy arm).
+#[test]
+fn a_plan_cut_short_by_the_brake_tail_is_what_the_filter_certifies_over_its_prefix() {
+    let g = reacher();
+    let h = 10;
+    let cfg = |tail| SafeSamplerConfig {
+        plant: Some(toy_plant()),
+        brake_gain: 1.0,
+        resample_rounds: 0,
+        brake_tail: tail,
+        std: PolicyStd::new([0.1, 0.1]).unwrap(),
+        ..sampler_config(16, h, 0.003, Evaluation::Full)
+    };
+    let (with, without) = (SafeSampler::new(cfg(true)).unwrap(), SafeSampler::new(cfg(false)).unwrap());
+    let mut ws = boxed::<Rollouts<64, 10>>();
+    let (mut cut, mut from_rest, mut full) = (0, 0, 0);
+    for case in 0..240u64 {
+        // A saturating policy: every candidate near full torque, too fast to stop at H.
+        let mut c = controller(case);
+        c.policy.mean.l3.weight.iter_mut().flatten().for_each(|w| *w *= 30.0);
+        let u = |k: u64| ((case.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (8 * k)) & 0xff) as f32 / 255.0;
+        let obs = [obstacle(0.16 * u(0) - 0.08, 0.16 * u(1) - 0.08 + 0.12, 0.02 + 0.02 * u(2))];
+        let task = Task { goal: [0.0, -0.15], obstacles: &obs };
+        let rest = case % 2 == 0;
+        let v = if rest { [0.0; 2] } else { [6.0 * u(3) - 3.0, 6.0 * u(4) - 3.0] };
+        let s = state(6.0 * u(5) - 3.0, 4.0 * u(6) - 2.0, v[0], v[1]);
+        let filter = SafetyFilter::new(g, &obs, BoundaryLayer::new(0.003).unwrap(), SweepConfig::DEFAULT)
+            .unwrap()
+            .with_plant(toy_plant(), 1.0)
+            .unwrap();
+        if !filter.state_is_safe(&s) {
+            continue;
+        }
+        let d = with.step(&*c, None, &s, &task, &mut ControlRng::seed_from_u64(case), &mut *ws).unwrap();
+        let Status::Safe(ch) = d.status else { continue };
+        let m = ch.plan_len as usize;
+        assert!((1..=h).contains(&m), "case {case}: plan length {m}");
+        if m == h {
+            full += 1;
+            continue;
+        }
+        let j = ch.index as usize;
+        let v = filter.check(&s, ws.trajectory(j, m));
+        assert!(v.safe, "case {case}: the tail's plan of {m} states is not certified");
+        assert_eq!(Some(&v.stop), ws.stop.get(j), "case {case}: another stop box");
+        assert_eq!(ws.len.get(j), Some(&ch.plan_len));
+        let again =
+            without.step(&*c, None, &s, &task, &mut ControlRng::seed_from_u64(case), &mut *ws).unwrap();
+        assert_eq!(again.status, Status::NoSafeTrajectory, "case {case}: a whole plan was there");
+        cut += 1;
+        from_rest += rest as usize;
+    }
+    assert!(
+        cut >= 10 && from_rest >= 5 && full >= 10,
+        "fixture: {cut} cut ({from_rest} from rest), {full} whole"
+    );
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
 
     /// Under plant = model, once a step is certified every later step is (the theorem of
-    /// `supervisor`), and the arm keeps δ at every state it reaches.
+    /// `supervisor`), and the arm keeps δ at every state it reaches; with the brake tail
+    /// (plans cut short) as without.
     #[test]
     fn recursive_feasibility_under_the_model(
         seed in 0u64..10_000,
         q1 in -3.1f32..3.1, q2 in -2.5f32..2.5, v1 in -8.0f32..8.0, v2 in -8.0f32..8.0,
         ox in -0.2f32..0.2, oy in -0.2f32..0.2, r in 0.01f32..0.05,
-        h in 2usize..10, budget_chunks in 1u32..3,
+        h in 2usize..10, budget_chunks in 1u32..3, tail in any::<bool>(),
     ) {
         let c = controller(seed);
         let obs = [obstacle(ox, oy, r)];
         let task = Task { goal: [-oy, ox], obstacles: &obs };
         let g = reacher();
-        let mut sup = Supervisor::<10>::new(deploy(64, h, 0.003, 32 * budget_chunks), g).unwrap();
+        let mut cfg = deploy(64, h, 0.003, 32 * budget_chunks);
+        cfg.sampler.brake_tail = tail;
+        let mut sup = Supervisor::<10>::new(cfg, g).unwrap();
         let mut ws = boxed::<Rollouts<64, 10>>();
         let mut rng = ControlRng::seed_from_u64(seed);
         let mut s = state(q1, q2, v1, v2);

@@ -410,6 +410,10 @@ pub struct Stage3 {
     /// certified, and every episode then failed at its first step.
     pub rho_decrement: f64,
     pub brake_gain: f64,
+    /// With `on_failure = "physical"`: when no candidate is certified over the whole
+    /// horizon, one may be certified on its first m predicted states with the brake from the
+    /// m-th (its stop box clear of the layer); false is the thesis' whole-horizon filter.
+    pub brake_tail: bool,
     pub evaluation: EvaluationMode,
     pub iterations: usize,
     pub episodes_per_iter: usize,
@@ -534,6 +538,7 @@ impl Config {
                 rho_decay: 1.0,
                 rho_decrement: 0.0,
                 brake_gain: 0.25,
+                brake_tail: true,
                 evaluation: EvaluationMode::Lazy,
                 iterations: 50,
                 episodes_per_iter: 10,

@@ -47,6 +47,9 @@ pub struct Settings {
     pub budget: u32,
     /// Gain of the brake.
     pub brake_gain: f64,
+    /// Plans cut short with the brake after them may be certified (the sampler's
+    /// `brake_tail`; safe MPC keeps whole-horizon plans).
+    pub brake_tail: bool,
     /// The runtime monitor: when the measured state is off the prediction, and what applies.
     pub monitor: MonitorConfig,
 }
@@ -63,6 +66,7 @@ impl Settings {
             std: cfg.policy.std,
             budget: budget_for(s3.candidates),
             brake_gain: s3.brake_gain,
+            brake_tail: s3.brake_tail,
             monitor: MonitorConfig::REACHER,
         }
     }
@@ -77,6 +81,7 @@ impl Settings {
             std: cfg.policy.std,
             budget: budget_for(k),
             brake_gain: cfg.stage1.mpc.brake_gain,
+            brake_tail: false,
             monitor: MonitorConfig::REACHER,
         }
     }
@@ -117,6 +122,7 @@ pub fn supervisor(plant: PlantBounds, s: &Settings, geometry: ArmGeometry) -> an
             brake_gain: s.brake_gain as f32,
             evaluation: Evaluation::Lazy,
             plant: Some(plant),
+            brake_tail: s.brake_tail,
         },
         budget: s.budget,
         monitor: s.monitor,

@@ -26,6 +26,7 @@ fn sampler(delta: f32, rounds: u32) -> SafeSampler {
         brake_gain: 0.25,
         evaluation: Evaluation::Full,
         plant: None,
+        brake_tail: false,
     })
     .unwrap()
 }

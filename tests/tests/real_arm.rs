@@ -45,6 +45,7 @@ fn deploy(k: usize, h: usize, budget: u32) -> DeployConfig {
             brake_gain: 0.25,
             evaluation: Evaluation::Lazy,
             plant: Some(PlantBounds::REACHER),
+            brake_tail: false,
         },
         budget,
         monitor: MonitorConfig::REACHER,

@@ -71,6 +71,7 @@ pub fn config(evaluation: Evaluation, k: usize, h: usize) -> Result<SafeSamplerC
         brake_gain: 0.25,
         evaluation,
         plant: None,
+        brake_tail: false,
     })
 }
 

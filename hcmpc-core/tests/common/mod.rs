@@ -77,6 +77,7 @@ pub fn sampler_config(k: usize, h: usize, delta: f32, evaluation: Evaluation) ->
         brake_gain: 0.25,
         evaluation,
         plant: None,
+        brake_tail: false,
     }
 }
 

@@ -142,7 +142,8 @@ pub fn hcmpc_episode<
             Status::Safe(ch) => {
                 if shield.is_some() {
                     let slot = ch.index as usize % chunk.max(1);
-                    plan = ws.action_sequence(slot, cfg.horizon).copied().collect();
+                    // H actions, or with the brake tail the certified prefix (then the brake).
+                    plan = ws.action_sequence(slot, ch.plan_len as usize).copied().collect();
                     let first = plan.first().copied().map(|a| controller.bounds.clip(a));
                     if first != Some(d.action) || ws.first_raw.get(slot) != Some(&ch.raw) {
                         return Err(format!(

@@ -309,6 +309,7 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
                 OnFailure::Physical => Some(crate::deploy::plant_bounds(cfg)?),
                 OnFailure::Reset => None,
             },
+            brake_tail: s3.brake_tail,
         })
         .map_err(|e| anyhow!("stage 3 sampler: {e:?}"))?;
         let mut task = crate::episodes::task_config(cfg);

@@ -97,6 +97,7 @@ fn main() -> ! {
             brake_gain: black_box(0.25),
             evaluation: black_box(Evaluation::Lazy),
             plant: Some(black_box(PlantBounds::REACHER)),
+            brake_tail: false,
         },
         budget: black_box(64),
         monitor: black_box(MonitorConfig::REACHER),
@@ -116,6 +117,7 @@ fn main() -> ! {
                 brake_gain: black_box(0.25),
                 evaluation: black_box(evaluation),
                 plant: None,
+                brake_tail: false,
             };
             let Ok(sampler) = SafeSampler::new(config) else { continue };
             match sampler.step(ctl, None, &state, &task, &mut rng, ws) {
