@@ -1,4 +1,4 @@
-//! Which starts near the obstacle (joint 1 at 0.20-0.36 rad, joint 2 at −0.1-0 rad, swinging at 3-6 rad/s) make a good adversarial loop for the committed controller:
+//! Which starts near the obstacle (joint 1 at 0.10-0.45 rad, joint 2 at −0.2-0.05 rad, swinging at 3-10 rad/s) make a good adversarial loop for the committed controller:
 //! a certified first step, then new plans, a backup and steps that spend the whole budget,
 //! every step certified (what `examples/firmware/ci.sh` requires of `scenario::ADVERSARIAL`),
 //! and whether a plan ran out into its brake phase (reported; a controller that always
@@ -21,10 +21,11 @@ fn main() -> Result<(), String> {
     view.load_into_for(&mut *ctl, &ArmGeometry::REACHER).map_err(|e| e.to_string())?;
     let mut ws = boxed::<Rollouts<{ scenario::K }, { scenario::H }>>();
     let budget = scenario::DEPLOY_BUDGET;
-    // The grid: joint 1 swinging at the obstacle from 0.20 to 0.36 rad at 3 to 6 rad/s.
-    for q1 in (20..=36).map(|i| i as f32 * 0.01) {
-        for q2 in [-0.1f32, -0.05, 0.0] {
-            for v in [3.0f32, 3.5, 4.0, 5.0, 6.0] {
+    // The grid: joint 1 swinging at the obstacle from 0.10 to 0.45 rad at 3 to 10 rad/s (with
+    // the brake tail most starts never need a backup, hence the wide grid).
+    for q1 in (10..=45).map(|i| i as f32 * 0.01) {
+        for q2 in [-0.2f32, -0.15, -0.1, -0.05, 0.0, 0.05] {
+            for v in [3.0f32, 3.5, 4.0, 5.0, 6.0, 7.0, 8.0, 10.0] {
                 let sc = scenario::Deployed { name: "search", start: [q1, q2, v, 0.0], steps: 60 };
                 let s = scenario::run_deployed(&ctl, &mut ws, &sc, &mut NoProbe);
                 let [new_plan, backup, brake_phase, ..] = s.modes;

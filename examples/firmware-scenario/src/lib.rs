@@ -297,7 +297,7 @@ pub const CHUNK_SLOTS: usize = DEPLOY_BUDGET as usize / LAZY_CHUNK + 1;
 
 /// The deployed mode of the embedded profile: K = [`K`], H = [`H`], δ = [`DELTA`], the
 /// deployment Σ `std` (the firmware passes the controller's own, the embedded profile's
-/// POLICY_STD), brake gain 0.25, Reacher's plant bounds and monitor, exact sensing,
+/// POLICY_STD), brake gain 0.25, the brake tail, Reacher's plant bounds and monitor, exact sensing,
 /// [`DEPLOY_BUDGET`] candidates per step.
 pub fn deploy_config(std: [f32; 2]) -> Result<DeployConfig, ConfigError> {
     Ok(DeployConfig {
@@ -305,6 +305,8 @@ pub fn deploy_config(std: [f32; 2]) -> Result<DeployConfig, ConfigError> {
             std: PolicyStd::new(std)?,
             plant: Some(PlantBounds::REACHER),
             sweep: SweepConfig::DEPLOYED,
+            // As the trainer deploys it (stage3.brake_tail).
+            brake_tail: true,
             ..config(Evaluation::Lazy, K, H)?
         },
         budget: DEPLOY_BUDGET,
@@ -328,20 +330,21 @@ pub struct Deployed {
 pub const EASY: Deployed = Deployed { name: "deployed-easy", start: START, steps: STEPS };
 
 /// The adversarial loop, built to make the planner fail: the nearly outstretched arm swings
-/// at the obstacle at 3.5 rad/s from [`ADVERSARIAL_START`]. It spends the whole budget in the
+/// at the obstacle at 4 rad/s from [`ADVERSARIAL_START`]. It spends the whole budget in the
 /// steps where the mean's plan is refused and runs a plan's remainder as the backup (with
 /// the committed controller a new plan always comes within H steps, so no brake phase).
 pub const ADVERSARIAL: Deployed =
     Deployed { name: "deployed-adversarial", start: ADVERSARIAL_START, steps: 60 };
 
-/// [`ADVERSARIAL`]'s start: q = (0.27, −0.05) rad, q̇ = (3.5, 0) rad/s, clearance 22.7 mm.
+/// [`ADVERSARIAL`]'s start: q = (0.27, −0.2) rad, q̇ = (4, 0) rad/s, clearance 26.9 mm.
 /// Still recoverable: the brake's stop box from here is certified, so the first step is
 /// certified. Which starts make a good adversarial loop depends on the trained weights:
 /// `cargo run --release -p hcmpc-tests --example adversarial_search` lists those of a grid
 /// near the obstacle that, with the committed controller, run new plans and backups and
 /// spend the whole budget, every step certified (`examples/firmware/ci.sh` checks that this
-/// one still does); this one is inside a block of such starts.
-pub const ADVERSARIAL_START: [f32; 4] = [0.27, -0.05, 3.5, 0.0];
+/// one still does). With the brake tail few starts need a backup at all: this one and its
+/// neighbour at q1 = 0.26 do, once.
+pub const ADVERSARIAL_START: [f32; 4] = [0.27, -0.2, 4.0, 0.0];
 
 /// Both deployed loops, in the order the firmware and the host run them.
 pub const DEPLOYED: [Deployed; 2] = [EASY, ADVERSARIAL];

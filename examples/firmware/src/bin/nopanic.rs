@@ -97,7 +97,7 @@ fn main() -> ! {
             brake_gain: black_box(0.25),
             evaluation: black_box(Evaluation::Lazy),
             plant: Some(black_box(PlantBounds::REACHER)),
-            brake_tail: false,
+            brake_tail: black_box(true),
         },
         budget: black_box(64),
         monitor: black_box(MonitorConfig::REACHER),
@@ -117,7 +117,7 @@ fn main() -> ! {
                 brake_gain: black_box(0.25),
                 evaluation: black_box(evaluation),
                 plant: None,
-                brake_tail: false,
+                brake_tail: black_box(evaluation == Evaluation::Lazy),
             };
             let Ok(sampler) = SafeSampler::new(config) else { continue };
             match sampler.step(ctl, None, &state, &task, &mut rng, ws) {
