@@ -53,6 +53,10 @@ use crate::zeroable::Zeroable;
 
 /// Candidates generated per lazy chunk.
 pub const LAZY_CHUNK: usize = 32;
+
+/// The brake tail's checks per step, in trajectories' worth of the sweep's `max_checks`
+/// (the deployed mode: 32 × 32 clearance evaluations at most).
+pub const TAIL_BUDGET_CHUNKS: u32 = 32;
 const _: () = assert!(LAZY_CHUNK.is_multiple_of(LANES));
 
 /// Imagined trajectories of one round: storage for up to `K` candidates over up to `H` steps.
@@ -545,6 +549,7 @@ impl SafeSampler {
         // Lazy: the round's K candidates are consumed chunk by chunk; a chunk lives in the
         // workspace slots [0, chunk).
         let chunks_per_round = k.div_ceil(chunk.max(1));
+        let mut tail_budget = cfg.sweep.max_checks.saturating_mul(TAIL_BUDGET_CHUNKS);
         for round in 0..=cfg.resample_rounds {
             tel.rounds = round + 1;
             let round_seed = rng.next_u64();
@@ -609,7 +614,8 @@ impl SafeSampler {
                     safe += *acc as u32;
                 }
                 if safe == 0 && cfg.brake_tail && members.is_empty() {
-                    safe = brake_tails(filter, ws, n, opts.mean_first, &mut tel.sweep_checks);
+                    safe =
+                        brake_tails(filter, ws, n, opts.mean_first, &mut tail_budget, &mut tel.sweep_checks);
                 }
                 tel.candidates = tel.candidates.saturating_add(n as u32);
                 tel.rejected = tel.rejected.saturating_add(n as u32 - safe);
@@ -807,20 +813,29 @@ fn chosen_decision<const K: usize, const H: usize>(
 
 /// The brake-tail pass over workspace slots `0 .. n`, none of which is certified over the
 /// whole horizon: slot j's `len` holds its certified prefix p; m = p, p/2, … 1 is tried until
-/// the stop box of its m-th state is clear ([`SafetyFilter::tail_box`]). A slot that passes
-/// is accepted with `len = m`, that box, and the minimum clearance of its first m states.
-/// With `first_only` (the deployed mode: the lowest certified index is chosen) the pass
-/// stops at the first. Measured on seeds 3 and 5, that beat taking the longest tail (which
-/// would prefer a candidate that goes around the obstacle over the mean cut short in front
-/// of it): −1.66/−1.79 against −1.74/−1.83 on the exported controllers, −5.0 against −9.8
-/// on seed 3's last iterate. Returns the accepted.
+/// the stop box of its m-th state is clear ([`SafetyFilter::tail_box`], one trajectory's
+/// check budget per try). A slot that passes is accepted with `len = m`, that box, and the
+/// minimum clearance of its first m states. With `first_only` (the deployed mode: the lowest
+/// certified index is chosen) the pass stops at the first. Measured on seeds 3 and 5, that
+/// beat taking the longest tail (which would prefer a candidate that goes around the
+/// obstacle over the mean cut short in front of it): −1.66/−1.79 against −1.74/−1.83 on the
+/// exported controllers, −5.0 against −9.8 on seed 3's last iterate.
+///
+/// `budget` is what is left of the step's tail checks ([`TAIL_BUDGET_CHUNKS`] trajectories'
+/// worth): a try it cannot pay for in full is not started, so the deployed step's worst case
+/// grows by a bounded amount. One check budget shared by a candidate's tries instead (cheaper
+/// still) cost too much: seed 0's exported controller fell from −1.86 / success 1.00 to
+/// −3.31 / 0.80 (50 episodes), its larger boxes refused for want of splits. Returns the
+/// accepted.
 fn brake_tails<const K: usize, const H: usize>(
     filter: &SafetyFilter<'_>,
     ws: &mut Rollouts<K, H>,
     n: usize,
     first_only: bool,
+    budget: &mut u32,
     checks: &mut u32,
 ) -> u32 {
+    let per_try = filter.sweep().max_checks;
     let mut safe = 0u32;
     for j in 0..n {
         let p = ws.len.get(j).copied().unwrap_or(0) as usize;
@@ -828,9 +843,13 @@ fn brake_tails<const K: usize, const H: usize>(
             *len = 0;
         }
         let mut m = p;
-        while m >= 1 {
+        while m >= 1 && *budget >= per_try {
             let Some(s) = ws.states.get(m - 1).and_then(|row| row.get(j)) else { break };
-            if let Some(b) = filter.tail_box(s, m - 1, checks) {
+            let mut spent = 0u32;
+            let tail = filter.tail_box(s, m - 1, &mut spent);
+            *budget = budget.saturating_sub(spent);
+            *checks = checks.saturating_add(spent);
+            if let Some(b) = tail {
                 safe += accept_tail(filter, ws, j, m, b) as u32;
                 break;
             }

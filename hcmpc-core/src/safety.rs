@@ -320,6 +320,11 @@ impl<'a> SafetyFilter<'a> {
         self.slack
     }
 
+    /// The motion-check resolution and budget.
+    pub fn sweep(&self) -> &SweepConfig {
+        &self.sweep
+    }
+
     /// The boundary layer.
     pub fn layer(&self) -> &BoundaryLayer {
         &self.layer
@@ -424,9 +429,10 @@ impl<'a> SafetyFilter<'a> {
     /// The brake tail of a plan cut short: the stop box of `s`, the `i`-th predicted state
     /// (0-based) of a trajectory whose [`Verdict::passed`] is more than `i`, when it is clear
     /// of that state's layer (as [`check`](Self::check) requires of a plan's last state).
-    /// The plan's first `i + 1` actions, then the brake, are then certified exactly as
-    /// `check` over those `i + 1` states would certify them. `None` without plant bounds or
-    /// when the box is not clear; `checks` counts the evaluations spent.
+    /// The plan's first `i + 1` actions, then the brake, are then certified as `check` over
+    /// those `i + 1` states certifies them. `None` without plant bounds or when the box is
+    /// not clear. `checks` counts the evaluations spent against the sweep's `max_checks`
+    /// (one trajectory's budget; pass a fresh counter for a fresh budget).
     pub fn tail_box(&self, s: &ArmState, i: usize, checks: &mut u32) -> Option<StopBox> {
         let p = self.plant?;
         if !s.is_finite() {
@@ -434,11 +440,8 @@ impl<'a> SafetyFilter<'a> {
         }
         let b = stop_box(&p.bounds, p.brake_gain, s);
         let cc = self.clearance(b.centre);
-        let mut spent = 0u32;
-        let ok =
-            self.certify_box(b.centre, cc, b.half, self.layer.at(i) + self.margin + self.slack, &mut spent);
-        *checks = checks.saturating_add(spent);
-        ok.then_some(b)
+        self.certify_box(b.centre, cc, b.half, self.layer.at(i) + self.margin + self.slack, checks)
+            .then_some(b)
     }
 
     /// The model-free shield: true when applying `a` for one period from `s` provably keeps
