@@ -405,9 +405,13 @@ pub struct Stage3 {
     /// Factor applied to ρ every iteration (1: off), before the decrement.
     pub rho_decay: f64,
     /// Constant subtracted from ρ every iteration (the thesis' "decrease by a constant"),
-    /// floored at 0. 0 in the profiles (ρ stays at `rho`): with Σ = 0.5 and ρ decaying to
-    /// 0, π_TRPO alone drifted, in one seed of five, to a mean from which no sample was
-    /// certified, and every episode then failed at its first step.
+    /// floored at 0. 0.03 in the profiles: ρ = 0.3 reaches 0 at iteration 10, and π_TRPO then
+    /// learns alone, as the deployed mode (ρ = 0) runs it. With ρ held at 0.3, π_primary's
+    /// candidates kept the exploration episodes good while π_TRPO's own mean drifted to
+    /// where the deployed mode could not use it (seed 3's deployed return −1.2 at iteration
+    /// 13, −9.8 at 50; with 0.03: −0.85 … −1.2 from iteration 30 on, seeds 0, 3, 5). (0 had
+    /// been the default while every plan from rest failed: π alone then drifted to means no
+    /// sample of which was certified; the brake tail ended that.)
     pub rho_decrement: f64,
     pub brake_gain: f64,
     /// With `on_failure = "physical"`: when no candidate is certified over the whole
@@ -536,7 +540,7 @@ impl Config {
                 delta: 0.003,
                 rho: 0.3,
                 rho_decay: 1.0,
-                rho_decrement: 0.0,
+                rho_decrement: 0.03,
                 brake_gain: 0.25,
                 brake_tail: true,
                 evaluation: EvaluationMode::Lazy,

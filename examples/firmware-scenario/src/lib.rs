@@ -331,20 +331,20 @@ pub const EASY: Deployed = Deployed { name: "deployed-easy", start: START, steps
 
 /// The adversarial loop, built to make the planner fail: the nearly outstretched arm swings
 /// at the obstacle at 4 rad/s from [`ADVERSARIAL_START`]. It spends the whole budget in the
-/// steps where the mean's plan is refused and runs a plan's remainder as the backup (with
-/// the committed controller a new plan always comes within H steps, so no brake phase).
+/// steps where the mean's plan is refused, runs a plan's remainder as the backup and, with
+/// the committed controller, one brake-phase step.
 pub const ADVERSARIAL: Deployed =
     Deployed { name: "deployed-adversarial", start: ADVERSARIAL_START, steps: 60 };
 
-/// [`ADVERSARIAL`]'s start: q = (0.24, 0.05) rad, q̇ = (4, 0) rad/s, clearance 23.4 mm.
+/// [`ADVERSARIAL`]'s start: q = (0.26, 0) rad, q̇ = (4, 0) rad/s, clearance 22.4 mm.
 /// Still recoverable: the brake's stop box from here is certified, so the first step is
 /// certified. Which starts make a good adversarial loop depends on the trained weights:
 /// `cargo run --release -p hcmpc-tests --example adversarial_search` lists those of a grid
 /// near the obstacle that, with the committed controller, run new plans and backups and
 /// spend the whole budget, every step certified (`examples/firmware/ci.sh` checks that this
-/// one still does). With the brake tail few starts need a backup at all; this one is inside
-/// a block of such starts (q1 0.23-0.25 rad, 4-5 rad/s).
-pub const ADVERSARIAL_START: [f32; 4] = [0.24, 0.05, 4.0, 0.0];
+/// one still does); this one is inside a block of such starts (q1 0.25-0.28 rad, q2 = 0,
+/// 3-5 rad/s).
+pub const ADVERSARIAL_START: [f32; 4] = [0.26, 0.0, 4.0, 0.0];
 
 /// Both deployed loops, in the order the firmware and the host run them.
 pub const DEPLOYED: [Deployed; 2] = [EASY, ADVERSARIAL];
