@@ -85,9 +85,9 @@ const PI: f32 = core::f32::consts::PI;
 /// Outcome counters (for `examples/planner_stats.rs`): SafeSampler Ok, Safe, NoSafeTrajectory,
 /// Err, RandomShooting steps, chosen trajectories confirmed by the oracle (F5/F8), then the
 /// deployed loops' steps: NewPlan, certified Backup, uncertified Backup, Brake, Err, and the
-/// transitions P7 asserted.
-pub static STATS: [AtomicU64; 12] = [const { AtomicU64::new(0) }; 12];
-pub const STAT_NAMES: [&str; 12] = [
+/// transitions P7 asserted, and the new plans (Safe or NewPlan) the brake tail cut short.
+pub static STATS: [AtomicU64; 13] = [const { AtomicU64::new(0) }; 13];
+pub const STAT_NAMES: [&str; 13] = [
     "SafeSampler Ok",
     "Safe",
     "NoSafeTrajectory",
@@ -100,6 +100,7 @@ pub const STAT_NAMES: [&str; 12] = [
     "deployed Brake",
     "deployed Err",
     "P7 transitions asserted",
+    "plans cut short (brake tail)",
 ];
 
 fn count(i: usize) {
@@ -403,6 +404,9 @@ struct Session<'a> {
     /// The actuator range is [-1, 1] (what plant bounds assume of the brake).
     unit_bounds: bool,
     supervised: bool,
+    /// The sampler's brake tail (half the sessions: the seed's lowest bit, so that the input
+    /// format and the corpus stay as they were).
+    brake_tail: bool,
 }
 
 pub fn run(input: &PlannerInput) {
@@ -444,6 +448,7 @@ pub fn run(input: &PlannerInput) {
         state,
         last_action: [0.0; 2],
         rng: ControlRng::seed_from_u64(input.seed),
+        brake_tail: input.seed & 1 == 1,
         members: Vec::new(),
         plant: None,
         toy: match input.model {
@@ -553,7 +558,7 @@ impl Session<'_> {
             brake_gain: self.brake_gain,
             evaluation: if self.lazy { Evaluation::Lazy } else { Evaluation::Full },
             plant: self.plant,
-            brake_tail: false,
+            brake_tail: self.brake_tail,
         }
     }
 
@@ -633,6 +638,17 @@ impl Session<'_> {
                 // The planner rolls out from the state with its angles reduced.
                 let start = self.state.wrapped();
                 let filter = self.fresh_filter(cfg.layer, cfg.sweep);
+                // The whole horizon, or with the brake tail a plan cut short (P4t): then no
+                // whole plan was certified in its round, and the prefix is what is certified.
+                let hp = ch.plan_len as usize;
+                assert!(
+                    hp == h || (cfg.brake_tail && cfg.plant.is_some() && members.is_empty() && (1..h).contains(&hp)),
+                    "P4t: plan length {hp} of H = {h}: {ch:?}"
+                );
+                if hp < h {
+                    count(12);
+                }
+                let h = hp;
                 let traj: Vec<ArmState> = ws.trajectory(slot, h).copied().collect();
                 assert_eq!(traj.len(), h);
                 let v = filter.check(&start, &traj);
@@ -915,7 +931,14 @@ impl Session<'_> {
                 // pass under rounding), the model's prediction, confirmed by the oracle (F8).
                 let slot = ch.index as usize % LAZY_CHUNK.min(k);
                 let start = seen.wrapped();
-                let traj: Vec<ArmState> = ws.trajectory(slot, h).copied().collect();
+                // The whole horizon, or a plan the brake tail cut short; the margin is the
+                // horizon's either way (the supervisor's).
+                let hp = ch.plan_len as usize;
+                assert!((1..=h).contains(&hp), "P7: plan length {hp} of H = {h}: {ch:?}");
+                if hp < h {
+                    count(12);
+                }
+                let traj: Vec<ArmState> = ws.trajectory(slot, hp).copied().collect();
                 let deeper = BoundaryLayer::new(delta_w + RECHECK_MARGIN * (h as f32 + 1.0)).expect("finite");
                 let f = SafetyFilter::new(geometry, &self.obstacles, deeper, self.sweep)
                     .and_then(|f| f.with_plant(plant, self.brake_gain))
@@ -927,7 +950,7 @@ impl Session<'_> {
                 );
                 assert!(ch.min_clearance >= deeper.delta() + f.slack(), "P7: {ch:?}");
                 assert_eq!(ws.stop[slot], v.stop, "P7: stored stop box vs a fresh verdict's");
-                self.check_plan(&*ws, slot, h, &start, &traj, "P7");
+                self.check_plan(&*ws, slot, hp, &start, &traj, "P7");
                 assert_eq!(
                     d.action,
                     bounds.clip(ws.actions[0][slot]),
