@@ -29,8 +29,10 @@ BUDGET_MAC_MILLI=1300        # dense kernel, instructions per multiply-accumulat
 BUDGET_I16_MAC_MILLI=700     # int16 block kernel, 64x64 layers (issue 14), the same unit
 BUDGET_STACK=16384           # bytes of stack for one control step
 # The full profile (K=128, H=10) does not fit BUDGET_STEP (see README.md); this ceiling only
-# catches regressions of it.
-PROFILE_CEILING=17000000
+# catches regressions of it. Its worst step depends on the trained weights (how close the
+# candidates run to the obstacle: bisection checks): 15.5 M with one controller, 17.1 M with
+# the next (median 15.3 / 15.4 M).
+PROFILE_CEILING=18000000
 
 failures=0
 fail() {

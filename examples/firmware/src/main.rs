@@ -592,7 +592,7 @@ fn main() -> ! {
     }
 
     // What fits a budget: full-K steps of smaller k x h on the same workspace.
-    for (k, h) in [(64, 10), (88, 8), (112, 6)] {
+    for (k, h) in [(64, 10), (88, 8), (104, 6)] {
         let steps = 20;
         let setup = scenario::Setup { evaluation: Evaluation::Full, k, h, steps };
         let mut meter = Meter::new(overhead);
