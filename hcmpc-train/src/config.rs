@@ -459,7 +459,9 @@ pub struct Stage3 {
     pub select: Select,
     /// Iterates between two candidates of the selection (the last is always one).
     pub select_every: usize,
-    /// Held-out episodes of the selection (seeds disjoint from training and evaluation).
+    /// Held-out episodes of the selection (seeds disjoint from training and evaluation). 50 in
+    /// the profiles: with 20, seed 1 exported an iterate whose 20 episodes gave −1.28 / goal
+    /// 0.95 and 100 held-out ones −1.81 / 0.88; with 50 it exports one at −1.30 / 0.95.
     pub select_episodes: usize,
 }
 
@@ -560,7 +562,7 @@ impl Config {
                 on_failure: OnFailure::Physical,
                 select: Select::Best,
                 select_every: 1,
-                select_episodes: 20,
+                select_episodes: 50,
             },
             plant: PlantScale::NOMINAL,
             safety: SafetySection {
