@@ -614,8 +614,15 @@ impl SafeSampler {
                     safe += *acc as u32;
                 }
                 if safe == 0 && cfg.brake_tail && members.is_empty() {
-                    safe =
-                        brake_tails(filter, ws, n, opts.mean_first, &mut tail_budget, &mut tel.sweep_checks);
+                    safe = brake_tails(
+                        filter,
+                        state,
+                        ws,
+                        n,
+                        opts.mean_first,
+                        &mut tail_budget,
+                        &mut tel.sweep_checks,
+                    );
                 }
                 tel.candidates = tel.candidates.saturating_add(n as u32);
                 tel.rejected = tel.rejected.saturating_add(n as u32 - safe);
@@ -813,22 +820,22 @@ fn chosen_decision<const K: usize, const H: usize>(
 
 /// The brake-tail pass over workspace slots `0 .. n`, none of which is certified over the
 /// whole horizon: slot j's `len` holds its certified prefix p; m = p, p/2, … 1 is tried until
-/// the stop box of its m-th state is clear ([`SafetyFilter::tail_box`], one trajectory's
-/// check budget per try). A slot that passes is accepted with `len = m`, that box, and the
-/// minimum clearance of its first m states. With `first_only` (the deployed mode: the lowest
-/// certified index is chosen) the pass stops at the first. Measured on seeds 3 and 5, that
-/// beat taking the longest tail (which would prefer a candidate that goes around the
-/// obstacle over the mean cut short in front of it): −1.66/−1.79 against −1.74/−1.83 on the
-/// exported controllers, −5.0 against −9.8 on seed 3's last iterate.
+/// [`SafetyFilter::check`] over its first m states passes (the same check, from the same
+/// state, as any plan of m states: its stop box is that of ŝ_{t+m}, one trajectory's check
+/// budget covers the motions and the box, so the supervisor's re-checks of the remainder ask
+/// what this one asked). A slot that passes is accepted with `len = m` and that verdict's box
+/// and minimum clearance. With `first_only` (the deployed mode: the lowest certified index is
+/// chosen) the pass stops at the first. Measured on seeds 3 and 5, that beat taking the
+/// longest tail (which would prefer a candidate that goes around the obstacle over the mean
+/// cut short in front of it).
 ///
-/// `budget` is what is left of the step's tail checks ([`TAIL_BUDGET_CHUNKS`] trajectories'
-/// worth): a try it cannot pay for in full is not started, so the deployed step's worst case
-/// grows by a bounded amount. One check budget shared by a candidate's tries instead (cheaper
-/// still) cost too much: seed 0's exported controller fell from −1.86 / success 1.00 to
-/// −3.31 / 0.80 (50 episodes), its larger boxes refused for want of splits. Returns the
-/// accepted.
+/// `budget` is what is left of the step's tail work ([`TAIL_BUDGET_CHUNKS`] trajectories'
+/// worth of checks; a try costs its checks and its m clearance evaluations): a try it cannot
+/// pay for in full is not started, so the deployed step's worst case grows by a bounded
+/// amount. Returns the accepted.
 fn brake_tails<const K: usize, const H: usize>(
     filter: &SafetyFilter<'_>,
+    state: &ArmState,
     ws: &mut Rollouts<K, H>,
     n: usize,
     first_only: bool,
@@ -843,14 +850,17 @@ fn brake_tails<const K: usize, const H: usize>(
             *len = 0;
         }
         let mut m = p;
-        while m >= 1 && *budget >= per_try {
-            let Some(s) = ws.states.get(m - 1).and_then(|row| row.get(j)) else { break };
-            let mut spent = 0u32;
-            let tail = filter.tail_box(s, m - 1, &mut spent);
-            *budget = budget.saturating_sub(spent);
-            *checks = checks.saturating_add(spent);
-            if let Some(b) = tail {
-                safe += accept_tail(filter, ws, j, m, b) as u32;
+        while m >= 1 && *budget >= per_try.saturating_add(m as u32) {
+            let v = filter.check(state, ws.trajectory(j, m));
+            *budget = budget.saturating_sub(v.sweep_checks.saturating_add(m as u32));
+            *checks = checks.saturating_add(v.sweep_checks);
+            if v.safe {
+                if let (Some(acc), Some(sc), Some(stop), Some(len)) =
+                    (ws.accepted.get_mut(j), ws.score.get_mut(j), ws.stop.get_mut(j), ws.len.get_mut(j))
+                {
+                    (*acc, *sc, *stop, *len) = (true, v.min_clearance, v.stop, m as u32);
+                    safe += 1;
+                }
                 break;
             }
             m /= 2;
@@ -860,24 +870,6 @@ fn brake_tails<const K: usize, const H: usize>(
         }
     }
     safe
-}
-
-/// Marks slot `j` certified on its first `m` states with the brake tail's box `b`.
-fn accept_tail<const K: usize, const H: usize>(
-    filter: &SafetyFilter<'_>,
-    ws: &mut Rollouts<K, H>,
-    j: usize,
-    m: usize,
-    b: StopBox,
-) -> bool {
-    let score = ws.trajectory(j, m).fold(f32::INFINITY, |c, s| min_nan(c, filter.clearance(s.q)));
-    if let (Some(acc), Some(sc), Some(stop), Some(len)) =
-        (ws.accepted.get_mut(j), ws.score.get_mut(j), ws.stop.get_mut(j), ws.len.get_mut(j))
-    {
-        (*acc, *sc, *stop, *len) = (true, score, b, m as u32);
-        return true;
-    }
-    false
 }
 
 /// How one step's rounds run: the training mode ([`SafeSampler::step`]) or the deployed one

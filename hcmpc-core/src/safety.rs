@@ -181,8 +181,8 @@ pub struct Verdict {
     /// half-widths without plant bounds, ∞ when it was not certified).
     pub stop: StopBox,
     /// Predicted states whose clearance and motion from the state before were certified
-    /// (all of them when safe): a plan cut after any of them is certified once the stop
-    /// box of its last state is ([`SafetyFilter::tail_box`]).
+    /// (all of them when safe): the longest prefix a plan cut short could be certified on
+    /// (the brake tail, `planner`), checked again as a plan of its own.
     pub passed: u32,
 }
 
@@ -424,24 +424,6 @@ impl<'a> SafetyFilter<'a> {
         }
         v.safe = true;
         v
-    }
-
-    /// The brake tail of a plan cut short: the stop box of `s`, the `i`-th predicted state
-    /// (0-based) of a trajectory whose [`Verdict::passed`] is more than `i`, when it is clear
-    /// of that state's layer (as [`check`](Self::check) requires of a plan's last state).
-    /// The plan's first `i + 1` actions, then the brake, are then certified as `check` over
-    /// those `i + 1` states certifies them. `None` without plant bounds or when the box is
-    /// not clear. `checks` counts the evaluations spent against the sweep's `max_checks`
-    /// (one trajectory's budget; pass a fresh counter for a fresh budget).
-    pub fn tail_box(&self, s: &ArmState, i: usize, checks: &mut u32) -> Option<StopBox> {
-        let p = self.plant?;
-        if !s.is_finite() {
-            return None;
-        }
-        let b = stop_box(&p.bounds, p.brake_gain, s);
-        let cc = self.clearance(b.centre);
-        self.certify_box(b.centre, cc, b.half, self.layer.at(i) + self.margin + self.slack, checks)
-            .then_some(b)
     }
 
     /// The model-free shield: true when applying `a` for one period from `s` provably keeps

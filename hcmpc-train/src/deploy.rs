@@ -66,7 +66,10 @@ impl Settings {
             std: cfg.policy.std,
             budget: budget_for(s3.candidates),
             brake_gain: s3.brake_gain,
-            brake_tail: s3.brake_tail,
+            // Whole plans only: with cut plans the deployed mode let a weaker arm than the
+            // model's (gear x0.8) into the obstacle (tests/tests/real_arm.rs); stage 3's
+            // exploration uses the tail (`stage3.brake_tail`).
+            brake_tail: false,
             monitor: MonitorConfig::REACHER,
         }
     }

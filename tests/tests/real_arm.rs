@@ -33,6 +33,12 @@ fn reacher() -> Arm {
 }
 
 fn deploy(k: usize, h: usize, budget: u32) -> DeployConfig {
+    deploy_with_tail(k, h, budget, false)
+}
+
+/// `tail`: the sampler's brake tail (plans cut short; stage 3's exploration uses it, the
+/// deployed mode does not).
+fn deploy_with_tail(k: usize, h: usize, budget: u32, tail: bool) -> DeployConfig {
     DeployConfig {
         sampler: SafeSamplerConfig {
             candidates: k,
@@ -45,7 +51,7 @@ fn deploy(k: usize, h: usize, budget: u32) -> DeployConfig {
             brake_gain: 0.25,
             evaluation: Evaluation::Lazy,
             plant: Some(PlantBounds::REACHER),
-            brake_tail: false,
+            brake_tail: tail,
         },
         budget,
         monitor: MonitorConfig::REACHER,

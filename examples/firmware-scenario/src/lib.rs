@@ -297,7 +297,7 @@ pub const CHUNK_SLOTS: usize = DEPLOY_BUDGET as usize / LAZY_CHUNK + 1;
 
 /// The deployed mode of the embedded profile: K = [`K`], H = [`H`], δ = [`DELTA`], the
 /// deployment Σ `std` (the firmware passes the controller's own, the embedded profile's
-/// POLICY_STD), brake gain 0.25, the brake tail, Reacher's plant bounds and monitor, exact sensing,
+/// POLICY_STD), brake gain 0.25, Reacher's plant bounds and monitor, exact sensing,
 /// [`DEPLOY_BUDGET`] candidates per step.
 pub fn deploy_config(std: [f32; 2]) -> Result<DeployConfig, ConfigError> {
     Ok(DeployConfig {
@@ -305,8 +305,8 @@ pub fn deploy_config(std: [f32; 2]) -> Result<DeployConfig, ConfigError> {
             std: PolicyStd::new(std)?,
             plant: Some(PlantBounds::REACHER),
             sweep: SweepConfig::DEPLOYED,
-            // As the trainer deploys it (stage3.brake_tail).
-            brake_tail: true,
+            // As the trainer deploys it: whole plans (the brake tail is for exploration).
+            brake_tail: false,
             ..config(Evaluation::Lazy, K, H)?
         },
         budget: DEPLOY_BUDGET,
@@ -331,20 +331,20 @@ pub const EASY: Deployed = Deployed { name: "deployed-easy", start: START, steps
 
 /// The adversarial loop, built to make the planner fail: the nearly outstretched arm swings
 /// at the obstacle at 4 rad/s from [`ADVERSARIAL_START`]. It spends the whole budget in the
-/// steps where the mean's plan is refused, runs a plan's remainder as the backup and, with
-/// the committed controller, one brake-phase step.
+/// steps where the mean's plan is refused and runs a plan's remainder as the backup (with
+/// the committed controller a new plan always comes within H steps, so no brake phase).
 pub const ADVERSARIAL: Deployed =
     Deployed { name: "deployed-adversarial", start: ADVERSARIAL_START, steps: 60 };
 
-/// [`ADVERSARIAL`]'s start: q = (0.26, 0) rad, q̇ = (4, 0) rad/s, clearance 22.4 mm.
+/// [`ADVERSARIAL`]'s start: q = (0.27, −0.1) rad, q̇ = (4, 0) rad/s, clearance 24.3 mm.
 /// Still recoverable: the brake's stop box from here is certified, so the first step is
 /// certified. Which starts make a good adversarial loop depends on the trained weights:
 /// `cargo run --release -p hcmpc-tests --example adversarial_search` lists those of a grid
 /// near the obstacle that, with the committed controller, run new plans and backups and
 /// spend the whole budget, every step certified (`examples/firmware/ci.sh` checks that this
-/// one still does); this one is inside a block of such starts (q1 0.25-0.28 rad, q2 = 0,
-/// 3-5 rad/s).
-pub const ADVERSARIAL_START: [f32; 4] = [0.26, 0.0, 4.0, 0.0];
+/// one still does); this one is inside a block of such starts (q1 0.25-0.29 rad, q2 −0.2 to
+/// −0.1 rad, 3-5 rad/s).
+pub const ADVERSARIAL_START: [f32; 4] = [0.27, -0.1, 4.0, 0.0];
 
 /// Both deployed loops, in the order the firmware and the host run them.
 pub const DEPLOYED: [Deployed; 2] = [EASY, ADVERSARIAL];

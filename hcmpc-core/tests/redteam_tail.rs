@@ -1,0 +1,404 @@
+//! Red-team tests of the brake tail. The review found the tail's stop box certified with a
+//! check budget of its own while the supervisor's re-check of the remainder shares one
+//! budget between the motions and the box, so a certified step could be followed by an
+//! uncertified one (4 of 3000 runs here, with the deployed budget); a cut plan is now
+//! certified by `SafetyFilter::check` over its prefix, and these are its regression tests.
+
+mod common;
+use common::*;
+use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler, SafeSamplerConfig, Status};
+use hcmpc_core::plant::PlantBounds;
+use hcmpc_core::policy::{PolicyStd, Task};
+use hcmpc_core::rng::{ControlRng, SeedableRng};
+use hcmpc_core::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
+use hcmpc_core::supervisor::{DeployConfig, Mode, MonitorConfig, Response, SensingError, Supervisor};
+
+fn toy_plant() -> PlantBounds {
+    PlantBounds::new(DT, [GAIN; 2], [1.0; 2], 0.0, 0.0, 0.25, 60.0, f32::INFINITY, 0.0, 0.0).unwrap()
+}
+
+fn deploy(k: usize, h: usize, delta: f32, budget: u32, sweep: SweepConfig) -> DeployConfig {
+    DeployConfig {
+        sampler: SafeSamplerConfig {
+            plant: Some(toy_plant()),
+            brake_gain: 1.0,
+            sweep,
+            brake_tail: true,
+            ..sampler_config(k, h, delta, Evaluation::Lazy)
+        },
+        budget,
+        monitor: MonitorConfig { max_error_q: 1e-4, max_error_qd: 1e-3, response: Response::KeepBackup },
+        sensing: SensingError::NONE,
+    }
+}
+
+/// The existing "cut plan = check over its prefix" test, with the deployed sweep budget
+/// (32 checks per trajectory) instead of DEFAULT's 256: the tail's plan must pass `check`
+/// over its m states with the same filter.
+#[test]
+fn tail_plan_passes_check_over_its_prefix_with_the_deployed_budget() {
+    let g = reacher();
+    let h = 10;
+    let mut bad = Vec::new();
+    let mut cut = 0;
+    for max_checks in [32u32, 16, 8] {
+        let sweep = SweepConfig { tolerance: 1e-3, max_checks };
+        let cfg = SafeSamplerConfig {
+            plant: Some(toy_plant()),
+            brake_gain: 1.0,
+            resample_rounds: 0,
+            brake_tail: true,
+            sweep,
+            std: PolicyStd::new([0.1, 0.1]).unwrap(),
+            ..sampler_config(16, h, 0.003, Evaluation::Full)
+        };
+        let with = SafeSampler::new(cfg).unwrap();
+        let mut ws = boxed::<Rollouts<64, 10>>();
+        for case in 0..600u64 {
+            let mut c = controller(case);
+            c.policy.mean.l3.weight.iter_mut().flatten().for_each(|w| *w *= 30.0);
+            let u = |k: u64| ((case.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (8 * k)) & 0xff) as f32 / 255.0;
+            let obs = [obstacle(0.16 * u(0) - 0.08, 0.16 * u(1) - 0.08 + 0.12, 0.02 + 0.02 * u(2))];
+            let task = Task { goal: [0.0, -0.15], obstacles: &obs };
+            let rest = case % 2 == 0;
+            let v = if rest { [0.0; 2] } else { [6.0 * u(3) - 3.0, 6.0 * u(4) - 3.0] };
+            let s = state(6.0 * u(5) - 3.0, 4.0 * u(6) - 2.0, v[0], v[1]);
+            let filter = SafetyFilter::new(g, &obs, BoundaryLayer::new(0.003).unwrap(), sweep)
+                .unwrap()
+                .with_plant(toy_plant(), 1.0)
+                .unwrap();
+            if !filter.state_is_safe(&s) {
+                continue;
+            }
+            let d = with.step(&*c, None, &s, &task, &mut ControlRng::seed_from_u64(case), &mut *ws).unwrap();
+            let Status::Safe(ch) = d.status else { continue };
+            // Every plan, m = H included: a tail at m = H (all H states passed, the stop box
+            // refused for want of budget, then certified with a fresh one) reports H.
+            let m = ch.plan_len as usize;
+            cut += (m < h) as usize;
+            let j = ch.index as usize;
+            let v = filter.check(&s, ws.trajectory(j, m));
+            if !v.safe {
+                bad.push((max_checks, case, m, v.passed, v.sweep_checks));
+            }
+        }
+    }
+    assert!(cut >= 10, "fixture: only {cut} cut plans");
+    assert!(
+        bad.is_empty(),
+        "{cut} cut plans; not certified by check over their prefix (max_checks, case, m, passed, checks): {bad:?}"
+    );
+}
+
+/// Recursive feasibility under plant = model with the brake tail and small sweep budgets.
+#[test]
+fn recursive_feasibility_with_the_tail_and_small_sweep_budgets() {
+    let g = reacher();
+    let mut fails = Vec::new();
+    let mut tails = 0;
+    let mut runs = 0;
+    'outer: for seed in 0u64..3000 {
+        let mut r = ControlRng::seed_from_u64(seed ^ 0xdead_beef);
+        let mut u = |lo: f32, hi: f32| {
+            lo + (hi - lo) * ((hcmpc_core::rng::Rng::next_u32(&mut r) >> 8) as f32 / 16_777_216.0)
+        };
+        let h = 1 + (seed % 10) as usize;
+        let max_checks = [4u32, 8, 16, 32][(seed / 10 % 4) as usize];
+        let sweep = SweepConfig { tolerance: 1e-3, max_checks };
+        let c = controller(seed);
+        let obs = [obstacle(u(-0.2, 0.2), u(-0.2, 0.2), u(0.01, 0.05))];
+        let task = Task { goal: [-obs[0].centre()[1], obs[0].centre()[0]], obstacles: &obs };
+        let mut sup =
+            Supervisor::<10>::new(deploy(64, h, 0.003, 32 * (1 + (seed % 3) as u32), sweep), g).unwrap();
+        let mut ws = boxed::<Rollouts<64, 10>>();
+        let mut rng = ControlRng::seed_from_u64(seed);
+        let mut s = state(u(-3.1, 3.1), u(-2.5, 2.5), u(-8.0, 8.0), u(-8.0, 8.0));
+        let mut certified = false;
+        let mut prev = None;
+        runs += 1;
+        for t in 0..40 {
+            let d = sup.step(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+            if let Mode::NewPlan(ch) = d.mode {
+                tails += ((ch.plan_len as usize) < h) as usize;
+            }
+            let ok = matches!(d.mode, Mode::NewPlan(_) | Mode::Backup { certified: true, .. });
+            if certified && !ok {
+                fails.push((seed, h, max_checks, t, prev, d.mode));
+                continue 'outer;
+            }
+            certified |= ok;
+            prev = Some(d.mode);
+            s = c.dynamics.predict(&s, &d.action);
+            if certified && g.clearance(s.q, &obs) < 0.003 {
+                fails.push((seed, h, max_checks, t, prev, Mode::Brake));
+                continue 'outer;
+            }
+        }
+    }
+    assert!(tails >= 10, "fixture: only {tails} tail plans in {runs} runs");
+    assert!(
+        fails.is_empty(),
+        "{runs} runs, {tails} tail plans; {} failures: {:?}",
+        fails.len(),
+        &fails[..fails.len().min(12)]
+    );
+}
+
+/// Replays one run of `recursive_feasibility_with_the_tail_and_small_sweep_budgets` and,
+/// at the first uncertified step after a certified one, re-checks the remainder by hand.
+fn replay(seed: u64, tail: bool) -> Option<String> {
+    use hcmpc_core::supervisor::RECHECK_MARGIN;
+    let g = reacher();
+    let mut r = ControlRng::seed_from_u64(seed ^ 0xdead_beef);
+    let mut u = |lo: f32, hi: f32| {
+        lo + (hi - lo) * ((hcmpc_core::rng::Rng::next_u32(&mut r) >> 8) as f32 / 16_777_216.0)
+    };
+    let h = 1 + (seed % 10) as usize;
+    let max_checks = [4u32, 8, 16, 32][(seed / 10 % 4) as usize];
+    let sweep = SweepConfig { tolerance: 1e-3, max_checks };
+    let c = controller(seed);
+    let obs = [obstacle(u(-0.2, 0.2), u(-0.2, 0.2), u(0.01, 0.05))];
+    let task = Task { goal: [-obs[0].centre()[1], obs[0].centre()[0]], obstacles: &obs };
+    let mut cfg = deploy(64, h, 0.003, 32 * (1 + (seed % 3) as u32), sweep);
+    cfg.sampler.brake_tail = tail;
+    let mut sup = Supervisor::<10>::new(cfg, g).unwrap();
+    let mut ws = boxed::<Rollouts<64, 10>>();
+    let mut rng = ControlRng::seed_from_u64(seed);
+    let mut s = state(u(-3.1, 3.1), u(-2.5, 2.5), u(-8.0, 8.0), u(-8.0, 8.0));
+    let mut certified = false;
+    let mut plan: Option<(Vec<[f32; 2]>, usize, usize)> = None; // actions, len, step
+    for t in 0..40 {
+        let d = sup.step(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+        if let Mode::NewPlan(ch) = d.mode {
+            let j = ch.index as usize % 32;
+            let acts = (0..h).map(|i| ws.actions[i][j]).collect();
+            plan = Some((acts, ch.plan_len as usize, t));
+        }
+        let ok = matches!(d.mode, Mode::NewPlan(_) | Mode::Backup { certified: true, .. });
+        if certified && !ok {
+            let (acts, len, t0) = plan.clone().unwrap();
+            let next = t - t0;
+            let n = len - next;
+            let mut out = format!(
+                "seed {seed} h {h} max_checks {max_checks} step {t}: {:?}; plan of {len} from step {t0}, remainder {n}, s {:?}\n",
+                d.mode, s
+            );
+            let ws_ = s.wrapped();
+            let mut cur = ws_;
+            let mut st = Vec::new();
+            for a in acts.iter().skip(next).take(n) {
+                cur = c.dynamics.predict(&cur, a);
+                st.push(cur);
+            }
+            for mc in [max_checks, 10_000] {
+                let f = SafetyFilter::new(
+                    g,
+                    &obs,
+                    BoundaryLayer::new(0.003).unwrap(),
+                    SweepConfig { tolerance: 1e-3, max_checks: mc },
+                )
+                .unwrap()
+                .with_plant(toy_plant(), 1.0)
+                .unwrap()
+                .with_margin(RECHECK_MARGIN * (h + 1 - next) as f32)
+                .unwrap();
+                let v = f.check(&ws_, st.iter());
+                out += &format!("  re-check with max_checks {mc}: {v:?}\n");
+            }
+            return Some(out);
+        }
+        certified |= ok;
+        s = c.dynamics.predict(&s, &d.action);
+    }
+    None
+}
+
+#[test]
+fn replay_failures() {
+    for seed in [425u64, 1113, 1419, 1657] {
+        println!("{}", replay(seed, true).unwrap_or(format!("seed {seed}: no failure")));
+        println!("  without tail: {}", replay(seed, false).unwrap_or(format!("seed {seed}: no failure")));
+    }
+}
+
+/// Adversarial variants: brake gains at the ends of the certifiable range, angles many turns
+/// away, an increasing per-step layer, starts at rest next to the layer and at speed.
+#[test]
+fn recursive_feasibility_adversarial() {
+    let g = reacher();
+    let plant = toy_plant();
+    let gains: Vec<f32> =
+        (1..4000).map(|i| i as f32 * 0.005).filter(|k| plant.check_brake(*k).is_ok()).collect();
+    let (gmin, gmax) = (gains[0], *gains.last().unwrap());
+    let n: u64 = std::env::var("RT_N").ok().and_then(|v| v.parse().ok()).unwrap_or(3000);
+    let mut fails = Vec::new();
+    let (mut tails, mut runs) = (0usize, 0usize);
+    'outer: for seed in 0u64..n {
+        let mut r = ControlRng::seed_from_u64(seed ^ 0x5eed_0001);
+        let mut u = |lo: f32, hi: f32| {
+            lo + (hi - lo) * ((hcmpc_core::rng::Rng::next_u32(&mut r) >> 8) as f32 / 16_777_216.0)
+        };
+        let h = 1 + (seed % 10) as usize;
+        let max_checks = [4u32, 8, 16, 32, 256][(seed / 10 % 5) as usize];
+        let gain = [gmin, gmax, 1.0, gmin * 1.01, gmax * 0.99][(seed / 50 % 5) as usize];
+        let sweep = SweepConfig { tolerance: 1e-3, max_checks };
+        let mut c = controller(seed);
+        if seed % 3 == 0 {
+            c.policy.mean.l3.weight.iter_mut().flatten().for_each(|w| *w *= 30.0);
+        }
+        let obs = [obstacle(u(-0.2, 0.2), u(-0.2, 0.2), u(0.01, 0.05))];
+        let task = Task { goal: [-obs[0].centre()[1], obs[0].centre()[0]], obstacles: &obs };
+        let mut cfg = deploy(64, h, 0.003, 32 * (1 + (seed % 3) as u32), sweep);
+        cfg.sampler.brake_gain = gain;
+        if seed % 4 == 1 {
+            let sched: Vec<f32> = (0..h).map(|i| 0.002 + 0.0005 * i as f32).collect();
+            cfg.sampler.layer = BoundaryLayer::per_step(&sched).unwrap();
+        }
+        if seed % 7 == 3 {
+            cfg.sampler.std = PolicyStd::new([0.05, 0.05]).unwrap();
+        }
+        let mut sup = Supervisor::<10>::new(cfg, g).unwrap();
+        let mut ws = boxed::<Rollouts<64, 10>>();
+        let mut rng = ControlRng::seed_from_u64(seed);
+        let turns = [0.0f32, 1.0, -3.0, 1000.0, -20000.0][(seed / 250 % 5) as usize];
+        let tau = core::f32::consts::TAU;
+        let mut s = match seed % 5 {
+            // At rest, right outside the layer.
+            0 | 1 => {
+                let mut q = [0.0f32; 2];
+                let mut found = false;
+                for _ in 0..2000 {
+                    q = [u(-3.1, 3.1), u(-2.5, 2.5)];
+                    let cl = g.clearance(q, &obs);
+                    if cl > 0.003 + 1e-5 && cl < 0.0035 {
+                        found = true;
+                        break;
+                    }
+                }
+                if !found {
+                    continue 'outer;
+                }
+                let v = if seed % 5 == 0 { [0.0, 0.0] } else { [u(-2.0, 2.0), u(-2.0, 2.0)] };
+                state(q[0] + turns * tau, q[1], v[0], v[1])
+            }
+            _ => state(u(-3.1, 3.1) + turns * tau, u(-2.5, 2.5), u(-15.0, 15.0), u(-15.0, 15.0)),
+        };
+        let mut certified = false;
+        let mut prev = None;
+        runs += 1;
+        for t in 0..40 {
+            let d = sup.step(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+            if let Mode::NewPlan(ch) = d.mode {
+                tails += ((ch.plan_len as usize) < h) as usize;
+            }
+            let ok = matches!(d.mode, Mode::NewPlan(_) | Mode::Backup { certified: true, .. });
+            if certified && !ok {
+                fails.push(format!("seed {seed} h {h} mc {max_checks} gain {gain} t {t}: {:?} after {prev:?} degraded {} eq {} eqd {}", d.mode, d.degraded, d.error_q, d.error_qd));
+                continue 'outer;
+            }
+            certified |= ok;
+            prev = Some(d.mode);
+            // Plant = model at the angles the supervisor plans from (f32 cannot hold a
+            // pose thousands of turns out to better than its ulp, ~5e-4 rad at 1000 turns).
+            s = c.dynamics.predict(&s.wrapped(), &d.action);
+            if seed % 2 == 0 {
+                s = s.wrapped();
+            }
+            if certified && g.clearance(s.q, &obs) < 0.002 {
+                fails.push(format!(
+                    "seed {seed} h {h} mc {max_checks} gain {gain} t {t}: clearance {}",
+                    g.clearance(s.q, &obs)
+                ));
+                continue 'outer;
+            }
+        }
+    }
+    eprintln!("gains [{gmin}, {gmax}]; {runs} runs, {tails} tail plans, {} failures", fails.len());
+    for f in fails.iter().take(15) {
+        eprintln!("  {f}");
+    }
+    assert!(tails >= 10 && fails.is_empty(), "{tails} tail plans, {} failures", fails.len());
+}
+
+/// Training mode (SafeSampler::step, uniform pick) with the tail, Full and Lazy, resampling
+/// rounds, K not a multiple of the chunk: the chosen slot's plan of `plan_len` states passes
+/// `check` with an unbounded budget (geometry: sound), its first action is the one applied,
+/// the stored stop box is that check's.
+#[test]
+fn training_mode_tail_plans_are_sound_in_every_evaluation() {
+    let g = reacher();
+    let h = 10;
+    let (mut n_tail, mut n_full, mut n_none) = (0, 0, 0);
+    let mut bad = Vec::new();
+    for case in 0..1500u64 {
+        let lazy = case % 2 == 0;
+        let k = [16usize, 40, 64][(case / 2 % 3) as usize];
+        let rounds = (case / 6 % 3) as u32;
+        let cfg = SafeSamplerConfig {
+            plant: Some(toy_plant()),
+            brake_gain: 1.0,
+            resample_rounds: rounds,
+            brake_tail: true,
+            sweep: SweepConfig::DEPLOYED,
+            std: PolicyStd::new([0.1, 0.1]).unwrap(),
+            ..sampler_config(k, h, 0.003, if lazy { Evaluation::Lazy } else { Evaluation::Full })
+        };
+        let sampler = SafeSampler::new(cfg).unwrap();
+        let mut ws = boxed::<Rollouts<64, 10>>();
+        let mut c = controller(case);
+        c.policy.mean.l3.weight.iter_mut().flatten().for_each(|w| *w *= 30.0);
+        let u = |k: u64| ((case.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (8 * k)) & 0xff) as f32 / 255.0;
+        let obs = [obstacle(0.16 * u(0) - 0.08, 0.16 * u(1) - 0.08 + 0.12, 0.02 + 0.02 * u(2))];
+        let task = Task { goal: [0.0, -0.15], obstacles: &obs };
+        let v = if case % 3 == 0 { [0.0; 2] } else { [8.0 * u(3) - 4.0, 8.0 * u(4) - 4.0] };
+        let s = state(6.0 * u(5) - 3.0, 4.0 * u(6) - 2.0, v[0], v[1]);
+        let big = SafetyFilter::new(
+            g,
+            &obs,
+            BoundaryLayer::new(0.003).unwrap(),
+            SweepConfig { tolerance: 1e-3, max_checks: 1 << 20 },
+        )
+        .unwrap()
+        .with_plant(toy_plant(), 1.0)
+        .unwrap();
+        if !big.state_is_safe(&s) {
+            continue;
+        }
+        // Dirty the workspace with another step first (stale values must not leak).
+        let _ = sampler.step(
+            &*c,
+            None,
+            &state(0.5, 0.5, 3.0, -3.0),
+            &task,
+            &mut ControlRng::seed_from_u64(case + 1),
+            &mut *ws,
+        );
+        let d = sampler.step(&*c, None, &s, &task, &mut ControlRng::seed_from_u64(case), &mut *ws).unwrap();
+        let Status::Safe(ch) = d.status else {
+            n_none += 1;
+            continue;
+        };
+        let chunk = if lazy { 32.min(k) } else { k };
+        let j = ch.index as usize % chunk;
+        let m = ch.plan_len as usize;
+        if m < h {
+            n_tail += 1
+        } else {
+            n_full += 1
+        }
+        let vb = big.check(&s, ws.trajectory(j, m));
+        if !(m >= 1
+            && vb.safe
+            && d.action == c.bounds.clip(ws.actions[0][j])
+            && ws.len[j] as usize == m
+            && ws.accepted[j])
+        {
+            bad.push((case, lazy, k, rounds, m, vb.safe));
+        }
+        if vb.safe && vb.stop != ws.stop[j] {
+            bad.push((case, lazy, k, rounds, m, false));
+        }
+    }
+    eprintln!("tail {n_tail}, full {n_full}, none {n_none}");
+    assert!(n_tail >= 10 && bad.is_empty(), "{n_tail} tail plans: {bad:?}");
+}
