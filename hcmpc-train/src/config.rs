@@ -400,18 +400,19 @@ pub struct Stage3 {
     pub resample_rounds: u32,
     /// δ, m.
     pub delta: f64,
-    /// ρ: probability of π_primary per trajectory.
+    /// ρ: probability of π_primary per trajectory. 0 in the profiles (the thesis: 0.3,
+    /// decreasing by `rho_decrement` 0.01). With ρ > 0, π_primary's candidates kept the
+    /// exploration episodes good while π_TRPO's own mean drifted to where the deployed mode
+    /// (ρ = 0) could not use it: with ρ = 0.3 held, seed 3's deployed return fell from −1.2
+    /// (iteration 13) to −9.8 (50); with ρ = 0.3 decaying to 0 by iteration 10, seed 5's π
+    /// alone had no certifiable sample once ρ reached 0 and every later episode failed. With
+    /// ρ = 0 the deployed return improves over the iterations (seeds 5 / 3 / 0: −5.5 / −6.2 /
+    /// −3.9 for π_φ*, −1.42 / −1.13 / −1.30 at iteration 50).
     pub rho: f64,
     /// Factor applied to ρ every iteration (1: off), before the decrement.
     pub rho_decay: f64,
     /// Constant subtracted from ρ every iteration (the thesis' "decrease by a constant"),
-    /// floored at 0. 0.03 in the profiles: ρ = 0.3 reaches 0 at iteration 10, and π_TRPO then
-    /// learns alone, as the deployed mode (ρ = 0) runs it. With ρ held at 0.3, π_primary's
-    /// candidates kept the exploration episodes good while π_TRPO's own mean drifted to
-    /// where the deployed mode could not use it (seed 3's deployed return −1.2 at iteration
-    /// 13, −9.8 at 50; with 0.03: −0.85 … −1.2 from iteration 30 on, seeds 0, 3, 5). (0 had
-    /// been the default while every plan from rest failed: π alone then drifted to means no
-    /// sample of which was certified; the brake tail ended that.)
+    /// floored at 0 (0 in the profiles, where ρ is 0).
     pub rho_decrement: f64,
     pub brake_gain: f64,
     /// With `on_failure = "physical"`: when no candidate is certified over the whole
@@ -540,9 +541,9 @@ impl Config {
                 horizon: 10,
                 resample_rounds: 2,
                 delta: 0.003,
-                rho: 0.3,
+                rho: 0.0,
                 rho_decay: 1.0,
-                rho_decrement: 0.03,
+                rho_decrement: 0.0,
                 brake_gain: 0.25,
                 brake_tail: true,
                 evaluation: EvaluationMode::Lazy,

@@ -343,7 +343,7 @@ pub const ADVERSARIAL: Deployed =
 /// near the obstacle that, with the committed controller, run new plans and backups and
 /// spend the whole budget, every step certified (`examples/firmware/ci.sh` checks that this
 /// one still does); this one is inside a block of such starts (q1 0.25-0.29 rad, q2 −0.2 to
-/// −0.1 rad, 3-5 rad/s).
+/// −0.1 rad, 3-4 rad/s).
 pub const ADVERSARIAL_START: [f32; 4] = [0.27, -0.1, 4.0, 0.0];
 
 /// Both deployed loops, in the order the firmware and the host run them.
