@@ -613,7 +613,9 @@ impl SafeSampler {
                     }
                     safe += *acc as u32;
                 }
-                if safe == 0 && cfg.brake_tail && members.is_empty() {
+                // A cut plan is certified only by the stop box under the plant bounds (without
+                // them `check` has no brake after the plan to speak for).
+                if safe == 0 && cfg.brake_tail && cfg.plant.is_some() && members.is_empty() {
                     safe = brake_tails(
                         filter,
                         state,
