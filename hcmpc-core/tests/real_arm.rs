@@ -15,11 +15,6 @@ use hcmpc_core::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
 use hcmpc_core::supervisor::{DeployConfig, Mode, MonitorConfig, Response, SensingError, Supervisor};
 use proptest::prelude::*;
 
-/// The toy model's plant: q̈ = 40·a − q̇ (the fixture's damped double integrator), ±25 %.
-fn toy_plant() -> PlantBounds {
-    PlantBounds::new(DT, [GAIN; 2], [1.0; 2], 0.0, 0.0, 0.25, 60.0, f32::INFINITY, 0.0, 0.0).unwrap()
-}
-
 fn deploy(k: usize, h: usize, delta: f32, budget: u32) -> DeployConfig {
     DeployConfig {
         sampler: SafeSamplerConfig {

@@ -7,14 +7,41 @@
 mod common;
 use common::*;
 use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler, SafeSamplerConfig, Status};
-use hcmpc_core::plant::PlantBounds;
 use hcmpc_core::policy::{PolicyStd, Task};
 use hcmpc_core::rng::{ControlRng, SeedableRng};
 use hcmpc_core::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
 use hcmpc_core::supervisor::{DeployConfig, Mode, MonitorConfig, Response, SensingError, Supervisor};
 
-fn toy_plant() -> PlantBounds {
-    PlantBounds::new(DT, [GAIN; 2], [1.0; 2], 0.0, 0.0, 0.25, 60.0, f32::INFINITY, 0.0, 0.0).unwrap()
+/// The fuzz-like case of `seed`: H, the sweep budget, the controller, the obstacle, the
+/// task's goal, the candidate budget and the start.
+struct Case {
+    h: usize,
+    max_checks: u32,
+    sweep: SweepConfig,
+    c: Box<TestController>,
+    obs: [hcmpc_core::arm::Obstacle; 1],
+    budget: u32,
+    start: hcmpc_core::arm::ArmState,
+}
+
+fn case(seed: u64) -> Case {
+    let mut r = ControlRng::seed_from_u64(seed ^ 0xdead_beef);
+    let mut u = |lo: f32, hi: f32| {
+        lo + (hi - lo) * ((hcmpc_core::rng::Rng::next_u32(&mut r) >> 8) as f32 / 16_777_216.0)
+    };
+    let h = 1 + (seed % 10) as usize;
+    let max_checks = [4u32, 8, 16, 32][(seed / 10 % 4) as usize];
+    let obs = [obstacle(u(-0.2, 0.2), u(-0.2, 0.2), u(0.01, 0.05))];
+    let start = state(u(-3.1, 3.1), u(-2.5, 2.5), u(-8.0, 8.0), u(-8.0, 8.0));
+    Case {
+        h,
+        max_checks,
+        sweep: SweepConfig { tolerance: 1e-3, max_checks },
+        c: controller(seed),
+        obs,
+        budget: 32 * (1 + (seed % 3) as u32),
+        start,
+    }
 }
 
 fn deploy(k: usize, h: usize, delta: f32, budget: u32, sweep: SweepConfig) -> DeployConfig {
@@ -98,21 +125,12 @@ fn recursive_feasibility_with_the_tail_and_small_sweep_budgets() {
     let mut tails = 0;
     let mut runs = 0;
     'outer: for seed in 0u64..3000 {
-        let mut r = ControlRng::seed_from_u64(seed ^ 0xdead_beef);
-        let mut u = |lo: f32, hi: f32| {
-            lo + (hi - lo) * ((hcmpc_core::rng::Rng::next_u32(&mut r) >> 8) as f32 / 16_777_216.0)
-        };
-        let h = 1 + (seed % 10) as usize;
-        let max_checks = [4u32, 8, 16, 32][(seed / 10 % 4) as usize];
-        let sweep = SweepConfig { tolerance: 1e-3, max_checks };
-        let c = controller(seed);
-        let obs = [obstacle(u(-0.2, 0.2), u(-0.2, 0.2), u(0.01, 0.05))];
+        let Case { h, max_checks, sweep, c, obs, budget, start } = case(seed);
         let task = Task { goal: [-obs[0].centre()[1], obs[0].centre()[0]], obstacles: &obs };
-        let mut sup =
-            Supervisor::<10>::new(deploy(64, h, 0.003, 32 * (1 + (seed % 3) as u32), sweep), g).unwrap();
+        let mut sup = Supervisor::<10>::new(deploy(64, h, 0.003, budget, sweep), g).unwrap();
         let mut ws = boxed::<Rollouts<64, 10>>();
         let mut rng = ControlRng::seed_from_u64(seed);
-        let mut s = state(u(-3.1, 3.1), u(-2.5, 2.5), u(-8.0, 8.0), u(-8.0, 8.0));
+        let mut s = start;
         let mut certified = false;
         let mut prev = None;
         runs += 1;
@@ -149,22 +167,14 @@ fn recursive_feasibility_with_the_tail_and_small_sweep_budgets() {
 fn replay(seed: u64, tail: bool) -> Option<String> {
     use hcmpc_core::supervisor::RECHECK_MARGIN;
     let g = reacher();
-    let mut r = ControlRng::seed_from_u64(seed ^ 0xdead_beef);
-    let mut u = |lo: f32, hi: f32| {
-        lo + (hi - lo) * ((hcmpc_core::rng::Rng::next_u32(&mut r) >> 8) as f32 / 16_777_216.0)
-    };
-    let h = 1 + (seed % 10) as usize;
-    let max_checks = [4u32, 8, 16, 32][(seed / 10 % 4) as usize];
-    let sweep = SweepConfig { tolerance: 1e-3, max_checks };
-    let c = controller(seed);
-    let obs = [obstacle(u(-0.2, 0.2), u(-0.2, 0.2), u(0.01, 0.05))];
+    let Case { h, max_checks, sweep, c, obs, budget, start } = case(seed);
     let task = Task { goal: [-obs[0].centre()[1], obs[0].centre()[0]], obstacles: &obs };
-    let mut cfg = deploy(64, h, 0.003, 32 * (1 + (seed % 3) as u32), sweep);
+    let mut cfg = deploy(64, h, 0.003, budget, sweep);
     cfg.sampler.brake_tail = tail;
     let mut sup = Supervisor::<10>::new(cfg, g).unwrap();
     let mut ws = boxed::<Rollouts<64, 10>>();
     let mut rng = ControlRng::seed_from_u64(seed);
-    let mut s = state(u(-3.1, 3.1), u(-2.5, 2.5), u(-8.0, 8.0), u(-8.0, 8.0));
+    let mut s = start;
     let mut certified = false;
     let mut plan: Option<(Vec<[f32; 2]>, usize, usize)> = None; // actions, len, step
     for t in 0..40 {

@@ -81,6 +81,23 @@ pub fn sampler_config(k: usize, h: usize, delta: f32, evaluation: Evaluation) ->
     }
 }
 
+/// The toy model's plant: q̈ = 40·a − q̇ (the fixture's damped double integrator), ±25 %.
+pub fn toy_plant() -> hcmpc_core::plant::PlantBounds {
+    hcmpc_core::plant::PlantBounds::new(
+        DT,
+        [GAIN; 2],
+        [1.0; 2],
+        0.0,
+        0.0,
+        0.25,
+        60.0,
+        f32::INFINITY,
+        0.0,
+        0.0,
+    )
+    .unwrap()
+}
+
 pub fn obstacle(x: f32, y: f32, r: f32) -> Obstacle {
     Obstacle::new([x, y], r).unwrap()
 }
