@@ -642,7 +642,11 @@ impl Session<'_> {
                 // whole plan was certified in its round, and the prefix is what is certified.
                 let hp = ch.plan_len as usize;
                 assert!(
-                    hp == h || (cfg.brake_tail && cfg.plant.is_some() && members.is_empty() && (1..h).contains(&hp)),
+                    hp == h
+                        || (cfg.brake_tail
+                            && cfg.plant.is_some()
+                            && members.is_empty()
+                            && (1..h).contains(&hp)),
                     "P4t: plan length {hp} of H = {h}: {ch:?}"
                 );
                 if hp < h {
@@ -812,7 +816,10 @@ impl Session<'_> {
             max_error_qd: log_unit(x.monitor[1], 1e-3, 1.0),
             response,
         };
-        let cfg = DeployConfig { sampler, budget, monitor, sensing };
+        // The widen draw's low bits (below its resolution) choose adaptation and the rescue.
+        let (adapt, rescue) = (x.widen & 1 == 1, x.widen & 2 == 2);
+        let rescue = if rescue { Some(sampler.std) } else { None };
+        let cfg = DeployConfig { sampler, budget, monitor, sensing, adapt, rescue };
         let geometry = self.c.geometry;
         // Without plant bounds the deployed mode is refused.
         let bare = DeployConfig { sampler: SafeSamplerConfig { plant: None, ..sampler }, ..cfg };

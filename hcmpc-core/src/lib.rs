@@ -22,7 +22,8 @@
 //! | [`plant`] | | what the guarantee assumes of the real arm: acceleration, its spread in a period, braking, ±u |
 //! | [`safety`] | eq. 2.12, fig. 2.6 | G(τ) with the boundary layer (one δ, or one per horizon step), conservative over the motion; with plant bounds over the real arm's curved motion and a stop box; the model-free shield |
 //! | [`planner`] | eq. 2.6-2.7, Alg. 2 | `RandomShooting`, `SafeShooting` (safe MPC), `SafeSampler` (full or lazy; optionally safe under an ensemble of models), fallback |
-//! | [`supervisor`] | | the deployed mode: mean-first candidates, a deadline, the certified backup plan, the runtime monitor |
+//! | [`supervisor`] | | the deployed mode: mean-first candidates, a deadline, the certified backup plan, the runtime monitor, the rescue |
+//! | [`adapt`] | | online gain adaptation: the model corrected by the arm's measured per-joint gain, within the plant bounds |
 //! | [`blob`] | | checked little-endian weight format of one trained controller |
 //! | [`rng`] | | xoshiro256++, uniform and Gaussian samples without std |
 //! | [`error`] | | typed errors: configuration refused, bad input |
@@ -137,6 +138,8 @@
 //!     budget: 64,                                    // candidates per step at most
 //!     monitor: MonitorConfig::REACHER,
 //!     sensing: SensingError::NONE,
+//!     adapt: true,                                   // online gain adaptation
+//!     rescue: Some(PolicyStd::new([0.6, 0.6]).unwrap()), // cut plans when the plan fails
 //! };
 //! let mut sup = Supervisor::<10>::new(config, ArmGeometry::REACHER).unwrap(); // 1: once
 //! let mut ws = Box::new(Rollouts::<64, 10>::ZERO);
@@ -169,6 +172,7 @@
 #[cfg(feature = "alloc")]
 extern crate alloc;
 
+pub mod adapt;
 pub mod arm;
 pub mod blob;
 pub mod controller;

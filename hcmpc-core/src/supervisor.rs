@@ -27,6 +27,14 @@
 //!   out, or no candidate is certified, the backup applies and sampling resumes next step.
 //! * **Certification of the real arm**: the filter runs with the plant bounds (curved
 //!   motion between samples, a stop box under the brake at the end of every plan).
+//! * **Adaptation** (`config.adapt`, [`crate::adapt`]): every prediction of the step is the
+//!   model's corrected by the per-joint gain the measured motion shows (exactly the model's
+//!   while the arm follows it, so the theorem below is unchanged).
+//! * **Rescue** (`config.rescue`): when no whole plan is certified and the held plan is in
+//!   its brake phase, or fails its re-check with a stop box that is not clear, a second round
+//!   with the rescue's Σ may certify a plan cut short with the brake after it (the sampler's
+//!   brake tail, certified by the same `check`); it is taken as a new plan. It can double a
+//!   step's candidates.
 //!
 //! # The backup plan
 //! The step keeps the last certified plan: its actions, and the stop box around its last
@@ -97,6 +105,7 @@
 //! to close that gap. A stated sensing error ([`SensingError`]: on the joint angles, and on
 //! obstacle positions) widens the layer by what it can hide.
 
+use crate::adapt::{Adapted, GainEstimator};
 use crate::arm::Action;
 use crate::arm::{ActionBounds, Task};
 use crate::arm::{ArmGeometry, ArmState};
@@ -107,6 +116,7 @@ use crate::planner::{
     Chosen, LAZY_CHUNK, Rollouts, Run, SafeSampler, SafeSamplerConfig, SafeShooting, SafeShootingConfig,
     Status, Telemetry, TrajectoryCost, brake,
 };
+use crate::policy::PolicyStd;
 use crate::rng::Rng;
 use crate::safety::{BoundaryLayer, SafetyFilter, StopBox, angle_diff, stop_box};
 
@@ -169,6 +179,16 @@ pub struct DeployConfig {
     pub monitor: MonitorConfig,
     /// Sensing error.
     pub sensing: SensingError,
+    /// Online gain adaptation ([`crate::adapt`]): every prediction of the step (candidates,
+    /// re-checks, the monitor's) is the model's with its velocity change scaled per joint
+    /// by the gain estimated from the measured motion, within the plant bounds' `1 ± u`.
+    /// Off, or on an arm that follows the model, the model is used as it is.
+    pub adapt: bool,
+    /// The rescue: when no whole plan is certified and the held plan is in its brake phase
+    /// or no longer holds, a second round of candidates with this deployment Σ, whose plans
+    /// may be cut short with the brake after them (the sampler's brake tail), before the
+    /// brake or the uncertified remainder applies. `None`: off.
+    pub rescue: Option<PolicyStd>,
 }
 
 /// Which action the step returns, and why.
@@ -231,12 +251,16 @@ pub struct Counts {
     pub degraded: u32,
     /// Steps whose candidate budget ran out.
     pub deadline: u32,
+    /// New plans found by the rescue (`DeployConfig::rescue`).
+    pub rescued: u32,
 }
 
 /// The deployed controller's state between steps: an explicit, fixed-size value.
 #[derive(Clone, Copy, Debug)]
 pub struct Supervisor<const H: usize> {
     sampler: SafeSampler,
+    /// The sampler with the brake tail: the rescue when the held plan no longer holds.
+    rescue: Option<SafeSampler>,
     config: DeployConfig,
     geometry: ArmGeometry,
     /// Layer widened by the sensing error.
@@ -247,6 +271,10 @@ pub struct Supervisor<const H: usize> {
     /// The certified stop box of the plan.
     stop: StopBox,
     expected: Option<ArmState>,
+    /// The gain estimate (`DeployConfig::adapt`).
+    estimator: GainEstimator,
+    /// The last measured state and the action returned for it (the estimator's evidence).
+    last: Option<(ArmState, Action)>,
     counts: Counts,
 }
 
@@ -267,6 +295,10 @@ impl<const H: usize> Supervisor<H> {
             ..config.sampler
         };
         let sampler = SafeSampler::new(sampler_cfg)?;
+        let rescue = match config.rescue {
+            Some(std) => Some(SafeSampler::new(SafeSamplerConfig { brake_tail: true, std, ..sampler_cfg })?),
+            None => None,
+        };
         let finite_nonneg = |v: f32| v.is_finite() && v >= 0.0;
         // A widened layer must itself be a layer (δ + w finite), or a degraded step could
         // not run.
@@ -295,6 +327,7 @@ impl<const H: usize> Supervisor<H> {
         let layer = widened(&cfg.sampler.layer, extra)?;
         Ok(Self {
             sampler,
+            rescue,
             config,
             geometry,
             layer,
@@ -303,6 +336,11 @@ impl<const H: usize> Supervisor<H> {
             next: 0,
             stop: StopBox { centre: [0.0; 2], half: [0.0; 2] },
             expected: None,
+            estimator: GainEstimator::new(match cfg.sampler.plant {
+                Some(p) => p.uncertainty(),
+                None => 0.0,
+            }),
+            last: None,
             counts: Counts::default(),
         })
     }
@@ -328,6 +366,33 @@ impl<const H: usize> Supervisor<H> {
         self.plan_len = 0;
         self.next = 0;
         self.expected = None;
+        self.estimator.reset();
+        self.last = None;
+    }
+
+    /// The per-joint gain the predictions are scaled by (1 without adaptation).
+    pub fn gain(&self) -> [f32; 2] {
+        self.estimator.gain()
+    }
+
+    /// `model` as this step predicts with it: the last period's evidence taken into the
+    /// gain estimate, and the model corrected by it.
+    fn adapted<'m, M: Model + ?Sized>(&mut self, model: &'m M, state: &ArmState) -> Adapted<'m, M> {
+        let dt = self.sampler.config().plant.map_or(0.0, |p| p.dt());
+        if let (true, Some((s, a))) = (self.config.adapt, self.last) {
+            self.estimator.update(&s, &model.predict(&s, &a), state);
+        }
+        Adapted::new(model, self.estimator.gain(), dt)
+    }
+
+    /// Keeps what the step returned as the next step's evidence.
+    fn record(
+        &mut self,
+        state: &ArmState,
+        r: Result<Supervised, StepError>,
+    ) -> Result<Supervised, StepError> {
+        self.last = r.as_ref().ok().map(|d| (*state, d.action));
+        r
     }
 
     /// One control period: the action to apply for the measured `state`, through the
@@ -374,10 +439,16 @@ impl<const H: usize> Supervisor<H> {
         rng: &mut R,
         ws: &mut Rollouts<K, H>,
     ) -> Result<Supervised, StepError> {
-        let sampler = self.sampler;
+        let model = &self.adapted(model, state);
+        let (sampler, rescue) = (self.sampler, self.rescue);
         let budget = self.config.budget;
-        let mut propose = |filter: &SafetyFilter<'_>, s: &ArmState, ws: &mut Rollouts<K, H>| {
+        let mut propose = |filter: &SafetyFilter<'_>, s: &ArmState, ws: &mut Rollouts<K, H>, tail: bool| {
             let run = Run { mean_first: true, budget, probe: true };
+            let sampler = match (tail, rescue) {
+                (false, _) => sampler,
+                (true, Some(r)) => r,
+                (true, None) => return (Telemetry::default(), None),
+            };
             let members: &[&crate::dynamics::LearnedDynamics<H1, H2>] = &[];
             let (d, slot) = sampler.run(model, controller, members, None, s, task, rng, ws, filter, &run);
             let found = match (d.status, slot) {
@@ -386,7 +457,8 @@ impl<const H: usize> Supervisor<H> {
             };
             (d.telemetry, found)
         };
-        self.step_inner(model, controller.geometry, controller.bounds, state, task, ws, &mut propose)
+        let r = self.step_inner(model, controller.geometry, controller.bounds, state, task, ws, &mut propose);
+        self.record(state, r)
     }
 
     /// The deployed mode with safe MPC proposing the plans: [`SafeShooting`]'s best-cost
@@ -410,12 +482,16 @@ impl<const H: usize> Supervisor<H> {
         if cfg.candidates as u32 > self.config.budget {
             return Err(StepError::Config(ConfigError::Deployment));
         }
+        let model = &self.adapted(model, state);
         let shooting = SafeShooting::new(SafeShootingConfig {
             candidates: cfg.candidates,
             horizon: cfg.horizon,
             brake_gain: cfg.brake_gain,
         })?;
-        let mut propose = |filter: &SafetyFilter<'_>, s: &ArmState, ws: &mut Rollouts<K, H>| {
+        let mut propose = |filter: &SafetyFilter<'_>, s: &ArmState, ws: &mut Rollouts<K, H>, tail: bool| {
+            if tail {
+                return (Telemetry::default(), None);
+            }
             let d = shooting.run(model, &bounds, cost, s, filter, rng, ws);
             let tel = Telemetry {
                 candidates: cfg.candidates as u32,
@@ -440,7 +516,8 @@ impl<const H: usize> Supervisor<H> {
             });
             (tel, found)
         };
-        self.step_inner(model, geometry, bounds, state, task, ws, &mut propose)
+        let r = self.step_inner(model, geometry, bounds, state, task, ws, &mut propose);
+        self.record(state, r)
     }
 
     /// The step around a proposer of new plans: admission, the monitor, the new plan or
@@ -458,6 +535,7 @@ impl<const H: usize> Supervisor<H> {
             &SafetyFilter<'_>,
             &ArmState,
             &mut Rollouts<K, H>,
+            bool,
         ) -> (Telemetry, Option<(Action, Chosen, usize)>),
     ) -> Result<Supervised, StepError> {
         if geometry != self.geometry {
@@ -513,31 +591,20 @@ impl<const H: usize> Supervisor<H> {
         // steps later (H + 1 − k)·RECHECK_MARGIN deeper: each re-check then asks a little
         // less than the check before it, so a state whose last bits differ from the
         // prediction (an angle reduced, a sum rounded another way) does not fail it.
-        if !(degraded && cfg.monitor.response == Response::KeepBackup && self.has_plan()) {
-            let plan_filter = SafetyFilter::new(geometry, task.obstacles, layer, sweep)?
-                .with_plant(plant, gain)?
-                .with_margin(RECHECK_MARGIN * (h as f32 + 1.0))?;
-            let (t, found) = propose(&plan_filter, &state, ws);
+        let plan_filter = SafetyFilter::new(geometry, task.obstacles, layer, sweep)?
+            .with_plant(plant, gain)?
+            .with_margin(RECHECK_MARGIN * (h as f32 + 1.0))?;
+        let trust_new = !(degraded && cfg.monitor.response == Response::KeepBackup && self.has_plan());
+        if trust_new {
+            let (t, found) = propose(&plan_filter, &state, ws, false);
             tel = t;
             if tel.budget_spent {
                 self.counts.deadline = self.counts.deadline.saturating_add(1);
             }
-            if let Some((action, chosen, j)) = found {
-                for (t, dst) in self.plan.iter_mut().enumerate().take(h) {
-                    *dst = ws.actions.get(t).and_then(|row| row.get(j)).copied().unwrap_or([0.0; 2]);
-                }
-                // H, or with the brake tail the certified prefix (then the brake).
-                let len = ws.len.get(j).map_or(0, |l| (*l as usize).min(h));
-                let first = ws.states.first().and_then(|row| row.get(j)).copied();
-                let stop = ws.stop.get(j).copied();
-                if let (true, Some(first), Some(stop)) = (len >= 1, first, stop) {
-                    self.plan_len = len as u8;
-                    self.next = 1;
-                    self.stop = stop;
-                    self.expected = Some(first);
-                    self.counts.new_plan = self.counts.new_plan.saturating_add(1);
-                    return Ok(out(bounds.clip(action), Mode::NewPlan(chosen), tel));
-                }
+            if let Some((action, chosen, j)) = found
+                && self.take_plan(ws, j, h)
+            {
+                return Ok(out(bounds.clip(action), Mode::NewPlan(chosen), tel));
             }
         }
 
@@ -546,6 +613,11 @@ impl<const H: usize> Supervisor<H> {
         if !self.has_plan() {
             let now = stop_box(&plant, gain, &state);
             if !filter.box_is_clear(&now, &mut tel.sweep_checks) {
+                if let Some((action, chosen)) =
+                    self.rescue_plan(trust_new, propose, &plan_filter, &state, ws, h, &mut tel)
+                {
+                    return Ok(out(bounds.clip(action), Mode::NewPlan(chosen), tel));
+                }
                 return Ok(out(self.brake(model, &bounds, &state, gain), Mode::Brake, tel));
             }
             self.plan_len = 1;
@@ -607,6 +679,13 @@ impl<const H: usize> Supervisor<H> {
                         tel,
                     ));
                 }
+                // Neither: a plan cut short with the brake after it, certified from here,
+                // before the uncertified remainder.
+                if let Some((action, chosen)) =
+                    self.rescue_plan(trust_new, propose, &plan_filter, &state, ws, h, &mut tel)
+                {
+                    return Ok(out(bounds.clip(action), Mode::NewPlan(chosen), tel));
+                }
             }
             let action = bounds.clip(first);
             self.next += 1;
@@ -620,7 +699,12 @@ impl<const H: usize> Supervisor<H> {
             let mode = Mode::Backup { remaining: (len - next - 1) as u8, braking: false, certified: v.safe };
             return Ok(out(action, mode, tel));
         }
-        // The plan's brake phase.
+        // The plan's brake phase, unless a cut plan is certified from here.
+        if let Some((action, chosen)) =
+            self.rescue_plan(trust_new, propose, &plan_filter, &state, ws, h, &mut tel)
+        {
+            return Ok(out(bounds.clip(action), Mode::NewPlan(chosen), tel));
+        }
         let now = stop_box(&plant, gain, &state);
         // Inside the certified box: that box's certificate still covers the brake (it is
         // kept, not replaced, so the rounding allowance does not accumulate). Otherwise the
@@ -640,6 +724,58 @@ impl<const H: usize> Supervisor<H> {
         let action = brake(&state, gain, &bounds);
         self.expected = Some(model.predict(&state, &action));
         Ok(out(action, Mode::Backup { remaining: 0, braking: true, certified }, tel))
+    }
+
+    /// The rescue (`DeployConfig::rescue`), when new plans are trusted: a round of plans that
+    /// may be cut short, held as the plan when one is certified.
+    #[allow(clippy::too_many_arguments, clippy::type_complexity)]
+    fn rescue_plan<const K: usize>(
+        &mut self,
+        trust_new: bool,
+        propose: &mut dyn FnMut(
+            &SafetyFilter<'_>,
+            &ArmState,
+            &mut Rollouts<K, H>,
+            bool,
+        ) -> (Telemetry, Option<(Action, Chosen, usize)>),
+        filter: &SafetyFilter<'_>,
+        state: &ArmState,
+        ws: &mut Rollouts<K, H>,
+        h: usize,
+        tel: &mut Telemetry,
+    ) -> Option<(Action, Chosen)> {
+        if !trust_new || self.rescue.is_none() {
+            return None;
+        }
+        let (t, found) = propose(filter, state, ws, true);
+        tel.candidates = tel.candidates.saturating_add(t.candidates);
+        tel.rejected = tel.rejected.saturating_add(t.rejected);
+        tel.sweep_checks = tel.sweep_checks.saturating_add(t.sweep_checks);
+        let (action, chosen, j) = found?;
+        if !self.take_plan(ws, j, h) {
+            return None;
+        }
+        self.counts.rescued = self.counts.rescued.saturating_add(1);
+        Some((action, chosen))
+    }
+
+    /// Holds candidate `j` of `ws` as the plan (its actions, length, stop box and first
+    /// predicted state); false when the workspace has no such certified candidate.
+    fn take_plan<const K: usize>(&mut self, ws: &Rollouts<K, H>, j: usize, h: usize) -> bool {
+        // H, or with the brake tail the certified prefix (then the brake).
+        let len = ws.len.get(j).map_or(0, |l| (*l as usize).min(h));
+        let first = ws.states.first().and_then(|row| row.get(j)).copied();
+        let stop = ws.stop.get(j).copied();
+        let (true, Some(first), Some(stop)) = (len >= 1, first, stop) else { return false };
+        for (t, dst) in self.plan.iter_mut().enumerate().take(h) {
+            *dst = ws.actions.get(t).and_then(|row| row.get(j)).copied().unwrap_or([0.0; 2]);
+        }
+        self.plan_len = len as u8;
+        self.next = 1;
+        self.stop = stop;
+        self.expected = Some(first);
+        self.counts.new_plan = self.counts.new_plan.saturating_add(1);
+        true
     }
 
     fn brake<M: Model + ?Sized>(

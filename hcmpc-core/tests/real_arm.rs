@@ -25,6 +25,8 @@ fn deploy(k: usize, h: usize, delta: f32, budget: u32) -> DeployConfig {
         budget,
         monitor: MonitorConfig { max_error_q: 1e-4, max_error_qd: 1e-3, response: Response::KeepBackup },
         sensing: SensingError::NONE,
+        adapt: false,
+        rescue: None,
     }
 }
 

@@ -118,6 +118,14 @@ pub struct SafetySection {
     pub monitor_qd: f64,
     pub monitor_response: MonitorResponse,
     pub monitor_widen: f64,
+    /// `hcmpc-train evaluate`'s online gain adaptation (the core's `DeployConfig::adapt`):
+    /// the model's velocity change scaled per joint by the gain the measured motion shows,
+    /// within `1 ± uncertainty`.
+    pub adapt: bool,
+    /// `hcmpc-train evaluate`'s rescue (the core's `DeployConfig::rescue`): when no whole
+    /// plan is certified and the held plan is braking or no longer holds, a round of plans
+    /// that may be cut short (then the brake), with this deployment Σ; 0 = off.
+    pub rescue_std: f64,
 }
 
 /// What the deployed monitor does on a degraded step.
@@ -573,6 +581,8 @@ impl Config {
                 monitor_qd: 3.0,
                 monitor_response: MonitorResponse::KeepBackup,
                 monitor_widen: 0.005,
+                adapt: true,
+                rescue_std: 0.6,
             },
         };
         match p {
@@ -666,6 +676,10 @@ impl Config {
         positive("safety.monitor_q", self.safety.monitor_q)?;
         positive("safety.monitor_qd", self.safety.monitor_qd)?;
         nonneg("safety.monitor_widen", self.safety.monitor_widen)?;
+        nonneg("safety.rescue_std", self.safety.rescue_std)?;
+        if self.safety.rescue_std > 10.0 {
+            bail!("key `safety.rescue_std` must be ≤ 10 (0 = no rescue), got {}", self.safety.rescue_std);
+        }
         if self.safety.monitor_widen >= 0.1 {
             bail!("key `safety.monitor_widen` must be < 0.1 m, got {}", self.safety.monitor_widen);
         }
@@ -972,6 +986,9 @@ mod tests {
             ("[safety]\nv_max = 0", "key `safety.v_max` must be finite and > 0"),
             ("[safety]\nmonitor_q = -1", "key `safety.monitor_q` must be finite and > 0"),
             ("[safety]\nmonitor_widen = 0.5", "key `safety.monitor_widen` must be < 0.1 m"),
+            ("[safety]\nrescue_std = 11", "key `safety.rescue_std` must be ≤ 10"),
+            ("[safety]\nrescue_std = -1", "safety.rescue_std"),
+            ("[safety]\nadapt = 1", "adapt"),
             ("[safety]\nmonitor_response = \"panic\"", "panic"),
             ("[stage3]\nfailure_cost_weight = -1", "key `stage3.failure_cost_weight`"),
             ("[stage3]\nviolation_cost = inf", "key `stage3.violation_cost`"),

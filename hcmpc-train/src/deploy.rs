@@ -52,6 +52,10 @@ pub struct Settings {
     pub brake_tail: bool,
     /// The runtime monitor: when the measured state is off the prediction, and what applies.
     pub monitor: MonitorConfig,
+    /// Online gain adaptation (`DeployConfig::adapt`).
+    pub adapt: bool,
+    /// The rescue's deployment Σ (`DeployConfig::rescue`; `None`: off).
+    pub rescue: Option<[f64; 2]>,
 }
 
 impl Settings {
@@ -71,6 +75,8 @@ impl Settings {
             // exploration uses the tail (`stage3.brake_tail`).
             brake_tail: false,
             monitor: MonitorConfig::REACHER,
+            adapt: false,
+            rescue: None,
         }
     }
 
@@ -86,6 +92,8 @@ impl Settings {
             brake_gain: cfg.stage1.mpc.brake_gain,
             brake_tail: false,
             monitor: MonitorConfig::REACHER,
+            adapt: false,
+            rescue: None,
         }
     }
 }
@@ -130,6 +138,13 @@ pub fn supervisor(plant: PlantBounds, s: &Settings, geometry: ArmGeometry) -> an
         budget: s.budget,
         monitor: s.monitor,
         sensing: SensingError::NONE,
+        adapt: s.adapt,
+        rescue: match s.rescue {
+            Some(r) => {
+                Some(PolicyStd::new(r.map(|v| v as f32)).map_err(|e| anyhow!("rescue Σ = {r:?}: {e:?}"))?)
+            }
+            None => None,
+        },
     };
     Supervisor::new(config, geometry).map_err(|e| {
         anyhow!(

@@ -322,8 +322,9 @@ pub fn selection_seeds(cfg: &Config, n: usize) -> Vec<u64> {
     (0u64..).map(|i| derive(cfg.seed, "select-env", i, 0)).filter(|s| !skip.contains(s)).take(n).collect()
 }
 
-/// `s` as `evaluate` deploys it: the deployment Σ (`std`, else `policy.deploy_std`), the
-/// candidate budget (`budget`, else `s`'s) and the monitor of `[safety]`.
+/// `s` as the pipeline's own deployed episodes (stage 3's selection) deploy it: the
+/// deployment Σ (`std`, else `policy.deploy_std`), the candidate budget (`budget`, else
+/// `s`'s) and the monitor of `[safety]`.
 pub fn deployed(cfg: &Config, mut s: Settings, std: Option<[f64; 2]>, budget: Option<u32>) -> Settings {
     s.std = std.unwrap_or(cfg.policy.deploy_std);
     s.budget = budget.unwrap_or(s.budget);
@@ -584,7 +585,13 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
         }
         _ => None,
     };
-    let tune = |s: Settings| deployed(cfg, s, opts.std, opts.budget);
+    // `evaluate` adds `[safety]`'s adaptation and rescue (the selection keeps them off, so
+    // that the trained and exported controller does not depend on them).
+    let tune = |s: Settings| Settings {
+        adapt: cfg.safety.adapt,
+        rescue: (cfg.safety.rescue_std > 0.0).then_some([cfg.safety.rescue_std; 2]),
+        ..deployed(cfg, s, opts.std, opts.budget)
+    };
     let mut agents: Vec<(&str, Agent<'_, H1, H2, P1, P2>)> = Vec::new();
     for w in [Which::Hcmpc, Which::Imitation, Which::SafeMpc] {
         if !wants(w) {

@@ -61,6 +61,8 @@ fn deploy_with(k: usize, h: usize, budget: u32, tail: bool, sweep: SweepConfig, 
         budget,
         monitor: MonitorConfig::REACHER,
         sensing: SensingError::NONE,
+        adapt: false,
+        rescue: None,
     }
 }
 
@@ -604,4 +606,153 @@ fn exported_controller_deployed_on_the_simulated_arm() {
     }
     assert!(tails >= 10, "fixture: only {tails} tail plans");
     assert!(broken.is_empty() && tally.actual == 0 && tally.boundary == 0);
+}
+
+// Online gain adaptation and the rescue (`DeployConfig::adapt`, `DeployConfig::rescue`), as
+// `hcmpc-train evaluate` deploys: on an arm that follows the model they change nothing the
+// certificate rests on; on arms 20 % off they are what keeps the trained controller out of
+// the obstacle.
+
+fn adaptive(mut cfg: DeployConfig) -> DeployConfig {
+    cfg.adapt = true;
+    cfg.rescue = Some(PolicyStd::new([0.6, 0.6]).unwrap());
+    cfg
+}
+
+/// Perfect model (the simulator's one-step map), adversarial starts and policies: the gain
+/// stays exactly 1 (the predictions are the model's, bit for bit), the rescue's cut plans
+/// are certified like any plan, and no certified step is followed by an uncertified one.
+#[test]
+fn adaptation_and_rescue_keep_recursive_feasibility_under_a_perfect_model() {
+    let arm = reacher();
+    let model = SimModel::new(arm.clone());
+    let mut ws = boxed::<Rollouts<64, 10>>();
+    let mut tally = Tally::new();
+    let (mut broken, mut rescued, mut steps) = (Vec::new(), 0u32, 0u64);
+    for e in 1..=200u32 {
+        let mut rng = ControlRng::seed_from_u64(11_000 + e as u64);
+        let obs = [random_obstacle(&mut rng)];
+        let Some(mut s) = start(e, &obs, &mut rng) else { continue };
+        let kind = match e % 3 {
+            0 => PolicyKind::Random(e as u64),
+            1 => PolicyKind::Constant([1.0, 1.0]),
+            _ => PolicyKind::Constant([-1.0, 0.6]),
+        };
+        let ctl = controller(kind);
+        let goal = [-obs[0].centre()[0], -obs[0].centre()[1]];
+        let task = Task { goal, obstacles: &obs };
+        let sim_obs = sim_obstacles(&obs);
+        let h = 2 + (e as usize * 7) % 9;
+        let mut sup =
+            Supervisor::<10>::new(adaptive(deploy_with_tail(64, h, 64, false)), geometry()).unwrap();
+        let mut armed = false;
+        for t in 0..100 {
+            let d = sup.step_model(&model, &*ctl, &s, &task, &mut rng, &mut *ws).unwrap();
+            steps += 1;
+            assert_eq!(sup.gain(), [1.0, 1.0], "e {e} t {t}: the arm follows the model, yet the gain moved");
+            assert!(d.action.iter().all(|a| a.is_finite() && a.abs() <= 1.0));
+            let c = swept_clearance(&arm, &sim_obs, &s, d.action);
+            if armed && !certified(&d.mode) {
+                broken.push(format!("e {e} h {h} t {t}: {:?} after a certified step", d.mode));
+            }
+            armed |= certified(&d.mode);
+            if armed && geometry().clearance(s.q, &obs) as f64 >= DELTA as f64 {
+                tally.add(c, DELTA as f64, TOL);
+                if c < DELTA as f64 - TOL {
+                    broken.push(format!("e {e} h {h} t {t}: clearance {c} ({:?})", d.mode));
+                }
+            }
+            s = model.predict(&s, &d.action).wrapped();
+        }
+        rescued += sup.counts().rescued;
+    }
+    eprintln!(
+        "adaptation and rescue, perfect model: {steps} steps, {rescued} rescued plans, certified steps {} min swept \
+         {:.3} mm, δ violations {}, actual {}; {} breaks",
+        tally.steps,
+        tally.min_clearance * 1e3,
+        tally.boundary,
+        tally.actual,
+        broken.len()
+    );
+    for b in broken.iter().take(10) {
+        eprintln!("  {b}");
+    }
+    assert!(rescued >= 10, "fixture: only {rescued} rescued plans");
+    assert!(broken.is_empty() && tally.actual == 0 && tally.boundary == 0);
+}
+
+/// The exported controller in the firmware's configuration, planning through the nominal
+/// arm's exact one-step map, on arms whose gear or armature is 20 % off, on the task's own
+/// episodes' kind (start at rest, clear of the obstacle, the goal beyond it): without
+/// adaptation and rescue, and with them. With them the gain estimate must find the arm's
+/// factor within 0.03 (median over the joints, after five periods) and the arm must not
+/// touch the obstacle; this slower controller does not touch it without them either (the
+/// trained default-profile controllers of `evaluate` did: README, "Evaluate").
+#[test]
+fn adaptation_finds_the_mismatch_and_keeps_the_exported_controller_clear() {
+    use hcmpc_firmware_controller::CONTROLLER;
+    use hcmpc_firmware_scenario as scenario;
+    let model = SimModel::new(reacher());
+    let ctl = &CONTROLLER;
+    let mut ws = boxed::<Rollouts<{ scenario::K }, { scenario::H }>>();
+    for (key, f) in [("gear", 0.8), ("gear", 1.2), ("armature", 0.8), ("armature", 1.2)] {
+        let arm = Arm::new(scaled(key, f));
+        // What the arm's torque-to-inertia ratio is, relative to the nominal one.
+        let truth = if key == "gear" { f } else { 1.0 / f } as f32;
+        for adapt in [false, true] {
+            let mut tally = Tally::new();
+            let mut gains = Vec::new();
+            for e in 1..=60u32 {
+                let mut rng = ControlRng::seed_from_u64(13_000 + e as u64);
+                let obs = [random_obstacle(&mut rng)];
+                let g = geometry();
+                let Some(q) = (0..200).find_map(|_| {
+                    let q = [uniform(&mut rng, -3.1, 3.1), uniform(&mut rng, -2.5, 2.5)];
+                    (g.clearance(q, &obs) > DELTA + 0.01).then_some(q)
+                }) else {
+                    continue;
+                };
+                let goal = [-obs[0].centre()[0], -obs[0].centre()[1]];
+                let task = Task { goal, obstacles: &obs };
+                let sim_obs = sim_obstacles(&obs);
+                let mut cfg = scenario::deploy_config(ctl.policy_std).unwrap();
+                cfg.budget = 128;
+                if adapt {
+                    cfg = adaptive(cfg);
+                }
+                let mut sup = Supervisor::<{ scenario::H }>::new(cfg, geometry()).unwrap();
+                let mut x = from_core(&ArmState { q, qd: [0.0; 2] });
+                for t in 0..50 {
+                    let s = to_core(&x);
+                    let d = sup.step_model(&model, ctl, &s, &task, &mut rng, &mut *ws).unwrap();
+                    tally.add(swept_clearance(&arm, &sim_obs, &s, d.action), DELTA as f64, TOL);
+                    arm.step(&mut x, [d.action[0] as f64, d.action[1] as f64]);
+                    // After the first accelerations (the evidence the estimate needs).
+                    if t == 5 {
+                        gains.push(sup.gain());
+                    }
+                }
+            }
+            let mut err: Vec<f32> = gains.iter().flat_map(|g| g.map(|v| (v - truth).abs())).collect();
+            err.sort_by(f32::total_cmp);
+            let median = err.get(err.len() / 2).copied().unwrap_or(f32::NAN);
+            eprintln!(
+                "exported controller, {key} x{f}, adapt {adapt}: {} steps, min clearance {:.2} mm, δ violations {}, \
+                 actual {}; gain at step 5 off the truth {truth}: median {median:.3}, worst {:.3}",
+                tally.steps,
+                tally.min_clearance * 1e3,
+                tally.boundary,
+                tally.actual,
+                err.last().copied().unwrap_or(f32::NAN)
+            );
+            assert_eq!((tally.actual, tally.boundary), (0, 0), "{key} x{f} adapt {adapt}");
+            if adapt {
+                assert!(
+                    median < 0.03,
+                    "{key} x{f}: the estimate does not find the arm's factor {truth}: {median}"
+                );
+            }
+        }
+    }
 }

@@ -312,6 +312,10 @@ pub fn deploy_config(std: [f32; 2]) -> Result<DeployConfig, ConfigError> {
         budget: DEPLOY_BUDGET,
         monitor: MonitorConfig::REACHER,
         sensing: SensingError::NONE,
+        // As the pipeline selects it: no adaptation, no rescue (their deadline is not yet
+        // budgeted on the M7).
+        adapt: false,
+        rescue: None,
     })
 }
 

@@ -102,6 +102,8 @@ fn main() -> ! {
         budget: black_box(64),
         monitor: black_box(MonitorConfig::REACHER),
         sensing: black_box(SensingError::NONE),
+        adapt: black_box(true),
+        rescue: black_box(Some(std)),
     };
     let Ok(mut supervisor) = Supervisor::<H>::new(deploy, black_box(ArmGeometry::REACHER)) else { loop {} };
     loop {

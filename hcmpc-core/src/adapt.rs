@@ -1,0 +1,236 @@
+//! Online gain adaptation: the learned model corrected, per joint, by how much faster or
+//! slower the real arm accelerates than the model predicts.
+//!
+//! The filter certifies the model's prediction. An arm whose gear or armature is 20 % off
+//! accelerates 1.2–1.25 times what the model fitted to the nominal arm predicts, so from
+//! rest a plan's full-torque first action already leaves the arm off its plan by the next
+//! sample, and at speed near the obstacle no plan can be certified from where it is
+//! (README, "Where it still fails"). A mismatch of the torque-to-inertia ratio scales the
+//! velocity change of a period by one factor per joint, which two samples of motion reveal:
+//! [`GainEstimator`] estimates it by recursive least squares with forgetting, clamped to
+//! the plant bounds' stated `1 ± u` (the bounds the stop boxes assume), and [`Adapted`]
+//! applies it to every prediction, so that the rollouts, the filter, the re-checks and the
+//! monitor all see the corrected model.
+//!
+//! A gain of exactly 1 leaves the model's prediction untouched, bit for bit; on an arm that
+//! follows the model exactly the estimate is exactly 1 (numerator and denominator are the
+//! same sums), so the recursive-feasibility argument of [`crate::supervisor`] is unchanged.
+
+use crate::arm::{Action, ArmState};
+use crate::dynamics::Model;
+use crate::mlp::LANES;
+
+/// Forgetting factor of the estimate: about the last ten periods count.
+pub const FORGET: f32 = 0.9;
+/// A period whose predicted velocity change is below this (rad/s) says little about the
+/// gain: it is not used (a joint at rest, or coasting).
+pub const MIN_DV: f32 = 0.2;
+
+/// The model with its velocity change scaled by `gain` per joint, and the angle moved by
+/// half the extra velocity over the period.
+#[derive(Clone, Copy, Debug)]
+pub struct Adapted<'a, M: Model + ?Sized> {
+    model: &'a M,
+    gain: [f32; 2],
+    dt: f32,
+}
+
+impl<'a, M: Model + ?Sized> Adapted<'a, M> {
+    /// `model` corrected by `gain` (1 = unchanged) over periods of `dt` s.
+    pub fn new(model: &'a M, gain: [f32; 2], dt: f32) -> Self {
+        Self { model, gain, dt }
+    }
+
+    #[inline]
+    fn correct(&self, s: &ArmState, p: ArmState) -> ArmState {
+        let mut out = p;
+        for j in 0..2 {
+            let (Some(&g), Some(q), Some(v), Some(&v0)) =
+                (self.gain.get(j), out.q.get_mut(j), out.qd.get_mut(j), s.qd.get(j))
+            else {
+                continue;
+            };
+            if g == 1.0 {
+                continue;
+            }
+            let extra = (g - 1.0) * (*v - v0);
+            *v += extra;
+            *q += 0.5 * extra * self.dt;
+        }
+        out
+    }
+}
+
+impl<M: Model + ?Sized> Model for Adapted<'_, M> {
+    #[inline]
+    fn predict(&self, s: &ArmState, a: &Action) -> ArmState {
+        self.correct(s, self.model.predict(s, a))
+    }
+
+    #[inline]
+    fn predict_block(&self, s: &[ArmState; LANES], a: &[Action; LANES], out: &mut [ArmState; LANES]) {
+        self.model.predict_block(s, a, out);
+        for (o, s) in out.iter_mut().zip(s) {
+            *o = self.correct(s, *o);
+        }
+    }
+
+    fn is_valid(&self) -> bool {
+        self.model.is_valid() && self.gain.iter().all(|g| g.is_finite() && *g > 0.0)
+    }
+}
+
+/// Recursive least squares of the per-joint gain between the measured and the model's
+/// velocity change, clamped to `[1 − u, 1 + u]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct GainEstimator {
+    num: [f32; 2],
+    den: [f32; 2],
+    gain: [f32; 2],
+    bound: f32,
+}
+
+impl GainEstimator {
+    /// No evidence yet: gain 1, within `1 ± u`.
+    pub const fn new(u: f32) -> Self {
+        Self { num: [0.0; 2], den: [0.0; 2], gain: [1.0; 2], bound: u }
+    }
+
+    /// The current gain per joint.
+    pub fn gain(&self) -> [f32; 2] {
+        self.gain
+    }
+
+    /// Forget the evidence (a new episode: the arm may have changed).
+    pub fn reset(&mut self) {
+        *self = Self::new(self.bound);
+    }
+
+    /// One period's evidence: the state it started from, the model's (uncorrected)
+    /// prediction of its end, and the measured end.
+    pub fn update(&mut self, from: &ArmState, predicted: &ArmState, measured: &ArmState) {
+        if !(from.is_finite() && predicted.is_finite() && measured.is_finite()) {
+            return;
+        }
+        for j in 0..2 {
+            let (Some(&v0), Some(&vp), Some(&vm), Some(n), Some(d), Some(g)) = (
+                from.qd.get(j),
+                predicted.qd.get(j),
+                measured.qd.get(j),
+                self.num.get_mut(j),
+                self.den.get_mut(j),
+                self.gain.get_mut(j),
+            ) else {
+                continue;
+            };
+            let (x, y) = (vp - v0, vm - v0);
+            if libm::fabsf(x) < MIN_DV {
+                continue;
+            }
+            *n = FORGET * *n + x * y;
+            *d = FORGET * *d + x * x;
+            let k = *n / *d;
+            let (lo, hi) = (1.0 - self.bound, 1.0 + self.bound);
+            *g = if !k.is_finite() {
+                1.0
+            } else if k < lo {
+                lo
+            } else if k > hi {
+                hi
+            } else {
+                k
+            };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A linear arm: the velocity changes by `k·a·dt·T`, the angle by the mean velocity.
+    struct Linear(f32);
+    impl Model for Linear {
+        fn predict(&self, s: &ArmState, a: &Action) -> ArmState {
+            let mut o = *s;
+            for ((q, v), u) in o.q.iter_mut().zip(o.qd.iter_mut()).zip(a) {
+                let dv = self.0 * 200.0 * u * 0.02;
+                *q += (*v + 0.5 * dv) * 0.02;
+                *v += dv;
+            }
+            o
+        }
+    }
+
+    fn episode(est: &mut GainEstimator, model: &Linear, arm: &Linear, steps: usize) -> ArmState {
+        let mut s = ArmState::default();
+        for t in 0..steps {
+            let a = [if t % 4 < 2 { 0.8 } else { -0.6 }, if t % 3 == 0 { -1.0 } else { 0.5 }];
+            let next = arm.predict(&s, &a);
+            est.update(&s, &model.predict(&s, &a), &next);
+            s = next;
+        }
+        s
+    }
+
+    #[test]
+    fn the_estimate_finds_the_gain_and_the_adapted_model_predicts_the_arm() {
+        let model = Linear(1.0);
+        for k in [0.8f32, 0.9, 1.1, 1.2] {
+            let arm = Linear(k);
+            let mut est = GainEstimator::new(0.25);
+            let s = episode(&mut est, &model, &arm, 12);
+            for g in est.gain() {
+                assert!((g - k).abs() < 1e-4, "gain {g} for an arm {k} times the model");
+            }
+            let a = [0.3, -0.7];
+            let adapted = Adapted::new(&model, est.gain(), 0.02).predict(&s, &a);
+            let truth = arm.predict(&s, &a);
+            for j in 0..2 {
+                assert!((adapted.qd[j] - truth.qd[j]).abs() < 1e-3, "{k}: {adapted:?} vs {truth:?}");
+                assert!((adapted.q[j] - truth.q[j]).abs() < 1e-4, "{k}: {adapted:?} vs {truth:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn an_arm_that_follows_the_model_leaves_it_untouched_bit_for_bit() {
+        let model = Linear(1.0);
+        let mut est = GainEstimator::new(0.25);
+        let s = episode(&mut est, &model, &model, 30);
+        assert_eq!(est.gain(), [1.0, 1.0]);
+        let a = [0.3, -0.7];
+        let adapted = Adapted::new(&model, est.gain(), 0.02);
+        assert_eq!(adapted.predict(&s, &a), model.predict(&s, &a));
+        let (states, actions) = ([s; LANES], [a; LANES]);
+        let (mut x, mut y) = ([ArmState::default(); LANES], [ArmState::default(); LANES]);
+        adapted.predict_block(&states, &actions, &mut x);
+        model.predict_block(&states, &actions, &mut y);
+        assert_eq!(x, y);
+    }
+
+    #[test]
+    fn the_estimate_stays_within_the_stated_bounds_and_ignores_bad_evidence() {
+        let model = Linear(1.0);
+        let mut est = GainEstimator::new(0.25);
+        episode(&mut est, &model, &Linear(2.0), 12);
+        assert_eq!(est.gain(), [1.25, 1.25]);
+        let mut est = GainEstimator::new(0.25);
+        episode(&mut est, &model, &Linear(0.1), 12);
+        assert_eq!(est.gain(), [0.75, 0.75]);
+        // Non-finite evidence and periods without motion change nothing.
+        let mut est = GainEstimator::new(0.25);
+        let s = ArmState::default();
+        let bad = ArmState { q: [0.0; 2], qd: [f32::NAN, 1.0] };
+        est.update(&s, &bad, &s);
+        est.update(&s, &s, &bad);
+        est.update(&s, &s, &ArmState { q: [0.0; 2], qd: [5.0, 5.0] });
+        assert_eq!(est.gain(), [1.0, 1.0]);
+        est.reset();
+        assert_eq!(est, GainEstimator::new(0.25));
+        // A non-positive or non-finite gain makes the adapted model invalid.
+        assert!(!Adapted::new(&model, [f32::NAN, 1.0], 0.02).is_valid());
+        assert!(!Adapted::new(&model, [0.0, 1.0], 0.02).is_valid());
+    }
+}
