@@ -25,6 +25,12 @@ pub const FORGET: f32 = 0.9;
 /// A period whose predicted velocity change is below this (rad/s) says little about the
 /// gain: it is not used (a joint at rest, or coasting).
 pub const MIN_DV: f32 = 0.2;
+/// A period that starts or ends this close (rad) to joint 2's soft limit is not evidence:
+/// the limit's reaction, which a learned model has not seen, is no gain of the motors.
+pub const LIMIT_ZONE: f32 = 0.1;
+/// A period whose own ratio is outside `[1/OUTLIER, OUTLIER]` is not evidence either (a
+/// contact, a bounce, a model far off): a gain mismatch within the bounds cannot make it.
+pub const OUTLIER: f32 = 1.6;
 
 /// The model with its velocity change scaled by `gain` per joint, and the angle moved by
 /// half the extra velocity over the period.
@@ -89,12 +95,14 @@ pub struct GainEstimator {
     den: [f32; 2],
     gain: [f32; 2],
     bound: f32,
+    q2_limit: f32,
 }
 
 impl GainEstimator {
-    /// No evidence yet: gain 1, within `1 ± u`.
-    pub const fn new(u: f32) -> Self {
-        Self { num: [0.0; 2], den: [0.0; 2], gain: [1.0; 2], bound: u }
+    /// No evidence yet: gain 1, within `1 ± u`, for an arm whose joint 2 has its soft limit
+    /// at `|q2| = q2_limit` (the plant bounds').
+    pub const fn new(u: f32, q2_limit: f32) -> Self {
+        Self { num: [0.0; 2], den: [0.0; 2], gain: [1.0; 2], bound: u, q2_limit }
     }
 
     /// The current gain per joint.
@@ -104,13 +112,18 @@ impl GainEstimator {
 
     /// Forget the evidence (a new episode: the arm may have changed).
     pub fn reset(&mut self) {
-        *self = Self::new(self.bound);
+        *self = Self::new(self.bound, self.q2_limit);
     }
 
     /// One period's evidence: the state it started from, the model's (uncorrected)
     /// prediction of its end, and the measured end.
     pub fn update(&mut self, from: &ArmState, predicted: &ArmState, measured: &ArmState) {
         if !(from.is_finite() && predicted.is_finite() && measured.is_finite()) {
+            return;
+        }
+        let near =
+            |s: &ArmState| libm::fabsf(crate::safety::angle_diff(s.q[1], 0.0)) >= self.q2_limit - LIMIT_ZONE;
+        if near(from) || near(measured) {
             return;
         }
         for j in 0..2 {
@@ -125,7 +138,9 @@ impl GainEstimator {
                 continue;
             };
             let (x, y) = (vp - v0, vm - v0);
-            if libm::fabsf(x) < MIN_DV {
+            // Also y/x within [1/OUTLIER, OUTLIER] (so of x's sign), without a division.
+            let (ax, ay) = (libm::fabsf(x), libm::fabsf(y));
+            if ax < MIN_DV || x * y <= 0.0 || ay > OUTLIER * ax || ay * OUTLIER < ax {
                 continue;
             }
             *n = FORGET * *n + x * y;
@@ -179,7 +194,7 @@ mod tests {
         let model = Linear(1.0);
         for k in [0.8f32, 0.9, 1.1, 1.2] {
             let arm = Linear(k);
-            let mut est = GainEstimator::new(0.25);
+            let mut est = GainEstimator::new(0.25, 3.0);
             let s = episode(&mut est, &model, &arm, 12);
             for g in est.gain() {
                 assert!((g - k).abs() < 1e-4, "gain {g} for an arm {k} times the model");
@@ -197,7 +212,7 @@ mod tests {
     #[test]
     fn an_arm_that_follows_the_model_leaves_it_untouched_bit_for_bit() {
         let model = Linear(1.0);
-        let mut est = GainEstimator::new(0.25);
+        let mut est = GainEstimator::new(0.25, 3.0);
         let s = episode(&mut est, &model, &model, 30);
         assert_eq!(est.gain(), [1.0, 1.0]);
         let a = [0.3, -0.7];
@@ -213,14 +228,25 @@ mod tests {
     #[test]
     fn the_estimate_stays_within_the_stated_bounds_and_ignores_bad_evidence() {
         let model = Linear(1.0);
-        let mut est = GainEstimator::new(0.25);
-        episode(&mut est, &model, &Linear(2.0), 12);
+        let mut est = GainEstimator::new(0.25, 3.0);
+        episode(&mut est, &model, &Linear(1.5), 12);
         assert_eq!(est.gain(), [1.25, 1.25]);
-        let mut est = GainEstimator::new(0.25);
-        episode(&mut est, &model, &Linear(0.1), 12);
+        let mut est = GainEstimator::new(0.25, 3.0);
+        episode(&mut est, &model, &Linear(0.65), 12);
         assert_eq!(est.gain(), [0.75, 0.75]);
+        // Periods no gain within the bounds explains (a contact, a bounce) are not evidence.
+        for k in [2.0, 0.3, -1.0] {
+            let mut est = GainEstimator::new(0.25, 3.0);
+            episode(&mut est, &model, &Linear(k), 12);
+            assert_eq!(est.gain(), [1.0, 1.0], "an arm {k} times the model");
+        }
+        // Nor are periods at joint 2's limit.
+        let mut est = GainEstimator::new(0.25, 3.0);
+        let at = ArmState { q: [0.0, 2.95], qd: [0.0; 2] };
+        est.update(&at, &Linear(1.0).predict(&at, &[1.0, 1.0]), &Linear(1.2).predict(&at, &[1.0, 1.0]));
+        assert_eq!(est.gain(), [1.0, 1.0]);
         // Non-finite evidence and periods without motion change nothing.
-        let mut est = GainEstimator::new(0.25);
+        let mut est = GainEstimator::new(0.25, 3.0);
         let s = ArmState::default();
         let bad = ArmState { q: [0.0; 2], qd: [f32::NAN, 1.0] };
         est.update(&s, &bad, &s);
@@ -228,7 +254,7 @@ mod tests {
         est.update(&s, &s, &ArmState { q: [0.0; 2], qd: [5.0, 5.0] });
         assert_eq!(est.gain(), [1.0, 1.0]);
         est.reset();
-        assert_eq!(est, GainEstimator::new(0.25));
+        assert_eq!(est, GainEstimator::new(0.25, 3.0));
         // A non-positive or non-finite gain makes the adapted model invalid.
         assert!(!Adapted::new(&model, [f32::NAN, 1.0], 0.02).is_valid());
         assert!(!Adapted::new(&model, [0.0, 1.0], 0.02).is_valid());

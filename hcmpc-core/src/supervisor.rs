@@ -336,10 +336,10 @@ impl<const H: usize> Supervisor<H> {
             next: 0,
             stop: StopBox { centre: [0.0; 2], half: [0.0; 2] },
             expected: None,
-            estimator: GainEstimator::new(match cfg.sampler.plant {
-                Some(p) => p.uncertainty(),
-                None => 0.0,
-            }),
+            estimator: match cfg.sampler.plant {
+                Some(p) => GainEstimator::new(p.uncertainty(), p.q2_limit()),
+                None => GainEstimator::new(0.0, f32::INFINITY),
+            },
             last: None,
             counts: Counts::default(),
         })
@@ -363,11 +363,17 @@ impl<const H: usize> Supervisor<H> {
     /// Forgets the plan and the last prediction (a new episode, or the arm was moved by
     /// hand); the counters stay.
     pub fn reset(&mut self) {
+        self.drop_plan();
+        self.estimator.reset();
+        self.last = None;
+    }
+
+    /// Forgets the plan and the last prediction, keeping what the arm has shown of its gain
+    /// (the monitor's `Stop`, a speed out of the bounds: the same arm, braking).
+    fn drop_plan(&mut self) {
         self.plan_len = 0;
         self.next = 0;
         self.expected = None;
-        self.estimator.reset();
-        self.last = None;
     }
 
     /// The per-joint gain the predictions are scaled by (1 without adaptation).
@@ -575,7 +581,7 @@ impl<const H: usize> Supervisor<H> {
             |action, mode, tel| Supervised { action, mode, degraded, error_q, error_qd, telemetry: tel };
 
         if !in_bounds || (degraded && cfg.monitor.response == Response::Stop) {
-            self.reset();
+            self.drop_plan();
             return Ok(out(self.brake(model, &bounds, &state, gain), Mode::Brake, tel));
         }
         let layer = match (degraded, cfg.monitor.response) {
@@ -628,15 +634,17 @@ impl<const H: usize> Supervisor<H> {
         if next < len {
             // The remainder's next action, corrected toward the state the last step predicted
             // (the ancillary feedback of tube MPC): the velocity error cancelled and the angle
-            // error steered back over one period, through the nominal T. Zero when the arm followed the
-            // prediction, so under plant = model this is the plan's own action, bit for bit.
+            // error steered back over one period, through the nominal T times the adapted
+            // gain (1 without adaptation). Zero when the arm followed the prediction, so under
+            // plant = model this is the plan's own action, bit for bit.
             let mut first = self.plan.get(next).copied().unwrap_or([0.0; 2]);
             if let Some(e) = self.expected.filter(|e| e.q != state.q || e.qd != state.qd) {
-                let (t, dt) = (plant.torque_accel(), plant.dt());
+                let (t, dt, g) = (plant.torque_accel(), plant.dt(), self.estimator.gain());
                 for j in 0..2 {
-                    let (Some(a), Some(&tj), Some(&q), Some(&eq), Some(&v), Some(&ev)) = (
+                    let (Some(a), Some(&tj), Some(&gj), Some(&q), Some(&eq), Some(&v), Some(&ev)) = (
                         first.get_mut(j),
                         t.get(j),
+                        g.get(j),
                         state.q.get(j),
                         e.q.get(j),
                         state.qd.get(j),
@@ -644,7 +652,7 @@ impl<const H: usize> Supervisor<H> {
                     ) else {
                         continue;
                     };
-                    *a -= (angle_diff(q, eq) / dt + (v - ev)) / (tj * dt);
+                    *a -= (angle_diff(q, eq) / dt + (v - ev)) / (gj * tj * dt);
                 }
                 first = bounds.clip(first);
             }
@@ -750,7 +758,13 @@ impl<const H: usize> Supervisor<H> {
         let (t, found) = propose(filter, state, ws, true);
         tel.candidates = tel.candidates.saturating_add(t.candidates);
         tel.rejected = tel.rejected.saturating_add(t.rejected);
+        tel.rounds = tel.rounds.saturating_add(t.rounds);
         tel.sweep_checks = tel.sweep_checks.saturating_add(t.sweep_checks);
+        tel.best_min_clearance = max_f(tel.best_min_clearance, t.best_min_clearance);
+        if t.budget_spent {
+            tel.budget_spent = true;
+            self.counts.deadline = self.counts.deadline.saturating_add(1);
+        }
         let (action, chosen, j) = found?;
         if !self.take_plan(ws, j, h) {
             return None;

@@ -756,3 +756,77 @@ fn adaptation_finds_the_mismatch_and_keeps_the_exported_controller_clear() {
         }
     }
 }
+
+/// Joint 2 driven into its soft limit on an arm whose gear is ×1.2 (truth: gain 1.2), with a
+/// model that does not know the limit (the trained model never saw the bounce either): the
+/// bounce was taken as evidence and drove the estimate to the bounds' floor (0.75) for as long
+/// as the torque pushed into the limit (red-team review); periods near the limit are no
+/// evidence now.
+#[test]
+fn the_joint_limit_bounce_is_not_taken_for_a_gain() {
+    let mut unlimited = ArmParams::reacher_v5();
+    unlimited.q2_limit = 100.0;
+    let model = SimModel::new(Arm::new(unlimited));
+    let arm = Arm::new(scaled("gear", 1.2));
+    let mut ws = boxed::<Rollouts<64, 8>>();
+    // The obstacle far away: only the estimate is looked at.
+    let obs = [Obstacle::new([-0.2, 0.0], 0.01).unwrap()];
+    let task = Task { goal: [0.0, 0.2], obstacles: &obs };
+    let ctl = controller(PolicyKind::Constant([0.0, 1.0]));
+    let mut sup = Supervisor::<8>::new(adaptive(deploy(64, 8, 64)), geometry()).unwrap();
+    let mut rng = ControlRng::seed_from_u64(1);
+    let mut x = from_core(&ArmState { q: [0.0, 1.5], qd: [0.0, 0.0] });
+    let mut worst = 2.0f32;
+    let mut trace = Vec::new();
+    for t in 0..40 {
+        let s = to_core(&x);
+        let d = sup.step_model(&model, &*ctl, &s, &task, &mut rng, &mut *ws).unwrap();
+        trace.push(format!(
+            "t {t} q2 {:.3} v2 {:.2} a {:?} gain {:?}",
+            s.q[1],
+            s.qd[1],
+            d.action,
+            sup.gain()
+        ));
+        if t >= 5 {
+            worst = worst.min(sup.gain()[1]);
+        }
+        arm.step(&mut x, [d.action[0] as f64, d.action[1] as f64]);
+    }
+    for l in &trace {
+        eprintln!("{l}");
+    }
+    assert!(worst >= 1.0, "joint 2's gain fell to {worst} on an arm 1.2 times the model");
+}
+
+/// `Response::Stop` (a `[safety] monitor_response` option) resets the supervisor on every
+/// degraded step; that reset forgot the gain too (red-team review), so on a mismatched arm,
+/// what makes the monitor flag, the estimate never survived. It keeps it now.
+#[test]
+fn a_stop_response_keeps_the_gain() {
+    use hcmpc_core::supervisor::Response;
+    let model = SimModel::new(reacher());
+    let arm = Arm::new(scaled("gear", 1.2));
+    let mut ws = boxed::<Rollouts<64, 8>>();
+    let obs = [Obstacle::new([-0.2, 0.0], 0.01).unwrap()];
+    let task = Task { goal: [0.0, 0.2], obstacles: &obs };
+    let mut cfg = adaptive(deploy(64, 8, 64));
+    cfg.monitor.response = Response::Stop;
+    let mut rng = ControlRng::seed_from_u64(2);
+    let ctl = controller(PolicyKind::Random(5));
+    let mut sup = Supervisor::<8>::new(cfg, geometry()).unwrap();
+    let mut x = from_core(&ArmState { q: [0.0, 0.5], qd: [0.0, 0.0] });
+    let (mut degraded, mut wiped) = (0u32, 0u32);
+    for _ in 0..60 {
+        let s = to_core(&x);
+        let before = sup.gain();
+        let d = sup.step_model(&model, &*ctl, &s, &task, &mut rng, &mut *ws).unwrap();
+        if d.degraded {
+            degraded += 1;
+            wiped += u32::from(before != [1.0, 1.0] && sup.gain() == [1.0, 1.0]);
+        }
+        arm.step(&mut x, [d.action[0] as f64, d.action[1] as f64]);
+    }
+    eprintln!("stop response, gear x1.2: {degraded} degraded steps, {wiped} of them wiped an estimate");
+    assert_eq!(wiped, 0, "the monitor's stop response discarded the gain estimate {wiped} times");
+}
