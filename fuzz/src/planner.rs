@@ -831,7 +831,8 @@ impl Session<'_> {
         let sup = Supervisor::<10>::new(cfg, geometry);
         let expected = if plant.check_brake(self.brake_gain).is_err() {
             Some(ConfigError::BrakeGain)
-        } else if self.h > 10 {
+        } else if self.h > 10 || (rescue.is_some() && budget < 64) {
+            // The rescue needs a lazy chunk of the budget beside the plan's.
             Some(ConfigError::Deployment)
         } else {
             None

@@ -173,7 +173,8 @@ pub struct DeployConfig {
     /// ρ, `resample_rounds` and `evaluation` are set by the deployed mode (ρ = 0, as many
     /// rounds as the budget pays for, lazy).
     pub sampler: SafeSamplerConfig,
-    /// Candidates per step at most: a positive multiple of [`LAZY_CHUNK`].
+    /// Candidates per step at most: a positive multiple of [`LAZY_CHUNK`]. With the rescue,
+    /// at least two chunks: the new plan may use half of it, the rescue what is left.
     pub budget: u32,
     /// The runtime monitor.
     pub monitor: MonitorConfig,
@@ -187,7 +188,8 @@ pub struct DeployConfig {
     /// The rescue: when no whole plan is certified and the held plan is in its brake phase
     /// or no longer holds, a second round of candidates with this deployment Σ, whose plans
     /// may be cut short with the brake after them (the sampler's brake tail), before the
-    /// brake or the uncertified remainder applies. `None`: off.
+    /// brake or the uncertified remainder applies; it shares the step's `budget` (the plan
+    /// the lower half, the rescue the rest). `None`: off.
     pub rescue: Option<PolicyStd>,
 }
 
@@ -288,8 +290,7 @@ impl<const H: usize> Supervisor<H> {
         let sampler_cfg = SafeSamplerConfig {
             rho: 0.0,
             evaluation: crate::planner::Evaluation::Lazy,
-            resample_rounds: config
-                .budget
+            resample_rounds: plan_budget(&config)
                 .div_ceil(u32::try_from(config.sampler.candidates).unwrap_or(u32::MAX).max(1))
                 .saturating_sub(1),
             ..config.sampler
@@ -311,6 +312,7 @@ impl<const H: usize> Supervisor<H> {
             && cfg.sampler.horizon <= H
             && cfg.budget >= LAZY_CHUNK as u32
             && cfg.budget.is_multiple_of(LAZY_CHUNK as u32)
+            && (cfg.rescue.is_none() || cfg.budget >= 2 * LAZY_CHUNK as u32)
             && finite_nonneg(cfg.monitor.max_error_q)
             && finite_nonneg(cfg.monitor.max_error_qd)
             && widen
@@ -447,22 +449,23 @@ impl<const H: usize> Supervisor<H> {
     ) -> Result<Supervised, StepError> {
         let model = &self.adapted(model, state);
         let (sampler, rescue) = (self.sampler, self.rescue);
-        let budget = self.config.budget;
-        let mut propose = |filter: &SafetyFilter<'_>, s: &ArmState, ws: &mut Rollouts<K, H>, tail: bool| {
-            let run = Run { mean_first: true, budget, probe: true };
-            let sampler = match (tail, rescue) {
-                (false, _) => sampler,
-                (true, Some(r)) => r,
-                (true, None) => return (Telemetry::default(), None),
+        let budget = plan_budget(&self.config);
+        let mut propose =
+            |filter: &SafetyFilter<'_>, s: &ArmState, ws: &mut Rollouts<K, H>, tail: Option<u32>| {
+                let (sampler, budget) = match (tail, rescue) {
+                    (None, _) => (sampler, budget),
+                    (Some(b), Some(r)) => (r, b),
+                    (Some(_), None) => return (Telemetry::default(), None),
+                };
+                let run = Run { mean_first: true, budget, probe: true };
+                let members: &[&crate::dynamics::LearnedDynamics<H1, H2>] = &[];
+                let (d, slot) = sampler.run(model, controller, members, None, s, task, rng, ws, filter, &run);
+                let found = match (d.status, slot) {
+                    (Status::Safe(chosen), Some(j)) => Some((d.action, chosen, j)),
+                    _ => None,
+                };
+                (d.telemetry, found)
             };
-            let members: &[&crate::dynamics::LearnedDynamics<H1, H2>] = &[];
-            let (d, slot) = sampler.run(model, controller, members, None, s, task, rng, ws, filter, &run);
-            let found = match (d.status, slot) {
-                (Status::Safe(chosen), Some(j)) => Some((d.action, chosen, j)),
-                _ => None,
-            };
-            (d.telemetry, found)
-        };
         let r = self.step_inner(model, controller.geometry, controller.bounds, state, task, ws, &mut propose);
         self.record(state, r)
     }
@@ -494,34 +497,35 @@ impl<const H: usize> Supervisor<H> {
             horizon: cfg.horizon,
             brake_gain: cfg.brake_gain,
         })?;
-        let mut propose = |filter: &SafetyFilter<'_>, s: &ArmState, ws: &mut Rollouts<K, H>, tail: bool| {
-            if tail {
-                return (Telemetry::default(), None);
-            }
-            let d = shooting.run(model, &bounds, cost, s, filter, rng, ws);
-            let tel = Telemetry {
-                candidates: cfg.candidates as u32,
-                rejected: d.rejected,
-                rounds: 1,
-                best_min_clearance: d.min_clearance,
-                sweep_checks: d.sweep_checks,
-                budget_spent: false,
-            };
-            let found = d.best.map(|j| {
-                let chosen = Chosen {
-                    index: j,
-                    round: 0,
-                    safe_candidates: 1,
-                    from_primary: false,
-                    raw: d.action,
-                    mean: [0.0; 2],
-                    min_clearance: d.min_clearance,
-                    plan_len: cfg.horizon as u32,
+        let mut propose =
+            |filter: &SafetyFilter<'_>, s: &ArmState, ws: &mut Rollouts<K, H>, tail: Option<u32>| {
+                if tail.is_some() {
+                    return (Telemetry::default(), None);
+                }
+                let d = shooting.run(model, &bounds, cost, s, filter, rng, ws);
+                let tel = Telemetry {
+                    candidates: cfg.candidates as u32,
+                    rejected: d.rejected,
+                    rounds: 1,
+                    best_min_clearance: d.min_clearance,
+                    sweep_checks: d.sweep_checks,
+                    budget_spent: false,
                 };
-                (d.action, chosen, j as usize)
-            });
-            (tel, found)
-        };
+                let found = d.best.map(|j| {
+                    let chosen = Chosen {
+                        index: j,
+                        round: 0,
+                        safe_candidates: 1,
+                        from_primary: false,
+                        raw: d.action,
+                        mean: [0.0; 2],
+                        min_clearance: d.min_clearance,
+                        plan_len: cfg.horizon as u32,
+                    };
+                    (d.action, chosen, j as usize)
+                });
+                (tel, found)
+            };
         let r = self.step_inner(model, geometry, bounds, state, task, ws, &mut propose);
         self.record(state, r)
     }
@@ -541,7 +545,7 @@ impl<const H: usize> Supervisor<H> {
             &SafetyFilter<'_>,
             &ArmState,
             &mut Rollouts<K, H>,
-            bool,
+            Option<u32>,
         ) -> (Telemetry, Option<(Action, Chosen, usize)>),
     ) -> Result<Supervised, StepError> {
         if geometry != self.geometry {
@@ -602,7 +606,7 @@ impl<const H: usize> Supervisor<H> {
             .with_margin(RECHECK_MARGIN * (h as f32 + 1.0))?;
         let trust_new = !(degraded && cfg.monitor.response == Response::KeepBackup && self.has_plan());
         if trust_new {
-            let (t, found) = propose(&plan_filter, &state, ws, false);
+            let (t, found) = propose(&plan_filter, &state, ws, None);
             tel = t;
             if tel.budget_spent {
                 self.counts.deadline = self.counts.deadline.saturating_add(1);
@@ -744,7 +748,7 @@ impl<const H: usize> Supervisor<H> {
             &SafetyFilter<'_>,
             &ArmState,
             &mut Rollouts<K, H>,
-            bool,
+            Option<u32>,
         ) -> (Telemetry, Option<(Action, Chosen, usize)>),
         filter: &SafetyFilter<'_>,
         state: &ArmState,
@@ -752,10 +756,12 @@ impl<const H: usize> Supervisor<H> {
         h: usize,
         tel: &mut Telemetry,
     ) -> Option<(Action, Chosen)> {
-        if !trust_new || self.rescue.is_none() {
+        // What the step's budget has left (at least the half `plan_budget` kept back).
+        let left = self.config.budget.saturating_sub(tel.candidates) / LAZY_CHUNK as u32 * LAZY_CHUNK as u32;
+        if !trust_new || self.rescue.is_none() || left == 0 {
             return None;
         }
-        let (t, found) = propose(filter, state, ws, true);
+        let (t, found) = propose(filter, state, ws, Some(left));
         tel.candidates = tel.candidates.saturating_add(t.candidates);
         tel.rejected = tel.rejected.saturating_add(t.rejected);
         tel.rounds = tel.rounds.saturating_add(t.rounds);
@@ -821,6 +827,17 @@ pub const RECHECK_MARGIN: f32 = 2e-6;
 /// ((H + 1)·[`RECHECK_MARGIN`] ≥ 4e-6 m); the box is not replaced on containment, so the
 /// allowance does not add up over the brake phase.
 pub const CONTAIN_TOL: f32 = 1e-5;
+
+/// The candidates a step's new plan may use: the whole budget, or with the rescue the lower
+/// half (whole lazy chunks, at least one), the rest kept for the rescue, so that the two
+/// together stay within the deadline.
+fn plan_budget(config: &DeployConfig) -> u32 {
+    let chunk = LAZY_CHUNK as u32;
+    match config.rescue {
+        None => config.budget,
+        Some(_) => (config.budget / 2 / chunk * chunk).max(chunk),
+    }
+}
 
 /// The state at actuation time: the model's prediction from the measured state and the
 /// action still being applied (on a robot, the action computed now is applied about one

@@ -587,10 +587,15 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     };
     // `evaluate` adds `[safety]`'s adaptation and rescue (the selection keeps them off, so
     // that the trained and exported controller does not depend on them).
-    let tune = |s: Settings| Settings {
-        adapt: cfg.safety.adapt,
-        rescue: (cfg.safety.rescue_std > 0.0).then_some([cfg.safety.rescue_std; 2]),
-        ..deployed(cfg, s, opts.std, opts.budget)
+    // The rescue shares the step's budget with the new plan (half each): unless `--budget`
+    // sets the total, it is doubled, so that the new plan keeps its round of K.
+    let tune = |s: Settings| {
+        let rescue = (cfg.safety.rescue_std > 0.0).then_some([cfg.safety.rescue_std; 2]);
+        let mut s = Settings { adapt: cfg.safety.adapt, rescue, ..deployed(cfg, s, opts.std, opts.budget) };
+        if rescue.is_some() && opts.budget.is_none() {
+            s.budget *= 2;
+        }
+        s
     };
     let mut agents: Vec<(&str, Agent<'_, H1, H2, P1, P2>)> = Vec::new();
     for w in [Which::Hcmpc, Which::Imitation, Which::SafeMpc] {

@@ -31,7 +31,8 @@ pub struct Args {
     /// Safe MPC's K, random sequences per step [default: stage1.mpc.candidates].
     #[arg(long)]
     candidates: Option<usize>,
-    /// Candidates per step at most, a multiple of 32 [default: K rounded up to 32].
+    /// Candidates per step at most, a multiple of 32 [default: K rounded up to 32; twice
+    /// that with the rescue of `safety.rescue_std`, which shares it with the new plan].
     #[arg(long)]
     budget: Option<u32>,
     /// The deployment Σ, `s` or `s1,s2` [default: policy.deploy_std].
