@@ -541,12 +541,7 @@ impl<const H: usize> Supervisor<H> {
         state: &ArmState,
         task: &Task<'_>,
         ws: &mut Rollouts<K, H>,
-        propose: &mut dyn FnMut(
-            &SafetyFilter<'_>,
-            &ArmState,
-            &mut Rollouts<K, H>,
-            Option<u32>,
-        ) -> (Telemetry, Option<(Action, Chosen, usize)>),
+        propose: &mut Propose<'_, K, H>,
     ) -> Result<Supervised, StepError> {
         if geometry != self.geometry {
             return Err(StepError::Config(ConfigError::GeometryMismatch));
@@ -744,12 +739,7 @@ impl<const H: usize> Supervisor<H> {
     fn rescue_plan<const K: usize>(
         &mut self,
         trust_new: bool,
-        propose: &mut dyn FnMut(
-            &SafetyFilter<'_>,
-            &ArmState,
-            &mut Rollouts<K, H>,
-            Option<u32>,
-        ) -> (Telemetry, Option<(Action, Chosen, usize)>),
+        propose: &mut Propose<'_, K, H>,
         filter: &SafetyFilter<'_>,
         state: &ArmState,
         ws: &mut Rollouts<K, H>,
@@ -827,6 +817,17 @@ pub const RECHECK_MARGIN: f32 = 2e-6;
 /// ((H + 1)·[`RECHECK_MARGIN`] ≥ 4e-6 m); the box is not replaced on containment, so the
 /// allowance does not add up over the brake phase.
 pub const CONTAIN_TOL: f32 = 1e-5;
+
+/// A proposer of new plans (the policy's sampler or safe MPC): the filter, the measured
+/// state, the workspace and, for the rescue, its budget (`None`: the new plan's own round);
+/// returns the telemetry and the certified candidate (action, choice, slot) if any.
+type Propose<'a, const K: usize, const H: usize> = dyn FnMut(
+        &SafetyFilter<'_>,
+        &ArmState,
+        &mut Rollouts<K, H>,
+        Option<u32>,
+    ) -> (Telemetry, Option<(Action, Chosen, usize)>)
+    + 'a;
 
 /// The candidates a step's new plan may use: the whole budget, or with the rescue the lower
 /// half (whole lazy chunks, at least one), the rest kept for the rescue, so that the two
