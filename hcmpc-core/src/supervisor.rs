@@ -33,8 +33,8 @@
 //! * **Rescue** (`config.rescue`): when no whole plan is certified and the held plan is in
 //!   its brake phase, or fails its re-check with a stop box that is not clear, a second round
 //!   with the rescue's Σ may certify a plan cut short with the brake after it (the sampler's
-//!   brake tail, certified by the same `check`); it is taken as a new plan. It can double a
-//!   step's candidates.
+//!   brake tail, certified by the same `check`); it is taken as a new plan. It shares the
+//!   step's budget: the new plan gets the lower half, the rescue what is left.
 //!
 //! # The backup plan
 //! The step keeps the last certified plan: its actions, and the stop box around its last
@@ -297,7 +297,9 @@ impl<const H: usize> Supervisor<H> {
         };
         let sampler = SafeSampler::new(sampler_cfg)?;
         let rescue = match config.rescue {
-            Some(std) => Some(SafeSampler::new(SafeSamplerConfig { brake_tail: true, std, ..sampler_cfg })?),
+            Some(sigma) => {
+                Some(SafeSampler::new(SafeSamplerConfig { brake_tail: true, std: sigma, ..sampler_cfg })?)
+            }
             None => None,
         };
         let finite_nonneg = |v: f32| v.is_finite() && v >= 0.0;

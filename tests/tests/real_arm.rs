@@ -166,6 +166,78 @@ fn start(e: u32, obs: &[Obstacle], rng: &mut ControlRng) -> Option<ArmState> {
     None
 }
 
+/// The obstacle, the start, the policy and the goal of an episode.
+type Case = ([Obstacle; 1], ArmState, Box<PolicyOnly>, [f32; 2]);
+
+/// Episode `e`'s adversarial case: a random obstacle, [`start`]'s start, one of three
+/// policies (random, constant full torque, constant [−1, 0.6]) and the goal opposite the
+/// obstacle.
+fn adversarial(e: u32, rng: &mut ControlRng) -> Option<Case> {
+    let obs = [random_obstacle(rng)];
+    let s = start(e, &obs, rng)?;
+    let kind = match e % 3 {
+        0 => PolicyKind::Random(e as u64),
+        1 => PolicyKind::Constant([1.0, 1.0]),
+        _ => PolicyKind::Constant([-1.0, 0.6]),
+    };
+    let goal = [-obs[0].centre()[0], -obs[0].centre()[1]];
+    Some((obs, s, controller(kind), goal))
+}
+
+/// The ground truth of closed loops that have been certified once: every later step must be
+/// certified again (recursive feasibility), and from outside the layer keep the arm out of
+/// it. Breaks are kept with the caller's label; clearances from outside the layer are
+/// tallied.
+struct Chain {
+    armed: bool,
+    tally: Tally,
+    broken: Vec<String>,
+}
+
+impl Chain {
+    fn new() -> Self {
+        Self { armed: false, tally: Tally::new(), broken: Vec::new() }
+    }
+
+    /// A new episode: nothing certified yet.
+    fn episode(&mut self) {
+        self.armed = false;
+    }
+
+    /// One step: its mode, the state it started from, the obstacles, the swept clearance.
+    fn step(&mut self, label: impl Fn() -> String, mode: &Mode, s: &ArmState, obs: &[Obstacle], c: f64) {
+        if self.armed && !certified(mode) {
+            self.broken.push(format!("{}: {mode:?} after a certified step", label()));
+        }
+        self.armed |= certified(mode);
+        if self.armed && geometry().clearance(s.q, obs) as f64 >= DELTA as f64 {
+            self.tally.add(c, DELTA as f64, TOL);
+            if c < DELTA as f64 - TOL {
+                self.broken.push(format!("{}: clearance {c} ({mode:?})", label()));
+            }
+        }
+    }
+
+    /// `what`'s summary line (and the first breaks).
+    fn report(&self, what: &str) {
+        eprintln!(
+            "{what}, certified steps {} min swept {:.3} mm, δ violations {}, actual {}; {} breaks",
+            self.tally.steps,
+            self.tally.min_clearance * 1e3,
+            self.tally.boundary,
+            self.tally.actual,
+            self.broken.len()
+        );
+        for b in self.broken.iter().take(20) {
+            eprintln!("  {b}");
+        }
+    }
+
+    fn holds(&self) -> bool {
+        self.broken.is_empty() && self.tally.actual == 0 && self.tally.boundary == 0
+    }
+}
+
 #[test]
 fn deployed_mode_with_a_perfect_model_keeps_the_arm_out_of_the_layer_over_1e5_steps() {
     let arm = reacher();
@@ -178,15 +250,7 @@ fn deployed_mode_with_a_perfect_model_keeps_the_arm_out_of_the_layer_over_1e5_st
     while tally.steps < 100_000 {
         e += 1;
         let mut rng = ControlRng::seed_from_u64(1000 + e as u64);
-        let obs = [random_obstacle(&mut rng)];
-        let Some(mut s) = start(e, &obs, &mut rng) else { continue };
-        let kind = match e % 3 {
-            0 => PolicyKind::Random(e as u64),
-            1 => PolicyKind::Constant([1.0, 1.0]),
-            _ => PolicyKind::Constant([-1.0, 0.6]),
-        };
-        let ctl = controller(kind);
-        let goal = [-obs[0].centre()[0], -obs[0].centre()[1]];
+        let Some((obs, mut s, ctl, goal)) = adversarial(e, &mut rng) else { continue };
         let task = Task { goal, obstacles: &obs };
         let sim_obs = sim_obstacles(&obs);
         let mut sup = Supervisor::<8>::new(deploy(64, 8, 64), geometry()).unwrap();
@@ -337,15 +401,7 @@ fn deployed_mode_keeps_mismatched_arms_out_of_the_obstacle_at_task_speeds() {
         let (mut backups, mut corrected) = (0u64, 0u64);
         for e in 1..=300u32 {
             let mut rng = ControlRng::seed_from_u64(5000 + e as u64);
-            let obs = [random_obstacle(&mut rng)];
-            let Some(s0) = start(e, &obs, &mut rng) else { continue };
-            let kind = match e % 3 {
-                0 => PolicyKind::Random(e as u64),
-                1 => PolicyKind::Constant([1.0, 1.0]),
-                _ => PolicyKind::Constant([-1.0, 0.6]),
-            };
-            let ctl = controller(kind);
-            let goal = [-obs[0].centre()[0], -obs[0].centre()[1]];
+            let Some((obs, s0, ctl, goal)) = adversarial(e, &mut rng) else { continue };
             let task = Task { goal, obstacles: &obs };
             let sim_obs = sim_obstacles(&obs);
             let mut sup = Supervisor::<8>::new(deploy(64, 8, 64), geometry()).unwrap();
@@ -474,19 +530,11 @@ fn deployed_tail_on_the_simulated_arm() {
         vec![0.25]
     };
     eprintln!("certifiable gains [{}, {}]", ok[0], ok.last().unwrap());
-    let mut tally = Tally::new();
-    let (mut broken, mut tails, mut steps) = (Vec::new(), 0u64, 0u64);
+    let mut chain = Chain::new();
+    let (mut tails, mut steps) = (0u64, 0u64);
     for e in e0 + 1..=e0 + episodes {
         let mut rng = ControlRng::seed_from_u64(7000 + e as u64);
-        let obs = [random_obstacle(&mut rng)];
-        let Some(mut s) = start(e, &obs, &mut rng) else { continue };
-        let kind = match e % 3 {
-            0 => PolicyKind::Random(e as u64),
-            1 => PolicyKind::Constant([1.0, 1.0]),
-            _ => PolicyKind::Constant([-1.0, 0.6]),
-        };
-        let ctl = controller(kind);
-        let goal = [-obs[0].centre()[0], -obs[0].centre()[1]];
+        let Some((obs, mut s, ctl, goal)) = adversarial(e, &mut rng) else { continue };
         let task = Task { goal, obstacles: &obs };
         let sim_obs = sim_obstacles(&obs);
         let h = 1 + (e as usize * 7) % 10;
@@ -498,7 +546,7 @@ fn deployed_tail_on_the_simulated_arm() {
             geometry(),
         )
         .unwrap();
-        let mut armed = false;
+        chain.episode();
         let mut prev = None;
         for t in 0..100 {
             let d = sup.step_model(&model, &*ctl, &s, &task, &mut rng, &mut *ws).unwrap();
@@ -507,40 +555,20 @@ fn deployed_tail_on_the_simulated_arm() {
                 tails += ((ch.plan_len as usize) < h) as u64;
             }
             let c = swept_clearance(&arm, &sim_obs, &s, d.action);
-            if armed && !certified(&d.mode) {
-                broken.push(format!(
-                    "e {e} h {h} mc {max_checks} gain {gain} t {t}: {:?} after {:?}",
-                    d.mode, prev
-                ));
-            }
-            armed |= certified(&d.mode);
-            if armed {
-                let c0 = geometry().clearance(s.q, &obs) as f64;
-                if c0 >= DELTA as f64 {
-                    tally.add(c, DELTA as f64, TOL);
-                    if c < DELTA as f64 - TOL {
-                        broken
-                            .push(format!("e {e} h {h} mc {max_checks} t {t}: clearance {c} ({:?})", d.mode));
-                    }
-                }
-            }
+            chain.step(
+                || format!("e {e} h {h} mc {max_checks} gain {gain} t {t} (before: {prev:?})"),
+                &d.mode,
+                &s,
+                &obs,
+                c,
+            );
             prev = Some(d.mode);
             s = model.predict(&s, &d.action).wrapped();
         }
     }
-    eprintln!(
-        "{steps} steps, {tails} tail plans, certified steps {} min swept {:.3} mm, δ violations {}, actual {}; {} breaks",
-        tally.steps,
-        tally.min_clearance * 1e3,
-        tally.boundary,
-        tally.actual,
-        broken.len()
-    );
-    for b in broken.iter().take(20) {
-        eprintln!("  {b}");
-    }
+    chain.report(&format!("{steps} steps, {tails} tail plans"));
     assert!(tails >= 10, "fixture: only {tails} tail plans");
-    assert!(broken.is_empty() && tally.actual == 0 && tally.boundary == 0);
+    assert!(chain.holds());
 }
 
 /// The exported controller's policy in the firmware's deployed configuration
@@ -555,8 +583,8 @@ fn exported_controller_deployed_on_the_simulated_arm() {
     let ctl = &CONTROLLER;
     let mut ws = boxed::<Rollouts<{ scenario::K }, { scenario::H }>>();
     let episodes: u32 = std::env::var("RT_EPISODES").ok().and_then(|v| v.parse().ok()).unwrap_or(200);
-    let mut tally = Tally::new();
-    let (mut broken, mut tails, mut steps) = (Vec::new(), 0u64, 0u64);
+    let mut chain = Chain::new();
+    let (mut tails, mut steps) = (0u64, 0u64);
     let mut worst_checks = 0u32;
     for e in 1..=episodes {
         let mut rng = ControlRng::seed_from_u64(9000 + e as u64);
@@ -569,7 +597,7 @@ fn exported_controller_deployed_on_the_simulated_arm() {
         let mut cfg = scenario::deploy_config(ctl.policy_std).unwrap();
         cfg.sampler.brake_tail = true;
         let mut sup = Supervisor::<{ scenario::H }>::new(cfg, geometry()).unwrap();
-        let mut armed = false;
+        chain.episode();
         let mut prev = None;
         for t in 0..100 {
             let d = sup.step_model(&model, ctl, &s, &task, &mut rng, &mut *ws).unwrap();
@@ -579,33 +607,16 @@ fn exported_controller_deployed_on_the_simulated_arm() {
                 tails += ((ch.plan_len as usize) < scenario::H) as u64;
             }
             let c = swept_clearance(&arm, &sim_obs, &s, d.action);
-            if armed && !certified(&d.mode) {
-                broken.push(format!("e {e} t {t}: {:?} after {:?}", d.mode, prev));
-            }
-            armed |= certified(&d.mode);
-            if armed && geometry().clearance(s.q, &obs) as f64 >= DELTA as f64 {
-                tally.add(c, DELTA as f64, TOL);
-                if c < DELTA as f64 - TOL {
-                    broken.push(format!("e {e} t {t}: clearance {c} ({:?})", d.mode));
-                }
-            }
+            chain.step(|| format!("e {e} t {t} (before: {prev:?})"), &d.mode, &s, &obs, c);
             prev = Some(d.mode);
             s = model.predict(&s, &d.action).wrapped();
         }
     }
-    eprintln!(
-        "exported controller: {steps} steps, {tails} tail plans, certified steps {} min swept {:.3} mm, δ violations {}, actual {}; {} breaks; most sweep checks in a step {worst_checks}",
-        tally.steps,
-        tally.min_clearance * 1e3,
-        tally.boundary,
-        tally.actual,
-        broken.len()
-    );
-    for b in broken.iter().take(10) {
-        eprintln!("  {b}");
-    }
+    chain.report(&format!(
+        "exported controller: {steps} steps, {tails} tail plans, most sweep checks in a step {worst_checks}"
+    ));
     assert!(tails >= 10, "fixture: only {tails} tail plans");
-    assert!(broken.is_empty() && tally.actual == 0 && tally.boundary == 0);
+    assert!(chain.holds());
 }
 
 // Online gain adaptation and the rescue (`DeployConfig::adapt`, `DeployConfig::rescue`), as
@@ -627,59 +638,31 @@ fn adaptation_and_rescue_keep_recursive_feasibility_under_a_perfect_model() {
     let arm = reacher();
     let model = SimModel::new(arm.clone());
     let mut ws = boxed::<Rollouts<64, 10>>();
-    let mut tally = Tally::new();
-    let (mut broken, mut rescued, mut steps) = (Vec::new(), 0u32, 0u64);
+    let mut chain = Chain::new();
+    let (mut rescued, mut steps) = (0u32, 0u64);
     for e in 1..=200u32 {
         let mut rng = ControlRng::seed_from_u64(11_000 + e as u64);
-        let obs = [random_obstacle(&mut rng)];
-        let Some(mut s) = start(e, &obs, &mut rng) else { continue };
-        let kind = match e % 3 {
-            0 => PolicyKind::Random(e as u64),
-            1 => PolicyKind::Constant([1.0, 1.0]),
-            _ => PolicyKind::Constant([-1.0, 0.6]),
-        };
-        let ctl = controller(kind);
-        let goal = [-obs[0].centre()[0], -obs[0].centre()[1]];
+        let Some((obs, mut s, ctl, goal)) = adversarial(e, &mut rng) else { continue };
         let task = Task { goal, obstacles: &obs };
         let sim_obs = sim_obstacles(&obs);
         let h = 2 + (e as usize * 7) % 9;
         let mut sup =
             Supervisor::<10>::new(adaptive(deploy_with_tail(64, h, 64, false)), geometry()).unwrap();
-        let mut armed = false;
+        chain.episode();
         for t in 0..100 {
             let d = sup.step_model(&model, &*ctl, &s, &task, &mut rng, &mut *ws).unwrap();
             steps += 1;
             assert_eq!(sup.gain(), [1.0, 1.0], "e {e} t {t}: the arm follows the model, yet the gain moved");
             assert!(d.action.iter().all(|a| a.is_finite() && a.abs() <= 1.0));
             let c = swept_clearance(&arm, &sim_obs, &s, d.action);
-            if armed && !certified(&d.mode) {
-                broken.push(format!("e {e} h {h} t {t}: {:?} after a certified step", d.mode));
-            }
-            armed |= certified(&d.mode);
-            if armed && geometry().clearance(s.q, &obs) as f64 >= DELTA as f64 {
-                tally.add(c, DELTA as f64, TOL);
-                if c < DELTA as f64 - TOL {
-                    broken.push(format!("e {e} h {h} t {t}: clearance {c} ({:?})", d.mode));
-                }
-            }
+            chain.step(|| format!("e {e} h {h} t {t}"), &d.mode, &s, &obs, c);
             s = model.predict(&s, &d.action).wrapped();
         }
         rescued += sup.counts().rescued;
     }
-    eprintln!(
-        "adaptation and rescue, perfect model: {steps} steps, {rescued} rescued plans, certified steps {} min swept \
-         {:.3} mm, δ violations {}, actual {}; {} breaks",
-        tally.steps,
-        tally.min_clearance * 1e3,
-        tally.boundary,
-        tally.actual,
-        broken.len()
-    );
-    for b in broken.iter().take(10) {
-        eprintln!("  {b}");
-    }
+    chain.report(&format!("adaptation and rescue, perfect model: {steps} steps, {rescued} rescued plans"));
     assert!(rescued >= 10, "fixture: only {rescued} rescued plans");
-    assert!(broken.is_empty() && tally.actual == 0 && tally.boundary == 0);
+    assert!(chain.holds());
 }
 
 /// The exported controller in the firmware's configuration, planning through the nominal
