@@ -147,8 +147,15 @@ pub fn supervisor(plant: PlantBounds, s: &Settings, geometry: ArmGeometry) -> an
         },
     };
     Supervisor::new(config, geometry).map_err(|e| {
+        // The rescue shares the budget with the new plan: it needs two lazy chunks.
+        let rescue = match s.rescue {
+            Some(_) => {
+                format!(", with the rescue (`safety.rescue_std`): a budget of at least {}", 2 * LAZY_CHUNK)
+            }
+            None => String::new(),
+        };
         anyhow!(
-            "deployed mode refused (K {}, H {}, budget {}, brake gain {}): {e:?}",
+            "deployed mode refused (K {}, H {}, budget {}, brake gain {}{rescue}): {e:?}",
             s.candidates,
             s.horizon,
             s.budget,
