@@ -22,6 +22,7 @@
 //! | [`plant`] | | what the guarantee assumes of the real arm: acceleration, its spread in a period, braking, ±u |
 //! | [`safety`] | eq. 2.12, fig. 2.6 | G(τ) with the boundary layer (one δ, or one per horizon step), conservative over the motion; with plant bounds over the real arm's curved motion and a stop box; the model-free shield |
 //! | [`planner`] | eq. 2.6-2.7, Alg. 2 | `RandomShooting`, `SafeShooting` (safe MPC), `SafeSampler` (full or lazy; optionally safe under an ensemble of models), fallback |
+//! | [`navigation`] | | the cost-to-go of the reaching task over a joint-space grid: a planner cost without the distance's local minimum behind an obstacle |
 //! | [`supervisor`] | | the deployed mode: mean-first candidates, a deadline, the certified backup plan, the runtime monitor, the rescue |
 //! | [`adapt`] | | online gain adaptation: the model corrected by the arm's measured per-joint gain, within the plant bounds |
 //! | [`blob`] | | checked little-endian weight format of one trained controller |
@@ -179,6 +180,7 @@ pub mod controller;
 pub mod dynamics;
 pub mod error;
 pub mod mlp;
+pub mod navigation;
 pub mod norm;
 pub mod planner;
 pub mod plant;

@@ -352,6 +352,21 @@ pub struct Mpc {
     pub control_weight: f64,
     /// Gain of the brake fallback when no candidate has a finite cost.
     pub brake_gain: f64,
+    /// The planners' cost (stage 1's MPC, stage 2's expert, `evaluate`'s safe MPC):
+    /// "distance" (the thesis' fingertip-goal distance) or "cost-to-go" (the fingertip's
+    /// shortest collision-free path over a joint-space grid: no local minimum behind an
+    /// obstacle). Absent in a run's config.toml of before the key: "distance".
+    #[serde(default)]
+    pub cost: MpcCost,
+}
+
+/// The planners' cost of the reaching task (`hcmpc_train::cost`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MpcCost {
+    #[default]
+    Distance,
+    CostToGo,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -528,7 +543,13 @@ impl Config {
                 episodes_per_iter: 10,
                 warm_start: true,
                 safe: true,
-                mpc: Mpc { candidates: 1000, horizon: 10, control_weight: 0.0, brake_gain: 0.25 },
+                mpc: Mpc {
+                    candidates: 1000,
+                    horizon: 10,
+                    control_weight: 0.0,
+                    brake_gain: 0.25,
+                    cost: MpcCost::Distance,
+                },
                 eval: ModelEval { horizon: 10, segments: 200 },
             },
             stage2: Stage2 {
@@ -601,6 +622,36 @@ impl Config {
         }
     }
 
+    /// The configuration on `scenario`. The random scenario has defaults of its own, for
+    /// the keys still at the fixed scenario's (profile) value:
+    /// - `stage1.mpc.cost = "cost-to-go"`: with the obstacle drawn on the straight way to the
+    ///   goal, the distance cost leaves safe MPC (K = 1000) stalled in front of it in about
+    ///   half of the episodes (success 0.41 against 0.98, seed 0, 100 held-out scenarios);
+    /// - stage 2 with 200 expert trajectories and 4 DAgger rounds of 50 episodes: a policy
+    ///   that generalises over goals and obstacles needs that much of the expert (20 and
+    ///   2 × 5: success 0.21 deployed, against 0.99).
+    ///
+    /// A file that names `task.scenario = "random"` gets these under its own keys exactly.
+    pub fn with_scenario(&self, scenario: Scenario) -> Self {
+        let mut c = self.clone();
+        c.task.scenario = scenario;
+        if scenario == Scenario::Random {
+            let base = Self::profile(self.profile);
+            let keep = |v: &mut usize, fixed: usize, random: usize| {
+                if *v == fixed {
+                    *v = random;
+                }
+            };
+            if c.stage1.mpc.cost == base.stage1.mpc.cost {
+                c.stage1.mpc.cost = MpcCost::CostToGo;
+            }
+            keep(&mut c.stage2.expert_trajectories, base.stage2.expert_trajectories, 200);
+            keep(&mut c.stage2.dagger_iterations, base.stage2.dagger_iterations, 4);
+            keep(&mut c.stage2.dagger_episodes, base.stage2.dagger_episodes, 50);
+        }
+        c
+    }
+
     /// The TOML text of the whole configuration (what `runs/<name>/config.toml` holds).
     pub fn to_toml(&self) -> String {
         let body = toml::to_string(self).expect("the configuration serialises");
@@ -618,7 +669,14 @@ impl Config {
             })?),
         };
         let p = profile.or(file_profile).unwrap_or(Profile::Embedded);
-        let base = toml::Table::try_from(Self::profile(p)).expect("serialises");
+        // The scenario's defaults lie under the file's keys.
+        let random =
+            user.get("task").and_then(|t| t.get("scenario")).is_some_and(|v| v.as_str() == Some("random"));
+        let mut defaults = Self::profile(p);
+        if random {
+            defaults = defaults.with_scenario(Scenario::Random);
+        }
+        let base = toml::Table::try_from(defaults).expect("serialises");
         let mut merged = base;
         merge(&mut merged, user, "", origin)?;
         merged.insert("profile".into(), toml::Value::String(p.name().into()));
@@ -902,6 +960,48 @@ mod tests {
 
     fn err(text: &str) -> String {
         format!("{:#}", Config::parse(text, None, "test.toml").unwrap_err())
+    }
+
+    #[test]
+    fn the_random_scenario_has_its_own_defaults_under_the_users_keys() {
+        let fixed = Config::profile(Profile::Embedded);
+        assert_eq!(fixed.stage1.mpc.cost, MpcCost::Distance, "the fixed scenario keeps the thesis' cost");
+        let r = fixed.with_scenario(Scenario::Random);
+        assert_eq!(r.task.scenario, Scenario::Random);
+        assert_eq!(r.stage1.mpc.cost, MpcCost::CostToGo);
+        assert_eq!(
+            (r.stage2.expert_trajectories, r.stage2.dagger_iterations, r.stage2.dagger_episodes),
+            (200, 4, 50)
+        );
+        assert_eq!(r.with_scenario(Scenario::Random), r, "idempotent");
+        // Nothing else moves.
+        let mut back = r.clone();
+        back.task.scenario = Scenario::Fixed;
+        back.stage1.mpc.cost = MpcCost::Distance;
+        back.stage2 = fixed.stage2.clone();
+        assert_eq!(back, fixed);
+        // A file naming the random scenario gets them, under its own keys.
+        let f = Config::parse("[task]\nscenario = \"random\"\n[stage2]\nexpert_trajectories = 30", None, "t")
+            .unwrap();
+        assert_eq!(f.stage1.mpc.cost, MpcCost::CostToGo);
+        assert_eq!((f.stage2.expert_trajectories, f.stage2.dagger_episodes), (30, 50));
+        let f = Config::parse("[task]\nscenario = \"random\"\n[stage1.mpc]\ncost = \"distance\"", None, "t")
+            .unwrap();
+        assert_eq!(f.stage1.mpc.cost, MpcCost::Distance);
+        // `--scenario random` over a file: the keys the file changed stay.
+        let f = Config::parse("[stage2]\ndagger_iterations = 1", None, "t")
+            .unwrap()
+            .with_scenario(Scenario::Random);
+        assert_eq!((f.stage2.dagger_iterations, f.stage2.expert_trajectories), (1, 200));
+        // A run's config.toml of before the key reads as the distance cost.
+        let old = fixed.to_toml().replace("cost = \"distance\"\n", "");
+        assert!(!old.contains("cost = \"distance\""));
+        assert_eq!(Config::parse(&old, None, "old").unwrap(), fixed);
+        assert!(
+            err("[stage1.mpc]\ncost = \"wavefront\"").contains("cost"),
+            "{}",
+            err("[stage1.mpc]\ncost = \"wavefront\"")
+        );
     }
 
     #[test]

@@ -7,7 +7,8 @@
 
 use crate::accounting::Tally;
 use crate::bridge::{controller_geometry, core_world, to_core};
-use crate::config::{Config, MAX_CANDIDATES, MAX_HORIZON, Scenario as ScenarioCfg};
+use crate::config::{Config, MAX_CANDIDATES, MAX_HORIZON, MpcCost, Scenario as ScenarioCfg};
+use crate::cost::Navigator;
 use crate::data::Traj;
 use crate::deploy::Settings;
 use crate::nn::boxed_zeroed;
@@ -19,7 +20,7 @@ use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
 use hcmpc_core::controller::Controller;
 use hcmpc_core::dynamics::{Action, LearnedDynamics};
 use hcmpc_core::planner::{
-    RandomShooting, RandomShootingConfig, ReacherCost, Rollouts, SafeShooting, SafeShootingConfig, brake,
+    RandomShooting, RandomShootingConfig, Rollouts, SafeShooting, SafeShootingConfig, brake,
 };
 use hcmpc_core::plant::PlantBounds;
 use hcmpc_core::policy::{ActionBounds, GaussianPolicy, ObservationKind, Task};
@@ -226,6 +227,8 @@ pub fn random_rollout(
 pub struct Mpc {
     pub planner: RandomShooting,
     pub control_weight: f32,
+    /// The reaching cost (`stage1.mpc.cost`).
+    pub cost: MpcCost,
     /// Safe MPC's deployed settings and plant bounds (`None`: the thesis' MPC).
     safe: Option<(Settings, PlantBounds)>,
 }
@@ -245,7 +248,7 @@ impl Mpc {
         } else {
             None
         };
-        Ok(Self { planner, control_weight: m.control_weight as f32, safe })
+        Ok(Self { planner, control_weight: m.control_weight as f32, cost: m.cost, safe })
     }
 
     /// Whether this is safe MPC.
@@ -254,7 +257,9 @@ impl Mpc {
     }
 
     /// The expert's action from `s` (DAgger's label): safe MPC's cheapest certified first
-    /// action (the brake when none is certified), or random shooting's cheapest.
+    /// action (the brake when none is certified), or random shooting's cheapest; the cost
+    /// from `nav` (one per episode, so the grid is built once).
+    #[allow(clippy::too_many_arguments)]
     pub fn label<const H1: usize, const H2: usize>(
         &self,
         model: &LearnedDynamics<H1, H2>,
@@ -263,9 +268,9 @@ impl Mpc {
         task: &Task<'_>,
         rng: &mut ControlRng,
         ws: &mut Workspace,
+        nav: &mut Navigator,
     ) -> anyhow::Result<Action> {
-        let cost =
-            ReacherCost::new(*g, task.goal, self.control_weight).map_err(|e| anyhow!("cost: {e:?}"))?;
+        let cost = nav.cost(g, task)?;
         match &self.safe {
             None => Ok(self
                 .planner
@@ -303,17 +308,17 @@ impl Mpc {
         let mut ws = boxed_zeroed::<Workspace>();
         let mut rng = ControlRng::seed_from_u64(rng_seed);
         let g = controller_geometry(task);
-        let w = self.control_weight;
+        let mut nav = Navigator::of(self.cost, self.control_weight);
         match &self.safe {
             None => run_episode(task, env_seed, |s, t| {
-                let cost = ReacherCost::new(g, t.goal, w).map_err(|e| anyhow!("cost: {e:?}"))?;
+                let cost = nav.cost(&g, t)?;
                 let d = self.planner.step(model, &ActionBounds::UNIT, &cost, s, &mut rng, &mut ws);
                 Ok((d.map_err(|e| anyhow!("{e:?}"))?.action, Mark::Plan))
             }),
             Some((set, plant)) => {
                 let mut sup = crate::deploy::supervisor(*plant, set, g)?;
                 run_episode(task, env_seed, |s, t| {
-                    let cost = ReacherCost::new(g, t.goal, w).map_err(|e| anyhow!("cost: {e:?}"))?;
+                    let cost = nav.cost(&g, t)?;
                     let d = sup
                         .step_shooting(model, g, ActionBounds::UNIT, &cost, s, t, &mut rng, &mut *ws)
                         .map_err(|e| anyhow!("safe MPC: {e:?}"))?;

@@ -28,6 +28,7 @@
 
 use crate::bridge::{controller_geometry, core_state, core_world};
 use crate::config::{Config, MAX_CANDIDATES, PlantScale, Scenario};
+use crate::cost::Navigator;
 use crate::deploy::{self, Settings};
 use crate::episodes::{Workspace, derive, par_map};
 use crate::nn::boxed_zeroed;
@@ -40,7 +41,7 @@ use crate::{export, stage1, stage2, stage3};
 use anyhow::{Context, anyhow, bail};
 use hcmpc_core::arm::ArmState;
 use hcmpc_core::dynamics::Action;
-use hcmpc_core::planner::{LAZY_CHUNK, ReacherCost};
+use hcmpc_core::planner::LAZY_CHUNK;
 use hcmpc_core::policy::{ActionBounds, Task};
 use hcmpc_core::rng::{ControlRng, SeedableRng};
 use std::collections::HashSet;
@@ -668,9 +669,9 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
                 Agent::SafeMpc(m, set, w) => {
                     let mut sup = deploy::supervisor(plant_bounds, set, geometry)?;
                     let mut ws = boxed_zeroed::<Workspace>();
+                    let mut nav = Navigator::of(cfg.stage1.mpc.cost, *w);
                     play(&etask, env_seed, e, |s, t| {
-                        let cost =
-                            ReacherCost::new(geometry, t.goal, *w).map_err(|e| anyhow!("cost: {e:?}"))?;
+                        let cost = nav.cost(&geometry, t)?;
                         let d = sup
                             .step_shooting(*m, geometry, ActionBounds::UNIT, &cost, s, t, &mut rng, &mut *ws)
                             .map_err(|e| anyhow!("{name}: {e:?}"))?;

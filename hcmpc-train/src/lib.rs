@@ -8,6 +8,7 @@
 pub mod accounting;
 pub mod bridge;
 pub mod config;
+pub mod cost;
 pub mod data;
 pub mod deploy;
 pub mod episodes;

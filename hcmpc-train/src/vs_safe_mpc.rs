@@ -193,8 +193,7 @@ fn row(scenario: Scenario, candidates: usize, s: &Summary, n: Counts) -> String 
 
 /// Trains (or resumes) the run of `cfg` on `scenario` for trial seed `cfg.seed`, stages 1-3.
 fn train(out: &Path, cfg: &Config, scenario: Scenario, i: usize) -> anyhow::Result<(RunDir, Config)> {
-    let mut c = cfg.clone();
-    c.task.scenario = scenario;
+    let mut c = cfg.with_scenario(scenario);
     let dir = RunDir::new(base_dir(out, scenario, c.seed));
     if dir.config().exists() {
         c.threads = crate::run::existing(&dir)?.threads;

@@ -289,6 +289,10 @@ fn vs_safe_mpc_evaluates_both_scenarios_and_summarises_the_trials_paired() {
     assert!(random.join("checkpoints/stage3_iter002.ckpt").exists());
     let cfg = std::fs::read_to_string(random.join("config.toml")).unwrap();
     assert!(cfg.contains("scenario = \"random\""), "{cfg}");
+    // The random scenario's own default planner cost; the fixed scenario keeps the thesis'.
+    assert!(cfg.contains("cost = \"cost-to-go\""), "{cfg}");
+    let fixed_cfg = std::fs::read_to_string(fixed.join("config.toml")).unwrap();
+    assert!(fixed_cfg.contains("cost = \"distance\""), "{fixed_cfg}");
     for (dir, sc) in [(&fixed, "fixed"), (&random, "random")] {
         let eps = table(&dir.join("evaluation/vs-safe-mpc_safe-mpc-k1000.csv"));
         assert_eq!(eps.len(), 2);

@@ -56,7 +56,7 @@ fn resolve(a: &Args) -> anyhow::Result<Config> {
         cfg.plant = PlantScale::parse(list, "--plant")?;
     }
     if let Some(s) = a.scenario {
-        cfg.task.scenario = s;
+        cfg = cfg.with_scenario(s);
     }
     Ok(cfg)
 }
