@@ -42,6 +42,8 @@ use crate::mlp::{Activation, Dense, Mlp};
 use crate::norm::Normalizer;
 use crate::policy::{ObservationKind, PolicyStd};
 
+pub mod quantized;
+
 /// The first eight bytes of every blob.
 pub const MAGIC: [u8; 8] = *b"HCMPCBLB";
 /// The format version this code reads and writes.
@@ -143,6 +145,12 @@ pub enum BlobError {
     BadParameter(ConfigError),
     /// Bytes follow the payload CRC.
     TrailingBytes,
+    /// An int16 dynamics blob ([`quantized`]) loaded against an f32 blob other than the one
+    /// it was quantized from (their payload CRCs differ).
+    BaseMismatch,
+    /// The int16 network was refused by the fixed-point loader (inconsistent scales, or an
+    /// accumulator that could overflow).
+    Quantized(crate::mlp::fixed::QuantError),
 }
 
 impl From<ConfigError> for BlobError {
@@ -195,6 +203,10 @@ impl core::fmt::Display for BlobError {
             }
             BlobError::BadParameter(e) => write!(f, "parameter refused: {e}"),
             BlobError::TrailingBytes => f.write_str("bytes after the payload CRC"),
+            BlobError::BaseMismatch => {
+                f.write_str("int16 dynamics blob belongs to another controller (base payload CRC differs)")
+            }
+            BlobError::Quantized(e) => write!(f, "int16 network refused: {e}"),
         }
     }
 }
@@ -203,6 +215,7 @@ impl core::error::Error for BlobError {
     fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
         match self {
             BlobError::BadParameter(e) => Some(e),
+            BlobError::Quantized(e) => Some(e),
             _ => None,
         }
     }
@@ -886,7 +899,7 @@ const _: () = assert!(OFF_HEADER_CRC + CRC_LEN == HEADER_LEN);
     clippy::panic,
     clippy::arithmetic_side_effects
 )]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::controller::EmbeddedController;
     use crate::norm::EPSILON;
@@ -923,7 +936,13 @@ mod tests {
     }
 
     /// Random weights and statistics; `O` must be 10 or 13.
-    fn random<const O: usize, const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    pub(crate) fn random<
+        const O: usize,
+        const H1: usize,
+        const H2: usize,
+        const P1: usize,
+        const P2: usize,
+    >(
         seed: u64,
         c: &mut Controller<O, H1, H2, P1, P2>,
     ) {
@@ -976,8 +995,8 @@ mod tests {
     }
 
     // The test controller and its blob.
-    type Small = Controller<13, 16, 16, 8, 8>;
-    const SMALL_LEN: usize = encoded_len::<13, 16, 16, 8, 8>();
+    pub(crate) type Small = Controller<13, 16, 16, 8, 8>;
+    pub(crate) const SMALL_LEN: usize = encoded_len::<13, 16, 16, 8, 8>();
     /// Payload offset of the first dynamics weight (after 2x8 + 2x4 + 2x13 statistics).
     const FIRST_WEIGHT: usize = HEADER_LEN + 4 * (16 + 8 + 26);
     /// Payload offset of the observation std (after input and delta stats and obs mean).

@@ -66,7 +66,7 @@ fn main() -> anyhow::Result<()> {
         for (name, set) in &sets {
             for (subset, trajs) in [("all", set.clone()), ("near_obstacle", near(&cfg, set, h, 0.03))] {
                 let refs: Vec<&Traj> = trajs.iter().collect();
-                let (rows, _) = stage1::open_loop_error(&model, &refs, h, 100_000, &geo);
+                let (rows, _) = stage1::open_loop_error(&*model, &refs, h, 100_000, &geo);
                 if let Some(r) = rows.last() {
                     println!(
                         "{{\"run\":\"{run}\",\"safe_data\":{},\"test\":\"{name}\",\"subset\":\"{subset}\",\"segments\":{},\"h\":{h},\"tip_err_mean_mm\":{:.3},\"tip_err_p95_mm\":{:.3}}}",

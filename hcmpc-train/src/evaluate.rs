@@ -53,6 +53,8 @@ use std::path::PathBuf;
 pub enum Which {
     /// Stage 3's final controller in the deployed mode.
     Hcmpc,
+    /// The same with f_θ* in int16 fixed point (`export/hcmpc_i16.blob`; the policy f32).
+    HcmpcI16,
     /// Stage 2's policy, unfiltered and filtered.
     Imitation,
     /// Safe MPC on stage 1's model.
@@ -340,10 +342,13 @@ pub fn deployed_settings(cfg: &Config, layer: Vec<f64>) -> Settings {
 }
 
 /// One episode of `c` in the deployed mode (`Supervisor::step`, the firmware's) with `set`,
-/// told the nominal arm's `plant` bounds and `geometry`; `rng` draws its samples.
+/// told the nominal arm's `plant` bounds and `geometry`; `rng` draws its samples. `model`:
+/// the candidates through another model of the dynamics (`Supervisor::step_model`; f_θ* in
+/// int16) instead of `c`'s own.
 #[allow(clippy::too_many_arguments)]
 fn deployed_episode<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     c: &hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>,
+    model: Option<&(dyn hcmpc_core::dynamics::Model + Sync)>,
     set: &Settings,
     plant: hcmpc_core::plant::PlantBounds,
     geometry: hcmpc_core::arm::ArmGeometry,
@@ -355,7 +360,11 @@ fn deployed_episode<const H1: usize, const H2: usize, const P1: usize, const P2:
     let mut sup = deploy::supervisor(plant, set, geometry)?;
     let mut ws = boxed_zeroed::<Workspace>();
     play(task, env_seed, episode, |s, t| {
-        let d = sup.step(c, s, t, rng, &mut *ws).map_err(|e| anyhow!("deployed controller: {e:?}"))?;
+        let d = match model {
+            None => sup.step(c, s, t, rng, &mut *ws),
+            Some(m) => sup.step_model(m, c, s, t, rng, &mut *ws),
+        };
+        let d = d.map_err(|e| anyhow!("deployed controller: {e:?}"))?;
         Ok(decision(&d))
     })
 }
@@ -375,7 +384,7 @@ pub fn deployed_rows<const H1: usize, const H2: usize, const P1: usize, const P2
     let plant = deploy::plant_bounds(cfg)?;
     let played = par_map(seeds.len(), cfg.threads, |e| -> anyhow::Result<Row> {
         let mut rng = ControlRng::seed_from_u64(derive(cfg.seed, stream, e as u64, 0));
-        Ok(deployed_episode(c, set, plant, geometry, &task, seeds[e], e, &mut rng)?.row)
+        Ok(deployed_episode(c, None, set, plant, geometry, &task, seeds[e], e, &mut rng)?.row)
     });
     played.into_iter().collect()
 }
@@ -514,7 +523,39 @@ pub fn run(dir: &RunDir, cfg: &Config, opts: &Options) -> anyhow::Result<Vec<Sum
 enum Agent<'a, const H1: usize, const H2: usize, const P1: usize, const P2: usize> {
     Alone(&'a hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>),
     Deployed(&'a hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>, Settings),
+    /// Deployed with its rollouts through another model of the dynamics (f_θ* in int16).
+    DeployedModel(
+        &'a hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>,
+        &'a (dyn hcmpc_core::dynamics::Model + Sync),
+        Settings,
+    ),
     SafeMpc(&'a hcmpc_core::dynamics::LearnedDynamics<H1, H2>, Settings, f32),
+}
+
+/// f_θ* in int16 for the final controller `c`: `export/hcmpc_i16.blob`, loaded against `c`'s
+/// own blob (refused if it belongs to another controller). A run exported before the int16
+/// blob existed gets it now, by the export's own quantization of D_RAND.
+fn quantized_for<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    ctx: &Ctx<'_>,
+    c: &hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>,
+) -> anyhow::Result<Box<hcmpc_core::qdynamics::QuantizedDynamics<H1, H2>>> {
+    use hcmpc_core::blob::{BlobView, quantized::QuantizedView};
+    let path = ctx.dir.path(stage3::run::I16_BLOB);
+    let base = export::blob(c)?;
+    let bytes = if path.exists() {
+        ctx.dir.read(&path)?
+    } else {
+        let q = export::quantized(&c.dynamics, &stage1::d_rand(ctx)?)?;
+        let bytes = export::quantized_blob(&q, &base)?;
+        crate::run::write_atomic(&path, &bytes)?;
+        bytes
+    };
+    let base = BlobView::new_checked(&base).map_err(|e| anyhow!("final controller's blob: {e}"))?;
+    let mut q = hcmpc_core::zeroable::boxed::<hcmpc_core::qdynamics::QuantizedDynamics<H1, H2>>();
+    QuantizedView::new_checked(&bytes)
+        .and_then(|v| v.load_into(&base, &mut q))
+        .map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    Ok(q)
 }
 
 fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
@@ -536,20 +577,21 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
         ),
         None => bail!("{root}: stage 1 has not run; run `hcmpc-train pipeline` first"),
     };
-    let s2 = if wants(Which::Imitation) || wants(Which::Hcmpc) {
+    let final_wanted = wants(Which::Hcmpc) || wants(Which::HcmpcI16);
+    let s2 = if wants(Which::Imitation) || final_wanted {
         match stage2::load_latest(&ctx)? {
             Some(s) if s.round == cfg.stage2.dagger_iterations && s.model_id == stage2::model_id(&s1) => {
                 Some(s)
             }
             _ => bail!(
                 "{root}: stage 2 is incomplete; `--controller {}` needs it: run `hcmpc-train imitate --run {root}` first",
-                if wants(Which::Hcmpc) { "hcmpc" } else { "imitation" }
+                if final_wanted { "hcmpc" } else { "imitation" }
             ),
         }
     } else {
         None
     };
-    let s3 = if wants(Which::Hcmpc) {
+    let s3 = if final_wanted {
         match stage3::run::load_latest(dir)? {
             Some(s) if s.iter == cfg.stage3.iterations => Some(s),
             Some(s) => bail!(
@@ -598,8 +640,13 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
         }
         s
     };
+    // f_θ* in int16: the exported blob, loaded against the final controller's f32 blob.
+    let quantized = match (&final_ctl, wants(Which::HcmpcI16)) {
+        (Some(c), true) => Some(quantized_for(&ctx, c)?),
+        _ => None,
+    };
     let mut agents: Vec<(&str, Agent<'_, H1, H2, P1, P2>)> = Vec::new();
-    for w in [Which::Hcmpc, Which::Imitation, Which::SafeMpc] {
+    for w in [Which::Hcmpc, Which::HcmpcI16, Which::Imitation, Which::SafeMpc] {
         if !wants(w) {
             continue;
         }
@@ -611,6 +658,12 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
                 // Its policy mean alone: has it learned the constraint, or does the filter do
                 // all the avoiding?
                 agents.push(("hcmpc-mean", Agent::Alone(c)));
+            }
+            Which::HcmpcI16 => {
+                let layer = stage3::train::effective_layer(cfg, Some(&s1));
+                let c = final_ctl.as_deref().context("stage 3's controller")?;
+                let q = quantized.as_deref().context("the int16 dynamics")?;
+                agents.push(("hcmpc-i16", Agent::DeployedModel(c, q, tune(Settings::policy(cfg, layer)))));
             }
             Which::Imitation => {
                 let c = imitation.as_deref().context("stage 2's controller")?;
@@ -631,7 +684,7 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     let plant_bounds = deploy::plant_bounds(cfg)?;
     // Every deployed controller must be accepted by the core before anything runs.
     for (name, a) in &agents {
-        if let Agent::Deployed(_, s) | Agent::SafeMpc(_, s, _) = a {
+        if let Agent::Deployed(_, s) | Agent::DeployedModel(_, _, s) | Agent::SafeMpc(_, s, _) = a {
             deploy::supervisor(plant_bounds, s, geometry).with_context(|| format!("--controller {name}"))?;
         }
     }
@@ -650,7 +703,7 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
         };
         let delta = match agent {
             Agent::Alone(_) => cfg.stage3.delta,
-            Agent::Deployed(_, s) | Agent::SafeMpc(_, s, _) => {
+            Agent::Deployed(_, s) | Agent::DeployedModel(_, _, s) | Agent::SafeMpc(_, s, _) => {
                 s.layer.first().copied().unwrap_or(cfg.stage3.delta)
             }
         };
@@ -663,7 +716,11 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
             match agent {
                 Agent::Alone(c) => mean_episode(*c, &etask, env_seed, e),
                 Agent::Deployed(c, set) => {
-                    deployed_episode(*c, set, plant_bounds, geometry, &etask, env_seed, e, &mut rng)
+                    deployed_episode(*c, None, set, plant_bounds, geometry, &etask, env_seed, e, &mut rng)
+                        .with_context(|| format!("--controller {name}"))
+                }
+                Agent::DeployedModel(c, m, set) => {
+                    deployed_episode(*c, Some(*m), set, plant_bounds, geometry, &etask, env_seed, e, &mut rng)
                         .with_context(|| format!("--controller {name}"))
                 }
                 Agent::SafeMpc(m, set, w) => {

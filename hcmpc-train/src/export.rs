@@ -2,7 +2,9 @@
 //! (`hcmpc_core::blob::write`, `docs/blob-format.md`) and Rust source that defines the
 //! controller as a `static`, built at compile time by the core's `const` checked constructors,
 //! for firmware that keeps its weights in flash; and the pipeline's export stage, which writes
-//! both into a run directory and verifies the blob ([`write_run`]).
+//! both into a run directory and verifies the blob ([`write_run`]). Beside the final
+//! controller's blob, f_θ* in int16 fixed point ([`quantized`], [`quantized_blob`]): the
+//! int16 variant of the blob (`hcmpc_core::blob::quantized`).
 //!
 //! Floats in the source are Rust's shortest round-trip form (`{:e}`, then `_f32`): the
 //! compiler parses each back to the same bits (tested), so the embedded network is the
@@ -19,7 +21,49 @@ use hcmpc_core::dynamics::LearnedDynamics;
 use hcmpc_core::mlp::{Activation, Dense, Mlp};
 use hcmpc_core::norm::Normalizer;
 use hcmpc_core::policy::{ActionBounds, GaussianPolicy};
+use hcmpc_core::qdynamics::QuantizedDynamics;
 use std::fmt::Write as _;
+
+/// f_θ with its network in int16 fixed point, quantized on the state-action pairs of
+/// D_RAND (the data its normalizers were fitted on; the quantizer leaves twice their range
+/// of headroom). Deterministic: the same run gives the same bits.
+pub fn quantized<const H1: usize, const H2: usize>(
+    dynamics: &LearnedDynamics<H1, H2>,
+    d_rand: &[crate::data::Traj],
+) -> anyhow::Result<Box<QuantizedDynamics<H1, H2>>> {
+    let calibration: Vec<[f32; hcmpc_core::dynamics::FEATURES]> = d_rand
+        .iter()
+        .flat_map(|t| {
+            t.states.iter().zip(&t.actions).map(|(s, a)| {
+                QuantizedDynamics::calibration_input(dynamics, &hcmpc_core::arm::ArmState::from_array(*s), a)
+            })
+        })
+        .collect();
+    let q = QuantizedDynamics::quantize(dynamics, &calibration)
+        .map_err(|e| anyhow!("f_θ cannot be quantized to int16: {e}"))?;
+    Ok(Box::new(q))
+}
+
+/// The int16 dynamics blob of `q`, for the f32 blob `base` it was quantized from; checked to
+/// load back against it, bit for bit.
+pub fn quantized_blob<const H1: usize, const H2: usize>(
+    q: &QuantizedDynamics<H1, H2>,
+    base: &[u8],
+) -> anyhow::Result<Vec<u8>> {
+    use hcmpc_core::blob::quantized::{QuantizedView, encoded_len, write};
+    let base = BlobView::new_checked(base).map_err(|e| anyhow!("f32 blob refused: {e}"))?;
+    let mut out = vec![0u8; encoded_len::<H1, H2>()];
+    let n = write(q, base.payload_crc(), &mut out).map_err(|e| anyhow!("int16 blob refused: {e}"))?;
+    out.truncate(n);
+    let mut back = hcmpc_core::zeroable::boxed::<QuantizedDynamics<H1, H2>>();
+    QuantizedView::new_checked(&out)
+        .and_then(|v| v.load_into(&base, &mut back))
+        .map_err(|e| anyhow!("exported int16 blob does not load: {e}"))?;
+    if *back != *q {
+        bail!("exported int16 blob does not reproduce the quantized network");
+    }
+    Ok(out)
+}
 
 /// Assembles the controller: f_θ*, π_φ, the deployment Σ of the configuration
 /// (`policy.deploy_std`: the default the deployed mode samples with), the nominal arm's

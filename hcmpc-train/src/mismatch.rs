@@ -175,6 +175,7 @@ pub fn merge(out: &Path, cfg: &Config, wall: Option<f64>) -> anyhow::Result<Path
     for c in CONTROLLERS {
         let name = match c {
             Which::Hcmpc => "hcmpc",
+            Which::HcmpcI16 => "hcmpc-i16",
             Which::SafeMpc => "safe-mpc",
             Which::Imitation => "imitation",
         };

@@ -236,11 +236,11 @@ pub fn percentile(sorted: &[f64], p: f64) -> f64 {
 
 /// Open-loop prediction error of `model` against held-out simulator trajectories: from
 /// `segments` evenly spread start points, H steps of `LearnedDynamics::predict` under the
-/// recorded actions. Returns per step k = 1..=H `[k, tip mean, p95, p99, joint mean, p95,
+/// recorded actions (any [`Model`](hcmpc_core::dynamics::Model): f_θ, or f_θ in int16). Returns per step k = 1..=H `[k, tip mean, p95, p99, joint mean, p95,
 /// p99]` (fingertip error in m, joint error ‖q̂ − q‖ in rad) and the first [`EXAMPLES`]
 /// segments' q and q̂.
-pub fn open_loop_error<const H1: usize, const H2: usize>(
-    model: &LearnedDynamics<H1, H2>,
+pub fn open_loop_error<M: hcmpc_core::dynamics::Model + ?Sized>(
+    model: &M,
     trajs: &[&Traj],
     horizon: usize,
     segments: usize,
@@ -447,7 +447,7 @@ pub fn run<const H1: usize, const H2: usize>(ctx: &mut Ctx<'_>) -> anyhow::Resul
         );
         let model = st.model::<H1, H2>()?;
         let held_out: Vec<&Traj> = d_rand.iter().filter(|t| t.val).collect();
-        let (err, examples) = open_loop_error(&model, &held_out, s1.eval.horizon, s1.eval.segments, &geo);
+        let (err, examples) = open_loop_error(&*model, &held_out, s1.eval.horizon, s1.eval.segments, &geo);
         for r in &err {
             st.errors.push([iter as f64, r[0], r[1], r[2], r[3], r[4], r[5], r[6]]);
         }
@@ -487,7 +487,7 @@ pub fn run<const H1: usize, const H2: usize>(ctx: &mut Ctx<'_>) -> anyhow::Resul
         let (dist_m, _) = mean_std(&eps.iter().map(|(e, _)| e.final_dist).collect::<Vec<_>>());
         let viol: usize = eps.iter().map(|(e, _)| e.violations).sum();
         let fresh: Vec<&Traj> = eps.iter().map(|(e, _)| &e.traj).collect();
-        let (err_mpc, _) = open_loop_error(&model, &fresh, s1.eval.horizon, s1.eval.segments, &geo);
+        let (err_mpc, _) = open_loop_error(&*model, &fresh, s1.eval.horizon, s1.eval.segments, &geo);
         for r in &err_mpc {
             st.errors_mpc.push([iter as f64, r[0], r[1], r[2], r[3], r[4], r[5], r[6]]);
         }
@@ -624,7 +624,7 @@ mod tests {
         m.input = Normalizer::IDENTITY;
         m.delta = Normalizer::IDENTITY;
         let geo = SimGeometry::default();
-        let (rows, ex) = open_loop_error(&m, &[&still], 4, 5, &geo);
+        let (rows, ex) = open_loop_error(&*m, &[&still], 4, 5, &geo);
         assert_eq!(rows.len(), 4);
         assert!(rows.iter().all(|r| r[1..].iter().all(|v| *v == 0.0)));
         assert_eq!(ex.len(), EXAMPLES * 5 * 4);
@@ -633,7 +633,7 @@ mod tests {
         for (k, s) in moving.states.iter_mut().enumerate() {
             s[0] += 0.01 * k as f32;
         }
-        let (rows, _) = open_loop_error(&m, &[&moving], 4, 5, &geo);
+        let (rows, _) = open_loop_error(&*m, &[&moving], 4, 5, &geo);
         assert!(rows.windows(2).all(|w| w[1][1] > w[0][1] && w[1][4] > w[0][4]));
         assert!((rows[0][4] - 0.01).abs() < 1e-6);
         assert_eq!(percentile(&[1.0, 2.0, 3.0, 4.0], 0.95), 4.0);

@@ -131,6 +131,25 @@ fn evaluate_reports_every_controller_writes_its_files_and_refuses_bad_input() {
         );
         assert_eq!(text.lines().count(), 4, "{text}");
     }
+    // f_θ* in int16: the exported blob, deployed; a corrupt one is refused, naming it.
+    let i16_blob = r.join("export/hcmpc_i16.blob");
+    let bytes = std::fs::read(&i16_blob).unwrap();
+    assert_eq!(&bytes[..8], b"HCMPCQ16");
+    let o = run(&["evaluate", "--run", rs, "--controller", "hcmpc-i16", "--episodes", "2", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert_eq!(field(out.lines().next().unwrap(), "controller"), "hcmpc-i16", "{out}");
+    assert_eq!(field(out.lines().next().unwrap(), "episodes"), "2", "{out}");
+    let mut bad = bytes.clone();
+    let n = bad.len();
+    bad[n - 10] ^= 1;
+    std::fs::write(&i16_blob, &bad).unwrap();
+    let o = run(&["evaluate", "--run", rs, "--controller", "hcmpc-i16", "--episodes", "2"]);
+    assert!(!o.status.success());
+    let err = stderr(&o);
+    assert!(err.contains("hcmpc_i16.blob") && err.contains("payload CRC-32 mismatch"), "{err}");
+    std::fs::write(&i16_blob, &bytes).unwrap();
+
     // Same seeds, same numbers (wall times aside).
     let again = run(&[
         "evaluate",

@@ -84,6 +84,7 @@ fn tiny_pipeline_runs_end_to_end_deterministically_and_resumes_after_a_kill() {
         "plots/stage3.png",
         "export/hcmpc.blob",
         "export/hcmpc.rs",
+        "export/hcmpc_i16.blob",
         "metrics/stage1.csv",
         "metrics/stage1_epochs.csv",
         "metrics/model_error.csv",

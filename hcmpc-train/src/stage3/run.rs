@@ -134,10 +134,69 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     let out = controller_at(ctx.dir, c, chosen)?;
     let blob = crate::export::blob(&*out)?;
     write_atomic(&ctx.dir.path("export/hcmpc.blob"), &blob)?;
+    // Beside it, f_θ* in int16 (what `evaluate --controller hcmpc-i16` deploys).
+    let d_rand = stage1::d_rand(ctx)?;
+    let q = crate::export::quantized(&out.dynamics, &d_rand)?;
+    write_atomic(&ctx.dir.path(I16_BLOB), &crate::export::quantized_blob(&q, &blob)?)?;
+    write_quantization_error(ctx.dir, cfg, &out.dynamics, &*q, &d_rand)?;
     let source = crate::export::rust_source(&*out, &hcmpc_provenance(cfg));
     write_atomic(&ctx.dir.path("export/hcmpc.rs"), source.as_bytes())?;
     Ok(st)
 }
+
+/// Columns of `metrics/model_error_i16.csv`: per open-loop step k, the fingertip error of
+/// f_θ* in f32 and in int16 on the same held-out segments, m.
+pub const I16_ERROR_COLUMNS: [&str; 7] = [
+    "k",
+    "f32_tip_mean_m",
+    "f32_tip_p95_m",
+    "i16_tip_mean_m",
+    "i16_tip_p95_m",
+    "i16_tip_p99_m",
+    "f32_tip_p99_m",
+];
+
+/// The quantization error, measured as stage 1 measures f_θ's (open loop over
+/// `stage1.eval.horizon` steps from `stage1.eval.segments` starts on D_RAND's held-out
+/// trajectories), for f32 and int16 side by side: `metrics/model_error_i16.csv`.
+fn write_quantization_error<const H1: usize, const H2: usize>(
+    dir: &RunDir,
+    cfg: &Config,
+    f32_model: &hcmpc_core::dynamics::LearnedDynamics<H1, H2>,
+    i16_model: &hcmpc_core::qdynamics::QuantizedDynamics<H1, H2>,
+    d_rand: &[crate::data::Traj],
+) -> anyhow::Result<()> {
+    let e = &cfg.stage1.eval;
+    let held_out: Vec<&crate::data::Traj> = d_rand.iter().filter(|t| t.val).collect();
+    let geo = crate::episodes::task_config(cfg).geometry();
+    let (f, _) = stage1::open_loop_error(f32_model, &held_out, e.horizon, e.segments, &geo);
+    let (q, _) = stage1::open_loop_error(i16_model, &held_out, e.horizon, e.segments, &geo);
+    let rows =
+        f.iter().zip(&q).map(|(f, q)| vec![f[0], f[1], f[2], q[1], q[2], q[3], f[3]]).collect::<Vec<_>>();
+    write_atomic(&dir.path("metrics/model_error_i16.csv"), report::csv(&I16_ERROR_COLUMNS, rows).as_bytes())
+}
+
+/// The report's lines on f_θ* in int16, from `metrics/model_error_i16.csv`: the last
+/// step's fingertip error of both precisions.
+fn quantization_markdown(csv: &str) -> Option<String> {
+    let last = csv.lines().skip(1).filter(|l| !l.is_empty()).last()?;
+    let v: Vec<f64> = last.split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect();
+    let [k, fm, f95, qm, q95, ..] = v[..] else { return None };
+    Some(format!(
+        "\n### f_θ* in int16\n\n`export/hcmpc_i16.blob` (int16 weights and activations, int32 accumulation; \
+         the loader's overflow proof passed). Open-loop fingertip error after {k} steps on D_RAND's held-out \
+         trajectories: f32 mean {:.2} mm, p95 {:.2} mm; int16 mean {:.2} mm, p95 {:.2} mm (p95 ratio {:.4}; \
+         per step: `metrics/model_error_i16.csv`).\n",
+        1e3 * fm,
+        1e3 * f95,
+        1e3 * qm,
+        1e3 * q95,
+        q95 / f95
+    ))
+}
+
+/// Where the final controller's f_θ* in int16 lives (`hcmpc_core::blob::quantized`).
+pub const I16_BLOB: &str = "export/hcmpc_i16.blob";
 
 /// The provenance line of `export/hcmpc.rs`.
 pub fn hcmpc_provenance(cfg: &Config) -> String {
@@ -541,6 +600,10 @@ pub fn append_report(dir: &RunDir, cfg: &Config, st: &State) -> anyhow::Result<(
     let sel = dir.path("metrics/stage3_deployed.csv");
     if cfg.stage3.select == Select::Best && sel.exists() {
         text.push_str(&selection_markdown(cfg, &String::from_utf8_lossy(&dir.read(&sel)?)));
+    }
+    let qe = dir.path("metrics/model_error_i16.csv");
+    if qe.exists() {
+        text.extend(quantization_markdown(&String::from_utf8_lossy(&dir.read(&qe)?)));
     }
     write_atomic(&p, text.as_bytes())
 }
