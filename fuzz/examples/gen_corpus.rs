@@ -10,7 +10,7 @@ use std::path::Path;
 
 use hcmpc_core::arm::ArmGeometry;
 use hcmpc_core::safety::{SafetyFilter, SweepConfig};
-use hcmpc_fuzz::{blob, decode, filter, planner};
+use hcmpc_fuzz::{blob, decode, filter, planner, qblob};
 
 fn filter_signature(data: &[u8]) -> Option<String> {
     let x: filter::FilterInput = decode(data)?;
@@ -79,6 +79,17 @@ fn blob_signature(data: &[u8]) -> Option<String> {
     Some(kind)
 }
 
+fn qblob_signature(data: &[u8]) -> Option<String> {
+    let x: qblob::QBlobInput = decode(data)?;
+    Some(match &x {
+        qblob::QBlobInput::Raw(_) => "raw".to_string(),
+        qblob::QBlobInput::Prefixed(_) => "prefixed".to_string(),
+        qblob::QBlobInput::Mutate { edits, cut, fix_crcs, foreign, .. } => {
+            format!("mutate-{}-{}-{fix_crcs}-{foreign}", edits.len().min(2), cut.is_some())
+        }
+    })
+}
+
 fn planner_signature(data: &[u8]) -> Option<String> {
     let x: planner::PlannerInput = decode(data)?;
     let model = match x.model {
@@ -115,10 +126,11 @@ fn main() {
     // regenerating one never changes another's seeds.
     let only: Vec<String> = std::env::args().skip(1).collect();
     type Sig = fn(&[u8]) -> Option<String>;
-    let targets: [(&str, Sig, usize, usize); 3] = [
+    let targets: [(&str, Sig, usize, usize); 4] = [
         ("safety_filter", filter_signature, 60, 300),
         ("blob", blob_signature, 30, 400),
         ("planner_step", planner_signature, 50, 400),
+        ("qblob", qblob_signature, 20, 200),
     ];
     for (name, sig, keep, max_len) in targets {
         if !only.is_empty() && !only.iter().any(|t| t == name) {

@@ -1,4 +1,4 @@
-//! Properties of the three cargo-fuzz targets (`fuzz_targets/*.rs` are thin wrappers), so that
+//! Properties of the four cargo-fuzz targets (`fuzz_targets/*.rs` are thin wrappers), so that
 //! the fuzz targets, the seed-corpus generator (`examples/gen_corpus.rs`) and the stable replay
 //! test (`tests/replay.rs`) run exactly the same code. See `fuzz/README.md`.
 
@@ -7,6 +7,7 @@ pub mod blob_ref;
 pub mod filter;
 pub mod oracle;
 pub mod planner;
+pub mod qblob;
 pub mod values;
 
 use arbitrary::{Arbitrary, Unstructured};
@@ -35,9 +36,14 @@ pub fn run_target(target: &str, data: &[u8]) {
                 planner::run(&x)
             }
         }
+        "qblob" => {
+            if let Some(x) = decode::<qblob::QBlobInput>(data) {
+                qblob::run(&x)
+            }
+        }
         other => panic!("unknown target {other}"),
     }
 }
 
 /// The targets, in the order CI runs them.
-pub const TARGETS: [&str; 3] = ["safety_filter", "blob", "planner_step"];
+pub const TARGETS: [&str; 4] = ["safety_filter", "blob", "planner_step", "qblob"];

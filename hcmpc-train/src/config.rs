@@ -487,6 +487,21 @@ pub struct Stage3 {
     /// the profiles: with 20, seed 1 exported an iterate whose 20 episodes gave −1.28 / goal
     /// 0.95 and 100 held-out ones −1.81 / 0.88; with 50 it exports one at −1.30 / 0.95.
     pub select_episodes: usize,
+    /// The arithmetic of f_θ* in stage 3's rollouts and in the selection's deployed mode:
+    /// "f32" (the profiles) or "i16" (the int16 fixed-point network of
+    /// `export/hcmpc_i16.blob`, quantized on D_RAND; the policy stays f32). Absent in a run's
+    /// config.toml of before the key: "f32".
+    #[serde(default)]
+    pub precision: Precision,
+}
+
+/// The arithmetic of f_θ* in stage 3 (`stage3.precision`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    #[default]
+    F32,
+    I16,
 }
 
 /// Which stage-3 policy is the final controller.
@@ -593,6 +608,7 @@ impl Config {
                 select: Select::Best,
                 select_every: 1,
                 select_episodes: 50,
+                precision: Precision::F32,
             },
             plant: PlantScale::NOMINAL,
             safety: SafetySection {

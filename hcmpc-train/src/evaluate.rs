@@ -371,9 +371,11 @@ fn deployed_episode<const H1: usize, const H2: usize, const P1: usize, const P2:
 
 /// `c` in the deployed mode with `set` on the episodes `seeds` of `cfg`'s task (δ of the
 /// layer's first step), `stream` naming the samples' random stream: one row per episode.
+/// `model`: the candidates through it (f_θ* in int16) instead of `c`'s f_θ*.
 pub fn deployed_rows<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     cfg: &Config,
     c: &hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>,
+    model: Option<&(dyn hcmpc_core::dynamics::Model + Sync)>,
     set: &Settings,
     seeds: &[u64],
     stream: &str,
@@ -384,7 +386,7 @@ pub fn deployed_rows<const H1: usize, const H2: usize, const P1: usize, const P2
     let plant = deploy::plant_bounds(cfg)?;
     let played = par_map(seeds.len(), cfg.threads, |e| -> anyhow::Result<Row> {
         let mut rng = ControlRng::seed_from_u64(derive(cfg.seed, stream, e as u64, 0));
-        Ok(deployed_episode(c, None, set, plant, geometry, &task, seeds[e], e, &mut rng)?.row)
+        Ok(deployed_episode(c, model, set, plant, geometry, &task, seeds[e], e, &mut rng)?.row)
     });
     played.into_iter().collect()
 }

@@ -507,3 +507,33 @@ fn scenario_random_is_a_flag_with_a_run_of_its_own() {
     assert!(!o.status.success() && stderr(&o).contains("cannot be used with"), "{}", stderr(&o));
     let _ = std::fs::remove_dir_all(&runs);
 }
+
+/// `stage3.precision = "i16"`: stage 3 rolls its candidates out through f_θ* in int16 (the
+/// exported `hcmpc_i16.blob`'s network) and its selection deploys it; the run differs from the
+/// f32 one only from stage 3 on, and a precision the key does not know is refused by name.
+#[test]
+fn stage3_runs_on_the_int16_model_when_asked() {
+    let runs = scratch("i16");
+    let tiny = std::fs::read_to_string(TINY).unwrap();
+    let cfg = runs.join("i16.toml");
+    std::fs::write(&cfg, tiny.replace("[stage3]\n", "[stage3]\nprecision = \"i16\"\n")).unwrap();
+    let rd = runs.to_str().unwrap();
+    let o = run(&["pipeline", "--config", cfg.to_str().unwrap(), "--runs-dir", rd, "--name", "q", "-q"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = pipeline(&runs, "f", &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (q, f) = (files(&runs.join("q")), files(&runs.join("f")));
+    assert!(String::from_utf8_lossy(&q["config.toml"]).contains("precision = \"i16\""));
+    assert!(String::from_utf8_lossy(&f["config.toml"]).contains("precision = \"f32\""));
+    // Stages 1 and 2 are the same; stage 3's episodes are not.
+    assert_eq!(q["export/controller.blob"], f["export/controller.blob"]);
+    assert_ne!(q["metrics/stage3.csv"], f["metrics/stage3.csv"], "the int16 rollouts changed nothing");
+    assert!(q.contains_key("export/hcmpc_i16.blob") && q.contains_key("metrics/model_error_i16.csv"));
+    let report = String::from_utf8_lossy(&q["report.md"]).to_string();
+    assert!(report.contains("### f_θ* in int16") && report.contains("p95 ratio"), "{report}");
+    std::fs::write(&cfg, tiny.replace("[stage3]\n", "[stage3]\nprecision = \"i8\"\n")).unwrap();
+    let o = run(&["pipeline", "--config", cfg.to_str().unwrap(), "--runs-dir", rd, "--name", "bad", "-q"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("precision"), "{}", stderr(&o));
+    assert!(!runs.join("bad").exists(), "a refused configuration wrote a run");
+}

@@ -40,7 +40,7 @@ fn safe_interaction_has_no_actual_violation() {
     let (mut steps, mut violations) = (0, 0);
     for ep in 0..6u64 {
         env.reset(ep);
-        let e = hcmpc_episode(&mut env, 100 + ep, &s, &*c, &[], None, &mut *ws, None).unwrap();
+        let e = hcmpc_episode(&mut env, 100 + ep, &s, &*c, None, &[], None, &mut *ws, None).unwrap();
         steps += e.samples;
         violations += e.violations();
         assert!(e.steps.iter().all(|r| r.raw_action.iter().all(|a| a.is_finite())));
@@ -59,9 +59,9 @@ fn same_seeds_same_episode() {
     let mut env = ReachEnv::new(TaskConfig::default()).unwrap();
     let s = sampler(0.003, 1);
     env.reset(3);
-    let a = hcmpc_episode(&mut env, 4, &s, &*c, &[], None, &mut *ws, None).unwrap();
+    let a = hcmpc_episode(&mut env, 4, &s, &*c, None, &[], None, &mut *ws, None).unwrap();
     env.reset(3);
-    let b = hcmpc_episode(&mut env, 4, &s, &*c, &[], None, &mut *ws, None).unwrap();
+    let b = hcmpc_episode(&mut env, 4, &s, &*c, None, &[], None, &mut *ws, None).unwrap();
     assert_eq!(a, b);
 }
 
@@ -80,7 +80,7 @@ fn no_safe_trajectory_fails_with_the_failure_cost() {
     env.reset_to(scenario.clone());
     let d0 = env.distance();
     let s = sampler(0.003, 3);
-    let e = hcmpc_episode(&mut env, 5, &s, &*c, &[], None, &mut *ws, None).unwrap();
+    let e = hcmpc_episode(&mut env, 5, &s, &*c, None, &[], None, &mut *ws, None).unwrap();
     assert!(e.failed, "nothing is safe from this start");
     assert_eq!(e.samples, 0, "the arm is not moved into the obstacle");
     assert_eq!(e.violations(), 0);
@@ -109,7 +109,8 @@ fn the_physical_fallback_moves_the_arm_to_rest_and_counts_every_step() {
     let d0 = env.distance();
     let cfg = hcmpc_train::config::Config::profile(hcmpc_train::config::Profile::Embedded);
     let shield = Shield::with(&cfg, 0.003, 0.25).unwrap();
-    let e = hcmpc_episode(&mut env, 5, &sampler(0.003, 3), &*c, &[], None, &mut *ws, Some(&shield)).unwrap();
+    let e = hcmpc_episode(&mut env, 5, &sampler(0.003, 3), &*c, None, &[], None, &mut *ws, Some(&shield))
+        .unwrap();
     assert!(e.failed);
     assert!((e.ret() - (-(50.0 * d0))).abs() < 1e-9, "the failure cost is the thesis': {}", e.ret());
     assert!(e.samples > 3 && e.tally.steps == e.samples as u64, "{:?}", e.tally);
@@ -131,7 +132,7 @@ fn the_failure_cost_has_its_configured_weight() {
         start: ArmState::new(0.0, 0.0, 30.0, 0.0),
     });
     let d0 = env.distance();
-    let e = hcmpc_episode(&mut env, 5, &sampler(0.003, 3), &*c, &[], None, &mut *ws, None).unwrap();
+    let e = hcmpc_episode(&mut env, 5, &sampler(0.003, 3), &*c, None, &[], None, &mut *ws, None).unwrap();
     assert!(e.failed);
     assert!((e.ret() - (-2.5 * 50.0 * d0)).abs() < 1e-9, "return {} vs {}", e.ret(), -2.5 * 50.0 * d0);
 }

@@ -27,6 +27,7 @@ use hcmpc_core::controller::Controller;
 use hcmpc_core::dynamics::{Action, LearnedDynamics};
 use hcmpc_core::planner::{Evaluation, LAZY_CHUNK, Rollouts, SafeSampler, Status, brake};
 use hcmpc_core::policy::{GaussianPolicy, PolicyStd, Task, sample_gaussian};
+use hcmpc_core::qdynamics::QuantizedDynamics;
 use hcmpc_core::rng::{ControlRng, SeedableRng};
 
 use crate::accounting::Tally;
@@ -97,7 +98,8 @@ impl<const O: usize> Episode<O> {
 }
 
 /// One HCMPC episode from `env`'s current (freshly reset) state; `rng_seed` seeds the sampler;
-/// `members` are the ensemble's further models (empty: f_θ* alone).
+/// `members` are the ensemble's further models (empty: f_θ* alone); `quantized`, f_θ* in
+/// int16, rolls the candidates out instead of f_θ* (`stage3.precision = "i16"`).
 #[allow(clippy::too_many_arguments)]
 pub fn hcmpc_episode<
     const O: usize,
@@ -112,6 +114,7 @@ pub fn hcmpc_episode<
     rng_seed: u64,
     sampler: &SafeSampler,
     controller: &Controller<O, H1, H2, P1, P2>,
+    quantized: Option<&QuantizedDynamics<H1, H2>>,
     members: &[&LearnedDynamics<H1, H2>],
     primary: Option<&GaussianPolicy<O, P1, P2>>,
     ws: &mut Rollouts<K, H>,
@@ -133,9 +136,11 @@ pub fn hcmpc_episode<
     while !env.is_done() {
         let s = core_state(env);
         let obs = controller.policy.observation(&controller.geometry, &s, &task);
-        let d = sampler
-            .step_ensemble(controller, members, primary, &s, &task, &mut rng, ws)
-            .map_err(|e| e.to_string())?;
+        let d = match quantized {
+            None => sampler.step_ensemble(controller, members, primary, &s, &task, &mut rng, ws),
+            Some(q) => sampler.step_model(q, controller, members, primary, &s, &task, &mut rng, ws),
+        }
+        .map_err(|e| e.to_string())?;
         ep.resample_rounds += d.telemetry.rounds.saturating_sub(1);
         ep.rejected += d.telemetry.rejected as u64;
         match d.status {

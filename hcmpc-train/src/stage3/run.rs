@@ -277,10 +277,18 @@ fn select<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     }
     let seeds = crate::evaluate::selection_seeds(cfg, s3.select_episodes);
     let set = crate::evaluate::deployed_settings(cfg, layer.to_vec());
+    // With `stage3.precision = "i16"` the deployed mode runs f_θ* in int16 too.
+    let quantized = match s3.precision {
+        crate::config::Precision::F32 => None,
+        crate::config::Precision::I16 => {
+            Some(crate::export::quantized(&template.dynamics, &stage1::d_rand(ctx)?)?)
+        }
+    };
+    let model = quantized.as_deref().map(|q| q as &(dyn hcmpc_core::dynamics::Model + Sync));
     let mut rows = Vec::with_capacity(iters.len());
     for &i in &iters {
         let c = controller_at(ctx.dir, template, i)?;
-        let r = crate::evaluate::deployed_rows(cfg, &*c, &set, &seeds, "select")?;
+        let r = crate::evaluate::deployed_rows(cfg, &*c, model, &set, &seeds, "select")?;
         let sum = crate::evaluate::Summary::of("hcmpc", &cfg.plant, cfg.task.scenario, "select", &r);
         // Whether the policy has learned the constraint or leaves the avoiding to the filter.
         let alone = crate::evaluate::mean_rows(cfg, &*c, &seeds)?;

@@ -22,6 +22,7 @@ use hcmpc_core::dynamics::LearnedDynamics;
 use hcmpc_core::norm::Normalizer;
 use hcmpc_core::planner::{Evaluation, SafeSampler, SafeSamplerConfig};
 use hcmpc_core::policy::{GaussianPolicy, PolicyStd};
+use hcmpc_core::qdynamics::QuantizedDynamics;
 use hcmpc_core::rng::{ControlRng, SeedableRng};
 use hcmpc_core::safety::{BoundaryLayer, SweepConfig};
 
@@ -240,16 +241,27 @@ pub fn for_run<const H1: usize, const H2: usize, const P1: usize, const P2: usiz
 
 impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer<H1, H2, P1, P2> {
     /// For HCMPC with `stage3.ensemble` > 1: fits the ensemble's further models
-    /// ([`crate::stage1::ensemble`], on `d_rand` and stage 1's D_RL; only called, so only
-    /// loaded, when there are iterations left to run).
+    /// ([`crate::stage1::ensemble`], on `d_rand` and stage 1's D_RL); with
+    /// `stage3.precision = "i16"`, quantizes f_θ* on `d_rand`. Only called, so only loaded,
+    /// when there are iterations left to run.
     pub fn fit_members(
         &mut self,
         cfg: &Config,
         s1: &crate::stage1::State,
         d_rand: impl FnOnce() -> anyhow::Result<Vec<crate::data::Traj>>,
     ) -> anyhow::Result<()> {
-        if self.method == Method::Hcmpc && cfg.stage3.ensemble > 1 {
-            self.set_members(crate::stage1::ensemble::<H1, H2>(cfg, s1, &d_rand()?)?);
+        let i16 = cfg.stage3.precision == crate::config::Precision::I16;
+        if self.method != Method::Hcmpc || (cfg.stage3.ensemble <= 1 && !i16) {
+            return Ok(());
+        }
+        let d_rand = d_rand()?;
+        if cfg.stage3.ensemble > 1 {
+            self.set_members(crate::stage1::ensemble::<H1, H2>(cfg, s1, &d_rand)?);
+        }
+        if i16 {
+            // `stage3.precision = "i16"`: the rollouts through f_θ* in int16, quantized as the
+            // export quantizes it (the same bits as `export/hcmpc_i16.blob`).
+            self.quantized = Some(crate::export::quantized(&self.controller.dynamics, &d_rand)?);
         }
         Ok(())
     }
@@ -264,6 +276,8 @@ pub struct Trainer<const H1: usize, const H2: usize, const P1: usize, const P2: 
     primary: Option<Box<GaussianPolicy<OBS, P1, P2>>>,
     /// Further dynamics models every trajectory must also be safe under (`stage3.ensemble`).
     members: Vec<Box<LearnedDynamics<H1, H2>>>,
+    /// f_θ* in int16, the rollouts' model (`stage3.precision = "i16"`; `None`: f_θ* itself).
+    quantized: Option<Box<QuantizedDynamics<H1, H2>>>,
     sampler: SafeSampler,
     task: TaskConfig,
     settings: Settings,
@@ -324,6 +338,7 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
             controller,
             primary,
             members: Vec::new(),
+            quantized: None,
             sampler,
             task,
             settings: Settings::new(
@@ -421,6 +436,7 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
         let members = &members[..];
         let seed = self.seed;
         let shield = self.shield.as_ref();
+        let quantized = self.quantized.as_deref();
         let eps = par_map(self.episodes, self.threads, |e| -> Result<Episode<OBS>, String> {
             let mut env = ReachEnv::new(task.clone()).map_err(|e| e.to_string())?;
             env.reset(derive(seed, "s3-env", it, e as u64));
@@ -428,7 +444,7 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
             match method {
                 Method::Hcmpc => {
                     let mut ws = boxed_zeroed::<Workspace>();
-                    hcmpc_episode(&mut env, rng, sampler, ctl, members, primary, &mut ws, shield)
+                    hcmpc_episode(&mut env, rng, sampler, ctl, quantized, members, primary, &mut ws, shield)
                 }
                 Method::Trpo { violation_cost } => policy_episode(&mut env, rng, ctl, std, violation_cost),
             }
