@@ -5,8 +5,10 @@
 //! # Properties (each a panic when violated)
 //! * **Q1 no panic** on any bytes, any mutation.
 //! * **Q2 accepted ⇒ round trip**: a blob that `new_checked` accepts and `load_into` loads
-//!   is written back by `write` to the same bytes, bit for bit, and the loaded network's
-//!   predictions are finite for finite in-range inputs (the overflow proof held).
+//!   is written back by `write` to the same bytes, bit for bit, and the loaded network
+//!   predicts without panicking (its output is always finite by construction; that the
+//!   integer sums are exact is the overflow proof's, tested against an i64 reference in
+//!   `hcmpc-core/src/mlp/fixed/tests.rs`).
 //! * **Q3 refused ⇒ untouched**: when `load_into` refuses, the target is unchanged.
 //! * **Q4 the base is checked**: against a foreign f32 blob, `load_into` never succeeds.
 

@@ -3,9 +3,12 @@
 //! `RUSTFLAGS="-C target-cpu=native" cargo run --release -p hcmpc-core --example step_bench -- --k 256 --h 10 --hidden 64 [--plant]`
 //!
 //! `--plant` certifies the real arm under Reacher's plant bounds (curved motion, stop box).
-//! `--precision i16` rolls the candidates out through the dynamics quantized to int16
-//! (`hcmpc_core::qdynamics`, calibrated on 4 096 random state-action pairs; the policy stays
-//! f32, through `SafeSampler::step_model`); `f32` (the default) is the controller's own.
+//! `--precision i16` runs both networks in int16: the candidates are rolled out through the
+//! dynamics quantized to int16 (`hcmpc_core::qdynamics`, calibrated on 4 096 random
+//! state-action pairs) and drawn around the int16 policy mean (`hcmpc_core::qpolicy`,
+//! calibrated on 4 096 random states' observations), through `SafeSampler::step_with`;
+//! `i16-dynamics` quantizes f_θ only (`step_model`); `f32` (the default) is the controller's
+//! own.
 //!
 //! Prints one JSON line per mode: k, h, hidden, us_per_step (median over the steps),
 //! gflops (2 x MACs of both MLPs x K x H / time), rustflags. Policy 10 -> N -> N -> 2
@@ -21,6 +24,7 @@ use hcmpc_core::norm::Normalizer;
 use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler, SafeSamplerConfig, Status};
 use hcmpc_core::policy::{ObservationKind, PolicyStd, Task};
 use hcmpc_core::qdynamics::QuantizedDynamics;
+use hcmpc_core::qpolicy::QuantizedPolicy;
 use hcmpc_core::rng::{ControlRng, Rng, SeedableRng};
 use hcmpc_core::safety::{BoundaryLayer, SweepConfig};
 
@@ -58,10 +62,12 @@ struct Args {
     plant: bool,
     /// Roll out through the int16 dynamics.
     i16: bool,
+    /// And draw around the int16 policy mean.
+    i16_policy: bool,
 }
 
 fn parse() -> Result<Args, String> {
-    let mut a = Args { k: 256, h: 10, hidden: 64, steps: 60, plant: false, i16: false };
+    let mut a = Args { k: 256, h: 10, hidden: 64, steps: 60, plant: false, i16: false, i16_policy: false };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
         if flag == "--plant" {
@@ -70,10 +76,11 @@ fn parse() -> Result<Args, String> {
         }
         let v = it.next().ok_or(format!("{flag} needs a value"))?;
         if flag == "--precision" {
-            a.i16 = match v.as_str() {
-                "f32" => false,
-                "i16" => true,
-                _ => return Err(format!("--precision: f32 or i16, not {v}")),
+            (a.i16, a.i16_policy) = match v.as_str() {
+                "f32" => (false, false),
+                "i16" => (true, true),
+                "i16-dynamics" => (true, false),
+                _ => return Err(format!("--precision: f32, i16 or i16-dynamics, not {v}")),
             };
             continue;
         }
@@ -120,6 +127,16 @@ fn run<const N: usize>(a: &Args) {
     });
     let obstacles = [Obstacle::new([0.1, 0.1], 0.03).unwrap()];
     let task = Task { goal: [0.0, 0.18], obstacles: &obstacles };
+    let qp = a.i16_policy.then(|| {
+        let calib: Vec<[f32; 10]> = (0..4096)
+            .map(|_| {
+                let mut u = || (rng.next_u32() >> 8) as f32 / 16_777_216.0 * 2.0 - 1.0;
+                let s = ArmState::from_array([u() * 3.2, u() * 3.2, u() * 10.0, u() * 10.0]);
+                c.policy.observation(&c.geometry, &s, &task)
+            })
+            .collect();
+        Box::new(QuantizedPolicy::quantize(&c.policy, &calib).expect("quantizable"))
+    });
     let mut ws = boxed::<Rollouts<K_MAX, H_MAX>>();
     let flags = option_env!("RUSTFLAGS").unwrap_or("");
     let macs = (Mlp::<8, N, N, 4>::MACS + Mlp::<10, N, N, 2>::MACS) as f64;
@@ -143,11 +160,14 @@ fn run<const N: usize>(a: &Args) {
         let (mut safe, mut candidates) = (0, 0u64);
         for step in 0..a.steps + 3 {
             let t0 = Instant::now();
-            let d = match &q {
-                None => sampler.step(&*c, None, &s, &task, &mut rng, &mut *ws).unwrap(),
-                Some(q) => {
-                    let members: &[&QuantizedDynamics<N, N>] = &[];
+            let members: &[&QuantizedDynamics<N, N>] = &[];
+            let d = match (&q, &qp) {
+                (None, _) => sampler.step(&*c, None, &s, &task, &mut rng, &mut *ws).unwrap(),
+                (Some(q), None) => {
                     sampler.step_model(&**q, &*c, members, None, &s, &task, &mut rng, &mut *ws).unwrap()
+                }
+                (Some(q), Some(p)) => {
+                    sampler.step_with(&**q, &**p, &*c, members, None, &s, &task, &mut rng, &mut *ws).unwrap()
                 }
             };
             let dt = t0.elapsed().as_secs_f64();
@@ -177,7 +197,11 @@ fn run<const N: usize>(a: &Args) {
         };
         println!(
             "{{\"mode\":\"{mode}\",\"precision\":\"{}\",\"plant\":{},\"k\":{},\"h\":{},\"hidden\":{N},\"us_per_step\":{:.1},\"gflops\":{:.2},\"candidates_per_step\":{:.1},\"safe_steps\":{safe},\"lanes\":{LANES},\"kernel\":\"{}\",\"i16_kernel\":\"{}\",\"rustflags\":\"{flags}\"}}",
-            if a.i16 { "i16" } else { "f32" },
+            match (a.i16, a.i16_policy) {
+                (false, _) => "f32",
+                (true, true) => "i16",
+                (true, false) => "i16-dynamics",
+            },
             a.plant,
             a.k,
             a.h,

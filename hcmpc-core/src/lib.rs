@@ -18,6 +18,7 @@
 //! | [`dynamics`] | eq. 2.2 | the learned model: features → normalized Δ → ŝ_{t+1} = s_t + Δ̂ |
 //! | [`qdynamics`] | | the learned model with its network in int16 fixed point ([`mlp::fixed`]) |
 //! | [`policy`] | eq. 2.9 | Gaussian policy N(μ_φ(o(s)), Σ), observation layouts, actuator range |
+//! | [`qpolicy`] | | the policy mean with its network in int16 fixed point |
 //! | [`arm`] | fig. 3.1 | 2-link arm kinematics (exact for angles of any size), sphere obstacles, clearance; actions, actuator range, the task |
 //! | [`plant`] | | what the guarantee assumes of the real arm: acceleration, its spread in a period, braking, ±u |
 //! | [`safety`] | eq. 2.12, fig. 2.6 | G(τ) with the boundary layer (one δ, or one per horizon step), conservative over the motion; with plant bounds over the real arm's curved motion and a stop box; the model-free shield |
@@ -186,6 +187,7 @@ pub mod planner;
 pub mod plant;
 pub mod policy;
 pub mod qdynamics;
+pub mod qpolicy;
 pub mod rng;
 pub mod safety;
 pub mod supervisor;

@@ -9,7 +9,11 @@
 //! cell of a grid over (q1, q2) the length of the shortest fingertip path, through cells whose
 //! arm keeps a margin to every obstacle, to a cell at the goal (a wavefront, computed by
 //! Gauss-Seidel sweeps in alternating orders). On the converged grid every reachable cell but
-//! the goal's has a neighbour of lower cost, so the cost has no local minimum to stall in.
+//! the goal's has a neighbour of lower cost: the grid has no local minimum, in front of an
+//! obstacle or anywhere. The planner reads its bilinear interpolation, which can still have
+//! shallow minima inside a cell where the path turns (70 of the fixed scenario's 24 687
+//! reached vertices have no way down within 0.5 cell); the 10-step horizon's candidates
+//! reach over them.
 //!
 //! The grid is a value of const size (`N1 × N2` f32, `CostToGo<180, 150>` is 105 KiB), built
 //! in place with no allocation ([`CostToGo::build`], once per goal and obstacle set), and read
@@ -88,8 +92,8 @@ impl<const N1: usize, const N2: usize> CostToGo<N1, N2> {
     /// clearance > `margin` to every obstacle; the goal cells are the free cells whose
     /// fingertip lies within `goal_radius` of the closest that any free cell comes to the goal
     /// (so an unreachable goal still has cells). Refused: a grid under 3 × 2 cells, a
-    /// non-finite goal, non-positive `q2_limit`, or a negative or non-finite margin, radius or
-    /// weight. On `Err` the grid is left unbuilt.
+    /// non-finite goal, a `q2_limit` below 1e-3 rad (or NaN), a negative or non-finite margin
+    /// or radius, a non-finite weight. On `Err` the grid is left unbuilt.
     pub fn build(
         &mut self,
         geometry: &ArmGeometry,
@@ -104,7 +108,7 @@ impl<const N1: usize, const N2: usize> CostToGo<N1, N2> {
             return Err(StepError::NonFiniteGoal);
         }
         let nonneg = |v: f32| v.is_finite() && v >= 0.0;
-        if N1 < 3 || N2 < 2 || q2_limit.is_nan() || q2_limit <= 0.0 {
+        if N1 < 3 || N2 < 2 || q2_limit.is_nan() || q2_limit < 1e-3 {
             return Err(StepError::Config(ConfigError::Cost));
         }
         if !(nonneg(margin) && nonneg(goal_radius) && control_weight.is_finite()) {
@@ -231,7 +235,8 @@ impl<const N1: usize, const N2: usize> CostToGo<N1, N2> {
     }
 
     /// The cost-to-go at joint angles `q`: bilinear between the four surrounding cells, q1
-    /// taken round the turn, q2 clamped to the grid. NaN for a non-finite `q`; 0 unbuilt.
+    /// reduced round the turn (exactly, for angles of any size), q2 clamped to the grid. NaN
+    /// for a non-finite `q`, finite otherwise; 0 unbuilt.
     pub fn at_angles(&self, q: [f32; 2]) -> f32 {
         if !self.built {
             return 0.0;
@@ -240,7 +245,10 @@ impl<const N1: usize, const N2: usize> CostToGo<N1, N2> {
             return f32::NAN;
         }
         let (d1, d2) = self.steps();
-        let mut x = (q[0] + PI) / d1;
+        // Reduced exactly only when (q1 + π) / d1 could lose the turn (the planners' states
+        // are wrapped each step: their q1 stays near [−π, π], read as it is).
+        let q1 = if libm::fabsf(q[0]) > 1e4 { crate::arm::reduce_angle(q[0]) } else { q[0] };
+        let mut x = (q1 + PI) / d1;
         x -= N1 as f32 * libm::floorf(x / N1 as f32);
         let y = (q[1] + self.q2_max) / d2;
         let y = if y < 0.0 {

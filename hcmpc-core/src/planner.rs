@@ -46,7 +46,7 @@ use crate::dynamics::{LearnedDynamics, Model};
 use crate::error::{ConfigError, StepError};
 use crate::mlp::LANES;
 use crate::plant::PlantBounds;
-use crate::policy::{GaussianPolicy, PolicyStd, sample_gaussian};
+use crate::policy::{GaussianPolicy, MeanPolicy, PolicyStd, sample_gaussian};
 use crate::rng::{ControlRng, Rng, SeedableRng, below, bernoulli};
 use crate::safety::{BoundaryLayer, SafetyFilter, StopBox, SweepConfig};
 use crate::zeroable::Zeroable;
@@ -465,7 +465,56 @@ impl SafeSampler {
         let filter = self.filter(controller, task, self.config.layer)?;
         let primary = if self.config.rho > 0.0 { primary } else { None };
         let run = Run { mean_first: false, budget: u32::MAX, probe: false };
-        Ok(self.run(model, controller, members, primary, &state, task, rng, ws, &filter, &run).0)
+        Ok(self
+            .run(
+                model,
+                &controller.policy,
+                controller,
+                members,
+                primary,
+                &state,
+                task,
+                rng,
+                ws,
+                &filter,
+                &run,
+            )
+            .0)
+    }
+
+    /// [`step_model`](Self::step_model) with the candidates drawn around `policy`'s mean
+    /// instead of the controller's μ_φ (e.g. μ_φ in int16, [`crate::qpolicy`]); Σ, the
+    /// geometry and the actuator range stay the controller's, π_primary (ρ) stays f32.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step_with<
+        const K: usize,
+        const H: usize,
+        const O: usize,
+        const H1: usize,
+        const H2: usize,
+        const P1: usize,
+        const P2: usize,
+        M: Model + ?Sized,
+        P: MeanPolicy + ?Sized,
+        D: Model,
+        R: Rng + ?Sized,
+    >(
+        &self,
+        model: &M,
+        policy: &P,
+        controller: &Controller<O, H1, H2, P1, P2>,
+        members: &[&D],
+        primary: Option<&GaussianPolicy<O, P1, P2>>,
+        state: &ArmState,
+        task: &Task<'_>,
+        rng: &mut R,
+        ws: &mut Rollouts<K, H>,
+    ) -> Result<Decision, StepError> {
+        let state = self.admit::<K, H, _>(model, members, state, task)?;
+        let filter = self.filter(controller, task, self.config.layer)?;
+        let primary = if self.config.rho > 0.0 { primary } else { None };
+        let run = Run { mean_first: false, budget: u32::MAX, probe: false };
+        Ok(self.run(model, policy, controller, members, primary, &state, task, rng, ws, &filter, &run).0)
     }
 
     /// The input checks every step makes; the state comes back with its angles reduced.
@@ -523,11 +572,13 @@ impl SafeSampler {
         const P1: usize,
         const P2: usize,
         M: Model + ?Sized,
+        P: MeanPolicy + ?Sized,
         D: Model,
         R: Rng + ?Sized,
     >(
         &self,
         model: &M,
+        policy: &P,
         controller: &Controller<O, H1, H2, P1, P2>,
         members: &[&D],
         primary: Option<&GaussianPolicy<O, P1, P2>>,
@@ -563,7 +614,7 @@ impl SafeSampler {
                 && round == 0
                 && plain
                 && opts.budget > 0
-                && let Some(d) = self.probe_mean(model, controller, state, task, ws, filter, &mut tel)
+                && let Some(d) = self.probe_mean(model, policy, controller, state, task, ws, filter, &mut tel)
             {
                 return (d, Some(0));
             }
@@ -577,7 +628,7 @@ impl SafeSampler {
                 }
                 let mean_lane = if opts.mean_first && round == 0 && first == 0 { Some(0) } else { None };
                 self.generate(
-                    model, controller, primary, state, task, round_seed, first, n, h, mean_lane, ws,
+                    model, policy, controller, primary, state, task, round_seed, first, n, h, mean_lane, ws,
                 );
                 for j in 0..n {
                     let v = filter.check(state, ws.trajectory(j, h));
@@ -660,9 +711,11 @@ impl SafeSampler {
         const P1: usize,
         const P2: usize,
         M: Model + ?Sized,
+        P: MeanPolicy + ?Sized,
     >(
         &self,
         model: &M,
+        policy: &P,
         controller: &Controller<O, H1, H2, P1, P2>,
         state: &ArmState,
         task: &Task<'_>,
@@ -675,7 +728,7 @@ impl SafeSampler {
         let mut cur = *state;
         let mut first_mean = None;
         for t in 0..h {
-            let mu = controller.policy.mean_action(&g, &cur, task);
+            let mu = policy.mean_action(&g, &cur, task);
             let a = controller.bounds.clip(mu);
             cur = model.predict(&cur, &a);
             let (Some(srow), Some(arow)) = (ws.states.get_mut(t), ws.actions.get_mut(t)) else { return None };
@@ -733,9 +786,11 @@ impl SafeSampler {
         const P1: usize,
         const P2: usize,
         M: Model + ?Sized,
+        P: MeanPolicy + ?Sized,
     >(
         &self,
         model: &M,
+        policy: &P,
         controller: &Controller<O, H1, H2, P1, P2>,
         primary: Option<&GaussianPolicy<O, P1, P2>>,
         state: &ArmState,
@@ -764,10 +819,10 @@ impl SafeSampler {
             let mut m_prim = [[0.0f32; 2]; LANES];
             rollout_block(model, state, h, base, ws, |_, cur, act, raw, mean| {
                 if any_main {
-                    controller.policy.mean_block(&g, cur, task, &mut m_main);
+                    policy.mean_block(&g, cur, task, &mut m_main);
                 }
                 if let (true, Some(p)) = (any_p, primary) {
-                    p.mean_block(&g, cur, task, &mut m_prim);
+                    GaussianPolicy::mean_block(p, &g, cur, task, &mut m_prim);
                 }
                 for l in 0..LANES {
                     let (Some(r), Some(a), Some(rw), Some(mn)) =
@@ -1256,6 +1311,7 @@ mod tests {
             let (mut rng_a, mut rng_b) = (ControlRng::seed_from_u64(case), ControlRng::seed_from_u64(case));
             let a = sampler.run(
                 &c.dynamics,
+                &c.policy,
                 &c,
                 none,
                 None,
@@ -1268,6 +1324,7 @@ mod tests {
             );
             let b = sampler.run(
                 &c.dynamics,
+                &c.policy,
                 &c,
                 none,
                 None,

@@ -171,6 +171,27 @@ impl<const O: usize, const P1: usize, const P2: usize> GaussianPolicy<O, P1, P2>
     }
 }
 
+/// A policy mean the planners draw their candidates around: f32 μ_φ ([`GaussianPolicy`]) or
+/// μ_φ in int16 ([`crate::qpolicy::QuantizedPolicy`]). `mean_block` must equal `mean_action`
+/// lane by lane, bit for bit (the lazy and full rounds then agree).
+pub trait MeanPolicy {
+    /// μ(o(s)).
+    fn mean_action(&self, g: &ArmGeometry, s: &ArmState, task: &Task<'_>) -> Action;
+    /// μ for a block of [`LANES`] states.
+    fn mean_block(&self, g: &ArmGeometry, s: &[ArmState; LANES], task: &Task<'_>, out: &mut [Action; LANES]);
+}
+
+impl<const O: usize, const P1: usize, const P2: usize> MeanPolicy for GaussianPolicy<O, P1, P2> {
+    #[inline]
+    fn mean_action(&self, g: &ArmGeometry, s: &ArmState, task: &Task<'_>) -> Action {
+        GaussianPolicy::mean_action(self, g, s, task)
+    }
+    #[inline]
+    fn mean_block(&self, g: &ArmGeometry, s: &[ArmState; LANES], task: &Task<'_>, out: &mut [Action; LANES]) {
+        GaussianPolicy::mean_block(self, g, s, task, out)
+    }
+}
+
 /// One draw `a = clip(μ + σ ⊙ ξ)`, ξ ~ N(0, I); also returns the unclipped sample
 /// `μ + σ ⊙ ξ`, whose density the trainer's likelihood ratio needs.
 #[inline]

@@ -116,7 +116,7 @@ use crate::planner::{
     Chosen, LAZY_CHUNK, Rollouts, Run, SafeSampler, SafeSamplerConfig, SafeShooting, SafeShootingConfig,
     Status, Telemetry, TrajectoryCost, brake,
 };
-use crate::policy::PolicyStd;
+use crate::policy::{MeanPolicy, PolicyStd};
 use crate::rng::Rng;
 use crate::safety::{BoundaryLayer, SafetyFilter, StopBox, angle_diff, stop_box};
 
@@ -449,6 +449,34 @@ impl<const H: usize> Supervisor<H> {
         rng: &mut R,
         ws: &mut Rollouts<K, H>,
     ) -> Result<Supervised, StepError> {
+        self.step_with(model, &controller.policy, controller, state, task, rng, ws)
+    }
+
+    /// [`step_model`](Self::step_model) with the candidates drawn around `policy`'s mean
+    /// instead of the controller's μ_φ (e.g. μ_φ in int16, [`crate::qpolicy`]): the rest of
+    /// the deployed mode (the mean first, the budget, the backup, the brake, the monitor,
+    /// the filter) is the same code.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step_with<
+        const K: usize,
+        const O: usize,
+        const H1: usize,
+        const H2: usize,
+        const P1: usize,
+        const P2: usize,
+        M: Model + ?Sized,
+        P: MeanPolicy + ?Sized,
+        R: Rng + ?Sized,
+    >(
+        &mut self,
+        model: &M,
+        policy: &P,
+        controller: &Controller<O, H1, H2, P1, P2>,
+        state: &ArmState,
+        task: &Task<'_>,
+        rng: &mut R,
+        ws: &mut Rollouts<K, H>,
+    ) -> Result<Supervised, StepError> {
         let model = &self.adapted(model, state);
         let (sampler, rescue) = (self.sampler, self.rescue);
         let budget = plan_budget(&self.config);
@@ -461,7 +489,8 @@ impl<const H: usize> Supervisor<H> {
                 };
                 let run = Run { mean_first: true, budget, probe: true };
                 let members: &[&crate::dynamics::LearnedDynamics<H1, H2>] = &[];
-                let (d, slot) = sampler.run(model, controller, members, None, s, task, rng, ws, filter, &run);
+                let (d, slot) =
+                    sampler.run(model, policy, controller, members, None, s, task, rng, ws, filter, &run);
                 let found = match (d.status, slot) {
                     (Status::Safe(chosen), Some(j)) => Some((d.action, chosen, j)),
                     _ => None,

@@ -354,8 +354,8 @@ pub struct Mpc {
     pub brake_gain: f64,
     /// The planners' cost (stage 1's MPC, stage 2's expert, `evaluate`'s safe MPC):
     /// "distance" (the thesis' fingertip-goal distance) or "cost-to-go" (the fingertip's
-    /// shortest collision-free path over a joint-space grid: no local minimum behind an
-    /// obstacle). Absent in a run's config.toml of before the key: "distance".
+    /// shortest collision-free path over a joint-space grid, whose cells have no local minimum
+    /// behind an obstacle). Absent in a run's config.toml of before the key: "distance".
     #[serde(default)]
     pub cost: MpcCost,
 }
@@ -638,33 +638,21 @@ impl Config {
         }
     }
 
-    /// The configuration on `scenario`. The random scenario has defaults of its own, for
-    /// the keys still at the fixed scenario's (profile) value:
+    /// The random scenario's defaults laid over a profile's (under a file's own keys, see
+    /// [`parse_for`](Self::parse_for)):
     /// - `stage1.mpc.cost = "cost-to-go"`: with the obstacle drawn on the straight way to the
     ///   goal, the distance cost leaves safe MPC (K = 1000) stalled in front of it in about
     ///   half of the episodes (success 0.41 against 0.98, seed 0, 100 held-out scenarios);
     /// - stage 2 with 200 expert trajectories and 4 DAgger rounds of 50 episodes: a policy
     ///   that generalises over goals and obstacles needs that much of the expert (20 and
     ///   2 × 5: success 0.21 deployed, against 0.99).
-    ///
-    /// A file that names `task.scenario = "random"` gets these under its own keys exactly.
-    pub fn with_scenario(&self, scenario: Scenario) -> Self {
-        let mut c = self.clone();
-        c.task.scenario = scenario;
-        if scenario == Scenario::Random {
-            let base = Self::profile(self.profile);
-            let keep = |v: &mut usize, fixed: usize, random: usize| {
-                if *v == fixed {
-                    *v = random;
-                }
-            };
-            if c.stage1.mpc.cost == base.stage1.mpc.cost {
-                c.stage1.mpc.cost = MpcCost::CostToGo;
-            }
-            keep(&mut c.stage2.expert_trajectories, base.stage2.expert_trajectories, 200);
-            keep(&mut c.stage2.dagger_iterations, base.stage2.dagger_iterations, 4);
-            keep(&mut c.stage2.dagger_episodes, base.stage2.dagger_episodes, 50);
-        }
+    pub fn random_profile(p: Profile) -> Self {
+        let mut c = Self::profile(p);
+        c.task.scenario = Scenario::Random;
+        c.stage1.mpc.cost = MpcCost::CostToGo;
+        c.stage2.expert_trajectories = 200;
+        c.stage2.dagger_iterations = 4;
+        c.stage2.dagger_episodes = 50;
         c
     }
 
@@ -677,7 +665,48 @@ impl Config {
     /// Parses a configuration laid over `profile` (the file's `profile` key if `None`, else
     /// embedded). `origin` names the source in errors.
     pub fn parse(text: &str, profile: Option<Profile>, origin: &str) -> anyhow::Result<Self> {
-        let user: toml::Table = text.parse().map_err(|e| anyhow!("{origin}: not valid TOML: {e}"))?;
+        Self::parse_for(text, profile, None, origin)
+    }
+
+    /// [`parse`](Self::parse) on `scenario` (`--scenario`; `None`: the file's
+    /// `task.scenario`, else fixed). On the random scenario the file's keys are laid over
+    /// [`random_profile`](Self::random_profile), so every key the file sets keeps its value,
+    /// whether the scenario came from the file or from `scenario`.
+    pub fn parse_for(
+        text: &str,
+        profile: Option<Profile>,
+        scenario: Option<Scenario>,
+        origin: &str,
+    ) -> anyhow::Result<Self> {
+        Self::parse_with(text, profile, scenario, true, origin)
+    }
+
+    /// A run's own `config.toml`: every key is written there, so a key it lacks is one that
+    /// did not exist when the run was made, and gets the value that run had (the profile's,
+    /// never a scenario default): a run reads back as the configuration it ran with.
+    pub fn load_run(path: &Path) -> anyhow::Result<Self> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+        Self::parse_with(&text, None, None, false, &path.display().to_string())
+    }
+
+    fn parse_with(
+        text: &str,
+        profile: Option<Profile>,
+        scenario: Option<Scenario>,
+        scenario_defaults: bool,
+        origin: &str,
+    ) -> anyhow::Result<Self> {
+        let mut user: toml::Table = text.parse().map_err(|e| anyhow!("{origin}: not valid TOML: {e}"))?;
+        if let Some(s) = scenario {
+            let name = toml::Value::try_from(s).expect("serialises");
+            match user.entry("task").or_insert_with(|| toml::Value::Table(toml::Table::new())) {
+                toml::Value::Table(t) => {
+                    t.insert("scenario".into(), name);
+                }
+                other => bail!("{origin}: `task` must be a table, got {}", kind(other)),
+            }
+        }
         let file_profile = match user.get("profile") {
             None => None,
             Some(v) => Some(Profile::deserialize(v.clone()).map_err(|_| {
@@ -688,10 +717,7 @@ impl Config {
         // The scenario's defaults lie under the file's keys.
         let random =
             user.get("task").and_then(|t| t.get("scenario")).is_some_and(|v| v.as_str() == Some("random"));
-        let mut defaults = Self::profile(p);
-        if random {
-            defaults = defaults.with_scenario(Scenario::Random);
-        }
+        let defaults = if random && scenario_defaults { Self::random_profile(p) } else { Self::profile(p) };
         let base = toml::Table::try_from(defaults).expect("serialises");
         let mut merged = base;
         merge(&mut merged, user, "", origin)?;
@@ -705,9 +731,18 @@ impl Config {
 
     /// Reads a configuration file laid over `profile`.
     pub fn load(path: &Path, profile: Option<Profile>) -> anyhow::Result<Self> {
+        Self::load_for(path, profile, None)
+    }
+
+    /// [`load`](Self::load) on `scenario` ([`parse_for`](Self::parse_for)).
+    pub fn load_for(
+        path: &Path,
+        profile: Option<Profile>,
+        scenario: Option<Scenario>,
+    ) -> anyhow::Result<Self> {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-        Self::parse(&text, profile, &path.display().to_string())
+        Self::parse_for(&text, profile, scenario, &path.display().to_string())
     }
 
     /// Refuses impossible values, naming the key.
@@ -982,42 +1017,60 @@ mod tests {
     fn the_random_scenario_has_its_own_defaults_under_the_users_keys() {
         let fixed = Config::profile(Profile::Embedded);
         assert_eq!(fixed.stage1.mpc.cost, MpcCost::Distance, "the fixed scenario keeps the thesis' cost");
-        let r = fixed.with_scenario(Scenario::Random);
+        let r = Config::random_profile(Profile::Embedded);
         assert_eq!(r.task.scenario, Scenario::Random);
         assert_eq!(r.stage1.mpc.cost, MpcCost::CostToGo);
         assert_eq!(
             (r.stage2.expert_trajectories, r.stage2.dagger_iterations, r.stage2.dagger_episodes),
             (200, 4, 50)
         );
-        assert_eq!(r.with_scenario(Scenario::Random), r, "idempotent");
         // Nothing else moves.
         let mut back = r.clone();
         back.task.scenario = Scenario::Fixed;
         back.stage1.mpc.cost = MpcCost::Distance;
         back.stage2 = fixed.stage2.clone();
         assert_eq!(back, fixed);
-        // A file naming the random scenario gets them, under its own keys.
-        let f = Config::parse("[task]\nscenario = \"random\"\n[stage2]\nexpert_trajectories = 30", None, "t")
-            .unwrap();
-        assert_eq!(f.stage1.mpc.cost, MpcCost::CostToGo);
-        assert_eq!((f.stage2.expert_trajectories, f.stage2.dagger_episodes), (30, 50));
-        let f = Config::parse("[task]\nscenario = \"random\"\n[stage1.mpc]\ncost = \"distance\"", None, "t")
-            .unwrap();
-        assert_eq!(f.stage1.mpc.cost, MpcCost::Distance);
-        // `--scenario random` over a file: the keys the file changed stay.
-        let f = Config::parse("[stage2]\ndagger_iterations = 1", None, "t")
-            .unwrap()
-            .with_scenario(Scenario::Random);
-        assert_eq!((f.stage2.dagger_iterations, f.stage2.expert_trajectories), (1, 200));
-        // A run's config.toml of before the key reads as the distance cost.
-        let old = fixed.to_toml().replace("cost = \"distance\"\n", "");
-        assert!(!old.contains("cost = \"distance\""));
-        assert_eq!(Config::parse(&old, None, "old").unwrap(), fixed);
+        let parse = |text: &str, sc: Option<Scenario>| Config::parse_for(text, None, sc, "t").unwrap();
+        assert_eq!(parse("", Some(Scenario::Random)), r);
+        assert_eq!(parse("[task]\nscenario = \"random\"", None), r);
+        // The file's keys win, whether the scenario comes from the file or from `--scenario`,
+        // also when they name the fixed profile's value.
+        let own = "[stage1.mpc]\ncost = \"distance\"\n[stage2]\nexpert_trajectories = 20";
+        let in_file = format!("[task]\nscenario = \"random\"\n{own}");
+        for c in [
+            parse(&in_file, None),
+            parse(&in_file, Some(Scenario::Random)),
+            parse(own, Some(Scenario::Random)),
+        ] {
+            assert_eq!((c.task.scenario, c.stage1.mpc.cost), (Scenario::Random, MpcCost::Distance));
+            assert_eq!((c.stage2.expert_trajectories, c.stage2.dagger_episodes), (20, 50));
+        }
+        // `--scenario fixed` over a random file: the fixed profile's defaults.
+        assert_eq!(parse("[task]\nscenario = \"random\"", Some(Scenario::Fixed)), fixed);
+        assert_eq!(
+            parse("[stage2]\ndagger_iterations = 1", Some(Scenario::Random)).stage2.dagger_iterations,
+            1
+        );
+        // A run's config.toml of before the key reads as the configuration it ran with: the
+        // distance cost, on either scenario (every other key is written there in full).
+        let dir = std::env::temp_dir().join(format!("hcmpc-cfg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for c in [&fixed, &r] {
+            let mut old = c.clone();
+            old.stage1.mpc.cost = MpcCost::Distance;
+            let text = old.to_toml().replace("cost = \"distance\"\n", "");
+            assert!(!text.contains("cost = \"distance\""));
+            let path = dir.join("config.toml");
+            std::fs::write(&path, text).unwrap();
+            assert_eq!(Config::load_run(&path).unwrap(), old, "{:?}", c.task.scenario);
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
         assert!(
             err("[stage1.mpc]\ncost = \"wavefront\"").contains("cost"),
             "{}",
             err("[stage1.mpc]\ncost = \"wavefront\"")
         );
+        assert!(err("task = 3").contains("task"), "{}", err("task = 3"));
     }
 
     #[test]

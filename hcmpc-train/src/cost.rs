@@ -35,14 +35,14 @@ impl TrajectoryCost for PlannerCost<'_> {
     }
 }
 
-/// Makes the cost of each task; the grid is rebuilt only when the goal or the obstacles
-/// change (once per episode).
+/// Makes the cost of each task; the grid is rebuilt only when the arm's geometry, the goal or
+/// the obstacles change (once per episode).
 pub struct Navigator {
     kind: MpcCost,
     control_weight: f32,
     q2_limit: f32,
     grid: Box<Grid>,
-    key: Option<(Point, Vec<Obstacle>)>,
+    key: Option<(ArmGeometry, Point, Vec<Obstacle>)>,
 }
 
 impl Navigator {
@@ -71,14 +71,16 @@ impl Navigator {
                     .map_err(|e| anyhow!("cost: {e:?}"))?,
             )),
             MpcCost::CostToGo => {
-                let fresh =
-                    self.key.as_ref().is_some_and(|(g, o)| *g == task.goal && o[..] == *task.obstacles);
+                let fresh = self
+                    .key
+                    .as_ref()
+                    .is_some_and(|(a, g, o)| a == geometry && *g == task.goal && o[..] == *task.obstacles);
                 if !fresh {
                     self.key = None;
                     self.grid
                         .build(geometry, self.q2_limit, task, GRID_MARGIN, GOAL_RADIUS, self.control_weight)
                         .map_err(|e| anyhow!("cost-to-go grid: {e}"))?;
-                    self.key = Some((task.goal, task.obstacles.to_vec()));
+                    self.key = Some((*geometry, task.goal, task.obstacles.to_vec()));
                 }
                 Ok(PlannerCost::ToGo(&self.grid))
             }

@@ -536,7 +536,8 @@ enum Agent<'a, const H1: usize, const H2: usize, const P1: usize, const P2: usiz
 
 /// f_θ* in int16 for the final controller `c`: `export/hcmpc_i16.blob`, loaded against `c`'s
 /// own blob (refused if it belongs to another controller). A run exported before the int16
-/// blob existed gets it now, by the export's own quantization of D_RAND.
+/// blob existed: the export's own quantization of D_RAND, in memory (said on stderr; nothing
+/// is written outside `evaluation/`).
 fn quantized_for<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     ctx: &Ctx<'_>,
     c: &hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>,
@@ -548,9 +549,11 @@ fn quantized_for<const H1: usize, const H2: usize, const P1: usize, const P2: us
         ctx.dir.read(&path)?
     } else {
         let q = export::quantized(&c.dynamics, &stage1::d_rand(ctx)?)?;
-        let bytes = export::quantized_blob(&q, &base)?;
-        crate::run::write_atomic(&path, &bytes)?;
-        bytes
+        eprintln!(
+            "note: {} is missing (the run was exported before it existed): f_θ* quantized from D_RAND, not saved",
+            path.display()
+        );
+        export::quantized_blob(&q, &base)?
     };
     let base = BlobView::new_checked(&base).map_err(|e| anyhow!("final controller's blob: {e}"))?;
     let mut q = hcmpc_core::zeroable::boxed::<hcmpc_core::qdynamics::QuantizedDynamics<H1, H2>>();

@@ -25,14 +25,16 @@ use hcmpc_core::qdynamics::QuantizedDynamics;
 use std::fmt::Write as _;
 
 /// f_θ with its network in int16 fixed point, quantized on the state-action pairs of
-/// D_RAND (the data its normalizers were fitted on; the quantizer leaves twice their range
-/// of headroom). Deterministic: the same run gives the same bits.
+/// D_RAND's training trajectories (the data its normalizers were fitted on; the quantizer
+/// leaves twice their range of headroom), so that the held-out ones measure its error
+/// (`metrics/model_error_i16.csv`). Deterministic: the same run gives the same bits.
 pub fn quantized<const H1: usize, const H2: usize>(
     dynamics: &LearnedDynamics<H1, H2>,
     d_rand: &[crate::data::Traj],
 ) -> anyhow::Result<Box<QuantizedDynamics<H1, H2>>> {
     let calibration: Vec<[f32; hcmpc_core::dynamics::FEATURES]> = d_rand
         .iter()
+        .filter(|t| !t.val)
         .flat_map(|t| {
             t.states.iter().zip(&t.actions).map(|(s, a)| {
                 QuantizedDynamics::calibration_input(dynamics, &hcmpc_core::arm::ArmState::from_array(*s), a)

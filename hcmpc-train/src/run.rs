@@ -199,7 +199,7 @@ impl<'a> Ctx<'a> {
 pub fn open(dir: &RunDir, cfg: &Config) -> anyhow::Result<()> {
     let p = dir.config();
     if p.exists() {
-        let stored = Config::load(&p, None)?;
+        let stored = Config::load_run(&p)?;
         if let Some(d) = first_difference(&stored, cfg) {
             bail!(
                 "{} holds a run with a different configuration (first difference: {d}); choose another --name or remove it",
@@ -222,7 +222,7 @@ pub fn existing(dir: &RunDir) -> anyhow::Result<Config> {
     if !p.exists() {
         bail!("{}: not a run directory (no config.toml)", dir.root.display());
     }
-    let c = Config::load(&p, None)?;
+    let c = Config::load_run(&p)?;
     dir.create()?;
     Ok(c)
 }

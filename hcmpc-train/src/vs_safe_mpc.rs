@@ -193,7 +193,8 @@ fn row(scenario: Scenario, candidates: usize, s: &Summary, n: Counts) -> String 
 
 /// Trains (or resumes) the run of `cfg` on `scenario` for trial seed `cfg.seed`, stages 1-3.
 fn train(out: &Path, cfg: &Config, scenario: Scenario, i: usize) -> anyhow::Result<(RunDir, Config)> {
-    let mut c = cfg.with_scenario(scenario);
+    let mut c = cfg.clone();
+    c.task.scenario = scenario;
     let dir = RunDir::new(base_dir(out, scenario, c.seed));
     if dir.config().exists() {
         c.threads = crate::run::existing(&dir)?.threads;
@@ -210,17 +211,25 @@ fn train(out: &Path, cfg: &Config, scenario: Scenario, i: usize) -> anyhow::Resu
 }
 
 /// Runs trial `i`: for each scenario, the run of seed `cfg.seed + i` on it (stages 1-3;
-/// resumed if present), then `episodes` held-out episodes of every controller.
-pub fn run_trial(out: &Path, cfg: &Config, i: usize, threads: usize, episodes: usize) -> anyhow::Result<()> {
+/// resumed if present), then `episodes` held-out episodes of every controller. `by_scenario`
+/// holds the configuration of each of [`SCENARIOS`] (the user's keys over that scenario's
+/// defaults, `Config::parse_for`).
+pub fn run_trial(
+    out: &Path,
+    by_scenario: &[Config; 2],
+    i: usize,
+    threads: usize,
+    episodes: usize,
+) -> anyhow::Result<()> {
     let p = trial_csv(out, i);
     if p.exists() {
         return Ok(());
     }
-    let mut tcfg = crate::experiment::trial_config(cfg, i);
-    tcfg.threads = threads;
     let mut text = COLUMNS.join(",");
     text.push('\n');
-    for scenario in SCENARIOS {
+    for (scenario, cfg) in SCENARIOS.into_iter().zip(by_scenario) {
+        let mut tcfg = crate::experiment::trial_config(cfg, i);
+        tcfg.threads = threads;
         let (dir, rcfg) = train(out, &tcfg, scenario, i)?;
         let what = |c: &str| format!("trial {i}: {c} on the {} scenario", scenario_name(scenario));
         let opts = Options {

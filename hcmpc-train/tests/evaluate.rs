@@ -148,7 +148,29 @@ fn evaluate_reports_every_controller_writes_its_files_and_refuses_bad_input() {
     assert!(!o.status.success());
     let err = stderr(&o);
     assert!(err.contains("hcmpc_i16.blob") && err.contains("payload CRC-32 mismatch"), "{err}");
+    // Another controller's network (its base CRC differs, the header CRC made right): refused.
+    let mut other = bytes.clone();
+    other[12] ^= 0x5a;
+    let crc = hcmpc_core::blob::crc32(&other[..56]);
+    other[56..60].copy_from_slice(&crc.to_le_bytes());
+    std::fs::write(&i16_blob, &other).unwrap();
+    let o = run(&["evaluate", "--run", rs, "--controller", "hcmpc-i16", "--episodes", "2"]);
+    assert!(!o.status.success());
+    let err = stderr(&o);
+    assert!(err.contains("hcmpc_i16.blob") && err.contains("another controller"), "{err}");
+    // A run exported before the int16 blob: quantized in memory, said so, nothing written;
+    // the same bits as the export's (the same numbers as with the blob).
+    std::fs::remove_file(&i16_blob).unwrap();
+    let o = run(&["evaluate", "--run", rs, "--controller", "hcmpc-i16", "--episodes", "2", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("not saved"), "{}", stderr(&o));
+    assert!(!i16_blob.exists(), "evaluate wrote into export/");
     std::fs::write(&i16_blob, &bytes).unwrap();
+    let with_blob = run(&["evaluate", "--run", rs, "--controller", "hcmpc-i16", "--episodes", "2", "--json"]);
+    let strip = |s: String| {
+        s.lines().map(|l| l.split("\"us_per_step\"").next().unwrap().to_string()).collect::<Vec<_>>()
+    };
+    assert_eq!(strip(stdout(&o)), strip(stdout(&with_blob)));
 
     // Same seeds, same numbers (wall times aside).
     let again = run(&[

@@ -264,39 +264,58 @@ fn the_deployed_mode_runs_on_the_int16_model() {
     let mut ws = hcmpc_tests::boxed::<Rollouts<{ scenario::K }, { scenario::H }>>();
     let obstacles = scenario::obstacles().unwrap();
     let task = Task { goal: scenario::GOAL, obstacles: &obstacles };
-    for sc in scenario::DEPLOYED {
-        let mut sup = Supervisor::<{ scenario::H }>::new(
-            scenario::deploy_config(ctl.policy_std).unwrap(),
-            ArmGeometry::REACHER,
-        )
-        .unwrap();
-        let mut rng = ControlRng::seed_from_u64(scenario::PLANNER_SEED);
-        let mut state = ArmState::from_array(sc.start);
-        let (mut certified, mut min_clear, mut modes) = (false, f32::INFINITY, [0u32; 3]);
-        for _ in 0..sc.steps {
-            let d = sup.step_model(&*q, ctl, &state, &task, &mut rng, &mut ws).expect("the step runs");
-            match d.mode {
-                Mode::NewPlan(_) => modes[0] += 1,
-                Mode::Backup { certified: true, .. } => modes[1] += 1,
-                _ => modes[2] += 1,
+    // The policy mean in int16 too, calibrated on the observations of the same episodes.
+    let obs_calib: Vec<[f32; 13]> = mixed(70_000, 100)
+        .iter()
+        .flat_map(|e| {
+            let g = ArmGeometry::REACHER;
+            e.traj.states.iter().map(move |s| ctl.policy.observation(&g, &ArmState::from_array(*s), &task))
+        })
+        .collect();
+    let qp = Box::new(
+        hcmpc_core::qpolicy::QuantizedPolicy::quantize(&ctl.policy, &obs_calib)
+            .expect("the policy quantizes"),
+    );
+    for (what, int16_policy) in [("f_θ in int16", false), ("f_θ and μ_φ in int16", true)] {
+        for sc in scenario::DEPLOYED {
+            let mut sup = Supervisor::<{ scenario::H }>::new(
+                scenario::deploy_config(ctl.policy_std).unwrap(),
+                ArmGeometry::REACHER,
+            )
+            .unwrap();
+            let mut rng = ControlRng::seed_from_u64(scenario::PLANNER_SEED);
+            let mut state = ArmState::from_array(sc.start);
+            let (mut certified, mut min_clear, mut modes) = (false, f32::INFINITY, [0u32; 3]);
+            for _ in 0..sc.steps {
+                let d = if int16_policy {
+                    sup.step_with(&*q, &*qp, ctl, &state, &task, &mut rng, &mut ws)
+                } else {
+                    sup.step_model(&*q, ctl, &state, &task, &mut rng, &mut ws)
+                }
+                .expect("the step runs");
+                match d.mode {
+                    Mode::NewPlan(_) => modes[0] += 1,
+                    Mode::Backup { certified: true, .. } => modes[1] += 1,
+                    _ => modes[2] += 1,
+                }
+                certified |= !matches!(d.mode, Mode::Backup { certified: false, .. });
+                assert!(d.action.iter().all(|a| a.is_finite() && (-1.0..=1.0).contains(a)));
+                state = q.predict(&state, &d.action);
+                let c = ArmGeometry::REACHER.clearance(state.q, &obstacles);
+                if certified {
+                    min_clear = min_clear.min(c);
+                    assert!(c >= scenario::DELTA, "{}: clearance {c} inside the layer", sc.name);
+                }
             }
-            certified |= !matches!(d.mode, Mode::Backup { certified: false, .. });
-            assert!(d.action.iter().all(|a| a.is_finite() && (-1.0..=1.0).contains(a)));
-            state = q.predict(&state, &d.action);
-            let c = ArmGeometry::REACHER.clearance(state.q, &obstacles);
-            if certified {
-                min_clear = min_clear.min(c);
-                assert!(c >= scenario::DELTA, "{}: clearance {c} inside the layer", sc.name);
-            }
+            let goal = ArmGeometry::REACHER.fingertip(state.q);
+            println!(
+                "{what}, {}: {} steps on the int16 model, new plan / certified backup / other {:?}, min clearance after the first certified step {:.2} mm, goal distance {:.1} mm",
+                sc.name,
+                sc.steps,
+                modes,
+                min_clear * 1e3,
+                (goal[0] - scenario::GOAL[0]).hypot(goal[1] - scenario::GOAL[1]) * 1e3
+            );
         }
-        let goal = ArmGeometry::REACHER.fingertip(state.q);
-        println!(
-            "{}: {} steps on the int16 model, new plan / certified backup / other {:?}, min clearance after the first certified step {:.2} mm, goal distance {:.1} mm",
-            sc.name,
-            sc.steps,
-            modes,
-            min_clear * 1e3,
-            (goal[0] - scenario::GOAL[0]).hypot(goal[1] - scenario::GOAL[1]) * 1e3
-        );
     }
 }

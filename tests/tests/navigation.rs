@@ -6,7 +6,7 @@
 use hcmpc_core::policy::ActionBounds;
 use hcmpc_core::rng::{ControlRng, SeedableRng};
 use hcmpc_train::bridge::SimModel;
-use hcmpc_train::config::{Config, MpcCost, Profile, Scenario};
+use hcmpc_train::config::{Config, MpcCost, Profile};
 use hcmpc_train::cost::Navigator;
 use hcmpc_train::deploy::{Settings, mark, plant_bounds, supervisor};
 use hcmpc_train::episodes::{Workspace, run_episode, task_config};
@@ -18,7 +18,7 @@ const EPISODES: u64 = 16;
 /// Safe MPC (the stage-1 expert's K = 1000, H = 10) with `cost` on `EPISODES` random scenarios: (successes, steps inside δ, actual
 /// violations). Success: < 2 cm from the goal at the end.
 fn safe_mpc(cost: MpcCost) -> (usize, u64, u64) {
-    let cfg = Config::profile(Profile::Embedded).with_scenario(Scenario::Random);
+    let cfg = Config::random_profile(Profile::Embedded);
     let task = task_config(&cfg);
     let model = SimModel::new(Arm::new(task.arm.clone()));
     let set = Settings::safe_mpc(&cfg, cfg.stage1.mpc.candidates);

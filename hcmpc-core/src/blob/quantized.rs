@@ -137,8 +137,11 @@ impl<'a> QuantizedView<'a> {
         let shape = super::NetShape { layers: self.layers, hidden: self.hidden, output: self.output };
         check_target(&shape, Network::Dynamics, [FEATURES, H1, H2, STATE])?;
         check_target(&base_net, Network::Dynamics, [FEATURES, H1, H2, STATE])?;
-        if (base_net.hidden, base_net.output) != (self.hidden, self.output) {
-            return Err(BlobError::BadActivation { network: Network::Dynamics, code: self.hidden as u16 });
+        // The base's activations: the int16 network must compute the same function.
+        for (base_act, own) in [(base_net.hidden, self.hidden), (base_net.output, self.output)] {
+            if base_act != own {
+                return Err(BlobError::BadActivation { network: Network::Dynamics, code: own as u16 });
+            }
         }
         // The base's payload starts with the dynamics' input and delta statistics.
         let mut r = super::Reader { rest: base.payload };

@@ -116,6 +116,18 @@ fn interpolation_meets_the_cells_wraps_q1_and_clamps_q2() {
     assert!((g.at_angles(q) - g.at_angles(turned)).abs() < 1e-4);
     assert_eq!(g.at_angles([0.3, 10.0]), g.at_angles([0.3, LIMIT]));
     assert!(g.at_angles([f32::NAN, 0.0]).is_nan());
+    assert!(g.at_angles([0.0, f32::INFINITY]).is_nan());
+    // Angles of any finite size name a pose: finite costs, the reduced angle's.
+    for big in [1e6f32, -1e30, f32::MAX, -f32::MAX] {
+        let c = g.at_angles([big, f32::MAX]);
+        assert!(c.is_finite(), "{big}: {c}");
+        let r = crate::arm::reduce_angle(big);
+        assert_eq!(c, g.at_angles([r, LIMIT]), "{big}");
+    }
+    for q1 in [-9000.0f32, -7.0, 4.0, 9000.0] {
+        let r = crate::arm::reduce_angle(q1);
+        assert!((g.at_angles([q1, 0.5]) - g.at_angles([r, 0.5])).abs() < 1e-3, "{q1}");
+    }
     // Between cells: within the four corners' range.
     let (d1, d2) = g.steps();
     let mid = [cell(&g, 10, 10)[0] + 0.5 * d1, cell(&g, 10, 10)[1] + 0.5 * d2];
@@ -152,6 +164,7 @@ fn bad_input_is_refused_and_leaves_the_grid_unbuilt() {
     assert_eq!(g.build(&G, LIMIT, &ok, 0.0, 0.005, f32::NAN), cost);
     assert_eq!(g.build(&G, 0.0, &ok, 0.0, 0.005, 0.0), cost);
     assert_eq!(g.build(&G, f32::NAN, &ok, 0.0, 0.005, 0.0), cost);
+    assert_eq!(g.build(&G, 1e-44, &ok, 0.0, 0.005, 0.0), cost, "a subnormal joint range");
     assert_eq!(CostToGo::<2, 2>::new().build(&G, LIMIT, &ok, 0.0, 0.005, 0.0), cost);
     // No free cell at all (an obstacle covering the workspace): built, every cell unreached.
     let all = [Obstacle::new([0.0, 0.0], 1.0).unwrap()];

@@ -2,7 +2,7 @@
 //! experiments over trials (seeds) in parallel ([`hcmpc_train::experiment`]).
 
 use anyhow::bail;
-use hcmpc_train::config::{Config, Profile};
+use hcmpc_train::config::{Config, Profile, Scenario};
 use hcmpc_train::experiment::{self, Lengths};
 use std::path::PathBuf;
 
@@ -48,14 +48,21 @@ pub struct Args {
     quiet: bool,
 }
 
-fn resolve(a: &Args) -> anyhow::Result<(Config, Lengths)> {
+/// The configuration on `scenario` (`None`: the file's): the random scenario's defaults under
+/// the file's keys, as `pipeline --scenario` lays them.
+fn config_for(a: &Args, scenario: Option<Scenario>) -> anyhow::Result<Config> {
     let mut cfg = match &a.config {
-        Some(p) => Config::load(p, a.profile)?,
-        None => Config::parse("", a.profile, "defaults")?,
+        Some(p) => Config::load_for(p, a.profile, scenario)?,
+        None => Config::parse_for("", a.profile, scenario, "defaults")?,
     };
     if let Some(s) = a.seed {
         cfg.seed = s;
     }
+    Ok(cfg)
+}
+
+fn resolve(a: &Args) -> anyhow::Result<(Config, Lengths)> {
+    let cfg = config_for(a, None)?;
     if !experiment::NAMES.contains(&a.name.as_str()) {
         bail!("unknown experiment {:?}; known: {}", a.name, experiment::NAMES.join(", "));
     }
@@ -72,6 +79,8 @@ fn resolve(a: &Args) -> anyhow::Result<(Config, Lengths)> {
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let (cfg, len) = resolve(&a)?;
+    // Per scenario (vs-safe-mpc trains on both): the file's keys over each one's defaults.
+    let by_scenario = [config_for(&a, Some(Scenario::Fixed))?, config_for(&a, Some(Scenario::Random))?];
     let t0 = std::time::Instant::now();
     let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
     let trials: Vec<usize> = match a.trial {
@@ -94,7 +103,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let results = hcmpc_train::episodes::par_map(trials.len(), jobs, |k| {
         let i = trials[k];
         let t = std::time::Instant::now();
-        let r = experiment::run_trial(&a.out, &a.name, &cfg, len, i, threads);
+        let r = experiment::run_trial(&a.out, &a.name, &cfg, &by_scenario, len, i, threads);
         if !a.quiet {
             match &r {
                 Ok(()) => println!("trial {i}: done in {:.1} s", t.elapsed().as_secs_f64()),

@@ -45,18 +45,17 @@ pub struct Args {
 }
 
 fn resolve(a: &Args) -> anyhow::Result<Config> {
+    // `--scenario` is applied as the file's `task.scenario` would be: the random scenario's
+    // defaults lie under the file's keys.
     let mut cfg = match &a.config {
-        Some(p) => Config::load(p, a.profile)?,
-        None => Config::parse("", a.profile, "defaults")?,
+        Some(p) => Config::load_for(p, a.profile, a.scenario)?,
+        None => Config::parse_for("", a.profile, a.scenario, "defaults")?,
     };
     if let Some(s) = a.seed {
         cfg.seed = s;
     }
     if let Some(list) = &a.plant {
         cfg.plant = PlantScale::parse(list, "--plant")?;
-    }
-    if let Some(s) = a.scenario {
-        cfg = cfg.with_scenario(s);
     }
     Ok(cfg)
 }

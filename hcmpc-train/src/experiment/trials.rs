@@ -42,6 +42,7 @@ pub fn run_trial(
     out: &Path,
     name: &str,
     cfg: &Config,
+    by_scenario: &[Config; 2],
     len: Lengths,
     i: usize,
     threads: usize,
@@ -50,7 +51,7 @@ pub fn run_trial(
         return crate::mismatch::run_trial(out, cfg, i, threads, len.episodes);
     }
     if name == crate::vs_safe_mpc::NAME {
-        return crate::vs_safe_mpc::run_trial(out, cfg, i, threads, len.episodes);
+        return crate::vs_safe_mpc::run_trial(out, by_scenario, i, threads, len.episodes);
     }
     let mut tcfg = trial_config(cfg, i);
     tcfg.threads = threads;

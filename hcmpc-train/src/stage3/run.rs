@@ -150,10 +150,10 @@ pub const I16_ERROR_COLUMNS: [&str; 7] = [
     "k",
     "f32_tip_mean_m",
     "f32_tip_p95_m",
+    "f32_tip_p99_m",
     "i16_tip_mean_m",
     "i16_tip_p95_m",
     "i16_tip_p99_m",
-    "f32_tip_p99_m",
 ];
 
 /// The quantization error, measured as stage 1 measures f_θ's (open loop over
@@ -172,7 +172,7 @@ fn write_quantization_error<const H1: usize, const H2: usize>(
     let (f, _) = stage1::open_loop_error(f32_model, &held_out, e.horizon, e.segments, &geo);
     let (q, _) = stage1::open_loop_error(i16_model, &held_out, e.horizon, e.segments, &geo);
     let rows =
-        f.iter().zip(&q).map(|(f, q)| vec![f[0], f[1], f[2], q[1], q[2], q[3], f[3]]).collect::<Vec<_>>();
+        f.iter().zip(&q).map(|(f, q)| vec![f[0], f[1], f[2], f[3], q[1], q[2], q[3]]).collect::<Vec<_>>();
     write_atomic(&dir.path("metrics/model_error_i16.csv"), report::csv(&I16_ERROR_COLUMNS, rows).as_bytes())
 }
 
@@ -181,7 +181,7 @@ fn write_quantization_error<const H1: usize, const H2: usize>(
 fn quantization_markdown(csv: &str) -> Option<String> {
     let last = csv.lines().skip(1).filter(|l| !l.is_empty()).last()?;
     let v: Vec<f64> = last.split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect();
-    let [k, fm, f95, qm, q95, ..] = v[..] else { return None };
+    let [k, fm, f95, _, qm, q95, _] = v[..] else { return None };
     Some(format!(
         "\n### f_θ* in int16\n\n`export/hcmpc_i16.blob` (int16 weights and activations, int32 accumulation; \
          the loader's overflow proof passed). Open-loop fingertip error after {k} steps on D_RAND's held-out \

@@ -30,6 +30,7 @@ use hcmpc_core::mlp::fixed::{QMlp, kernel};
 use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler};
 use hcmpc_core::policy::Task;
 use hcmpc_core::qdynamics::QuantizedDynamics;
+use hcmpc_core::qpolicy::QuantizedPolicy;
 use hcmpc_core::rng::{ControlRng, SeedableRng};
 use hcmpc_core::supervisor::{Mode, Supervisor};
 use hcmpc_firmware_scenario as scenario;
@@ -42,6 +43,7 @@ static mut M2: MaybeUninit<Mlp<13, 32, 32, 2>> = MaybeUninit::zeroed();
 static mut Q2: MaybeUninit<QMlp<13, 32, 32, 2>> = MaybeUninit::zeroed();
 static mut X2: [[f32; 13]; INPUTS] = [[0.0; 13]; INPUTS];
 static mut QD: MaybeUninit<QuantizedDynamics<64, 64>> = MaybeUninit::zeroed();
+static mut QP: MaybeUninit<QuantizedPolicy<13, 32, 32>> = MaybeUninit::zeroed();
 static mut WS: MaybeUninit<Rollouts<{ scenario::K }, { scenario::H }>> = MaybeUninit::zeroed();
 static mut M3: MaybeUninit<Mlp<64, 64, 64, 64>> = MaybeUninit::zeroed();
 static mut Q3: MaybeUninit<QMlp<64, 64, 64, 64>> = MaybeUninit::zeroed();
@@ -96,10 +98,12 @@ impl Worst {
 
 /// The training mode's full-K round on the int16 dynamics (`SafeSampler::step_model`,
 /// K = 128, H = 10, the f32 `fw full` loop's configuration and start, the plant the int16
-/// model): the worst step and its resampling rounds.
+/// model), with `policy` the candidates drawn around the int16 policy mean
+/// (`SafeSampler::step_with`): the worst step and its resampling rounds.
 fn full_k_i16(
     ctl: &EmbeddedController,
     q: &QuantizedDynamics<64, 64>,
+    policy: Option<&QuantizedPolicy<13, 32, 32>>,
     ws: &mut Rollouts<128, 10>,
 ) -> Option<(Worst, u32)> {
     let sampler =
@@ -113,7 +117,10 @@ fn full_k_i16(
     for step in 0..scenario::STEPS {
         let mut d = None;
         let t = instructions(&mut || {
-            d = Some(sampler.step_model(q, ctl, none, None, &state, &task, &mut rng, ws))
+            d = Some(match policy {
+                None => sampler.step_model(q, ctl, none, None, &state, &task, &mut rng, ws),
+                Some(p) => sampler.step_with(q, p, ctl, none, None, &state, &task, &mut rng, ws),
+            })
         });
         match d {
             Some(Ok(d)) => {
@@ -233,11 +240,35 @@ fn main() -> ! {
     // SAFETY: used only here, on one core; all-zero is a valid Rollouts (Zeroable).
     let ws = unsafe { (*addr_of_mut!(WS)).assume_init_mut() };
     let ctl = &hcmpc_firmware_controller::CONTROLLER;
-    let full = if ok4 { full_k_i16(ctl, qd, ws) } else { None };
+    let full = if ok4 { full_k_i16(ctl, qd, None, ws) } else { None };
     let ok5 = match &full {
         Some((w, errors)) => {
             hprintln!(
                 "fw fixed i16-full-k k=128 h=10 steps={} worst_step={} worst_step_instructions={} worst_rounds={} worst_round_instructions={} errors={} {}",
+                scenario::STEPS,
+                w.step,
+                w.instructions,
+                w.rounds,
+                w.instructions / w.rounds.max(1),
+                errors,
+                if *errors == 0 { "ok" } else { "FAILED" }
+            );
+            *errors == 0
+        }
+        None => false,
+    };
+    // Both networks in int16: the policy quantized on the 13-32-32-2 network's inputs (as
+    // f_θ above; the cost does not depend on the scales). Its tanh layers run the row kernel.
+    // SAFETY: used only here, once, on one core; all-zero is a valid QuantizedPolicy; X2 is
+    // only read here, after `fixed::run` filled it.
+    let qp = unsafe { (*addr_of_mut!(QP)).assume_init_mut() };
+    let obs_calibration = unsafe { &*core::ptr::addr_of!(X2) };
+    let qp_ok = QuantizedPolicy::quantize(&ctl.policy, obs_calibration).map(|q| *qp = q).is_ok();
+    let both = if ok4 && qp_ok { full_k_i16(ctl, qd, Some(qp), ws) } else { None };
+    let ok7 = match &both {
+        Some((w, errors)) => {
+            hprintln!(
+                "fw fixed i16-both-full-k k=128 h=10 steps={} worst_step={} worst_step_instructions={} worst_rounds={} worst_round_instructions={} errors={} {}",
                 scenario::STEPS,
                 w.step,
                 w.instructions,
@@ -276,7 +307,7 @@ fn main() -> ! {
         edges.unwrap_or(0),
         if edges.is_some() { "ok" } else { "MISMATCH" }
     );
-    debug::exit(if ok1 && ok2 && ok3 && ok4 && ok5 && ok6 && edges.is_some() {
+    debug::exit(if ok1 && ok2 && ok3 && ok4 && ok5 && ok6 && ok7 && edges.is_some() {
         debug::EXIT_SUCCESS
     } else {
         debug::EXIT_FAILURE
