@@ -501,6 +501,32 @@ impl defmt::Format for BlobView<'_> {
     }
 }
 
+/// The checks every blob kind starts with, in this order: `magic`, the format version (a u16
+/// right after it), the header's length, its CRC-32 (the header's last four bytes, over the
+/// rest of it). Returns the header and the bytes after it.
+fn checked_header<'a>(
+    bytes: &'a [u8],
+    magic: &[u8; 8],
+    version: u16,
+    header_len: usize,
+) -> Result<(&'a [u8], &'a [u8]), BlobError> {
+    let m = bytes.first_chunk::<8>().ok_or(BlobError::Truncated)?;
+    if m != magic {
+        return Err(BlobError::BadMagic);
+    }
+    let v = le_u16(bytes, OFF_VERSION).ok_or(BlobError::Truncated)?;
+    if v != version {
+        return Err(BlobError::UnsupportedVersion(v));
+    }
+    let (header, rest) = bytes.split_at_checked(header_len).ok_or(BlobError::Truncated)?;
+    let crc_off = header_len.checked_sub(CRC_LEN).ok_or(BlobError::Truncated)?;
+    let (covered, _) = header.split_at_checked(crc_off).ok_or(BlobError::Truncated)?;
+    if le_u32(header, crc_off) != Some(crc32(covered)) {
+        return Err(BlobError::HeaderCrc);
+    }
+    Ok((header, rest))
+}
+
 /// A network descriptor as stored: the layer shapes and the undecoded activation word.
 struct RawNet {
     layers: [LayerShape; 3],
@@ -590,19 +616,7 @@ impl<'a> BlobView<'a> {
     /// [`BlobError::TrailingBytes`]), payload CRC, finiteness of every payload value, and the
     /// normalizer statistics.
     pub fn new_checked(bytes: &'a [u8]) -> Result<Self, BlobError> {
-        let magic = bytes.first_chunk::<8>().ok_or(BlobError::Truncated)?;
-        if *magic != MAGIC {
-            return Err(BlobError::BadMagic);
-        }
-        let version = le_u16(bytes, OFF_VERSION).ok_or(BlobError::Truncated)?;
-        if version != VERSION {
-            return Err(BlobError::UnsupportedVersion(version));
-        }
-        let (header, rest) = bytes.split_at_checked(HEADER_LEN).ok_or(BlobError::Truncated)?;
-        let (covered, _) = header.split_at_checked(OFF_HEADER_CRC).ok_or(BlobError::Truncated)?;
-        if le_u32(header, OFF_HEADER_CRC) != Some(crc32(covered)) {
-            return Err(BlobError::HeaderCrc);
-        }
+        let (header, rest) = checked_header(bytes, &MAGIC, VERSION, HEADER_LEN)?;
         let h = |off| le_u16(header, off).ok_or(BlobError::Truncated);
         let f = |off| le_f32(header, off).ok_or(BlobError::Truncated);
         let f2 = |off| le_f32x2(header, off).ok_or(BlobError::Truncated);

@@ -461,25 +461,7 @@ impl SafeSampler {
         rng: &mut R,
         ws: &mut Rollouts<K, H>,
     ) -> Result<Decision, StepError> {
-        let state = self.admit::<K, H, _>(model, members, state, task)?;
-        let filter = self.filter(controller, task, self.config.layer)?;
-        let primary = if self.config.rho > 0.0 { primary } else { None };
-        let run = Run { mean_first: false, budget: u32::MAX, probe: false };
-        Ok(self
-            .run(
-                model,
-                &controller.policy,
-                controller,
-                members,
-                primary,
-                &state,
-                task,
-                rng,
-                ws,
-                &filter,
-                &run,
-            )
-            .0)
+        self.step_with(model, &controller.policy, controller, members, primary, state, task, rng, ws)
     }
 
     /// [`step_model`](Self::step_model) with the candidates drawn around `policy`'s mean

@@ -26,7 +26,6 @@ pub const VERSION: u16 = 1;
 /// Header bytes, its CRC included.
 pub const HEADER_LEN: usize = 60;
 
-const OFF_VERSION: usize = 8;
 const OFF_FLAGS: usize = 10;
 const OFF_BASE_CRC: usize = 12;
 const OFF_NET: usize = 16;
@@ -66,19 +65,7 @@ impl<'a> QuantizedView<'a> {
     /// reserved fraction bytes, total length, payload CRC. The scales and the overflow proof
     /// are the loader's ([`load_into`](Self::load_into)): they need the const sizes.
     pub fn new_checked(bytes: &'a [u8]) -> Result<Self, BlobError> {
-        let magic = bytes.first_chunk::<8>().ok_or(BlobError::Truncated)?;
-        if *magic != MAGIC {
-            return Err(BlobError::BadMagic);
-        }
-        let version = le_u16(bytes, OFF_VERSION).ok_or(BlobError::Truncated)?;
-        if version != VERSION {
-            return Err(BlobError::UnsupportedVersion(version));
-        }
-        let (header, rest) = bytes.split_at_checked(HEADER_LEN).ok_or(BlobError::Truncated)?;
-        let (covered, _) = header.split_at_checked(OFF_HEADER_CRC).ok_or(BlobError::Truncated)?;
-        if le_u32(header, OFF_HEADER_CRC) != Some(crc32(covered)) {
-            return Err(BlobError::HeaderCrc);
-        }
+        let (header, rest) = super::checked_header(bytes, &MAGIC, VERSION, HEADER_LEN)?;
         let flags = le_u16(header, OFF_FLAGS).ok_or(BlobError::Truncated)?;
         if flags != 0 {
             return Err(BlobError::UnsupportedFlags(flags));

@@ -174,6 +174,27 @@ fn deployed_i16(
     Some((worst, counts))
 }
 
+/// Prints a full-K loop's worst step (`fw fixed NAME …`); whether it ran without errors.
+fn print_full_k(name: &str, r: &Option<(Worst, u32)>) -> bool {
+    match r {
+        Some((w, errors)) => {
+            hprintln!(
+                "fw fixed {} k=128 h=10 steps={} worst_step={} worst_step_instructions={} worst_rounds={} worst_round_instructions={} errors={} {}",
+                name,
+                scenario::STEPS,
+                w.step,
+                w.instructions,
+                w.rounds,
+                w.instructions / w.rounds.max(1),
+                errors,
+                if *errors == 0 { "ok" } else { "FAILED" }
+            );
+            *errors == 0
+        }
+        None => false,
+    }
+}
+
 #[entry]
 fn main() -> ! {
     let Some(mut p) = cortex_m::Peripherals::take() else { panic!() };
@@ -241,22 +262,7 @@ fn main() -> ! {
     let ws = unsafe { (*addr_of_mut!(WS)).assume_init_mut() };
     let ctl = &hcmpc_firmware_controller::CONTROLLER;
     let full = if ok4 { full_k_i16(ctl, qd, None, ws) } else { None };
-    let ok5 = match &full {
-        Some((w, errors)) => {
-            hprintln!(
-                "fw fixed i16-full-k k=128 h=10 steps={} worst_step={} worst_step_instructions={} worst_rounds={} worst_round_instructions={} errors={} {}",
-                scenario::STEPS,
-                w.step,
-                w.instructions,
-                w.rounds,
-                w.instructions / w.rounds.max(1),
-                errors,
-                if *errors == 0 { "ok" } else { "FAILED" }
-            );
-            *errors == 0
-        }
-        None => false,
-    };
+    let ok5 = print_full_k("i16-full-k", &full);
     // Both networks in int16: the policy quantized on the 13-32-32-2 network's inputs (as
     // f_θ above; the cost does not depend on the scales). Its tanh layers run the row kernel.
     // SAFETY: used only here, once, on one core; all-zero is a valid QuantizedPolicy; X2 is
@@ -265,22 +271,7 @@ fn main() -> ! {
     let obs_calibration = unsafe { &*core::ptr::addr_of!(X2) };
     let qp_ok = QuantizedPolicy::quantize(&ctl.policy, obs_calibration).map(|q| *qp = q).is_ok();
     let both = if ok4 && qp_ok { full_k_i16(ctl, qd, Some(qp), ws) } else { None };
-    let ok7 = match &both {
-        Some((w, errors)) => {
-            hprintln!(
-                "fw fixed i16-both-full-k k=128 h=10 steps={} worst_step={} worst_step_instructions={} worst_rounds={} worst_round_instructions={} errors={} {}",
-                scenario::STEPS,
-                w.step,
-                w.instructions,
-                w.rounds,
-                w.instructions / w.rounds.max(1),
-                errors,
-                if *errors == 0 { "ok" } else { "FAILED" }
-            );
-            *errors == 0
-        }
-        None => false,
-    };
+    let ok7 = print_full_k("i16-both-full-k", &both);
     let deployed = if ok4 { deployed_i16(ctl, qd, ws) } else { None };
     let ok6 = match &deployed {
         Some((w, [backups, uncertified, close, errors])) => {

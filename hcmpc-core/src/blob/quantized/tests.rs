@@ -11,6 +11,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use std::vec::Vec;
 
 const LEN: usize = encoded_len::<16, 16>();
+const OFF_VERSION: usize = 8;
 
 fn u(rng: &mut Xoshiro256PlusPlus) -> f32 {
     (rng.next_u32() >> 8) as f32 / 16_777_216.0 * 2.0 - 1.0
