@@ -527,6 +527,21 @@ fn checked_header<'a>(
     Ok((header, rest))
 }
 
+/// The checks every blob kind ends with: `rest` (the bytes after the header) is a payload of
+/// `len` bytes and its CRC-32, nothing more. Returns the payload and its CRC.
+fn checked_payload(rest: &[u8], len: usize) -> Result<(&[u8], u32), BlobError> {
+    let (payload, tail) = rest.split_at_checked(len).ok_or(BlobError::Truncated)?;
+    let (crc, trailing) = tail.split_at_checked(CRC_LEN).ok_or(BlobError::Truncated)?;
+    if !trailing.is_empty() {
+        return Err(BlobError::TrailingBytes);
+    }
+    let payload_crc = crc32(payload);
+    if le_u32(crc, 0) != Some(payload_crc) {
+        return Err(BlobError::PayloadCrc);
+    }
+    Ok((payload, payload_crc))
+}
+
 /// A network descriptor as stored: the layer shapes and the undecoded activation word.
 struct RawNet {
     layers: [LayerShape; 3],
@@ -671,15 +686,7 @@ impl<'a> BlobView<'a> {
             .and_then(|v| v.checked_mul(4))
             .and_then(|v| usize::try_from(v).ok())
             .ok_or(BlobError::Truncated)?;
-        let (payload, tail) = rest.split_at_checked(values).ok_or(BlobError::Truncated)?;
-        let (crc, trailing) = tail.split_at_checked(CRC_LEN).ok_or(BlobError::Truncated)?;
-        if !trailing.is_empty() {
-            return Err(BlobError::TrailingBytes);
-        }
-        let payload_crc = crc32(payload);
-        if le_u32(crc, 0) != Some(payload_crc) {
-            return Err(BlobError::PayloadCrc);
-        }
+        let (payload, payload_crc) = checked_payload(rest, values)?;
 
         let (words, _) = payload.as_chunks::<4>();
         for (k, w) in words.iter().enumerate() {

@@ -2,7 +2,7 @@
 //! fingertip-goal distance (`ReacherCost`) or the core's cost-to-go over a joint-space grid
 //! (`hcmpc_core::navigation::CostToGo`), built once per goal and obstacle set.
 
-use crate::config::{Config, MpcCost};
+use crate::config::MpcCost;
 use crate::nn::boxed_zeroed;
 use anyhow::anyhow;
 use hcmpc_core::arm::{Action, ArmGeometry, ArmState, Obstacle, Point, Task};
@@ -46,13 +46,8 @@ pub struct Navigator {
 }
 
 impl Navigator {
-    /// The cost `cfg` configures for its MPC (`stage1.mpc.cost`, `control_weight`), on the
-    /// controller's nominal arm (joint 2's limit).
-    pub fn new(cfg: &Config) -> Self {
-        Self::of(cfg.stage1.mpc.cost, cfg.stage1.mpc.control_weight as f32)
-    }
-
-    /// A navigator of `kind` with control weight `w`.
+    /// A navigator of `kind` with control weight `w`, on the controller's nominal arm
+    /// (joint 2's limit).
     pub fn of(kind: MpcCost, w: f32) -> Self {
         Self {
             kind,

@@ -251,6 +251,11 @@ impl Mpc {
         Ok(Self { planner, control_weight: m.control_weight as f32, cost: m.cost, safe })
     }
 
+    /// A navigator of this MPC's cost (one per episode: the grid is built once).
+    pub fn navigator(&self) -> Navigator {
+        Navigator::of(self.cost, self.control_weight)
+    }
+
     /// Whether this is safe MPC.
     pub fn is_safe(&self) -> bool {
         self.safe.is_some()
@@ -258,7 +263,7 @@ impl Mpc {
 
     /// The expert's action from `s` (DAgger's label): safe MPC's cheapest certified first
     /// action (the brake when none is certified), or random shooting's cheapest; the cost
-    /// from `nav` (one per episode, so the grid is built once).
+    /// from `nav` ([`navigator`](Self::navigator), one per episode).
     #[allow(clippy::too_many_arguments)]
     pub fn label<const H1: usize, const H2: usize>(
         &self,
@@ -308,7 +313,7 @@ impl Mpc {
         let mut ws = boxed_zeroed::<Workspace>();
         let mut rng = ControlRng::seed_from_u64(rng_seed);
         let g = controller_geometry(task);
-        let mut nav = Navigator::of(self.cost, self.control_weight);
+        let mut nav = self.navigator();
         match &self.safe {
             None => run_episode(task, env_seed, |s, t| {
                 let cost = nav.cost(&g, t)?;

@@ -396,7 +396,7 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
             env.reset(env_seed);
             let (goal, obstacles) = crate::bridge::core_world(&env).map_err(|e| anyhow!("{e}"))?;
             let t = hcmpc_core::policy::Task { goal, obstacles: &obstacles };
-            let mut nav = crate::cost::Navigator::of(mpc.cost, mpc.control_weight);
+            let mut nav = mpc.navigator();
             for (k, a) in ep.traj.actions.iter_mut().enumerate() {
                 let s = hcmpc_core::arm::ArmState::from_array(ep.traj.states[k]);
                 *a = mpc.label(model, &g, &s, &t, &mut rng, &mut ws, &mut nav)?;

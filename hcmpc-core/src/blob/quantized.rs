@@ -9,7 +9,7 @@
 //! ([`BlobError::Quantized`]), never run.
 
 use super::{
-    BlobError, CRC_LEN, Crc32, LayerShape, NET_DESC_LEN, Network, Writer, check_chain, check_target, crc32,
+    BlobError, CRC_LEN, Crc32, LayerShape, NET_DESC_LEN, Network, Writer, check_chain, check_target,
     decode_net, le_u16, le_u32, parse_net, size32,
 };
 use crate::blob::BlobView;
@@ -91,14 +91,7 @@ impl<'a> QuantizedView<'a> {
             })
             .and_then(|v| usize::try_from(v).ok())
             .ok_or(BlobError::Truncated)?;
-        let (payload, tail) = rest.split_at_checked(values).ok_or(BlobError::Truncated)?;
-        let (crc, trailing) = tail.split_at_checked(CRC_LEN).ok_or(BlobError::Truncated)?;
-        if !trailing.is_empty() {
-            return Err(BlobError::TrailingBytes);
-        }
-        if le_u32(crc, 0) != Some(crc32(payload)) {
-            return Err(BlobError::PayloadCrc);
-        }
+        let (payload, _) = super::checked_payload(rest, values)?;
         Ok(Self { payload, base_crc, layers: net.layers, hidden: net.hidden, output: net.output, fracs })
     }
 

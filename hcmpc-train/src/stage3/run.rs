@@ -128,15 +128,21 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     )?;
     write_outputs(ctx.dir, cfg, &st)?;
     // The final controller (the selected policy with f_θ*): the core's blob and Rust source.
-    let chosen = select::<H1, H2, P1, P2>(ctx, c, &train::effective_layer(cfg, Some(s1)), &st)?;
+    // f_θ* in int16, once: the selection deploys it with `stage3.precision = "i16"`, and it is
+    // exported beside the f32 blob either way.
+    let d_rand = stage1::d_rand(ctx)?;
+    let q = crate::export::quantized(&c.dynamics, &d_rand)?;
+    let model = match cfg.stage3.precision {
+        crate::config::Precision::F32 => None,
+        crate::config::Precision::I16 => Some(&*q as &(dyn hcmpc_core::dynamics::Model + Sync)),
+    };
+    let chosen = select::<H1, H2, P1, P2>(ctx, c, model, &train::effective_layer(cfg, Some(s1)), &st)?;
     // Again, with the selection's deployed evaluation of every iterate joined in.
     write_outputs(ctx.dir, cfg, &st)?;
     let out = controller_at(ctx.dir, c, chosen)?;
     let blob = crate::export::blob(&*out)?;
     write_atomic(&ctx.dir.path("export/hcmpc.blob"), &blob)?;
     // Beside it, f_θ* in int16 (what `evaluate --controller hcmpc-i16` deploys).
-    let d_rand = stage1::d_rand(ctx)?;
-    let q = crate::export::quantized(&out.dynamics, &d_rand)?;
     write_atomic(&ctx.dir.path(I16_BLOB), &crate::export::quantized_blob(&q, &blob)?)?;
     write_quantization_error(ctx.dir, cfg, &out.dynamics, &*q, &d_rand)?;
     let source = crate::export::rust_source(&*out, &hcmpc_provenance(cfg));
@@ -259,10 +265,12 @@ pub fn selected_iter(dir: &RunDir, cfg: &Config, last: &State) -> anyhow::Result
 /// `select_every`-th iterate and the last, each in the deployed mode (the firmware's:
 /// `Supervisor::step`, mean first, the deployment Σ) on `select_episodes` held-out episodes;
 /// the best mean return among those without an actual violation there (none without: the
-/// fewest violations). Writes `metrics/stage3_deployed.csv` and the choice.
+/// fewest violations). `model`: the candidates through it (f_θ* in int16) instead of f_θ*.
+/// Writes `metrics/stage3_deployed.csv` and the choice.
 fn select<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     ctx: &Ctx<'_>,
     template: &Controller<OBS, H1, H2, P1, P2>,
+    model: Option<&(dyn hcmpc_core::dynamics::Model + Sync)>,
     layer: &[f64],
     last: &State,
 ) -> anyhow::Result<usize> {
@@ -277,14 +285,6 @@ fn select<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     }
     let seeds = crate::evaluate::selection_seeds(cfg, s3.select_episodes);
     let set = crate::evaluate::deployed_settings(cfg, layer.to_vec());
-    // With `stage3.precision = "i16"` the deployed mode runs f_θ* in int16 too.
-    let quantized = match s3.precision {
-        crate::config::Precision::F32 => None,
-        crate::config::Precision::I16 => {
-            Some(crate::export::quantized(&template.dynamics, &stage1::d_rand(ctx)?)?)
-        }
-    };
-    let model = quantized.as_deref().map(|q| q as &(dyn hcmpc_core::dynamics::Model + Sync));
     let mut rows = Vec::with_capacity(iters.len());
     for &i in &iters {
         let c = controller_at(ctx.dir, template, i)?;

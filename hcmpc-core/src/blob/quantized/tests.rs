@@ -3,6 +3,7 @@ extern crate std;
 
 use super::*;
 use crate::arm::ArmState;
+use crate::blob::crc32;
 use crate::blob::tests::{SMALL_LEN, Small, random};
 use crate::dynamics::Model;
 use crate::mlp::fixed::QuantError;
