@@ -81,6 +81,20 @@ impl<M: Model + ?Sized> Model for Adapted<'_, M> {
         }
     }
 
+    #[inline]
+    fn predict_block_trig(
+        &self,
+        s: &[ArmState; LANES],
+        sc: &[crate::arm::Trig; LANES],
+        a: &[Action; LANES],
+        out: &mut [ArmState; LANES],
+    ) {
+        self.model.predict_block_trig(s, sc, a, out);
+        for (o, s) in out.iter_mut().zip(s) {
+            *o = self.correct(s, *o);
+        }
+    }
+
     fn is_valid(&self) -> bool {
         self.model.is_valid() && self.gain.iter().all(|g| g.is_finite() && *g > 0.0)
     }

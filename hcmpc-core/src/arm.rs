@@ -50,6 +50,20 @@ impl ArmState {
     }
 }
 
+/// `[sin q1, cos q1, sin q2, cos q2]` of a pose ([`trig`]). A rollout computes it once per
+/// predicted state and shares it among everything that reads the pose (the dynamics'
+/// features, the policy's observation, the clearance): the same bits as each computing its
+/// own, a third of the `sincosf` calls.
+pub type Trig = [f32; 4];
+
+/// The [`Trig`] of joint angles `q`: one `sincosf` (exact argument reduction) per joint.
+#[inline]
+pub fn trig(q: [f32; 2]) -> Trig {
+    let (s1, c1) = libm::sincosf(q[0]);
+    let (s2, c2) = libm::sincosf(q[1]);
+    [s1, c1, s2, c2]
+}
+
 /// Both joint angles reduced into [−π, π] (angles within it kept bit for bit): the same
 /// pose, for geometry only (joint 2's limit is not periodic; see [`ArmState::wrapped`]).
 /// Arithmetic on the reduced angles (a midpoint `q + u·Δq`) keeps the low bits that f32
@@ -121,9 +135,7 @@ impl ArmGeometry {
     /// f32 values are exact in f64, so the identity is evaluated with one rounding.
     #[inline]
     pub fn forward_kinematics(&self, q: [f32; 2]) -> (Point, Point) {
-        let (s1, c1) = libm::sincosf(q[0]);
-        let (s2, c2) = libm::sincosf(q[1]);
-        Self::kinematics_from(self, [s1, c1, s2, c2])
+        Self::kinematics_from(self, trig(q))
     }
 
     /// [`forward_kinematics`](Self::forward_kinematics) from `[sin q1, cos q1, sin q2, cos q2]`
@@ -156,7 +168,14 @@ impl ArmGeometry {
     /// both capsules of `dist(centre, segment) − r_obstacle − r_capsule`. `+∞` without
     /// obstacles; NaN when `q` is not finite (callers treat NaN as unsafe).
     pub fn clearance(&self, q: [f32; 2], obstacles: &[Obstacle]) -> f32 {
-        let (elbow, tip) = self.forward_kinematics(q);
+        self.clearance_from(q, trig(q), obstacles)
+    }
+
+    /// [`clearance`](Self::clearance) of `q` from its [`Trig`] `sc`, which must be
+    /// `trig(q)` (then the same bits).
+    #[inline]
+    pub fn clearance_from(&self, q: [f32; 2], sc: Trig, obstacles: &[Obstacle]) -> f32 {
+        let (elbow, tip) = self.kinematics_from(sc);
         let mut best = f32::INFINITY;
         for o in obstacles {
             let d1 = segment_distance([0.0, 0.0], elbow, o.centre);

@@ -6,7 +6,7 @@
 //! components). The network output `y` is denormalized by `delta`, `Δ̂ = μ_Δ + σ_Δ ⊙ y`, and
 //! the prediction is `ŝ_{t+1} = s_t + Δ̂` over `[q1, q2, qd1, qd2]`.
 
-use crate::arm::ArmState;
+use crate::arm::{ArmState, Trig, trig};
 use crate::mlp::{Block, LANES, Mlp, from_block, to_block};
 use crate::norm::Normalizer;
 use crate::zeroable::Zeroable;
@@ -33,6 +33,19 @@ pub trait Model {
             *o = self.predict(s, a);
         }
     }
+    /// [`predict_block`](Self::predict_block) given each state's [`Trig`], `sc[l] =
+    /// trig(s[l].q)` (the planners' rollouts compute it once per state); the same bits. A
+    /// model that does not read the angles' sines ignores it (the default).
+    fn predict_block_trig(
+        &self,
+        s: &[ArmState; LANES],
+        sc: &[Trig; LANES],
+        a: &[Action; LANES],
+        out: &mut [ArmState; LANES],
+    ) {
+        let _ = sc;
+        self.predict_block(s, a, out)
+    }
     /// False when the model cannot be trusted to predict (e.g. a non-finite weight).
     fn is_valid(&self) -> bool {
         true
@@ -47,6 +60,16 @@ impl<const H1: usize, const H2: usize> Model for LearnedDynamics<H1, H2> {
     #[inline]
     fn predict_block(&self, s: &[ArmState; LANES], a: &[Action; LANES], out: &mut [ArmState; LANES]) {
         LearnedDynamics::predict_block(self, s, a, out)
+    }
+    #[inline]
+    fn predict_block_trig(
+        &self,
+        s: &[ArmState; LANES],
+        sc: &[Trig; LANES],
+        a: &[Action; LANES],
+        out: &mut [ArmState; LANES],
+    ) {
+        LearnedDynamics::predict_block_trig(self, s, sc, a, out)
     }
     fn is_valid(&self) -> bool {
         self.is_finite()
@@ -71,8 +94,13 @@ unsafe impl<const H1: usize, const H2: usize> Zeroable for LearnedDynamics<H1, H
 /// The raw (unnormalized) features of one state-action pair.
 #[inline]
 pub fn features(s: &ArmState, a: &Action) -> [f32; FEATURES] {
-    let (s1, c1) = libm::sincosf(s.q[0]);
-    let (s2, c2) = libm::sincosf(s.q[1]);
+    features_from(s, trig(s.q), a)
+}
+
+/// [`features`] from the state's [`Trig`] `sc = trig(s.q)`.
+#[inline]
+pub fn features_from(s: &ArmState, sc: Trig, a: &Action) -> [f32; FEATURES] {
+    let [s1, c1, s2, c2] = sc;
     [c1, s1, c2, s2, s.qd[0], s.qd[1], a[0], a[1]]
 }
 
@@ -100,9 +128,21 @@ impl<const H1: usize, const H2: usize> LearnedDynamics<H1, H2> {
 
     /// [`predict`](Self::predict) for a block of [`LANES`] candidates; bit-identical to it.
     pub fn predict_block(&self, s: &[ArmState; LANES], a: &[Action; LANES], out: &mut [ArmState; LANES]) {
+        let sc: [Trig; LANES] = core::array::from_fn(|l| s.get(l).map_or([f32::NAN; 4], |s| trig(s.q)));
+        self.predict_block_trig(s, &sc, a, out)
+    }
+
+    /// [`predict_block`](Self::predict_block) given `sc[l] = trig(s[l].q)`.
+    pub fn predict_block_trig(
+        &self,
+        s: &[ArmState; LANES],
+        sc: &[Trig; LANES],
+        a: &[Action; LANES],
+        out: &mut [ArmState; LANES],
+    ) {
         let mut f = [[0.0f32; FEATURES]; LANES];
-        for (f, (s, a)) in f.iter_mut().zip(s.iter().zip(a)) {
-            *f = features(s, a);
+        for (f, ((s, sc), a)) in f.iter_mut().zip(s.iter().zip(sc).zip(a)) {
+            *f = features_from(s, *sc, a);
             for (i, x) in f.iter_mut().enumerate() {
                 *x = self.input.normalize_one(i, *x);
             }

@@ -40,7 +40,7 @@
 
 use crate::arm::Action;
 use crate::arm::{ActionBounds, Task};
-use crate::arm::{ArmState, min_nan};
+use crate::arm::{ArmState, Trig, min_nan, trig};
 use crate::controller::Controller;
 use crate::dynamics::{LearnedDynamics, Model};
 use crate::error::{ConfigError, StepError};
@@ -82,6 +82,10 @@ pub struct Rollouts<const K: usize, const H: usize> {
     /// Each certified candidate's plan length: H, or with the brake tail the states its
     /// certificate covers (its first `len` actions, then the brake).
     pub len: [u32; K],
+    /// `clearance[t][j]`: the round's filter's clearance of `states[t][j]`, computed by the
+    /// SafeSampler's rollout from the state's [`Trig`] it already holds; read only by the
+    /// checks of the same chunk, with the same filter (anything else recomputes).
+    clearance: [[f32; K]; H],
 }
 
 // SAFETY: f32 arrays, ArmState (Zeroable) and bool (0 = false).
@@ -99,11 +103,22 @@ impl<const K: usize, const H: usize> Rollouts<K, H> {
         score: [0.0; K],
         stop: [StopBox { centre: [0.0; 2], half: [0.0; 2] }; K],
         len: [0; K],
+        clearance: [[0.0; K]; H],
     };
 
     /// Predicted states ŝ_{t+1} … ŝ_{t+h} of candidate `j`.
     pub fn trajectory(&self, j: usize, h: usize) -> impl Iterator<Item = &ArmState> + '_ {
         self.states.iter().take(h).filter_map(move |row| row.get(j))
+    }
+
+    /// The first `h` predicted states of candidate `j` with their clearances (see
+    /// `clearance`: only for the chunk the current round's rollout wrote).
+    fn scored(&self, j: usize, h: usize) -> impl Iterator<Item = (&ArmState, f32)> + '_ {
+        self.states
+            .iter()
+            .zip(&self.clearance)
+            .take(h)
+            .filter_map(move |(srow, crow)| Some((srow.get(j)?, *crow.get(j)?)))
     }
 
     /// Actions a_t … a_{t+h−1} of candidate `j`.
@@ -119,30 +134,52 @@ fn candidate_rng(round_seed: u64, j: usize) -> ControlRng {
 }
 
 /// Rolls out the block of candidates `base .. base + LANES` over `h` steps. `propose` fills
-/// the block's actions (clipped, raw, mean) from the block's current states.
+/// the block's actions (clipped, raw, mean) from the block's current states and their
+/// [`Trig`]s. Each predicted state's `Trig` is computed once and serves the dynamics, the
+/// policy and, with a `filter`, the state's clearance for that filter's checks.
 fn rollout_block<const K: usize, const H: usize, M: Model + ?Sized, F>(
     dynamics: &M,
+    filter: Option<&SafetyFilter<'_>>,
     start: &ArmState,
     h: usize,
     base: usize,
     ws: &mut Rollouts<K, H>,
     mut propose: F,
 ) where
-    F: FnMut(usize, &[ArmState; LANES], &mut [Action; LANES], &mut [Action; LANES], &mut [Action; LANES]),
+    F: FnMut(
+        usize,
+        &[ArmState; LANES],
+        &[Trig; LANES],
+        &mut [Action; LANES],
+        &mut [Action; LANES],
+        &mut [Action; LANES],
+    ),
 {
     let mut cur = [*start; LANES];
+    let mut sc = [trig(start.q); LANES];
     let mut next = [ArmState::default(); LANES];
     let mut act = [[0.0f32; 2]; LANES];
     let mut raw = [[0.0f32; 2]; LANES];
     let mut mean = [[0.0f32; 2]; LANES];
     for t in 0..h {
-        propose(t, &cur, &mut act, &mut raw, &mut mean);
-        dynamics.predict_block(&cur, &act, &mut next);
+        propose(t, &cur, &sc, &mut act, &mut raw, &mut mean);
+        dynamics.predict_block_trig(&cur, &sc, &act, &mut next);
+        // The next states' trig: the next step's inputs, and their clearances now.
+        if t + 1 < h || filter.is_some() {
+            for (c, n) in sc.iter_mut().zip(&next) {
+                *c = trig(n.q);
+            }
+        }
         if let (Some(srow), Some(arow)) = (ws.states.get_mut(t), ws.actions.get_mut(t)) {
             let dst = srow.iter_mut().zip(arow.iter_mut()).skip(base);
             for ((s, a), (n, x)) in dst.zip(next.iter().zip(&act)) {
                 *s = *n;
                 *a = *x;
+            }
+        }
+        if let (Some(f), Some(crow)) = (filter, ws.clearance.get_mut(t)) {
+            for (c, (n, sc)) in crow.iter_mut().skip(base).zip(next.iter().zip(&sc)) {
+                *c = f.clearance_from(n.q, *sc);
             }
         }
         if t == 0 {
@@ -610,10 +647,11 @@ impl SafeSampler {
                 }
                 let mean_lane = if opts.mean_first && round == 0 && first == 0 { Some(0) } else { None };
                 self.generate(
-                    model, policy, controller, primary, state, task, round_seed, first, n, h, mean_lane, ws,
+                    model, policy, controller, primary, filter, state, task, round_seed, first, n, h,
+                    mean_lane, ws,
                 );
                 for j in 0..n {
-                    let v = filter.check(state, ws.trajectory(j, h));
+                    let v = filter.check_scored(state, ws.scored(j, h));
                     tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
                     if let (Some(acc), Some(score), Some(stop), Some(len)) =
                         (ws.accepted.get_mut(j), ws.score.get_mut(j), ws.stop.get_mut(j), ws.len.get_mut(j))
@@ -775,6 +813,7 @@ impl SafeSampler {
         policy: &P,
         controller: &Controller<O, H1, H2, P1, P2>,
         primary: Option<&GaussianPolicy<O, P1, P2>>,
+        filter: &SafetyFilter<'_>,
         state: &ArmState,
         task: &Task<'_>,
         round_seed: u64,
@@ -799,12 +838,12 @@ impl SafeSampler {
             let (any_p, any_main) = (prim.iter().any(|p| *p), prim.iter().any(|p| !*p));
             let mut m_main = [[0.0f32; 2]; LANES];
             let mut m_prim = [[0.0f32; 2]; LANES];
-            rollout_block(model, state, h, base, ws, |_, cur, act, raw, mean| {
+            rollout_block(model, Some(filter), state, h, base, ws, |_, cur, sc, act, raw, mean| {
                 if any_main {
-                    policy.mean_block(&g, cur, task, &mut m_main);
+                    policy.mean_block_trig(&g, cur, sc, task, &mut m_main);
                 }
                 if let (true, Some(p)) = (any_p, primary) {
-                    GaussianPolicy::mean_block(p, &g, cur, task, &mut m_prim);
+                    GaussianPolicy::mean_block_trig(p, &g, cur, sc, task, &mut m_prim);
                 }
                 for l in 0..LANES {
                     let (Some(r), Some(a), Some(rw), Some(mn)) =
@@ -890,7 +929,7 @@ fn brake_tails<const K: usize, const H: usize>(
         }
         let mut m = p;
         while m >= 1 && *budget >= per_try.saturating_add(m as u32) {
-            let v = filter.check(state, ws.trajectory(j, m));
+            let v = filter.check_scored(state, ws.scored(j, m));
             *budget = budget.saturating_sub(v.sweep_checks.saturating_add(m as u32));
             *checks = checks.saturating_add(v.sweep_checks);
             if v.safe {
@@ -983,7 +1022,7 @@ fn shoot<const K: usize, const H: usize, M: Model + ?Sized, C: TrajectoryCost, R
     let round_seed = rng.next_u64();
     for base in (0..k).step_by(LANES) {
         let mut rngs: [ControlRng; LANES] = core::array::from_fn(|l| candidate_rng(round_seed, base + l));
-        rollout_block(dynamics, state, h, base, ws, |_, _, act, raw, mean| {
+        rollout_block(dynamics, None, state, h, base, ws, |_, _, _, act, raw, mean| {
             for ((a, r), (rw, mn)) in
                 act.iter_mut().zip(rngs.iter_mut()).zip(raw.iter_mut().zip(mean.iter_mut()))
             {
@@ -1338,5 +1377,74 @@ mod tests {
             probed > 40 && chunked > 5 && failed > 20,
             "probed {probed}, chunked {chunked}, none {failed}"
         );
+    }
+
+    /// The clearances the rollouts compute from the trig they share are the filter's own, bit
+    /// for bit, for every state of every candidate; so every verdict from them is the one
+    /// `SafetyFilter::check` gives (asserted too), in full and lazy rounds alike.
+    #[test]
+    fn the_rollouts_clearances_are_the_filters() {
+        let mut checked = 0usize;
+        for (evaluation, plant) in [
+            (Evaluation::Full, Some(PlantBounds::REACHER)),
+            (Evaluation::Lazy, None),
+            (Evaluation::Full, None),
+        ] {
+            let sampler = SafeSampler::new(SafeSamplerConfig {
+                candidates: 64,
+                horizon: 8,
+                resample_rounds: 0,
+                layer: BoundaryLayer::new(0.003).unwrap(),
+                sweep: SweepConfig::DEPLOYED,
+                std: PolicyStd::new([0.3, 0.3]).unwrap(),
+                rho: 0.0,
+                brake_gain: 0.25,
+                evaluation,
+                plant,
+                brake_tail: true,
+            })
+            .unwrap();
+            let none: &[&LearnedDynamics<16, 16>] = &[];
+            let mut ws = Rollouts::<64, 8>::ZERO;
+            for case in 0..40u64 {
+                let c = small(case / 4);
+                let mut r = ControlRng::seed_from_u64(case + 1000);
+                let mut u = |lo: f32, hi: f32| lo + (hi - lo) * ((r.next_u32() >> 8) as f32 / 16_777_216.0);
+                let obs = [Obstacle::new([u(-0.2, 0.2), u(-0.2, 0.2)], u(0.01, 0.05)).unwrap()];
+                let task = Task { goal: [u(-0.2, 0.2), u(-0.2, 0.2)], obstacles: &obs };
+                // Large angles too: the trig is of the unreduced angle, as the filter's is.
+                let s = ArmState { q: [u(-30.0, 30.0), u(-2.5, 2.5)], qd: [u(-3.0, 3.0), u(-3.0, 3.0)] };
+                let filter = sampler.filter(&c, &task, sampler.config().layer).unwrap();
+                let mut rng = ControlRng::seed_from_u64(case);
+                let run = Run { mean_first: false, budget: u32::MAX, probe: false };
+                let (d, _) = sampler.run(
+                    &c.dynamics,
+                    &c.policy,
+                    &c,
+                    none,
+                    None,
+                    &s,
+                    &task,
+                    &mut rng,
+                    &mut ws,
+                    &filter,
+                    &run,
+                );
+                let n = d.telemetry.candidates.min(64) as usize;
+                let n = if evaluation == Evaluation::Lazy { n.min(LAZY_CHUNK) } else { n };
+                for j in 0..n {
+                    for t in 0..8 {
+                        let want = filter.clearance(ws.states[t][j].q);
+                        assert_eq!(ws.clearance[t][j].to_bits(), want.to_bits(), "case {case} j {j} t {t}");
+                        checked += 1;
+                    }
+                    assert_eq!(
+                        filter.check_scored(&s, ws.scored(j, 8)),
+                        filter.check(&s, ws.trajectory(j, 8))
+                    );
+                }
+            }
+        }
+        assert!(checked > 10_000, "{checked}");
     }
 }

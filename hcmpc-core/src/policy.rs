@@ -4,7 +4,7 @@
 //! obstacles, in one of the [`ObservationKind`] layouts shared with the simulator.
 
 use crate::arm::{ACTION, Action};
-use crate::arm::{ArmGeometry, ArmState, Obstacle, Point};
+use crate::arm::{ArmGeometry, ArmState, Obstacle, Point, Trig, trig};
 use crate::error::ConfigError;
 use crate::mlp::{Block, LANES, Mlp, from_block, to_block};
 use crate::norm::Normalizer;
@@ -50,10 +50,22 @@ impl ObservationKind {
         obstacles: &[Obstacle],
         out: &mut [f32],
     ) {
-        let (s1, c1) = libm::sincosf(s.q[0]);
-        let (s2, c2) = libm::sincosf(s.q[1]);
+        self.observe_from(geometry, s, trig(s.q), goal, obstacles, out)
+    }
+
+    /// [`observe`](Self::observe) from the state's [`Trig`] `sc = trig(s.q)`.
+    pub fn observe_from(
+        self,
+        geometry: &ArmGeometry,
+        s: &ArmState,
+        sc: Trig,
+        goal: Point,
+        obstacles: &[Obstacle],
+        out: &mut [f32],
+    ) {
+        let [s1, c1, s2, c2] = sc;
         // One sincos per joint serves the observation and the fingertip.
-        let tip = geometry.kinematics_from([s1, c1, s2, c2]).1;
+        let tip = geometry.kinematics_from(sc).1;
         let mut v = [0.0f32; 13];
         v[..10].copy_from_slice(&[
             c1,
@@ -141,8 +153,13 @@ impl<const O: usize, const P1: usize, const P2: usize> GaussianPolicy<O, P1, P2>
 
     /// Normalized observation of one state.
     pub fn observation(&self, g: &ArmGeometry, s: &ArmState, task: &Task<'_>) -> [f32; O] {
+        self.observation_from(g, s, trig(s.q), task)
+    }
+
+    /// [`observation`](Self::observation) from the state's [`Trig`] `sc = trig(s.q)`.
+    pub fn observation_from(&self, g: &ArmGeometry, s: &ArmState, sc: Trig, task: &Task<'_>) -> [f32; O] {
         let mut o = [0.0; O];
-        self.obs.observe(g, s, task.goal, task.obstacles, &mut o);
+        self.obs.observe_from(g, s, sc, task.goal, task.obstacles, &mut o);
         self.obs_norm.normalize(&o)
     }
 
@@ -159,9 +176,22 @@ impl<const O: usize, const P1: usize, const P2: usize> GaussianPolicy<O, P1, P2>
         task: &Task<'_>,
         out: &mut [Action; LANES],
     ) {
+        let sc: [Trig; LANES] = core::array::from_fn(|l| s.get(l).map_or([f32::NAN; 4], |s| trig(s.q)));
+        self.mean_block_trig(g, s, &sc, task, out)
+    }
+
+    /// [`mean_block`](Self::mean_block) given `sc[l] = trig(s[l].q)`.
+    pub fn mean_block_trig(
+        &self,
+        g: &ArmGeometry,
+        s: &[ArmState; LANES],
+        sc: &[Trig; LANES],
+        task: &Task<'_>,
+        out: &mut [Action; LANES],
+    ) {
         let mut o = [[0.0f32; O]; LANES];
-        for (o, s) in o.iter_mut().zip(s) {
-            *o = self.observation(g, s, task);
+        for (o, (s, sc)) in o.iter_mut().zip(s.iter().zip(sc)) {
+            *o = self.observation_from(g, s, *sc, task);
         }
         let mut x: Block<O> = [[0.0; LANES]; O];
         to_block(&o, &mut x);
@@ -179,6 +209,19 @@ pub trait MeanPolicy {
     fn mean_action(&self, g: &ArmGeometry, s: &ArmState, task: &Task<'_>) -> Action;
     /// μ for a block of [`LANES`] states.
     fn mean_block(&self, g: &ArmGeometry, s: &[ArmState; LANES], task: &Task<'_>, out: &mut [Action; LANES]);
+    /// [`mean_block`](Self::mean_block) given `sc[l] = trig(s[l].q)` (the planners'
+    /// rollouts compute it once per state); the same bits.
+    fn mean_block_trig(
+        &self,
+        g: &ArmGeometry,
+        s: &[ArmState; LANES],
+        sc: &[Trig; LANES],
+        task: &Task<'_>,
+        out: &mut [Action; LANES],
+    ) {
+        let _ = sc;
+        self.mean_block(g, s, task, out)
+    }
 }
 
 impl<const O: usize, const P1: usize, const P2: usize> MeanPolicy for GaussianPolicy<O, P1, P2> {
@@ -189,6 +232,17 @@ impl<const O: usize, const P1: usize, const P2: usize> MeanPolicy for GaussianPo
     #[inline]
     fn mean_block(&self, g: &ArmGeometry, s: &[ArmState; LANES], task: &Task<'_>, out: &mut [Action; LANES]) {
         GaussianPolicy::mean_block(self, g, s, task, out)
+    }
+    #[inline]
+    fn mean_block_trig(
+        &self,
+        g: &ArmGeometry,
+        s: &[ArmState; LANES],
+        sc: &[Trig; LANES],
+        task: &Task<'_>,
+        out: &mut [Action; LANES],
+    ) {
+        GaussianPolicy::mean_block_trig(self, g, s, sc, task, out)
     }
 }
 

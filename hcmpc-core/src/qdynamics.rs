@@ -9,8 +9,8 @@
 //! denormalized. A non-finite state or action gives a NaN prediction, which the filter
 //! refuses (fail closed, as f32 f_θ's NaN does).
 
-use crate::arm::ArmState;
-use crate::dynamics::{Action, FEATURES, LearnedDynamics, Model, STATE, features};
+use crate::arm::{ArmState, Trig, trig};
+use crate::dynamics::{Action, FEATURES, LearnedDynamics, Model, STATE, features, features_from};
 use crate::mlp::LANES;
 use crate::mlp::fixed::{QBlock, QMlp, QuantError, quantize};
 use crate::norm::Normalizer;
@@ -74,10 +74,21 @@ impl<const H1: usize, const H2: usize> Model for QuantizedDynamics<H1, H2> {
     /// Bit-identical to `predict` lane by lane: the same f32 steps per lane, and the block
     /// kernel gives the single-input kernel's integers.
     fn predict_block(&self, s: &[ArmState; LANES], a: &[Action; LANES], out: &mut [ArmState; LANES]) {
+        let sc: [Trig; LANES] = core::array::from_fn(|l| s.get(l).map_or([f32::NAN; 4], |s| trig(s.q)));
+        self.predict_block_trig(s, &sc, a, out)
+    }
+
+    fn predict_block_trig(
+        &self,
+        s: &[ArmState; LANES],
+        sc: &[Trig; LANES],
+        a: &[Action; LANES],
+        out: &mut [ArmState; LANES],
+    ) {
         let mut ok = [true; LANES];
         let mut x: QBlock<FEATURES> = [[0; LANES]; FEATURES];
-        for (l, ((s, a), ok)) in s.iter().zip(a).zip(ok.iter_mut()).enumerate() {
-            match self.net.quantize_input(&self.input.normalize(&features(s, a))) {
+        for (l, (((s, sc), a), ok)) in s.iter().zip(sc).zip(a).zip(ok.iter_mut()).enumerate() {
+            match self.net.quantize_input(&self.input.normalize(&features_from(s, *sc, a))) {
                 Ok(q) => {
                     for (row, v) in x.iter_mut().zip(q) {
                         if let Some(slot) = row.get_mut(l) {

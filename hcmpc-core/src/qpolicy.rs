@@ -9,7 +9,7 @@
 //! dequantized (exact). A non-finite observation gives a NaN mean, which the actuator clip
 //! turns into its lower bound and the filter then judges like any other action.
 
-use crate::arm::{Action, ArmGeometry, ArmState, Task};
+use crate::arm::{Action, ArmGeometry, ArmState, Task, Trig, trig};
 use crate::dynamics::ACTION;
 use crate::mlp::LANES;
 use crate::mlp::fixed::{QBlock, QMlp, QuantError, quantize};
@@ -40,16 +40,16 @@ impl<const O: usize, const P1: usize, const P2: usize> QuantizedPolicy<O, P1, P2
         Ok(Self { net: quantize(&p.mean, calibration)?, obs_norm: p.obs_norm.clone(), obs: p.obs })
     }
 
-    fn observation(&self, g: &ArmGeometry, s: &ArmState, task: &Task<'_>) -> [f32; O] {
+    fn observation(&self, g: &ArmGeometry, s: &ArmState, sc: Trig, task: &Task<'_>) -> [f32; O] {
         let mut o = [0.0; O];
-        self.obs.observe(g, s, task.goal, task.obstacles, &mut o);
+        self.obs.observe_from(g, s, sc, task.goal, task.obstacles, &mut o);
         self.obs_norm.normalize(&o)
     }
 }
 
 impl<const O: usize, const P1: usize, const P2: usize> MeanPolicy for QuantizedPolicy<O, P1, P2> {
     fn mean_action(&self, g: &ArmGeometry, s: &ArmState, task: &Task<'_>) -> Action {
-        match self.net.quantize_input(&self.observation(g, s, task)) {
+        match self.net.quantize_input(&self.observation(g, s, trig(s.q), task)) {
             Ok(x) => self.net.dequantize_output(&self.net.forward_q(&x)),
             Err(_) => [f32::NAN; ACTION],
         }
@@ -58,10 +58,22 @@ impl<const O: usize, const P1: usize, const P2: usize> MeanPolicy for QuantizedP
     /// Bit-identical to `mean_action` lane by lane: the same f32 steps per lane, and the
     /// block kernel gives the single-input kernel's integers.
     fn mean_block(&self, g: &ArmGeometry, s: &[ArmState; LANES], task: &Task<'_>, out: &mut [Action; LANES]) {
+        let sc: [Trig; LANES] = core::array::from_fn(|l| s.get(l).map_or([f32::NAN; 4], |s| trig(s.q)));
+        self.mean_block_trig(g, s, &sc, task, out)
+    }
+
+    fn mean_block_trig(
+        &self,
+        g: &ArmGeometry,
+        s: &[ArmState; LANES],
+        sc: &[Trig; LANES],
+        task: &Task<'_>,
+        out: &mut [Action; LANES],
+    ) {
         let mut ok = [true; LANES];
         let mut x: QBlock<O> = [[0; LANES]; O];
-        for (l, (s, ok)) in s.iter().zip(ok.iter_mut()).enumerate() {
-            match self.net.quantize_input(&self.observation(g, s, task)) {
+        for (l, ((s, sc), ok)) in s.iter().zip(sc).zip(ok.iter_mut()).enumerate() {
+            match self.net.quantize_input(&self.observation(g, s, *sc, task)) {
                 Ok(q) => {
                     for (row, v) in x.iter_mut().zip(q) {
                         if let Some(slot) = row.get_mut(l) {

@@ -57,7 +57,7 @@
 //! [`crate::supervisor`] monitors it. [`SafetyFilter::admits`] is the same argument without
 //! any model: one period under a given action, then the brake.
 
-use crate::arm::{ArmGeometry, ArmState, Obstacle, min_nan, reduced_pose};
+use crate::arm::{ArmGeometry, ArmState, Obstacle, Trig, min_nan, reduced_pose};
 use crate::error::ConfigError;
 use crate::plant::PlantBounds;
 
@@ -220,6 +220,14 @@ struct Interval {
     depth: u8,
 }
 
+/// What one bisection step decides about an [`Interval`].
+enum Piece {
+    Certified,
+    Rejected,
+    /// Its upper and lower halves; `None` when the midpoint's own check fails.
+    Split(Option<(Interval, Interval)>),
+}
+
 /// One motion of the trajectory: the reference curve from `qa` to `qb`,
 /// `q(u) = qa + u·(qb − qa) + u(u − 1)·kappa`, and the tube around it that holds the real
 /// path, whose clearance cost is `margin · 4u(1 − u)` (zero at both ends).
@@ -346,6 +354,12 @@ impl<'a> SafetyFilter<'a> {
         self.geometry.clearance(q, self.obstacles)
     }
 
+    /// [`clearance`](Self::clearance) of `q` from `sc = trig(q)`: the same bits.
+    #[inline]
+    pub fn clearance_from(&self, q: [f32; 2], sc: Trig) -> f32 {
+        self.geometry.clearance_from(q, sc, self.obstacles)
+    }
+
     /// g(s) = 0 (true) when the single state keeps δ (of the first predicted state).
     pub fn state_is_safe(&self, s: &ArmState) -> bool {
         s.is_finite() && self.clearance(s.q) >= self.layer.delta() + self.slack
@@ -355,6 +369,17 @@ impl<'a> SafetyFilter<'a> {
     pub fn check<'s, I>(&self, start: &ArmState, predicted: I) -> Verdict
     where
         I: IntoIterator<Item = &'s ArmState>,
+    {
+        self.check_scored(start, predicted.into_iter().map(|s| (s, self.clearance(s.q))))
+    }
+
+    /// [`check`](Self::check) of states that come with their clearance, which must be this
+    /// filter's [`clearance`](Self::clearance) of the state (bit for bit: the planners'
+    /// rollouts compute it with [`clearance_from`](Self::clearance_from) from the trig they
+    /// hold). Crate-private: a wrong clearance would certify anything.
+    pub(crate) fn check_scored<'s, I>(&self, start: &ArmState, predicted: I) -> Verdict
+    where
+        I: IntoIterator<Item = (&'s ArmState, f32)>,
     {
         let mut v = Verdict {
             safe: false,
@@ -384,14 +409,13 @@ impl<'a> SafetyFilter<'a> {
         let mut ca = c0;
         let mut last_delta = d0;
         let mut any = false;
-        for (i, s) in predicted.into_iter().enumerate() {
+        for (i, (s, cb)) in predicted.into_iter().enumerate() {
             any = true;
             if !s.is_finite() {
                 v.min_clearance = f32::NAN;
                 return v;
             }
             let delta = self.layer.at(i);
-            let cb = self.clearance(s.q);
             v.min_clearance = min_nan(v.min_clearance, cb);
             // Negated comparison: NaN fails.
             if !(cb >= delta + m + self.slack) {
@@ -514,52 +538,78 @@ impl<'a> SafetyFilter<'a> {
     /// |r_b − r_a|.
     fn certify(&self, m: &Motion, ca: f32, ra: f32, cb: f32, rb: f32, checks: &mut u32) -> bool {
         let root = Interval { ua: 0.0, ca, ra, ub: 1.0, cb, rb, depth: 0 };
-        let mut stack = [root; MAX_DEPTH + 2];
-        let mut n = 1usize;
+        // Most motions are settled whole: the root is decided before the bisection stack is
+        // set up (filling its slots cost more than the test, a tenth of a full-K step).
+        let Some((upper, lower)) = (match self.piece(m, &root, checks) {
+            Piece::Certified => return true,
+            Piece::Rejected => return false,
+            Piece::Split(halves) => halves,
+        }) else {
+            return false;
+        };
+        // Depth-first: at most one pending sibling per level, so MAX_DEPTH + 2 slots do.
+        let mut stack = [lower; MAX_DEPTH + 2];
+        if let Some(slot) = stack.first_mut() {
+            *slot = upper;
+        }
+        let mut n = 2usize;
         while n > 0 {
             n -= 1;
             let Some(&iv) = stack.get(n) else { return false };
-            let b = self.geometry.sweep_bound(m.length(iv.ua, iv.ub));
-            let lower = min_nan(min_nan(iv.ca, iv.cb), 0.5 * (iv.ca + iv.cb - b));
-            let req = if iv.ra > iv.rb { iv.ra } else { iv.rb };
-            if lower >= req + m.margin_on(iv.ua, iv.ub) {
-                continue;
-            }
-            // Each end only to its own requirement (a thin layer near, a thick one far).
-            if !(lower.is_finite()
-                && iv.ca >= iv.ra + m.margin_at(iv.ua)
-                && iv.cb >= iv.rb + m.margin_at(iv.ub))
-            {
-                return false;
-            }
-            if 0.5 * b <= self.sweep.tolerance
-                || iv.depth as usize >= MAX_DEPTH
-                || *checks >= self.sweep.max_checks
-            {
-                return false;
-            }
-            let um = 0.5 * (iv.ua + iv.ub);
-            let qm = m.at(um);
-            // Exactly the requirement itself when it is constant (0.5 · (r + r) = r).
-            let rm = 0.5 * (iv.ra + iv.rb);
-            let cm = self.clearance(qm);
-            *checks = checks.saturating_add(1);
-            if !(cm >= rm + m.margin_at(um)) {
-                return false;
-            }
-            let d = iv.depth + 1;
-            // Depth-first: at most one pending sibling per level, so MAX_DEPTH + 2 slots do.
+            let (upper, lower) = match self.piece(m, &iv, checks) {
+                Piece::Certified => continue,
+                Piece::Rejected | Piece::Split(None) => return false,
+                Piece::Split(Some(halves)) => halves,
+            };
             match stack.get_mut(n) {
-                Some(slot) => *slot = Interval { ua: um, ca: cm, ra: rm, depth: d, ..iv },
+                Some(slot) => *slot = upper,
                 None => return false,
             }
             match stack.get_mut(n + 1) {
-                Some(slot) => *slot = Interval { ub: um, cb: cm, rb: rm, depth: d, ..iv },
+                Some(slot) => *slot = lower,
                 None => return false,
             }
             n += 2;
         }
         true
+    }
+
+    /// One piece of [`certify`](Self::certify)'s bisection: certified by its bound, rejected,
+    /// or split at its midpoint (one clearance check, counted; `Split(None)` when the
+    /// midpoint itself fails) into its upper and lower halves.
+    #[inline(always)]
+    fn piece(&self, m: &Motion, iv: &Interval, checks: &mut u32) -> Piece {
+        let b = self.geometry.sweep_bound(m.length(iv.ua, iv.ub));
+        let lower = min_nan(min_nan(iv.ca, iv.cb), 0.5 * (iv.ca + iv.cb - b));
+        let req = if iv.ra > iv.rb { iv.ra } else { iv.rb };
+        if lower >= req + m.margin_on(iv.ua, iv.ub) {
+            return Piece::Certified;
+        }
+        // Each end only to its own requirement (a thin layer near, a thick one far).
+        if !(lower.is_finite() && iv.ca >= iv.ra + m.margin_at(iv.ua) && iv.cb >= iv.rb + m.margin_at(iv.ub))
+        {
+            return Piece::Rejected;
+        }
+        if 0.5 * b <= self.sweep.tolerance
+            || iv.depth as usize >= MAX_DEPTH
+            || *checks >= self.sweep.max_checks
+        {
+            return Piece::Rejected;
+        }
+        let um = 0.5 * (iv.ua + iv.ub);
+        let qm = m.at(um);
+        // Exactly the requirement itself when it is constant (0.5 · (r + r) = r).
+        let rm = 0.5 * (iv.ra + iv.rb);
+        let cm = self.clearance(qm);
+        *checks = checks.saturating_add(1);
+        if !(cm >= rm + m.margin_at(um)) {
+            return Piece::Split(None);
+        }
+        let d = iv.depth + 1;
+        Piece::Split(Some((
+            Interval { ua: um, ca: cm, ra: rm, depth: d, ..*iv },
+            Interval { ub: um, cb: cm, rb: rm, depth: d, ..*iv },
+        )))
     }
 
     /// Certifies that every configuration of the joint box `centre ± half` keeps clearance ≥
@@ -582,6 +632,14 @@ impl<'a> SafetyFilter<'a> {
         }
         if !(half[0].is_finite() && half[1].is_finite()) {
             return false;
+        }
+        // The whole box first, as the loop's first pass decides it, before the stack is set
+        // up (see `certify`).
+        if !(c_centre >= req) {
+            return false;
+        }
+        if c_centre - self.geometry.sweep_bound(half) >= req {
+            return true;
         }
         // Cells around the reduced pose: their centres keep their low bits (see `motion`).
         let centre = reduced_pose(centre);

@@ -137,6 +137,22 @@ fn pow2(k: i32) -> f32 {
     f32::from_bits(((127 + k.clamp(-126, 127)) as u32) << 23)
 }
 
+/// `roundf(v)` (half away from zero) saturated to i16, for any `v` but NaN: the same value
+/// as `libm::roundf(v).clamp(-32768.0, 32767.0) as i16` (test `round_sat16_is_roundf`) in a
+/// handful of instructions instead of libm's software `roundf` (a tenth of the int16 step's
+/// time on x86 before). Clamping first equals clamping after, as both ends are integers;
+/// then `t` truncates exactly and `c − t` is exact (|c| ≤ 2¹⁵).
+#[inline(always)]
+pub(crate) fn round_sat16(v: f32) -> i16 {
+    // max/min (not `clamp`, whose NaN check branches) and no branches below: the fractions
+    // are random, a branch on them mispredicted every other input.
+    #[allow(clippy::manual_clamp)]
+    let c = v.max(-32768.0).min(32767.0);
+    let t = c as i32;
+    let f = c - t as f32;
+    (t + (f >= 0.5) as i32 - (f <= -0.5) as i32) as i16
+}
+
 #[inline(always)]
 fn sat16(v: i32) -> i16 {
     v.clamp(i16::MIN as i32, i16::MAX as i32) as i16
@@ -493,7 +509,7 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
             if !x.is_finite() {
                 return Err(QuantError::NonFinite);
             }
-            *q = libm::roundf(x * s).clamp(-32768.0, 32767.0) as i16;
+            *q = round_sat16(x * s);
         }
         Ok(q)
     }

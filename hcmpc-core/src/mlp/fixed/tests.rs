@@ -421,3 +421,30 @@ fn quantization_error_is_bounded() {
         assert!(rms <= 2.5e-4 && max <= 1e-3, "{max} {rms} {scale}");
     }
 }
+
+#[test]
+fn round_sat16_is_roundf() {
+    let reference = |v: f32| libm::roundf(v).clamp(-32768.0, 32767.0) as i16;
+    let check = |v: f32| {
+        if !v.is_nan() {
+            assert_eq!(round_sat16(v), reference(v), "v = {v:e} ({:#010x})", v.to_bits());
+        }
+    };
+    // Every half-integer and integer of the range and beyond, and their neighbours.
+    for k in -33_000i32..=33_000 {
+        for v in [k as f32, k as f32 + 0.5] {
+            check(v);
+            check(f32::from_bits(v.to_bits().wrapping_add(1)));
+            check(f32::from_bits(v.to_bits().wrapping_sub(1)));
+        }
+    }
+    // A stride through all bit patterns (both signs, every exponent), and the specials.
+    for bits in (0..=u32::MAX).step_by(977) {
+        check(f32::from_bits(bits));
+    }
+    for v in [0.0, -0.0, f32::MIN_POSITIVE, -f32::MIN_POSITIVE, 1e-45, f32::MAX, f32::MIN] {
+        check(v);
+    }
+    check(f32::INFINITY);
+    check(f32::NEG_INFINITY);
+}
