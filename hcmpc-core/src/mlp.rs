@@ -518,6 +518,12 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> Mlp<I, H1
     /// A block of [`LANES`] inputs (feature-major). Hidden activations live on the stack:
     /// `(H1 + H2) x LANES x 4` bytes.
     pub fn forward_block(&self, x: &Block<I>, y: &mut Block<O>) {
+        #[cfg(target_arch = "x86_64")]
+        if x86::detect() == x86::Isa::Avx512 {
+            // SAFETY: `detect` found AVX-512F, AVX2 and FMA usable on this CPU and OS.
+            unsafe { x86::mlp_avx512(self, x, y) };
+            return;
+        }
         let mut h1 = [[0.0; LANES]; H1];
         let mut h2 = [[0.0; LANES]; H2];
         self.l1.forward_block(x, &mut h1, self.hidden);
@@ -727,26 +733,35 @@ mod tests {
         }
     }
 
+    /// The block network (on x86 with AVX-512 the fused kernel with uninitialised hidden
+    /// buffers, the tiles of 12, 4, 2 and 1 rows) equals the single-input one bit for bit.
     #[test]
     fn block_equals_single_bitwise() {
-        let m = random_mlp::<8, 19, 11, 4>(5, Activation::Tanh, Activation::Tanh);
-        let mut rng = Xoshiro256PlusPlus::seed_from_u64(6);
-        let mut xs = [[0.0f32; 8]; LANES];
-        xs.iter_mut().for_each(|x| fill(&mut rng, x, 2.0));
-        let mut xb: Block<8> = [[0.0; LANES]; 8];
-        for (l, x) in xs.iter().enumerate() {
-            for i in 0..8 {
-                xb[i][l] = x[i];
+        fn check<const I: usize, const H1: usize, const H2: usize, const O: usize>(
+            seed: u64,
+            hidden: Activation,
+            output: Activation,
+        ) {
+            let m = random_mlp::<I, H1, H2, O>(seed, hidden, output);
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed + 1);
+            let mut xs = [[0.0f32; I]; LANES];
+            xs.iter_mut().for_each(|x| fill(&mut rng, x, 2.0));
+            let mut xb: Block<I> = [[0.0; LANES]; I];
+            to_block(&xs, &mut xb);
+            let mut yb: Block<O> = [[f32::NAN; LANES]; O];
+            m.forward_block(&xb, &mut yb);
+            for (l, x) in xs.iter().enumerate() {
+                let y = m.forward(x);
+                for o in 0..O {
+                    assert_eq!(y[o].to_bits(), yb[o][l].to_bits(), "{I}-{H1}-{H2}-{O} lane {l} out {o}");
+                }
             }
         }
-        let mut yb: Block<4> = [[0.0; LANES]; 4];
-        m.forward_block(&xb, &mut yb);
-        for (l, x) in xs.iter().enumerate() {
-            let y = m.forward(x);
-            for o in 0..4 {
-                assert_eq!(y[o].to_bits(), yb[o][l].to_bits());
-            }
-        }
+        check::<8, 19, 11, 4>(5, Activation::Tanh, Activation::Tanh);
+        check::<8, 64, 64, 4>(7, Activation::Relu, Activation::Identity);
+        check::<10, 64, 64, 2>(9, Activation::Relu, Activation::Tanh);
+        check::<13, 32, 32, 2>(11, Activation::Tanh, Activation::Tanh);
+        check::<3, 25, 7, 5>(13, Activation::Relu, Activation::Relu);
     }
 
     #[test]

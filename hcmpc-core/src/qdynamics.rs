@@ -11,8 +11,8 @@
 
 use crate::arm::{ArmState, Trig, trig};
 use crate::dynamics::{Action, FEATURES, LearnedDynamics, Model, STATE, features, features_from};
-use crate::mlp::LANES;
 use crate::mlp::fixed::{QBlock, QMlp, QuantError, quantize};
+use crate::mlp::{Block, LANES, to_block};
 use crate::norm::Normalizer;
 use crate::zeroable::Zeroable;
 
@@ -85,20 +85,15 @@ impl<const H1: usize, const H2: usize> Model for QuantizedDynamics<H1, H2> {
         a: &[Action; LANES],
         out: &mut [ArmState; LANES],
     ) {
+        let mut f = [[0.0f32; FEATURES]; LANES];
+        for (f, ((s, sc), a)) in f.iter_mut().zip(s.iter().zip(sc).zip(a)) {
+            *f = self.input.normalize(&features_from(s, *sc, a));
+        }
+        let mut fb: Block<FEATURES> = [[0.0; LANES]; FEATURES];
+        to_block(&f, &mut fb);
         let mut ok = [true; LANES];
         let mut x: QBlock<FEATURES> = [[0; LANES]; FEATURES];
-        for (l, (((s, sc), a), ok)) in s.iter().zip(sc).zip(a).zip(ok.iter_mut()).enumerate() {
-            match self.net.quantize_input(&self.input.normalize(&features_from(s, *sc, a))) {
-                Ok(q) => {
-                    for (row, v) in x.iter_mut().zip(q) {
-                        if let Some(slot) = row.get_mut(l) {
-                            *slot = v;
-                        }
-                    }
-                }
-                Err(_) => *ok = false,
-            }
-        }
+        self.net.quantize_block(&fb, &mut x, &mut ok);
         let mut y: QBlock<STATE> = [[0; LANES]; STATE];
         self.net.forward_block_q(&x, &mut y);
         for (l, ((o, s), ok)) in out.iter_mut().zip(s).zip(ok).enumerate() {

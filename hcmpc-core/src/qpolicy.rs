@@ -11,8 +11,8 @@
 
 use crate::arm::{Action, ArmGeometry, ArmState, Task, Trig, trig};
 use crate::dynamics::ACTION;
-use crate::mlp::LANES;
 use crate::mlp::fixed::{QBlock, QMlp, QuantError, quantize};
+use crate::mlp::{Block, LANES, to_block};
 use crate::norm::Normalizer;
 use crate::policy::{GaussianPolicy, MeanPolicy, ObservationKind};
 use crate::zeroable::Zeroable;
@@ -70,20 +70,15 @@ impl<const O: usize, const P1: usize, const P2: usize> MeanPolicy for QuantizedP
         task: &Task<'_>,
         out: &mut [Action; LANES],
     ) {
+        let mut o = [[0.0f32; O]; LANES];
+        for (o, (s, sc)) in o.iter_mut().zip(s.iter().zip(sc)) {
+            *o = self.observation(g, s, *sc, task);
+        }
+        let mut ob: Block<O> = [[0.0; LANES]; O];
+        to_block(&o, &mut ob);
         let mut ok = [true; LANES];
         let mut x: QBlock<O> = [[0; LANES]; O];
-        for (l, ((s, sc), ok)) in s.iter().zip(sc).zip(ok.iter_mut()).enumerate() {
-            match self.net.quantize_input(&self.observation(g, s, *sc, task)) {
-                Ok(q) => {
-                    for (row, v) in x.iter_mut().zip(q) {
-                        if let Some(slot) = row.get_mut(l) {
-                            *slot = v;
-                        }
-                    }
-                }
-                Err(_) => *ok = false,
-            }
-        }
+        self.net.quantize_block(&ob, &mut x, &mut ok);
         let mut y: QBlock<ACTION> = [[0; LANES]; ACTION];
         self.net.forward_block_q(&x, &mut y);
         for (l, (o, ok)) in out.iter_mut().zip(ok).enumerate() {

@@ -43,7 +43,7 @@ mod x86;
 #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
 mod arm;
 
-use super::{Activation, Dense, LANES, Mlp};
+use super::{Activation, Block, Dense, LANES, Mlp};
 use crate::zeroable::Zeroable;
 
 /// Largest fraction bits of any scale: keeps `acc_frac` ≤ 48 and 2^±f a normal f32.
@@ -148,7 +148,9 @@ pub(crate) fn round_sat16(v: f32) -> i16 {
     // are random, a branch on them mispredicted every other input.
     #[allow(clippy::manual_clamp)]
     let c = v.max(-32768.0).min(32767.0);
-    let t = c as i32;
+    // SAFETY: `f32::max` returns the other operand for NaN, so `c` is a finite value in
+    // [−32 768, 32 767]: in range for i32 (the checked `as` costs a NaN and range fix-up).
+    let t: i32 = unsafe { c.to_int_unchecked() };
     let f = c - t as f32;
     (t + (f >= 0.5) as i32 - (f <= -0.5) as i32) as i16
 }
@@ -514,6 +516,21 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
         Ok(q)
     }
 
+    /// [`quantize_input`](Self::quantize_input) of a block of [`LANES`] inputs (feature-major,
+    /// as the block kernels take them): lane l's integers are `quantize_input` of lane l's
+    /// values; `ok[l]` is cleared when one of them is not finite (that lane's integers are
+    /// then meaningless, and the lanes are independent in every kernel). A loop over whole
+    /// rows, which the compiler vectorises: per lane it was a tenth of the int16 step.
+    pub fn quantize_block(&self, x: &Block<I>, y: &mut QBlock<I>, ok: &mut [bool; LANES]) {
+        let s = pow2(self.l1.in_frac as i32);
+        for (xr, yr) in x.iter().zip(y.iter_mut()) {
+            for ((x, y), ok) in xr.iter().zip(yr.iter_mut()).zip(ok.iter_mut()) {
+                *ok &= x.is_finite();
+                *y = round_sat16(x * s);
+            }
+        }
+    }
+
     /// `y · 2^-out_frac`, exact.
     pub fn dequantize_output(&self, y: &[i16; O]) -> [f32; O] {
         let s = pow2(-(self.l3.out_frac as i32));
@@ -546,6 +563,12 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
     pub fn forward_block_q(&self, x: &QBlock<I>, y: &mut QBlock<O>) {
         #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
         if self.tiled.forward((&self.l1, &self.l2, &self.l3), (self.hidden, self.output), x, y) {
+            return;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if x86::vnni() {
+            // SAFETY: `vnni` found AVX-512F, AVX-512BW and AVX-512 VNNI usable.
+            unsafe { x86::mlp_vnni(self, x, y) };
             return;
         }
         let mut h1 = [[0i16; LANES]; H1];

@@ -35,19 +35,26 @@ impl super::Fma for Hw {
     }
 }
 
+/// `R` rows of outputs, written through `y` (the first of `R` consecutive rows), then tanh
+/// on them when asked.
+///
+/// # Safety
+/// `y` is valid for writes (and, for tanh, reads after them) of `R` rows of `LANES` floats;
+/// only where avx512f is enabled (at compile time, or in a function that enables it after
+/// the CPU said it has it).
 #[inline(always)]
 #[allow(clippy::indexing_slicing, clippy::needless_range_loop)] // r < R, i < I, k < Z: loop ranges are the array lengths.
-fn tile_avx512<const I: usize, const R: usize>(
+unsafe fn tile_avx512<const I: usize, const R: usize>(
     rows: &[[f32; I]; R],
     bias: &[f32; R],
     x: &Block<I>,
-    y: &mut [[f32; LANES]; R],
-    relu: bool,
+    y: *mut [f32; LANES],
+    act: Activation,
 ) {
-    // SAFETY: every pointer below is into a `[f32; LANES]` at offset 16k < LANES, so each
-    // 16-float unaligned load/store stays inside its array. Callers run this only where
-    // avx512f is enabled (at compile time, or in a function that enables it after the
-    // CPU said it has it).
+    let relu = act == Activation::Relu;
+    // SAFETY: every pointer below is into a `[f32; LANES]` at offset 16k < LANES (the inputs'
+    // rows, and the caller's R output rows), so each 16-float unaligned load/store stays
+    // inside its array.
     unsafe {
         let mut acc = [[_mm512_setzero_ps(); Z]; R];
         for r in 0..R {
@@ -74,11 +81,83 @@ fn tile_avx512<const I: usize, const R: usize>(
             }
         }
         for r in 0..R {
-            let p = y[r].as_mut_ptr();
+            let p = y.add(r).cast::<f32>();
             for k in 0..Z {
                 _mm512_storeu_ps(p.add(16 * k), acc[r][k]);
             }
         }
+        if act == Activation::Tanh {
+            for r in 0..R {
+                let p = y.add(r).cast::<f32>();
+                for l in 0..LANES {
+                    p.add(l).write(super::tanh(p.add(l).read()));
+                }
+            }
+        }
+    }
+}
+
+/// The rows of a layer through [`tile_avx512`], written through `y`: tiles of
+/// [`AVX512_ROWS`], then the tail in tiles of 4, 2, 1 (as `Dense::layer_with`).
+///
+/// # Safety
+/// `y` is valid for writes of `O` rows of `LANES` floats; as [`tile_avx512`] for the ISA.
+#[inline(always)]
+unsafe fn rows_avx512<const I: usize, const O: usize>(
+    d: &super::Dense<I, O>,
+    x: &Block<I>,
+    y: *mut [f32; LANES],
+    act: Activation,
+) {
+    let (rows_n, rest) = d.weight.as_chunks::<AVX512_ROWS>();
+    let (b_n, b_rest) = d.bias.as_chunks::<AVX512_ROWS>();
+    let (rows4, rest) = rest.as_chunks::<4>();
+    let (b4, b_rest) = b_rest.as_chunks::<4>();
+    let (rows2, rest) = rest.as_chunks::<2>();
+    let (b2, b_rest) = b_rest.as_chunks::<2>();
+    let mut r = 0usize;
+    // SAFETY: the tiles cover rows 0..O once each (the chunks partition the weight rows), so
+    // every y.add(r) tile is inside the caller's O rows.
+    unsafe {
+        for (rows, b) in rows_n.iter().zip(b_n) {
+            tile_avx512::<I, AVX512_ROWS>(rows, b, x, y.add(r), act);
+            r += AVX512_ROWS;
+        }
+        for (rows, b) in rows4.iter().zip(b4) {
+            tile_avx512::<I, 4>(rows, b, x, y.add(r), act);
+            r += 4;
+        }
+        for (rows, b) in rows2.iter().zip(b2) {
+            tile_avx512::<I, 2>(rows, b, x, y.add(r), act);
+            r += 2;
+        }
+        for (row, b) in rest.iter().zip(b_rest) {
+            tile_avx512::<I, 1>(core::array::from_ref(row), core::array::from_ref(b), x, y.add(r), act);
+            r += 1;
+        }
+    }
+}
+
+/// The network through the AVX-512F tiles, its hidden activations never zeroed: each
+/// layer writes every value before the next reads it (zeroing 2 × 8 KB per block and network
+/// was about 4 % of the small full-K step).
+///
+/// # Safety
+/// As [`layer_avx512`].
+#[target_feature(enable = "avx512f,avx2,fma")]
+pub(super) unsafe fn mlp_avx512<const I: usize, const H1: usize, const H2: usize, const O: usize>(
+    m: &super::Mlp<I, H1, H2, O>,
+    x: &Block<I>,
+    y: &mut Block<O>,
+) {
+    let mut h1 = core::mem::MaybeUninit::<Block<H1>>::uninit();
+    let mut h2 = core::mem::MaybeUninit::<Block<H2>>::uninit();
+    // SAFETY: `rows_avx512` writes all H1 (H2) rows of its output, so each buffer is
+    // initialised before `assume_init_ref`; the pointers are the buffers' own.
+    unsafe {
+        rows_avx512(&m.l1, x, h1.as_mut_ptr().cast(), m.hidden);
+        rows_avx512(&m.l2, h1.assume_init_ref(), h2.as_mut_ptr().cast(), m.hidden);
+        rows_avx512(&m.l3, h2.assume_init_ref(), y.as_mut_ptr(), m.output);
     }
 }
 
@@ -138,10 +217,9 @@ impl super::Tile for Avx512 {
         y: &mut [[f32; LANES]; R],
         act: Activation,
     ) {
-        tile_avx512(rows, bias, x, y, act == Activation::Relu);
-        if act == Activation::Tanh {
-            y.iter_mut().flatten().for_each(|v| *v = super::tanh(*v));
-        }
+        // SAFETY: y is R rows of LANES floats, borrowed mutably; `Avx512` runs only inside
+        // `layer_avx512` (avx512f enabled).
+        unsafe { tile_avx512(rows, bias, x, y.as_mut_ptr(), act) }
     }
 }
 

@@ -9,7 +9,7 @@
 //! tanh is vectorised too: the table's entry pairs are gathered (`vpgatherdd`).
 //! Chosen at run time (`cpuid`), like the f32 kernels.
 
-use super::{LANES, QBlock, QDense, Requant};
+use super::{LANES, QBlock, QDense, QMlp, Requant};
 use crate::mlp::Activation;
 use core::arch::x86_64::*;
 
@@ -24,17 +24,22 @@ fn pair(lo: i16, hi: i16) -> i32 {
     (lo as u16 as u32 | (hi as u16 as u32) << 16) as i32
 }
 
+/// `R` rows of outputs, written through `y` (the first of `R` consecutive rows).
+///
+/// # Safety
+/// `y` is valid for writes of `R` rows of `LANES` values; only where avx512f, avx512bw and
+/// avx512vnni are enabled.
 #[inline(always)]
 #[allow(clippy::indexing_slicing, clippy::needless_range_loop)] // r < R, 2k + 1 < I: loop ranges are the array lengths.
-fn tile<const I: usize, const R: usize>(
+unsafe fn tile<const I: usize, const R: usize>(
     rows: &[[i16; I]; R],
     bias: &[i32; R],
     x: &QBlock<I>,
-    y: &mut [[i16; LANES]; R],
+    y: *mut [i16; LANES],
     rq: Requant,
 ) {
     // SAFETY: every load and store is of one `[i16; 32]` (64 bytes, one zmm, unaligned
-    // access); callers run this only where avx512f, avx512bw and avx512vnni are enabled.
+    // access): the inputs' rows and the caller's R output rows.
     unsafe {
         let mut lo = [_mm512_setzero_si512(); R];
         let mut hi = [_mm512_setzero_si512(); R];
@@ -80,7 +85,7 @@ fn tile<const I: usize, const R: usize>(
                     (l, h)
                 }
             };
-            _mm512_storeu_si512(y[r].as_mut_ptr().cast(), _mm512_packs_epi32(l, h));
+            _mm512_storeu_si512(y.add(r).cast(), _mm512_packs_epi32(l, h));
         }
     }
 }
@@ -131,26 +136,70 @@ pub(super) unsafe fn layer_vnni<const I: usize, const O: usize>(
     y: &mut QBlock<O>,
     rq: Requant,
 ) {
-    let (rows_n, rows_rest) = d.weight.as_chunks::<ROWS>();
+    // SAFETY: y is O rows, borrowed mutably; the ISA is this function's.
+    unsafe { rows_vnni(d, x, y.as_mut_ptr(), rq) }
+}
+
+/// The rows of a layer, written through `y`.
+///
+/// # Safety
+/// `y` is valid for writes of `O` rows of `LANES` values; as [`tile`] for the ISA.
+#[inline(always)]
+unsafe fn rows_vnni<const I: usize, const O: usize>(
+    d: &QDense<I, O>,
+    x: &QBlock<I>,
+    y: *mut [i16; LANES],
+    rq: Requant,
+) {
+    let (rows_n, rest) = d.weight.as_chunks::<ROWS>();
     let (b_n, b_rest) = d.bias.as_chunks::<ROWS>();
-    let (y_n, y_rest) = y.as_chunks_mut::<ROWS>();
-    for ((rows, b), y) in rows_n.iter().zip(b_n).zip(y_n) {
-        tile::<I, ROWS>(rows, b, x, y, rq);
-    }
-    let (rows4, rows_rest) = rows_rest.as_chunks::<4>();
+    let (rows4, rest) = rest.as_chunks::<4>();
     let (b4, b_rest) = b_rest.as_chunks::<4>();
-    let (y4, y_rest) = y_rest.as_chunks_mut::<4>();
-    for ((rows, b), y) in rows4.iter().zip(b4).zip(y4) {
-        tile::<I, 4>(rows, b, x, y, rq);
-    }
-    let (rows2, rows_rest) = rows_rest.as_chunks::<2>();
+    let (rows2, rest) = rest.as_chunks::<2>();
     let (b2, b_rest) = b_rest.as_chunks::<2>();
-    let (y2, y_rest) = y_rest.as_chunks_mut::<2>();
-    for ((rows, b), y) in rows2.iter().zip(b2).zip(y2) {
-        tile::<I, 2>(rows, b, x, y, rq);
+    let mut r = 0usize;
+    // SAFETY: the tiles cover rows 0..O once each (the chunks partition the weight rows), so
+    // every y.add(r) tile is inside the caller's O rows.
+    unsafe {
+        for (rows, b) in rows_n.iter().zip(b_n) {
+            tile::<I, ROWS>(rows, b, x, y.add(r), rq);
+            r += ROWS;
+        }
+        for (rows, b) in rows4.iter().zip(b4) {
+            tile::<I, 4>(rows, b, x, y.add(r), rq);
+            r += 4;
+        }
+        for (rows, b) in rows2.iter().zip(b2) {
+            tile::<I, 2>(rows, b, x, y.add(r), rq);
+            r += 2;
+        }
+        for (row, b) in rest.iter().zip(b_rest) {
+            tile::<I, 1>(core::array::from_ref(row), core::array::from_ref(b), x, y.add(r), rq);
+            r += 1;
+        }
     }
-    for ((row, b), y) in rows_rest.iter().zip(b_rest).zip(y_rest.iter_mut()) {
-        tile::<I, 1>(core::array::from_ref(row), core::array::from_ref(b), x, core::array::from_mut(y), rq);
+}
+
+/// The network, its hidden activations never zeroed: each layer writes every value before
+/// the next reads it (as the f32 `mlp_avx512`).
+///
+/// # Safety
+/// As [`layer_vnni`].
+#[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+pub(super) unsafe fn mlp_vnni<const I: usize, const H1: usize, const H2: usize, const O: usize>(
+    m: &QMlp<I, H1, H2, O>,
+    x: &QBlock<I>,
+    y: &mut QBlock<O>,
+) {
+    let mut h1 = core::mem::MaybeUninit::<QBlock<H1>>::uninit();
+    let mut h2 = core::mem::MaybeUninit::<QBlock<H2>>::uninit();
+    let (hidden, output) = (m.hidden, m.output);
+    // SAFETY: `rows_vnni` writes all H1 (H2) rows of its output, so each buffer is
+    // initialised before `assume_init_ref`; the pointers are the buffers' own.
+    unsafe {
+        rows_vnni(&m.l1, x, h1.as_mut_ptr().cast(), Requant::of(&m.l1, hidden));
+        rows_vnni(&m.l2, h1.assume_init_ref(), h2.as_mut_ptr().cast(), Requant::of(&m.l2, hidden));
+        rows_vnni(&m.l3, h2.assume_init_ref(), y.as_mut_ptr(), Requant::of(&m.l3, output));
     }
 }
 
