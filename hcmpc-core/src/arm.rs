@@ -64,6 +64,21 @@ pub fn trig(q: [f32; 2]) -> Trig {
     [s1, c1, s2, c2]
 }
 
+/// [`trig`] of every state of a block, bit for bit (libm's `sincosf` for all lanes at once,
+/// [`crate::lanes`]).
+#[inline]
+pub fn trig_block<const N: usize>(s: &[ArmState; N]) -> [Trig; N] {
+    let q1: [f32; N] = core::array::from_fn(|l| s.get(l).map_or(f32::NAN, |s| s.q[0]));
+    let q2: [f32; N] = core::array::from_fn(|l| s.get(l).map_or(f32::NAN, |s| s.q[1]));
+    let (mut s1, mut c1, mut s2, mut c2) = ([0.0f32; N], [0.0f32; N], [0.0f32; N], [0.0f32; N]);
+    crate::lanes::sincos_lanes(&q1, &mut s1, &mut c1);
+    crate::lanes::sincos_lanes(&q2, &mut s2, &mut c2);
+    core::array::from_fn(|l| match (s1.get(l), c1.get(l), s2.get(l), c2.get(l)) {
+        (Some(&a), Some(&b), Some(&c), Some(&d)) => [a, b, c, d],
+        _ => [f32::NAN; 4],
+    })
+}
+
 /// Both joint angles reduced into [−π, π] (angles within it kept bit for bit): the same
 /// pose, for geometry only (joint 2's limit is not periodic; see [`ArmState::wrapped`]).
 /// Arithmetic on the reduced angles (a midpoint `q + u·Δq`) keeps the low bits that f32

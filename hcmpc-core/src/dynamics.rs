@@ -128,7 +128,7 @@ impl<const H1: usize, const H2: usize> LearnedDynamics<H1, H2> {
 
     /// [`predict`](Self::predict) for a block of [`LANES`] candidates; bit-identical to it.
     pub fn predict_block(&self, s: &[ArmState; LANES], a: &[Action; LANES], out: &mut [ArmState; LANES]) {
-        let sc: [Trig; LANES] = core::array::from_fn(|l| s.get(l).map_or([f32::NAN; 4], |s| trig(s.q)));
+        let sc: [Trig; LANES] = crate::arm::trig_block(s);
         self.predict_block_trig(s, &sc, a, out)
     }
 

@@ -180,6 +180,7 @@ pub mod blob;
 pub mod controller;
 pub mod dynamics;
 pub mod error;
+pub mod lanes;
 pub mod mlp;
 pub mod navigation;
 pub mod norm;

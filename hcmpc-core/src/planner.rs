@@ -40,14 +40,14 @@
 
 use crate::arm::Action;
 use crate::arm::{ActionBounds, Task};
-use crate::arm::{ArmState, Trig, min_nan, trig};
+use crate::arm::{ArmState, Trig, min_nan, trig, trig_block};
 use crate::controller::Controller;
 use crate::dynamics::{LearnedDynamics, Model};
 use crate::error::{ConfigError, StepError};
 use crate::mlp::LANES;
 use crate::plant::PlantBounds;
-use crate::policy::{GaussianPolicy, MeanPolicy, PolicyStd, sample_gaussian};
-use crate::rng::{ControlRng, Rng, SeedableRng, below, bernoulli};
+use crate::policy::{GaussianPolicy, MeanPolicy, PolicyStd, gaussian_from};
+use crate::rng::{ControlRng, Rng, SeedableRng, below, bernoulli, normal_pairs};
 use crate::safety::{BoundaryLayer, SafetyFilter, StopBox, SweepConfig};
 use crate::zeroable::Zeroable;
 
@@ -166,9 +166,7 @@ fn rollout_block<const K: usize, const H: usize, M: Model + ?Sized, F>(
         dynamics.predict_block_trig(&cur, &sc, &act, &mut next);
         // The next states' trig: the next step's inputs, and their clearances now.
         if t + 1 < h || filter.is_some() {
-            for (c, n) in sc.iter_mut().zip(&next) {
-                *c = trig(n.q);
-            }
+            sc = trig_block(&next);
         }
         if let (Some(srow), Some(arow)) = (ws.states.get_mut(t), ws.actions.get_mut(t)) {
             let dst = srow.iter_mut().zip(arow.iter_mut()).skip(base);
@@ -845,9 +843,12 @@ impl SafeSampler {
                 if let (true, Some(p)) = (any_p, primary) {
                     GaussianPolicy::mean_block_trig(p, &g, cur, sc, task, &mut m_prim);
                 }
+                // Every lane draws its pair from its own stream, but the mean's lane.
+                let draw: [bool; LANES] = core::array::from_fn(|l| mean_lane != Some(first + base + l));
+                let xi = normal_pairs(&mut rngs, &draw);
                 for l in 0..LANES {
-                    let (Some(r), Some(a), Some(rw), Some(mn)) =
-                        (rngs.get_mut(l), act.get_mut(l), raw.get_mut(l), mean.get_mut(l))
+                    let (Some(a), Some(rw), Some(mn), Some(xi)) =
+                        (act.get_mut(l), raw.get_mut(l), mean.get_mut(l), xi.get(l))
                     else {
                         continue;
                     };
@@ -857,9 +858,7 @@ impl SafeSampler {
                         *a = controller.bounds.clip(mu);
                         *rw = mu;
                     } else {
-                        let (clipped, unclipped) = sample_gaussian(r, mu, &cfg.std, &controller.bounds);
-                        *a = clipped;
-                        *rw = unclipped;
+                        (*a, *rw) = gaussian_from(*xi, mu, &cfg.std, &controller.bounds);
                     }
                     *mn = mu;
                 }

@@ -176,7 +176,7 @@ impl<const O: usize, const P1: usize, const P2: usize> GaussianPolicy<O, P1, P2>
         task: &Task<'_>,
         out: &mut [Action; LANES],
     ) {
-        let sc: [Trig; LANES] = core::array::from_fn(|l| s.get(l).map_or([f32::NAN; 4], |s| trig(s.q)));
+        let sc: [Trig; LANES] = crate::arm::trig_block(s);
         self.mean_block_trig(g, s, &sc, task, out)
     }
 
@@ -255,7 +255,13 @@ pub fn sample_gaussian<R: Rng + ?Sized>(
     std: &PolicyStd,
     bounds: &ActionBounds,
 ) -> (Action, Action) {
-    let xi = normal_pair(rng);
+    gaussian_from(normal_pair(rng), mean, std, bounds)
+}
+
+/// [`sample_gaussian`] from its standard normal pair `xi` (drawn for a block of candidates
+/// at once by [`crate::rng::normal_pairs`]).
+#[inline]
+pub fn gaussian_from(xi: [f32; 2], mean: Action, std: &PolicyStd, bounds: &ActionBounds) -> (Action, Action) {
     let s = std.get();
     let raw = [mean[0] + s[0] * xi[0], mean[1] + s[1] * xi[1]];
     (bounds.clip(raw), raw)

@@ -9,7 +9,7 @@
 //! denormalized. A non-finite state or action gives a NaN prediction, which the filter
 //! refuses (fail closed, as f32 f_θ's NaN does).
 
-use crate::arm::{ArmState, Trig, trig};
+use crate::arm::{ArmState, Trig};
 use crate::dynamics::{Action, FEATURES, LearnedDynamics, Model, STATE, features, features_from};
 use crate::mlp::fixed::{QBlock, QMlp, QuantError, quantize};
 use crate::mlp::{Block, LANES, to_block};
@@ -74,7 +74,7 @@ impl<const H1: usize, const H2: usize> Model for QuantizedDynamics<H1, H2> {
     /// Bit-identical to `predict` lane by lane: the same f32 steps per lane, and the block
     /// kernel gives the single-input kernel's integers.
     fn predict_block(&self, s: &[ArmState; LANES], a: &[Action; LANES], out: &mut [ArmState; LANES]) {
-        let sc: [Trig; LANES] = core::array::from_fn(|l| s.get(l).map_or([f32::NAN; 4], |s| trig(s.q)));
+        let sc: [Trig; LANES] = crate::arm::trig_block(s);
         self.predict_block_trig(s, &sc, a, out)
     }
 

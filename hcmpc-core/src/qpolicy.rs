@@ -58,7 +58,7 @@ impl<const O: usize, const P1: usize, const P2: usize> MeanPolicy for QuantizedP
     /// Bit-identical to `mean_action` lane by lane: the same f32 steps per lane, and the
     /// block kernel gives the single-input kernel's integers.
     fn mean_block(&self, g: &ArmGeometry, s: &[ArmState; LANES], task: &Task<'_>, out: &mut [Action; LANES]) {
-        let sc: [Trig; LANES] = core::array::from_fn(|l| s.get(l).map_or([f32::NAN; 4], |s| trig(s.q)));
+        let sc: [Trig; LANES] = crate::arm::trig_block(s);
         self.mean_block_trig(g, s, &sc, task, out)
     }
 

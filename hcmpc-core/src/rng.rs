@@ -32,6 +32,33 @@ pub fn normal_pair<R: Rng + ?Sized>(rng: &mut R) -> [f32; 2] {
     [r * c, r * s]
 }
 
+/// [`normal_pair`] for each lane `l` with `draw[l]`, from that lane's generator (the lanes
+/// without draw neither advance theirs nor get a value: `[0, 0]`). Bit for bit `normal_pair`
+/// lane by lane: the same two `u32` per lane, and libm's `logf` / `sincosf` for the whole
+/// block at once ([`crate::lanes`]).
+#[inline]
+pub fn normal_pairs<R: Rng, const N: usize>(rngs: &mut [R; N], draw: &[bool; N]) -> [[f32; 2]; N] {
+    let (mut u1, mut u2) = ([1.0f32; N], [0.0f32; N]);
+    for (((r, d), u1), u2) in rngs.iter_mut().zip(draw).zip(u1.iter_mut()).zip(u2.iter_mut()) {
+        if *d {
+            *u1 = 1.0 - uniform01(r);
+            *u2 = core::f32::consts::TAU * uniform01(r);
+        }
+    }
+    let mut ln = [0.0f32; N];
+    crate::lanes::log_lanes(&u1, &mut ln);
+    let (mut s, mut c) = ([0.0f32; N], [0.0f32; N]);
+    crate::lanes::sincos_lanes(&u2, &mut s, &mut c);
+    let mut out = [[0.0f32; 2]; N];
+    for (((o, d), ln), (s, c)) in out.iter_mut().zip(draw).zip(&ln).zip(s.iter().zip(&c)) {
+        if *d {
+            let r = libm::sqrtf(-2.0 * ln);
+            *o = [r * c, r * s];
+        }
+    }
+    out
+}
+
 /// Bernoulli(p).
 #[inline]
 pub fn bernoulli<R: Rng + ?Sized>(rng: &mut R, p: f32) -> bool {
@@ -87,6 +114,24 @@ mod tests {
             let emp = *c as f64 / n as f64;
             let se = (p * (1.0 - p) / n as f64).sqrt();
             assert!((emp - p).abs() < 5.0 * se, "{emp} vs {p}");
+        }
+    }
+
+    /// The block draw is the single one lane by lane, and advances exactly the lanes it
+    /// draws for.
+    #[test]
+    fn normal_pairs_are_normal_pair_lane_by_lane() {
+        for seed in 0..200u64 {
+            let mut a: [ControlRng; 8] =
+                core::array::from_fn(|l| ControlRng::seed_from_u64(seed * 8 + l as u64));
+            let mut b = a.clone();
+            let draw: [bool; 8] = core::array::from_fn(|l| (seed >> l) & 1 == 0 || l == 3);
+            let got = normal_pairs(&mut a, &draw);
+            for l in 0..8 {
+                let want = if draw[l] { normal_pair(&mut b[l]) } else { [0.0; 2] };
+                assert_eq!(got[l].map(f32::to_bits), want.map(f32::to_bits), "seed {seed} lane {l}");
+                assert_eq!(a[l].next_u64(), b[l].next_u64(), "seed {seed} lane {l}");
+            }
         }
     }
 
