@@ -223,26 +223,56 @@ const fn tanh_table() -> [i16; TANH_N + 2] {
 /// `tanh_q(−a) = −tanh_q(a)`. 32-bit arithmetic only (the M7 has no cheap 64-bit shifts):
 /// |i32::MIN| = 2³¹ is exact as a u32, and clamping to the table's end before a left shift
 /// (the end, 2¹⁹, is a multiple of 2^k) equals shifting then clamping.
-#[inline]
+#[inline(always)]
 pub fn tanh_q(acc: i32, acc_frac: u32) -> i16 {
-    let a = acc.unsigned_abs();
-    let lim = (TANH_N as u32) << TANH_SHIFT;
-    let t = if acc_frac >= TANH_ARG_FRAC {
-        a.checked_shr(acc_frac - TANH_ARG_FRAC).unwrap_or(0).min(lim)
-    } else {
-        let k = TANH_ARG_FRAC - acc_frac;
-        a.min(lim >> k) << k
-    };
-    let idx = (t >> TANH_SHIFT) as usize;
-    let frac = (t & ((1 << TANH_SHIFT) - 1)) as i32;
-    let y = match (TANH_TABLE.get(idx), TANH_TABLE.get(idx + 1)) {
-        // |y1 − y0| · frac < 2¹⁵ · 2¹⁰: no overflow.
-        (Some(&y0), Some(&y1)) => {
-            y0 as i32 + (((y1 as i32 - y0 as i32) * frac + (1 << (TANH_SHIFT - 1))) >> TANH_SHIFT)
+    TanhArg::of(acc_frac).apply(acc)
+}
+
+/// [`tanh_q`] split at its accumulator scale, so that a layer derives the scaling once: the
+/// table argument is `min(|acc| >> s, cap) << k`, with `s = acc_frac − 16` or `k = 16 −
+/// acc_frac` (the other 0) and `cap` the table's end at that scale.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct TanhArg {
+    s: u32,
+    cap: u32,
+    k: u32,
+}
+
+impl TanhArg {
+    pub(crate) const fn of(acc_frac: u32) -> Self {
+        let lim = (TANH_N as u32) << TANH_SHIFT;
+        if acc_frac >= TANH_ARG_FRAC {
+            match acc_frac - TANH_ARG_FRAC {
+                // |acc| ≤ 2³¹: a shift of 32 or more leaves 0, as cap 0 does.
+                s @ 0..32 => Self { s, cap: lim, k: 0 },
+                _ => Self { s: 0, cap: 0, k: 0 },
+            }
+        } else {
+            let k = TANH_ARG_FRAC - acc_frac;
+            Self { s: 0, cap: lim >> k, k }
         }
-        _ => TANH_TABLE.last().map_or(0, |&y| y as i32),
-    };
-    (if acc < 0 { -y } else { y }) as i16
+    }
+
+    /// [`tanh_q`] of `acc` at this scale.
+    #[inline(always)]
+    pub(crate) fn apply(self, acc: i32) -> i16 {
+        // The sign as a mask: |acc| = (acc ^ m) − m, exact as a u32 for i32::MIN; the same
+        // on the result is the odd symmetry (two instructions each, no compare).
+        let m = acc >> 31;
+        let a = (acc ^ m).wrapping_sub(m) as u32;
+        let t = ((a >> self.s).min(self.cap)) << self.k;
+        let idx = (t >> TANH_SHIFT) as usize;
+        let frac = (t & ((1 << TANH_SHIFT) - 1)) as i32;
+        // SAFETY: t ≤ cap · 2^k ≤ TANH_N · 2^TANH_SHIFT, so idx ≤ TANH_N: entries idx and
+        // idx + 1 are within the table's TANH_N + 2. One 32-bit read of the pair (LLVM splits
+        // a read of `[i16; 2]` in two); unaligned, which x86 and the M7 allow.
+        let pair = unsafe { TANH_TABLE.as_ptr().add(idx).cast::<u32>().read_unaligned() };
+        let [b0, b1, b2, b3] = pair.to_ne_bytes();
+        let (y0, y1) = (i16::from_ne_bytes([b0, b1]) as i32, i16::from_ne_bytes([b2, b3]) as i32);
+        // |y1 − y0| · frac < 2¹⁵ · 2¹⁰: no overflow.
+        let y = y0 + (((y1 - y0) * frac + (1 << (TANH_SHIFT - 1))) >> TANH_SHIFT);
+        ((y ^ m) - m) as i16
+    }
 }
 
 /// One row's accumulator: `b + Σ w·x`, wrapping (the order does not matter modulo 2³²).

@@ -14,7 +14,7 @@
 //! instruction; a real M7 needs more than one cycle for it (it loads at most two words per
 //! cycle), so on a board the cycle count is higher than this figure.
 
-use super::{Activation, LANES, QBlock, QDense, Requant};
+use super::{Activation, LANES, QBlock, QDense, Requant, TanhArg};
 use core::arch::asm;
 use core::mem::MaybeUninit;
 
@@ -241,22 +241,26 @@ unsafe fn pack<const I: usize>(x: &QBlock<I>, xp: *mut Packed<I>) {
     }
 }
 
-/// The three tiled layers of a network (ReLU or identity activations).
+/// The tiled layers of a network (any activations; tanh through the raw epilogue).
 #[derive(Clone, Debug, PartialEq, Eq)]
 #[repr(C)]
 pub(super) struct TiledMlp<const I: usize, const H1: usize, const H2: usize, const O: usize> {
     t1: Tiled<I, H1>,
     t2: Tiled<H1, H2>,
     t3: Tiled<H2, O>,
-    /// Whether the network kernel runs this network (shapes and activations).
+    /// Whether the network kernel runs this network (the shapes of layers 2 and 3).
     on: bool,
+    /// Whether layer 1 runs it too; if not (an odd `I`), the row kernel does, and `t1` is
+    /// all zero.
+    first: bool,
 }
 
 impl<const I: usize, const H1: usize, const H2: usize, const O: usize> TiledMlp<I, H1, H2, O> {
-    pub(super) const ZERO: Self = Self { t1: Tiled::ZERO, t2: Tiled::ZERO, t3: Tiled::ZERO, on: false };
+    pub(super) const ZERO: Self =
+        Self { t1: Tiled::ZERO, t2: Tiled::ZERO, t3: Tiled::ZERO, on: false, first: false };
 
     /// The tiled copy of a checked network; off (and all zero, its bytes still part of the
-    /// network) for tanh or a shape [`Tiled::FITS`] refuses.
+    /// network) for a shape of layers 2 and 3 that [`Tiled::FITS`] refuses.
     pub(super) fn new(
         l1: &QDense<I, H1>,
         l2: &QDense<H1, H2>,
@@ -264,21 +268,23 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> TiledMlp<
         hidden: Activation,
         output: Activation,
     ) -> Self {
-        let fits = Tiled::<I, H1>::FITS && Tiled::<H1, H2>::FITS && Tiled::<H2, O>::FITS;
-        if !fits || hidden == Activation::Tanh || output == Activation::Tanh {
+        if !(Tiled::<H1, H2>::FITS && Tiled::<H2, O>::FITS) {
             return Self::ZERO;
         }
-        let half = |rq: Requant| rq.half;
+        // tanh reads the accumulator without the rounding term: none folded in.
+        let half = |rq: Requant| if rq.act == Activation::Tanh { 0 } else { rq.half };
         Self {
             t1: Tiled::new(l1, half(Requant::of(l1, hidden))),
             t2: Tiled::new(l2, half(Requant::of(l2, hidden))),
             t3: Tiled::new(l3, half(Requant::of(l3, output))),
             on: true,
+            first: Tiled::<I, H1>::FITS,
         }
     }
 
     /// The network for a block through [`layer_tiled`], if it runs this network; activations
-    /// stay packed between the layers (`(I + H1 + H2) x 8` bytes of stack).
+    /// stay packed between the layers (`(I + H1 + H2) x 8` bytes of stack, and `16·N` for the
+    /// raw accumulators of a tanh layer of `N` outputs).
     pub(super) fn forward(
         &self,
         (l1, l2, l3): (&QDense<I, H1>, &QDense<H1, H2>, &QDense<H2, O>),
@@ -291,54 +297,100 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> TiledMlp<
         }
         // Not zeroed first (that cost about 1 000 instructions per block, as much as the
         // packing and all the tiles' epilogues): `pack` and every layer write each word.
-        let mut xp = MaybeUninit::<Packed<I>>::uninit();
         let mut h1 = MaybeUninit::<Packed<H1>>::uninit();
         let mut h2 = MaybeUninit::<Packed<H2>>::uninit();
-        let relu = |a: Activation| a == Activation::Relu;
-        let shift = |s: Requant| s.shift;
-        // SAFETY: `pack` writes all 2·I words of xp; `layer_tiled` with PACKED writes all
-        // 2·O words of its output (words 2j, 2j + 1, O + 2j, O + 2j + 1 of every row pair
-        // j < O/2), so each buffer is initialised before it is read; the pointers are the
-        // buffers' own (8·N bytes, word-aligned).
+        let (rq1, rq2) = (Requant::of(l1, hidden), Requant::of(l2, hidden));
+        // SAFETY: `pack` writes all 2·N words of its N-input buffer and `layer_packed` all
+        // 2·O words of its output, so each buffer is initialised before it is read; the
+        // pointers are the buffers' own (8·N bytes, word-aligned). H1 is even (`Tiled::FITS`
+        // of layer 2), as `pack` needs.
         let h2 = unsafe {
-            pack(x, xp.as_mut_ptr());
-            let (s1, s2) = (shift(Requant::of(l1, hidden)), shift(Requant::of(l2, hidden)));
-            layer_packed(&self.t1, s1, relu(hidden), xp.assume_init_ref(), h1.as_mut_ptr());
-            layer_packed(&self.t2, s2, relu(hidden), h1.assume_init_ref(), h2.as_mut_ptr());
+            if self.first {
+                let mut xp = MaybeUninit::<Packed<I>>::uninit();
+                pack(x, xp.as_mut_ptr());
+                layer_packed(&self.t1, rq1, xp.assume_init_ref(), h1.as_mut_ptr());
+            } else {
+                // An odd I: no input pairs to tile; the row kernel, then packed.
+                let mut q = [[0i16; LANES]; H1];
+                layer(l1, x, &mut q, rq1);
+                pack(&q, h1.as_mut_ptr());
+            }
+            layer_packed(&self.t2, rq2, h1.assume_init_ref(), h2.as_mut_ptr());
             h2.assume_init_ref()
         };
-        let s3 = shift(Requant::of(l3, output));
+        let rq3 = Requant::of(l3, output);
         // SAFETY: a QBlock<O> is 8·O bytes, as many as Packed<O>; the plain epilogue writes
-        // it with `str` (the M7 allows the 2-byte alignment of an i16 array).
+        // it with `str` (the M7 allows the 2-byte alignment of an i16 array). The raw one
+        // writes all 4·O words of `raw` (word-aligned, 16·O bytes).
         unsafe {
-            if relu(output) {
-                layer_tiled::<H2, O, false, true>(&self.t3, s3, h2, y.as_mut_ptr().cast());
-            } else {
-                layer_tiled::<H2, O, false, false>(&self.t3, s3, h2, y.as_mut_ptr().cast());
+            match output {
+                Activation::Relu => {
+                    layer_tiled::<H2, O, false, true, false>(&self.t3, rq3.shift, h2, y.as_mut_ptr().cast())
+                }
+                Activation::Identity => {
+                    layer_tiled::<H2, O, false, false, false>(&self.t3, rq3.shift, h2, y.as_mut_ptr().cast())
+                }
+                Activation::Tanh => {
+                    let mut raw = MaybeUninit::<[[i32; LANES]; O]>::uninit();
+                    layer_tiled::<H2, O, false, false, true>(&self.t3, 0, h2, raw.as_mut_ptr().cast());
+                    let tanh = TanhArg::of(rq3.acc_frac);
+                    for (y, r) in y.iter_mut().zip(raw.assume_init_ref()) {
+                        for (y, &a) in y.iter_mut().zip(r) {
+                            *y = tanh.apply(a);
+                        }
+                    }
+                }
             }
         }
         true
     }
 }
 
-/// A hidden layer, packed in and out.
+/// A hidden layer, packed in and out; tanh through the raw accumulators.
 ///
 /// # Safety
 /// `y` is valid for writes of a `Packed<O>` (8·O bytes, word-aligned).
 #[inline(always)]
 unsafe fn layer_packed<const I: usize, const O: usize>(
     t: &Tiled<I, O>,
-    shift: u32,
-    relu: bool,
+    rq: Requant,
     x: &Packed<I>,
     y: *mut Packed<O>,
 ) {
-    // SAFETY: the caller's promise about y is the one `layer_tiled` needs for PACKED.
+    // SAFETY: the caller's promise about y is the one `layer_tiled` needs for PACKED; `raw`
+    // is 16·O bytes, word-aligned, all written by the raw epilogue before `tanh_packed`
+    // reads it; `tanh_packed` writes y's 2·O words (O even: `Tiled::FITS`).
     unsafe {
-        if relu {
-            layer_tiled::<I, O, true, true>(t, shift, x, y.cast());
-        } else {
-            layer_tiled::<I, O, true, false>(t, shift, x, y.cast());
+        match rq.act {
+            Activation::Relu => layer_tiled::<I, O, true, true, false>(t, rq.shift, x, y.cast()),
+            Activation::Identity => layer_tiled::<I, O, true, false, false>(t, rq.shift, x, y.cast()),
+            Activation::Tanh => {
+                let mut raw = MaybeUninit::<[[i32; LANES]; O]>::uninit();
+                layer_tiled::<I, O, false, false, true>(t, 0, x, raw.as_mut_ptr().cast());
+                tanh_packed(raw.assume_init_ref(), TanhArg::of(rq.acc_frac), y);
+            }
+        }
+    }
+}
+
+/// [`TanhArg::apply`] of a layer's raw accumulators (`raw[o][lane]`), written in [`Packed`]
+/// order as [`pack`] would write the activations.
+///
+/// # Safety
+/// `y` is valid for writes of a `Packed<O>`; `O` is even.
+#[inline(always)]
+unsafe fn tanh_packed<const O: usize>(raw: &[[i32; LANES]; O], ta: TanhArg, y: *mut Packed<O>) {
+    let y = y.cast::<[u32; 2]>();
+    let q = |a: i32| ta.apply(a) as u16 as u32;
+    // (not `[i32; 4]::map`, which LLVM leaves a call)
+    for (k, [[a0, a1, a2, a3], [b0, b1, b2, b3]]) in raw.as_chunks::<2>().0.iter().enumerate() {
+        let (a0, a1, a2, a3, b0, b1, b2, b3) =
+            (q(*a0), q(*a1), q(*a2), q(*a3), q(*b0), q(*b1), q(*b2), q(*b3));
+        // SAFETY: k < O/2, so entries k and O/2 + k are within the O entries of y; rows 2k
+        // (low) and 2k + 1 (high), lane pair 0 then lane pair 1.
+        unsafe {
+            y.add(k).write([a0 | b0 << 16, a1 | b1 << 16]);
+            y.add(O / 2 + k).write([a2 | b2 << 16, a3 | b3 << 16]);
         }
     }
 }
@@ -352,16 +404,23 @@ unsafe fn layer_packed<const I: usize, const O: usize>(
 /// state, kept in five stack words) jumps by `tbh` to the variant for the layer's shift,
 /// `usat #15, asr #s` (ReLU: `max(sat16(v), 0)`) or `ssat #16, asr #s` (the rounding term
 /// is in the accumulator), then `pkhbt` to the next layer's [`Packed`] words (`PACKED`) or
-/// the [`QBlock`] rows. Per row pair of a 64x64 layer 2 x 16 x 10 + 27 instructions (0.678
+/// the [`QBlock`] rows; or (`RAW`, for tanh, which reads the accumulator itself) two `strd`
+/// of the accumulators to `[[i32; LANES]; O]`. Per row pair of a 64x64 layer 2 x 16 x 10 + 27 instructions (0.678
 /// per multiply-accumulate, counted from the code).
 ///
 /// # Safety
 /// `FITS` holds for `I`, `O` (checked here), and `y` is valid for writes of `8·O` bytes,
-/// word-aligned if `PACKED`.
+/// word-aligned if `PACKED`; if `RAW`, of `16·O` bytes, word-aligned.
 // Not inlined: LLVM sizes an `asm!` by its lines, not by what `.rept` and `.irp` expand to
 // (about 3 KB here), so a branch of the caller's around it could be emitted out of range.
 #[inline(never)]
-unsafe fn layer_tiled<const I: usize, const O: usize, const PACKED: bool, const RELU: bool>(
+unsafe fn layer_tiled<
+    const I: usize,
+    const O: usize,
+    const PACKED: bool,
+    const RELU: bool,
+    const RAW: bool,
+>(
     t: &Tiled<I, O>,
     shift: u32,
     x: &Packed<I>,
@@ -382,7 +441,8 @@ unsafe fn layer_tiled<const I: usize, const O: usize, const PACKED: bool, const 
     // pair 1 reloads lane pair 0's); the loop ends when the weight pointer reaches `wend`
     // (O ≥ 2, so at least one pass). `tbh` indexes its 31 entries by the shift, ≤ 30 (above);
     // the assembler checks the table's and the variants' sizes its offsets assume. The stores of row pair j are words 2j, 2j + 1 and O + 2j, O + 2j + 1
-    // (packed) or bytes 16j..16j + 16 (plain) of y's 8·O bytes. r6 and r7 (LLVM's base and
+    // (packed) or bytes 16j..16j + 16 (plain) of y's 8·O bytes, or bytes 32j..32j + 32 (raw)
+    // of its 16·O. r6 and r7 (LLVM's base and
     // frame pointers) are saved and restored on the stack, with the five state words; every
     // other register it writes is declared.
     unsafe {
@@ -428,6 +488,15 @@ unsafe fn layer_tiled<const I: usize, const O: usize, const PACKED: bool, const 
             ".else",
             "ldm sp, {{r0, r1}}",
             ".endif",
+            ".if {raw}",
+            // rows 2j (words 8j + 2m, + 1) and 2j + 1 (8j + 4 + 2m, + 1), lanes 2m, 2m + 1
+            "strd r10, r11, [r0, #(8 * \\m)]",
+            "strd r12, lr, [r0, #(16 + 8 * \\m)]",
+            ".if \\m",
+            "add r0, r0, #32",
+            "str r0, [sp]",
+            ".endif",
+            ".else",
             // sat(acc >> s): `tbh` into the variant of this shift (s ≤ 30, the variants
             // 20 bytes each), whose `usat`/`ssat` shift by an immediate: 6 instructions
             // per tile against 8 for `asr` by register and the saturations
@@ -485,6 +554,7 @@ unsafe fn layer_tiled<const I: usize, const O: usize, const PACKED: bool, const 
             "str r0, [sp]",
             ".endif",
             ".endif",
+            ".endif",
             ".endr",
             "cmp r9, r2",
             "bne.w 3b",
@@ -495,6 +565,7 @@ unsafe fn layer_tiled<const I: usize, const O: usize, const PACKED: bool, const 
             tail = const (I / 2) % 2,
             relu = const RELU as u32,
             packed = const PACKED as u32,
+            raw = const RAW as u32,
             inout("r0") state.as_ptr() => _,
             out("r1") _, out("r2") _, out("r3") _, out("r4") _, out("r5") _,
             out("r8") _, out("r9") _, out("r10") _, out("r11") _, out("r12") _, out("lr") _,

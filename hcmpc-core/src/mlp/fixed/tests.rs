@@ -155,6 +155,51 @@ fn tanh_q_error_bound() {
     assert_eq!(tanh_q(1 << 16, 16), TANH_TABLE[64]);
 }
 
+/// `tanh_q` as it was written before its scaling was split out ([`TanhArg`]): the two
+/// `get`s, `checked_shr`, the branch on the sign.
+fn tanh_q_before(acc: i32, acc_frac: u32) -> i16 {
+    let a = acc.unsigned_abs();
+    let lim = (TANH_N as u32) << TANH_SHIFT;
+    let t = if acc_frac >= TANH_ARG_FRAC {
+        a.checked_shr(acc_frac - TANH_ARG_FRAC).unwrap_or(0).min(lim)
+    } else {
+        let k = TANH_ARG_FRAC - acc_frac;
+        a.min(lim >> k) << k
+    };
+    let idx = (t >> TANH_SHIFT) as usize;
+    let frac = (t & ((1 << TANH_SHIFT) - 1)) as i32;
+    let y = match (TANH_TABLE.get(idx), TANH_TABLE.get(idx + 1)) {
+        (Some(&y0), Some(&y1)) => {
+            y0 as i32 + (((y1 as i32 - y0 as i32) * frac + (1 << (TANH_SHIFT - 1))) >> TANH_SHIFT)
+        }
+        _ => TANH_TABLE.last().map_or(0, |&y| y as i32),
+    };
+    (if acc < 0 { -y } else { y }) as i16
+}
+
+/// `tanh_q` (`TanhArg`: the scaling once, one read of the entry pair, the sign as a mask)
+/// gives the former bits at every accumulator scale up to 64, at the ends of the i32 range
+/// and over every magnitude.
+#[test]
+fn tanh_q_equals_its_former_code() {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(12);
+    let edges = [i32::MIN, i32::MIN + 1, -1, 0, 1, i32::MAX, 1 << 19, -(1 << 19), 65_535, -65_536];
+    for acc_frac in 0..=64 {
+        for &a in &edges {
+            assert_eq!(tanh_q(a, acc_frac), tanh_q_before(a, acc_frac), "acc {a} frac {acc_frac}");
+        }
+        for _ in 0..20_000 {
+            let a = (rng.next_u32() as i32) >> (rng.next_u32() % 32);
+            assert_eq!(tanh_q(a, acc_frac), tanh_q_before(a, acc_frac), "acc {a} frac {acc_frac}");
+        }
+    }
+    // Every table argument (at acc_frac 16 the accumulator is the argument), both signs.
+    for a in 0..=(TANH_N as i32) << TANH_SHIFT {
+        assert_eq!(tanh_q(a, 16), tanh_q_before(a, 16));
+        assert_eq!(tanh_q(-a, 16), tanh_q_before(-a, 16));
+    }
+}
+
 /// The vectorised tanh gives the scalar one's bits at every accumulator scale the format
 /// allows (both shift directions), at the ends of the i32 range and in between.
 #[cfg(target_arch = "x86_64")]
