@@ -556,7 +556,8 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
 
     /// A block of [`LANES`] inputs (feature-major), bit-identical to
     /// [`forward_q`](Self::forward_q) lane by lane. Hidden activations on the stack:
-    /// `(H1 + H2) x LANES x 2` bytes (on the M7's network kernel `(I + H1 + H2) x 8`).
+    /// `(H1 + H2) x LANES x 2` bytes (on the M7's network kernel `(I + H1 + H2) x 8`, and
+    /// `24·N` for the raw accumulators and outputs of a tanh layer of `N`).
     pub fn forward_block_q(&self, x: &QBlock<I>, y: &mut QBlock<O>) {
         #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
         if self.tiled.forward((&self.l1, &self.l2, &self.l3), (self.hidden, self.output), x, y) {

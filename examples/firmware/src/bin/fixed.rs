@@ -1,11 +1,12 @@
 //! The int16 fixed-point path on the Cortex-M7 (`hcmpc_firmware_scenario::fixed`): quantizes
 //! two networks of the embedded controller's shapes and one of three 64x64 layers on the
 //! target, evaluates them one input at a time (`smlad` dot) and in blocks (the network block
-//! kernel, or the row kernel for tanh), checks the bits against the host's [`EXPECTED`] and
-//! prints instructions per multiply-accumulate (SysTick under `qemu -icount shift=0`, 40
-//! instructions per count, see docs/cortex-m7.md); then the trained f_θ's instructions per
-//! candidate-step in f32 and int16, and the block = single-input check on edge cases. Exits
-//! with failure if a hash or a check differs (`ci.sh` runs it).
+//! kernel; tanh through its raw epilogue, an odd first layer on the row kernel), checks the
+//! bits against the host's [`EXPECTED`] and prints instructions per multiply-accumulate
+//! (SysTick under `qemu -icount shift=0`, 40 instructions per count, see docs/cortex-m7.md);
+//! then the trained f_θ's instructions per candidate-step in f32 and int16, and the block =
+//! single-input check on edge cases and on tanh at every accumulator scale. Exits with
+//! failure if a hash or a check differs (`ci.sh` runs it).
 //!
 //!     cd examples/firmware && RUSTC=/usr/bin/rustc RUSTC_BOOTSTRAP=1 /usr/bin/cargo run --release --bin fixed
 #![no_std]
@@ -26,7 +27,7 @@ use hcmpc_core::dynamics::Model;
 use hcmpc_core::mlp::Activation::{Identity, Relu, Tanh};
 use hcmpc_core::mlp::LANES;
 use hcmpc_core::mlp::Mlp;
-use hcmpc_core::mlp::fixed::{QMlp, kernel};
+use hcmpc_core::mlp::fixed::{QBlock, QDense, QMlp, kernel};
 use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler};
 use hcmpc_core::policy::Task;
 use hcmpc_core::qdynamics::QuantizedDynamics;
@@ -195,6 +196,57 @@ fn print_full_k(name: &str, r: &Option<(Worst, u32)>) -> bool {
     }
 }
 
+/// tanh at every accumulator scale a checked tanh layer can have (15..=45: Q15 out, shifts
+/// 0..=30; 15 is the left shift) through the target's block kernels (the network
+/// kernel's raw epilogue, and for an odd input count the row kernel's, then the written-out
+/// tanh in both shift directions) against the single-input path (`tanh_q` in Rust), on
+/// accumulators of every magnitude: the outputs compared, or `None` on a mismatch or a
+/// network the loader refused.
+fn tanh_scales<const I: usize>(seed: u64) -> Option<usize> {
+    let mut r = seed;
+    let mut next = move || {
+        r = r.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        (r >> 32) as u32
+    };
+    let mut n = 0;
+    for f in 15..=45u32 {
+        // Layer 1: weights 1, so acc = b + Σ x with b spread over every magnitude below 2³⁰
+        // (the overflow proof admits it); layers 2 and 3 read Q15 with w_frac 0..=20.
+        let (fi, fw) = ((f / 2) as u8, (f - f / 2) as u8);
+        let wf = (f % 21) as u8;
+        let mut l1 = QDense::<I, 2> { in_frac: fi, w_frac: fw, out_frac: 15, ..QDense::ZERO };
+        let mut l2 = QDense::<2, 2> { in_frac: 15, w_frac: wf, out_frac: 15, ..QDense::ZERO };
+        let mut l3 = QDense::<2, 2> { in_frac: 15, w_frac: wf, out_frac: 15, ..QDense::ZERO };
+        l1.weight.iter_mut().flatten().for_each(|w| *w = 1);
+        let mut big = || (next() as i32) >> (2 + next() % 30);
+        l1.bias.iter_mut().for_each(|b| *b = big());
+        l2.weight
+            .iter_mut()
+            .chain(l3.weight.iter_mut())
+            .flatten()
+            .for_each(|w| *w = (next() as i32 >> 18) as i16);
+        l2.bias.iter_mut().chain(l3.bias.iter_mut()).for_each(|b| *b = (next() as i32) >> (3 + next() % 28));
+        let q = QMlp::from_parts(l1, l2, l3, Tanh, Tanh).ok()?;
+        for _ in 0..8 {
+            let mut xb: QBlock<I> = [[0; LANES]; I];
+            xb.iter_mut().flatten().for_each(|x| *x = (next() >> 16) as u16 as i16);
+            let mut yb: QBlock<2> = [[0; LANES]; 2];
+            q.forward_block_q(&xb, &mut yb);
+            for l in 0..LANES {
+                let x: [i16; I] =
+                    core::array::from_fn(|i| xb.get(i).and_then(|r| r.get(l)).copied().unwrap_or(0));
+                for (o, y) in q.forward_q(&x).iter().enumerate() {
+                    if yb.get(o).and_then(|r| r.get(l)) != Some(y) {
+                        return None;
+                    }
+                    n += 1;
+                }
+            }
+        }
+    }
+    Some(n)
+}
+
 #[entry]
 fn main() -> ! {
     let Some(mut p) = cortex_m::Peripherals::take() else { panic!() };
@@ -264,7 +316,8 @@ fn main() -> ! {
     let full = if ok4 { full_k_i16(ctl, qd, None, ws) } else { None };
     let ok5 = print_full_k("i16-full-k", &full);
     // Both networks in int16: the policy quantized on the 13-32-32-2 network's inputs (as
-    // f_θ above; the cost does not depend on the scales). Its tanh layers run the row kernel.
+    // f_θ above; the cost does not depend on the scales). Its tanh layers run the network
+    // kernel, but for the odd first one (13 inputs) the row kernel.
     // SAFETY: used only here, once, on one core; all-zero is a valid QuantizedPolicy; X2 is
     // only read here, after `fixed::run` filled it.
     let qp = unsafe { (*addr_of_mut!(QP)).assume_init_mut() };
@@ -298,7 +351,13 @@ fn main() -> ! {
         edges.unwrap_or(0),
         if edges.is_some() { "ok" } else { "MISMATCH" }
     );
-    debug::exit(if ok1 && ok2 && ok3 && ok4 && ok5 && ok6 && ok7 && edges.is_some() {
+    let scales = tanh_scales::<2>(21).zip(tanh_scales::<3>(22)).map(|(a, b)| a + b);
+    hprintln!(
+        "fw fixed tanh_scales outputs={} {}",
+        scales.unwrap_or(0),
+        if scales.is_some() { "ok" } else { "MISMATCH" }
+    );
+    debug::exit(if ok1 && ok2 && ok3 && ok4 && ok5 && ok6 && ok7 && edges.is_some() && scales.is_some() {
         debug::EXIT_SUCCESS
     } else {
         debug::EXIT_FAILURE

@@ -5,12 +5,16 @@
 //!
 //! Two block kernels: [`layer`] for any [`QDense`] (row-major weights, one row at a time,
 //! any activation), and the network kernel [`layer_tiled`] that `QMlp::forward_block_q`
-//! runs for ReLU and identity networks of even sizes: tiles of two rows by two lanes, the
-//! weights re-laid out once by the checked constructor ([`Tiled`], a second copy of the
-//! weights in the network: `2·(I·H1 + H1·H2 + H2·O)` bytes plus 8 per row), the activations
-//! handed packed from layer to layer ([`Packed`]), the requantization in the same `asm!`.
+//! runs for networks whose layers 2 and 3 have even sizes (an odd input count leaves layer
+//! 1 to [`layer`]): tiles of two rows by two lanes, the weights re-laid out once by the
+//! checked constructor ([`Tiled`], a second copy of the weights in the network:
+//! `2·(I·H1 + H1·H2 + H2·O)` bytes plus 8 per row), the activations handed packed from layer
+//! to layer ([`Packed`]), the requantization of ReLU and identity in the same `asm!`; tanh
+//! layers store their raw accumulators and [`tanh_asm`] (written out, 15.5 instructions per
+//! value) takes them to i16, in both kernels.
 //! 0.69 instructions per multiply-accumulate over 64x64 layers (`fw fixed` under QEMU), of
-//! which 0.625 are the loop's `ldm`/`smlad`. Under QEMU an `ldm` of four words counts as one
+//! which 0.625 are the loop's `ldm`/`smlad`; 1.77 over the 13-32-32-2 tanh network (66 tanh
+//! per input against 1 504 multiply-accumulates). Under QEMU an `ldm` of four words counts as one
 //! instruction; a real M7 needs more than one cycle for it (it loads at most two words per
 //! cycle), so on a board the cycle count is higher than this figure.
 
@@ -72,6 +76,16 @@ pub(super) fn layer<const I: usize, const O: usize>(
         }
     }
     let xp = packed.get(..I.div_ceil(2)).unwrap_or(&[]);
+    if rq.act == Activation::Tanh {
+        // tanh reads the accumulators themselves: all of them, then the written-out tanh.
+        let mut raw = [MaybeUninit::<[i32; LANES]>::uninit(); O];
+        for ((row, &b), r) in d.weight.iter().zip(&d.bias).zip(raw.iter_mut()) {
+            r.write(row4(row, b, xp));
+        }
+        // SAFETY: every entry of raw is written above (O rows, O entries); y is a QBlock<O>.
+        unsafe { tanh_raw::<O>(raw.as_ptr().cast(), y, TanhArg::of(rq.acc_frac)) };
+        return;
+    }
     for ((row, &b), y) in d.weight.iter().zip(&d.bias).zip(y.iter_mut()) {
         let acc = row4(row, b, xp);
         for (y, a) in y.iter_mut().zip(acc) {
@@ -153,7 +167,8 @@ pub(super) struct Slot<const I: usize> {
 
 /// A layer's weights in the order of the network kernel ([`layer_tiled`]), built by the
 /// checked constructor from the row-major [`QDense`]: per row pair (rows `2j`, `2j + 1`) the
-/// four initial accumulators `b + 2^(s−1)` (the rounding term folded in, wrapping: the same
+/// four initial accumulators `b + 2^(s−1)` (the rounding term folded in, 0 for tanh, which
+/// reads the accumulator without it; wrapping: the same
 /// sum modulo 2³²; one per row and lane of a lane pair), then per step of two input pairs
 /// `w[2j][2t]`, `w[2j][2t+1]`, `w[2j+1][2t]`, `w[2j+1][2t+1]` (pair words), then an odd last
 /// pair of both rows. One `ldm` fetches a step's four weight words; the row-major layout
@@ -283,8 +298,8 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> TiledMlp<
     }
 
     /// The network for a block through [`layer_tiled`], if it runs this network; activations
-    /// stay packed between the layers (`(I + H1 + H2) x 8` bytes of stack, and `16·N` for the
-    /// raw accumulators of a tanh layer of `N` outputs).
+    /// stay packed between the layers (`(I + H1 + H2) x 8` bytes of stack, and `24·N` for the
+    /// raw accumulators and outputs of a tanh layer of `N`).
     pub(super) fn forward(
         &self,
         (l1, l2, l3): (&QDense<I, H1>, &QDense<H1, H2>, &QDense<H2, O>),
@@ -333,12 +348,7 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> TiledMlp<
                 Activation::Tanh => {
                     let mut raw = MaybeUninit::<[[i32; LANES]; O]>::uninit();
                     layer_tiled::<H2, O, false, false, true>(&self.t3, 0, h2, raw.as_mut_ptr().cast());
-                    let tanh = TanhArg::of(rq3.acc_frac);
-                    for (y, r) in y.iter_mut().zip(raw.assume_init_ref()) {
-                        for (y, &a) in y.iter_mut().zip(r) {
-                            *y = tanh.apply(a);
-                        }
-                    }
+                    tanh_raw(raw.as_ptr(), y, TanhArg::of(rq3.acc_frac));
                 }
             }
         }
@@ -357,41 +367,132 @@ unsafe fn layer_packed<const I: usize, const O: usize>(
     x: &Packed<I>,
     y: *mut Packed<O>,
 ) {
-    // SAFETY: the caller's promise about y is the one `layer_tiled` needs for PACKED; `raw`
-    // is 16·O bytes, word-aligned, all written by the raw epilogue before `tanh_packed`
-    // reads it; `tanh_packed` writes y's 2·O words (O even: `Tiled::FITS`).
+    // SAFETY: the caller's promise about y is the one `layer_tiled` needs for PACKED (and
+    // `pack`); `raw` is 16·O bytes, word-aligned, all written by the raw epilogue before
+    // `tanh_raw` reads it, which writes all of q before `pack` reads it (O even:
+    // `Tiled::FITS`).
     unsafe {
         match rq.act {
             Activation::Relu => layer_tiled::<I, O, true, true, false>(t, rq.shift, x, y.cast()),
             Activation::Identity => layer_tiled::<I, O, true, false, false>(t, rq.shift, x, y.cast()),
             Activation::Tanh => {
                 let mut raw = MaybeUninit::<[[i32; LANES]; O]>::uninit();
+                let mut q = MaybeUninit::<QBlock<O>>::uninit();
                 layer_tiled::<I, O, false, false, true>(t, 0, x, raw.as_mut_ptr().cast());
-                tanh_packed(raw.assume_init_ref(), TanhArg::of(rq.acc_frac), y);
+                tanh_raw(raw.as_ptr(), q.as_mut_ptr(), TanhArg::of(rq.acc_frac));
+                pack(q.assume_init_ref(), y);
             }
         }
     }
 }
 
-/// [`TanhArg::apply`] of a layer's raw accumulators (`raw[o][lane]`), written in [`Packed`]
-/// order as [`pack`] would write the activations.
+/// [`TanhArg::apply`] of a layer's raw accumulators, written out: 15.5 instructions per value
+/// (LLVM's code of the same took about 25 with its spills), two values per pass, both
+/// stored by one `str`. The shift is `k` (left, after the clamp) or `s` (right, before it),
+/// the other 0 ([`TanhArg`]).
 ///
 /// # Safety
-/// `y` is valid for writes of a `Packed<O>`; `O` is even.
+/// `raw` is valid for reads of `[[i32; LANES]; N]` (word-aligned) and `y` for writes of a
+/// `QBlock<N>`.
 #[inline(always)]
-unsafe fn tanh_packed<const O: usize>(raw: &[[i32; LANES]; O], ta: TanhArg, y: *mut Packed<O>) {
-    let y = y.cast::<[u32; 2]>();
-    let q = |a: i32| ta.apply(a) as u16 as u32;
-    // (not `[i32; 4]::map`, which LLVM leaves a call)
-    for (k, [[a0, a1, a2, a3], [b0, b1, b2, b3]]) in raw.as_chunks::<2>().0.iter().enumerate() {
-        let (a0, a1, a2, a3, b0, b1, b2, b3) =
-            (q(*a0), q(*a1), q(*a2), q(*a3), q(*b0), q(*b1), q(*b2), q(*b3));
-        // SAFETY: k < O/2, so entries k and O/2 + k are within the O entries of y; rows 2k
-        // (low) and 2k + 1 (high), lane pair 0 then lane pair 1.
-        unsafe {
-            y.add(k).write([a0 | b0 << 16, a1 | b1 << 16]);
-            y.add(O / 2 + k).write([a2 | b2 << 16, a3 | b3 << 16]);
+unsafe fn tanh_raw<const N: usize>(raw: *const [[i32; LANES]; N], y: *mut QBlock<N>, ta: TanhArg) {
+    if N == 0 {
+        return;
+    }
+    let table = super::TANH_TABLE.as_ptr();
+    // SAFETY: see the caller's promise; a TanhArg with s ≥ 1 has k = 0 and cap = lim, as
+    // the right variant's `usat` assumes.
+    unsafe {
+        if ta.s >= 1 {
+            tanh_asm::<false>(raw.cast(), y.cast(), 2 * N, ta.s, ta.cap, table);
+        } else {
+            tanh_asm::<true>(raw.cast(), y.cast(), 2 * N, ta.k, ta.cap, table);
         }
+    }
+}
+
+// `usat` clamps to 2^lim_bits − 1 = the table's end, 2¹⁹, minus one: the same
+// interpolated value, as the last two entries are equal (tanh(8) and tanh(8 − 1/64) are
+// both 32 767 in Q15).
+const _: () = {
+    assert!(super::TANH_N == 8 << super::TANH_STEP_BITS);
+    let t = super::tanh_table();
+    assert!(t[super::TANH_N - 1] == t[super::TANH_N]);
+};
+
+/// `pairs` pairs of accumulators from `src` through [`TanhArg::apply`] to `dst` (each pair a
+/// word: the first value low): `t = min(|a|, cap) << sh` (`LEFT`, `sh` = k, s = 0) or
+/// `min(|a| >> sh, 2¹⁹ − 1)` (`sh` = s ≥ 1, so the shifted |a| < 2³¹ is a non-negative i32
+/// for `usat`; clamping to 2¹⁹ − 1 instead of the table's end, 2¹⁹, gives the same value,
+/// the last two entries being equal, above), the entry pair at `t >> 10` one `ldr`,
+/// `y0 + ((y1 − y0)·frac + 512) >> 10` one `mla` and one `add`, the sign `(y ^ m) − m`: 13
+/// instructions per value (15 with `LEFT`) and 5 per pair (`ldrd`, `pkhbt`, `str`, the loop).
+///
+/// # Safety
+/// `pairs ≥ 1`; `src` valid for reads of `2·pairs` words (word-aligned), `dst` for writes of
+/// `pairs` words (2-aligned: the M7's `str` allows it); `sh ≤ 31`, and if `LEFT`, `cap << sh
+/// ≤ TANH_N · 2^10`, else `sh ≥ 1` and `cap` = 2¹⁹ (a [`TanhArg`]'s), so every table read is
+/// an entry pair of `TANH_TABLE` (`table`).
+#[inline(always)]
+unsafe fn tanh_asm<const LEFT: bool>(
+    src: *const i32,
+    dst: *mut u32,
+    pairs: usize,
+    sh: u32,
+    cap: u32,
+    table: *const i16,
+) {
+    // SAFETY: reads 2·pairs words of src and writes pairs words of dst (the caller's), and
+    // table entry pairs at t >> 10 ≤ TANH_N (the caller's bounds on sh and cap). Writes only
+    // its declared registers and the flags (`cmp`, `subs`).
+    unsafe {
+        asm!(
+            "2:",
+            "ldrd {a0}, {a1}, [{src}], #8",
+            ".irp a, {a0}, {a1}",
+            // |a| = (a ^ m) − m, m = a >> 31
+            "eor {t}, \\a, \\a, asr #31",
+            "sub {t}, {t}, \\a, asr #31",
+            ".if {left}",
+            "cmp {t}, {cap}",
+            "it hi",
+            "movhi {t}, {cap}",
+            "lsl {t}, {t}, {sh}",
+            ".else",
+            "lsr {t}, {t}, {sh}",
+            "usat {t}, #{lim_bits}, {t}",
+            ".endif",
+            "lsr {i}, {t}, #10",
+            "ldr {p}, [{table}, {i}, lsl #1]",
+            "bfc {t}, #10, #22",
+            "sxth {i}, {p}",
+            // y1 − y0, then (y1 − y0)·frac + 512
+            "rsb {p}, {i}, {p}, asr #16",
+            "mla {t}, {p}, {t}, {half}",
+            "add {t}, {i}, {t}, asr #10",
+            "eor {t}, {t}, \\a, asr #31",
+            "sub \\a, {t}, \\a, asr #31",
+            ".endr",
+            "pkhbt {a0}, {a0}, {a1}, lsl #16",
+            "str {a0}, [{dst}], #4",
+            "subs {n}, {n}, #1",
+            "bne 2b",
+            left = const LEFT as u32,
+            lim_bits = const super::TANH_STEP_BITS + 3 + super::TANH_SHIFT,
+            src = inout(reg) src => _,
+            dst = inout(reg) dst => _,
+            n = inout(reg) pairs => _,
+            sh = in(reg) sh,
+            cap = in(reg) cap,
+            table = in(reg) table,
+            half = in(reg) 1u32 << (super::TANH_SHIFT - 1),
+            a0 = out(reg) _,
+            a1 = out(reg) _,
+            t = out(reg) _,
+            i = out(reg) _,
+            p = out(reg) _,
+            options(nostack),
+        );
     }
 }
 
