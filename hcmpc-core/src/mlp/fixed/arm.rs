@@ -5,16 +5,20 @@
 //!
 //! Two block kernels: [`layer`] for any [`QDense`] (row-major weights, one row at a time,
 //! any activation), and the network kernel [`layer_tiled`] that `QMlp::forward_block_q`
-//! runs for ReLU and identity networks of even sizes: tiles of two rows by two lanes, the
-//! weights re-laid out once by the checked constructor ([`Tiled`], a second copy of the
-//! weights in the network: `2·(I·H1 + H1·H2 + H2·O)` bytes plus 8 per row), the activations
-//! handed packed from layer to layer ([`Packed`]), the requantization in the same `asm!`.
+//! runs for networks whose layers 2 and 3 have even sizes (an odd input count leaves layer
+//! 1 to [`layer`]): tiles of two rows by two lanes, the weights re-laid out once by the
+//! checked constructor ([`Tiled`], a second copy of the weights in the network:
+//! `2·(I·H1 + H1·H2 + H2·O)` bytes plus 8 per row), the activations handed packed from layer
+//! to layer ([`Packed`]), the requantization of ReLU and identity in the same `asm!`; tanh
+//! layers store their raw accumulators and [`tanh_asm`] (written out, 15.5 instructions per
+//! value) takes them to i16, in both kernels.
 //! 0.69 instructions per multiply-accumulate over 64x64 layers (`fw fixed` under QEMU), of
-//! which 0.625 are the loop's `ldm`/`smlad`. Under QEMU an `ldm` of four words counts as one
+//! which 0.625 are the loop's `ldm`/`smlad`; 1.77 over the 13-32-32-2 tanh network (66 tanh
+//! per input against 1 504 multiply-accumulates). Under QEMU an `ldm` of four words counts as one
 //! instruction; a real M7 needs more than one cycle for it (it loads at most two words per
 //! cycle), so on a board the cycle count is higher than this figure.
 
-use super::{Activation, LANES, QBlock, QDense, Requant};
+use super::{Activation, LANES, QBlock, QDense, Requant, TanhArg};
 use core::arch::asm;
 use core::mem::MaybeUninit;
 
@@ -72,6 +76,16 @@ pub(super) fn layer<const I: usize, const O: usize>(
         }
     }
     let xp = packed.get(..I.div_ceil(2)).unwrap_or(&[]);
+    if rq.act == Activation::Tanh {
+        // tanh reads the accumulators themselves: all of them, then the written-out tanh.
+        let mut raw = [MaybeUninit::<[i32; LANES]>::uninit(); O];
+        for ((row, &b), r) in d.weight.iter().zip(&d.bias).zip(raw.iter_mut()) {
+            r.write(row4(row, b, xp));
+        }
+        // SAFETY: every entry of raw is written above (O rows, O entries); y is a QBlock<O>.
+        unsafe { tanh_raw::<O>(raw.as_ptr().cast(), y, TanhArg::of(rq.acc_frac)) };
+        return;
+    }
     for ((row, &b), y) in d.weight.iter().zip(&d.bias).zip(y.iter_mut()) {
         let acc = row4(row, b, xp);
         for (y, a) in y.iter_mut().zip(acc) {
@@ -153,7 +167,8 @@ pub(super) struct Slot<const I: usize> {
 
 /// A layer's weights in the order of the network kernel ([`layer_tiled`]), built by the
 /// checked constructor from the row-major [`QDense`]: per row pair (rows `2j`, `2j + 1`) the
-/// four initial accumulators `b + 2^(s−1)` (the rounding term folded in, wrapping: the same
+/// four initial accumulators `b + 2^(s−1)` (the rounding term folded in, 0 for tanh, which
+/// reads the accumulator without it; wrapping: the same
 /// sum modulo 2³²; one per row and lane of a lane pair), then per step of two input pairs
 /// `w[2j][2t]`, `w[2j][2t+1]`, `w[2j+1][2t]`, `w[2j+1][2t+1]` (pair words), then an odd last
 /// pair of both rows. One `ldm` fetches a step's four weight words; the row-major layout
@@ -241,22 +256,26 @@ unsafe fn pack<const I: usize>(x: &QBlock<I>, xp: *mut Packed<I>) {
     }
 }
 
-/// The three tiled layers of a network (ReLU or identity activations).
+/// The tiled layers of a network (any activations; tanh through the raw epilogue).
 #[derive(Clone, Debug, PartialEq, Eq)]
 #[repr(C)]
 pub(super) struct TiledMlp<const I: usize, const H1: usize, const H2: usize, const O: usize> {
     t1: Tiled<I, H1>,
     t2: Tiled<H1, H2>,
     t3: Tiled<H2, O>,
-    /// Whether the network kernel runs this network (shapes and activations).
+    /// Whether the network kernel runs this network (the shapes of layers 2 and 3).
     on: bool,
+    /// Whether layer 1 runs it too; if not (an odd `I`), the row kernel does, and `t1` is
+    /// all zero.
+    first: bool,
 }
 
 impl<const I: usize, const H1: usize, const H2: usize, const O: usize> TiledMlp<I, H1, H2, O> {
-    pub(super) const ZERO: Self = Self { t1: Tiled::ZERO, t2: Tiled::ZERO, t3: Tiled::ZERO, on: false };
+    pub(super) const ZERO: Self =
+        Self { t1: Tiled::ZERO, t2: Tiled::ZERO, t3: Tiled::ZERO, on: false, first: false };
 
     /// The tiled copy of a checked network; off (and all zero, its bytes still part of the
-    /// network) for tanh or a shape [`Tiled::FITS`] refuses.
+    /// network) for a shape of layers 2 and 3 that [`Tiled::FITS`] refuses.
     pub(super) fn new(
         l1: &QDense<I, H1>,
         l2: &QDense<H1, H2>,
@@ -264,21 +283,23 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> TiledMlp<
         hidden: Activation,
         output: Activation,
     ) -> Self {
-        let fits = Tiled::<I, H1>::FITS && Tiled::<H1, H2>::FITS && Tiled::<H2, O>::FITS;
-        if !fits || hidden == Activation::Tanh || output == Activation::Tanh {
+        if !(Tiled::<H1, H2>::FITS && Tiled::<H2, O>::FITS) {
             return Self::ZERO;
         }
-        let half = |rq: Requant| rq.half;
+        // tanh reads the accumulator without the rounding term: none folded in.
+        let half = |rq: Requant| if rq.act == Activation::Tanh { 0 } else { rq.half };
         Self {
             t1: Tiled::new(l1, half(Requant::of(l1, hidden))),
             t2: Tiled::new(l2, half(Requant::of(l2, hidden))),
             t3: Tiled::new(l3, half(Requant::of(l3, output))),
             on: true,
+            first: Tiled::<I, H1>::FITS,
         }
     }
 
     /// The network for a block through [`layer_tiled`], if it runs this network; activations
-    /// stay packed between the layers (`(I + H1 + H2) x 8` bytes of stack).
+    /// stay packed between the layers (`(I + H1 + H2) x 8` bytes of stack, and `24·N` for the
+    /// raw accumulators and outputs of a tanh layer of `N`).
     pub(super) fn forward(
         &self,
         (l1, l2, l3): (&QDense<I, H1>, &QDense<H1, H2>, &QDense<H2, O>),
@@ -291,55 +312,187 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> TiledMlp<
         }
         // Not zeroed first (that cost about 1 000 instructions per block, as much as the
         // packing and all the tiles' epilogues): `pack` and every layer write each word.
-        let mut xp = MaybeUninit::<Packed<I>>::uninit();
         let mut h1 = MaybeUninit::<Packed<H1>>::uninit();
         let mut h2 = MaybeUninit::<Packed<H2>>::uninit();
-        let relu = |a: Activation| a == Activation::Relu;
-        let shift = |s: Requant| s.shift;
-        // SAFETY: `pack` writes all 2·I words of xp; `layer_tiled` with PACKED writes all
-        // 2·O words of its output (words 2j, 2j + 1, O + 2j, O + 2j + 1 of every row pair
-        // j < O/2), so each buffer is initialised before it is read; the pointers are the
-        // buffers' own (8·N bytes, word-aligned).
+        let (rq1, rq2) = (Requant::of(l1, hidden), Requant::of(l2, hidden));
+        // SAFETY: `pack` writes all 2·N words of its N-input buffer and `layer_packed` all
+        // 2·O words of its output, so each buffer is initialised before it is read; the
+        // pointers are the buffers' own (8·N bytes, word-aligned). H1 is even (`Tiled::FITS`
+        // of layer 2), as `pack` needs.
         let h2 = unsafe {
-            pack(x, xp.as_mut_ptr());
-            let (s1, s2) = (shift(Requant::of(l1, hidden)), shift(Requant::of(l2, hidden)));
-            layer_packed(&self.t1, s1, relu(hidden), xp.assume_init_ref(), h1.as_mut_ptr());
-            layer_packed(&self.t2, s2, relu(hidden), h1.assume_init_ref(), h2.as_mut_ptr());
+            if self.first {
+                let mut xp = MaybeUninit::<Packed<I>>::uninit();
+                pack(x, xp.as_mut_ptr());
+                layer_packed(&self.t1, rq1, xp.assume_init_ref(), h1.as_mut_ptr());
+            } else {
+                // An odd I: no input pairs to tile; the row kernel, then packed.
+                let mut q = [[0i16; LANES]; H1];
+                layer(l1, x, &mut q, rq1);
+                pack(&q, h1.as_mut_ptr());
+            }
+            layer_packed(&self.t2, rq2, h1.assume_init_ref(), h2.as_mut_ptr());
             h2.assume_init_ref()
         };
-        let s3 = shift(Requant::of(l3, output));
+        let rq3 = Requant::of(l3, output);
         // SAFETY: a QBlock<O> is 8·O bytes, as many as Packed<O>; the plain epilogue writes
-        // it with `str` (the M7 allows the 2-byte alignment of an i16 array).
+        // it with `str` (the M7 allows the 2-byte alignment of an i16 array). The raw one
+        // writes all 4·O words of `raw` (word-aligned, 16·O bytes).
         unsafe {
-            if relu(output) {
-                layer_tiled::<H2, O, false, true>(&self.t3, s3, h2, y.as_mut_ptr().cast());
-            } else {
-                layer_tiled::<H2, O, false, false>(&self.t3, s3, h2, y.as_mut_ptr().cast());
+            match output {
+                Activation::Relu => {
+                    layer_tiled::<H2, O, false, true, false>(&self.t3, rq3.shift, h2, y.as_mut_ptr().cast())
+                }
+                Activation::Identity => {
+                    layer_tiled::<H2, O, false, false, false>(&self.t3, rq3.shift, h2, y.as_mut_ptr().cast())
+                }
+                Activation::Tanh => {
+                    let mut raw = MaybeUninit::<[[i32; LANES]; O]>::uninit();
+                    layer_tiled::<H2, O, false, false, true>(&self.t3, 0, h2, raw.as_mut_ptr().cast());
+                    tanh_raw(raw.as_ptr(), y, TanhArg::of(rq3.acc_frac));
+                }
             }
         }
         true
     }
 }
 
-/// A hidden layer, packed in and out.
+/// A hidden layer, packed in and out; tanh through the raw accumulators.
 ///
 /// # Safety
 /// `y` is valid for writes of a `Packed<O>` (8·O bytes, word-aligned).
 #[inline(always)]
 unsafe fn layer_packed<const I: usize, const O: usize>(
     t: &Tiled<I, O>,
-    shift: u32,
-    relu: bool,
+    rq: Requant,
     x: &Packed<I>,
     y: *mut Packed<O>,
 ) {
-    // SAFETY: the caller's promise about y is the one `layer_tiled` needs for PACKED.
+    // SAFETY: the caller's promise about y is the one `layer_tiled` needs for PACKED (and
+    // `pack`); `raw` is 16·O bytes, word-aligned, all written by the raw epilogue before
+    // `tanh_raw` reads it, which writes all of q before `pack` reads it (O even:
+    // `Tiled::FITS`).
     unsafe {
-        if relu {
-            layer_tiled::<I, O, true, true>(t, shift, x, y.cast());
-        } else {
-            layer_tiled::<I, O, true, false>(t, shift, x, y.cast());
+        match rq.act {
+            Activation::Relu => layer_tiled::<I, O, true, true, false>(t, rq.shift, x, y.cast()),
+            Activation::Identity => layer_tiled::<I, O, true, false, false>(t, rq.shift, x, y.cast()),
+            Activation::Tanh => {
+                let mut raw = MaybeUninit::<[[i32; LANES]; O]>::uninit();
+                let mut q = MaybeUninit::<QBlock<O>>::uninit();
+                layer_tiled::<I, O, false, false, true>(t, 0, x, raw.as_mut_ptr().cast());
+                tanh_raw(raw.as_ptr(), q.as_mut_ptr(), TanhArg::of(rq.acc_frac));
+                pack(q.assume_init_ref(), y);
+            }
         }
+    }
+}
+
+/// [`TanhArg::apply`] of a layer's raw accumulators, written out: 15.5 instructions per value
+/// (LLVM's code of the same took about 25 with its spills), two values per pass, both
+/// stored by one `str`. The shift is `k` (left, after the clamp) or `s` (right, before it),
+/// the other 0 ([`TanhArg`]).
+///
+/// # Safety
+/// `raw` is valid for reads of `[[i32; LANES]; N]` (word-aligned) and `y` for writes of a
+/// `QBlock<N>`.
+#[inline(always)]
+unsafe fn tanh_raw<const N: usize>(raw: *const [[i32; LANES]; N], y: *mut QBlock<N>, ta: TanhArg) {
+    if N == 0 {
+        return;
+    }
+    let table = super::TANH_TABLE.as_ptr();
+    // SAFETY: see the caller's promise; a TanhArg with s ≥ 1 has k = 0 and cap = lim, as
+    // the right variant's `usat` assumes.
+    unsafe {
+        if ta.s >= 1 {
+            tanh_asm::<false>(raw.cast(), y.cast(), 2 * N, ta.s, ta.cap, table);
+        } else {
+            tanh_asm::<true>(raw.cast(), y.cast(), 2 * N, ta.k, ta.cap, table);
+        }
+    }
+}
+
+// `usat` clamps to 2^lim_bits − 1 = the table's end, 2¹⁹, minus one: the same
+// interpolated value, as the last two entries are equal (tanh(8) and tanh(8 − 1/64) are
+// both 32 767 in Q15).
+const _: () = {
+    assert!(super::TANH_N == 8 << super::TANH_STEP_BITS);
+    let t = super::tanh_table();
+    assert!(t[super::TANH_N - 1] == t[super::TANH_N]);
+};
+
+/// `pairs` pairs of accumulators from `src` through [`TanhArg::apply`] to `dst` (each pair a
+/// word: the first value low): `t = min(|a|, cap) << sh` (`LEFT`, `sh` = k, s = 0) or
+/// `min(|a| >> sh, 2¹⁹ − 1)` (`sh` = s ≥ 1, so the shifted |a| < 2³¹ is a non-negative i32
+/// for `usat`; clamping to 2¹⁹ − 1 instead of the table's end, 2¹⁹, gives the same value,
+/// the last two entries being equal, above), the entry pair at `t >> 10` one `ldr`,
+/// `y0 + ((y1 − y0)·frac + 512) >> 10` one `mla` and one `add`, the sign `(y ^ m) − m`: 13
+/// instructions per value (15 with `LEFT`) and 5 per pair (`ldrd`, `pkhbt`, `str`, the loop).
+///
+/// # Safety
+/// `pairs ≥ 1`; `src` valid for reads of `2·pairs` words (word-aligned), `dst` for writes of
+/// `pairs` words (2-aligned: the M7's `str` allows it); `sh ≤ 31`, and if `LEFT`, `cap << sh
+/// ≤ TANH_N · 2^10`, else `sh ≥ 1` and `cap` = 2¹⁹ (a [`TanhArg`]'s), so every table read is
+/// an entry pair of `TANH_TABLE` (`table`).
+#[inline(always)]
+unsafe fn tanh_asm<const LEFT: bool>(
+    src: *const i32,
+    dst: *mut u32,
+    pairs: usize,
+    sh: u32,
+    cap: u32,
+    table: *const i16,
+) {
+    // SAFETY: reads 2·pairs words of src and writes pairs words of dst (the caller's), and
+    // table entry pairs at t >> 10 ≤ TANH_N (the caller's bounds on sh and cap). Writes only
+    // its declared registers and the flags (`cmp`, `subs`).
+    unsafe {
+        asm!(
+            "2:",
+            "ldrd {a0}, {a1}, [{src}], #8",
+            ".irp a, {a0}, {a1}",
+            // |a| = (a ^ m) − m, m = a >> 31
+            "eor {t}, \\a, \\a, asr #31",
+            "sub {t}, {t}, \\a, asr #31",
+            ".if {left}",
+            "cmp {t}, {cap}",
+            "it hi",
+            "movhi {t}, {cap}",
+            "lsl {t}, {t}, {sh}",
+            ".else",
+            "lsr {t}, {t}, {sh}",
+            "usat {t}, #{lim_bits}, {t}",
+            ".endif",
+            "lsr {i}, {t}, #10",
+            "ldr {p}, [{table}, {i}, lsl #1]",
+            "bfc {t}, #10, #22",
+            "sxth {i}, {p}",
+            // y1 − y0, then (y1 − y0)·frac + 512
+            "rsb {p}, {i}, {p}, asr #16",
+            "mla {t}, {p}, {t}, {half}",
+            "add {t}, {i}, {t}, asr #10",
+            "eor {t}, {t}, \\a, asr #31",
+            "sub \\a, {t}, \\a, asr #31",
+            ".endr",
+            "pkhbt {a0}, {a0}, {a1}, lsl #16",
+            "str {a0}, [{dst}], #4",
+            "subs {n}, {n}, #1",
+            "bne 2b",
+            left = const LEFT as u32,
+            lim_bits = const super::TANH_STEP_BITS + 3 + super::TANH_SHIFT,
+            src = inout(reg) src => _,
+            dst = inout(reg) dst => _,
+            n = inout(reg) pairs => _,
+            sh = in(reg) sh,
+            cap = in(reg) cap,
+            table = in(reg) table,
+            half = in(reg) 1u32 << (super::TANH_SHIFT - 1),
+            a0 = out(reg) _,
+            a1 = out(reg) _,
+            t = out(reg) _,
+            i = out(reg) _,
+            p = out(reg) _,
+            options(nostack),
+        );
     }
 }
 
@@ -352,16 +505,23 @@ unsafe fn layer_packed<const I: usize, const O: usize>(
 /// state, kept in five stack words) jumps by `tbh` to the variant for the layer's shift,
 /// `usat #15, asr #s` (ReLU: `max(sat16(v), 0)`) or `ssat #16, asr #s` (the rounding term
 /// is in the accumulator), then `pkhbt` to the next layer's [`Packed`] words (`PACKED`) or
-/// the [`QBlock`] rows. Per row pair of a 64x64 layer 2 x 16 x 10 + 27 instructions (0.678
+/// the [`QBlock`] rows; or (`RAW`, for tanh, which reads the accumulator itself) two `strd`
+/// of the accumulators to `[[i32; LANES]; O]`. Per row pair of a 64x64 layer 2 x 16 x 10 + 27 instructions (0.678
 /// per multiply-accumulate, counted from the code).
 ///
 /// # Safety
 /// `FITS` holds for `I`, `O` (checked here), and `y` is valid for writes of `8·O` bytes,
-/// word-aligned if `PACKED`.
+/// word-aligned if `PACKED`; if `RAW`, of `16·O` bytes, word-aligned.
 // Not inlined: LLVM sizes an `asm!` by its lines, not by what `.rept` and `.irp` expand to
 // (about 3 KB here), so a branch of the caller's around it could be emitted out of range.
 #[inline(never)]
-unsafe fn layer_tiled<const I: usize, const O: usize, const PACKED: bool, const RELU: bool>(
+unsafe fn layer_tiled<
+    const I: usize,
+    const O: usize,
+    const PACKED: bool,
+    const RELU: bool,
+    const RAW: bool,
+>(
     t: &Tiled<I, O>,
     shift: u32,
     x: &Packed<I>,
@@ -382,7 +542,8 @@ unsafe fn layer_tiled<const I: usize, const O: usize, const PACKED: bool, const 
     // pair 1 reloads lane pair 0's); the loop ends when the weight pointer reaches `wend`
     // (O ≥ 2, so at least one pass). `tbh` indexes its 31 entries by the shift, ≤ 30 (above);
     // the assembler checks the table's and the variants' sizes its offsets assume. The stores of row pair j are words 2j, 2j + 1 and O + 2j, O + 2j + 1
-    // (packed) or bytes 16j..16j + 16 (plain) of y's 8·O bytes. r6 and r7 (LLVM's base and
+    // (packed) or bytes 16j..16j + 16 (plain) of y's 8·O bytes, or bytes 32j..32j + 32 (raw)
+    // of its 16·O. r6 and r7 (LLVM's base and
     // frame pointers) are saved and restored on the stack, with the five state words; every
     // other register it writes is declared.
     unsafe {
@@ -428,6 +589,15 @@ unsafe fn layer_tiled<const I: usize, const O: usize, const PACKED: bool, const 
             ".else",
             "ldm sp, {{r0, r1}}",
             ".endif",
+            ".if {raw}",
+            // rows 2j (words 8j + 2m, + 1) and 2j + 1 (8j + 4 + 2m, + 1), lanes 2m, 2m + 1
+            "strd r10, r11, [r0, #(8 * \\m)]",
+            "strd r12, lr, [r0, #(16 + 8 * \\m)]",
+            ".if \\m",
+            "add r0, r0, #32",
+            "str r0, [sp]",
+            ".endif",
+            ".else",
             // sat(acc >> s): `tbh` into the variant of this shift (s ≤ 30, the variants
             // 20 bytes each), whose `usat`/`ssat` shift by an immediate: 6 instructions
             // per tile against 8 for `asr` by register and the saturations
@@ -485,6 +655,7 @@ unsafe fn layer_tiled<const I: usize, const O: usize, const PACKED: bool, const 
             "str r0, [sp]",
             ".endif",
             ".endif",
+            ".endif",
             ".endr",
             "cmp r9, r2",
             "bne.w 3b",
@@ -495,6 +666,7 @@ unsafe fn layer_tiled<const I: usize, const O: usize, const PACKED: bool, const 
             tail = const (I / 2) % 2,
             relu = const RELU as u32,
             packed = const PACKED as u32,
+            raw = const RAW as u32,
             inout("r0") state.as_ptr() => _,
             out("r1") _, out("r2") _, out("r3") _, out("r4") _, out("r5") _,
             out("r8") _, out("r9") _, out("r10") _, out("r11") _, out("r12") _, out("lr") _,
