@@ -7,7 +7,7 @@
 //! the prediction is `ŝ_{t+1} = s_t + Δ̂` over `[q1, q2, qd1, qd2]`.
 
 use crate::arm::{ArmState, Trig, trig};
-use crate::mlp::{Block, LANES, Mlp, from_block, to_block};
+use crate::mlp::{Block, LANES, Mlp, from_block};
 use crate::norm::Normalizer;
 use crate::zeroable::Zeroable;
 
@@ -104,6 +104,37 @@ pub fn features_from(s: &ArmState, sc: Trig, a: &Action) -> [f32; FEATURES] {
     [c1, s1, c2, s2, s.qd[0], s.qd[1], a[0], a[1]]
 }
 
+/// The features of a block of state-action pairs normalized by `input`, feature-major: row
+/// i, lane l is `input.normalize_one(i, features_from(s[l], sc[l], a[l])[i])`, bit for bit,
+/// built row by row over the lanes.
+#[inline]
+pub fn features_block(
+    input: &Normalizer<FEATURES>,
+    s: &[ArmState; LANES],
+    sc: &[Trig; LANES],
+    a: &[Action; LANES],
+    out: &mut Block<FEATURES>,
+) {
+    for (i, row) in out.iter_mut().enumerate() {
+        for (l, x) in row.iter_mut().enumerate() {
+            let (Some(st), Some(&[s1, c1, s2, c2]), Some(act)) = (s.get(l), sc.get(l), a.get(l)) else {
+                continue;
+            };
+            let v = match i {
+                0 => c1,
+                1 => s1,
+                2 => c2,
+                3 => s2,
+                4 => st.qd[0],
+                5 => st.qd[1],
+                6 => act[0],
+                _ => act[1],
+            };
+            *x = input.normalize_one(i, v);
+        }
+    }
+}
+
 impl<const H1: usize, const H2: usize> LearnedDynamics<H1, H2> {
     /// Zero network, identity statistics (a placeholder to load weights into).
     pub const ZERO: Self = Self { net: Mlp::ZERO, input: Normalizer::IDENTITY, delta: Normalizer::IDENTITY };
@@ -140,15 +171,8 @@ impl<const H1: usize, const H2: usize> LearnedDynamics<H1, H2> {
         a: &[Action; LANES],
         out: &mut [ArmState; LANES],
     ) {
-        let mut f = [[0.0f32; FEATURES]; LANES];
-        for (f, ((s, sc), a)) in f.iter_mut().zip(s.iter().zip(sc).zip(a)) {
-            *f = features_from(s, *sc, a);
-            for (i, x) in f.iter_mut().enumerate() {
-                *x = self.input.normalize_one(i, *x);
-            }
-        }
         let mut x: Block<FEATURES> = [[0.0; LANES]; FEATURES];
-        to_block(&f, &mut x);
+        features_block(&self.input, s, sc, a, &mut x);
         let mut y: Block<STATE> = [[0.0; LANES]; STATE];
         self.net.forward_block(&x, &mut y);
         let mut d = [[0.0f32; STATE]; LANES];

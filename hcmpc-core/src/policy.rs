@@ -6,7 +6,7 @@
 use crate::arm::{ACTION, Action};
 use crate::arm::{ArmGeometry, ArmState, Obstacle, Point, Trig, trig};
 use crate::error::ConfigError;
-use crate::mlp::{Block, LANES, Mlp, from_block, to_block};
+use crate::mlp::{Block, LANES, Mlp, from_block};
 use crate::norm::Normalizer;
 use crate::rng::{Rng, normal_pair};
 use crate::zeroable::Zeroable;
@@ -86,6 +86,57 @@ impl ObservationKind {
         out.iter_mut().for_each(|x| *x = 0.0);
         for (o, x) in out.iter_mut().zip(v.iter().take(self.dim())) {
             *o = *x;
+        }
+    }
+
+    /// The normalized observations of a block of states, feature-major: row i, lane l is
+    /// `norm.normalize_one(i, v)` of value i of [`observe_from`](Self::observe_from) for
+    /// state l, bit for bit. Built row by row over the lanes (no per-state arrays to
+    /// transpose), as the block kernels read it.
+    pub fn observe_block<const O: usize>(
+        self,
+        geometry: &ArmGeometry,
+        s: &[ArmState; LANES],
+        sc: &[Trig; LANES],
+        task: &Task<'_>,
+        norm: &Normalizer<O>,
+        out: &mut Block<O>,
+    ) {
+        let (goal, obstacles) = (task.goal, task.obstacles);
+        let tip: [Point; LANES] =
+            core::array::from_fn(|l| sc.get(l).map_or([f32::NAN; 2], |sc| geometry.kinematics_from(*sc).1));
+        let obstacle = match (self, obstacles.first()) {
+            (ObservationKind::Reacher13, Some(o)) => Some((o.centre(), o.radius())),
+            _ => None,
+        };
+        let dim = self.dim();
+        for (i, row) in out.iter_mut().enumerate() {
+            // Value i of the layout for each lane (0 past the layout, or without an obstacle).
+            let value = |l: usize| -> f32 {
+                let (Some(st), Some(&[s1, c1, s2, c2]), Some(t)) = (s.get(l), sc.get(l), tip.get(l)) else {
+                    return 0.0;
+                };
+                match (i, obstacle) {
+                    _ if i >= dim => 0.0,
+                    (0, _) => c1,
+                    (1, _) => c2,
+                    (2, _) => s1,
+                    (3, _) => s2,
+                    (4, _) => goal[0],
+                    (5, _) => goal[1],
+                    (6, _) => st.qd[0],
+                    (7, _) => st.qd[1],
+                    (8, _) => t[0] - goal[0],
+                    (9, _) => t[1] - goal[1],
+                    (10, Some((c, _))) => t[0] - c[0],
+                    (11, Some((c, _))) => t[1] - c[1],
+                    (12, Some((_, r))) => r,
+                    _ => 0.0,
+                }
+            };
+            for (l, x) in row.iter_mut().enumerate() {
+                *x = norm.normalize_one(i, value(l));
+            }
         }
     }
 }
@@ -189,12 +240,8 @@ impl<const O: usize, const P1: usize, const P2: usize> GaussianPolicy<O, P1, P2>
         task: &Task<'_>,
         out: &mut [Action; LANES],
     ) {
-        let mut o = [[0.0f32; O]; LANES];
-        for (o, (s, sc)) in o.iter_mut().zip(s.iter().zip(sc)) {
-            *o = self.observation_from(g, s, *sc, task);
-        }
         let mut x: Block<O> = [[0.0; LANES]; O];
-        to_block(&o, &mut x);
+        self.obs.observe_block(g, s, sc, task, &self.obs_norm, &mut x);
         let mut y: Block<ACTION> = [[0.0; LANES]; ACTION];
         self.mean.forward_block(&x, &mut y);
         from_block(&y, out);
@@ -265,4 +312,90 @@ pub fn gaussian_from(xi: [f32; 2], mean: Action, std: &PolicyStd, bounds: &Actio
     let s = std.get();
     let raw = [mean[0] + s[0] * xi[0], mean[1] + s[1] * xi[1]];
     (bounds.clip(raw), raw)
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use crate::dynamics::LearnedDynamics;
+    use crate::mlp::Activation;
+    use crate::rng::{ControlRng, SeedableRng};
+    use crate::zeroable::boxed;
+
+    fn u(rng: &mut ControlRng, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * ((rng.next_u32() >> 8) as f32 / 16_777_216.0)
+    }
+
+    fn block_of_states(rng: &mut ControlRng) -> [ArmState; LANES] {
+        let mut s: [ArmState; LANES] = core::array::from_fn(|l| {
+            // Angles of every size: the trig is of the unreduced angle.
+            let r = if l % 3 == 0 { 1e4 } else { 3.0 };
+            ArmState { q: [u(rng, -r, r), u(rng, -2.6, 2.6)], qd: [u(rng, -5.0, 5.0), u(rng, -5.0, 5.0)] }
+        });
+        s[1] = ArmState { q: [f32::NAN, 0.0], qd: [0.0; 2] };
+        s
+    }
+
+    /// The block observation, features, policy mean and prediction are the single-state
+    /// ones, bit for bit, for both layouts, with and without an obstacle, NaN lanes included.
+    #[test]
+    fn block_paths_equal_single_paths() {
+        let g = ArmGeometry::new(0.1, 0.11, 0.01).unwrap();
+        let mut rng = ControlRng::seed_from_u64(3);
+        let fill =
+            |w: &mut [f32], s: f32, rng: &mut ControlRng| w.iter_mut().for_each(|w| *w = u(rng, -s, s));
+        let mut p13 = boxed::<GaussianPolicy<13, 16, 16>>();
+        let mut p10 = boxed::<GaussianPolicy<10, 16, 16>>();
+        let mut f = boxed::<LearnedDynamics<16, 16>>();
+        p13.obs = ObservationKind::Reacher13;
+        p13.obs_norm = Normalizer::new(core::array::from_fn(|i| 0.01 * i as f32), [0.7; 13], 1e-8).unwrap();
+        p10.obs_norm =
+            Normalizer::new([0.1; 10], core::array::from_fn(|i| 0.5 + 0.1 * i as f32), 1e-8).unwrap();
+        f.input = Normalizer::new([0.05; 8], [1.3; 8], 1e-8).unwrap();
+        p13.mean.l1.weight.iter_mut().for_each(|r| fill(r, 0.5, &mut rng));
+        p13.mean.l2.weight.iter_mut().for_each(|r| fill(r, 0.5, &mut rng));
+        p13.mean.l3.weight.iter_mut().for_each(|r| fill(r, 0.5, &mut rng));
+        p10.mean.l1.weight.iter_mut().for_each(|r| fill(r, 0.5, &mut rng));
+        p10.mean.l2.weight.iter_mut().for_each(|r| fill(r, 0.5, &mut rng));
+        p10.mean.l3.weight.iter_mut().for_each(|r| fill(r, 0.5, &mut rng));
+        f.net.l1.weight.iter_mut().for_each(|r| fill(r, 0.5, &mut rng));
+        f.net.l2.weight.iter_mut().for_each(|r| fill(r, 0.5, &mut rng));
+        f.net.l3.weight.iter_mut().for_each(|r| fill(r, 0.1, &mut rng));
+        (p13.mean.hidden, p13.mean.output, p10.mean.hidden) =
+            (Activation::Tanh, Activation::Tanh, Activation::Relu);
+        let obstacles = [Obstacle::new([0.1, -0.05], 0.03).unwrap()];
+        for case in 0..40 {
+            let s = block_of_states(&mut rng);
+            let a: [Action; LANES] =
+                core::array::from_fn(|_| [u(&mut rng, -1.0, 1.0), u(&mut rng, -1.0, 1.0)]);
+            let task = Task {
+                goal: [u(&mut rng, -0.2, 0.2), 0.1],
+                obstacles: if case % 2 == 0 { &obstacles } else { &[] },
+            };
+            let sc = crate::arm::trig_block(&s);
+            let mut ob: Block<13> = [[0.0; LANES]; 13];
+            p13.obs.observe_block(&g, &s, &sc, &task, &p13.obs_norm, &mut ob);
+            let (mut m13, mut m10, mut next) =
+                ([[0.0; 2]; LANES], [[0.0; 2]; LANES], [ArmState::default(); LANES]);
+            p13.mean_block(&g, &s, &task, &mut m13);
+            p10.mean_block(&g, &s, &task, &mut m10);
+            f.predict_block(&s, &a, &mut next);
+            for l in 0..LANES {
+                let o = p13.observation(&g, &s[l], &task);
+                for i in 0..13 {
+                    assert_eq!(ob[i][l].to_bits(), o[i].to_bits(), "case {case} lane {l} value {i}");
+                }
+                let bits = |a: Action| a.map(f32::to_bits);
+                assert_eq!(bits(m13[l]), bits(p13.mean_action(&g, &s[l], &task)), "case {case} lane {l}");
+                assert_eq!(bits(m10[l]), bits(p10.mean_action(&g, &s[l], &task)), "case {case} lane {l}");
+                let one = f.predict(&s[l], &a[l]);
+                assert_eq!(
+                    next[l].to_array().map(f32::to_bits),
+                    one.to_array().map(f32::to_bits),
+                    "case {case} lane {l}"
+                );
+            }
+        }
+    }
 }

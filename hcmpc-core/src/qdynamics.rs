@@ -10,9 +10,9 @@
 //! refuses (fail closed, as f32 f_θ's NaN does).
 
 use crate::arm::{ArmState, Trig};
-use crate::dynamics::{Action, FEATURES, LearnedDynamics, Model, STATE, features, features_from};
+use crate::dynamics::{Action, FEATURES, LearnedDynamics, Model, STATE, features, features_block};
 use crate::mlp::fixed::{QBlock, QMlp, QuantError, quantize};
-use crate::mlp::{Block, LANES, to_block};
+use crate::mlp::{Block, LANES};
 use crate::norm::Normalizer;
 use crate::zeroable::Zeroable;
 
@@ -85,12 +85,8 @@ impl<const H1: usize, const H2: usize> Model for QuantizedDynamics<H1, H2> {
         a: &[Action; LANES],
         out: &mut [ArmState; LANES],
     ) {
-        let mut f = [[0.0f32; FEATURES]; LANES];
-        for (f, ((s, sc), a)) in f.iter_mut().zip(s.iter().zip(sc).zip(a)) {
-            *f = self.input.normalize(&features_from(s, *sc, a));
-        }
         let mut fb: Block<FEATURES> = [[0.0; LANES]; FEATURES];
-        to_block(&f, &mut fb);
+        features_block(&self.input, s, sc, a, &mut fb);
         let mut ok = [true; LANES];
         let mut x: QBlock<FEATURES> = [[0; LANES]; FEATURES];
         self.net.quantize_block(&fb, &mut x, &mut ok);

@@ -12,7 +12,7 @@
 use crate::arm::{Action, ArmGeometry, ArmState, Task, Trig, trig};
 use crate::dynamics::ACTION;
 use crate::mlp::fixed::{QBlock, QMlp, QuantError, quantize};
-use crate::mlp::{Block, LANES, to_block};
+use crate::mlp::{Block, LANES};
 use crate::norm::Normalizer;
 use crate::policy::{GaussianPolicy, MeanPolicy, ObservationKind};
 use crate::zeroable::Zeroable;
@@ -70,12 +70,8 @@ impl<const O: usize, const P1: usize, const P2: usize> MeanPolicy for QuantizedP
         task: &Task<'_>,
         out: &mut [Action; LANES],
     ) {
-        let mut o = [[0.0f32; O]; LANES];
-        for (o, (s, sc)) in o.iter_mut().zip(s.iter().zip(sc)) {
-            *o = self.observation(g, s, *sc, task);
-        }
         let mut ob: Block<O> = [[0.0; LANES]; O];
-        to_block(&o, &mut ob);
+        self.obs.observe_block(g, s, sc, task, &self.obs_norm, &mut ob);
         let mut ok = [true; LANES];
         let mut x: QBlock<O> = [[0; LANES]; O];
         self.net.quantize_block(&ob, &mut x, &mut ok);
