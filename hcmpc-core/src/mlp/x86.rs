@@ -75,9 +75,13 @@ unsafe fn tile_avx512<const I: usize, const R: usize>(
         }
         if relu {
             // max(0, x) returns its second operand for NaN and for ±0: exactly `relu`.
+            // Indexed, not `iter().flatten()`: that kept the accumulators in memory and
+            // copied them out with a `memcpy` per tile (4 % of a small full-K step).
             let z = _mm512_setzero_ps();
-            for a in acc.iter_mut().flatten() {
-                *a = _mm512_max_ps(z, *a);
+            for r in 0..R {
+                for k in 0..Z {
+                    acc[r][k] = _mm512_max_ps(z, acc[r][k]);
+                }
             }
         }
         for r in 0..R {
@@ -193,8 +197,10 @@ fn tile_avx2<const I: usize, const R: usize>(
         if relu {
             // max(0, x) returns its second operand for NaN and for ±0: exactly `relu`.
             let z = _mm256_setzero_ps();
-            for a in acc.iter_mut().flatten() {
-                *a = _mm256_max_ps(z, *a);
+            for r in 0..R {
+                for k in 0..Y {
+                    acc[r][k] = _mm256_max_ps(z, acc[r][k]);
+                }
             }
         }
         for r in 0..R {
