@@ -1,11 +1,12 @@
 //! The int16 fixed-point path on the Cortex-M7 (`hcmpc_firmware_scenario::fixed`): quantizes
 //! two networks of the embedded controller's shapes and one of three 64x64 layers on the
 //! target, evaluates them one input at a time (`smlad` dot) and in blocks (the network block
-//! kernel; tanh through its raw epilogue, an odd first layer on the row kernel), checks the
+//! kernel; tanh through its raw epilogue, an odd input count too), checks the
 //! bits against the host's [`EXPECTED`] and prints instructions per multiply-accumulate
 //! (SysTick under `qemu -icount shift=0`, 40 instructions per count, see docs/cortex-m7.md);
 //! then the trained f_θ's instructions per candidate-step in f32 and int16, and the block =
-//! single-input check on edge cases and on tanh at every accumulator scale. Exits with
+//! single-input check on edge cases, on tanh at every accumulator scale and on odd input
+//! counts. Exits with
 //! failure if a hash or a check differs (`ci.sh` runs it).
 //!
 //!     cd examples/firmware && RUSTC=/usr/bin/rustc RUSTC_BOOTSTRAP=1 /usr/bin/cargo run --release --bin fixed
@@ -24,7 +25,7 @@ use hcmpc_core::arm::ArmState;
 use hcmpc_core::controller::EmbeddedController;
 use hcmpc_core::dynamics::LearnedDynamics;
 use hcmpc_core::dynamics::Model;
-use hcmpc_core::mlp::Activation::{Identity, Relu, Tanh};
+use hcmpc_core::mlp::Activation::{self, Identity, Relu, Tanh};
 use hcmpc_core::mlp::LANES;
 use hcmpc_core::mlp::Mlp;
 use hcmpc_core::mlp::fixed::{QBlock, QDense, QMlp, kernel};
@@ -198,7 +199,7 @@ fn print_full_k(name: &str, r: &Option<(Worst, u32)>) -> bool {
 
 /// tanh at every accumulator scale a checked tanh layer can have (15..=45: Q15 out, shifts
 /// 0..=30; 15 is the left shift) through the target's block kernels (the network
-/// kernel's raw epilogue, and for an odd input count the row kernel's, then the written-out
+/// kernel's raw epilogue and, for layer 1 alone, the row kernel's, then the written-out
 /// tanh in both shift directions) against the single-input path (`tanh_q` in Rust), on
 /// accumulators of every magnitude: the outputs compared, or `None` on a mismatch or a
 /// network the loader refused.
@@ -231,18 +232,83 @@ fn tanh_scales<const I: usize>(seed: u64) -> Option<usize> {
             let mut xb: QBlock<I> = [[0; LANES]; I];
             xb.iter_mut().flatten().for_each(|x| *x = (next() >> 16) as u16 as i16);
             let mut yb: QBlock<2> = [[0; LANES]; 2];
+            let mut hb: QBlock<2> = [[0; LANES]; 2];
             q.forward_block_q(&xb, &mut yb);
+            q.l1().forward_block(&xb, &mut hb, Tanh);
             for l in 0..LANES {
                 let x: [i16; I] =
                     core::array::from_fn(|i| xb.get(i).and_then(|r| r.get(l)).copied().unwrap_or(0));
+                let mut h = [0i16; 2];
+                q.l1().forward(&x, &mut h, Tanh);
                 for (o, y) in q.forward_q(&x).iter().enumerate() {
                     if yb.get(o).and_then(|r| r.get(l)) != Some(y) {
                         return None;
                     }
                     n += 1;
                 }
+                for (o, h) in h.iter().enumerate() {
+                    if hb.get(o).and_then(|r| r.get(l)) != Some(h) {
+                        return None;
+                    }
+                }
             }
         }
+    }
+    Some(n)
+}
+
+/// An odd input count (the last input paired with 0 in the network kernel: with and without
+/// an odd last pair before it, I % 4 = 3 and 1) and an even one, ReLU and identity, random
+/// weights and inputs: the block kernel against the single-input path, or `None` on a
+/// mismatch or a network the loader refused.
+fn odd_inputs<const I: usize>(seed: u64, act: Activation) -> Option<usize> {
+    let mut r = seed;
+    let mut next = move || {
+        r = r.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        (r >> 32) as u32
+    };
+    // |w| < 2⁷, |b| < 2²⁰: within the overflow proof, and most outputs unsaturated.
+    let mut l1 = QDense::<I, 6> { in_frac: 8, w_frac: 8, out_frac: 8, ..QDense::ZERO };
+    let mut l2 = QDense::<6, 4> { in_frac: 8, w_frac: 8, out_frac: 8, ..QDense::ZERO };
+    let mut l3 = QDense::<4, 2> { in_frac: 8, w_frac: 8, out_frac: 8, ..QDense::ZERO };
+    let w = l1
+        .weight
+        .iter_mut()
+        .flatten()
+        .chain(l2.weight.iter_mut().flatten())
+        .chain(l3.weight.iter_mut().flatten());
+    w.for_each(|w| *w = (next() as i32 >> 25) as i16);
+    let b = l1.bias.iter_mut().chain(l2.bias.iter_mut()).chain(l3.bias.iter_mut());
+    b.for_each(|b| *b = next() as i32 >> 12);
+    let q = QMlp::from_parts(l1, l2, l3, act, act).ok()?;
+    let mut n = 0;
+    for _ in 0..16 {
+        let mut xb: QBlock<I> = [[0; LANES]; I];
+        xb.iter_mut().flatten().for_each(|x| *x = (next() >> 16) as u16 as i16);
+        let mut yb: QBlock<2> = [[0; LANES]; 2];
+        q.forward_block_q(&xb, &mut yb);
+        for l in 0..LANES {
+            let x: [i16; I] =
+                core::array::from_fn(|i| xb.get(i).and_then(|r| r.get(l)).copied().unwrap_or(0));
+            for (o, y) in q.forward_q(&x).iter().enumerate() {
+                if yb.get(o).and_then(|r| r.get(l)) != Some(y) {
+                    return None;
+                }
+                n += 1;
+            }
+        }
+    }
+    Some(n)
+}
+
+/// [`odd_inputs`] over its shapes (I = 1 stays on the row kernel) and both activations.
+fn odd_inputs_all() -> Option<usize> {
+    let mut n = 0;
+    for (k, act) in [Relu, Identity].into_iter().enumerate() {
+        let s = 31 + 8 * k as u64;
+        n += odd_inputs::<1>(s, act)? + odd_inputs::<3>(s + 1, act)? + odd_inputs::<5>(s + 2, act)?;
+        n += odd_inputs::<7>(s + 3, act)? + odd_inputs::<13>(s + 4, act)? + odd_inputs::<15>(s + 5, act)?;
+        n += odd_inputs::<16>(s + 6, act)?;
     }
     Some(n)
 }
@@ -316,8 +382,8 @@ fn main() -> ! {
     let full = if ok4 { full_k_i16(ctl, qd, None, ws) } else { None };
     let ok5 = print_full_k("i16-full-k", &full);
     // Both networks in int16: the policy quantized on the 13-32-32-2 network's inputs (as
-    // f_θ above; the cost does not depend on the scales). Its tanh layers run the network
-    // kernel, but for the odd first one (13 inputs) the row kernel.
+    // f_θ above; the cost does not depend on the scales). All its tanh layers run the
+    // network kernel, the odd first one (13 inputs) too.
     // SAFETY: used only here, once, on one core; all-zero is a valid QuantizedPolicy; X2 is
     // only read here, after `fixed::run` filled it.
     let qp = unsafe { (*addr_of_mut!(QP)).assume_init_mut() };
@@ -357,7 +423,14 @@ fn main() -> ! {
         scales.unwrap_or(0),
         if scales.is_some() { "ok" } else { "MISMATCH" }
     );
-    debug::exit(if ok1 && ok2 && ok3 && ok4 && ok5 && ok6 && ok7 && edges.is_some() && scales.is_some() {
+    let odd = odd_inputs_all();
+    hprintln!(
+        "fw fixed odd_inputs outputs={} {}",
+        odd.unwrap_or(0),
+        if odd.is_some() { "ok" } else { "MISMATCH" }
+    );
+    let checks = edges.is_some() && scales.is_some() && odd.is_some();
+    debug::exit(if ok1 && ok2 && ok3 && ok4 && ok5 && ok6 && ok7 && checks {
         debug::EXIT_SUCCESS
     } else {
         debug::EXIT_FAILURE

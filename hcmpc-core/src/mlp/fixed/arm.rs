@@ -5,8 +5,8 @@
 //!
 //! Two block kernels: [`layer`] for any [`QDense`] (row-major weights, one row at a time,
 //! any activation), and the network kernel [`layer_tiled`] that `QMlp::forward_block_q`
-//! runs for networks whose layers 2 and 3 have even sizes (an odd input count leaves layer
-//! 1 to [`layer`]): tiles of two rows by two lanes, the weights re-laid out once by the
+//! runs for networks whose hidden and output sizes are even (any input count: an odd one's
+//! last input is paired with 0): tiles of two rows by two lanes, the weights re-laid out once by the
 //! checked constructor ([`Tiled`], a second copy of the weights in the network:
 //! `2·(I·H1 + H1·H2 + H2·O)` bytes plus 8 per row), the activations handed packed from layer
 //! to layer ([`Packed`]), the requantization of ReLU and identity in the same `asm!`; tanh
@@ -157,11 +157,13 @@ fn row4<const I: usize>(row: &[i16; I], b: i32, xp: &[[u32; LANES]]) -> [i32; LA
 }
 
 /// One output row's share of a layer's [`Tiled`] stream: storage only, two of them hold a
-/// row pair's stream (`4 + I` words for an even `I`; no padding).
+/// row pair's stream of `4 + I` words. Halves, not words: for an odd `I` a word-aligned
+/// slot would be padded in the middle of the stream, and the padding could not hold the
+/// odd input's weight word.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(C)]
 pub(super) struct Slot<const I: usize> {
-    head: [u32; 2],
+    head: [i16; 4],
     body: [i16; I],
 }
 
@@ -171,27 +173,24 @@ pub(super) struct Slot<const I: usize> {
 /// reads the accumulator without it; wrapping: the same
 /// sum modulo 2³²; one per row and lane of a lane pair), then per step of two input pairs
 /// `w[2j][2t]`, `w[2j][2t+1]`, `w[2j+1][2t]`, `w[2j+1][2t+1]` (pair words), then an odd last
-/// pair of both rows. One `ldm` fetches a step's four weight words; the row-major layout
-/// would need two loads (the rows are `2I` bytes apart).
+/// pair of both rows, then for an odd `I` the last input's weights of both rows as one word
+/// `(w[2j][I−1], w[2j+1][I−1])` (`smlad`/`smladx` against the input's word `(x, 0)`; the
+/// one word that zero-padded pairs would make two, so that `4 + I` words still hold it).
+/// One `ldm` fetches a step's four weight words; the row-major layout would need two loads
+/// (the rows are `2I` bytes apart). Word-aligned for `ldm`.
 #[derive(Clone, Debug, PartialEq, Eq)]
-#[repr(C)]
+#[repr(C, align(4))]
 pub(super) struct Tiled<const I: usize, const O: usize> {
     slots: [Slot<I>; O],
 }
 
-/// A place of one word of a [`Slot`].
-enum Dst<'a> {
-    Word(&'a mut u32),
-    Pair(&'a mut [i16; 2]),
-}
-
 impl<const I: usize, const O: usize> Tiled<I, O> {
-    pub(super) const ZERO: Self = Self { slots: [Slot { head: [0; 2], body: [0; I] }; O] };
+    pub(super) const ZERO: Self = Self { slots: [Slot { head: [0; 4], body: [0; I] }; O] };
 
-    /// Whether [`layer_tiled`] takes this shape: even sizes (row pairs, input pairs), the
-    /// immediate offset of its packed `strd` (`4O − 8 ≤ 1020`) and a bound on the unrolled
-    /// code (`I/4` steps of 40 bytes, written out twice).
-    pub(super) const FITS: bool = I % 2 == 0 && O % 2 == 0 && I >= 2 && O >= 2 && I <= 256 && O <= 255;
+    /// Whether [`layer_tiled`] takes this shape: row pairs (even `O`), the immediate offset of
+    /// its packed `strd` (`4O − 8 ≤ 1020`) and a bound on the unrolled code (`I/4` steps of
+    /// 40 bytes, written out twice).
+    pub(super) const FITS: bool = O % 2 == 0 && I >= 2 && O >= 2 && I <= 256 && O <= 255;
 
     /// The stream of `d` with rounding term `half`; all zero where `FITS` is false.
     pub(super) fn new(d: &QDense<I, O>, half: i32) -> Self {
@@ -201,14 +200,11 @@ impl<const I: usize, const O: usize> Tiled<I, O> {
         }
         let rows = d.weight.as_chunks::<2>().0.iter().zip(d.bias.as_chunks::<2>().0);
         for (slots, (rows, b)) in t.slots.as_chunks_mut::<2>().0.iter_mut().zip(rows) {
-            let dst = slots.iter_mut().flat_map(|Slot { head, body }| {
-                head.iter_mut().map(Dst::Word).chain(body.as_chunks_mut::<2>().0.iter_mut().map(Dst::Pair))
-            });
-            for (d, w) in dst.zip(stream(rows, b, half)) {
-                match d {
-                    Dst::Word(d) => *d = w,
-                    Dst::Pair(d) => *d = [w as u16 as i16, (w >> 16) as u16 as i16],
-                }
+            // The two slots' 8 + 2I halves are the row pair's 4 + I words, low half first.
+            let dst = slots.iter_mut().flat_map(|Slot { head, body }| head.iter_mut().chain(body.iter_mut()));
+            let halves = stream(rows, b, half).flat_map(|w| [w as u16 as i16, (w >> 16) as u16 as i16]);
+            for (d, h) in dst.zip(halves) {
+                *d = h;
             }
         }
         t
@@ -226,32 +222,47 @@ fn stream<'a, const I: usize>(
     let ((q0, t0), (q1, t1)) = (p0.as_chunks::<2>(), p1.as_chunks::<2>());
     let steps = q0.iter().zip(q1).flat_map(|([a, b], [c, d])| [word(a), word(b), word(c), word(d)]);
     let tail = t0.iter().zip(t1).flat_map(|(a, c)| [word(a), word(c)]);
-    [b0, b0, b1, b1].into_iter().chain(steps).chain(tail)
+    let (o0, o1) = (r0.as_chunks::<2>().1, r1.as_chunks::<2>().1);
+    let odd = o0.iter().zip(o1).map(|(&a, &c)| word(&[a, c]));
+    [b0, b0, b1, b1].into_iter().chain(steps).chain(tail).chain(odd)
 }
 
 /// A block's activations as the network kernel reads and writes them: lane pair `m`'s
-/// words of input pair `k` at `[m · I/2 + k]`, one word per lane (`x[2k]` low, `x[2k+1]`
-/// high), so that one `ldm` fetches two input pairs of two lanes.
+/// words of input pair `k` at `[m · P + k]` (`P = I.div_ceil(2)`), one word per lane
+/// (`x[2k]` low, `x[2k+1]` high; an odd last input with 0), so that one `ldm` fetches two
+/// input pairs of two lanes. `2P` entries: for an even `I` this type, for an odd one
+/// (only the network's input) [`PackedIn`].
 pub(super) type Packed<const I: usize> = [[u32; 2]; I];
 
-/// `x` in [`Packed`] order, every word of `xp` written (even `I`).
+/// The network's packed input: [`Packed`] and the one more entry per lane pair of an odd `I`
+/// (contiguous: `repr(C)`, all words).
+#[repr(C)]
+struct PackedIn<const I: usize> {
+    pairs: Packed<I>,
+    odd: [[u32; 2]; 2],
+}
+
+/// `x` in [`Packed`] order, every one of its `2·I.div_ceil(2)` entries written.
 ///
 /// # Safety
-/// `xp` is valid for writes of a `Packed<I>`.
-unsafe fn pack<const I: usize>(x: &QBlock<I>, xp: *mut Packed<I>) {
-    let xp = xp.cast::<[u32; 2]>();
+/// `xp` is valid for writes of `2·I.div_ceil(2)` entries (`Packed<I>` for an even `I`).
+unsafe fn pack<const I: usize>(x: &QBlock<I>, xp: *mut [u32; 2]) {
+    let p = I.div_ceil(2);
     // Low halves of two words, then high halves (`pkhbt`, `pkhtb`).
     let lo = |a: u32, b: u32| (a & 0xFFFF) | (b << 16);
     let hi = |a: u32, b: u32| (a >> 16) | (b & 0xFFFF_0000);
-    for (k, [a, b]) in x.as_chunks::<2>().0.iter().enumerate() {
+    let (pairs, last) = x.as_chunks::<2>();
+    // An odd last input pairs with 0.
+    let last = last.iter().map(|a| (a, &[0i16; LANES]));
+    for (k, (a, b)) in pairs.iter().map(|[a, b]| (a, b)).chain(last).enumerate() {
         // SAFETY: a and b are [i16; 4], 8 bytes each, read as two words (`ldr`, which the
-        // M7 allows at their 2-byte alignment); k < I/2, so entries k and I/2 + k are
-        // within the I entries of xp.
+        // M7 allows at their 2-byte alignment); k < p, so entries k and p + k are within
+        // the 2p entries of xp.
         unsafe {
             let [a01, a23] = core::ptr::read_unaligned(a.as_ptr().cast::<[u32; 2]>());
             let [b01, b23] = core::ptr::read_unaligned(b.as_ptr().cast::<[u32; 2]>());
             xp.add(k).write([lo(a01, b01), hi(a01, b01)]);
-            xp.add(I / 2 + k).write([lo(a23, b23), hi(a23, b23)]);
+            xp.add(p + k).write([lo(a23, b23), hi(a23, b23)]);
         }
     }
 }
@@ -265,8 +276,8 @@ pub(super) struct TiledMlp<const I: usize, const H1: usize, const H2: usize, con
     t3: Tiled<H2, O>,
     /// Whether the network kernel runs this network (the shapes of layers 2 and 3).
     on: bool,
-    /// Whether layer 1 runs it too; if not (an odd `I`), the row kernel does, and `t1` is
-    /// all zero.
+    /// Whether layer 1 runs it too; if not (`I` outside `2..=256`), the row kernel does,
+    /// and `t1` is all zero.
     first: bool,
 }
 
@@ -275,7 +286,8 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> TiledMlp<
         Self { t1: Tiled::ZERO, t2: Tiled::ZERO, t3: Tiled::ZERO, on: false, first: false };
 
     /// The tiled copy of a checked network; off (and all zero, its bytes still part of the
-    /// network) for a shape of layers 2 and 3 that [`Tiled::FITS`] refuses.
+    /// network) for a shape of layers 2 and 3 that [`Tiled::FITS`] refuses or an odd `H1`
+    /// (the hidden activations are [`Packed`]: even sizes).
     pub(super) fn new(
         l1: &QDense<I, H1>,
         l2: &QDense<H1, H2>,
@@ -283,7 +295,7 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> TiledMlp<
         hidden: Activation,
         output: Activation,
     ) -> Self {
-        if !(Tiled::<H1, H2>::FITS && Tiled::<H2, O>::FITS) {
+        if !(H1 % 2 == 0 && Tiled::<H1, H2>::FITS && Tiled::<H2, O>::FITS) {
             return Self::ZERO;
         }
         // tanh reads the accumulator without the rounding term: none folded in.
@@ -298,8 +310,8 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> TiledMlp<
     }
 
     /// The network for a block through [`layer_tiled`], if it runs this network; activations
-    /// stay packed between the layers (`(I + H1 + H2) x 8` bytes of stack, and `24·N` for the
-    /// raw accumulators and outputs of a tanh layer of `N`).
+    /// stay packed between the layers (`(I + 2 + H1 + H2) x 8` bytes of stack, and `24·N` for
+    /// the raw accumulators and outputs of a tanh layer of `N`).
     pub(super) fn forward(
         &self,
         (l1, l2, l3): (&QDense<I, H1>, &QDense<H1, H2>, &QDense<H2, O>),
@@ -315,23 +327,23 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> TiledMlp<
         let mut h1 = MaybeUninit::<Packed<H1>>::uninit();
         let mut h2 = MaybeUninit::<Packed<H2>>::uninit();
         let (rq1, rq2) = (Requant::of(l1, hidden), Requant::of(l2, hidden));
-        // SAFETY: `pack` writes all 2·N words of its N-input buffer and `layer_packed` all
-        // 2·O words of its output, so each buffer is initialised before it is read; the
-        // pointers are the buffers' own (8·N bytes, word-aligned). H1 is even (`Tiled::FITS`
-        // of layer 2), as `pack` needs.
+        // SAFETY: `pack` writes all 2·N.div_ceil(2) entries of its N-input buffer and
+        // `layer_packed` all 2·O words of its output, so each buffer is initialised before it
+        // is read; the pointers are the buffers' own (word-aligned; `PackedIn<I>` has
+        // I + 2 ≥ 2·I.div_ceil(2) entries, `Packed<N>` N). H1 is even (checked by `new`) and
+        // H2 too (`Tiled::FITS` of layer 2), as their `Packed` need.
         let h2 = unsafe {
             if self.first {
-                let mut xp = MaybeUninit::<Packed<I>>::uninit();
-                pack(x, xp.as_mut_ptr());
-                layer_packed(&self.t1, rq1, xp.assume_init_ref(), h1.as_mut_ptr());
+                let mut xp = MaybeUninit::<PackedIn<I>>::uninit();
+                pack(x, xp.as_mut_ptr().cast());
+                layer_packed(&self.t1, rq1, xp.as_ptr().cast(), h1.as_mut_ptr());
             } else {
-                // An odd I: no input pairs to tile; the row kernel, then packed.
                 let mut q = [[0i16; LANES]; H1];
                 layer(l1, x, &mut q, rq1);
-                pack(&q, h1.as_mut_ptr());
+                pack(&q, h1.as_mut_ptr().cast());
             }
-            layer_packed(&self.t2, rq2, h1.assume_init_ref(), h2.as_mut_ptr());
-            h2.assume_init_ref()
+            layer_packed(&self.t2, rq2, h1.as_ptr().cast(), h2.as_mut_ptr());
+            h2.as_ptr().cast::<[u32; 2]>()
         };
         let rq3 = Requant::of(l3, output);
         // SAFETY: a QBlock<O> is 8·O bytes, as many as Packed<O>; the plain epilogue writes
@@ -359,17 +371,18 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> TiledMlp<
 /// A hidden layer, packed in and out; tanh through the raw accumulators.
 ///
 /// # Safety
-/// `y` is valid for writes of a `Packed<O>` (8·O bytes, word-aligned).
+/// `x` is valid for reads of `2·I.div_ceil(2)` initialised entries ([`Packed`] order) and
+/// `y` for writes of a `Packed<O>` (8·O bytes); both word-aligned.
 #[inline(always)]
 unsafe fn layer_packed<const I: usize, const O: usize>(
     t: &Tiled<I, O>,
     rq: Requant,
-    x: &Packed<I>,
+    x: *const [u32; 2],
     y: *mut Packed<O>,
 ) {
-    // SAFETY: the caller's promise about y is the one `layer_tiled` needs for PACKED (and
-    // `pack`); `raw` is 16·O bytes, word-aligned, all written by the raw epilogue before
-    // `tanh_raw` reads it, which writes all of q before `pack` reads it (O even:
+    // SAFETY: the caller's promises about x and y are the ones `layer_tiled` needs for PACKED
+    // (and `pack`); `raw` is 16·O bytes, word-aligned, all written by the raw epilogue
+    // before `tanh_raw` reads it, which writes all of q before `pack` reads it (O even:
     // `Tiled::FITS`).
     unsafe {
         match rq.act {
@@ -380,7 +393,7 @@ unsafe fn layer_packed<const I: usize, const O: usize>(
                 let mut q = MaybeUninit::<QBlock<O>>::uninit();
                 layer_tiled::<I, O, false, false, true>(t, 0, x, raw.as_mut_ptr().cast());
                 tanh_raw(raw.as_ptr(), q.as_mut_ptr(), TanhArg::of(rq.acc_frac));
-                pack(q.assume_init_ref(), y);
+                pack(q.assume_init_ref(), y.cast());
             }
         }
     }
@@ -507,10 +520,13 @@ unsafe fn tanh_asm<const LEFT: bool>(
 /// is in the accumulator), then `pkhbt` to the next layer's [`Packed`] words (`PACKED`) or
 /// the [`QBlock`] rows; or (`RAW`, for tanh, which reads the accumulator itself) two `strd`
 /// of the accumulators to `[[i32; LANES]; O]`. Per row pair of a 64x64 layer 2 x 16 x 10 + 27 instructions (0.678
-/// per multiply-accumulate, counted from the code).
+/// per multiply-accumulate, counted from the code). An odd `I`'s last input: one `ldm` of
+/// its two words `(x, 0)`, one `ldr` of the row pair's weight word, `smlad` (row 2j) and
+/// `smladx` (row 2j + 1): 6 instructions per tile.
 ///
 /// # Safety
-/// `FITS` holds for `I`, `O` (checked here), and `y` is valid for writes of `8·O` bytes,
+/// `FITS` holds for `I`, `O` (checked here), `x` is valid for reads of `2·I.div_ceil(2)`
+/// initialised entries ([`Packed`] order), word-aligned, and `y` for writes of `8·O` bytes,
 /// word-aligned if `PACKED`; if `RAW`, of `16·O` bytes, word-aligned.
 // Not inlined: LLVM sizes an `asm!` by its lines, not by what `.rept` and `.irp` expand to
 // (about 3 KB here), so a branch of the caller's around it could be emitted out of range.
@@ -524,7 +540,7 @@ unsafe fn layer_tiled<
 >(
     t: &Tiled<I, O>,
     shift: u32,
-    x: &Packed<I>,
+    x: *const [u32; 2],
     y: *mut u32,
 ) {
     if !Tiled::<I, O>::FITS {
@@ -535,11 +551,11 @@ unsafe fn layer_tiled<
     let wend = w.wrapping_add(O / 2 * (4 + I));
     // The shift indexes the epilogue's jump table: at most MAX_SHIFT (`Requant::of` clamps).
     let shift = shift.min(super::MAX_SHIFT as u32);
-    let state: [u32; 5] = [y as u32, shift, wend as u32, x.as_ptr() as u32, w as u32];
+    let state: [u32; 5] = [y as u32, shift, wend as u32, x as u32, w as u32];
     // SAFETY: each tile reads one row pair's 4 + I stream words (the O/2 row pairs are
-    // `slots`, word-aligned through `head`) and the I packed words of one lane pair (`x` has
-    // 2·I, word-aligned; lane pair 0's tile leaves r8 at lane pair 1's, the epilogue of lane
-    // pair 1 reloads lane pair 0's); the loop ends when the weight pointer reaches `wend`
+    // `slots`, word-aligned by `Tiled`'s `align(4)`) and the 2·I.div_ceil(2) packed words of
+    // one lane pair (`x` has twice that, word-aligned; lane pair 0's tile leaves r8 at lane
+    // pair 1's, the epilogue of lane pair 1 reloads lane pair 0's); the loop ends when the weight pointer reaches `wend`
     // (O ≥ 2, so at least one pass). `tbh` indexes its 31 entries by the shift, ≤ 30 (above);
     // the assembler checks the table's and the variants' sizes its offsets assume. The stores of row pair j are words 2j, 2j + 1 and O + 2j, O + 2j + 1
     // (packed) or bytes 16j..16j + 16 (plain) of y's 8·O bytes, or bytes 32j..32j + 32 (raw)
@@ -583,6 +599,16 @@ unsafe fn layer_tiled<
             "smlad r11, r4, r1, r11",
             "smlad r12, r6, r0, r12",
             "smlad lr, r6, r1, lr",
+            ".endif",
+            ".if {odd}",
+            // the last input: words (x, 0) of both lanes, the weights (w[2j], w[2j + 1]);
+            // smladx crosses the halves, w[2j + 1]·x
+            "ldm r8!, {{r0, r1}}",
+            "ldr r4, [r9], #4",
+            "smlad r10, r4, r0, r10",
+            "smlad r11, r4, r1, r11",
+            "smladx r12, r4, r0, r12",
+            "smladx lr, r4, r1, lr",
             ".endif",
             ".if \\m",
             "ldm sp, {{r0, r1, r2, r8}}",
@@ -664,6 +690,7 @@ unsafe fn layer_tiled<
             yoff = const 4 * O,
             steps = const I / 4,
             tail = const (I / 2) % 2,
+            odd = const I % 2,
             relu = const RELU as u32,
             packed = const PACKED as u32,
             raw = const RAW as u32,
