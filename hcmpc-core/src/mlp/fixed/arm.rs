@@ -10,10 +10,10 @@
 //! checked constructor ([`Tiled`], a second copy of the weights in the network:
 //! `2·(I·H1 + H1·H2 + H2·O)` bytes plus 8 per row), the activations handed packed from layer
 //! to layer ([`Packed`]), the requantization of ReLU and identity in the same `asm!`; tanh
-//! layers store their raw accumulators and [`tanh_asm`] (written out, 15.5 instructions per
+//! layers store their raw accumulators and [`tanh_asm`] (written out, 14.5 instructions per
 //! value) takes them to i16, in both kernels.
 //! 0.69 instructions per multiply-accumulate over 64x64 layers (`fw fixed` under QEMU), of
-//! which 0.625 are the loop's `ldm`/`smlad`; 1.77 over the 13-32-32-2 tanh network (66 tanh
+//! which 0.625 are the loop's `ldm`/`smlad`; 1.49 over the 13-32-32-2 tanh network (66 tanh
 //! per input against 1 504 multiply-accumulates). Under QEMU an `ldm` of four words counts as one
 //! instruction; a real M7 needs more than one cycle for it (it loads at most two words per
 //! cycle), so on a board the cycle count is higher than this figure.
@@ -399,7 +399,7 @@ unsafe fn layer_packed<const I: usize, const O: usize>(
     }
 }
 
-/// [`TanhArg::apply`] of a layer's raw accumulators, written out: 15.5 instructions per value
+/// [`TanhArg::apply`] of a layer's raw accumulators, written out: 14.5 instructions per value
 /// (LLVM's code of the same took about 25 with its spills), two values per pass, both
 /// stored by one `str`. The shift is `k` (left, after the clamp) or `s` (right, before it),
 /// the other 0 ([`TanhArg`]).
@@ -412,7 +412,7 @@ unsafe fn tanh_raw<const N: usize>(raw: *const [[i32; LANES]; N], y: *mut QBlock
     if N == 0 {
         return;
     }
-    let table = super::TANH_TABLE.as_ptr();
+    let table = TANH_DIFF.as_ptr();
     // SAFETY: see the caller's promise; a TanhArg with s ≥ 1 has k = 0 and cap = lim, as
     // the right variant's `usat` assumes.
     unsafe {
@@ -422,6 +422,24 @@ unsafe fn tanh_raw<const N: usize>(raw: *const [[i32; LANES]; N], y: *mut QBlock
             tanh_asm::<true>(raw.cast(), y.cast(), 2 * N, ta.k, ta.cap, table);
         }
     }
+}
+
+/// [`super::TANH_TABLE`] as `(y0, y1 − y0)` words (entry k: `tanh[k]` low, `tanh[k + 1] −
+/// tanh[k]` high; every difference in i16, the table rising), so that one `smlatb`
+/// multiplies the difference by the fraction and adds the rounding term (`rsb` and `mla` on
+/// the entry pair before). 2 KB of flash.
+static TANH_DIFF: [u32; super::TANH_N + 1] = tanh_diff();
+
+#[allow(clippy::indexing_slicing)] // const evaluation: an out-of-range index fails the build.
+const fn tanh_diff() -> [u32; super::TANH_N + 1] {
+    let t = super::tanh_table();
+    let mut d = [0u32; super::TANH_N + 1];
+    let mut k = 0;
+    while k <= super::TANH_N {
+        d[k] = t[k] as u16 as u32 | ((t[k + 1] - t[k]) as u16 as u32) << 16;
+        k += 1;
+    }
+    d
 }
 
 // `usat` clamps to 2^lim_bits − 1 = the table's end, 2¹⁹, minus one: the same
@@ -437,15 +455,16 @@ const _: () = {
 /// word: the first value low): `t = min(|a|, cap) << sh` (`LEFT`, `sh` = k, s = 0) or
 /// `min(|a| >> sh, 2¹⁹ − 1)` (`sh` = s ≥ 1, so the shifted |a| < 2³¹ is a non-negative i32
 /// for `usat`; clamping to 2¹⁹ − 1 instead of the table's end, 2¹⁹, gives the same value,
-/// the last two entries being equal, above), the entry pair at `t >> 10` one `ldr`,
-/// `y0 + ((y1 − y0)·frac + 512) >> 10` one `mla` and one `add`, the sign `(y ^ m) − m`: 13
-/// instructions per value (15 with `LEFT`) and 5 per pair (`ldrd`, `pkhbt`, `str`, the loop).
+/// the last two entries being equal, above), the entry `(y0, y1 − y0)` at `t >> 10` one
+/// `ldr` ([`TANH_DIFF`]), `y0 + ((y1 − y0)·frac + 512) >> 10` one `smlatb` and one `add`, the
+/// sign `(y ^ m) − m`: 12 instructions per value (14 with `LEFT`) and 5 per pair (`ldrd`,
+/// `pkhbt`, `str`, the loop).
 ///
 /// # Safety
 /// `pairs ≥ 1`; `src` valid for reads of `2·pairs` words (word-aligned), `dst` for writes of
 /// `pairs` words (2-aligned: the M7's `str` allows it); `sh ≤ 31`, and if `LEFT`, `cap << sh
 /// ≤ TANH_N · 2^10`, else `sh ≥ 1` and `cap` = 2¹⁹ (a [`TanhArg`]'s), so every table read is
-/// an entry pair of `TANH_TABLE` (`table`).
+/// an entry of [`TANH_DIFF`] (`table`).
 #[inline(always)]
 unsafe fn tanh_asm<const LEFT: bool>(
     src: *const i32,
@@ -453,10 +472,10 @@ unsafe fn tanh_asm<const LEFT: bool>(
     pairs: usize,
     sh: u32,
     cap: u32,
-    table: *const i16,
+    table: *const u32,
 ) {
     // SAFETY: reads 2·pairs words of src and writes pairs words of dst (the caller's), and
-    // table entry pairs at t >> 10 ≤ TANH_N (the caller's bounds on sh and cap). Writes only
+    // table entries at t >> 10 ≤ TANH_N (the caller's bounds on sh and cap). Writes only
     // its declared registers and the flags (`cmp`, `subs`).
     unsafe {
         asm!(
@@ -476,12 +495,11 @@ unsafe fn tanh_asm<const LEFT: bool>(
             "usat {t}, #{lim_bits}, {t}",
             ".endif",
             "lsr {i}, {t}, #10",
-            "ldr {p}, [{table}, {i}, lsl #1]",
+            "ldr {p}, [{table}, {i}, lsl #2]",
             "bfc {t}, #10, #22",
             "sxth {i}, {p}",
-            // y1 − y0, then (y1 − y0)·frac + 512
-            "rsb {p}, {i}, {p}, asr #16",
-            "mla {t}, {p}, {t}, {half}",
+            // (y1 − y0)·frac + 512: the entry's high half by t's low (frac < 2¹⁰)
+            "smlatb {t}, {p}, {t}, {half}",
             "add {t}, {i}, {t}, asr #10",
             "eor {t}, {t}, \\a, asr #31",
             "sub \\a, {t}, \\a, asr #31",
