@@ -13,7 +13,7 @@
 //! layers store their raw accumulators and [`tanh_asm`] (written out, 14.5 instructions per
 //! value) takes them to i16, in both kernels.
 //! 0.69 instructions per multiply-accumulate over 64x64 layers (`fw fixed` under QEMU), of
-//! which 0.625 are the loop's `ldm`/`smlad`; 1.49 over the 13-32-32-2 tanh network (66 tanh
+//! which 0.625 are the loop's `ldm`/`smlad`; 1.42 over the 13-32-32-2 tanh network (66 tanh
 //! per input against 1 504 multiply-accumulates). Under QEMU an `ldm` of four words counts as one
 //! instruction; a real M7 needs more than one cycle for it (it loads at most two words per
 //! cycle), so on a board the cycle count is higher than this figure.
@@ -380,20 +380,19 @@ unsafe fn layer_packed<const I: usize, const O: usize>(
     x: *const [u32; 2],
     y: *mut Packed<O>,
 ) {
-    // SAFETY: the caller's promises about x and y are the ones `layer_tiled` needs for PACKED
-    // (and `pack`); `raw` is 16·O bytes, word-aligned, all written by the raw epilogue
-    // before `tanh_raw` reads it, which writes all of q before `pack` reads it (O even:
-    // `Tiled::FITS`).
+    // SAFETY: the caller's promises about x and y are the ones `layer_tiled` needs for PACKED;
+    // `raw` is 16·O bytes, word-aligned, all written by the raw epilogue before `tanh_raw`
+    // reads it, which writes 8·O bytes (a QBlock<O>) to y's 8·O.
     unsafe {
         match rq.act {
             Activation::Relu => layer_tiled::<I, O, true, true, false>(t, rq.shift, x, y.cast()),
             Activation::Identity => layer_tiled::<I, O, true, false, false>(t, rq.shift, x, y.cast()),
             Activation::Tanh => {
+                // The raw accumulators in `Packed` order: tanh's pairs are y's words, no
+                // `pack` (about 200 instructions for 32 outputs).
                 let mut raw = MaybeUninit::<[[i32; LANES]; O]>::uninit();
-                let mut q = MaybeUninit::<QBlock<O>>::uninit();
-                layer_tiled::<I, O, false, false, true>(t, 0, x, raw.as_mut_ptr().cast());
-                tanh_raw(raw.as_ptr(), q.as_mut_ptr(), TanhArg::of(rq.acc_frac));
-                pack(q.assume_init_ref(), y.cast());
+                layer_tiled::<I, O, true, false, true>(t, 0, x, raw.as_mut_ptr().cast());
+                tanh_raw(raw.as_ptr(), y.cast(), TanhArg::of(rq.acc_frac));
             }
         }
     }
@@ -537,7 +536,8 @@ unsafe fn tanh_asm<const LEFT: bool>(
 /// `usat #15, asr #s` (ReLU: `max(sat16(v), 0)`) or `ssat #16, asr #s` (the rounding term
 /// is in the accumulator), then `pkhbt` to the next layer's [`Packed`] words (`PACKED`) or
 /// the [`QBlock`] rows; or (`RAW`, for tanh, which reads the accumulator itself) two `strd`
-/// of the accumulators to `[[i32; LANES]; O]`. Per row pair of a 64x64 layer 2 x 16 x 10 + 27 instructions (0.678
+/// of the accumulators to `[[i32; LANES]; O]` (with `PACKED`, in [`Packed`] order: each
+/// lane's rows 2j, 2j + 1 adjacent, so that [`tanh_raw`] writes [`Packed`] words). Per row pair of a 64x64 layer 2 x 16 x 10 + 27 instructions (0.678
 /// per multiply-accumulate, counted from the code). An odd `I`'s last input: one `ldm` of
 /// its two words `(x, 0)`, one `ldr` of the row pair's weight word, `smlad` (row 2j) and
 /// `smladx` (row 2j + 1): 6 instructions per tile.
@@ -577,7 +577,7 @@ unsafe fn layer_tiled<
     // (O ≥ 2, so at least one pass). `tbh` indexes its 31 entries by the shift, ≤ 30 (above);
     // the assembler checks the table's and the variants' sizes its offsets assume. The stores of row pair j are words 2j, 2j + 1 and O + 2j, O + 2j + 1
     // (packed) or bytes 16j..16j + 16 (plain) of y's 8·O bytes, or bytes 32j..32j + 32 (raw)
-    // of its 16·O. r6 and r7 (LLVM's base and
+    // or 16j..16j + 16 and 8·O + 16j..8·O + 16j + 16 (raw, packed) of its 16·O. r6 and r7 (LLVM's base and
     // frame pointers) are saved and restored on the stack, with the five state words; every
     // other register it writes is declared.
     unsafe {
@@ -634,12 +634,28 @@ unsafe fn layer_tiled<
             "ldm sp, {{r0, r1}}",
             ".endif",
             ".if {raw}",
+            ".if {packed}",
+            // [`Packed`] order, each lane's rows 2j and 2j + 1 adjacent (lane 2m at words
+            // 4(m·O/2 + j), + 1, lane 2m + 1 at + 2, + 3): the tanh after pairs them into
+            // the next layer's words; lane pair 1 through r1 (the offset exceeds `strd`'s)
+            ".if \\m",
+            "addw r1, r0, #(2 * {yoff})",
+            "strd r10, r12, [r1]",
+            "strd r11, lr, [r1, #8]",
+            "add r0, r0, #16",
+            "str r0, [sp]",
+            ".else",
+            "strd r10, r12, [r0]",
+            "strd r11, lr, [r0, #8]",
+            ".endif",
+            ".else",
             // rows 2j (words 8j + 2m, + 1) and 2j + 1 (8j + 4 + 2m, + 1), lanes 2m, 2m + 1
             "strd r10, r11, [r0, #(8 * \\m)]",
             "strd r12, lr, [r0, #(16 + 8 * \\m)]",
             ".if \\m",
             "add r0, r0, #32",
             "str r0, [sp]",
+            ".endif",
             ".endif",
             ".else",
             // sat(acc >> s): `tbh` into the variant of this shift (s ≤ 30, the variants
