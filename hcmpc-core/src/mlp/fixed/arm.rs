@@ -11,9 +11,9 @@
 //! `2·(I·H1 + H1·H2 + H2·O)` bytes plus 8 per row), the activations handed packed from layer
 //! to layer ([`Packed`]), the requantization of ReLU and identity in the same `asm!`; tanh
 //! layers store their raw accumulators and [`tanh_asm`] (written out, 14.5 instructions per
-//! value) takes them to i16, in both kernels.
+//! value; [`tanh_asm4`] 13.75) takes them to i16, in both kernels.
 //! 0.69 instructions per multiply-accumulate over 64x64 layers (`fw fixed` under QEMU), of
-//! which 0.625 are the loop's `ldm`/`smlad`; 1.42 over the 13-32-32-2 tanh network (66 tanh
+//! which 0.625 are the loop's `ldm`/`smlad`; 1.39 over the 13-32-32-2 tanh network (66 tanh
 //! per input against 1 504 multiply-accumulates). Under QEMU an `ldm` of four words counts as one
 //! instruction; a real M7 needs more than one cycle for it (it loads at most two words per
 //! cycle), so on a board the cycle count is higher than this figure.
@@ -400,8 +400,9 @@ unsafe fn layer_packed<const I: usize, const O: usize>(
 
 /// [`TanhArg::apply`] of a layer's raw accumulators, written out: 14.5 instructions per value
 /// (LLVM's code of the same took about 25 with its spills), two values per pass, both
-/// stored by one `str`. The shift is `k` (left, after the clamp) or `s` (right, before it),
-/// the other 0 ([`TanhArg`]).
+/// stored by one `str`; 13.75 with four per pass ([`tanh_asm4`]: a right shift and a
+/// word-aligned `y`, as the hidden layers' [`Packed`] words are). The shift is `k` (left,
+/// after the clamp) or `s` (right, before it), the other 0 ([`TanhArg`]).
 ///
 /// # Safety
 /// `raw` is valid for reads of `[[i32; LANES]; N]` (word-aligned) and `y` for writes of a
@@ -415,7 +416,9 @@ unsafe fn tanh_raw<const N: usize>(raw: *const [[i32; LANES]; N], y: *mut QBlock
     // SAFETY: see the caller's promise; a TanhArg with s ≥ 1 has k = 0 and cap = lim, as
     // the right variant's `usat` assumes.
     unsafe {
-        if ta.s >= 1 {
+        if ta.s >= 1 && (y as usize) % 4 == 0 {
+            tanh_asm4(raw.cast(), y.cast(), N, ta.s, table);
+        } else if ta.s >= 1 {
             tanh_asm::<false>(raw.cast(), y.cast(), 2 * N, ta.s, ta.cap, table);
         } else {
             tanh_asm::<true>(raw.cast(), y.cast(), 2 * N, ta.k, ta.cap, table);
@@ -521,6 +524,58 @@ unsafe fn tanh_asm<const LEFT: bool>(
             t = out(reg) _,
             i = out(reg) _,
             p = out(reg) _,
+            options(nostack),
+        );
+    }
+}
+
+/// [`tanh_asm`]'s right variant four values per pass: per pair one `ldrd` and one `pkhbt`,
+/// then one `strd` of both words and the loop: 7 instructions per four values against 10
+/// (the left variant's `cap` would need a thirteenth register). Fixed registers, all of
+/// LLVM's twelve.
+///
+/// # Safety
+/// `quads ≥ 1`; `src` valid for reads of `4·quads` words and `dst` for writes of `2·quads`
+/// words, both word-aligned (`ldrd`, `strd`); `1 ≤ sh ≤ 31`, so that every table read is an
+/// entry of [`TANH_DIFF`] (`table`), as in [`tanh_asm`].
+#[inline(always)]
+unsafe fn tanh_asm4(src: *const i32, dst: *mut u32, quads: usize, sh: u32, table: *const u32) {
+    // SAFETY: reads 4·quads words of src and writes 2·quads words of dst (the caller's), and
+    // table entries at t >> 10 ≤ 511 (usat). Writes only its declared registers and the
+    // flags (`subs`).
+    unsafe {
+        asm!(
+            "2:",
+            // two pairs: the first packed into r8, the second into r9
+            ".irp w, r8, r9",
+            "ldrd r9, r10, [r0], #8",
+            ".irp a, r9, r10",
+            "eor r11, \\a, \\a, asr #31",
+            "sub r11, r11, \\a, asr #31",
+            "lsr r11, r11, r3",
+            "usat r11, #{lim_bits}, r11",
+            "lsr r12, r11, #10",
+            "ldr lr, [r4, r12, lsl #2]",
+            "bfc r11, #10, #22",
+            "sxth r12, lr",
+            "smlatb r11, lr, r11, r5",
+            "add r11, r12, r11, asr #10",
+            "eor r11, r11, \\a, asr #31",
+            "sub \\a, r11, \\a, asr #31",
+            ".endr",
+            "pkhbt \\w, r9, r10, lsl #16",
+            ".endr",
+            "strd r8, r9, [r1], #8",
+            "subs r2, r2, #1",
+            "bne 2b",
+            lim_bits = const super::TANH_STEP_BITS + 3 + super::TANH_SHIFT,
+            inout("r0") src => _,
+            inout("r1") dst => _,
+            inout("r2") quads => _,
+            in("r3") sh,
+            in("r4") table,
+            in("r5") 1u32 << (super::TANH_SHIFT - 1),
+            out("r8") _, out("r9") _, out("r10") _, out("r11") _, out("r12") _, out("lr") _,
             options(nostack),
         );
     }
