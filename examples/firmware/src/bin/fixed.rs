@@ -200,7 +200,7 @@ fn print_full_k(name: &str, r: &Option<(Worst, u32)>) -> bool {
 /// tanh at every accumulator scale a checked tanh layer can have (15..=45: Q15 out, shifts
 /// 0..=30; 15 is the left shift) through the target's block kernels (the network
 /// kernel's raw epilogue and, for layer 1 alone, the row kernel's, then the written-out
-/// tanh in both shift directions) against the single-input path (`tanh_q` in Rust), on
+/// tanh in both shift directions, two and four values at a time) against the single-input path (`tanh_q` in Rust), on
 /// accumulators of every magnitude: the outputs compared, or `None` on a mismatch or a
 /// network the loader refused.
 fn tanh_scales<const I: usize>(seed: u64) -> Option<usize> {
@@ -232,9 +232,16 @@ fn tanh_scales<const I: usize>(seed: u64) -> Option<usize> {
             let mut xb: QBlock<I> = [[0; LANES]; I];
             xb.iter_mut().flatten().for_each(|x| *x = (next() >> 16) as u16 as i16);
             let mut yb: QBlock<2> = [[0; LANES]; 2];
-            let mut hb: QBlock<2> = [[0; LANES]; 2];
+            // Layer 1's outputs 2 bytes past a word: the two-at-a-time tanh (`str`), not the
+            // four-at-a-time one the network kernel's word-aligned hidden outputs take.
+            #[repr(C, align(4))]
+            struct Off {
+                _pad: i16,
+                q: QBlock<2>,
+            }
+            let mut hb = Off { _pad: 0, q: [[0; LANES]; 2] };
             q.forward_block_q(&xb, &mut yb);
-            q.l1().forward_block(&xb, &mut hb, Tanh);
+            q.l1().forward_block(&xb, &mut hb.q, Tanh);
             for l in 0..LANES {
                 let x: [i16; I] =
                     core::array::from_fn(|i| xb.get(i).and_then(|r| r.get(l)).copied().unwrap_or(0));
@@ -247,7 +254,7 @@ fn tanh_scales<const I: usize>(seed: u64) -> Option<usize> {
                     n += 1;
                 }
                 for (o, h) in h.iter().enumerate() {
-                    if hb.get(o).and_then(|r| r.get(l)) != Some(h) {
+                    if hb.q.get(o).and_then(|r| r.get(l)) != Some(h) {
                         return None;
                     }
                 }
