@@ -280,6 +280,7 @@ report "  int16 8-64-64-4 ReLU / 13-32-32-2 tanh network, instructions/MAC" "$(f
 report "  int16 f_theta: full K=128 H=10 worst round" "$(millions "$(field "fw fixed i16-full-k" worst_round_instructions "$out/fixed.txt")")" "(f32: see above)"
 report "  int16 f_theta and mu_phi: full K=128 H=10 worst round" "$(millions "$(field "fw fixed i16-both-full-k" worst_round_instructions "$out/fixed.txt")")" "(all the policy's tanh layers on the network kernel, its odd first layer too)"
 report "  int16 f_theta: deployed-adversarial worst step, all included" "$(millions "$(field "fw fixed i16-deployed-adversarial" worst_step_instructions "$out/fixed.txt")")" "($(field "fw fixed i16-deployed-adversarial" backups "$out/fixed.txt") backups, $(field "fw fixed i16-deployed-adversarial" uncertified_after "$out/fixed.txt") uncertified after, $(field "fw fixed i16-deployed-adversarial" delta_violations "$out/fixed.txt") inside δ)"
+report "  int16 both: deployed-adversarial, budget K=128, worst step" "$(millions "$(field "fw fixed i16-both-deployed-adversarial-k128" worst_step_instructions "$out/fixed.txt")")" "($(field "fw fixed i16-both-deployed-adversarial-k128" worst_candidates "$out/fixed.txt") candidates, backup re-check included; reported, not a budget)"
 
 step "footprint (arm-none-eabi-size; nopanic holds the core, cortex-m-rt, the blob and the flash static)"
 if [ ! -f "$elf_dir/nopanic" ]; then

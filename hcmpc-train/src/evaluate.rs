@@ -665,9 +665,16 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
                 agents.push(("hcmpc-mean", Agent::Alone(c)));
             }
             Which::HcmpcI16 => {
-                let layer = stage3::train::effective_layer(cfg, Some(&s1));
                 let c = final_ctl.as_deref().context("stage 3's controller")?;
                 let q = quantized.as_deref().context("the int16 dynamics")?;
+                // A calibrated layer widened by what int16 adds to the model's error (as
+                // stage 3 with `precision = "i16"` trains and selects with).
+                let mut layer = stage3::train::effective_layer(cfg, Some(&s1));
+                if cfg.stage3.delta_calibration != crate::config::DeltaCalibration::Off {
+                    let d_rand = crate::stage1::d_rand(&ctx)?;
+                    let margin = stage3::train::quantization_margin(cfg, &c.dynamics, q, &d_rand);
+                    layer = stage3::train::widen(&layer, &margin);
+                }
                 agents.push(("hcmpc-i16", Agent::DeployedModel(c, q, tune(Settings::policy(cfg, layer)))));
             }
             Which::Imitation => {

@@ -137,22 +137,47 @@ fn pow2(k: i32) -> f32 {
     f32::from_bits(((127 + k.clamp(-126, 127)) as u32) << 23)
 }
 
-/// `roundf(v)` (half away from zero) saturated to i16, for any `v` but NaN: the same value
-/// as `libm::roundf(v).clamp(-32768.0, 32767.0) as i16` (test `round_sat16_is_roundf`) in a
-/// handful of instructions instead of libm's software `roundf` (a tenth of the int16 step's
-/// time on x86 before). Clamping first equals clamping after, as both ends are integers;
-/// then `t` truncates exactly and `c − t` is exact (|c| ≤ 2¹⁵).
+/// `roundf(v)` (half away from zero) saturated to i16, NaN to 0: for every other `v` the same
+/// value as `libm::roundf(v).clamp(-32768.0, 32767.0) as i16` (test `round_sat16_is_roundf`)
+/// in a handful of instructions instead of libm's software `roundf` (a tenth of the int16
+/// step's time on x86 before). Clamping first equals clamping after, as both ends are
+/// integers; then `t` truncates exactly and `c − t` is exact (|c| ≤ 2¹⁵).
+#[cfg(not(all(target_arch = "arm", feature = "fpv5")))]
 #[inline(always)]
 pub(crate) fn round_sat16(v: f32) -> i16 {
     // max/min (not `clamp`, whose NaN check branches) and no branches below: the fractions
     // are random, a branch on them mispredicted every other input.
     #[allow(clippy::manual_clamp)]
     let c = v.max(-32768.0).min(32767.0);
-    // SAFETY: `f32::max` returns the other operand for NaN, so `c` is a finite value in
-    // [−32 768, 32 767]: in range for i32 (the checked `as` costs a NaN and range fix-up).
+    // NaN to 0, as the M7's `vcvta` does (`f32::max` returned −32 768 for it).
+    let c = if v.is_nan() { 0.0 } else { c };
+    // SAFETY: `c` is a finite value in [−32 768, 32 767] (NaN was replaced): in range for i32
+    // (the checked `as` costs a NaN and range fix-up).
     let t: i32 = unsafe { c.to_int_unchecked() };
     let f = c - t as f32;
     (t + (f >= 0.5) as i32 - (f <= -0.5) as i32) as i16
+}
+
+/// The same on the Cortex-M7: `vcvta` rounds half away from zero to i32 (saturating; NaN to
+/// 0), `ssat` saturates to 16 bits: 3 instructions instead of about 15.
+#[cfg(all(target_arch = "arm", feature = "fpv5"))]
+#[inline(always)]
+pub(crate) fn round_sat16(v: f32) -> i16 {
+    let r: i32;
+    // SAFETY: register-only instructions of FPv5 and Armv7E-M (the `fpv5` feature promises
+    // the CPU has them).
+    unsafe {
+        core::arch::asm!(
+            "vcvta.s32.f32 {t}, {v}",
+            "vmov {r}, {t}",
+            "ssat {r}, #16, {r}",
+            v = in(sreg) v,
+            t = out(sreg) _,
+            r = out(reg) r,
+            options(pure, nomem, nostack),
+        );
+    }
+    r as i16
 }
 
 #[inline(always)]

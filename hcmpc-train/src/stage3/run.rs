@@ -90,7 +90,6 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     let mut ctl = crate::nn::boxed_zeroed::<Controller<OBS, H1, H2, P1, P2>>();
     (*ctl).clone_from(c);
     let mut tr = train::for_run::<H1, H2, P1, P2>(cfg, Method::Hcmpc, ctl, s1)?;
-    let layer = tr.layer().schedule().to_vec();
     let mut st = match load_latest(ctx.dir)? {
         Some(s) if s.iter > cfg.stage3.iterations => {
             bail!("stage-3 checkpoint of iteration {} exceeds stage3.iterations", s.iter)
@@ -100,6 +99,8 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     };
     if st.iter < cfg.stage3.iterations {
         tr.fit_members(cfg, s1, || stage1::d_rand(ctx))?;
+        // After `fit_members`: in int16 a calibrated layer is widened there.
+        let layer = tr.layer().schedule().to_vec();
         ctx.say(&format!(
             "stage 3 (HCMPC): δ = {layer:.4?} m, K {}, H {}, N_r {}, ensemble of {}, std {:?}, δ_TRPO {}",
             cfg.stage3.candidates,
@@ -132,11 +133,19 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     // exported beside the f32 blob either way.
     let d_rand = stage1::d_rand(ctx)?;
     let q = crate::export::quantized(&c.dynamics, &d_rand)?;
-    let model = match cfg.stage3.precision {
-        crate::config::Precision::F32 => None,
-        crate::config::Precision::I16 => Some(&*q as &(dyn hcmpc_core::dynamics::Model + Sync)),
+    // In int16, a calibrated layer widened by what int16 adds to the model's error, as the
+    // trainer's (`Trainer::fit_members`).
+    let (model, layer) = match cfg.stage3.precision {
+        crate::config::Precision::F32 => (None, train::effective_layer(cfg, Some(s1))),
+        crate::config::Precision::I16 => (
+            Some(&*q as &(dyn hcmpc_core::dynamics::Model + Sync)),
+            train::widen(
+                &train::effective_layer(cfg, Some(s1)),
+                &train::quantization_margin(cfg, &c.dynamics, &q, &d_rand),
+            ),
+        ),
     };
-    let chosen = select::<H1, H2, P1, P2>(ctx, c, model, &train::effective_layer(cfg, Some(s1)), &st)?;
+    let chosen = select::<H1, H2, P1, P2>(ctx, c, model, &layer, &st)?;
     // Again, with the selection's deployed evaluation of every iterate joined in.
     write_outputs(ctx.dir, cfg, &st)?;
     let out = controller_at(ctx.dir, c, chosen)?;

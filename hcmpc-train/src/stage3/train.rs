@@ -229,6 +229,54 @@ pub fn effective_layer(cfg: &Config, s1: Option<&crate::stage1::State>) -> Vec<f
     if layer.is_empty() { vec![cfg.stage3.delta] } else { layer }
 }
 
+/// What running f_θ* in int16 adds to a calibrated layer, per horizon step k = 1 … H: the
+/// calibration's percentile (`stage3.delta_calibration`) of the int16 model's open-loop
+/// fingertip error less the f32 model's, on the same starts of D_RAND's held-out trajectories
+/// (as `metrics/model_error_i16.csv` measures them), never negative. Empty without a
+/// calibration (a hand-set δ is the user's).
+pub fn quantization_margin<const H1: usize, const H2: usize>(
+    cfg: &Config,
+    f32_model: &hcmpc_core::dynamics::LearnedDynamics<H1, H2>,
+    i16_model: &QuantizedDynamics<H1, H2>,
+    d_rand: &[crate::data::Traj],
+) -> Vec<f64> {
+    use crate::config::DeltaCalibration as D;
+    let col = match cfg.stage3.delta_calibration {
+        D::Off => return Vec::new(),
+        D::P95 => 2,
+        D::P99 => 3,
+    };
+    let e = &cfg.stage1.eval;
+    let held_out: Vec<&crate::data::Traj> = d_rand.iter().filter(|t| t.val).collect();
+    let geo = crate::episodes::task_config(cfg).geometry();
+    let (f, _) = crate::stage1::open_loop_error(f32_model, &held_out, e.horizon, e.segments, &geo);
+    let (q, _) = crate::stage1::open_loop_error(i16_model, &held_out, e.horizon, e.segments, &geo);
+    // A NaN (a diverged model) is an infinite margin, which the layer then refuses.
+    let extra = |d: f64| if d.is_nan() { f64::INFINITY } else { d.max(0.0) };
+    f.iter().zip(&q).take(cfg.stage3.horizon).map(|(f, q)| extra(q[col] - f[col])).collect()
+}
+
+/// `layer` ([`effective_layer`]) widened by `margin` ([`quantization_margin`]): a constant
+/// layer by the margin's largest step, a per-step one step by step (then made non-decreasing
+/// again). An empty margin leaves it as it is.
+pub fn widen(layer: &[f64], margin: &[f64]) -> Vec<f64> {
+    if margin.is_empty() {
+        return layer.to_vec();
+    }
+    if layer.len() == 1 {
+        let m = margin.iter().copied().fold(0.0f64, f64::max);
+        return layer.iter().map(|d| d + m).collect();
+    }
+    let mut out: Vec<f64> = Vec::with_capacity(layer.len());
+    for (i, d) in layer.iter().enumerate() {
+        // Steps past the margin's keep its last value, as the layer's own last value holds.
+        let m = margin.get(i).or(margin.last()).copied().unwrap_or(0.0);
+        let prev = out.last().copied().unwrap_or(0.0);
+        out.push((d + m).max(prev));
+    }
+    out
+}
+
 /// The learner of a run after stage 1, with its boundary layer ([`effective_layer`]).
 pub fn for_run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     cfg: &Config,
@@ -260,8 +308,21 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
         }
         if i16 {
             // `stage3.precision = "i16"`: the rollouts through f_θ* in int16, quantized as the
-            // export quantizes it (the same bits as `export/hcmpc_i16.blob`).
-            self.quantized = Some(crate::export::quantized(&self.controller.dynamics, &d_rand)?);
+            // export quantizes it (the same bits as `export/hcmpc_i16.blob`), and a
+            // calibrated layer widened by what int16 adds to the model's error.
+            let q = crate::export::quantized(&self.controller.dynamics, &d_rand)?;
+            let margin = quantization_margin(cfg, &self.controller.dynamics, &q, &d_rand);
+            if !margin.is_empty() {
+                let wide = widen(&effective_layer(cfg, Some(s1)), &margin);
+                let config = SafeSamplerConfig {
+                    layer: BoundaryLayer::per_step(&wide.iter().map(|d| *d as f32).collect::<Vec<_>>())
+                        .map_err(|e| anyhow!("stage 3 boundary layer {wide:?}: {e:?}"))?,
+                    ..*self.sampler.config()
+                };
+                self.sampler = SafeSampler::new(config).map_err(|e| anyhow!("stage 3 sampler: {e:?}"))?;
+                self.task.delta = wide.first().copied().unwrap_or(cfg.stage3.delta);
+            }
+            self.quantized = Some(q);
         }
         Ok(())
     }
@@ -538,6 +599,56 @@ mod tests {
             mpc_tally: Tally::EMPTY,
             random_tally: Tally::EMPTY,
         }
+    }
+
+    #[test]
+    fn the_int16_margin_widens_a_calibrated_layer() {
+        // A constant layer by the largest step, a per-step one step by step, non-decreasing.
+        assert_eq!(widen(&[0.005], &[0.001, 0.003, 0.002]), vec![0.008]);
+        assert_eq!(widen(&[0.002, 0.005, 0.006], &[0.001, 0.0]), vec![0.003, 0.005, 0.006]);
+        assert_eq!(widen(&[0.002, 0.003], &[0.003, 0.0]), vec![0.005, 0.005]);
+        assert_eq!(widen(&[0.004, 0.006], &[]), vec![0.004, 0.006], "no calibration: unchanged");
+        // The margin itself: none without a calibration; with one, per horizon step, never
+        // negative, the int16 model's excess over f32's on D_RAND's held-out trajectories.
+        let mut cfg = Config::profile(Profile::Embedded);
+        cfg.stage1.eval.horizon = 6;
+        cfg.stage3.horizon = 4;
+        let mut f = boxed_zeroed::<hcmpc_core::dynamics::LearnedDynamics<16, 16>>();
+        use hcmpc_core::rng::{Rng, SeedableRng};
+        let mut rng = hcmpc_core::rng::ControlRng::seed_from_u64(4);
+        let mut w = |s: f32| ((rng.next_u32() >> 8) as f32 / 16_777_216.0 * 2.0 - 1.0) * s;
+        f.net.l1.weight.iter_mut().flatten().for_each(|x| *x = w(0.5));
+        f.net.l2.weight.iter_mut().flatten().for_each(|x| *x = w(0.5));
+        f.net.l3.weight.iter_mut().flatten().for_each(|x| *x = w(0.05));
+        f.net.hidden = hcmpc_core::mlp::Activation::Tanh;
+        (f.input, f.delta) = (Normalizer::IDENTITY, Normalizer::IDENTITY);
+        let trajs: Vec<crate::data::Traj> = (0..6)
+            .map(|i| crate::data::Traj {
+                states: (0..12).map(|k| [0.1 * i as f32 + 0.05 * k as f32, -0.3, 0.5, -0.2]).collect(),
+                actions: vec![[0.3, -0.4]; 11],
+                val: i % 2 == 0,
+            })
+            .collect();
+        let calib: Vec<_> = trajs
+            .iter()
+            .flat_map(|t| t.states.iter().zip(&t.actions))
+            .map(|(s, a)| {
+                QuantizedDynamics::calibration_input(&f, &hcmpc_core::arm::ArmState::from_array(*s), a)
+            })
+            .collect();
+        let q = QuantizedDynamics::quantize(&f, &calib).unwrap();
+        assert!(quantization_margin(&cfg, &f, &q, &trajs).is_empty(), "off by default");
+        cfg.stage3.delta_calibration = DeltaCalibration::P95;
+        let m = quantization_margin(&cfg, &f, &q, &trajs);
+        assert_eq!(m.len(), 4);
+        assert!(m.iter().all(|d| d.is_finite() && *d >= 0.0), "{m:?}");
+        // An int16 network that predicts worse than f32 (quantized from other weights) widens
+        // the layer by its excess, growing along the horizon.
+        let mut g = f.clone();
+        g.net.l3.weight.iter_mut().flatten().for_each(|x| *x *= 3.0);
+        let bad = QuantizedDynamics::quantize(&g, &calib).unwrap();
+        let m = quantization_margin(&cfg, &f, &bad, &trajs);
+        assert!(m.iter().all(|d| *d > 0.0) && m[3] > m[0], "{m:?}");
     }
 
     #[test]

@@ -137,14 +137,19 @@ fn full_k_i16(
 
 /// The deployed mode's adversarial loop on the int16 dynamics (`Supervisor::step_model`,
 /// `scenario::deploy_config`, 60 steps from `ADVERSARIAL_START`, the plant the int16
-/// model): the worst step (both chunks, the backup's re-check included), and the steps
-/// that were backups, uncertified after a certified one, or closer than δ.
+/// model): the worst step (all its chunks, the backup's re-check included), and the steps
+/// that were backups, uncertified after a certified one, or closer than δ. With `policy`
+/// the candidates are drawn around the int16 policy mean (`Supervisor::step_with`); `budget`
+/// replaces the deployed budget of candidates per step (128: one whole round of K).
 fn deployed_i16(
     ctl: &EmbeddedController,
     q: &QuantizedDynamics<64, 64>,
+    policy: Option<&QuantizedPolicy<13, 32, 32>>,
+    budget: Option<u32>,
     ws: &mut Rollouts<128, 10>,
 ) -> Option<(Worst, [u32; 4])> {
-    let config = scenario::deploy_config(ctl.policy_std).ok()?;
+    let mut config = scenario::deploy_config(ctl.policy_std).ok()?;
+    config.budget = budget.unwrap_or(config.budget);
     let mut sup = Supervisor::<{ scenario::H }>::new(config, ArmGeometry::REACHER).ok()?;
     let obstacles = scenario::obstacles().ok()?;
     let task = Task { goal: scenario::GOAL, obstacles: &obstacles };
@@ -156,7 +161,12 @@ fn deployed_i16(
     let (mut counts, mut certified) = ([0u32; 4], false);
     for step in 0..sc.steps {
         let mut d = None;
-        let t = instructions(&mut || d = Some(sup.step_model(q, ctl, &state, &task, &mut rng, ws)));
+        let t = instructions(&mut || {
+            d = Some(match policy {
+                None => sup.step_model(q, ctl, &state, &task, &mut rng, ws),
+                Some(p) => sup.step_with(q, p, ctl, &state, &task, &mut rng, ws),
+            })
+        });
         let Some(Ok(d)) = d else {
             counts[3] += 1;
             break;
@@ -398,12 +408,12 @@ fn main() -> ! {
     let qp_ok = QuantizedPolicy::quantize(&ctl.policy, obs_calibration).map(|q| *qp = q).is_ok();
     let both = if ok4 && qp_ok { full_k_i16(ctl, qd, Some(qp), ws) } else { None };
     let ok7 = print_full_k("i16-both-full-k", &both);
-    let deployed = if ok4 { deployed_i16(ctl, qd, ws) } else { None };
-    let ok6 = match &deployed {
+    let print_deployed = |name: &str, r: &Option<(Worst, [u32; 4])>| match r {
         Some((w, [backups, uncertified, close, errors])) => {
             let ok = *uncertified == 0 && *close == 0 && *errors == 0;
             hprintln!(
-                "fw fixed i16-deployed-adversarial steps={} worst_step={} worst_step_instructions={} worst_candidates={} backups={} uncertified_after={} delta_violations={} errors={} {}",
+                "fw fixed {} steps={} worst_step={} worst_step_instructions={} worst_candidates={} backups={} uncertified_after={} delta_violations={} errors={} {}",
+                name,
                 scenario::ADVERSARIAL.steps,
                 w.step,
                 w.instructions,
@@ -418,6 +428,13 @@ fn main() -> ! {
         }
         None => false,
     };
+    let deployed = if ok4 { deployed_i16(ctl, qd, None, None, ws) } else { None };
+    let ok6 = print_deployed("i16-deployed-adversarial", &deployed);
+    // Issue 14's figure: one whole int16 round of K = 128 candidates per step (both
+    // networks in int16, the mean first, the backup's re-check included) on the adversarial
+    // loop, whose worst steps spend the whole budget.
+    let round = if ok4 && qp_ok { deployed_i16(ctl, qd, Some(qp), Some(128), ws) } else { None };
+    let ok8 = print_deployed("i16-both-deployed-adversarial-k128", &round);
     let edges = fixed::edge_cases();
     hprintln!(
         "fw fixed edge_cases outputs={} {}",
@@ -437,7 +454,7 @@ fn main() -> ! {
         if odd.is_some() { "ok" } else { "MISMATCH" }
     );
     let checks = edges.is_some() && scales.is_some() && odd.is_some();
-    debug::exit(if ok1 && ok2 && ok3 && ok4 && ok5 && ok6 && ok7 && checks {
+    debug::exit(if ok1 && ok2 && ok3 && ok4 && ok5 && ok6 && ok7 && ok8 && checks {
         debug::EXIT_SUCCESS
     } else {
         debug::EXIT_FAILURE

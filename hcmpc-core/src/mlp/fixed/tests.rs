@@ -492,7 +492,8 @@ fn round_sat16_is_roundf() {
     }
     check(f32::INFINITY);
     check(f32::NEG_INFINITY);
-    // NaN has a defined result (its lane is refused by the callers): no unchecked cast of it.
-    assert_eq!(round_sat16(f32::NAN), -32768);
-    assert_eq!(round_sat16(-f32::NAN), -32768);
+    // NaN has a defined result, 0 on every target (its lane is refused by the callers): no
+    // unchecked cast of it.
+    assert_eq!(round_sat16(f32::NAN), 0);
+    assert_eq!(round_sat16(-f32::NAN), 0);
 }
