@@ -35,7 +35,11 @@ pub trait Model {
     }
     /// [`predict_block`](Self::predict_block) given each state's [`Trig`], `sc[l] =
     /// trig(s[l].q)` (the planners' rollouts compute it once per state); the same bits. A
-    /// model that does not read the angles' sines ignores it (the default).
+    /// model that does not read the angles' sines ignores it (the default). Override it only
+    /// where the model reads `s.q` solely through `sc`; a wrapper that changes the state it
+    /// passes on (e.g. wraps the angles) must not pass `sc` on. The filter never reads `sc`:
+    /// it checks the predicted states with their own trig, so a misuse changes the
+    /// predictions (and breaks block = single), not what is certified about them.
     fn predict_block_trig(
         &self,
         s: &[ArmState; LANES],

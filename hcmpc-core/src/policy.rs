@@ -257,7 +257,8 @@ pub trait MeanPolicy {
     /// μ for a block of [`LANES`] states.
     fn mean_block(&self, g: &ArmGeometry, s: &[ArmState; LANES], task: &Task<'_>, out: &mut [Action; LANES]);
     /// [`mean_block`](Self::mean_block) given `sc[l] = trig(s[l].q)` (the planners'
-    /// rollouts compute it once per state); the same bits.
+    /// rollouts compute it once per state); the same bits. Override it only where the
+    /// policy reads `s.q` solely through `sc` (as [`crate::dynamics::Model::predict_block_trig`]).
     fn mean_block_trig(
         &self,
         g: &ArmGeometry,
