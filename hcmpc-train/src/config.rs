@@ -27,7 +27,8 @@ pub const MAX_HORIZON: usize = 50;
 #[serde(rename_all = "lowercase")]
 pub enum Profile {
     /// The embedded profile: dynamics 2x64 ReLU, policy 2x32 tanh, stage-3 K 128, H 10. On a
-    /// 480 MHz Cortex-M7 a full-K step takes 15.2 M instructions (31 Hz; examples/firmware).
+    /// 480 MHz Cortex-M7 a full-K step takes 15.0 M instructions in f32 (32 Hz), 9.5 M with
+    /// both networks in int16 (50 Hz; examples/firmware).
     Embedded,
     /// The thesis' sizes: dynamics 2x500, policy 2x64, K 1000.
     Thesis,

@@ -98,6 +98,14 @@ fn sum(a: &[f32]) -> f32 {
     acc.iter().sum::<f32>() + ra.iter().sum::<f32>()
 }
 
+/// Whether this CPU runs the AVX-512 copies of the backward pass and the JVP.
+#[cfg(target_arch = "x86_64")]
+fn wide() -> bool {
+    std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("fma")
+        && std::arch::is_x86_feature_detected!("avx512f")
+}
+
 /// `y += w * x` elementwise.
 #[inline]
 fn axpy(w: f32, x: &[f32], y: &mut [f32]) {
@@ -266,6 +274,24 @@ impl Net {
     /// the parameter gradient is **added** into `grad` (same layout as `params`). This is the
     /// vector-Jacobian product `Jᵀ dy` summed over the batch.
     pub fn backward(&self, ws: &mut Workspace, dy: &[f32], grad: &mut [f32]) {
+        #[cfg(target_arch = "x86_64")]
+        if wide() {
+            #[target_feature(enable = "avx2,fma,avx512f")]
+            fn wide_copy(net: &Net, ws: &mut Workspace, dy: &[f32], grad: &mut [f32]) {
+                net.backward_body(ws, dy, grad)
+            }
+            // SAFETY: the CPU has AVX2, FMA and AVX-512F (`wide`).
+            unsafe { wide_copy(self, ws, dy, grad) };
+            return;
+        }
+        self.backward_body(ws, dy, grad)
+    }
+
+    /// [`backward`](Self::backward)'s body, inlined into a copy compiled for the CPU's widest
+    /// vectors: the same operations in the same order (fixed partial sums, no contraction), so
+    /// the same bits; a plain build ran it on SSE2 only (a native build's stage 1 was faster).
+    #[inline(always)]
+    fn backward_body(&self, ws: &mut Workspace, dy: &[f32], grad: &mut [f32]) {
         let batch = ws.batch;
         assert_eq!(dy.len(), self.outputs() * batch);
         assert_eq!(grad.len(), self.params.len());
@@ -309,6 +335,21 @@ impl Net {
     /// the outputs along the parameter tangent `v` (flat layout), feature-major over the
     /// batch of the last [`forward`](Self::forward) (which must have run on the same input).
     pub fn jvp(&self, ws: &Workspace, v: &[f32]) -> Vec<f32> {
+        #[cfg(target_arch = "x86_64")]
+        if wide() {
+            #[target_feature(enable = "avx2,fma,avx512f")]
+            fn wide_copy(net: &Net, ws: &Workspace, v: &[f32]) -> Vec<f32> {
+                net.jvp_body(ws, v)
+            }
+            // SAFETY: the CPU has AVX2, FMA and AVX-512F (`wide`).
+            return unsafe { wide_copy(self, ws, v) };
+        }
+        self.jvp_body(ws, v)
+    }
+
+    /// [`jvp`](Self::jvp)'s body (as [`backward_body`](Self::backward_body)).
+    #[inline(always)]
+    fn jvp_body(&self, ws: &Workspace, v: &[f32]) -> Vec<f32> {
         let batch = ws.batch;
         assert_eq!(v.len(), self.params.len());
         let mut dx: Vec<f32> = vec![0.0; self.inputs() * batch];
