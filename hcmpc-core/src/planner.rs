@@ -1297,25 +1297,35 @@ mod tests {
         c
     }
 
-    /// The deployed mode's mean-alone probe changes what a step costs, never what it decides:
-    /// over random states, obstacles and policies, with and without it, the same action and
-    /// status, the same plan in slot 0 when it was chosen, and the RNG left in the same state.
-    #[test]
-    fn the_mean_probe_decides_as_the_chunk_does() {
-        let sampler = SafeSampler::new(SafeSamplerConfig {
+    /// K = 64, H = 8, δ 3 mm, the deployed sweep, σ 0.3, no exploration.
+    fn sampler_64x8(
+        resample_rounds: u32,
+        evaluation: Evaluation,
+        plant: Option<PlantBounds>,
+        brake_tail: bool,
+    ) -> SafeSampler {
+        SafeSampler::new(SafeSamplerConfig {
             candidates: 64,
             horizon: 8,
-            resample_rounds: 1,
+            resample_rounds,
             layer: BoundaryLayer::new(0.003).unwrap(),
             sweep: SweepConfig::DEPLOYED,
             std: PolicyStd::new([0.3, 0.3]).unwrap(),
             rho: 0.0,
             brake_gain: 0.25,
-            evaluation: Evaluation::Lazy,
-            plant: Some(PlantBounds::REACHER),
-            brake_tail: false,
+            evaluation,
+            plant,
+            brake_tail,
         })
-        .unwrap();
+        .unwrap()
+    }
+
+    /// The deployed mode's mean-alone probe changes what a step costs, never what it decides:
+    /// over random states, obstacles and policies, with and without it, the same action and
+    /// status, the same plan in slot 0 when it was chosen, and the RNG left in the same state.
+    #[test]
+    fn the_mean_probe_decides_as_the_chunk_does() {
+        let sampler = sampler_64x8(1, Evaluation::Lazy, Some(PlantBounds::REACHER), false);
         let none: &[&LearnedDynamics<16, 16>] = &[];
         let mut ws_a = Rollouts::<64, 8>::ZERO;
         let mut ws_b = Rollouts::<64, 8>::ZERO;
@@ -1389,20 +1399,7 @@ mod tests {
             (Evaluation::Lazy, None),
             (Evaluation::Full, None),
         ] {
-            let sampler = SafeSampler::new(SafeSamplerConfig {
-                candidates: 64,
-                horizon: 8,
-                resample_rounds: 0,
-                layer: BoundaryLayer::new(0.003).unwrap(),
-                sweep: SweepConfig::DEPLOYED,
-                std: PolicyStd::new([0.3, 0.3]).unwrap(),
-                rho: 0.0,
-                brake_gain: 0.25,
-                evaluation,
-                plant,
-                brake_tail: true,
-            })
-            .unwrap();
+            let sampler = sampler_64x8(0, evaluation, plant, true);
             let none: &[&LearnedDynamics<16, 16>] = &[];
             let mut ws = Rollouts::<64, 8>::ZERO;
             for case in 0..40u64 {
