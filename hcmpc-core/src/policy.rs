@@ -89,6 +89,21 @@ impl ObservationKind {
         }
     }
 
+    /// [`observe_from`](Self::observe_from) of one state, normalized by `norm` (the single-state
+    /// twin of [`observe_block`](Self::observe_block)).
+    pub fn observe_normalized<const O: usize>(
+        self,
+        geometry: &ArmGeometry,
+        s: &ArmState,
+        sc: Trig,
+        task: &Task<'_>,
+        norm: &Normalizer<O>,
+    ) -> [f32; O] {
+        let mut o = [0.0; O];
+        self.observe_from(geometry, s, sc, task.goal, task.obstacles, &mut o);
+        norm.normalize(&o)
+    }
+
     /// The normalized observations of a block of states, feature-major: row i, lane l is
     /// `norm.normalize_one(i, v)` of value i of [`observe_from`](Self::observe_from) for
     /// state l, bit for bit. Built row by row over the lanes (no per-state arrays to
@@ -209,9 +224,7 @@ impl<const O: usize, const P1: usize, const P2: usize> GaussianPolicy<O, P1, P2>
 
     /// [`observation`](Self::observation) from the state's [`Trig`] `sc = trig(s.q)`.
     pub fn observation_from(&self, g: &ArmGeometry, s: &ArmState, sc: Trig, task: &Task<'_>) -> [f32; O] {
-        let mut o = [0.0; O];
-        self.obs.observe_from(g, s, sc, task.goal, task.obstacles, &mut o);
-        self.obs_norm.normalize(&o)
+        self.obs.observe_normalized(g, s, sc, task, &self.obs_norm)
     }
 
     /// μ_φ(o(s)).

@@ -39,17 +39,11 @@ impl<const O: usize, const P1: usize, const P2: usize> QuantizedPolicy<O, P1, P2
     pub fn quantize(p: &GaussianPolicy<O, P1, P2>, calibration: &[[f32; O]]) -> Result<Self, QuantError> {
         Ok(Self { net: quantize(&p.mean, calibration)?, obs_norm: p.obs_norm.clone(), obs: p.obs })
     }
-
-    fn observation(&self, g: &ArmGeometry, s: &ArmState, sc: Trig, task: &Task<'_>) -> [f32; O] {
-        let mut o = [0.0; O];
-        self.obs.observe_from(g, s, sc, task.goal, task.obstacles, &mut o);
-        self.obs_norm.normalize(&o)
-    }
 }
 
 impl<const O: usize, const P1: usize, const P2: usize> MeanPolicy for QuantizedPolicy<O, P1, P2> {
     fn mean_action(&self, g: &ArmGeometry, s: &ArmState, task: &Task<'_>) -> Action {
-        match self.net.quantize_input(&self.observation(g, s, trig(s.q), task)) {
+        match self.net.quantize_input(&self.obs.observe_normalized(g, s, trig(s.q), task, &self.obs_norm)) {
             Ok(x) => self.net.dequantize_output(&self.net.forward_q(&x)),
             Err(_) => [f32::NAN; ACTION],
         }

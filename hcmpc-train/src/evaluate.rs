@@ -672,7 +672,8 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
                 let mut layer = stage3::train::effective_layer(cfg, Some(&s1));
                 if cfg.stage3.delta_calibration != crate::config::DeltaCalibration::Off {
                     let d_rand = crate::stage1::d_rand(&ctx)?;
-                    let margin = stage3::train::quantization_margin(cfg, &c.dynamics, q, &d_rand);
+                    let errors = stage3::train::quantization_errors(cfg, &c.dynamics, q, &d_rand);
+                    let margin = stage3::train::quantization_margin(cfg, &errors);
                     layer = stage3::train::widen(&layer, &margin);
                 }
                 agents.push(("hcmpc-i16", Agent::DeployedModel(c, q, tune(Settings::policy(cfg, layer)))));

@@ -133,16 +133,14 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     // exported beside the f32 blob either way.
     let d_rand = stage1::d_rand(ctx)?;
     let q = crate::export::quantized(&c.dynamics, &d_rand)?;
-    // In int16, a calibrated layer widened by what int16 adds to the model's error, as the
-    // trainer's (`Trainer::fit_members`).
+    // Its error beside f32's, measured once: `metrics/model_error_i16.csv`, and in int16 the
+    // widening of a calibrated layer, as the trainer's (`Trainer::fit_members`).
+    let errors = train::quantization_errors(cfg, &c.dynamics, &q, &d_rand);
     let (model, layer) = match cfg.stage3.precision {
         crate::config::Precision::F32 => (None, train::effective_layer(cfg, Some(s1))),
         crate::config::Precision::I16 => (
             Some(&*q as &(dyn hcmpc_core::dynamics::Model + Sync)),
-            train::widen(
-                &train::effective_layer(cfg, Some(s1)),
-                &train::quantization_margin(cfg, &c.dynamics, &q, &d_rand),
-            ),
+            train::widen(&train::effective_layer(cfg, Some(s1)), &train::quantization_margin(cfg, &errors)),
         ),
     };
     let chosen = select::<H1, H2, P1, P2>(ctx, c, model, &layer, &st)?;
@@ -153,7 +151,7 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     write_atomic(&ctx.dir.path("export/hcmpc.blob"), &blob)?;
     // Beside it, f_θ* in int16 (what `evaluate --controller hcmpc-i16` deploys).
     write_atomic(&ctx.dir.path(I16_BLOB), &crate::export::quantized_blob(&q, &blob)?)?;
-    write_quantization_error(ctx.dir, cfg, &out.dynamics, &*q, &d_rand)?;
+    write_quantization_error(ctx.dir, &errors)?;
     let source = crate::export::rust_source(&*out, &hcmpc_provenance(cfg));
     write_atomic(&ctx.dir.path("export/hcmpc.rs"), source.as_bytes())?;
     Ok(st)
@@ -171,23 +169,15 @@ pub const I16_ERROR_COLUMNS: [&str; 7] = [
     "i16_tip_p99_m",
 ];
 
-/// The quantization error, measured as stage 1 measures f_θ's (open loop over
+/// The quantization error ([`train::quantization_errors`]: open loop over
 /// `stage1.eval.horizon` steps from `stage1.eval.segments` starts on D_RAND's held-out
-/// trajectories), for f32 and int16 side by side: `metrics/model_error_i16.csv`.
-fn write_quantization_error<const H1: usize, const H2: usize>(
+/// trajectories), f32 and int16 side by side: `metrics/model_error_i16.csv`.
+fn write_quantization_error(
     dir: &RunDir,
-    cfg: &Config,
-    f32_model: &hcmpc_core::dynamics::LearnedDynamics<H1, H2>,
-    i16_model: &hcmpc_core::qdynamics::QuantizedDynamics<H1, H2>,
-    d_rand: &[crate::data::Traj],
+    (f, q): &(train::ErrorRows, train::ErrorRows),
 ) -> anyhow::Result<()> {
-    let e = &cfg.stage1.eval;
-    let held_out: Vec<&crate::data::Traj> = d_rand.iter().filter(|t| t.val).collect();
-    let geo = crate::episodes::task_config(cfg).geometry();
-    let (f, _) = stage1::open_loop_error(f32_model, &held_out, e.horizon, e.segments, &geo);
-    let (q, _) = stage1::open_loop_error(i16_model, &held_out, e.horizon, e.segments, &geo);
     let rows =
-        f.iter().zip(&q).map(|(f, q)| vec![f[0], f[1], f[2], f[3], q[1], q[2], q[3]]).collect::<Vec<_>>();
+        f.iter().zip(q).map(|(f, q)| vec![f[0], f[1], f[2], f[3], q[1], q[2], q[3]]).collect::<Vec<_>>();
     write_atomic(&dir.path("metrics/model_error_i16.csv"), report::csv(&I16_ERROR_COLUMNS, rows).as_bytes())
 }
 

@@ -229,31 +229,41 @@ pub fn effective_layer(cfg: &Config, s1: Option<&crate::stage1::State>) -> Vec<f
     if layer.is_empty() { vec![cfg.stage3.delta] } else { layer }
 }
 
-/// What running f_θ* in int16 adds to a calibrated layer, per horizon step k = 1 … H: the
-/// calibration's percentile (`stage3.delta_calibration`) of the int16 model's open-loop
-/// fingertip error less the f32 model's, on the same starts of D_RAND's held-out trajectories
-/// (as `metrics/model_error_i16.csv` measures them), never negative. Empty without a
-/// calibration (a hand-set δ is the user's).
-pub fn quantization_margin<const H1: usize, const H2: usize>(
+/// Rows of `stage1::open_loop_error` (`[k, tip mean, p95, p99, joint …]`, k = 1 …
+/// `stage1.eval.horizon`).
+pub type ErrorRows = Vec<[f64; 7]>;
+
+/// The open-loop errors of f_θ* in f32 and in int16, measured as stage 1 measures f_θ's, on
+/// the same starts of D_RAND's held-out trajectories: what `metrics/model_error_i16.csv`
+/// writes and [`quantization_margin`] reads.
+pub fn quantization_errors<const H1: usize, const H2: usize>(
     cfg: &Config,
     f32_model: &hcmpc_core::dynamics::LearnedDynamics<H1, H2>,
     i16_model: &QuantizedDynamics<H1, H2>,
     d_rand: &[crate::data::Traj],
-) -> Vec<f64> {
+) -> (ErrorRows, ErrorRows) {
+    let e = &cfg.stage1.eval;
+    let held_out: Vec<&crate::data::Traj> = d_rand.iter().filter(|t| t.val).collect();
+    let geo = crate::episodes::task_config(cfg).geometry();
+    let (f, _) = crate::stage1::open_loop_error(f32_model, &held_out, e.horizon, e.segments, &geo);
+    let (q, _) = crate::stage1::open_loop_error(i16_model, &held_out, e.horizon, e.segments, &geo);
+    (f, q)
+}
+
+/// What running f_θ* in int16 adds to a calibrated layer, per horizon step k = 1 … H: the
+/// calibration's percentile (`stage3.delta_calibration`) of the int16 model's open-loop
+/// fingertip error `q` less the f32 model's `f` ([`quantization_errors`]), never negative.
+/// Empty without a calibration (a hand-set δ is the user's).
+pub fn quantization_margin(cfg: &Config, (f, q): &(ErrorRows, ErrorRows)) -> Vec<f64> {
     use crate::config::DeltaCalibration as D;
     let col = match cfg.stage3.delta_calibration {
         D::Off => return Vec::new(),
         D::P95 => 2,
         D::P99 => 3,
     };
-    let e = &cfg.stage1.eval;
-    let held_out: Vec<&crate::data::Traj> = d_rand.iter().filter(|t| t.val).collect();
-    let geo = crate::episodes::task_config(cfg).geometry();
-    let (f, _) = crate::stage1::open_loop_error(f32_model, &held_out, e.horizon, e.segments, &geo);
-    let (q, _) = crate::stage1::open_loop_error(i16_model, &held_out, e.horizon, e.segments, &geo);
     // A NaN (a diverged model) is an infinite margin, which the layer then refuses.
     let extra = |d: f64| if d.is_nan() { f64::INFINITY } else { d.max(0.0) };
-    f.iter().zip(&q).take(cfg.stage3.horizon).map(|(f, q)| extra(q[col] - f[col])).collect()
+    f.iter().zip(q).take(cfg.stage3.horizon).map(|(f, q)| extra(q[col] - f[col])).collect()
 }
 
 /// `layer` ([`effective_layer`]) widened by `margin` ([`quantization_margin`]): a constant
@@ -311,8 +321,9 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
             // export quantizes it (the same bits as `export/hcmpc_i16.blob`), and a
             // calibrated layer widened by what int16 adds to the model's error.
             let q = crate::export::quantized(&self.controller.dynamics, &d_rand)?;
-            let margin = quantization_margin(cfg, &self.controller.dynamics, &q, &d_rand);
-            if !margin.is_empty() {
+            if cfg.stage3.delta_calibration != crate::config::DeltaCalibration::Off {
+                let errors = quantization_errors(cfg, &self.controller.dynamics, &q, &d_rand);
+                let margin = quantization_margin(cfg, &errors);
                 let wide = widen(&effective_layer(cfg, Some(s1)), &margin);
                 let config = SafeSamplerConfig {
                     layer: BoundaryLayer::per_step(&wide.iter().map(|d| *d as f32).collect::<Vec<_>>())
@@ -637,9 +648,12 @@ mod tests {
             })
             .collect();
         let q = QuantizedDynamics::quantize(&f, &calib).unwrap();
-        assert!(quantization_margin(&cfg, &f, &q, &trajs).is_empty(), "off by default");
+        assert!(
+            quantization_margin(&cfg, &quantization_errors(&cfg, &f, &q, &trajs)).is_empty(),
+            "off by default"
+        );
         cfg.stage3.delta_calibration = DeltaCalibration::P95;
-        let m = quantization_margin(&cfg, &f, &q, &trajs);
+        let m = quantization_margin(&cfg, &quantization_errors(&cfg, &f, &q, &trajs));
         assert_eq!(m.len(), 4);
         assert!(m.iter().all(|d| d.is_finite() && *d >= 0.0), "{m:?}");
         // An int16 network that predicts worse than f32 (quantized from other weights) widens
@@ -647,7 +661,7 @@ mod tests {
         let mut g = f.clone();
         g.net.l3.weight.iter_mut().flatten().for_each(|x| *x *= 3.0);
         let bad = QuantizedDynamics::quantize(&g, &calib).unwrap();
-        let m = quantization_margin(&cfg, &f, &bad, &trajs);
+        let m = quantization_margin(&cfg, &quantization_errors(&cfg, &f, &bad, &trajs));
         assert!(m.iter().all(|d| *d > 0.0) && m[3] > m[0], "{m:?}");
     }
 
