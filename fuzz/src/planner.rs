@@ -43,7 +43,9 @@
 //!   moved by the model, the next step is a `NewPlan` or certified `Backup`, not degraded, and
 //!   the state reached keeps δ. Injections (a wild or non-finite state or goal at one period)
 //!   must give typed errors or valid actions, never a panic; an injected finite state is a
-//!   teleport, after which the property re-arms at the next certified step. Not asserted:
+//!   teleport, after which the property re-arms at the next certified step planned with gain
+//!   1 (with adaptation on, a teleport the estimator takes as evidence leaves the supervisor's
+//!   model off the plant's for as long as it remembers it). Not asserted:
 //!   transitions whose states have |q| > 4π (the plant's own f32 `q + Δq` rounds differently
 //!   from the controller's reduced prediction there), and, out of the brake phase, transitions
 //!   whose plant bounds do not describe the model (anything but the toy model with its own
@@ -53,8 +55,10 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use arbitrary::Arbitrary;
+use hcmpc_core::adapt::Adapted;
 use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
 use hcmpc_core::controller::Controller;
+use hcmpc_core::dynamics::Model;
 use hcmpc_core::error::{ConfigError, StepError};
 use hcmpc_core::mlp::{Activation, Mlp};
 use hcmpc_core::norm::Normalizer;
@@ -683,7 +687,7 @@ impl Session<'_> {
                     "P4: min clearance {ch:?} vs {v:?} (and the members')"
                 );
                 assert!(ch.min_clearance >= self.delta + filter.slack(), "P4: {ch:?}");
-                self.check_plan(ws, slot, h, &start, &traj, "P4");
+                self.check_plan(&self.c.dynamics, ws, slot, h, &start, &traj, "P4");
                 assert_eq!(
                     d.action,
                     bounds.clip(ws.actions[0][slot]),
@@ -723,10 +727,12 @@ impl Session<'_> {
         }
     }
 
-    /// The stored plan of `slot` is the learned model's prediction for the stored actions,
-    /// bit for bit (block versus scalar kernels), and every action is in the range.
-    fn check_plan<const K: usize, const H: usize>(
+    /// The stored plan of `slot` is `model`'s prediction for the stored actions, bit for bit
+    /// (block versus scalar kernels), and every action is in the range.
+    #[allow(clippy::too_many_arguments)]
+    fn check_plan<const K: usize, const H: usize, M: Model + ?Sized>(
         &self,
+        model: &M,
         ws: &Rollouts<K, H>,
         slot: usize,
         h: usize,
@@ -739,7 +745,7 @@ impl Session<'_> {
         for t in 0..h {
             let a = ws.actions[t][slot];
             assert!(in_range(&a, &bounds), "{what}: stored action {a:?} at t = {t} outside {bounds:?}");
-            x = self.c.dynamics.predict(&x, &a);
+            x = model.predict(&x, &a);
             assert_eq!(
                 x.to_array().map(f32::to_bits),
                 traj[t].to_array().map(f32::to_bits),
@@ -958,7 +964,10 @@ impl Session<'_> {
                 );
                 assert!(ch.min_clearance >= deeper.delta() + f.slack(), "P7: {ch:?}");
                 assert_eq!(ws.stop[slot], v.stop, "P7: stored stop box vs a fresh verdict's");
-                self.check_plan(&*ws, slot, hp, &start, &traj, "P7");
+                // The plan is the prediction of the model the step planned on (with adaptation,
+                // corrected by the gain it estimated).
+                let model = Adapted::new(&self.c.dynamics, sup.gain(), plant.dt());
+                self.check_plan(&model, &*ws, slot, hp, &start, &traj, "P7");
                 assert_eq!(
                     d.action,
                     bounds.clip(ws.actions[0][slot]),
@@ -978,7 +987,11 @@ impl Session<'_> {
             let small =
                 core::iter::once(&seen).chain([&next]).all(|x| x.q.iter().all(|q| q.abs() <= 4.0 * PI));
             // The brake phase relies on the plant bounds describing the model's braking.
-            armed = certified && small && next.is_finite() && (consistent || !braking);
+            // With adaptation, the step planned on the model corrected by the estimated gain:
+            // the plant is that model only while the gain is 1 (a teleport within what the
+            // estimator takes as evidence moves it, and it forgets only gradually).
+            let unadapted = sup.gain() == [1.0; 2];
+            armed = certified && small && unadapted && next.is_finite() && (consistent || !braking);
             if armed {
                 let c = geometry.clearance(next.q, &self.obstacles);
                 assert!(
