@@ -230,7 +230,7 @@ pub fn segment_distance(a: Point, b: Point, p: Point) -> f32 {
         t
     };
     let d = [ap[0] - t * ab[0], ap[1] - t * ab[1]];
-    libm::sqrtf(d[0] * d[0] + d[1] * d[1])
+    crate::lanes::sqrtf(d[0] * d[0] + d[1] * d[1])
 }
 
 /// A sphere obstacle, seen in the arm's plane as a circle.

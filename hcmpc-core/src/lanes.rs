@@ -1,4 +1,5 @@
-//! libm's `sincosf` and `logf` for a block of lanes, bit for bit libm's.
+//! libm's `sincosf` and `logf` for a block of lanes, bit for bit libm's (and its `sqrtf`,
+//! one instruction on Arm).
 //!
 //! Each lane goes through the same operations in the same order as libm's code for its
 //! argument: for `sincosf` the case of |x| ≤ 9π/4 (one of five quadrant reductions in f64,
@@ -8,8 +9,8 @@
 //! time). Lanes outside that range go through libm itself. IEEE arithmetic without
 //! contraction gives the same bits in every lane width, so the results are libm's on every
 //! target (tests: exhaustive over the Gaussian draw's inputs and, `--ignored`, over every f32
-//! in the fast range). Other targets (the Cortex-M7, whose f64 is software either way) call
-//! libm per lane.
+//! in the fast range). Other targets call libm per lane (the Cortex-M7 has no float SIMD to
+//! gain from).
 //!
 //! The rollouts need three `sincosf` and one `logf` per candidate and horizon step (the
 //! state's two angles, the Box–Muller angle and radius); per lane in libm they were about a
@@ -195,6 +196,29 @@ pub fn log_lanes<const N: usize>(x: &[f32; N], y: &mut [f32; N]) {
     #[cfg(not(target_arch = "x86_64"))]
     for (x, y) in x.iter().zip(y.iter_mut()) {
         *y = libm::logf(*x);
+    }
+}
+
+/// `libm::sqrtf`: IEEE 754 requires a correctly rounded square root, so every
+/// implementation gives the same bits for every non-negative or infinite input (a NaN's
+/// payload may differ). On 32-bit Arm with a VFP it is one `vsqrt.f32`: libm 0.2.16 has no
+/// Arm implementation and computes it in integer arithmetic there (about 50 instructions
+/// on the Cortex-M7, twice per clearance). Elsewhere libm (`sqrtss` on x86-64).
+#[inline(always)]
+pub fn sqrtf(x: f32) -> f32 {
+    #[cfg(all(target_arch = "arm", target_feature = "vfp2"))]
+    {
+        let r: f32;
+        // SAFETY: one register-only instruction of every VFP, which the cfg guarantees.
+        unsafe {
+            core::arch::asm!("vsqrt.f32 {r}, {x}", r = lateout(sreg) r, x = in(sreg) x,
+                options(pure, nomem, nostack, preserves_flags));
+        }
+        r
+    }
+    #[cfg(not(all(target_arch = "arm", target_feature = "vfp2")))]
+    {
+        libm::sqrtf(x)
     }
 }
 

@@ -154,7 +154,7 @@ impl<const N1: usize, const N2: usize> CostToGo<N1, N2> {
             let j11 = l1 * l1 + l2 * l2 + 2.0 * l1 * l2 * c;
             let j12 = l2 * (l2 + l1 * c);
             let sq = j11 * a * a * d1 * d1 + l2 * l2 * b * b * d2 * d2 + 2.0 * j12 * a * b * d1 * d2;
-            libm::sqrtf(if sq > 0.0 { sq } else { 0.0 })
+            crate::lanes::sqrtf(if sq > 0.0 { sq } else { 0.0 })
         };
 
         let mut lengths = [[0.0f32; 8]; N2];

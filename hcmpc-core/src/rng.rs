@@ -27,7 +27,7 @@ pub fn normal_pair<R: Rng + ?Sized>(rng: &mut R) -> [f32; 2] {
     // u1 in (0, 1] so ln(u1) is finite; the largest |sample| is sqrt(-2 ln 2^-24) = 5.77.
     let u1 = 1.0 - uniform01(rng);
     let u2 = uniform01(rng);
-    let r = libm::sqrtf(-2.0 * libm::logf(u1));
+    let r = crate::lanes::sqrtf(-2.0 * libm::logf(u1));
     let (s, c) = libm::sincosf(core::f32::consts::TAU * u2);
     [r * c, r * s]
 }
@@ -52,7 +52,7 @@ pub fn normal_pairs<R: Rng, const N: usize>(rngs: &mut [R; N], draw: &[bool; N])
     let mut out = [[0.0f32; 2]; N];
     for (((o, d), ln), (s, c)) in out.iter_mut().zip(draw).zip(&ln).zip(s.iter().zip(&c)) {
         if *d {
-            let r = libm::sqrtf(-2.0 * ln);
+            let r = crate::lanes::sqrtf(-2.0 * ln);
             *o = [r * c, r * s];
         }
     }

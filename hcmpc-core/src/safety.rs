@@ -757,7 +757,7 @@ pub(crate) fn limit_aware_stop(
     let far = if libm::fabsf(lo2) > libm::fabsf(hi2) { libm::fabsf(lo2) } else { libm::fabsf(hi2) };
     let pen = far - lim;
     let v2 = if pen > 0.0 {
-        libm::sqrtf(qd[1] * qd[1] + bounds.limit_stiffness_bound() * pen * pen)
+        crate::lanes::sqrtf(qd[1] * qd[1] + bounds.limit_stiffness_bound() * pen * pen)
     } else {
         libm::fabsf(qd[1])
     };

@@ -30,9 +30,10 @@ use hcmpc_core::blob::BlobView;
 use hcmpc_core::controller::EmbeddedController;
 use hcmpc_core::mlp::{Activation, Block, Dense, LANES, Mlp, tanh};
 use hcmpc_core::planner::{Evaluation, Rollouts};
+use hcmpc_core::plant::PlantBounds;
 use hcmpc_core::policy::{PolicyStd, Task, sample_gaussian};
 use hcmpc_core::rng::{ControlRng, SeedableRng};
-use hcmpc_core::safety::SafetyFilter;
+use hcmpc_core::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
 
 // The loops, shared with the host reference.
 use hcmpc_firmware_scenario as scenario;
@@ -421,6 +422,97 @@ fn main() -> ! {
             check,
             verdict_safe
         );
+    }
+
+    // The filter's unit costs: one clearance (forward kinematics, two capsule distances), and
+    // one bisection check of the deployed filter (plant bounds, SweepConfig::DEPLOYED) on
+    // the near-miss motions of a sweep past the obstacle: (instructions − those of the
+    // trajectory's checks-free part) / checks, estimated from the most expensive one. And
+    // the core's `vsqrt.f32` against libm's integer `sqrtf`, bit for bit, on a stride over
+    // every f32 and the edge cases (IEEE 754 rounds a square root correctly: the same bits).
+    {
+        let Ok(obstacles) = scenario::obstacles() else { fail("obstacles") };
+        let g = ctl.geometry;
+        let qs: [[f32; 2]; 8] = core::array::from_fn(|i| [0.4 * i as f32 - 1.4, 0.3 * i as f32 - 0.9]);
+        let clearance = time_min(4, overhead, || {
+            for q in &qs {
+                black_box(g.clearance(black_box(*q), &obstacles));
+            }
+        }) / qs.len() as u32;
+        let Ok(layer) = BoundaryLayer::new(scenario::DELTA) else { fail("layer") };
+        let Ok(filter) = SafetyFilter::new(g, &obstacles, layer, SweepConfig::DEPLOYED)
+            .and_then(|f| f.with_plant(PlantBounds::REACHER, 0.25))
+        else {
+            fail("deployed filter")
+        };
+        // Joint 1 swinging at 8-11 rad/s with joint 2 held: the sweep that needs the most
+        // checks (and is refused, out of checks, or certified near the end of the budget).
+        let sweep = |i: u32| {
+            let (w, q2, q1) =
+                (8.0 + (i % 4) as f32, 0.3 + (i / 4) as f32 * 0.0125, -1.5 + (i % 7) as f32 * 0.3);
+            let start = ArmState { q: [q1, q2], qd: [w, 0.0] };
+            let traj: [ArmState; H] =
+                core::array::from_fn(|t| ArmState { q: [q1 + w * 0.02 * (t + 1) as f32, q2], qd: [w, 0.0] });
+            (start, traj)
+        };
+        let (mut worst, mut worst_checks) = (0u32, 0u32);
+        for i in 0..800 {
+            let (start, traj) = sweep(i);
+            let c = filter.check(&start, traj.iter()).sweep_checks;
+            if c > worst_checks {
+                (worst, worst_checks) = (i, c);
+            }
+        }
+        let (start, traj) = sweep(worst);
+        let near = time_min(4, overhead, || {
+            black_box(filter.check(black_box(&start), traj.iter()));
+        });
+        // The checks-free part: its states' clearances, the motions' and the stop box's
+        // settings (the rest of a zero-check verdict of the same length).
+        let (start0, traj0) = (
+            ArmState { q: [-2.5, 0.3], qd: [8.0, 0.0] },
+            core::array::from_fn::<_, H, _>(|t| ArmState {
+                q: [-2.5 + 0.16 * (t + 1) as f32, 0.3],
+                qd: [8.0, 0.0],
+            }),
+        );
+        let clear = filter.check(&start0, traj0.iter());
+        let base = time_min(4, overhead, || {
+            black_box(filter.check(black_box(&start0), traj0.iter()));
+        });
+        let per_check = near.saturating_sub(base) / worst_checks.max(1);
+        let mut sqrt_inputs = 0u32;
+        let mut sqrt_ok = true;
+        let specials =
+            [0.0f32, -0.0, f32::MIN_POSITIVE, f32::from_bits(1), f32::MAX, f32::INFINITY, 1.0, 2.0, 0.25];
+        let mut check_sqrt = |x: f32| {
+            let (a, b) = (hcmpc_core::lanes::sqrtf(x), libm::sqrtf(x));
+            sqrt_ok &= a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
+            sqrt_inputs += 1;
+        };
+        specials.iter().for_each(|x| check_sqrt(*x));
+        check_sqrt(-1.0);
+        check_sqrt(f32::NAN);
+        // Odd stride: every exponent, sign and low-bit pattern class is hit.
+        let mut bits = 0u32;
+        for _ in 0..(1u32 << 18) {
+            check_sqrt(f32::from_bits(bits));
+            bits = bits.wrapping_add(16_411);
+        }
+        hprintln!(
+            "fw filter clearance_instructions={} deployed_near_miss_instructions={} checks={} checks_free_instructions={} (checks={}) instructions_per_check={} sqrtf_inputs={} sqrtf={}",
+            clearance,
+            near,
+            worst_checks,
+            base,
+            clear.sweep_checks,
+            per_check,
+            sqrt_inputs,
+            if sqrt_ok { "ok" } else { "MISMATCH" }
+        );
+        if !sqrt_ok {
+            fail("vsqrt.f32 differs from libm's sqrtf");
+        }
     }
 
     // The contract on this core: a block gives the single-input kernel's bits, lane by lane,
