@@ -6,7 +6,8 @@
 //!   rad, huge speeds), goals, obstacles.
 //! * **P2 errors exactly as documented**: `Err(Config(Candidates | Horizon))` when k or h exceeds
 //!   the workspace, else `Err(NonFiniteState)` for a non-finite measured state, else
-//!   `Err(NonFiniteGoal)`, else `Err(Config(Weights))` when the controller's own model or an
+//!   `Err(NonFiniteGoal)`, else `Err(GoalOutOfRange)` for a goal coordinate of 1 km or more,
+//!   else `Err(Config(Weights))` when the controller's own model or an
 //!   ensemble member has a non-finite weight (`Model::is_valid`); otherwise `Ok`. ρ outside
 //!   [0, 1] and, with plant bounds, a brake gain they cannot certify (`check_brake`) are
 //!   refused by `SafeSampler::new`.
@@ -381,6 +382,12 @@ fn primary_policy(seed: u64) -> Box<GaussianPolicy<13, 16, 16>> {
     p
 }
 
+/// A finite goal is refused beyond 1 km (`arm::check_goal`, its own statement here: every
+/// coordinate strictly inside ±1e3 m).
+fn goal_in_range(g: [f32; 2]) -> bool {
+    g.iter().all(|c| c.abs() < 1e3)
+}
+
 fn in_range(a: &[f32; 2], b: &ActionBounds) -> bool {
     a.iter().zip(b.low().iter().zip(b.high())).all(|(x, (l, h))| x.is_finite() && *l <= *x && *x <= h)
 }
@@ -615,6 +622,8 @@ impl Session<'_> {
             Some(StepError::NonFiniteState)
         } else if !(self.goal[0].is_finite() && self.goal[1].is_finite()) {
             Some(StepError::NonFiniteGoal)
+        } else if !goal_in_range(self.goal) {
+            Some(StepError::GoalOutOfRange)
         } else if !self.c.dynamics.is_finite() || members.iter().any(|m| !m.is_finite()) {
             // The controller's own model is checked as the members are (`Model::is_valid`).
             Some(StepError::Config(ConfigError::Weights))
@@ -888,6 +897,8 @@ impl Session<'_> {
                 Some(StepError::NonFiniteState)
             } else if !(goal[0].is_finite() && goal[1].is_finite()) {
                 Some(StepError::NonFiniteGoal)
+            } else if !goal_in_range(goal) {
+                Some(StepError::GoalOutOfRange)
             } else if !self.c.dynamics.is_finite() {
                 Some(StepError::Config(ConfigError::Weights))
             } else {
@@ -1037,7 +1048,7 @@ impl Session<'_> {
         })
         .expect("valid");
         let cost = ReacherCost::new(self.c.geometry, self.goal, control_weight);
-        let goal_ok = self.goal[0].is_finite() && self.goal[1].is_finite();
+        let goal_ok = self.goal[0].is_finite() && self.goal[1].is_finite() && goal_in_range(self.goal);
         assert_eq!(cost.is_ok(), goal_ok, "ReacherCost::new({:?}) = {cost:?}", self.goal);
         let Ok(cost) = cost else { return };
         count(4);

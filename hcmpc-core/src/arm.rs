@@ -283,6 +283,21 @@ pub struct Task<'a> {
     pub obstacles: &'a [Obstacle],
 }
 
+/// The largest |coordinate| of a goal, m (exclusive), as of an obstacle's centre
+/// ([`Obstacle::new`]).
+pub const MAX_GOAL: f32 = 1e3;
+
+/// A goal the planners accept: finite, each coordinate within [`MAX_GOAL`] of the base.
+pub fn check_goal(goal: Point) -> Result<(), crate::error::StepError> {
+    if !(goal[0].is_finite() && goal[1].is_finite()) {
+        Err(crate::error::StepError::NonFiniteGoal)
+    } else if !(libm::fabsf(goal[0]) < MAX_GOAL && libm::fabsf(goal[1]) < MAX_GOAL) {
+        Err(crate::error::StepError::GoalOutOfRange)
+    } else {
+        Ok(())
+    }
+}
+
 /// Actuator range; sampled actions are clipped into it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]

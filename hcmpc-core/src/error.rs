@@ -53,6 +53,9 @@ pub enum StepError {
     NonFiniteState,
     /// The goal has a NaN or infinite component.
     NonFiniteGoal,
+    /// A goal coordinate is [`crate::arm::MAX_GOAL`] (1 km) or more from the arm's base: its
+    /// squared distances would overflow the costs to ∞, and every plan would look alike.
+    GoalOutOfRange,
     /// The planner configuration was refused.
     Config(ConfigError),
 }
@@ -98,6 +101,7 @@ impl core::fmt::Display for StepError {
         match self {
             StepError::NonFiniteState => f.write_str("measured state is not finite"),
             StepError::NonFiniteGoal => f.write_str("goal is not finite"),
+            StepError::GoalOutOfRange => f.write_str("goal is 1 km or more from the arm's base"),
             StepError::Config(e) => write!(f, "configuration refused: {e}"),
         }
     }

@@ -92,7 +92,7 @@ impl<const N1: usize, const N2: usize> CostToGo<N1, N2> {
     /// clearance > `margin` to every obstacle; the goal cells are the free cells whose
     /// fingertip lies within `goal_radius` of the closest that any free cell comes to the goal
     /// (so an unreachable goal still has cells). Refused: a grid under 3 × 2 cells, a
-    /// non-finite goal, a `q2_limit` below 1e-3 rad (or NaN), a negative or non-finite margin
+    /// goal [`crate::arm::check_goal`] refuses, a `q2_limit` below 1e-3 rad (or NaN), a negative or non-finite margin
     /// or radius, a non-finite weight. On `Err` the grid is left unbuilt.
     pub fn build(
         &mut self,
@@ -104,9 +104,7 @@ impl<const N1: usize, const N2: usize> CostToGo<N1, N2> {
         control_weight: f32,
     ) -> Result<Wavefront, StepError> {
         self.built = false;
-        if !(task.goal[0].is_finite() && task.goal[1].is_finite()) {
-            return Err(StepError::NonFiniteGoal);
-        }
+        crate::arm::check_goal(task.goal)?;
         let nonneg = |v: f32| v.is_finite() && v >= 0.0;
         if N1 < 3 || N2 < 2 || q2_limit.is_nan() || q2_limit < 1e-3 {
             return Err(StepError::Config(ConfigError::Cost));

@@ -546,9 +546,7 @@ impl SafeSampler {
         if !state.is_finite() {
             return Err(StepError::NonFiniteState);
         }
-        if !(task.goal[0].is_finite() && task.goal[1].is_finite()) {
-            return Err(StepError::NonFiniteGoal);
-        }
+        crate::arm::check_goal(task.goal)?;
         // A model's bad weights would only ever reject; refusing them says why.
         if !model.is_valid() || members.iter().any(|m| !m.is_valid()) {
             return Err(StepError::Config(ConfigError::Weights));
@@ -979,15 +977,14 @@ pub struct ReacherCost {
 }
 
 impl ReacherCost {
-    /// Checked: finite goal and weight.
+    /// Checked: a goal [`check_goal`](crate::arm::check_goal) accepts (finite, within 1 km), a
+    /// finite weight.
     pub fn new(
         geometry: crate::arm::ArmGeometry,
         goal: crate::arm::Point,
         control_weight: f32,
     ) -> Result<Self, StepError> {
-        if !(goal[0].is_finite() && goal[1].is_finite()) {
-            return Err(StepError::NonFiniteGoal);
-        }
+        crate::arm::check_goal(goal)?;
         if !control_weight.is_finite() {
             return Err(StepError::Config(ConfigError::Cost));
         }

@@ -88,6 +88,22 @@ fn fails_closed_on_bad_input() {
             Err(StepError::NonFiniteGoal)
         );
     }
+    // A goal 1 km or more away (every cost would be ∞) is refused, not braked for; just
+    // inside, the step runs.
+    for far in [[1e3, 0.0], [0.0, -1e3], [1e38, 1e38], [-f32::MAX, 0.2]] {
+        let t = Task { goal: far, obstacles: &[] };
+        assert_eq!(
+            sampler.step(&*c, None, &state(0.0, 0.0, 0.0, 0.0), &t, &mut rng, &mut *ws),
+            Err(StepError::GoalOutOfRange),
+            "goal {far:?}"
+        );
+        assert_eq!(
+            hcmpc_core::planner::ReacherCost::new(c.geometry, far, 0.0).err(),
+            Some(StepError::GoalOutOfRange)
+        );
+    }
+    let near = Task { goal: [999.9, -999.9], obstacles: &[] };
+    assert!(sampler.step(&*c, None, &state(0.0, 0.0, 0.0, 0.0), &near, &mut rng, &mut *ws).is_ok());
     assert_eq!(
         SafeSampler::new(sampler_config(0, 4, 0.0, Evaluation::Full)).err(),
         Some(ConfigError::Candidates)

@@ -529,6 +529,29 @@ fn stage3_runs_on_the_int16_model_when_asked() {
     assert_eq!(q["export/controller.blob"], f["export/controller.blob"]);
     assert_ne!(q["metrics/stage3.csv"], f["metrics/stage3.csv"], "the int16 rollouts changed nothing");
     assert!(q.contains_key("export/hcmpc_i16.blob") && q.contains_key("metrics/model_error_i16.csv"));
+    // The int16 network stage 3 rolled out in memory is the exported file's: the trainer
+    // quantizes its f_θ* (stage 2's controller's, which stage 3 does not change) on D_RAND
+    // (`export::quantized`), and the file, loaded against the final blob, is that network
+    // bit for bit.
+    let (f2, f3) = (
+        BlobView::new_checked(&q["export/controller.blob"]).unwrap(),
+        BlobView::new_checked(&q["export/hcmpc.blob"]).unwrap(),
+    );
+    let (mut c2, mut c3) = (boxed_zeroed::<Tiny>(), boxed_zeroed::<Tiny>());
+    f2.load_into(&mut c2).unwrap();
+    f3.load_into(&mut c3).unwrap();
+    assert_eq!(c2.dynamics, c3.dynamics, "stage 3 exported another f_θ than it started from");
+    let d_rand = hcmpc_train::data::decode_trajs(&q["datasets/d_rand.bin"]).unwrap();
+    let in_memory = export::quantized(&c2.dynamics, &d_rand).unwrap();
+    let mut loaded = boxed_zeroed::<hcmpc_core::qdynamics::QuantizedDynamics<16, 16>>();
+    hcmpc_core::blob::quantized::QuantizedView::new_checked(&q["export/hcmpc_i16.blob"])
+        .and_then(|v| v.load_into(&f3, &mut loaded))
+        .unwrap();
+    assert!(*in_memory == *loaded, "export/hcmpc_i16.blob is not the network stage 3 rolled out");
+    // And it predicts as that network does (the same states, bit for bit).
+    let s = ArmState::from_array([0.3, -0.7, 1.5, -2.0]);
+    use hcmpc_core::dynamics::Model;
+    assert_eq!(in_memory.predict(&s, &[0.4, -0.9]), loaded.predict(&s, &[0.4, -0.9]));
     let report = String::from_utf8_lossy(&q["report.md"]).to_string();
     assert!(report.contains("### f_θ* in int16") && report.contains("p95 ratio"), "{report}");
     std::fs::write(&cfg, tiny.replace("[stage3]\n", "[stage3]\nprecision = \"i8\"\n")).unwrap();

@@ -158,6 +158,10 @@ fn bad_input_is_refused_and_leaves_the_grid_unbuilt() {
     let nan = Task { goal: [f32::NAN, 0.1], obstacles: &[] };
     assert_eq!(g.build(&G, LIMIT, &nan, 0.0, 0.005, 0.0), Err(StepError::NonFiniteGoal));
     assert!(!g.is_built());
+    g.build(&G, LIMIT, &ok, 0.0, 0.005, 0.0).unwrap();
+    let far = Task { goal: [0.1, 1e3], obstacles: &[] };
+    assert_eq!(g.build(&G, LIMIT, &far, 0.0, 0.005, 0.0), Err(StepError::GoalOutOfRange));
+    assert!(!g.is_built());
     let cost = Err(StepError::Config(ConfigError::Cost));
     assert_eq!(g.build(&G, LIMIT, &ok, -1.0, 0.005, 0.0), cost);
     assert_eq!(g.build(&G, LIMIT, &ok, 0.0, f32::INFINITY, 0.0), cost);
