@@ -206,6 +206,9 @@ mac="$(field "fw kernel dense64x64_block" instr_per_mac_milli "$out/firmware.txt
 if le "$mac" "$BUDGET_MAC_MILLI"; then v=ok; else v=EXCEEDED; fail "dense kernel $mac/1000 > $BUDGET_MAC_MILLI/1000 instructions per MAC"; fi
 report "dense kernel 64x64 block, instructions/MAC (<= 1.300)" "$(awk -v v="$mac" 'BEGIN { printf "%.3f", v / 1000 }')" "$v"
 [ "$(field "fw filter" sqrtf "$out/firmware.txt")" = ok ] || fail "vsqrt.f32 differs from libm's sqrtf on the target"
+# The core's square root must be the instruction on this build (target-cpu=cortex-m7), not a
+# silent fallback to libm's integer routine (which the check above would then compare with itself).
+[ "$(field "fw filter" hw_sqrt "$out/firmware.txt")" = true ] || fail "hcmpc_core::lanes::sqrtf is not vsqrt.f32 on this build"
 report "filter: one clearance, instructions" "$(field "fw filter" clearance_instructions "$out/firmware.txt")" "(reported)"
 report "filter: one bisection check (deployed, near miss), instructions" "$(field "fw filter" instructions_per_check "$out/firmware.txt")" "(reported)"
 

@@ -44,9 +44,10 @@
 //!   moved by the model, the next step is a `NewPlan` or certified `Backup`, not degraded, and
 //!   the state reached keeps δ. Injections (a wild or non-finite state or goal at one period)
 //!   must give typed errors or valid actions, never a panic; an injected finite state is a
-//!   teleport, after which the property re-arms at the next certified step planned with gain
-//!   1 (with adaptation on, a teleport the estimator takes as evidence leaves the supervisor's
-//!   model off the plant's for as long as it remembers it). Not asserted:
+//!   teleport (with the index's high bit also a `Supervisor::reset`), after which the property
+//!   re-arms at the next certified step planned with gain 1 (with adaptation on, a teleport
+//!   the estimator takes as evidence leaves the supervisor's model off the plant's for as long
+//!   as it remembers it). Not asserted:
 //!   transitions whose states have |q| > 4π (the plant's own f32 `q + Δq` rounds differently
 //!   from the controller's reduced prediction there), and, out of the brake phase, transitions
 //!   whose plant bounds do not describe the model (anything but the toy model with its own
@@ -875,9 +876,14 @@ impl Session<'_> {
                         a[i as usize % 4] = w.value();
                         seen = ArmState::from_array(a);
                         if seen.is_finite() {
-                            // The arm was moved by hand: no transition of the model.
+                            // The arm was moved by hand: no transition of the model. With the
+                            // index's high bit the operator also resets the supervisor (a new
+                            // episode: the gain back to 1, so the property can re-arm).
                             s = seen;
                             armed = false;
+                            if i & 0x80 != 0 {
+                                sup.reset();
+                            }
                         }
                     }
                     SupInject::NonFinite(i, v) => {

@@ -53,8 +53,9 @@ pub enum StepError {
     NonFiniteState,
     /// The goal has a NaN or infinite component.
     NonFiniteGoal,
-    /// A goal coordinate is [`crate::arm::MAX_GOAL`] (1 km) or more from the arm's base: its
-    /// squared distances would overflow the costs to ∞, and every plan would look alike.
+    /// A goal coordinate is [`crate::arm::MAX_GOAL`] (1 km) or more from the arm's base, the
+    /// bound of an obstacle's centre: far beyond any arm's reach, and from about 1e36 m on
+    /// the H-step sums of fingertip distances overflow to ∞, so that every plan looks alike.
     GoalOutOfRange,
     /// The planner configuration was refused.
     Config(ConfigError),

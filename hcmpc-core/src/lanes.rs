@@ -199,9 +199,15 @@ pub fn log_lanes<const N: usize>(x: &[f32; N], y: &mut [f32; N]) {
     }
 }
 
+/// Whether [`sqrtf`] is the hardware instruction on this build (`vsqrt.f32`): the firmware
+/// prints it, and its CI requires it, so that the fast path cannot compile out unnoticed.
+pub const HW_SQRT: bool = cfg!(all(target_arch = "arm", target_feature = "vfp2"));
+
 /// `libm::sqrtf`: IEEE 754 requires a correctly rounded square root, so every
-/// implementation gives the same bits for every non-negative or infinite input (a NaN's
-/// payload may differ). On 32-bit Arm with a VFP it is one `vsqrt.f32`: libm 0.2.16 has no
+/// implementation gives the same bits for every input whose root is not NaN (a NaN's payload
+/// and sign may differ: libm returns `0x7fc00000`, `vsqrt` keeps a NaN input's). Assumes the
+/// FPU's defaults, as all the core's float arithmetic does (round to nearest, no flush to
+/// zero). On 32-bit Arm with a VFP it is one `vsqrt.f32`: libm 0.2.16 has no
 /// Arm implementation and computes it in integer arithmetic there (about 50 instructions
 /// on the Cortex-M7, twice per clearance). Elsewhere libm (`sqrtss` on x86-64).
 #[inline(always)]
@@ -209,10 +215,11 @@ pub fn sqrtf(x: f32) -> f32 {
     #[cfg(all(target_arch = "arm", target_feature = "vfp2"))]
     {
         let r: f32;
-        // SAFETY: one register-only instruction of every VFP, which the cfg guarantees.
+        // SAFETY: one register-only instruction of every VFP, which the cfg guarantees. Not
+        // `preserves_flags`: it sets FPSCR's inexact and invalid flags.
         unsafe {
             core::arch::asm!("vsqrt.f32 {r}, {x}", r = lateout(sreg) r, x = in(sreg) x,
-                options(pure, nomem, nostack, preserves_flags));
+                options(pure, nomem, nostack));
         }
         r
     }

@@ -529,10 +529,11 @@ fn stage3_runs_on_the_int16_model_when_asked() {
     assert_eq!(q["export/controller.blob"], f["export/controller.blob"]);
     assert_ne!(q["metrics/stage3.csv"], f["metrics/stage3.csv"], "the int16 rollouts changed nothing");
     assert!(q.contains_key("export/hcmpc_i16.blob") && q.contains_key("metrics/model_error_i16.csv"));
-    // The int16 network stage 3 rolled out in memory is the exported file's: the trainer
-    // quantizes its f_θ* (stage 2's controller's, which stage 3 does not change) on D_RAND
-    // (`export::quantized`), and the file, loaded against the final blob, is that network
-    // bit for bit.
+    // The int16 network stage 3 rolled out is the exported file's: the export writes the
+    // trainer's own network (`Trainer::take_quantized`), which is f_θ* (stage 2's
+    // controller's, which stage 3 does not change) quantized on D_RAND; the file, loaded
+    // against the final blob, is that network bit for bit (and a run resumed after its last
+    // iteration, which quantizes again, gets the same).
     let (f2, f3) = (
         BlobView::new_checked(&q["export/controller.blob"]).unwrap(),
         BlobView::new_checked(&q["export/hcmpc.blob"]).unwrap(),

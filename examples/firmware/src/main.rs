@@ -500,7 +500,7 @@ fn main() -> ! {
             bits = bits.wrapping_add(16_411);
         }
         hprintln!(
-            "fw filter clearance_instructions={} deployed_near_miss_instructions={} checks={} checks_free_instructions={} (checks={}) instructions_per_check={} sqrtf_inputs={} sqrtf={}",
+            "fw filter clearance_instructions={} deployed_near_miss_instructions={} checks={} checks_free_instructions={} (checks={}) instructions_per_check={} sqrtf_inputs={} sqrtf={} hw_sqrt={}",
             clearance,
             near,
             worst_checks,
@@ -508,7 +508,8 @@ fn main() -> ! {
             clear.sweep_checks,
             per_check,
             sqrt_inputs,
-            if sqrt_ok { "ok" } else { "MISMATCH" }
+            if sqrt_ok { "ok" } else { "MISMATCH" },
+            hcmpc_core::lanes::HW_SQRT
         );
         if !sqrt_ok {
             fail("vsqrt.f32 differs from libm's sqrtf");

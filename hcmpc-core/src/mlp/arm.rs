@@ -25,10 +25,11 @@ use core::arch::asm;
 pub(super) fn fma(a: f32, b: f32, c: f32) -> f32 {
     let mut d = c;
     // SAFETY: one register-only instruction, which this module's cfg (vfp2 with M-profile
-    // FPv5, or vfp4) guarantees exists.
+    // FPv5, or vfp4) guarantees exists. Not `preserves_flags`: it sets FPSCR's cumulative
+    // exception flags (inexact, overflow …), which that option would promise to keep.
     unsafe {
         asm!("vfma.f32 {d}, {a}, {b}", d = inout(sreg) d, a = in(sreg) a, b = in(sreg) b,
-             options(pure, nomem, nostack, preserves_flags));
+             options(pure, nomem, nostack));
     }
     d
 }

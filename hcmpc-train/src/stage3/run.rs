@@ -132,7 +132,12 @@ pub fn run<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     // f_θ* in int16, once: the selection deploys it with `stage3.precision = "i16"`, and it is
     // exported beside the f32 blob either way.
     let d_rand = stage1::d_rand(ctx)?;
-    let q = crate::export::quantized(&c.dynamics, &d_rand)?;
+    // The network the int16 rollouts ran through, when they did (the export then writes that
+    // very object); otherwise the same quantization of the same data.
+    let q = match tr.take_quantized() {
+        Some(q) => q,
+        None => crate::export::quantized(&c.dynamics, &d_rand)?,
+    };
     // Its error beside f32's, measured once: `metrics/model_error_i16.csv`, and in int16 the
     // widening of a calibrated layer, as the trainer's (`Trainer::fit_members`).
     let errors = train::quantization_errors(cfg, &c.dynamics, &q, &d_rand);

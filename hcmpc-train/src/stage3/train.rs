@@ -480,6 +480,13 @@ impl<const H1: usize, const H2: usize, const P1: usize, const P2: usize> Trainer
         self.members = members;
     }
 
+    /// The int16 f_θ* the rollouts ran through (`stage3.precision = "i16"`, after
+    /// [`fit_members`](Self::fit_members)), taken for the export: one network, not a second
+    /// quantization of the same data.
+    pub fn take_quantized(&mut self) -> Option<Box<QuantizedDynamics<H1, H2>>> {
+        self.quantized.take()
+    }
+
     /// The boundary layer the sampler uses.
     pub fn layer(&self) -> &BoundaryLayer {
         &self.sampler.config().layer
