@@ -242,10 +242,14 @@ pub struct Obstacle {
     radius: f32,
 }
 
+/// The largest |coordinate|, m (exclusive), of an obstacle's centre ([`Obstacle::new`]) and
+/// of a goal ([`check_goal`]): 1 km.
+pub const MAX_COORD: f32 = 1e3;
+
 impl Obstacle {
-    /// Checked: finite centre within 1 km, finite radius >= 0.
+    /// Checked: finite centre within 1 km ([`MAX_COORD`]), finite radius >= 0.
     pub fn new(centre: Point, radius: f32) -> Result<Self, ConfigError> {
-        let ok = centre.iter().all(|c| c.is_finite() && libm::fabsf(*c) < 1e3)
+        let ok = centre.iter().all(|c| c.is_finite() && libm::fabsf(*c) < MAX_COORD)
             && radius.is_finite()
             && (0.0..1e3).contains(&radius);
         if ok { Ok(Self { centre, radius }) } else { Err(ConfigError::Obstacle) }
@@ -283,15 +287,11 @@ pub struct Task<'a> {
     pub obstacles: &'a [Obstacle],
 }
 
-/// The largest |coordinate| of a goal, m (exclusive), as of an obstacle's centre
-/// ([`Obstacle::new`]).
-pub const MAX_GOAL: f32 = 1e3;
-
-/// A goal the planners accept: finite, each coordinate within [`MAX_GOAL`] of the base.
+/// A goal the planners accept: finite, each coordinate within [`MAX_COORD`] of the base.
 pub fn check_goal(goal: Point) -> Result<(), crate::error::StepError> {
     if !(goal[0].is_finite() && goal[1].is_finite()) {
         Err(crate::error::StepError::NonFiniteGoal)
-    } else if !(libm::fabsf(goal[0]) < MAX_GOAL && libm::fabsf(goal[1]) < MAX_GOAL) {
+    } else if !(libm::fabsf(goal[0]) < MAX_COORD && libm::fabsf(goal[1]) < MAX_COORD) {
         Err(crate::error::StepError::GoalOutOfRange)
     } else {
         Ok(())

@@ -53,7 +53,7 @@ pub enum StepError {
     NonFiniteState,
     /// The goal has a NaN or infinite component.
     NonFiniteGoal,
-    /// A goal coordinate is [`crate::arm::MAX_GOAL`] (1 km) or more from the arm's base, the
+    /// A goal coordinate is [`crate::arm::MAX_COORD`] (1 km) or more from the arm's base, the
     /// bound of an obstacle's centre: far beyond any arm's reach, and from about 1e36 m on
     /// the H-step sums of fingertip distances overflow to ∞, so that every plan looks alike.
     GoalOutOfRange,

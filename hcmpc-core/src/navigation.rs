@@ -91,9 +91,9 @@ impl<const N1: usize, const N2: usize> CostToGo<N1, N2> {
     /// stays within ±`q2_limit` (clamped to π). A cell is free when the arm there keeps
     /// clearance > `margin` to every obstacle; the goal cells are the free cells whose
     /// fingertip lies within `goal_radius` of the closest that any free cell comes to the goal
-    /// (so an unreachable goal still has cells). Refused: a grid under 3 × 2 cells, a
-    /// goal [`crate::arm::check_goal`] refuses, a `q2_limit` below 1e-3 rad (or NaN), a negative or non-finite margin
-    /// or radius, a non-finite weight. On `Err` the grid is left unbuilt.
+    /// (so an unreachable goal still has cells). Refused: a grid under 3 × 2 cells, a goal
+    /// [`crate::arm::check_goal`] refuses, a `q2_limit` below 1e-3 rad (or NaN), a negative or
+    /// non-finite margin or radius, a non-finite weight. On `Err` the grid is left unbuilt.
     pub fn build(
         &mut self,
         geometry: &ArmGeometry,

@@ -87,9 +87,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         cfg.scenario.sample(&cfg.scenario_params, &geo, cfg.arm.q2_limit, &mut seeded(args.seed));
     if let Some(g) = &args.goal {
         scenario.goal = parse::numbers::<2>(g, "--goal (x,y)")?;
-        // The core refuses a goal 1 km away (`arm::check_goal`): say so before anything runs.
-        if scenario.goal.iter().any(|c| c.abs() >= f64::from(hcmpc_core::arm::MAX_GOAL)) {
-            bail!("--goal: {g:?} is 1 km or more from the arm's base (the controller refuses it)");
+        // The core's own check (a goal 1 km away is refused), before anything runs.
+        let [x, y] = scenario.goal;
+        if let Err(e) = hcmpc_core::arm::check_goal([x as f32, y as f32]) {
+            bail!("--goal: {g:?}: {e} (the controller refuses it)");
         }
     }
     if !args.obstacle.is_empty() {
