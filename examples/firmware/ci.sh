@@ -286,7 +286,16 @@ report "  int16 8-64-64-4 ReLU / 13-32-32-2 tanh network, instructions/MAC" "$(f
 report "  int16 f_theta: full K=128 H=10 worst round" "$(millions "$(field "fw fixed i16-full-k" worst_round_instructions "$out/fixed.txt")")" "(f32: see above)"
 report "  int16 f_theta and mu_phi: full K=128 H=10 worst round" "$(millions "$(field "fw fixed i16-both-full-k" worst_round_instructions "$out/fixed.txt")")" "(all the policy's tanh layers on the network kernel, its odd first layer too)"
 report "  int16 f_theta: deployed-adversarial worst step, all included" "$(millions "$(field "fw fixed i16-deployed-adversarial" worst_step_instructions "$out/fixed.txt")")" "($(field "fw fixed i16-deployed-adversarial" backups "$out/fixed.txt") backups, $(field "fw fixed i16-deployed-adversarial" uncertified_after "$out/fixed.txt") uncertified after, $(field "fw fixed i16-deployed-adversarial" delta_violations "$out/fixed.txt") inside δ)"
-report "  int16 both: deployed-adversarial, budget K=128, worst step" "$(millions "$(field "fw fixed i16-both-deployed-adversarial-k128" worst_step_instructions "$out/fixed.txt")")" "($(field "fw fixed i16-both-deployed-adversarial-k128" worst_candidates "$out/fixed.txt") candidates, backup re-check included; reported, not a budget)"
+report "  int16 both: deployed-adversarial, budget K=128, worst step" "$(millions "$(field "fw fixed i16-both-deployed-adversarial-k128" worst_step_instructions "$out/fixed.txt")")" "($(field "fw fixed i16-both-deployed-adversarial-k128" worst_candidates "$out/fixed.txt") candidates, backup re-check included, each candidate's own check budget only; reported)"
+# One whole int16 round of K = 128 per step with the round's step-wide check budget
+# (scenario::ROUND_CHECK_BUDGET): the worst step of both deployed loops, everything included,
+# against the period.
+for sc in adversarial easy; do
+  line="fw fixed i16-both-deployed-$sc-k128-bounded"
+  max="$(field "$line" worst_step_instructions "$out/fixed.txt")"
+  if le "$max" "$BUDGET_STEP"; then v=ok; else v=EXCEEDED; fail "int16 K=128 round, $sc: worst step $max > $BUDGET_STEP instructions"; fi
+  report "int16 both: deployed-$sc, K=128 round, $(field "$line" check_budget "$out/fixed.txt") checks/step (<= 9.60 M)" "$(millions "$max")" "$v (step $(field "$line" worst_step "$out/fixed.txt"), $(field "$line" backups "$out/fixed.txt") backups)"
+done
 
 step "footprint (arm-none-eabi-size; nopanic holds the core, cortex-m-rt, the blob and the flash static)"
 if [ ! -f "$elf_dir/nopanic" ]; then

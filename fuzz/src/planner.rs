@@ -37,7 +37,9 @@
 //!   `dynamics.predict(measured, action)`): `Supervisor::new` refuses exactly a brake gain the
 //!   plant bounds cannot certify, a horizon above H, and no plant bounds; each step errs
 //!   exactly as P2 says (a refused step changes nothing); every action is finite and in range
-//!   and `telemetry.candidates ≤ budget`; a `NewPlan` passes a fresh filter with the plant
+//!   and `telemetry.candidates ≤ budget`; with a step-wide check budget (a budget byte of
+//!   192 or more) the step's checks stay within it plus two trajectories' `max_checks` (the
+//!   re-check and a stop box, outside it); a `NewPlan` passes a fresh filter with the plant
 //!   bounds and the layer widened by the sensing error, is the model's prediction, and the
 //!   oracle confirms it (F8); and **recursive feasibility** (the theorem of
 //!   `hcmpc_core::supervisor`): after a `NewPlan` or certified `Backup`, with the plant having
@@ -835,7 +837,10 @@ impl Session<'_> {
         // The widen draw's low bits (below its resolution) choose adaptation and the rescue.
         let (adapt, rescue) = (x.widen & 1 == 1, x.widen & 2 == 2);
         let rescue = if rescue { Some(sampler.std) } else { None };
-        let cfg = DeployConfig { sampler, budget, monitor, sensing, adapt, rescue };
+        // A budget byte of 192 or more also shares a check budget of 0 to 496 among the step's
+        // candidates (fewer checks only refuse more: the properties hold for any).
+        let check_budget = if x.budget >= 192 { u32::from(x.budget % 32) * 16 } else { u32::MAX };
+        let cfg = DeployConfig { sampler, budget, monitor, sensing, adapt, rescue, check_budget };
         let geometry = self.c.geometry;
         // Without plant bounds the deployed mode is refused.
         let bare = DeployConfig { sampler: SafeSamplerConfig { plant: None, ..sampler }, ..cfg };
@@ -939,6 +944,14 @@ impl Session<'_> {
                 d.telemetry.candidates <= budget,
                 "P7: {} candidates > budget {budget}: {d:?}",
                 d.telemetry.candidates
+            );
+            // The step-wide check budget: the candidates' checks within it, then at most the
+            // held plan's re-check and a stop box outside it.
+            let outside = self.sweep.max_checks.saturating_mul(2);
+            assert!(
+                d.telemetry.sweep_checks <= check_budget.saturating_add(outside),
+                "P7: {} checks > check budget {check_budget} + {outside}: {d:?}",
+                d.telemetry.sweep_checks
             );
             let certified = matches!(d.mode, Mode::NewPlan(_) | Mode::Backup { certified: true, .. });
             if armed {

@@ -48,7 +48,7 @@ use crate::mlp::LANES;
 use crate::plant::PlantBounds;
 use crate::policy::{GaussianPolicy, MeanPolicy, PolicyStd, gaussian_from};
 use crate::rng::{ControlRng, Rng, SeedableRng, below, bernoulli, normal_pairs};
-use crate::safety::{BoundaryLayer, SafetyFilter, StopBox, SweepConfig};
+use crate::safety::{BoundaryLayer, SafetyFilter, StopBox, SweepConfig, Verdict};
 use crate::zeroable::Zeroable;
 
 /// Candidates generated per lazy chunk.
@@ -530,7 +530,7 @@ impl SafeSampler {
         let state = self.admit::<K, H, _>(model, members, state, task)?;
         let filter = self.filter(controller, task, self.config.layer)?;
         let primary = if self.config.rho > 0.0 { primary } else { None };
-        let run = Run { mean_first: false, budget: u32::MAX, probe: false };
+        let run = Run { mean_first: false, budget: u32::MAX, probe: false, checks: u32::MAX };
         Ok(self.run(model, policy, controller, members, primary, &state, task, rng, ws, &filter, &run).0)
     }
 
@@ -616,6 +616,11 @@ impl SafeSampler {
         // workspace slots [0, chunk).
         let chunks_per_round = k.div_ceil(chunk.max(1));
         let mut tail_budget = cfg.sweep.max_checks.saturating_mul(TAIL_BUDGET_CHUNKS);
+        // The step's check budget, spent candidate by candidate.
+        let mut checks_left = opts.checks;
+        // The probe's verdict when it refused the mean: lane 0 of the first chunk is the same
+        // trajectory, so it is not checked (and paid for) twice.
+        let mut probed = None;
         for round in 0..=cfg.resample_rounds {
             tel.rounds = round + 1;
             let round_seed = rng.next_u64();
@@ -629,7 +634,18 @@ impl SafeSampler {
                 && round == 0
                 && plain
                 && opts.budget > 0
-                && let Some(d) = self.probe_mean(model, policy, controller, state, task, ws, filter, &mut tel)
+                && let Some(d) = self.probe_mean(
+                    model,
+                    policy,
+                    controller,
+                    state,
+                    task,
+                    ws,
+                    filter,
+                    &mut tel,
+                    &mut checks_left,
+                    &mut probed,
+                )
             {
                 return (d, Some(0));
             }
@@ -647,8 +663,16 @@ impl SafeSampler {
                     mean_lane, ws,
                 );
                 for j in 0..n {
-                    let v = filter.check_scored(state, ws.scored(j, h));
-                    tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
+                    let reuse = if j == 0 && mean_lane.is_some() { probed.take() } else { None };
+                    let v = match reuse {
+                        Some(v) => v,
+                        None => {
+                            let v = filter.check_scored_within(state, ws.scored(j, h), checks_left);
+                            checks_left = checks_left.saturating_sub(v.sweep_checks);
+                            tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
+                            v
+                        }
+                    };
                     if let (Some(acc), Some(score), Some(stop), Some(len)) =
                         (ws.accepted.get_mut(j), ws.score.get_mut(j), ws.stop.get_mut(j), ws.len.get_mut(j))
                     {
@@ -682,16 +706,22 @@ impl SafeSampler {
                 }
                 // A cut plan is certified only by the stop box under the plant bounds (without
                 // them `check` has no brake after the plan to speak for).
+                // The tails' checks come out of the step's check budget too.
                 if safe == 0 && cfg.brake_tail && cfg.plant.is_some() && members.is_empty() {
+                    let mut tb = tail_budget.min(checks_left);
+                    let before = (tb, tel.sweep_checks);
                     safe = brake_tails(
                         filter,
                         state,
                         ws,
                         n,
+                        checks_left,
                         opts.mean_first,
-                        &mut tail_budget,
+                        &mut tb,
                         &mut tel.sweep_checks,
                     );
+                    tail_budget = tail_budget.saturating_sub(before.0.saturating_sub(tb));
+                    checks_left = checks_left.saturating_sub(tel.sweep_checks.saturating_sub(before.1));
                 }
                 tel.candidates = tel.candidates.saturating_add(n as u32);
                 tel.rejected = tel.rejected.saturating_add(n as u32 - safe);
@@ -716,7 +746,9 @@ impl SafeSampler {
     /// Candidate 0 of the deployed mode (the policy mean's closed-loop rollout) alone,
     /// through the single-state kernels, into workspace slot 0, and its check. `Some` with
     /// the decision when it is certified (one candidate spent); `None` leaves `tel`'s
-    /// counts as they were (its sweep checks are kept: they were done).
+    /// counts as they were (its sweep checks are kept: they were done) and, when the check
+    /// refused the mean, its verdict in `refused` (for lane 0 of the first chunk). The check
+    /// may spend at most `checks_left`, which it reduces.
     #[allow(clippy::too_many_arguments)]
     fn probe_mean<
         const K: usize,
@@ -738,6 +770,8 @@ impl SafeSampler {
         ws: &mut Rollouts<K, H>,
         filter: &SafetyFilter<'_>,
         tel: &mut Telemetry,
+        checks_left: &mut u32,
+        refused: &mut Option<Verdict>,
     ) -> Option<Decision> {
         let h = self.config.horizon;
         let g = controller.geometry;
@@ -753,9 +787,15 @@ impl SafeSampler {
             first_mean = first_mean.or(Some(mu));
         }
         let mu = first_mean?;
-        let v = filter.check(state, ws.trajectory(0, h));
+        let v = filter.check_scored_within(
+            state,
+            ws.trajectory(0, h).map(|s| (s, filter.clearance(s.q))),
+            *checks_left,
+        );
+        *checks_left = checks_left.saturating_sub(v.sweep_checks);
         tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
         if !v.safe {
+            *refused = Some(v);
             return None;
         }
         let (Some(raw), Some(mean), Some(prim), Some(acc), Some(score), Some(stop)) = (
@@ -905,19 +945,22 @@ fn chosen_decision<const K: usize, const H: usize>(
 /// cut short in front of it).
 ///
 /// `budget` is what is left of the step's tail work ([`TAIL_BUDGET_CHUNKS`] trajectories'
-/// worth of checks; a try costs its checks and its m clearance evaluations): a try it cannot
-/// pay for in full is not started, so the deployed step's worst case grows by a bounded
-/// amount. Returns the accepted.
+/// worth of checks, at most what the step's check budget has left; a try costs its checks
+/// and its m clearance evaluations): a try it cannot pay for in full is not started, so the
+/// deployed step's worst case grows by a bounded amount. Each try may spend at most `limit`
+/// checks. Returns the accepted.
+#[allow(clippy::too_many_arguments)]
 fn brake_tails<const K: usize, const H: usize>(
     filter: &SafetyFilter<'_>,
     state: &ArmState,
     ws: &mut Rollouts<K, H>,
     n: usize,
+    limit: u32,
     first_only: bool,
     budget: &mut u32,
     checks: &mut u32,
 ) -> u32 {
-    let per_try = filter.sweep().max_checks;
+    let per_try = filter.sweep().max_checks.min(limit);
     let mut safe = 0u32;
     for j in 0..n {
         let p = ws.len.get(j).copied().unwrap_or(0) as usize;
@@ -926,7 +969,7 @@ fn brake_tails<const K: usize, const H: usize>(
         }
         let mut m = p;
         while m >= 1 && *budget >= per_try.saturating_add(m as u32) {
-            let v = filter.check_scored(state, ws.scored(j, m));
+            let v = filter.check_scored_within(state, ws.scored(j, m), limit);
             *budget = budget.saturating_sub(v.sweep_checks.saturating_add(m as u32));
             *checks = checks.saturating_add(v.sweep_checks);
             if v.safe {
@@ -959,6 +1002,10 @@ pub(crate) struct Run {
     /// With `mean_first`: roll the mean out alone first ([`SafeSampler::probe_mean`]). The
     /// decision is the same with or without; tests turn it off to compare.
     pub probe: bool,
+    /// Extra filter checks the step's candidates may spend together (the probe's included):
+    /// each candidate's check may use at most what is left, so a candidate the rest cannot
+    /// pay for is refused (`u32::MAX`: each has only the sweep's own budget).
+    pub checks: u32,
 }
 
 /// C(τ) = Σ_{t'} c(ŝ_{t'+1}, a_{t'}): a cost per predicted step.
@@ -1326,7 +1373,7 @@ mod tests {
         let none: &[&LearnedDynamics<16, 16>] = &[];
         let mut ws_a = Rollouts::<64, 8>::ZERO;
         let mut ws_b = Rollouts::<64, 8>::ZERO;
-        let (mut probed, mut chunked, mut failed) = (0, 0, 0);
+        let (mut probed, mut chunked, mut failed, mut bound) = (0, 0, 0, 0);
         for case in 0..400u64 {
             let c = small(case / 20);
             let mut r = ControlRng::seed_from_u64(case);
@@ -1336,6 +1383,9 @@ mod tests {
             let s = ArmState { q: [u(-3.0, 3.0), u(-2.5, 2.5)], qd: [u(-3.0, 3.0), u(-3.0, 3.0)] };
             let filter = sampler.filter(&c, &task, sampler.config().layer).unwrap();
             let (mut rng_a, mut rng_b) = (ControlRng::seed_from_u64(case), ControlRng::seed_from_u64(case));
+            // Every other case with a step check budget that binds (the probe's refusal is not
+            // paid for twice, so both runs spend the same).
+            let checks = if case % 2 == 0 { u32::MAX } else { 48 };
             let a = sampler.run(
                 &c.dynamics,
                 &c.policy,
@@ -1347,7 +1397,7 @@ mod tests {
                 &mut rng_a,
                 &mut ws_a,
                 &filter,
-                &Run { mean_first: true, budget: 64, probe: true },
+                &Run { mean_first: true, budget: 64, probe: true, checks },
             );
             let b = sampler.run(
                 &c.dynamics,
@@ -1360,11 +1410,14 @@ mod tests {
                 &mut rng_b,
                 &mut ws_b,
                 &filter,
-                &Run { mean_first: true, budget: 64, probe: false },
+                &Run { mean_first: true, budget: 64, probe: false, checks },
             );
             assert_eq!(a.0.action.map(f32::to_bits), b.0.action.map(f32::to_bits), "case {case}");
             assert_eq!(a.0.status, b.0.status, "case {case}");
             assert_eq!(a.1, b.1, "case {case}");
+            assert_eq!(a.0.telemetry.sweep_checks, b.0.telemetry.sweep_checks, "case {case}");
+            assert!(a.0.telemetry.sweep_checks <= checks, "case {case}");
+            bound += u32::from(checks < u32::MAX && a.0.telemetry.sweep_checks + 8 > checks);
             assert_eq!(rng_a.next_u64(), rng_b.next_u64(), "case {case}");
             match (a.1, a.0.telemetry.candidates) {
                 (Some(j), n) => {
@@ -1380,8 +1433,8 @@ mod tests {
         }
         // The fixture exercises all three: the mean certified alone, a sample of a chunk, none.
         assert!(
-            probed > 40 && chunked > 5 && failed > 20,
-            "probed {probed}, chunked {chunked}, none {failed}"
+            probed > 40 && chunked > 5 && failed > 20 && bound > 10,
+            "probed {probed}, chunked {chunked}, none {failed}, near the check budget {bound}"
         );
     }
 
@@ -1409,7 +1462,7 @@ mod tests {
                 let s = ArmState { q: [u(-30.0, 30.0), u(-2.5, 2.5)], qd: [u(-3.0, 3.0), u(-3.0, 3.0)] };
                 let filter = sampler.filter(&c, &task, sampler.config().layer).unwrap();
                 let mut rng = ControlRng::seed_from_u64(case);
-                let run = Run { mean_first: false, budget: u32::MAX, probe: false };
+                let run = Run { mean_first: false, budget: u32::MAX, probe: false, checks: u32::MAX };
                 let (d, _) = sampler.run(
                     &c.dynamics,
                     &c.policy,

@@ -381,10 +381,33 @@ impl<'a> SafetyFilter<'a> {
     where
         I: IntoIterator<Item = (&'s ArmState, f32)>,
     {
+        self.check_from(start, predicted, 0)
+    }
+
+    /// [`check_scored`](Self::check_scored) with at most `limit` extra checks, if that is
+    /// fewer than the sweep's `max_checks`: what a step's shared check budget has left.
+    /// Fewer checks only refuse more; what is certified is certified by the same bound.
+    pub(crate) fn check_scored_within<'s, I>(&self, start: &ArmState, predicted: I, limit: u32) -> Verdict
+    where
+        I: IntoIterator<Item = (&'s ArmState, f32)>,
+    {
+        // The count starts where only `limit` checks are left before the sweep's budget.
+        let head = self.sweep.max_checks.saturating_sub(limit);
+        let mut v = self.check_from(start, predicted, head);
+        v.sweep_checks = v.sweep_checks.saturating_sub(head);
+        v
+    }
+
+    /// The check, its count of extra checks starting at `head`.
+    #[inline(always)]
+    fn check_from<'s, I>(&self, start: &ArmState, predicted: I, head: u32) -> Verdict
+    where
+        I: IntoIterator<Item = (&'s ArmState, f32)>,
+    {
         let mut v = Verdict {
             safe: false,
             min_clearance: f32::INFINITY,
-            sweep_checks: 0,
+            sweep_checks: head,
             stop: StopBox { centre: [0.0; 2], half: [f32::INFINITY; 2] },
             passed: 0,
         };

@@ -20,11 +20,18 @@
 //!   first rolled out alone, through the single-state kernels: when it is certified (most
 //!   steps of a trained policy) the step costs one rollout instead of a chunk. This changes
 //!   no decision (the mean is lane 0 of the first chunk, the kernels agree bit for bit, and
-//!   the round's seed is drawn either way) and is not charged to the budget when refused;
-//!   the telemetry then counts 1 candidate.
+//!   the round's seed is drawn either way) and is not charged to the budget when refused
+//!   (nor checked again as lane 0: the chunk takes the probe's verdict); the telemetry then
+//!   counts 1 candidate.
 //! * **Deadline**: at most `config.budget` candidates per step (a multiple of the chunk, so a
 //!   host and a Cortex-M7 make the same decisions whatever their SIMD width). When it runs
 //!   out, or no candidate is certified, the backup applies and sampling resumes next step.
+//!   `config.check_budget` bounds the filter's work the same way: the candidates of a step
+//!   (the probe, the chunks, the rescue's and its brake tails) share that many extra checks,
+//!   so the step's checks are at most it plus the held plan's re-check and one stop box
+//!   (each at most the sweep's `max_checks`), however close the candidates run to the layer.
+//!   A candidate the budget cannot pay for is refused: fewer plans, never a weaker
+//!   certificate, and the backup below does not depend on it.
 //! * **Certification of the real arm**: the filter runs with the plant bounds (curved
 //!   motion between samples, a stop box under the brake at the end of every plan).
 //! * **Adaptation** (`config.adapt`, [`crate::adapt`]): every prediction of the step is the
@@ -191,6 +198,15 @@ pub struct DeployConfig {
     /// brake or the uncertified remainder applies; it shares the step's `budget` (the plan
     /// the lower half, the rescue the rest). `None`: off.
     pub rescue: Option<PolicyStd>,
+    /// Extra filter checks (bisection midpoints and stop-box cells beyond the predicted
+    /// states) the step's candidates may spend together, the new plan's and the rescue's:
+    /// a candidate's check may use at most the sweep's `max_checks` and what is left of
+    /// this, so a candidate the rest cannot pay for is refused. With it the step's filter
+    /// work has a bound independent of how close the candidates run to the layer
+    /// (`check_budget` + the held plan's re-check and the stop boxes, each at most
+    /// `max_checks`), which is what makes a round of many candidates fit a period.
+    /// `u32::MAX`: only the per-candidate bound.
+    pub check_budget: u32,
 }
 
 /// Which action the step returns, and why.
@@ -480,6 +496,8 @@ impl<const H: usize> Supervisor<H> {
         let model = &self.adapted(model, state);
         let (sampler, rescue) = (self.sampler, self.rescue);
         let budget = plan_budget(&self.config);
+        // The new plan's and the rescue's candidates share the step's check budget.
+        let mut checks_left = self.config.check_budget;
         let mut propose =
             |filter: &SafetyFilter<'_>, s: &ArmState, ws: &mut Rollouts<K, H>, tail: Option<u32>| {
                 let (sampler, budget) = match (tail, rescue) {
@@ -487,10 +505,11 @@ impl<const H: usize> Supervisor<H> {
                     (Some(b), Some(r)) => (r, b),
                     (Some(_), None) => return (Telemetry::default(), None),
                 };
-                let run = Run { mean_first: true, budget, probe: true };
+                let run = Run { mean_first: true, budget, probe: true, checks: checks_left };
                 let members: &[&crate::dynamics::LearnedDynamics<H1, H2>] = &[];
                 let (d, slot) =
                     sampler.run(model, policy, controller, members, None, s, task, rng, ws, filter, &run);
+                checks_left = checks_left.saturating_sub(d.telemetry.sweep_checks);
                 let found = match (d.status, slot) {
                     (Status::Safe(chosen), Some(j)) => Some((d.action, chosen, j)),
                     _ => None,

@@ -58,6 +58,7 @@ fn deploy(k: usize, h: usize, delta: f32, budget: u32, sweep: SweepConfig) -> De
         sensing: SensingError::NONE,
         adapt: false,
         rescue: None,
+        check_budget: u32::MAX,
     }
 }
 

@@ -145,6 +145,8 @@ pub fn supervisor(plant: PlantBounds, s: &Settings, geometry: ArmGeometry) -> an
             }
             None => None,
         },
+        // The host has no period to keep: each candidate has the sweep's own budget.
+        check_budget: u32::MAX,
     };
     Supervisor::new(config, geometry).map_err(|e| {
         // The rescue shares the budget with the new plan: it needs two lazy chunks.

@@ -63,6 +63,7 @@ fn deploy_with(k: usize, h: usize, budget: u32, tail: bool, sweep: SweepConfig, 
         sensing: SensingError::NONE,
         adapt: false,
         rescue: None,
+        check_budget: u32::MAX,
     }
 }
 
@@ -617,6 +618,73 @@ fn exported_controller_deployed_on_the_simulated_arm() {
     ));
     assert!(tails >= 10, "fixture: only {tails} tail plans");
     assert!(chain.holds());
+}
+
+/// The firmware's configuration with one whole round of K = 128 candidates per step and a
+/// step-wide check budget (`DeployConfig::check_budget`) far below what such a round spends
+/// near the obstacle, with and without the rescue (whose cut plans share it): each step's
+/// filter work stays within the budget plus the two checks outside it (the held plan's
+/// re-check and a stop box, each at most `max_checks`), the budget binds in many steps, and
+/// the arm stays out of the layer with every step after the first certified one certified.
+#[test]
+fn a_step_check_budget_bounds_the_filter_work_and_keeps_the_arm_clear() {
+    use hcmpc_firmware_controller::CONTROLLER;
+    use hcmpc_firmware_scenario as scenario;
+    const CHECKS: u32 = 96;
+    let arm = Arm::new(ArmParams::reacher_v5());
+    let model = SimModel::new(arm.clone());
+    let ctl = &CONTROLLER;
+    let mut ws = boxed::<Rollouts<{ scenario::K }, { scenario::H }>>();
+    let episodes: u32 = std::env::var("RT_EPISODES").ok().and_then(|v| v.parse().ok()).unwrap_or(40);
+    for rescue in [false, true] {
+        let mut chain = Chain::new();
+        let (mut steps, mut bound, mut worst) = (0u64, 0u64, 0u32);
+        for e in 1..=episodes {
+            let mut rng = ControlRng::seed_from_u64(12_000 + e as u64);
+            let obs = [random_obstacle(&mut rng)];
+            let Some(mut s) = start(e, &obs, &mut rng) else { continue };
+            let goal = [uniform(&mut rng, -0.2, 0.2), uniform(&mut rng, -0.2, 0.2)];
+            let task = Task { goal, obstacles: &obs };
+            let sim_obs = sim_obstacles(&obs);
+            let mut cfg = scenario::deploy_config(ctl.policy_std).unwrap();
+            cfg.budget = scenario::K as u32;
+            cfg.check_budget = CHECKS;
+            if rescue {
+                cfg.rescue = Some(PolicyStd::new([0.6, 0.6]).unwrap());
+            }
+            let max_checks = cfg.sampler.sweep.max_checks;
+            let mut sup = Supervisor::<{ scenario::H }>::new(cfg, geometry()).unwrap();
+            chain.episode();
+            let mut prev = None;
+            for t in 0..60 {
+                let d = sup.step_model(&model, ctl, &s, &task, &mut rng, &mut *ws).unwrap();
+                steps += 1;
+                let checks = d.telemetry.sweep_checks;
+                worst = worst.max(checks);
+                bound += u64::from(checks + max_checks > CHECKS);
+                assert!(
+                    checks <= CHECKS + 2 * max_checks,
+                    "rescue {rescue} e {e} t {t}: {checks} checks > {CHECKS} + 2 x {max_checks}: {d:?}"
+                );
+                let c = swept_clearance(&arm, &sim_obs, &s, d.action);
+                chain.step(
+                    || format!("rescue {rescue} e {e} t {t} (before: {prev:?})"),
+                    &d.mode,
+                    &s,
+                    &obs,
+                    c,
+                );
+                prev = Some(d.mode);
+                s = model.predict(&s, &d.action).wrapped();
+            }
+        }
+        chain.report(&format!(
+            "check budget {CHECKS}, rescue {rescue}: {steps} steps, {bound} within a trajectory's budget of it, \
+             most checks in a step {worst}"
+        ));
+        assert!(bound >= 20, "fixture: the budget came near binding in only {bound} steps");
+        assert!(chain.holds());
+    }
 }
 
 // Online gain adaptation and the rescue (`DeployConfig::adapt`, `DeployConfig::rescue`), as

@@ -316,8 +316,19 @@ pub fn deploy_config(std: [f32; 2]) -> Result<DeployConfig, ConfigError> {
         // budgeted on the M7).
         adapt: false,
         rescue: None,
+        check_budget: u32::MAX,
     })
 }
+
+/// The step-wide check budget (`DeployConfig::check_budget`) of one whole round of K = 128
+/// candidates on the M7: extra filter checks the step's candidates may spend together.
+/// Measured on the Cortex-M7 (`examples/firmware`, bin `fixed`): such a round in int16, the
+/// probe of the mean and the held plan's re-check included, costs up to about 9.42 M
+/// instructions before its filter checks, and a check about 440 more; the re-check and a
+/// stop box outside this budget may add a trajectory's 32 each. So 320 + 64 checks keep the
+/// step within the 9.6 M of a 50 Hz period. Near the obstacle a round spends up to 4 096
+/// without it. On both deployed loops 320 decides as 384 does; 256 costs new plans.
+pub const ROUND_CHECK_BUDGET: u32 = 320;
 
 /// A deployed closed loop: where it starts and for how long.
 #[derive(Clone, Copy, Debug)]

@@ -140,21 +140,23 @@ fn full_k_i16(
 /// model): the worst step (all its chunks, the backup's re-check included), and the steps
 /// that were backups, uncertified after a certified one, or closer than δ. With `policy`
 /// the candidates are drawn around the int16 policy mean (`Supervisor::step_with`); `budget`
-/// replaces the deployed budget of candidates per step (128: one whole round of K).
+/// replaces the deployed budget of candidates per step (128: one whole round of K) and
+/// `checks` the step's check budget (`DeployConfig::check_budget`); `sc` is the loop.
 fn deployed_i16(
     ctl: &EmbeddedController,
     q: &QuantizedDynamics<64, 64>,
     policy: Option<&QuantizedPolicy<13, 32, 32>>,
-    budget: Option<u32>,
+    (budget, checks): (Option<u32>, Option<u32>),
+    sc: scenario::Deployed,
     ws: &mut Rollouts<128, 10>,
 ) -> Option<(Worst, [u32; 4])> {
     let mut config = scenario::deploy_config(ctl.policy_std).ok()?;
     config.budget = budget.unwrap_or(config.budget);
+    config.check_budget = checks.unwrap_or(config.check_budget);
     let mut sup = Supervisor::<{ scenario::H }>::new(config, ArmGeometry::REACHER).ok()?;
     let obstacles = scenario::obstacles().ok()?;
     let task = Task { goal: scenario::GOAL, obstacles: &obstacles };
     let mut rng = ControlRng::seed_from_u64(scenario::PLANNER_SEED);
-    let sc = scenario::ADVERSARIAL;
     let mut state = ArmState::from_array(sc.start);
     let mut worst = Worst::default();
     // backups, uncertified after the first certified step, states closer than δ, errors
@@ -408,13 +410,14 @@ fn main() -> ! {
     let qp_ok = QuantizedPolicy::quantize(&ctl.policy, obs_calibration).map(|q| *qp = q).is_ok();
     let both = if ok4 && qp_ok { full_k_i16(ctl, qd, Some(qp), ws) } else { None };
     let ok7 = print_full_k("i16-both-full-k", &both);
-    let print_deployed = |name: &str, r: &Option<(Worst, [u32; 4])>| match r {
+    let print_deployed = |name: &str, steps: usize, checks: u32, r: &Option<(Worst, [u32; 4])>| match r {
         Some((w, [backups, uncertified, close, errors])) => {
             let ok = *uncertified == 0 && *close == 0 && *errors == 0;
             hprintln!(
-                "fw fixed {} steps={} worst_step={} worst_step_instructions={} worst_candidates={} backups={} uncertified_after={} delta_violations={} errors={} {}",
+                "fw fixed {} steps={} check_budget={} worst_step={} worst_step_instructions={} worst_candidates={} backups={} uncertified_after={} delta_violations={} errors={} {}",
                 name,
-                scenario::ADVERSARIAL.steps,
+                steps,
+                checks,
                 w.step,
                 w.instructions,
                 w.candidates,
@@ -428,13 +431,23 @@ fn main() -> ! {
         }
         None => false,
     };
-    let deployed = if ok4 { deployed_i16(ctl, qd, None, None, ws) } else { None };
-    let ok6 = print_deployed("i16-deployed-adversarial", &deployed);
+    let adv = scenario::ADVERSARIAL;
+    let unbounded = u32::MAX;
+    let deployed = if ok4 { deployed_i16(ctl, qd, None, (None, None), adv, ws) } else { None };
+    let ok6 = print_deployed("i16-deployed-adversarial", adv.steps, unbounded, &deployed);
     // Issue 14's figure: one whole int16 round of K = 128 candidates per step (both
     // networks in int16, the mean first, the backup's re-check included) on the adversarial
-    // loop, whose worst steps spend the whole budget.
-    let round = if ok4 && qp_ok { deployed_i16(ctl, qd, Some(qp), Some(128), ws) } else { None };
-    let ok8 = print_deployed("i16-both-deployed-adversarial-k128", &round);
+    // loop, whose worst steps spend the whole budget: with each candidate's own check budget
+    // only, then with the round's step-wide check budget (and the easy loop beside it, for
+    // what that budget costs in plans).
+    let mut both = |sc, checks| if ok4 && qp_ok { deployed_i16(ctl, qd, Some(qp), (Some(128), checks), sc, ws) } else { None };
+    let round = both(adv, None);
+    let ok8 = print_deployed("i16-both-deployed-adversarial-k128", adv.steps, unbounded, &round);
+    let rc = scenario::ROUND_CHECK_BUDGET;
+    let round = both(adv, Some(rc));
+    let ok9 = print_deployed("i16-both-deployed-adversarial-k128-bounded", adv.steps, rc, &round);
+    let round = both(scenario::EASY, Some(rc));
+    let ok10 = print_deployed("i16-both-deployed-easy-k128-bounded", scenario::EASY.steps, rc, &round);
     let edges = fixed::edge_cases();
     hprintln!(
         "fw fixed edge_cases outputs={} {}",
@@ -454,7 +467,7 @@ fn main() -> ! {
         if odd.is_some() { "ok" } else { "MISMATCH" }
     );
     let checks = edges.is_some() && scales.is_some() && odd.is_some();
-    debug::exit(if ok1 && ok2 && ok3 && ok4 && ok5 && ok6 && ok7 && ok8 && checks {
+    debug::exit(if ok1 && ok2 && ok3 && ok4 && ok5 && ok6 && ok7 && ok8 && ok9 && ok10 && checks {
         debug::EXIT_SUCCESS
     } else {
         debug::EXIT_FAILURE

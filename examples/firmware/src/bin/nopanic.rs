@@ -104,6 +104,7 @@ fn main() -> ! {
         sensing: black_box(SensingError::NONE),
         adapt: black_box(true),
         rescue: black_box(Some(std)),
+        check_budget: black_box(2048),
     };
     let Ok(mut supervisor) = Supervisor::<H>::new(deploy, black_box(ArmGeometry::REACHER)) else { loop {} };
     loop {
