@@ -211,6 +211,7 @@ report "dense kernel 64x64 block, instructions/MAC (<= 1.300)" "$(awk -v v="$mac
 [ "$(field "fw filter" hw_sqrt "$out/firmware.txt")" = true ] || fail "hcmpc_core::lanes::sqrtf is not vsqrt.f32 on this build"
 report "filter: one clearance, instructions" "$(field "fw filter" clearance_instructions "$out/firmware.txt")" "(reported)"
 report "filter: one bisection check (deployed, near miss), instructions" "$(field "fw filter" instructions_per_check "$out/firmware.txt")" "(reported)"
+report "filter: one check of second order (a round's filter, near miss), instructions" "$(field "fw filter" second_order_instructions_per_check "$out/firmware.txt")" "($(field "fw filter" second_order_checks "$out/firmware.txt") checks where the deployed filter spends $(field "fw filter" checks "$out/firmware.txt"); reported)"
 
 stack=0
 for mode in full lazy $deployed; do

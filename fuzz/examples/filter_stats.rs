@@ -22,7 +22,7 @@ fn main() {
             g,
             &obs,
             layer,
-            SweepConfig { tolerance: i.tolerance, max_checks: i.max_checks },
+            SweepConfig { tolerance: i.tolerance, max_checks: i.max_checks, second_order: i.second_order },
         ) else {
             continue;
         };

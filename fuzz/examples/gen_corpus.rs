@@ -23,7 +23,7 @@ fn filter_signature(data: &[u8]) -> Option<String> {
             g,
             &obs,
             i.layer().ok()?,
-            SweepConfig { tolerance: i.tolerance, max_checks: i.max_checks },
+            SweepConfig { tolerance: i.tolerance, max_checks: i.max_checks, second_order: i.second_order },
         )
         .ok()?;
         Some(f.check(&i.start, &i.states))
@@ -33,7 +33,7 @@ fn filter_signature(data: &[u8]) -> Option<String> {
             g,
             &obs,
             i.layer().ok()?,
-            SweepConfig { tolerance: i.tolerance, max_checks: i.max_checks },
+            SweepConfig { tolerance: i.tolerance, max_checks: i.max_checks, second_order: i.second_order },
         )
         .ok()?
         .with_plant(filter::make_plant(&p).ok()?, gain)

@@ -281,6 +281,8 @@ pub struct Instance {
     pub tolerance: f32,
     pub max_checks: u32,
     pub more_checks: u32,
+    /// `SweepConfig::second_order` (the tolerance draw's lowest bit).
+    pub second_order: bool,
     pub start: ArmState,
     pub states: Vec<ArmState>,
     /// δ_1 … δ_n of a per-step layer; empty: the constant `delta`.
@@ -375,6 +377,7 @@ impl FilterInput {
             tolerance,
             max_checks: u32::from(self.max_checks % 1025),
             more_checks: u32::from(self.more_checks % 1025),
+            second_order: self.tolerance & 1 == 1,
             start,
             states,
             schedule: self
@@ -613,7 +616,7 @@ pub fn check_instance(inst: &Instance) {
     };
     assert_eq!(layer.is_ok(), layer_ok, "layer δ {:e}, schedule {:?}: {layer:?}", inst.delta, inst.schedule);
     let Ok(layer) = layer else { return };
-    let sweep = SweepConfig { tolerance: inst.tolerance, max_checks: inst.max_checks };
+    let sweep = SweepConfig { tolerance: inst.tolerance, max_checks: inst.max_checks, second_order: inst.second_order };
     let filter = SafetyFilter::new(geometry, &obstacles, layer, sweep);
     assert_eq!(
         filter.is_ok(),
@@ -661,7 +664,7 @@ pub fn check_instance(inst: &Instance) {
         .larger_layer(inst.delta_extra)
         .ok()
         .filter(|larger| inst.delta_extra >= 0.0 && (0..MAX_STATES).all(|i| larger.at(i) >= layer.at(i)));
-    let more = SweepConfig { tolerance: inst.tolerance, max_checks: inst.max_checks + inst.more_checks };
+    let more = SweepConfig { max_checks: inst.max_checks + inst.more_checks, ..sweep };
     let monotone = |v: &Verdict, plant: Option<(PlantBounds, f32)>| {
         fn with_plant<'a>(f: SafetyFilter<'a>, plant: Option<(PlantBounds, f32)>) -> SafetyFilter<'a> {
             match plant {
@@ -1104,7 +1107,7 @@ fn completeness(geometry: &ArmGeometry, obstacles: &[Obstacle], inst: &Instance,
     }
     COMPLETENESS_CHECKS.fetch_add(1, Ordering::Relaxed);
     let layer = BoundaryLayer::new(delta).expect("finite, ≥ 0");
-    let unlimited = SweepConfig { tolerance: inst.tolerance, max_checks: u32::MAX };
+    let unlimited = SweepConfig { tolerance: inst.tolerance, max_checks: u32::MAX, second_order: inst.second_order };
     let f = SafetyFilter::new(*geometry, obstacles, layer, unlimited).expect("accepted before");
     let v = f.check(&inst.start, &inst.states);
     assert!(

@@ -453,6 +453,8 @@ pub fn run(input: &PlannerInput) {
         sweep: SweepConfig {
             tolerance: log_unit(input.tolerance, 1e-5, 0.02),
             max_checks: u32::from(input.max_checks % 513),
+            // The tolerance draw's lowest bit.
+            second_order: input.tolerance & 1 == 1,
         },
         rho: unit(input.rho, 0.0, 1.0),
         brake_gain: unit(input.brake_gain, 0.0, 2.0),

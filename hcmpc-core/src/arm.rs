@@ -217,6 +217,13 @@ pub(crate) fn min_nan(a: f32, b: f32) -> f32 {
 /// Distance from point `p` to the segment `a`–`b`.
 #[inline]
 pub fn segment_distance(a: Point, b: Point, p: Point) -> f32 {
+    segment_closest(a, b, p).0
+}
+
+/// [`segment_distance`] (the same bits) with where it is attained: `(d, t, p − x)` for the
+/// closest point `x = a + t·(b − a)`, `t` in [0, 1].
+#[inline]
+pub(crate) fn segment_closest(a: Point, b: Point, p: Point) -> (f32, f32, Point) {
     let ab = [b[0] - a[0], b[1] - a[1]];
     let ap = [p[0] - a[0], p[1] - a[1]];
     let len2 = ab[0] * ab[0] + ab[1] * ab[1];
@@ -230,7 +237,7 @@ pub fn segment_distance(a: Point, b: Point, p: Point) -> f32 {
         t
     };
     let d = [ap[0] - t * ab[0], ap[1] - t * ab[1]];
-    crate::lanes::sqrtf(d[0] * d[0] + d[1] * d[1])
+    (crate::lanes::sqrtf(d[0] * d[0] + d[1] * d[1]), t, d)
 }
 
 /// A sphere obstacle, seen in the arm's plane as a circle.

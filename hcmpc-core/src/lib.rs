@@ -142,7 +142,7 @@
 //!     sensing: SensingError::NONE,
 //!     adapt: true,                                   // online gain adaptation
 //!     rescue: Some(PolicyStd::new([0.6, 0.6]).unwrap()), // cut plans when the plan fails
-//!     check_budget: 64 * 32,                         // filter checks per step at most
+//!     check_budget: 64 * 32,                         // the candidates' filter checks per step
 //! };
 //! let mut sup = Supervisor::<10>::new(config, ArmGeometry::REACHER).unwrap(); // 1: once
 //! let mut ws = Box::new(Rollouts::<64, 10>::ZERO);

@@ -1002,9 +1002,10 @@ pub(crate) struct Run {
     /// With `mean_first`: roll the mean out alone first ([`SafeSampler::probe_mean`]). The
     /// decision is the same with or without; tests turn it off to compare.
     pub probe: bool,
-    /// Extra filter checks the step's candidates may spend together (the probe's included):
-    /// each candidate's check may use at most what is left, so a candidate the rest cannot
-    /// pay for is refused (`u32::MAX`: each has only the sweep's own budget).
+    /// Extra filter checks the step's candidates may spend together (the probe's and the
+    /// brake tails' included; not an ensemble's members', which the deployed mode has none
+    /// of): each candidate's check may use at most what is left, so a candidate the rest
+    /// cannot pay for is refused (`u32::MAX`: each has only the sweep's own budget).
     pub checks: u32,
 }
 
@@ -1163,9 +1164,11 @@ impl SafeShooting {
         if !dynamics.is_valid() {
             return Err(StepError::Config(ConfigError::Weights));
         }
-        Ok(self.run(dynamics, bounds, cost, &state.wrapped(), filter, rng, ws))
+        Ok(self.run(dynamics, bounds, cost, &state.wrapped(), filter, rng, ws, u32::MAX))
     }
 
+    /// [`step`](Self::step) after its input checks; the candidates' checks together spend at
+    /// most `checks` beyond the predicted states (the deployed mode's step-wide budget).
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn run<
         const K: usize,
@@ -1182,8 +1185,10 @@ impl SafeShooting {
         filter: &SafetyFilter<'_>,
         rng: &mut R,
         ws: &mut Rollouts<K, H>,
+        checks: u32,
     ) -> SafeShootingDecision {
         let (k, h) = (self.config.candidates, self.config.horizon);
+        let mut checks_left = checks;
         let mut d = SafeShootingDecision {
             action: brake(state, self.config.brake_gain, bounds),
             best: None,
@@ -1204,7 +1209,9 @@ impl SafeShooting {
                 }
             }
             let Some((j, c)) = pick else { return d };
-            let v = filter.check(state, ws.trajectory(j, h));
+            let scored = ws.trajectory(j, h).map(|s| (s, filter.clearance(s.q)));
+            let v = filter.check_scored_within(state, scored, checks_left);
+            checks_left = checks_left.saturating_sub(v.sweep_checks);
             d.sweep_checks = d.sweep_checks.saturating_add(v.sweep_checks);
             if let Some(stop) = ws.stop.get_mut(j) {
                 *stop = v.stop;

@@ -32,6 +32,16 @@
 //! either (with a per-step layer, the margin for acceptance also includes the change
 //! |δ_i − δ_{i−1}| across the last bisected interval). Nothing is ever accepted on a NaN.
 //!
+//! With [`SweepConfig::second_order`] a piece (or stop-box cell) the Lipschitz bound leaves
+//! open is tried with a bound of second order before it is split: each link–obstacle distance
+//! is convex in the obstacle's position in the link's frame, so one evaluation of every such
+//! distance and its joint-space gradient at the piece's ends bounds the clearance below by two
+//! parabolas whose error shrinks with the square of the piece (the derivation is with
+//! `Jet`, below). Every such evaluation counts as a check; the piece is then split where that
+//! bound is smallest (within its middle half), so a motion that dips below the requirement
+//! meets a failing sample early. The same guarantees hold; a piece is still rejected only when
+//! both bounds fail at the resolution, at the depth limit, or out of checks.
+//!
 //! # Guarantee about the arm ([`SafetyFilter::with_plant`])
 //! The real arm does not move on the straight line between the samples: within a period it
 //! accelerates by up to a few hundred rad/s², which bends its path by up to A·dt²/8 ≈ 0.01 rad
@@ -57,7 +67,7 @@
 //! [`crate::supervisor`] monitors it. [`SafetyFilter::admits`] is the same argument without
 //! any model: one period under a given action, then the brake.
 
-use crate::arm::{ArmGeometry, ArmState, Obstacle, Trig, min_nan, reduced_pose};
+use crate::arm::{ArmGeometry, ArmState, Obstacle, Point, Trig, min_nan, reduced_pose, segment_closest};
 use crate::error::ConfigError;
 use crate::plant::PlantBounds;
 
@@ -152,18 +162,29 @@ pub struct SweepConfig {
     /// Extra configurations (bisection midpoints) one trajectory may cost before it is
     /// rejected; bounds the worst case.
     pub max_checks: u32,
+    /// Also try the bound of second order (see [`SweepConfig::ROUND`]) on a motion piece or
+    /// a stop-box cell the Lipschitz bound leaves open, for scenes of at most
+    /// [`MAX_JET_OBSTACLES`] obstacles: it certifies more for the same checks, so decisions
+    /// differ from the first-order filter's. Off in [`DEFAULT`](Self::DEFAULT) and
+    /// [`DEPLOYED`](Self::DEPLOYED).
+    pub second_order: bool,
 }
 
 impl SweepConfig {
     /// 1 mm resolution, at most 256 extra checks per trajectory.
-    pub const DEFAULT: Self = Self { tolerance: 1e-3, max_checks: 256 };
+    pub const DEFAULT: Self = Self { tolerance: 1e-3, max_checks: 256, second_order: false };
     /// The deployed mode's (`Supervisor`): 1 mm, at most 32 extra checks per trajectory, so
     /// that a step's filter work stays within the period however close the candidates run
     /// to the layer: a budget of 64 candidates then costs at most 2 048 checks, about 1.2 M
     /// instructions on the Cortex-M7. (With 256, a policy whose samples all skirt the layer
     /// took 13.5 M instructions in one step, with 64 9.8 M, against the 9.6 M of 50 Hz.) A
     /// trajectory out of checks is refused: the bound costs candidates, never safety.
-    pub const DEPLOYED: Self = Self { tolerance: 1e-3, max_checks: 32 };
+    pub const DEPLOYED: Self = Self { tolerance: 1e-3, max_checks: 32, second_order: false };
+    /// [`DEPLOYED`](Self::DEPLOYED) with the bound of second order: for a whole round of
+    /// many candidates under a step-wide check budget, where each check must settle more.
+    /// Each configuration it evaluates (a distance and its gradient per link and obstacle)
+    /// counts as one check.
+    pub const ROUND: Self = Self { second_order: true, ..Self::DEPLOYED };
 }
 
 /// Per-trajectory result of the filter.
@@ -231,7 +252,7 @@ enum Piece {
 /// One motion of the trajectory: the reference curve from `qa` to `qb`,
 /// `q(u) = qa + u·(qb − qa) + u(u − 1)·kappa`, and the tube around it that holds the real
 /// path, whose clearance cost is `margin · 4u(1 − u)` (zero at both ends).
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug)]
 struct Motion {
     qa: [f32; 2],
     dq: [f32; 2],
@@ -244,6 +265,12 @@ impl Motion {
     fn at(&self, u: f32) -> [f32; 2] {
         let b = u * (u - 1.0);
         [self.qa[0] + u * self.dq[0] + b * self.kappa[0], self.qa[1] + u * self.dq[1] + b * self.kappa[1]]
+    }
+    /// q'(u) = dq + κ(2u − 1), per joint.
+    #[inline]
+    fn rate(&self, u: f32) -> [f32; 2] {
+        let t = 2.0 * u - 1.0;
+        [self.dq[0] + t * self.kappa[0], self.dq[1] + t * self.kappa[1]]
     }
     /// Joint-space path length of the curve over `[ua, ub]`, per joint: q'(u) = dq + κ(2u − 1)
     /// is linear in u, so |q'| is largest at an end.
@@ -561,6 +588,9 @@ impl<'a> SafetyFilter<'a> {
     /// |r_b − r_a|.
     fn certify(&self, m: &Motion, ca: f32, ra: f32, cb: f32, rb: f32, checks: &mut u32) -> bool {
         let root = Interval { ua: 0.0, ca, ra, ub: 1.0, cb, rb, depth: 0 };
+        if self.jets() {
+            return self.certify_jets(m, root, checks);
+        }
         // Most motions are settled whole: the root is decided before the bisection stack is
         // set up (filling its slots cost more than the test, a tenth of a full-K step).
         let Some((upper, lower)) = (match self.piece(m, &root, checks) {
@@ -664,6 +694,9 @@ impl<'a> SafetyFilter<'a> {
         if c_centre - self.geometry.sweep_bound(half) >= req {
             return true;
         }
+        if self.jets() {
+            return self.certify_box_jets(centre, c_centre, half, req, checks);
+        }
         // Cells around the reduced pose: their centres keep their low bits (see `motion`).
         let centre = reduced_pose(centre);
         let mut stack = [Cell { q: centre, c: c_centre, half, depth: 0 }; MAX_BOX_DEPTH + 2];
@@ -681,7 +714,7 @@ impl<'a> SafetyFilter<'a> {
             }
             if b <= self.sweep.tolerance
                 || cell.depth as usize >= MAX_BOX_DEPTH
-                || checks.saturating_add(2) > self.sweep.max_checks
+                || self.sweep.max_checks.saturating_sub(*checks) < 2
             {
                 return false;
             }
@@ -712,6 +745,352 @@ impl<'a> SafetyFilter<'a> {
         }
         true
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The bound of second order (`SweepConfig::second_order`).
+//
+// In the frame of one link, an obstacle's centre p moves along a curve y as the joints move,
+// and its distance to the link's segment, fixed in that frame, is a convex function D of y
+// with |∇D| = 1. Convexity gives D(y) ≥ D(y₀) + ∇D(y₀)·(y − y₀), and y − y₀ is its first-order
+// change plus a remainder of at most Y/2 times the squared step, Y bounding |y''| along it. So
+// from one evaluation of every link–obstacle distance and its joint-space gradient (a `Jet`):
+// * on a joint box c ± h: d ≥ d(c) − |∂d/∂q₁|·h₁ − |∂d/∂q₂|·h₂ − Y/2 (the Lipschitz bound
+//   charges every point the arm's largest speed instead of the rate towards the obstacle);
+// * on a motion piece [u_a, u_b], from both ends: d ≥ d_a + d'_a·(u − u_a) − Y/2·(u − u_a)²
+//   and d ≥ d_b − d'_b·(u_b − u) − Y/2·(u_b − u)²; the larger of the two parabolas is smallest
+//   at an end or where they cross (their difference is linear in u).
+// The error of either bound shrinks with the square of the piece, the Lipschitz bound's with
+// its width: near the layer it settles with a few evaluations what bisection needs dozens for.
+// Y per pair, with joint rates |q'| ≤ r, accelerations |q''| ≤ a along the curve (r = h and
+// a = 0 across a box, along the line through it), φ = q₁ + q₂ and the elbow e at l₁:
+// link 1, y = R(−q₁)p: |y''| ≤ (a₁ + r₁²)|p|;
+// link 2, y = R(−φ)(p − e): |y''| ≤ (a_φ + r_φ²)(|p| + l₁) + 2 r_φ l₁ r₁ + l₁ (a₁ + r₁²).
+
+/// Most obstacles [`SweepConfig::second_order`] serves (two link–obstacle pairs each); with
+/// more, the filter keeps the Lipschitz bound alone.
+pub const MAX_JET_OBSTACLES: usize = 2;
+const JET_PAIRS: usize = 2 * MAX_JET_OBSTACLES;
+
+/// Every link–obstacle distance at one configuration and its joint-space gradient: pair 2k
+/// is link 1 and obstacle k, 2k + 1 link 2.
+#[derive(Clone, Copy)]
+struct Jet {
+    d: [f32; JET_PAIRS],
+    g: [[f32; 2]; JET_PAIRS],
+}
+
+impl Jet {
+    const NONE: Self = Self { d: [f32::NAN; JET_PAIRS], g: [[f32::NAN; 2]; JET_PAIRS] };
+}
+
+/// A motion piece and, once the Lipschitz bound has left it (or its parent) open, the jets of
+/// its ends.
+#[derive(Clone, Copy)]
+struct JetInterval {
+    iv: Interval,
+    ends: Option<(Jet, Jet)>,
+}
+
+/// A stop-box cell and its centre's jet.
+#[derive(Clone, Copy)]
+struct JetCell {
+    q: [f32; 2],
+    c: f32,
+    half: [f32; 2],
+    depth: u8,
+    jet: Option<Jet>,
+}
+
+impl<'a> SafetyFilter<'a> {
+    #[inline]
+    fn jets(&self) -> bool {
+        self.sweep.second_order && self.obstacles.len() <= MAX_JET_OBSTACLES
+    }
+
+    /// The clearance of `q` ([`clearance`](Self::clearance): the same bits) and its jet.
+    fn jet(&self, q: [f32; 2]) -> (f32, Jet) {
+        let (elbow, tip) = self.geometry.kinematics_from(crate::arm::trig(q));
+        let mut jet = Jet::NONE;
+        let mut best = f32::INFINITY;
+        // −∇d·(∂x/∂q): turning q₁ moves a point x of the arm by J·x, q₂ a point of link 2 by
+        // J·(x − e) (J a quarter turn), and d = |p − x| falls by their part along p − x.
+        let rate = |v: Point, x: Point, d: f32| -(v[1] * x[0] - v[0] * x[1]) / d;
+        for (k, o) in self.obstacles.iter().enumerate() {
+            let p = o.centre();
+            let (d1, t1, v1) = segment_closest([0.0, 0.0], elbow, p);
+            let (d2, t2, v2) = segment_closest(elbow, tip, p);
+            best = min_nan(best, min_nan(d1, d2) - o.radius() - self.geometry.radius());
+            let x1 = [t1 * elbow[0], t1 * elbow[1]];
+            let r2 = [t2 * (tip[0] - elbow[0]), t2 * (tip[1] - elbow[1])];
+            let x2 = [elbow[0] + r2[0], elbow[1] + r2[1]];
+            let pairs = [(d1, [rate(v1, x1, d1), 0.0]), (d2, [rate(v2, x2, d2), rate(v2, r2, d2)])];
+            for (i, (d, g)) in pairs.into_iter().enumerate() {
+                if let (Some(jd), Some(jg)) = (jet.d.get_mut(2 * k + i), jet.g.get_mut(2 * k + i)) {
+                    (*jd, *jg) = (d, g);
+                }
+            }
+        }
+        (if q[0].is_finite() && q[1].is_finite() { best } else { f32::NAN }, jet)
+    }
+
+    /// |y''| per link (see above) for joint rates `r`, accelerations `a`, obstacle `pn` from
+    /// the shoulder.
+    #[inline]
+    fn curvature(&self, r: [f32; 2], a: [f32; 2], pn: f32) -> [f32; 2] {
+        let l1 = self.geometry.l1();
+        let (rp, ap) = (r[0] + r[1], a[0] + a[1]);
+        let own = a[0] + r[0] * r[0];
+        [own * pn, (ap + rp * rp) * (pn + l1) + 2.0 * rp * l1 * r[0] + l1 * own]
+    }
+
+    /// The lower bound of second order of the clearance on the box `half` around a jet's
+    /// configuration.
+    fn cell_lower(&self, jet: &Jet, half: [f32; 2]) -> f32 {
+        let mut best = f32::INFINITY;
+        let mut ymax = 0.0f32;
+        for (k, o) in self.obstacles.iter().enumerate() {
+            let p = o.centre();
+            let y = self.curvature(half, [0.0; 2], crate::lanes::sqrtf(p[0] * p[0] + p[1] * p[1]));
+            for (i, yi) in y.into_iter().enumerate() {
+                let (Some(&d), Some(&g)) = (jet.d.get(2 * k + i), jet.g.get(2 * k + i)) else {
+                    return f32::NAN;
+                };
+                let lo = d - libm::fabsf(g[0]) * half[0] - libm::fabsf(g[1]) * half[1] - 0.5 * yi;
+                best = min_nan(best, lo - o.radius() - self.geometry.radius());
+                ymax = max_f(ymax, yi);
+            }
+        }
+        // f32 rounding of the gradients and the terms (that of the distances is the slack).
+        best - 1e-5 * (self.geometry.sweep_bound(half) + ymax)
+    }
+
+    /// The lower bound of second order of the clearance along the motion's curve over the
+    /// piece, from its ends' jets, and the `u` where the bound is smallest. `b` is the piece's
+    /// Lipschitz bound (it bounds |d'|·w, so it scales the rounding allowance).
+    fn piece_lower(&self, m: &Motion, iv: &Interval, ends: &(Jet, Jet), b: f32) -> (f32, f32) {
+        let (ja, jb) = ends;
+        let (va, vb) = (m.rate(iv.ua), m.rate(iv.ub));
+        let w = iv.ub - iv.ua;
+        // q' is linear in u (largest at an end), q'' = 2κ.
+        let r =
+            [max_f(libm::fabsf(va[0]), libm::fabsf(vb[0])), max_f(libm::fabsf(va[1]), libm::fabsf(vb[1]))];
+        let a = [2.0 * libm::fabsf(m.kappa[0]), 2.0 * libm::fabsf(m.kappa[1])];
+        let mut best = (f32::INFINITY, 0.5 * w);
+        let mut ymax = 0.0f32;
+        for (k, o) in self.obstacles.iter().enumerate() {
+            let p = o.centre();
+            let y = self.curvature(r, a, crate::lanes::sqrtf(p[0] * p[0] + p[1] * p[1]));
+            for (i, yi) in y.into_iter().enumerate() {
+                let j = 2 * k + i;
+                let (Some(&da), Some(&ga), Some(&db), Some(&gb)) =
+                    (ja.d.get(j), ja.g.get(j), jb.d.get(j), jb.g.get(j))
+                else {
+                    return (f32::NAN, iv.ua + 0.5 * w);
+                };
+                let sa = ga[0] * va[0] + ga[1] * va[1];
+                let sb = gb[0] * vb[0] + gb[1] * vb[1];
+                let (lo, at) = parabola_lower((da, sa), (db, sb), yi, w);
+                let c = lo - o.radius() - self.geometry.radius();
+                if !(c >= best.0) {
+                    // Smaller, or NaN (which stays: nothing is certified on it).
+                    best = (c, at);
+                }
+                if best.0.is_nan() {
+                    return (f32::NAN, iv.ua + 0.5 * w);
+                }
+                ymax = max_f(ymax, yi);
+            }
+        }
+        (best.0 - 1e-5 * (b + ymax * w * w), iv.ua + best.1)
+    }
+
+    /// [`certify`](Self::certify) with the bound of second order beside the Lipschitz one.
+    fn certify_jets(&self, m: &Motion, root: Interval, checks: &mut u32) -> bool {
+        // Depth-first: at most one pending sibling per level (see `certify`); the pending ones
+        // in a stack that costs nothing until a piece is split.
+        let mut pending: heapless::Vec<JetInterval, { MAX_DEPTH + 2 }> = heapless::Vec::new();
+        let mut cur = JetInterval { iv: root, ends: None };
+        loop {
+            match self.piece_jets(m, &cur, checks) {
+                Some(None) => match pending.pop() {
+                    Some(next) => cur = next,
+                    None => return true,
+                },
+                Some(Some((upper, lower))) => {
+                    if pending.push(upper).is_err() {
+                        return false;
+                    }
+                    cur = lower;
+                }
+                None => return false,
+            }
+        }
+    }
+
+    /// One piece of [`certify_jets`](Self::certify_jets): `Some(None)` certified, `None`
+    /// rejected, else its upper and lower parts, split where the bound of second order is
+    /// smallest (within the middle half), so that a motion that does dip below the
+    /// requirement is found at once.
+    fn piece_jets(
+        &self,
+        m: &Motion,
+        cur: &JetInterval,
+        checks: &mut u32,
+    ) -> Option<Option<(JetInterval, JetInterval)>> {
+        let iv = &cur.iv;
+        let b = self.geometry.sweep_bound(m.length(iv.ua, iv.ub));
+        let lower = min_nan(min_nan(iv.ca, iv.cb), 0.5 * (iv.ca + iv.cb - b));
+        let req = if iv.ra > iv.rb { iv.ra } else { iv.rb };
+        let need = req + m.margin_on(iv.ua, iv.ub);
+        if lower >= need {
+            return Some(None);
+        }
+        if !(lower.is_finite() && iv.ca >= iv.ra + m.margin_at(iv.ua) && iv.cb >= iv.rb + m.margin_at(iv.ub))
+        {
+            return None;
+        }
+        // The ends' jets, once per piece the Lipschitz bound leaves open (a root's: its
+        // samples'; a half's come from its parent). Evaluated whatever the budget, which only
+        // cuts the sequence short: so a larger budget or a lower requirement (the re-check of
+        // a plan's remainder) never refuses what this accepted.
+        let (ja, jb) = match cur.ends {
+            Some(e) => e,
+            None => {
+                if self.sweep.max_checks.saturating_sub(*checks) < 2 {
+                    return None;
+                }
+                *checks = checks.saturating_add(2);
+                (self.jet(m.at(iv.ua)).1, self.jet(m.at(iv.ub)).1)
+            }
+        };
+        let (so, at) = self.piece_lower(m, iv, &(ja, jb), b);
+        if so >= need {
+            return Some(None);
+        }
+        if 0.5 * b <= self.sweep.tolerance
+            || iv.depth as usize >= MAX_DEPTH
+            || *checks >= self.sweep.max_checks
+        {
+            return None;
+        }
+        // Split where the bound is smallest, within the piece's middle half (a NaN `at`
+        // keeps the midpoint): a motion that dips below the requirement is found there.
+        let q = 0.25 * (iv.ub - iv.ua);
+        let um = if at >= iv.ua + q && at <= iv.ub - q {
+            at
+        } else if at > iv.ub - q {
+            iv.ub - q
+        } else if at < iv.ua + q {
+            iv.ua + q
+        } else {
+            0.5 * (iv.ua + iv.ub)
+        };
+        let qm = m.at(um);
+        // The requirement is linear along the motion (exactly itself when constant).
+        let rm =
+            if iv.ra == iv.rb { iv.ra } else { iv.ra + (iv.rb - iv.ra) * ((um - iv.ua) / (iv.ub - iv.ua)) };
+        let (cm, jm) = self.jet(qm);
+        *checks = checks.saturating_add(1);
+        if !(cm >= rm + m.margin_at(um)) {
+            return None;
+        }
+        let d = iv.depth + 1;
+        Some(Some((
+            JetInterval { iv: Interval { ua: um, ca: cm, ra: rm, depth: d, ..*iv }, ends: Some((jm, jb)) },
+            JetInterval { iv: Interval { ub: um, cb: cm, rb: rm, depth: d, ..*iv }, ends: Some((ja, jm)) },
+        )))
+    }
+
+    /// [`certify_box`](Self::certify_box)'s cells with the bound of second order beside the
+    /// Lipschitz one (the whole box's first-order test has failed; the centre passed).
+    fn certify_box_jets(
+        &self,
+        centre: [f32; 2],
+        c_centre: f32,
+        half: [f32; 2],
+        req: f32,
+        checks: &mut u32,
+    ) -> bool {
+        let mut pending: heapless::Vec<JetCell, { MAX_BOX_DEPTH + 2 }> = heapless::Vec::new();
+        let mut cell = JetCell { q: reduced_pose(centre), c: c_centre, half, depth: 0, jet: None };
+        let (l1, l2) = (self.geometry.l1(), self.geometry.l2());
+        loop {
+            let b = self.geometry.sweep_bound(cell.half);
+            if !(cell.c >= req) {
+                return false;
+            }
+            let settled = cell.c - b >= req || {
+                // The centre's jet (the root's, once; a half's came with its clearance),
+                // whatever the budget, which only cuts the sequence short (see `piece_jets`).
+                let jet = match cell.jet {
+                    Some(j) => j,
+                    None => {
+                        if self.sweep.max_checks.saturating_sub(*checks) < 1 {
+                            return false;
+                        }
+                        *checks = checks.saturating_add(1);
+                        self.jet(cell.q).1
+                    }
+                };
+                self.cell_lower(&jet, cell.half) >= req
+            };
+            if settled {
+                match pending.pop() {
+                    Some(next) => cell = next,
+                    None => return true,
+                }
+                continue;
+            }
+            if b <= self.sweep.tolerance
+                || cell.depth as usize >= MAX_BOX_DEPTH
+                || self.sweep.max_checks.saturating_sub(*checks) < 2
+            {
+                return false;
+            }
+            let j = if cell.half[0] * (l1 + l2) >= cell.half[1] * l2 { 0 } else { 1 };
+            let mut h = cell.half;
+            let Some(hj) = h.get_mut(j) else { return false };
+            *hj *= 0.5;
+            let off = *hj;
+            let (mut qa, mut qb) = (cell.q, cell.q);
+            if let (Some(a), Some(b)) = (qa.get_mut(j), qb.get_mut(j)) {
+                *a -= off;
+                *b += off;
+            }
+            let ((ca, ja), (cb, jb)) = (self.jet(qa), self.jet(qb));
+            *checks = checks.saturating_add(2);
+            let d = cell.depth + 1;
+            if pending.push(JetCell { q: qb, c: cb, half: h, depth: d, jet: Some(jb) }).is_err() {
+                return false;
+            }
+            cell = JetCell { q: qa, c: ca, half: h, depth: d, jet: Some(ja) };
+        }
+    }
+}
+
+/// min over s in [0, w] of max(T_a(s), T_b(s)), T_a = d_a + s_a·s − y/2·s² and
+/// T_b = d_b − s_b·(w − s) − y/2·(w − s)², and the s where it is: an end's value or the
+/// crossing's (T_a − T_b is linear, so each side of the crossing has one concave parabola,
+/// smallest at that side's ends). NaN in, NaN out.
+#[inline]
+fn parabola_lower(a: (f32, f32), b: (f32, f32), y: f32, w: f32) -> (f32, f32) {
+    let ((da, sa), (db, sb)) = (a, b);
+    if !(da.is_finite() && sa.is_finite() && db.is_finite() && sb.is_finite()) {
+        return (f32::NAN, 0.5 * w);
+    }
+    let mut lo = if da < db { (da, 0.0) } else { (db, w) };
+    let den = sb - sa + y * w;
+    if den != 0.0 {
+        let s = (da - db + sb * w + 0.5 * y * w * w) / den;
+        if s > 0.0 && s < w {
+            let t = da + sa * s - 0.5 * y * s * s;
+            if !(t >= lo.0) {
+                lo = (t, s);
+            }
+        }
+    }
+    lo
 }
 
 /// Deepest split of a stop box (2^20 cells; the check budget ends it long before).
@@ -818,4 +1197,118 @@ pub(crate) fn limit_aware_stop(
 #[inline]
 fn max_f(a: f32, b: f32) -> f32 {
     if a > b || b.is_nan() { a } else { b }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use crate::rng::{ControlRng, Rng, SeedableRng};
+
+    fn u(r: &mut ControlRng, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * ((r.next_u32() >> 8) as f32 / 16_777_216.0)
+    }
+
+    /// Scenes of one or two obstacles near the arm's reach.
+    fn scene(r: &mut ControlRng) -> ([Obstacle; 2], usize) {
+        let mut o = || Obstacle::new([u(r, -0.25, 0.25), u(r, -0.25, 0.25)], u(r, 0.0, 0.05)).unwrap();
+        let obs = [o(), o()];
+        (obs, 1 + (r.next_u32() % 2) as usize)
+    }
+
+    fn filter(obs: &[Obstacle]) -> SafetyFilter<'_> {
+        SafetyFilter::new(ArmGeometry::REACHER, obs, BoundaryLayer::NONE, SweepConfig::ROUND).unwrap()
+    }
+
+    #[test]
+    fn a_jets_clearance_is_the_filters_bit_for_bit() {
+        let mut r = ControlRng::seed_from_u64(1);
+        for _ in 0..20_000 {
+            let (obs, n) = scene(&mut r);
+            let f = filter(&obs[..n]);
+            let q = [u(&mut r, -40.0, 40.0), u(&mut r, -3.0, 3.0)];
+            assert_eq!(f.jet(q).0.to_bits(), f.clearance(q).to_bits(), "{q:?}");
+        }
+        let obs = [Obstacle::new([0.1, 0.1], 0.02).unwrap()];
+        assert!(filter(&obs).jet([f32::NAN, 0.0]).0.is_nan());
+    }
+
+    #[test]
+    fn a_jets_gradient_is_the_distances() {
+        let mut r = ControlRng::seed_from_u64(2);
+        let mut worst = 0.0f64;
+        for _ in 0..20_000 {
+            let (obs, n) = scene(&mut r);
+            let f = filter(&obs[..n]);
+            let q = [u(&mut r, -3.0, 3.0), u(&mut r, -3.0, 3.0)];
+            let j = f.jet(q).1;
+            for i in 0..2 * n {
+                // Away from the segment and from where the closest point jumps ends.
+                if !(j.d[i] > 0.01) {
+                    continue;
+                }
+                for k in 0..2 {
+                    let h = 1e-3f32;
+                    let (mut a, mut b) = (q, q);
+                    a[k] -= h;
+                    b[k] += h;
+                    let (da, db) = (f.jet(a).1.d[i] as f64, f.jet(b).1.d[i] as f64);
+                    let fd = (db - da) / (2.0 * h as f64);
+                    worst = worst.max((fd - j.g[i][k] as f64).abs());
+                }
+            }
+        }
+        // Central differences of step 1e-3 rad: curvature terms of a few 1e-4 m/rad.
+        assert!(worst < 2e-3, "gradient off by {worst}");
+    }
+
+    /// The box bound against a dense grid of the box, and the motion bound against dense
+    /// samples of the curve: never above the clearance they bound.
+    #[test]
+    fn the_second_order_bounds_are_lower_bounds() {
+        let mut r = ControlRng::seed_from_u64(3);
+        let (mut boxes, mut pieces, mut tight) = (0, 0, 0);
+        for _ in 0..4_000 {
+            let (obs, n) = scene(&mut r);
+            let f = filter(&obs[..n]);
+            let c = [u(&mut r, -3.0, 3.0), u(&mut r, -3.0, 3.0)];
+            let half = [u(&mut r, 0.0, 0.3), u(&mut r, 0.0, 0.3)];
+            let lo = f.cell_lower(&f.jet(c).1, half);
+            let mut min = f32::INFINITY;
+            for a in 0..=40 {
+                for b in 0..=40 {
+                    let q =
+                        [c[0] + half[0] * (a as f32 / 20.0 - 1.0), c[1] + half[1] * (b as f32 / 20.0 - 1.0)];
+                    min = min.min(f.clearance(q));
+                }
+            }
+            assert!(lo <= min + 1e-6, "box {c:?} ± {half:?}: bound {lo} > {min}");
+            boxes += 1;
+            // A motion with curvature, and a piece of it.
+            let qa = c;
+            let dq = [u(&mut r, -0.6, 0.6), u(&mut r, -0.6, 0.6)];
+            let kappa = [u(&mut r, -0.1, 0.1), u(&mut r, -0.1, 0.1)];
+            let m = Motion { qa, dq, kappa, margin: 0.0 };
+            let (ua, ub) = {
+                let (x, y) = (u(&mut r, 0.0, 1.0), u(&mut r, 0.0, 1.0));
+                if x < y { (x, y) } else { (y, x) }
+            };
+            if ub - ua < 1e-3 {
+                continue;
+            }
+            let iv = Interval { ua, ca: 0.0, ra: 0.0, ub, cb: 0.0, rb: 0.0, depth: 0 };
+            let b = f.geometry.sweep_bound(m.length(ua, ub));
+            let (lo, at) = f.piece_lower(&m, &iv, &(f.jet(m.at(ua)).1, f.jet(m.at(ub)).1), b);
+            let mut min = f32::INFINITY;
+            for i in 0..=2000 {
+                min = min.min(f.clearance(m.at(ua + (ub - ua) * i as f32 / 2000.0)));
+            }
+            assert!(lo <= min + 1e-6, "motion {m:?} on [{ua}, {ub}]: bound {lo} > {min}");
+            assert!((ua..=ub).contains(&at) || lo.is_nan());
+            tight += u32::from(min - lo < 0.1 * b);
+            pieces += 1;
+        }
+        // And it is tight where it matters: mostly far closer than the Lipschitz bound.
+        assert!(boxes == 4_000 && pieces > 3_000 && tight > pieces / 2, "{boxes} {pieces} {tight}");
+    }
 }

@@ -31,7 +31,9 @@
 //!   so the step's checks are at most it plus the held plan's re-check and one stop box
 //!   (each at most the sweep's `max_checks`), however close the candidates run to the layer.
 //!   A candidate the budget cannot pay for is refused: fewer plans, never a weaker
-//!   certificate, and the backup below does not depend on it.
+//!   certificate. (The stop box of the backup below is checked on the step's own count, so
+//!   what the candidates spent leaves it fewer splits: conservative, and kept so for now.)
+//!   [`step_shooting`](Supervisor::step_shooting)'s candidates share it the same way.
 //! * **Certification of the real arm**: the filter runs with the plant bounds (curved
 //!   motion between samples, a stop box under the brake at the end of every plan).
 //! * **Adaptation** (`config.adapt`, [`crate::adapt`]): every prediction of the step is the
@@ -547,12 +549,13 @@ impl<const H: usize> Supervisor<H> {
             horizon: cfg.horizon,
             brake_gain: cfg.brake_gain,
         })?;
+        let check_budget = self.config.check_budget;
         let mut propose =
             |filter: &SafetyFilter<'_>, s: &ArmState, ws: &mut Rollouts<K, H>, tail: Option<u32>| {
                 if tail.is_some() {
                     return (Telemetry::default(), None);
                 }
-                let d = shooting.run(model, &bounds, cost, s, filter, rng, ws);
+                let d = shooting.run(model, &bounds, cost, s, filter, rng, ws, check_budget);
                 let tel = Telemetry {
                     candidates: cfg.candidates as u32,
                     rejected: d.rejected,

@@ -36,7 +36,7 @@ fn case(seed: u64) -> Case {
     Case {
         h,
         max_checks,
-        sweep: SweepConfig { tolerance: 1e-3, max_checks },
+        sweep: SweepConfig { tolerance: 1e-3, max_checks, second_order: false },
         c: controller(seed),
         obs,
         budget: 32 * (1 + (seed % 3) as u32),
@@ -72,7 +72,7 @@ fn tail_plan_passes_check_over_its_prefix_with_the_deployed_budget() {
     let mut bad = Vec::new();
     let mut cut = 0;
     for max_checks in [32u32, 16, 8] {
-        let sweep = SweepConfig { tolerance: 1e-3, max_checks };
+        let sweep = SweepConfig { tolerance: 1e-3, max_checks, second_order: false };
         let cfg = SafeSamplerConfig {
             plant: Some(toy_plant()),
             brake_gain: 1.0,
@@ -208,7 +208,7 @@ fn replay(seed: u64, tail: bool) -> Option<String> {
                     g,
                     &obs,
                     BoundaryLayer::new(0.003).unwrap(),
-                    SweepConfig { tolerance: 1e-3, max_checks: mc },
+                    SweepConfig { tolerance: 1e-3, max_checks: mc, second_order: false },
                 )
                 .unwrap()
                 .with_plant(toy_plant(), 1.0)
@@ -254,7 +254,7 @@ fn recursive_feasibility_adversarial() {
         let h = 1 + (seed % 10) as usize;
         let max_checks = [4u32, 8, 16, 32, 256][(seed / 10 % 5) as usize];
         let gain = [gmin, gmax, 1.0, gmin * 1.01, gmax * 0.99][(seed / 50 % 5) as usize];
-        let sweep = SweepConfig { tolerance: 1e-3, max_checks };
+        let sweep = SweepConfig { tolerance: 1e-3, max_checks, second_order: false };
         let mut c = controller(seed);
         if seed % 3 == 0 {
             c.policy.mean.l3.weight.iter_mut().flatten().for_each(|w| *w *= 30.0);
@@ -369,7 +369,7 @@ fn training_mode_tail_plans_are_sound_in_every_evaluation() {
             g,
             &obs,
             BoundaryLayer::new(0.003).unwrap(),
-            SweepConfig { tolerance: 1e-3, max_checks: 1 << 20 },
+            SweepConfig { tolerance: 1e-3, max_checks: 1 << 20, second_order: false },
         )
         .unwrap()
         .with_plant(toy_plant(), 1.0)

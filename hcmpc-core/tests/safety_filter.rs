@@ -7,7 +7,16 @@ use hcmpc_core::safety::{BoundaryLayer, FP_SLACK, SafetyFilter, SweepConfig};
 use proptest::prelude::*;
 
 fn filter<'a>(g: ArmGeometry, obs: &'a [Obstacle], delta: f32) -> SafetyFilter<'a> {
-    SafetyFilter::new(g, obs, BoundaryLayer::new(delta).unwrap(), SweepConfig::DEFAULT).unwrap()
+    filter_with(g, obs, delta, false)
+}
+
+/// The default sweep, with the bound of second order when `second_order`.
+fn sweep(second_order: bool) -> SweepConfig {
+    SweepConfig { second_order, ..SweepConfig::DEFAULT }
+}
+
+fn filter_with<'a>(g: ArmGeometry, obs: &'a [Obstacle], delta: f32, second_order: bool) -> SafetyFilter<'a> {
+    SafetyFilter::new(g, obs, BoundaryLayer::new(delta).unwrap(), sweep(second_order)).unwrap()
 }
 
 /// Swept oracle clearance of a whole trajectory start -> states.
@@ -130,7 +139,7 @@ fn the_arm_may_leave_the_layer_it_was_pushed_into() {
 fn refuses_bad_settings() {
     assert!(BoundaryLayer::new(-1e-3).is_err());
     assert!(BoundaryLayer::new(f32::NAN).is_err());
-    let bad = SweepConfig { tolerance: 0.0, max_checks: 10 };
+    let bad = SweepConfig { tolerance: 0.0, max_checks: 10, second_order: false };
     assert!(SafetyFilter::new(reacher(), &[], BoundaryLayer::NONE, bad).is_err());
 }
 
@@ -230,9 +239,10 @@ proptest! {
         obs in arb_obstacles(),
         delta in 0.0f32..0.02,
         l1 in 0.05f32..0.2, l2 in 0.05f32..0.2, r in 0.0f32..0.02,
+        so in any::<bool>(),
     ) {
         let g = ArmGeometry::new(l1, l2, r).unwrap();
-        let f = filter(g, &obs, delta);
+        let f = filter_with(g, &obs, delta, so);
         let v = f.check(&start, &states);
         if v.safe {
             let (first, rest) = oracle_trajectory(&g, &start, &states, &obs);
@@ -252,14 +262,15 @@ proptest! {
         (start, states) in arb_state(3.2, 0.3),
         obs in arb_obstacles(),
         delta in 0.0f32..0.02,
+        so in any::<bool>(),
     ) {
         let g = reacher();
         let (first, rest) = oracle_trajectory(&g, &start, &states, &obs);
         let tol = SweepConfig::DEFAULT.tolerance as f64;
         let need = delta as f64 + tol + 2e-4 + FP_SLACK as f64;
         prop_assume!(first.min(rest) >= need);
-        let v = filter(g, &obs, delta).check(&start, &states);
-        prop_assert!(v.safe, "clearance {} >= {need} but rejected", first.min(rest));
+        let v = filter_with(g, &obs, delta, so).check(&start, &states);
+        prop_assert!(v.safe, "clearance {} >= {need} but rejected (second order {so})", first.min(rest));
     }
 
     /// Soundness with a per-step layer: every predicted state of an accepted trajectory
@@ -270,10 +281,11 @@ proptest! {
         (start, states) in arb_state(3.2, 0.8),
         obs in arb_obstacles(),
         schedule in prop::collection::vec(0.0f32..0.02, 1..8),
+        so in any::<bool>(),
     ) {
         let g = reacher();
         let layer = BoundaryLayer::per_step(&schedule).unwrap();
-        let f = SafetyFilter::new(g, &obs, layer, SweepConfig::DEFAULT).unwrap();
+        let f = SafetyFilter::new(g, &obs, layer, sweep(so)).unwrap();
         if f.check(&start, &states).safe {
             for (i, m) in oracle_margins(&g, &layer, &start, &states, &obs).iter().enumerate() {
                 prop_assert!(*m >= -1e-5, "motion {i}: margin {m}");
@@ -288,6 +300,7 @@ proptest! {
         (start, states) in arb_state(3.2, 0.3),
         obs in arb_obstacles(),
         schedule in prop::collection::vec(0.0f32..0.02, 1..8),
+        so in any::<bool>(),
     ) {
         let g = reacher();
         let layer = BoundaryLayer::per_step(&schedule).unwrap();
@@ -298,7 +311,7 @@ proptest! {
             tol + step + 2e-4 + FP_SLACK as f64
         };
         prop_assume!(margins.iter().enumerate().all(|(i, m)| *m >= need(i)));
-        let v = SafetyFilter::new(g, &obs, layer, SweepConfig::DEFAULT).unwrap().check(&start, &states);
+        let v = SafetyFilter::new(g, &obs, layer, sweep(so)).unwrap().check(&start, &states);
         prop_assert!(v.safe, "each motion clear of its layer by the tolerance, but rejected: {margins:?}");
     }
 
@@ -311,9 +324,10 @@ proptest! {
         (start, states) in arb_state(3.2, 0.8),
         obs in arb_obstacles(),
         d1 in 0.0f32..0.03, extra in 0.0f32..0.03,
+        so in any::<bool>(),
     ) {
         let g = reacher();
-        let (thin, thick) = (filter(g, &obs, d1), filter(g, &obs, d1 + extra));
+        let (thin, thick) = (filter_with(g, &obs, d1, so), filter_with(g, &obs, d1 + extra, so));
         let c0 = thin.clearance(start.q);
         let outside = |f: &SafetyFilter<'_>| c0 >= f.delta() + f.slack();
         prop_assume!(outside(&thin) == outside(&thick));

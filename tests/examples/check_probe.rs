@@ -4,10 +4,12 @@
 //! and filter checks, then the loop's totals, its modes, the smallest clearance, the goal
 //! distance and a hash of the actions (two budgets decide alike when the hashes are equal).
 //!
-//!     cargo run --release -p hcmpc-tests --example check_probe -- [BUDGET [CHECKS [easy|adversarial [-v]]]]
+//!     cargo run --release -p hcmpc-tests --example check_probe -- [--second-order] [-v] [BUDGET [CHECKS [easy|adversarial]]]
 //!
 //! BUDGET is the candidates per step (128: one whole round of K; default), CHECKS the
-//! step-wide check budget (`DeployConfig::check_budget`; default none). This is how
+//! step-wide check budget (`DeployConfig::check_budget`; default none), `--second-order` the
+//! filter's bound of second order (`SweepConfig::ROUND`; default the deployed filter,
+//! `SweepConfig::DEPLOYED`), `-v` one line per step. This is how
 //! `scenario::ROUND_CHECK_BUDGET` was chosen.
 
 use hcmpc_core::arm::{ArmGeometry, ArmState};
@@ -25,18 +27,20 @@ use hcmpc_firmware_scenario as scenario;
 use scenario::fixed::{self, INPUTS, RELU_SCALE, TANH_SCALE};
 
 fn main() -> Result<(), String> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
+    let all: Vec<String> = std::env::args().skip(1).collect();
+    let flag = |f: &str| all.iter().any(|a| a == f);
+    let (second_order, verbose) = (flag("--second-order"), flag("-v"));
+    let args: Vec<&String> = all.iter().filter(|a| !a.starts_with('-')).collect();
     let number = |i: usize, default: u32| -> Result<u32, String> {
         args.get(i).map_or(Ok(default), |a| a.parse().map_err(|e| format!("argument {}: {a:?}: {e}", i + 1)))
     };
     let budget = number(0, scenario::K as u32)?;
     let cap = number(1, u32::MAX)?;
-    let sc = match args.get(2).map(String::as_str) {
+    let sc = match args.get(2).map(|a| a.as_str()) {
         None | Some("adversarial") => scenario::ADVERSARIAL,
         Some("easy") => scenario::EASY,
         Some(other) => return Err(format!("argument 3: {other:?}: easy or adversarial")),
     };
-    let verbose = args.get(3).is_some();
     let mut hash = 0xcbf2_9ce4_8422_2325u64;
     let ctl = &hcmpc_firmware_controller::CONTROLLER;
     let mut m1 = boxed::<Mlp<8, 64, 64, 4>>();
@@ -59,6 +63,9 @@ fn main() -> Result<(), String> {
     let mut config = scenario::deploy_config(ctl.policy_std).map_err(|e| format!("{e:?}"))?;
     config.budget = budget;
     config.check_budget = cap;
+    if second_order {
+        config.sampler.sweep = hcmpc_core::safety::SweepConfig::ROUND;
+    }
     let mut sup = Supervisor::<{ scenario::H }>::new(config, ArmGeometry::REACHER)
         .map_err(|e| format!("budget {budget}: {e:?}"))?;
     let obstacles = scenario::obstacles().map_err(|e| format!("{e:?}"))?;
@@ -97,7 +104,7 @@ fn main() -> Result<(), String> {
     let tip = ArmGeometry::REACHER.fingertip(state.q);
     let gd = ((tip[0] - scenario::GOAL[0]).powi(2) + (tip[1] - scenario::GOAL[1]).powi(2)).sqrt();
     println!(
-        "{} budget {budget} cap {cap}: checks total {total} worst {worst}; new/backup/uncert/brake {modes:?}; min clearance {:.2} mm; goal distance {:.2} mm; actions {hash:016x}",
+        "{} budget {budget} checks/step {cap} second order {second_order}: checks total {total} worst {worst}; new/backup/uncert/brake {modes:?}; min clearance {:.2} mm; goal distance {:.2} mm; actions {hash:016x}",
         sc.name,
         min_c * 1e3,
         gd * 1e3

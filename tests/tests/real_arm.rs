@@ -543,7 +543,14 @@ fn deployed_tail_on_the_simulated_arm() {
         let budget = 32 * (1 + e % 2);
         let gain = gains[(e as usize / 12) % gains.len()];
         let mut sup = Supervisor::<10>::new(
-            deploy_with(64, h, budget, true, SweepConfig { tolerance: 1e-3, max_checks }, gain),
+            deploy_with(
+                64,
+                h,
+                budget,
+                true,
+                SweepConfig { tolerance: 1e-3, max_checks, second_order: false },
+                gain,
+            ),
             geometry(),
         )
         .unwrap();
@@ -622,10 +629,12 @@ fn exported_controller_deployed_on_the_simulated_arm() {
 
 /// The firmware's configuration with one whole round of K = 128 candidates per step and a
 /// step-wide check budget (`DeployConfig::check_budget`) far below what such a round spends
-/// near the obstacle, with and without the rescue (whose cut plans share it): each step's
+/// near the obstacle, with and without the rescue (whose cut plans share it), with the
+/// deployed filter and with its bound of second order (`SweepConfig::ROUND`): each step's
 /// filter work stays within the budget plus the two checks outside it (the held plan's
-/// re-check and a stop box, each at most `max_checks`), the budget binds in many steps, and
-/// the arm stays out of the layer with every step after the first certified one certified.
+/// re-check and a stop box, each at most `max_checks`), where the same step without the
+/// budget (a second supervisor, stepped from the same states) often exceeds that, and the
+/// arm stays out of the layer with every step after the first certified one certified.
 #[test]
 fn a_step_check_budget_bounds_the_filter_work_and_keeps_the_arm_clear() {
     use hcmpc_firmware_controller::CONTROLLER;
@@ -635,10 +644,15 @@ fn a_step_check_budget_bounds_the_filter_work_and_keeps_the_arm_clear() {
     let model = SimModel::new(arm.clone());
     let ctl = &CONTROLLER;
     let mut ws = boxed::<Rollouts<{ scenario::K }, { scenario::H }>>();
-    let episodes: u32 = std::env::var("RT_EPISODES").ok().and_then(|v| v.parse().ok()).unwrap_or(40);
-    for rescue in [false, true] {
+    let episodes: u32 = std::env::var("RT_EPISODES").ok().and_then(|v| v.parse().ok()).unwrap_or(30);
+    for (rescue, sweep) in [
+        (false, SweepConfig::DEPLOYED),
+        (true, SweepConfig::DEPLOYED),
+        (false, SweepConfig::ROUND),
+        (true, SweepConfig::ROUND),
+    ] {
         let mut chain = Chain::new();
-        let (mut steps, mut bound, mut worst) = (0u64, 0u64, 0u32);
+        let (mut steps, mut over, mut worst, mut worst_free) = (0u64, 0u64, 0u32, 0u32);
         for e in 1..=episodes {
             let mut rng = ControlRng::seed_from_u64(12_000 + e as u64);
             let obs = [random_obstacle(&mut rng)];
@@ -647,28 +661,34 @@ fn a_step_check_budget_bounds_the_filter_work_and_keeps_the_arm_clear() {
             let task = Task { goal, obstacles: &obs };
             let sim_obs = sim_obstacles(&obs);
             let mut cfg = scenario::deploy_config(ctl.policy_std).unwrap();
+            cfg.sampler.sweep = sweep;
             cfg.budget = scenario::K as u32;
-            cfg.check_budget = CHECKS;
             if rescue {
                 cfg.rescue = Some(PolicyStd::new([0.6, 0.6]).unwrap());
             }
-            let max_checks = cfg.sampler.sweep.max_checks;
-            let mut sup = Supervisor::<{ scenario::H }>::new(cfg, geometry()).unwrap();
+            let free = Supervisor::<{ scenario::H }>::new(cfg, geometry()).unwrap();
+            cfg.check_budget = CHECKS;
+            let bound = CHECKS + 2 * sweep.max_checks;
+            let (mut sup, mut free) = (Supervisor::<{ scenario::H }>::new(cfg, geometry()).unwrap(), free);
             chain.episode();
             let mut prev = None;
             for t in 0..60 {
+                let mut shadow = rng.clone();
                 let d = sup.step_model(&model, ctl, &s, &task, &mut rng, &mut *ws).unwrap();
+                let unbounded = free.step_model(&model, ctl, &s, &task, &mut shadow, &mut *ws).unwrap();
                 steps += 1;
                 let checks = d.telemetry.sweep_checks;
                 worst = worst.max(checks);
-                bound += u64::from(checks + max_checks > CHECKS);
+                worst_free = worst_free.max(unbounded.telemetry.sweep_checks);
+                over += u64::from(unbounded.telemetry.sweep_checks > bound);
                 assert!(
-                    checks <= CHECKS + 2 * max_checks,
-                    "rescue {rescue} e {e} t {t}: {checks} checks > {CHECKS} + 2 x {max_checks}: {d:?}"
+                    checks <= bound,
+                    "rescue {rescue} {sweep:?} e {e} t {t}: {checks} checks > {CHECKS} + 2 x {}: {d:?}",
+                    sweep.max_checks
                 );
                 let c = swept_clearance(&arm, &sim_obs, &s, d.action);
                 chain.step(
-                    || format!("rescue {rescue} e {e} t {t} (before: {prev:?})"),
+                    || format!("rescue {rescue} {sweep:?} e {e} t {t} (before: {prev:?})"),
                     &d.mode,
                     &s,
                     &obs,
@@ -679,10 +699,11 @@ fn a_step_check_budget_bounds_the_filter_work_and_keeps_the_arm_clear() {
             }
         }
         chain.report(&format!(
-            "check budget {CHECKS}, rescue {rescue}: {steps} steps, {bound} within a trajectory's budget of it, \
-             most checks in a step {worst}"
+            "check budget {CHECKS}, rescue {rescue}, second order {}: {steps} steps, most checks in a step {worst} \
+             (without the budget {worst_free}; {over} steps over {CHECKS} + 2 x {})",
+            sweep.second_order, sweep.max_checks
         ));
-        assert!(bound >= 20, "fixture: the budget came near binding in only {bound} steps");
+        assert!(over >= 20, "fixture: without the budget only {over} steps exceed what it allows");
         assert!(chain.holds());
     }
 }

@@ -321,14 +321,30 @@ pub fn deploy_config(std: [f32; 2]) -> Result<DeployConfig, ConfigError> {
 }
 
 /// The step-wide check budget (`DeployConfig::check_budget`) of one whole round of K = 128
-/// candidates on the M7: extra filter checks the step's candidates may spend together.
-/// Measured on the Cortex-M7 (`examples/firmware`, bin `fixed`): such a round in int16, the
-/// probe of the mean and the held plan's re-check included, costs up to about 9.42 M
-/// instructions before its filter checks, and a check about 440 more; the re-check and a
-/// stop box outside this budget may add a trajectory's 32 each. So 320 + 64 checks keep the
-/// step within the 9.6 M of a 50 Hz period. Near the obstacle a round spends up to 4 096
-/// without it. On both deployed loops 320 decides as 384 does; 256 costs new plans.
-pub const ROUND_CHECK_BUDGET: u32 = 320;
+/// candidates on the M7 ([`round_config`]): extra filter checks the step's candidates may
+/// spend together. Measured on the Cortex-M7 (`examples/firmware`, bin `fixed`): such a round
+/// in int16, the probe of the mean and the held plan's re-check included, costs up to about
+/// 9.42 M instructions before its filter checks, and a check of the round's filter (the bound
+/// of second order, `SweepConfig::ROUND`) a few hundred more; the re-check and a stop box
+/// outside this budget may add a trajectory's 32 each. With 160 the worst steps of both
+/// deployed loops stay within the 9.6 M of a 50 Hz period, and both decide as with 192
+/// (`tests/examples/check_probe.rs`): 54 and 35 new plans, where the deployed filter with
+/// unlimited checks gets 54 and 35, and with 320 checks 54 and 27; with 128 the easy loop
+/// gets 27. Near the obstacle a round spends up to 4 096 checks without it.
+pub const ROUND_CHECK_BUDGET: u32 = 160;
+
+/// One whole round of [`K`] candidates per step, as the Cortex-M7 can run it in int16 within
+/// a 50 Hz period: [`deploy_config`] with a budget of K, the filter's bound of second order
+/// (`SweepConfig::ROUND`) and the step-wide check budget [`ROUND_CHECK_BUDGET`].
+pub fn round_config(std: [f32; 2]) -> Result<DeployConfig, ConfigError> {
+    let c = deploy_config(std)?;
+    Ok(DeployConfig {
+        sampler: SafeSamplerConfig { sweep: SweepConfig::ROUND, ..c.sampler },
+        budget: K as u32,
+        check_budget: ROUND_CHECK_BUDGET,
+        ..c
+    })
+}
 
 /// A deployed closed loop: where it starts and for how long.
 #[derive(Clone, Copy, Debug)]

@@ -481,6 +481,27 @@ fn main() -> ! {
             black_box(filter.check(black_box(&start0), traj0.iter()));
         });
         let per_check = near.saturating_sub(base) / worst_checks.max(1);
+        // The same with the bound of second order (`SweepConfig::ROUND`, a whole round's
+        // filter): its most expensive sweep of the same family and the cost of one of its
+        // checks (a distance and its gradient per link and obstacle, and the bounds).
+        let Ok(round) = SafetyFilter::new(g, &obstacles, layer, SweepConfig::ROUND)
+            .and_then(|f| f.with_plant(PlantBounds::REACHER, 0.25))
+        else {
+            fail("round filter")
+        };
+        let (mut worst2, mut checks2) = (0u32, 0u32);
+        for i in 0..800 {
+            let (start, traj) = sweep(i);
+            let c = round.check(&start, traj.iter()).sweep_checks;
+            if c > checks2 {
+                (worst2, checks2) = (i, c);
+            }
+        }
+        let (start2, traj2) = sweep(worst2);
+        let near2 = time_min(4, overhead, || {
+            black_box(round.check(black_box(&start2), traj2.iter()));
+        });
+        let per_check2 = near2.saturating_sub(base) / checks2.max(1);
         let mut sqrt_inputs = 0u32;
         let mut sqrt_ok = true;
         let specials =
@@ -500,13 +521,16 @@ fn main() -> ! {
             bits = bits.wrapping_add(16_411);
         }
         hprintln!(
-            "fw filter clearance_instructions={} deployed_near_miss_instructions={} checks={} checks_free_instructions={} (checks={}) instructions_per_check={} sqrtf_inputs={} sqrtf={} hw_sqrt={}",
+            "fw filter clearance_instructions={} deployed_near_miss_instructions={} checks={} checks_free_instructions={} (checks={}) instructions_per_check={} second_order_near_miss_instructions={} second_order_checks={} second_order_instructions_per_check={} sqrtf_inputs={} sqrtf={} hw_sqrt={}",
             clearance,
             near,
             worst_checks,
             base,
             clear.sweep_checks,
             per_check,
+            near2,
+            checks2,
+            per_check2,
             sqrt_inputs,
             if sqrt_ok { "ok" } else { "MISMATCH" },
             hcmpc_core::lanes::HW_SQRT

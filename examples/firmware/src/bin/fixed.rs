@@ -34,7 +34,7 @@ use hcmpc_core::policy::Task;
 use hcmpc_core::qdynamics::QuantizedDynamics;
 use hcmpc_core::qpolicy::QuantizedPolicy;
 use hcmpc_core::rng::{ControlRng, SeedableRng};
-use hcmpc_core::supervisor::{Mode, Supervisor};
+use hcmpc_core::supervisor::{DeployConfig, Mode, Supervisor};
 use hcmpc_firmware_scenario as scenario;
 use hcmpc_firmware_scenario::fixed::{self, EXPECTED, INPUTS, RELU_SCALE, Report, TANH_SCALE, WIDE_SCALE};
 
@@ -139,20 +139,17 @@ fn full_k_i16(
 /// `scenario::deploy_config`, 60 steps from `ADVERSARIAL_START`, the plant the int16
 /// model): the worst step (all its chunks, the backup's re-check included), and the steps
 /// that were backups, uncertified after a certified one, or closer than δ. With `policy`
-/// the candidates are drawn around the int16 policy mean (`Supervisor::step_with`); `budget`
-/// replaces the deployed budget of candidates per step (128: one whole round of K) and
-/// `checks` the step's check budget (`DeployConfig::check_budget`); `sc` is the loop.
+/// the candidates are drawn around the int16 policy mean (`Supervisor::step_with`);
+/// `config` is the deployed mode's (`scenario::deploy_config`, or `scenario::round_config`:
+/// one whole round of K per step); `sc` is the loop.
 fn deployed_i16(
     ctl: &EmbeddedController,
     q: &QuantizedDynamics<64, 64>,
     policy: Option<&QuantizedPolicy<13, 32, 32>>,
-    (budget, checks): (Option<u32>, Option<u32>),
+    config: DeployConfig,
     sc: scenario::Deployed,
     ws: &mut Rollouts<128, 10>,
 ) -> Option<(Worst, [u32; 4])> {
-    let mut config = scenario::deploy_config(ctl.policy_std).ok()?;
-    config.budget = budget.unwrap_or(config.budget);
-    config.check_budget = checks.unwrap_or(config.check_budget);
     let mut sup = Supervisor::<{ scenario::H }>::new(config, ArmGeometry::REACHER).ok()?;
     let obstacles = scenario::obstacles().ok()?;
     let task = Task { goal: scenario::GOAL, obstacles: &obstacles };
@@ -432,22 +429,27 @@ fn main() -> ! {
         None => false,
     };
     let adv = scenario::ADVERSARIAL;
-    let unbounded = u32::MAX;
-    let deployed = if ok4 { deployed_i16(ctl, qd, None, (None, None), adv, ws) } else { None };
-    let ok6 = print_deployed("i16-deployed-adversarial", adv.steps, unbounded, &deployed);
+    let (deploy, round) = (scenario::deploy_config(ctl.policy_std), scenario::round_config(ctl.policy_std));
+    let (Ok(deploy), Ok(round)) = (deploy, round) else {
+        hprintln!("fw fixed deployed configurations refused FAILED");
+        debug::exit(debug::EXIT_FAILURE);
+        loop {}
+    };
+    let deployed = if ok4 { deployed_i16(ctl, qd, None, deploy, adv, ws) } else { None };
+    let ok6 = print_deployed("i16-deployed-adversarial", adv.steps, deploy.check_budget, &deployed);
     // Issue 14's figure: one whole int16 round of K = 128 candidates per step (both
     // networks in int16, the mean first, the backup's re-check included) on the adversarial
-    // loop, whose worst steps spend the whole budget: with each candidate's own check budget
-    // only, then with the round's step-wide check budget (and the easy loop beside it, for
-    // what that budget costs in plans).
-    let mut both = |sc, checks| if ok4 && qp_ok { deployed_i16(ctl, qd, Some(qp), (Some(128), checks), sc, ws) } else { None };
-    let round = both(adv, None);
-    let ok8 = print_deployed("i16-both-deployed-adversarial-k128", adv.steps, unbounded, &round);
-    let rc = scenario::ROUND_CHECK_BUDGET;
-    let round = both(adv, Some(rc));
-    let ok9 = print_deployed("i16-both-deployed-adversarial-k128-bounded", adv.steps, rc, &round);
-    let round = both(scenario::EASY, Some(rc));
-    let ok10 = print_deployed("i16-both-deployed-easy-k128-bounded", scenario::EASY.steps, rc, &round);
+    // loop, whose worst steps spend the whole budget: with the deployed filter and each
+    // candidate's own check budget only, then as the round is deployed (the filter's bound
+    // of second order, the round's step-wide check budget), on both loops.
+    let mut both = |config, sc| if ok4 && qp_ok { deployed_i16(ctl, qd, Some(qp), config, sc, ws) } else { None };
+    let whole = DeployConfig { budget: scenario::K as u32, ..deploy };
+    let r = both(whole, adv);
+    let ok8 = print_deployed("i16-both-deployed-adversarial-k128", adv.steps, whole.check_budget, &r);
+    let r = both(round, adv);
+    let ok9 = print_deployed("i16-both-deployed-adversarial-k128-bounded", adv.steps, round.check_budget, &r);
+    let r = both(round, scenario::EASY);
+    let ok10 = print_deployed("i16-both-deployed-easy-k128-bounded", scenario::EASY.steps, round.check_budget, &r);
     let edges = fixed::edge_cases();
     hprintln!(
         "fw fixed edge_cases outputs={} {}",

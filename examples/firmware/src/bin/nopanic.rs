@@ -82,7 +82,7 @@ fn main() -> ! {
     else {
         loop {}
     };
-    let sweep = SweepConfig { tolerance: black_box(1e-3), max_checks: black_box(256) };
+    let sweep = SweepConfig { tolerance: black_box(1e-3), max_checks: black_box(256), second_order: false };
     let mut rng = ControlRng::seed_from_u64(black_box(1));
     // The deployed mode, as the firmware runs it: K = 128, H = 10, 64 candidates per step.
     let deploy = DeployConfig {
