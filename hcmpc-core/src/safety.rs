@@ -164,9 +164,10 @@ pub struct SweepConfig {
     pub max_checks: u32,
     /// Also try the bound of second order (see [`SweepConfig::ROUND`]) on a motion piece or
     /// a stop-box cell the Lipschitz bound leaves open, for scenes of at most
-    /// [`MAX_JET_OBSTACLES`] obstacles: it certifies more for the same checks, so decisions
-    /// differ from the first-order filter's. Off in [`DEFAULT`](Self::DEFAULT) and
-    /// [`DEPLOYED`](Self::DEPLOYED).
+    /// [`MAX_JET_OBSTACLES`] obstacles: near the layer it certifies with a few checks what
+    /// bisection needs dozens for (with a budget of only a few checks it may certify less:
+    /// a motion's first try costs two), so decisions differ from the first-order filter's.
+    /// Off in [`DEFAULT`](Self::DEFAULT) and [`DEPLOYED`](Self::DEPLOYED).
     pub second_order: bool,
 }
 
@@ -683,7 +684,9 @@ impl<'a> SafetyFilter<'a> {
             half: [f32; 2],
             depth: u8,
         }
-        if !(half[0].is_finite() && half[1].is_finite()) {
+        // A box of negative (or NaN) half-widths is malformed: refused, not mirrored (the
+        // bound of second order reads the half-widths with their sign).
+        if !(half[0].is_finite() && half[1].is_finite() && half[0] >= 0.0 && half[1] >= 0.0) {
             return false;
         }
         // The whole box first, as the loop's first pass decides it, before the stack is set
@@ -765,7 +768,11 @@ impl<'a> SafetyFilter<'a> {
 // Y per pair, with joint rates |q'| ≤ r, accelerations |q''| ≤ a along the curve (r = h and
 // a = 0 across a box, along the line through it), φ = q₁ + q₂ and the elbow e at l₁:
 // link 1, y = R(−q₁)p: |y''| ≤ (a₁ + r₁²)|p|;
-// link 2, y = R(−φ)(p − e): |y''| ≤ (a_φ + r_φ²)(|p| + l₁) + 2 r_φ l₁ r₁ + l₁ (a₁ + r₁²).
+// link 2, y = R(−φ)(p − e) = R(−φ)p − l₁R(−q₂)x̂: |y''| ≤ (a_φ + r_φ²)|p| + l₁(a₂ + r₂²).
+// Rounding: the distances' is the filter's slack; a gradient's relative error is about
+// ε·extent/d (the direction p − x is a difference of coordinates of the scene's size), so
+// the allowance charges ε·extent/d_min of the piece's Lipschitz bound, plus 1e-5 of it and
+// of the curvature term for the products and sums.
 
 /// Most obstacles [`SweepConfig::second_order`] serves (two link–obstacle pairs each); with
 /// more, the filter keeps the Lipschitz bound alone.
@@ -840,15 +847,23 @@ impl<'a> SafetyFilter<'a> {
     fn curvature(&self, r: [f32; 2], a: [f32; 2], pn: f32) -> [f32; 2] {
         let l1 = self.geometry.l1();
         let (rp, ap) = (r[0] + r[1], a[0] + a[1]);
-        let own = a[0] + r[0] * r[0];
-        [own * pn, (ap + rp * rp) * (pn + l1) + 2.0 * rp * l1 * r[0] + l1 * own]
+        [(a[0] + r[0] * r[0]) * pn, (ap + rp * rp) * pn + l1 * (a[1] + r[1] * r[1])]
+    }
+
+    /// The allowance for f32 rounding in a bound of second order (see above): `b` the
+    /// Lipschitz bound of the piece or cell, `y` its curvature term, `dmin` the smallest
+    /// link–obstacle distance its jets saw (0 or NaN: nothing is certified on it).
+    #[inline]
+    fn rounding(&self, b: f32, y: f32, dmin: f32) -> f32 {
+        let extent = self.slack * (1.0 / FP_SLACK);
+        4.0 * f32::EPSILON * extent / dmin * b + 1e-5 * (b + y)
     }
 
     /// The lower bound of second order of the clearance on the box `half` around a jet's
     /// configuration.
     fn cell_lower(&self, jet: &Jet, half: [f32; 2]) -> f32 {
         let mut best = f32::INFINITY;
-        let mut ymax = 0.0f32;
+        let (mut ymax, mut dmin) = (0.0f32, f32::INFINITY);
         for (k, o) in self.obstacles.iter().enumerate() {
             let p = o.centre();
             let y = self.curvature(half, [0.0; 2], crate::lanes::sqrtf(p[0] * p[0] + p[1] * p[1]));
@@ -859,10 +874,10 @@ impl<'a> SafetyFilter<'a> {
                 let lo = d - libm::fabsf(g[0]) * half[0] - libm::fabsf(g[1]) * half[1] - 0.5 * yi;
                 best = min_nan(best, lo - o.radius() - self.geometry.radius());
                 ymax = max_f(ymax, yi);
+                dmin = min_nan(dmin, d);
             }
         }
-        // f32 rounding of the gradients and the terms (that of the distances is the slack).
-        best - 1e-5 * (self.geometry.sweep_bound(half) + ymax)
+        best - self.rounding(self.geometry.sweep_bound(half), ymax, dmin)
     }
 
     /// The lower bound of second order of the clearance along the motion's curve over the
@@ -877,7 +892,7 @@ impl<'a> SafetyFilter<'a> {
             [max_f(libm::fabsf(va[0]), libm::fabsf(vb[0])), max_f(libm::fabsf(va[1]), libm::fabsf(vb[1]))];
         let a = [2.0 * libm::fabsf(m.kappa[0]), 2.0 * libm::fabsf(m.kappa[1])];
         let mut best = (f32::INFINITY, 0.5 * w);
-        let mut ymax = 0.0f32;
+        let (mut ymax, mut dmin) = (0.0f32, f32::INFINITY);
         for (k, o) in self.obstacles.iter().enumerate() {
             let p = o.centre();
             let y = self.curvature(r, a, crate::lanes::sqrtf(p[0] * p[0] + p[1] * p[1]));
@@ -888,6 +903,7 @@ impl<'a> SafetyFilter<'a> {
                 else {
                     return (f32::NAN, iv.ua + 0.5 * w);
                 };
+                dmin = min_nan(dmin, min_nan(da, db));
                 let sa = ga[0] * va[0] + ga[1] * va[1];
                 let sb = gb[0] * vb[0] + gb[1] * vb[1];
                 let (lo, at) = parabola_lower((da, sa), (db, sb), yi, w);
@@ -902,7 +918,7 @@ impl<'a> SafetyFilter<'a> {
                 ymax = max_f(ymax, yi);
             }
         }
-        (best.0 - 1e-5 * (b + ymax * w * w), iv.ua + best.1)
+        (best.0 - self.rounding(b, ymax * w * w, dmin), iv.ua + best.1)
     }
 
     /// [`certify`](Self::certify) with the bound of second order beside the Lipschitz one.
@@ -988,8 +1004,13 @@ impl<'a> SafetyFilter<'a> {
         };
         let qm = m.at(um);
         // The requirement is linear along the motion (exactly itself when constant).
-        let rm =
-            if iv.ra == iv.rb { iv.ra } else { iv.ra + (iv.rb - iv.ra) * ((um - iv.ua) / (iv.ub - iv.ua)) };
+        // As a weighted sum: monotone in both ends (the re-check of a plan asks less of each).
+        let rm = if iv.ra == iv.rb {
+            iv.ra
+        } else {
+            let f = (um - iv.ua) / (iv.ub - iv.ua);
+            iv.ra * (1.0 - f) + iv.rb * f
+        };
         let (cm, jm) = self.jet(qm);
         *checks = checks.saturating_add(1);
         if !(cm >= rm + m.margin_at(um)) {
@@ -1260,6 +1281,97 @@ mod tests {
         }
         // Central differences of step 1e-3 rad: curvature terms of a few 1e-4 m/rad.
         assert!(worst < 2e-3, "gradient off by {worst}");
+    }
+
+    /// A stop box of negative half-widths is refused, not mirrored: the bound of second
+    /// order reads them with their sign (red-team review: 622 of 2 135 such boxes not clear
+    /// over ±|half| were accepted before).
+    #[test]
+    fn a_box_of_negative_half_widths_is_refused() {
+        let mut r = ControlRng::seed_from_u64(4);
+        for _ in 0..2_000 {
+            let (obs, n) = scene(&mut r);
+            for sweep in [SweepConfig::DEFAULT, SweepConfig::ROUND] {
+                let f =
+                    SafetyFilter::new(ArmGeometry::REACHER, &obs[..n], BoundaryLayer::NONE, sweep).unwrap();
+                let centre = [u(&mut r, -3.0, 3.0), u(&mut r, -3.0, 3.0)];
+                let half = [-u(&mut r, 0.0, 0.3), u(&mut r, -0.3, 0.3)];
+                let (b1, b2) = (StopBox { centre, half }, StopBox { centre, half: [half[1], half[0]] });
+                assert!(!f.box_is_clear(&b1, &mut 0) && !f.box_is_clear(&b2, &mut 0), "{centre:?} {half:?}");
+            }
+        }
+    }
+
+    /// Motions that graze an obstacle: its radius is chosen from the exact f64 distance
+    /// of its centre to the arm along the joint-space line (dense samples, then a zoom), so
+    /// that the motion's clearance is δ ± (1e-9 … 1e-3) m. Every accepted one keeps δ up to
+    /// the slack, and most of those clear by more than the tolerance are accepted.
+    #[test]
+    fn grazing_motions_accepted_are_clear_in_f64() {
+        fn seg(a: [f64; 2], b: [f64; 2], p: [f64; 2]) -> f64 {
+            let (ab, ap) = ([b[0] - a[0], b[1] - a[1]], [p[0] - a[0], p[1] - a[1]]);
+            let l = ab[0] * ab[0] + ab[1] * ab[1];
+            let t = if l > 0.0 { ((ap[0] * ab[0] + ap[1] * ab[1]) / l).clamp(0.0, 1.0) } else { 0.0 };
+            ((ap[0] - t * ab[0]).powi(2) + (ap[1] - t * ab[1]).powi(2)).sqrt()
+        }
+        let g = ArmGeometry::REACHER;
+        let (l1, l2, cap) = (g.l1() as f64, g.l2() as f64, g.radius() as f64);
+        let mut r = ControlRng::seed_from_u64(5);
+        let (mut accepted, mut tight, mut clear_by_tol, mut clear_accepted) = (0, 0, 0, 0);
+        for case in 0..3_000 {
+            let delta = u(&mut r, 0.0, 0.01);
+            let qa = [u(&mut r, -3.0, 3.0), u(&mut r, -2.5, 2.5)];
+            let qb = [qa[0] + u(&mut r, -0.4, 0.4), qa[1] + u(&mut r, -0.4, 0.4)];
+            let c = [u(&mut r, -0.25, 0.25), u(&mut r, -0.25, 0.25)];
+            let p = [c[0] as f64, c[1] as f64];
+            // The exact distance of the centre to the arm along the motion.
+            let dist = |t: f64| {
+                let q =
+                    [qa[0] as f64 + t * (qb[0] - qa[0]) as f64, qa[1] as f64 + t * (qb[1] - qa[1]) as f64];
+                let e = [l1 * q[0].cos(), l1 * q[0].sin()];
+                let tip = [e[0] + l2 * (q[0] + q[1]).cos(), e[1] + l2 * (q[0] + q[1]).sin()];
+                seg([0.0; 2], e, p).min(seg(e, tip, p))
+            };
+            let n = 4_000;
+            let (mut m, mut at) = (f64::INFINITY, 0.0);
+            for k in 0..=n {
+                let t = k as f64 / n as f64;
+                if dist(t) < m {
+                    (m, at) = (dist(t), t);
+                }
+            }
+            for k in 0..=400 {
+                m = m.min(dist((at + (k as f64 / 200.0 - 1.0) / n as f64).clamp(0.0, 1.0)));
+            }
+            let eps = 10f64.powf(u(&mut r, -9.0, -3.0) as f64) * if case % 2 == 0 { 1.0 } else { -1.0 };
+            let rad = (m - cap - delta as f64 - eps) as f32;
+            let Ok(o) = Obstacle::new(c, rad) else { continue };
+            let obs = [o];
+            let min = m - rad as f64 - cap;
+            let start = ArmState { q: qa, qd: [0.0; 2] };
+            let f = SafetyFilter::new(
+                g,
+                &obs,
+                BoundaryLayer::new(delta).unwrap(),
+                SweepConfig { max_checks: 1 << 20, ..SweepConfig::ROUND },
+            )
+            .unwrap();
+            if !(f.clearance(qa) >= delta + f.slack()) {
+                continue;
+            }
+            let safe = f.check(&start, &[ArmState { q: qb, qd: [0.0; 2] }]).safe;
+            if safe {
+                accepted += 1;
+                tight += u32::from(min < delta as f64 + 1e-5);
+                assert!(min >= delta as f64 - f.slack() as f64, "case {case}: accepted at {min} < δ {delta}");
+            }
+            if min >= delta as f64 + 1.1e-3 {
+                clear_by_tol += 1;
+                clear_accepted += u32::from(safe);
+            }
+        }
+        assert!(accepted > 300 && tight > 30, "fixture: {accepted} accepted, {tight} within 0.01 mm of δ");
+        assert_eq!(clear_accepted, clear_by_tol, "clear by the tolerance but refused");
     }
 
     /// The box bound against a dense grid of the box, and the motion bound against dense

@@ -327,10 +327,10 @@ pub fn deploy_config(std: [f32; 2]) -> Result<DeployConfig, ConfigError> {
 /// 9.42 M instructions before its filter checks, and a check of the round's filter (the bound
 /// of second order, `SweepConfig::ROUND`) a few hundred more; the re-check and a stop box
 /// outside this budget may add a trajectory's 32 each. With 160 the worst steps of both
-/// deployed loops stay within the 9.6 M of a 50 Hz period, and both decide as with 192
+/// deployed loops stay within the 9.6 M of a 50 Hz period, and both decide as with 128
 /// (`tests/examples/check_probe.rs`): 54 and 35 new plans, where the deployed filter with
-/// unlimited checks gets 54 and 35, and with 320 checks 54 and 27; with 128 the easy loop
-/// gets 27. Near the obstacle a round spends up to 4 096 checks without it.
+/// unlimited checks gets 54 and 35, and with 320 checks 54 and 27 (with 192: 55 and 35).
+/// Near the obstacle a round spends up to 4 096 checks without it.
 pub const ROUND_CHECK_BUDGET: u32 = 160;
 
 /// One whole round of [`K`] candidates per step, as the Cortex-M7 can run it in int16 within
