@@ -704,7 +704,6 @@ impl<'a> SafetyFilter<'a> {
         let centre = reduced_pose(centre);
         let mut stack = [Cell { q: centre, c: c_centre, half, depth: 0 }; MAX_BOX_DEPTH + 2];
         let mut n = 1usize;
-        let (l1, l2) = (self.geometry.l1(), self.geometry.l2());
         while n > 0 {
             n -= 1;
             let Some(&cell) = stack.get(n) else { return false };
@@ -721,18 +720,7 @@ impl<'a> SafetyFilter<'a> {
             {
                 return false;
             }
-            // Split the joint with the larger share of B: its two halves' centres.
-            let j = if cell.half[0] * (l1 + l2) >= cell.half[1] * l2 { 0 } else { 1 };
-            let mut h = cell.half;
-            let Some(hj) = h.get_mut(j) else { return false };
-            *hj *= 0.5;
-            let off = *hj;
-            let mut qa = cell.q;
-            let mut qb = cell.q;
-            if let (Some(a), Some(b)) = (qa.get_mut(j), qb.get_mut(j)) {
-                *a -= off;
-                *b += off;
-            }
+            let Some((qa, qb, h)) = self.split_cell(cell.q, cell.half) else { return false };
             let (ca, cb) = (self.clearance(qa), self.clearance(qb));
             *checks = checks.saturating_add(2);
             let d = cell.depth + 1;
@@ -1035,7 +1023,6 @@ impl<'a> SafetyFilter<'a> {
     ) -> bool {
         let mut pending: heapless::Vec<JetCell, { MAX_BOX_DEPTH + 2 }> = heapless::Vec::new();
         let mut cell = JetCell { q: reduced_pose(centre), c: c_centre, half, depth: 0, jet: None };
-        let (l1, l2) = (self.geometry.l1(), self.geometry.l2());
         loop {
             let b = self.geometry.sweep_bound(cell.half);
             if !(cell.c >= req) {
@@ -1069,16 +1056,7 @@ impl<'a> SafetyFilter<'a> {
             {
                 return false;
             }
-            let j = if cell.half[0] * (l1 + l2) >= cell.half[1] * l2 { 0 } else { 1 };
-            let mut h = cell.half;
-            let Some(hj) = h.get_mut(j) else { return false };
-            *hj *= 0.5;
-            let off = *hj;
-            let (mut qa, mut qb) = (cell.q, cell.q);
-            if let (Some(a), Some(b)) = (qa.get_mut(j), qb.get_mut(j)) {
-                *a -= off;
-                *b += off;
-            }
+            let Some((qa, qb, h)) = self.split_cell(cell.q, cell.half) else { return false };
             let ((ca, ja), (cb, jb)) = (self.jet(qa), self.jet(qb));
             *checks = checks.saturating_add(2);
             let d = cell.depth + 1;
@@ -1112,6 +1090,25 @@ fn parabola_lower(a: (f32, f32), b: (f32, f32), y: f32, w: f32) -> (f32, f32) {
         }
     }
     lo
+}
+
+impl SafetyFilter<'_> {
+    /// A box cell `q ± half` split in two across the joint with the larger share of its
+    /// Lipschitz bound: the halves' centres and half-widths.
+    #[inline]
+    fn split_cell(&self, q: [f32; 2], half: [f32; 2]) -> Option<([f32; 2], [f32; 2], [f32; 2])> {
+        let (l1, l2) = (self.geometry.l1(), self.geometry.l2());
+        let j = if half[0] * (l1 + l2) >= half[1] * l2 { 0 } else { 1 };
+        let mut h = half;
+        let hj = h.get_mut(j)?;
+        *hj *= 0.5;
+        let off = *hj;
+        let (mut qa, mut qb) = (q, q);
+        let (a, b) = (qa.get_mut(j)?, qb.get_mut(j)?);
+        *a -= off;
+        *b += off;
+        Some((qa, qb, h))
+    }
 }
 
 /// Deepest split of a stop box (2^20 cells; the check budget ends it long before).
