@@ -787,11 +787,7 @@ impl SafeSampler {
             first_mean = first_mean.or(Some(mu));
         }
         let mu = first_mean?;
-        let v = filter.check_scored_within(
-            state,
-            ws.trajectory(0, h).map(|s| (s, filter.clearance(s.q))),
-            *checks_left,
-        );
+        let v = filter.check_within(state, ws.trajectory(0, h), *checks_left);
         *checks_left = checks_left.saturating_sub(v.sweep_checks);
         tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
         if !v.safe {
@@ -1209,8 +1205,7 @@ impl SafeShooting {
                 }
             }
             let Some((j, c)) = pick else { return d };
-            let scored = ws.trajectory(j, h).map(|s| (s, filter.clearance(s.q)));
-            let v = filter.check_scored_within(state, scored, checks_left);
+            let v = filter.check_within(state, ws.trajectory(j, h), checks_left);
             checks_left = checks_left.saturating_sub(v.sweep_checks);
             d.sweep_checks = d.sweep_checks.saturating_add(v.sweep_checks);
             if let Some(stop) = ws.stop.get_mut(j) {

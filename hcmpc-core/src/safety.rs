@@ -401,6 +401,15 @@ impl<'a> SafetyFilter<'a> {
         self.check_scored(start, predicted.into_iter().map(|s| (s, self.clearance(s.q))))
     }
 
+    /// [`check`](Self::check) with at most `limit` extra checks (see
+    /// [`check_scored_within`](Self::check_scored_within)).
+    pub(crate) fn check_within<'s, I>(&self, start: &ArmState, predicted: I, limit: u32) -> Verdict
+    where
+        I: IntoIterator<Item = &'s ArmState>,
+    {
+        self.check_scored_within(start, predicted.into_iter().map(|s| (s, self.clearance(s.q))), limit)
+    }
+
     /// [`check`](Self::check) of states that come with their clearance, which must be this
     /// filter's [`clearance`](Self::clearance) of the state (bit for bit: the planners'
     /// rollouts compute it with [`clearance_from`](Self::clearance_from) from the trig they
