@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Issue 14's peer benchmark: hcmpc-core's full-K control step (step_bench, f32 and i16) against
+# The peer benchmark: hcmpc-core's full-K control step (step_bench, f32 and i16) against
 # torch.compile of the same step (scripts/torch_step_bench.py), in one run on this machine,
 # interleaved (hcmpc f32, torch, hcmpc i16 per size, ROUNDS rounds), compared as ratios of the
 # same round. Prints the JSON lines as they come, then a table of medians over the rounds,

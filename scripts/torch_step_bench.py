@@ -58,7 +58,7 @@ What is not mirrored, or differs:
     torch's tanh is not hcmpc's polynomial; matmul summation order is MKL's/inductor's. So
     the decisions are not bit-identical to Rust's; the work per step is the same.
   * The clearance of a predicted state reuses the sin/cos computed for its observation (the
-    next rollout step) in torch; Rust's filter recomputes them (issue 14 item 3).
+    next rollout step) in torch; Rust's filter recomputes them.
   * Rust checks each step that the dynamics weights are finite (`Model::is_valid`); torch
     does the same (`torch.isfinite(..).all()` in the graph).
   * Rust's per-step telemetry (rejected counts, best clearance) and the workspace copies

@@ -2,7 +2,7 @@
 # The Cortex-M7 firmware in CI: builds the firmware and the no-panic binary for
 # thumbv7em-none-eabihf, runs the firmware under QEMU (mps2-an500, cortex-m7, -icount shift=0),
 # checks its decisions against the host reference and its figures against the budgets of
-# issues 6 and 11 (the deployed mode: Supervisor::step with 64 candidates per step at most, its
+# the firmware (the deployed mode: Supervisor::step with 64 candidates per step at most, its
 # worst step within the step budget), prints them, and exits non-zero on any failure. Called
 # by .ci/run; runs alone too:
 #
@@ -22,11 +22,11 @@ elf_dir="$target_dir/thumbv7em-none-eabihf/release"
 controller="$root/examples/firmware-controller"
 out="$target_dir/ci"
 
-# Budgets (issue 6): 50 Hz on a 480 MHz Cortex-M7 at one instruction per cycle.
+# Budgets: 50 Hz on a 480 MHz Cortex-M7 at one instruction per cycle.
 BUDGET_STEP=9600000          # instructions per full-K round; per deployed step, all included
 DEPLOY_BUDGET=64             # the deployed mode's candidates per step (scenario::DEPLOY_BUDGET)
 BUDGET_MAC_MILLI=1300        # dense kernel, instructions per multiply-accumulate x 1000
-BUDGET_I16_MAC_MILLI=700     # int16 block kernel, 64x64 layers (issue 14), the same unit
+BUDGET_I16_MAC_MILLI=700     # int16 block kernel, 64x64 layers, the same unit
 BUDGET_STACK=16384           # bytes of stack for one control step
 # The full profile (K=128, H=10) does not fit BUDGET_STEP (see README.md); this ceiling only
 # catches regressions of it. Its worst step depends on the trained weights (how close the
@@ -106,7 +106,7 @@ else
   cat "$out/canary.log"
   fail "no-panic canary failed for another reason than the undefined symbol"
 fi
-# The int16 network's paths (issue 14) through the same check.
+# The int16 network's paths through the same check.
 if fw_cargo build --release --locked --target-dir "$target_dir" --bin nopanic --features int16 2>"$out/nopanic-int16.log"; then
   echo "no-panic check, int16: nopanic --features int16 links (QMlp::from_parts, forward_block_q, forward_q)"
 else

@@ -1,5 +1,5 @@
-//! The weight blob: one trained [`Controller`] as a versioned little-endian byte string
-//! (issue 2, item 8). The format is specified byte by byte in `docs/blob-format.md`.
+//! The weight blob: one trained [`Controller`] as a versioned little-endian byte string.
+//! The format is specified byte by byte in `docs/blob-format.md`.
 //!
 //! Reading follows smoltcp's `new_checked` pattern: [`BlobView::new_checked`] validates the
 //! whole blob once (magic, version, flags, lengths, both CRC-32s, the state/action/observation

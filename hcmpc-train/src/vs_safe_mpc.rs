@@ -1,4 +1,4 @@
-//! Experiment `vs-safe-mpc` (issue 13): HCMPC's final controller in the deployed mode
+//! Experiment `vs-safe-mpc`: HCMPC's final controller in the deployed mode
 //! (`hcmpc`, and its policy mean alone, unfiltered: `hcmpc-mean`) against safe MPC on the same
 //! run's stage-1 model at K = 1000 ([`REFERENCE_K`]) and at HCMPC's K (`stage3.candidates`),
 //! over trials, on the fixed scenario and on the randomised one (goal and obstacle drawn per
@@ -11,7 +11,7 @@
 //! | `trials/trial_II.csv` | one row per scenario and controller ([`COLUMNS`]) |
 //! | `summary/vs-safe-mpc.csv` | per scenario and controller over the trials ([`SUMMARY_COLUMNS`]), with the paired per-trial differences against safe MPC at K = 1000 |
 //! | `plots/vs-safe-mpc.png` | return, success and µs per step per trial |
-//! | `report.md` | the tables and issue 13's acceptance figures beside the measured ones |
+//! | `report.md` | the tables and the acceptance figures beside the measured ones |
 //!
 //! Trial `i` trains (or resumes) two runs of seed `seed + i`: `<out>/base/seed_<s>` on the
 //! fixed scenario (shared with the other experiments) and `<out>/base_random/seed_<s>` on
@@ -600,7 +600,7 @@ fn markdown(cfg: &Config, aggs: &[Agg], trials: usize, wall: Option<f64>) -> Str
             a.us_ratio_max,
         );
     }
-    let _ = writeln!(m, "\n![{NAME}](plots/{NAME}.png)\n\n## Acceptance (issue 13)\n");
+    let _ = writeln!(m, "\n![{NAME}](plots/{NAME}.png)\n\n## Acceptance\n");
     m.push_str("| scenario | criterion | required | measured | holds? |\n|---|---|---|---|---|\n");
     let r = reference();
     if let Some(h) = find(aggs, "fixed", "hcmpc") {

@@ -1,4 +1,4 @@
-//! int16 fixed-point inference for the core's MLPs (issue 14, part 2): int16 weights and
+//! int16 fixed-point inference for the core's MLPs: int16 weights and
 //! activations, int32 accumulation, integer ReLU and tanh, and a loader check that proves
 //! the accumulators cannot overflow.
 //!

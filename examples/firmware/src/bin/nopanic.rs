@@ -155,7 +155,7 @@ fn main() -> ! {
             sink(filter.check(&state, ws.trajectory(black_box(0), black_box(H))));
             sink(filter.state_is_safe(&state));
         }
-        // The int16 network (issue 14): the checked constructor (which lays out the M7
+        // The int16 network: the checked constructor (which lays out the M7
         // block kernel's weights), the block kernel and the single-input one. Behind a
         // feature (ci.sh links both), so that this binary's footprint stays the f32
         // product's.
