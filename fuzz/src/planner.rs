@@ -6,7 +6,7 @@
 //!   rad, huge speeds), goals, obstacles.
 //! * **P2 errors exactly as documented**: `Err(Config(Candidates | Horizon))` when k or h exceeds
 //!   the workspace, else `Err(NonFiniteState)` for a non-finite measured state, else
-//!   `Err(NonFiniteGoal)`, else `Err(GoalOutOfRange)` for a goal coordinate of 1 km or more,
+//!   `Err(StateOutOfRange)` for a joint angle beyond `arm::MAX_ANGLE`, else `Err(NonFiniteGoal)`, else `Err(GoalOutOfRange)` for a goal coordinate of 1 km or more,
 //!   else `Err(Config(Weights))` when the controller's own model or an
 //!   ensemble member has a non-finite weight (`Model::is_valid`); otherwise `Ok`. ρ outside
 //!   [0, 1] and, with plant bounds, a brake gain they cannot certify (`check_brake`) are
@@ -55,6 +55,11 @@
 //!   whose plant bounds do not describe the model (anything but the toy model with its own
 //!   parameters and the actuator range [-1, 1]): the theorem's brake phase needs the model to
 //!   brake within the bounds (finding 3; `HCMPC_FUZZ_STRICT=1` asserts it for every model).
+//! * **P7s a certificate is the scene's**: after an obstacle is moved onto the arm, onto its
+//!   path under the brake, or onto the arm at rest (`SupInject::Scene`), no step is labelled
+//!   certified (`NewPlan`, certified `Backup`) whose measured state, or the model's next
+//!   state under its action, is inside a current obstacle; recursive feasibility re-arms at
+//!   the next certified step.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -75,7 +80,8 @@ use hcmpc_core::policy::{ActionBounds, GaussianPolicy, ObservationKind, PolicySt
 use hcmpc_core::rng::{ControlRng, Rng, SeedableRng};
 use hcmpc_core::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
 use hcmpc_core::supervisor::{
-    DeployConfig, Mode, MonitorConfig, RECHECK_MARGIN, Response, SensingError, Supervisor,
+    DeployConfig, Mode, MonitorConfig, OutOfBounds, Q2_PRESS, RECHECK_MARGIN, Response, SensingError,
+    Supervisor,
 };
 
 use crate::filter::{Injection, OffsetIn, oracle_check, plant_check};
@@ -93,9 +99,10 @@ const PI: f32 = core::f32::consts::PI;
 /// Outcome counters (for `examples/planner_stats.rs`): SafeSampler Ok, Safe, NoSafeTrajectory,
 /// Err, RandomShooting steps, chosen trajectories confirmed by the oracle (F5/F8), then the
 /// deployed loops' steps: NewPlan, certified Backup, uncertified Backup, Brake, Err, and the
-/// transitions P7 asserted, and the new plans (Safe or NewPlan) the brake tail cut short.
-pub static STATS: [AtomicU64; 13] = [const { AtomicU64::new(0) }; 13];
-pub const STAT_NAMES: [&str; 13] = [
+/// transitions P7 asserted, and the new plans (Safe or NewPlan) the brake tail cut short,
+/// and the deployed steps P7s checked after a scene change.
+pub static STATS: [AtomicU64; 14] = [const { AtomicU64::new(0) }; 14];
+pub const STAT_NAMES: [&str; 14] = [
     "SafeSampler Ok",
     "Safe",
     "NoSafeTrajectory",
@@ -109,6 +116,7 @@ pub const STAT_NAMES: [&str; 13] = [
     "deployed Err",
     "P7 transitions asserted",
     "plans cut short (brake tail)",
+    "P7s steps after a scene change",
 ];
 
 fn count(i: usize) {
@@ -220,6 +228,10 @@ pub enum SupInject {
     NonFinite(u8, NonFinite),
     /// Goal coordinate `i % 2` becomes a wild value for this step only.
     Goal(u8, Wild),
+    /// The scene changes for good (P7s): obstacle `i % n` is moved onto the arm as it is
+    /// (`at % 4`: its fingertip, its elbow, the middle of link 2) or onto its path (4 … 7:
+    /// the fingertip 1-4 periods ahead under the brake), its radius kept.
+    Scene(u8, u8),
 }
 
 #[derive(Arbitrary, Clone, Debug)]
@@ -387,6 +399,11 @@ fn primary_policy(seed: u64) -> Box<GaussianPolicy<13, 16, 16>> {
 
 /// A finite goal is refused beyond 1 km (`arm::check_goal`, its own statement here: every
 /// coordinate strictly inside ±1e3 m).
+/// Joint angles the planners accept: |q| ≤ `arm::MAX_ANGLE` (4096 rad) each.
+fn angles_in_range(s: &ArmState) -> bool {
+    s.q.iter().all(|q| q.abs() <= hcmpc_core::arm::MAX_ANGLE)
+}
+
 fn goal_in_range(g: [f32; 2]) -> bool {
     g.iter().all(|c| c.abs() < 1e3)
 }
@@ -625,6 +642,8 @@ impl Session<'_> {
             Some(StepError::Config(ConfigError::Horizon))
         } else if !self.state.is_finite() {
             Some(StepError::NonFiniteState)
+        } else if !angles_in_range(&self.state) {
+            Some(StepError::StateOutOfRange)
         } else if !(self.goal[0].is_finite() && self.goal[1].is_finite()) {
             Some(StepError::NonFiniteGoal)
         } else if !goal_in_range(self.goal) {
@@ -835,6 +854,8 @@ impl Session<'_> {
             max_error_q: log_unit(x.monitor[0], 1e-4, 0.05),
             max_error_qd: log_unit(x.monitor[1], 1e-3, 1.0),
             response,
+            // The widen draw's bit 2 also chooses the stop out of the bounds.
+            out_of_bounds: if x.widen & 4 == 4 { OutOfBounds::REACHER } else { OutOfBounds::OFF },
         };
         // The widen draw's low bits (below its resolution) choose adaptation and the rescue.
         let (adapt, rescue) = (x.widen & 1 == 1, x.widen & 2 == 2);
@@ -872,6 +893,8 @@ impl Session<'_> {
         let mut s = self.state;
         // The last Ok step was certified and the plant has moved by the model since.
         let mut armed = false;
+        // The scene changed during the loop (P7s).
+        let mut changed = false;
         for t in 0..n {
             let (mut seen, mut goal) = (s, self.goal);
             if let Some((at, inj)) = &x.inject
@@ -899,6 +922,30 @@ impl Session<'_> {
                         seen = ArmState::from_array(a);
                     }
                     SupInject::Goal(i, w) => goal[i as usize % 2] = w.value(),
+                    SupInject::Scene(i, at) if !self.obstacles.is_empty() && seen.is_finite() => {
+                        let n = self.obstacles.len();
+                        let (e, tip) = geometry.forward_kinematics(seen.q);
+                        let centre = match at % 8 {
+                            0 => tip,
+                            1 => e,
+                            2 => [0.5 * (e[0] + tip[0]), 0.5 * (e[1] + tip[1])],
+                            3 => [0.5 * e[0], 0.5 * e[1]],
+                            ahead => {
+                                let mut p = seen;
+                                for _ in 0..ahead - 3 {
+                                    p = self.c.dynamics.predict(&p, &brake(&p, self.brake_gain, &bounds));
+                                }
+                                geometry.fingertip(p.q)
+                            }
+                        };
+                        let r = self.obstacles[i as usize % n].radius();
+                        if let Ok(o) = Obstacle::new(centre, r) {
+                            self.obstacles[i as usize % n] = o;
+                            changed = true;
+                            armed = false;
+                        }
+                    }
+                    SupInject::Scene(..) => {}
                 }
             }
             let task = Task { goal, obstacles: &self.obstacles };
@@ -908,6 +955,8 @@ impl Session<'_> {
                 Some(StepError::Config(ConfigError::Candidates))
             } else if !seen.is_finite() {
                 Some(StepError::NonFiniteState)
+            } else if !angles_in_range(&seen) {
+                Some(StepError::StateOutOfRange)
             } else if !(goal[0].is_finite() && goal[1].is_finite()) {
                 Some(StepError::NonFiniteGoal)
             } else if !goal_in_range(goal) {
@@ -935,7 +984,7 @@ impl Session<'_> {
                 Mode::NewPlan(_) => 6,
                 Mode::Backup { certified: true, .. } => 7,
                 Mode::Backup { certified: false, .. } => 8,
-                Mode::Brake => 9,
+                Mode::Brake | Mode::Stop { .. } => 9,
             });
             assert!(
                 in_range(&d.action, &bounds),
@@ -956,6 +1005,28 @@ impl Session<'_> {
                 d.telemetry.sweep_checks
             );
             let certified = matches!(d.mode, Mode::NewPlan(_) | Mode::Backup { certified: true, .. });
+            if changed {
+                // P7s: what is labelled certified is clear of the obstacles as they are now.
+                count(13);
+                // The next state is the one the step certified: the (adapted) model's, except
+                // in the brake phase, whose certificate is the plant bounds' stop box (the
+                // model's own brake counts only where the bounds describe it).
+                let now = geometry.clearance(seen.q, &self.obstacles);
+                let braking = matches!(d.mode, Mode::Backup { braking: true, .. });
+                let model = Adapted::new(&self.c.dynamics, sup.gain(), plant.dt());
+                let then = if consistent || !braking {
+                    geometry.clearance(model.predict(&seen.wrapped(), &d.action).q, &self.obstacles)
+                } else {
+                    0.0
+                };
+                assert!(
+                    !certified || (now >= 0.0 && then >= 0.0),
+                    "P7s: step {t} after the scene changed is {:?} with clearance {now:e} -> {then:e}\n\
+                     state {seen:?}\nobstacles {:?}",
+                    d.mode,
+                    self.obstacles
+                );
+            }
             if armed {
                 count(11);
                 assert!(
@@ -1023,7 +1094,12 @@ impl Session<'_> {
             // the plant is that model only while the gain is 1 (a teleport within what the
             // estimator takes as evidence moves it, and it forgets only gradually).
             let unadapted = sup.gain() == [1.0; 2];
-            armed = certified && small && unadapted && next.is_finite() && (consistent || !braking);
+            // The theorem's model moves within the plant bounds: a state it reaches beyond
+            // them (a speed above v_max, joint 2 past its limit by more than Q2_PRESS) is the
+            // brake, degraded, by design.
+            let within = next.qd.iter().all(|v| v.abs() <= plant.v_max())
+                && next.q[1].abs() < plant.q2_limit() + Q2_PRESS;
+            armed = certified && small && unadapted && within && next.is_finite() && (consistent || !braking);
             if armed {
                 let c = geometry.clearance(next.q, &self.obstacles);
                 assert!(

@@ -174,6 +174,128 @@ impl GainEstimator {
     }
 }
 
+/// Periods whose ratio [`ResponseEstimator`] keeps per joint (the median of the last ones).
+pub const RESPONSE_WINDOW: usize = 8;
+/// A period's action must change a joint's velocity by at least this share of a full
+/// action's change (`T_j·dt`, 4 rad/s on Reacher: 0.5 rad/s) to count for
+/// [`ResponseEstimator`]: the learned model's own error in a period's Δq̇ is a few
+/// hundredths of a rad/s, so a ratio taken from a smaller change would be mostly that error.
+pub const RESPONSE_MIN_SHARE: f32 = 0.25;
+/// [`ResponseEstimator`] keeps ratios within `[1/RESPONSE_OUTLIER, RESPONSE_OUTLIER]`: wide
+/// enough to see a gear at half its value or an armature twice (ratios 0.5 and 2), narrow
+/// enough to drop the ratio of a period with a contact.
+pub const RESPONSE_OUTLIER: f32 = 4.0;
+
+/// How the arm responds to its actions, relative to the model, without the adaptation's
+/// clamp: per joint, the median over the last [`RESPONSE_WINDOW`] periods that say something
+/// about it of `r = 1 + (v_measured − v_predicted) / (T_j·a_j·dt)`, the prediction's error
+/// read as a change of the actuation `T_j·a_j` (the plant bounds' nominal). An arm whose
+/// motor is k times the model's gives r = k whatever its damping; one twice as heavy gives
+/// about ½. The supervisor uses it to see an arm outside the plant bounds (a median outside
+/// `1 ± u`, beyond a margin) and to scale the brake that then stops it; it never changes a
+/// prediction.
+///
+/// A median is what one glitch cannot move: a single period's ratio changes it by at most
+/// one rank.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct ResponseEstimator {
+    ratios: [[f32; RESPONSE_WINDOW]; 2],
+    len: [u8; 2],
+    next: [u8; 2],
+    q2_limit: f32,
+    full_dv: [f32; 2],
+}
+
+impl ResponseEstimator {
+    /// No evidence yet, for an arm whose joint 2 has its soft limit at `|q2| = q2_limit` and
+    /// whose full action changes joint j's velocity by `full_dv[j] = T_j·dt` in a period.
+    pub const fn new(q2_limit: f32, full_dv: [f32; 2]) -> Self {
+        Self { ratios: [[0.0; RESPONSE_WINDOW]; 2], len: [0; 2], next: [0; 2], q2_limit, full_dv }
+    }
+
+    /// Forget the evidence.
+    pub fn reset(&mut self) {
+        self.len = [0; 2];
+        self.next = [0; 2];
+    }
+
+    /// One period's evidence: the state it started from, the action applied, the model's
+    /// prediction of its end and the measured end. Periods near joint 2's limit (the limit's
+    /// torque is no actuation), with a small action or a ratio outside
+    /// `[1/RESPONSE_OUTLIER, RESPONSE_OUTLIER]` (a contact, a glitch) are no evidence.
+    pub fn update(&mut self, from: &ArmState, action: &Action, predicted: &ArmState, measured: &ArmState) {
+        if !(from.is_finite() && predicted.is_finite() && measured.is_finite()) {
+            return;
+        }
+        let near =
+            |s: &ArmState| libm::fabsf(crate::safety::angle_diff(s.q[1], 0.0)) >= self.q2_limit - LIMIT_ZONE;
+        if near(from) || near(measured) {
+            return;
+        }
+        for j in 0..2 {
+            let (Some(&a), Some(&vp), Some(&vm), Some(&full), Some(row), Some(len), Some(next)) = (
+                action.get(j),
+                predicted.qd.get(j),
+                measured.qd.get(j),
+                self.full_dv.get(j),
+                self.ratios.get_mut(j),
+                self.len.get_mut(j),
+                self.next.get_mut(j),
+            ) else {
+                continue;
+            };
+            let x = full * a;
+            if !(libm::fabsf(a) >= RESPONSE_MIN_SHARE) || !x.is_finite() {
+                continue;
+            }
+            let r = 1.0 + (vm - vp) / x;
+            if !(r.is_finite() && (1.0 / RESPONSE_OUTLIER..=RESPONSE_OUTLIER).contains(&r)) {
+                continue;
+            }
+            if let Some(slot) = row.get_mut(*next as usize) {
+                *slot = r;
+            }
+            *next = ((*next as usize + 1) % RESPONSE_WINDOW) as u8;
+            *len = (*len).saturating_add(1).min(RESPONSE_WINDOW as u8);
+        }
+    }
+
+    /// Periods of evidence held for joint `j` (at most [`RESPONSE_WINDOW`]).
+    pub fn evidence(&self, j: usize) -> usize {
+        self.len.get(j).map_or(0, |n| *n as usize)
+    }
+
+    /// The median ratio of joint `j` (of an even count, the mean of the middle two); `None`
+    /// without evidence.
+    pub fn median(&self, j: usize) -> Option<f32> {
+        let n = self.evidence(j);
+        let row = self.ratios.get(j)?;
+        if n == 0 {
+            return None;
+        }
+        let mut v = [0.0f32; RESPONSE_WINDOW];
+        for (d, s) in v.iter_mut().zip(row.iter()).take(n) {
+            *d = *s;
+        }
+        let v = v.get_mut(..n)?;
+        // Insertion sort of at most eight finite values.
+        for i in 1..v.len() {
+            let mut k = i;
+            while k > 0 {
+                let (Some(&a), Some(&b)) = (v.get(k - 1), v.get(k)) else { break };
+                if a <= b {
+                    break;
+                }
+                v.swap(k - 1, k);
+                k -= 1;
+            }
+        }
+        let (lo, hi) = (v.get((n - 1) / 2).copied()?, v.get(n / 2).copied()?);
+        Some(0.5 * (lo + hi))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -237,6 +359,41 @@ mod tests {
         adapted.predict_block(&states, &actions, &mut x);
         model.predict_block(&states, &actions, &mut y);
         assert_eq!(x, y);
+    }
+
+    #[test]
+    fn the_response_sees_arms_beyond_the_bounds_and_one_glitch_does_not_move_it() {
+        let model = Linear(1.0);
+        for k in [0.5f32, 0.76, 1.0, 1.24, 2.0] {
+            let mut est = ResponseEstimator::new(3.0, [4.0; 2]);
+            let mut s = ArmState::default();
+            for t in 0..12 {
+                let a = [if t % 4 < 2 { 0.8 } else { -0.6 }, if t % 3 == 0 { -1.0 } else { 0.5 }];
+                let next = Linear(k).predict(&s, &a);
+                est.update(&s, &a, &model.predict(&s, &a), &next);
+                s = next;
+            }
+            for j in 0..2 {
+                assert_eq!(est.evidence(j), RESPONSE_WINDOW);
+                let m = est.median(j).unwrap();
+                assert!((m - k).abs() < 1e-4, "joint {j}: median {m} for an arm {k} times the model");
+            }
+            // One glitch (a velocity sample 2.9 rad/s off) moves the median by one rank at most.
+            let a = [0.8, 0.5];
+            let mut glitch = Linear(k).predict(&s, &a);
+            glitch.qd[0] += 2.9;
+            est.update(&s, &a, &model.predict(&s, &a), &glitch);
+            assert!((est.median(0).unwrap() - k).abs() < 1e-4);
+        }
+        // Small changes, periods at the limit and non-finite evidence are not evidence.
+        let mut est = ResponseEstimator::new(3.0, [4.0; 2]);
+        let s = ArmState::default();
+        let small = [0.02, 0.02];
+        est.update(&s, &small, &model.predict(&s, &small), &Linear(2.0).predict(&s, &small));
+        let at = ArmState { q: [0.0, 2.95], qd: [0.0; 2] };
+        est.update(&at, &[1.0; 2], &model.predict(&at, &[1.0; 2]), &Linear(2.0).predict(&at, &[1.0; 2]));
+        est.update(&s, &[1.0; 2], &ArmState { q: [0.0; 2], qd: [f32::NAN, 1.0] }, &s);
+        assert_eq!((est.evidence(0), est.evidence(1), est.median(0)), (0, 0, None));
     }
 
     #[test]

@@ -294,6 +294,23 @@ pub struct Task<'a> {
     pub obstacles: &'a [Obstacle],
 }
 
+/// The largest |joint angle|, rad (inclusive), the planners accept ([`check_state`]): 4096 rad,
+/// 652 turns. f32 angles lose precision as they grow (at 4096 one unit in the last place is
+/// 0.5 mrad, 0.1 mm of fingertip), and a measured angle far beyond any turn count a joint
+/// makes is a sensor fault, not a pose.
+pub const MAX_ANGLE: f32 = 4096.0;
+
+/// A state the planners accept: finite (checked before), every joint angle within
+/// [`MAX_ANGLE`]. Joint 2's physical range and the speed bound are the supervisor's to judge
+/// (it brakes beyond them), so that training, which may press the soft limit, is not aborted.
+pub fn check_state(s: &ArmState) -> Result<(), crate::error::StepError> {
+    if s.q.iter().all(|q| libm::fabsf(*q) <= MAX_ANGLE) {
+        Ok(())
+    } else {
+        Err(crate::error::StepError::StateOutOfRange)
+    }
+}
+
 /// A goal the planners accept: finite, each coordinate within [`MAX_COORD`] of the base.
 pub fn check_goal(goal: Point) -> Result<(), crate::error::StepError> {
     if !(goal[0].is_finite() && goal[1].is_finite()) {

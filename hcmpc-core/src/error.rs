@@ -51,6 +51,9 @@ pub enum ConfigError {
 pub enum StepError {
     /// The measured state has a NaN or infinite component.
     NonFiniteState,
+    /// A joint angle of the measured state is beyond [`crate::arm::MAX_ANGLE`] (4096 rad):
+    /// a sensor fault, not a pose.
+    StateOutOfRange,
     /// The goal has a NaN or infinite component.
     NonFiniteGoal,
     /// A goal coordinate is [`crate::arm::MAX_COORD`] (1 km) or more from the arm's base, the
@@ -101,6 +104,7 @@ impl core::fmt::Display for StepError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             StepError::NonFiniteState => f.write_str("measured state is not finite"),
+            StepError::StateOutOfRange => f.write_str("a joint angle is beyond 4096 rad"),
             StepError::NonFiniteGoal => f.write_str("goal is not finite"),
             StepError::GoalOutOfRange => f.write_str("goal is 1 km or more from the arm's base"),
             StepError::Config(e) => write!(f, "configuration refused: {e}"),

@@ -24,7 +24,8 @@
 //! | [`safety`] | eq. 2.12, fig. 2.6 | G(τ) with the boundary layer (one δ, or one per horizon step), conservative over the motion; with plant bounds over the real arm's curved motion and a stop box; the model-free shield |
 //! | [`planner`] | eq. 2.6-2.7, Alg. 2 | `RandomShooting`, `SafeShooting` (safe MPC), `SafeSampler` (full or lazy; optionally safe under an ensemble of models), fallback |
 //! | [`navigation`] | | the cost-to-go of the reaching task over a joint-space grid: a planner cost without the distance's local minimum behind an obstacle |
-//! | [`supervisor`] | | the deployed mode: mean-first candidates, a deadline, the certified backup plan, the runtime monitor, the rescue |
+//! | [`supervisor`] | | the deployed mode: mean-first candidates, a deadline, the certified backup plan, the runtime monitor, the stop out of the bounds, the rescue |
+//! | [`preset`] | | the deployed configurations, each one `const` (the firmware's, the int16 round) |
 //! | [`adapt`] | | online gain adaptation: the model corrected by the arm's measured per-joint gain, within the plant bounds |
 //! | [`blob`] | | checked little-endian weight format of one trained controller |
 //! | [`rng`] | | xoshiro256++, uniform and Gaussian samples without std |
@@ -188,6 +189,7 @@ pub mod norm;
 pub mod planner;
 pub mod plant;
 pub mod policy;
+pub mod preset;
 pub mod qdynamics;
 pub mod qpolicy;
 pub mod rng;

@@ -546,6 +546,7 @@ impl SafeSampler {
         if !state.is_finite() {
             return Err(StepError::NonFiniteState);
         }
+        crate::arm::check_state(state)?;
         crate::arm::check_goal(task.goal)?;
         // A model's bad weights would only ever reject; refusing them says why.
         if !model.is_valid() || members.iter().any(|m| !m.is_valid()) {

@@ -361,6 +361,11 @@ impl<'a> SafetyFilter<'a> {
         &self.sweep
     }
 
+    /// The obstacles it keeps clear of.
+    pub fn obstacles(&self) -> &'a [Obstacle] {
+        self.obstacles
+    }
+
     /// The boundary layer.
     pub fn layer(&self) -> &BoundaryLayer {
         &self.layer

@@ -73,9 +73,9 @@
 //! **Theorem.** Let the plant be the model (the measured state at t + 1 is the model's
 //! prediction from s_t and the applied action), let the model's motion keep within the
 //! plant bounds (as the real arm's must: the brake phase's stop boxes are the bounds', not
-//! the model's), and let the layer be constant (or non-decreasing along the horizon). If
-//! the step at t returns `NewPlan` or a certified `Backup`, the step at t + 1 returns
-//! `NewPlan` or a certified `Backup`.
+//! the model's), let the layer be constant (or non-decreasing along the horizon), and let
+//! the obstacles at t + 1 be those at t. If the step at t returns `NewPlan` or a certified
+//! `Backup`, the step at t + 1 returns `NewPlan` or a certified `Backup`.
 //!
 //! *Proof.* Let the plan certified at t (or re-certified) be a_0 … a_{n−1} with predicted
 //! states ŝ_1 … ŝ_n and stop box B around ŝ_n. At t + 1 the state is ŝ_1. If a new plan is
@@ -96,6 +96,14 @@
 //! A learned model need not brake within the bounds; the monitor then sees the arm leave
 //! the prediction, and a brake phase whose box is not contained is reported uncertified.
 //!
+//! **A certificate is its scene's.** The held plan is re-checked every step against the
+//! obstacles the step is given, and the brake phase's containment shortcut is taken only
+//! when they are, bit for bit, those its box was certified against; otherwise the box is
+//! certified afresh or the step says `certified: false`. So after an obstacle moves (onto
+//! the arm, onto its path, onto the arm at rest) no step is labelled certified whose
+//! measured state is inside an obstacle, and an arm the change left inside the layer is
+//! certified only by a plan or re-check that leaves it.
+//!
 //! For the arm itself the certificate holds as long as the arm moves within the plant
 //! bounds ([`crate::plant`]) and the model predicts the sampled states within what the
 //! layer δ was sized for. The **monitor** checks the second assumption every step.
@@ -104,8 +112,25 @@
 //! The step compares the measured state with the state its last action was predicted to
 //! lead to. An error beyond `config.monitor` marks the step **degraded** (counted), and the
 //! configured [`Response`] applies: keep the backup (no new plan is trusted), widen the layer
-//! for this step, or stop (brake). A speed above the plant bounds' `v_max` is out of the
-//! bounds altogether: degraded, and the brake applies.
+//! for this step, or stop (brake). A speed above the plant bounds' `v_max`, or joint 2 more
+//! than [`Q2_PRESS`] past its soft limit, is out of the bounds altogether: degraded, and the
+//! brake applies. (A non-finite state, or a joint angle beyond [`crate::arm::MAX_ANGLE`], is
+//! refused with a [`StepError`] before anything is decided.)
+//!
+//! # Out of the bounds: the stop
+//! No certificate covers an arm outside the plant bounds (a motor at half its gear, an arm
+//! twice as heavy), and there the backup's remainders run open loop into the obstacle. The
+//! rule [`OutOfBounds`] (`config.monitor.out_of_bounds`) sees such an arm by either of two
+//! kinds of evidence: N of the last W steps degraded, or the arm's median response to its
+//! actions ([`ResponseEstimator`], unclamped) outside `1 ± u` by more than a margin. From
+//! then on every step is [`Mode::Stop`]: the brake with its gain divided per joint by that
+//! response (so that a weak arm is not braked too softly nor a light one overshot), until
+//! [`reset`](Supervisor::reset). On the toy arm (`tests/scene_and_stop.rs`: motor ×0.5, ×1.5,
+//! ×2) the arm is at rest (every |q̇| < [`REST_SPEED`]) within 50 steps of the switch, clear
+//! of the obstacle, and stays there; on Reacher's simulated arms at gear ×0.5 and ×1.5,
+//! armature ×0.5 and ×2 every episode of the pipeline's controllers is stopped at about its
+//! third step, none touching the obstacle, and on arms inside the bounds the rule never
+//! fires (the README).
 //!
 //! # Timing and sensing
 //! The certificate assumes the action computed from s_t is applied at t. On a robot it is
@@ -114,10 +139,10 @@
 //! to close that gap. A stated sensing error ([`SensingError`]: on the joint angles, and on
 //! obstacle positions) widens the layer by what it can hide.
 
-use crate::adapt::{Adapted, GainEstimator};
+use crate::adapt::{Adapted, GainEstimator, ResponseEstimator};
 use crate::arm::Action;
 use crate::arm::{ActionBounds, Task};
-use crate::arm::{ArmGeometry, ArmState};
+use crate::arm::{ArmGeometry, ArmState, Obstacle};
 use crate::controller::Controller;
 use crate::dynamics::Model;
 use crate::error::{ConfigError, StepError};
@@ -141,6 +166,53 @@ pub enum Response {
     Stop,
 }
 
+/// When the arm is outside the plant bounds altogether, so that no certificate covers it:
+/// then the supervisor stops it ([`Mode::Stop`]) and keeps it at rest until
+/// [`reset`](Supervisor::reset).
+///
+/// Two kinds of evidence, either suffices: `degraded` of the last `window` steps were
+/// degraded (the arm keeps leaving its predictions), or the arm's measured response to its
+/// actions ([`ResponseEstimator`]: per joint, the median ratio of measured to predicted
+/// velocity change over the last periods that move it) lies outside the bounds' `1 ± u`
+/// by more than `response_margin`, after [`RESPONSE_MIN_EVIDENCE`] such periods. The
+/// second sees what the first cannot: an arm 1.5 times as strong as the model, moving
+/// gently, stays within the monitor's tolerances.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct OutOfBounds {
+    /// W: the steps the degraded count looks back over, 1 … 32.
+    pub window: u8,
+    /// N: degraded steps among the last W that mean "out of the bounds"; 0: never.
+    pub degraded: u8,
+    /// How far outside `1 ± u` a joint's median response may lie before it means "out of
+    /// the bounds"; ∞: never. The margin covers the learned model's own error.
+    pub response_margin: f32,
+}
+
+impl OutOfBounds {
+    /// Reacher's rule, from the response the pipeline's learned models measure on arms at
+    /// and beyond the bounds (`docs/results/2026-12-24-out-of-bounds.md`): 10 of the last
+    /// 20 steps degraded, or a median response outside `1 ± (u + 0.2)`, 0.55 … 1.45 with
+    /// Reacher's u = 0.25 (the models' per-period ratios on arms at ±25 % stay within
+    /// 0.63 … 1.43; at gear ×0.5 and ×1.5 they are 0.49 … 0.54 and 1.42 … 1.57).
+    pub const REACHER: Self = Self { window: 20, degraded: 10, response_margin: 0.2 };
+    /// Never: the supervisor does not stop on its own (the thesis' deployed mode).
+    pub const OFF: Self = Self { window: 1, degraded: 0, response_margin: f32::INFINITY };
+}
+
+/// Periods of evidence a joint's median response needs before [`OutOfBounds`] reads it.
+pub const RESPONSE_MIN_EVIDENCE: usize = 3;
+
+/// How far past joint 2's soft limit (the plant bounds' `q2_limit`) a measured angle may be
+/// before the state is out of the bounds ([`Mode::Brake`], degraded): 0.5 rad, twice what
+/// an impact at 36 rad/s presses Reacher's limit by. On Reacher the bound is 3.5 rad, past
+/// ±π: the pose is read exactly at any angle (the clearance, the stop box); what it refuses
+/// is an angle the arm cannot reach.
+pub const Q2_PRESS: f32 = 0.5;
+
+/// Speed (rad/s, every joint) below which the stop of [`Mode::Stop`] reports the arm at rest.
+pub const REST_SPEED: f32 = 0.05;
+
 /// When the prediction is off by more than the margins were sized for.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -151,12 +223,19 @@ pub struct MonitorConfig {
     pub max_error_qd: f32,
     /// What applies beyond them.
     pub response: Response,
+    /// When the arm is out of the plant bounds altogether: the stop.
+    pub out_of_bounds: OutOfBounds,
 }
 
 impl MonitorConfig {
     /// Tolerances of a 3 mm layer on Reacher (≈ 3 mm of fingertip motion, 3 rad/s), keep the
-    /// backup.
-    pub const REACHER: Self = Self { max_error_q: 0.012, max_error_qd: 3.0, response: Response::KeepBackup };
+    /// backup; out of the bounds, the stop ([`OutOfBounds::REACHER`]).
+    pub const REACHER: Self = Self {
+        max_error_q: 0.012,
+        max_error_qd: 3.0,
+        response: Response::KeepBackup,
+        out_of_bounds: OutOfBounds::REACHER,
+    };
 }
 
 /// Stated sensing error: it widens the layer by what it can hide.
@@ -230,8 +309,17 @@ pub enum Mode {
         certified: bool,
     },
     /// No certified plan exists and the brake's own stop box is not clear of the layer (or
-    /// the monitor's `Stop`, or a state outside the plant bounds): the uncertified brake.
+    /// the monitor's `Stop`, or a state outside the plant bounds: a speed above `v_max`,
+    /// joint 2 more than [`Q2_PRESS`] past its limit): the uncertified brake.
     Brake,
+    /// The arm is out of the plant bounds ([`OutOfBounds`]): it is brought to rest by the
+    /// brake with its gain divided per joint by the arm's measured response, and kept there
+    /// until [`reset`](Supervisor::reset). Uncertified (no certificate covers such an arm);
+    /// `at_rest`: every joint slower than [`REST_SPEED`].
+    Stop {
+        /// The measured state is at rest.
+        at_rest: bool,
+    },
 }
 
 /// An action, why, and what the monitor saw.
@@ -267,6 +355,8 @@ pub struct Counts {
     pub backup_uncertified: u32,
     /// Uncertified brake steps.
     pub brake: u32,
+    /// Steps of the stop ([`Mode::Stop`]).
+    pub stop: u32,
     /// Degraded steps.
     pub degraded: u32,
     /// Steps whose candidate budget ran out.
@@ -293,9 +383,56 @@ pub struct Supervisor<const H: usize> {
     expected: Option<ArmState>,
     /// The gain estimate (`DeployConfig::adapt`).
     estimator: GainEstimator,
+    /// The arm's response without the clamp ([`OutOfBounds`], the stop's brake).
+    response: ResponseEstimator,
+    /// Degraded flags of the last steps, the newest in bit 0.
+    history: u32,
+    /// Out of the bounds: the stop holds until `reset`.
+    stopping: bool,
+    /// The obstacles the held plan and its stop box were certified against.
+    scene: Scene,
     /// The last measured state and the action returned for it (the estimator's evidence).
     last: Option<(ArmState, Action)>,
     counts: Counts,
+}
+
+/// Obstacles the supervisor remembers a certificate's scene by, bit for bit: with more, the
+/// brake phase's containment shortcut is never taken (each stop box is checked afresh
+/// against the current obstacles, as after any change of the scene).
+pub const SCENE_CAPACITY: usize = 8;
+
+/// The obstacles a certificate was given, bit for bit: a certificate holds for them only.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Scene {
+    obstacles: [[u32; 3]; SCENE_CAPACITY],
+    /// `u8::MAX`: none, or too many to hold.
+    len: u8,
+}
+
+impl Scene {
+    const NONE: Self = Self { obstacles: [[0; 3]; SCENE_CAPACITY], len: u8::MAX };
+
+    fn bits(o: &Obstacle) -> [u32; 3] {
+        let c = o.centre();
+        [c[0].to_bits(), c[1].to_bits(), o.radius().to_bits()]
+    }
+
+    fn of(obstacles: &[Obstacle]) -> Self {
+        let mut s = Self::NONE;
+        if obstacles.len() <= SCENE_CAPACITY {
+            for (d, o) in s.obstacles.iter_mut().zip(obstacles) {
+                *d = Self::bits(o);
+            }
+            s.len = obstacles.len() as u8;
+        }
+        s
+    }
+
+    fn matches(&self, obstacles: &[Obstacle]) -> bool {
+        self.len != u8::MAX
+            && self.len as usize == obstacles.len()
+            && self.obstacles.iter().zip(obstacles).all(|(b, o)| *b == Self::bits(o))
+    }
 }
 
 impl<const H: usize> Supervisor<H> {
@@ -327,7 +464,12 @@ impl<const H: usize> Supervisor<H> {
             Response::WidenLayer(w) => finite_nonneg(w) && widened(&cfg.sampler.layer, w).is_ok(),
             _ => true,
         };
+        let oob = &cfg.monitor.out_of_bounds;
         let ok = cfg.sampler.plant.is_some()
+            && (1..=32).contains(&oob.window)
+            && oob.degraded <= oob.window
+            && !oob.response_margin.is_nan()
+            && oob.response_margin >= 0.0
             && H <= u8::MAX as usize
             && cfg.sampler.horizon <= H
             && cfg.budget >= LAZY_CHUNK as u32
@@ -362,6 +504,16 @@ impl<const H: usize> Supervisor<H> {
                 Some(p) => GainEstimator::new(p.uncertainty(), p.q2_limit()),
                 None => GainEstimator::new(0.0, f32::INFINITY),
             },
+            response: match cfg.sampler.plant {
+                Some(p) => {
+                    let t = p.torque_accel();
+                    ResponseEstimator::new(p.q2_limit(), [t[0] * p.dt(), t[1] * p.dt()])
+                }
+                None => ResponseEstimator::new(f32::INFINITY, [f32::INFINITY; 2]),
+            },
+            history: 0,
+            stopping: false,
+            scene: Scene::NONE,
             last: None,
             counts: Counts::default(),
         })
@@ -382,11 +534,20 @@ impl<const H: usize> Supervisor<H> {
         self.plan_len > 0
     }
 
-    /// Forgets the plan and the last prediction (a new episode, or the arm was moved by
-    /// hand); the counters stay.
+    /// True once the arm was found out of the plant bounds ([`Mode::Stop`]), until
+    /// [`reset`](Self::reset).
+    pub fn is_stopping(&self) -> bool {
+        self.stopping
+    }
+
+    /// Forgets the plan, the last prediction, what the arm has shown of its response and
+    /// the stop (a new episode, or the arm was moved or repaired by hand); the counters stay.
     pub fn reset(&mut self) {
         self.drop_plan();
         self.estimator.reset();
+        self.response.reset();
+        self.history = 0;
+        self.stopping = false;
         self.last = None;
     }
 
@@ -407,10 +568,55 @@ impl<const H: usize> Supervisor<H> {
     /// gain estimate, and the model corrected by it.
     fn adapted<'m, M: Model + ?Sized>(&mut self, model: &'m M, state: &ArmState) -> Adapted<'m, M> {
         let dt = self.sampler.config().plant.map_or(0.0, |p| p.dt());
-        if let (true, Some((s, a))) = (self.config.adapt, self.last) {
-            self.estimator.update(&s, &model.predict(&s, &a), state);
+        if let Some((s, a)) = self.last {
+            let predicted = model.predict(&s, &a);
+            if self.config.adapt {
+                self.estimator.update(&s, &predicted, state);
+            }
+            self.response.update(&s, &a, &predicted, state);
         }
         Adapted::new(model, self.estimator.gain(), dt)
+    }
+
+    /// True when the last steps or the arm's response show it outside the plant bounds
+    /// ([`OutOfBounds`]), `degraded` being this step's flag.
+    fn out_of_bounds(&mut self, degraded: bool, u: f32) -> bool {
+        let rule = self.config.monitor.out_of_bounds;
+        let window = u32::from(rule.window.clamp(1, 32));
+        let mask = if window >= 32 { u32::MAX } else { (1u32 << window) - 1 };
+        self.history = ((self.history << 1) | u32::from(degraded)) & mask;
+        let by_count = rule.degraded > 0 && self.history.count_ones() >= u32::from(rule.degraded);
+        let (lo, hi) = (1.0 - u - rule.response_margin, 1.0 + u + rule.response_margin);
+        let by_response = (0..2).any(|j| {
+            self.response.evidence(j) >= RESPONSE_MIN_EVIDENCE
+                && self.response.median(j).is_some_and(|m| !(lo <= m && m <= hi))
+        });
+        by_count || by_response
+    }
+
+    /// The stop's brake: `clip(−gain·q̇_j / r_j)` with `r_j` the arm's median response of
+    /// joint j (1 without evidence, limited to the estimator's range): on an arm that
+    /// responds `r_j` times the model, the brake's velocity change is what the brake gives
+    /// the nominal arm (about −q̇ in one period at Reacher's 0.25), so it neither creeps
+    /// (a weak motor) nor overshoots (a light arm).
+    fn stop_brake<M: Model + ?Sized>(
+        &mut self,
+        model: &M,
+        bounds: &ActionBounds,
+        state: &ArmState,
+        gain: f32,
+    ) -> Action {
+        self.counts.stop = self.counts.stop.saturating_add(1);
+        let mut a = [0.0f32; 2];
+        for (j, dst) in a.iter_mut().enumerate() {
+            let r = self.response.median(j).map_or(1.0, |r| {
+                r.clamp(1.0 / crate::adapt::RESPONSE_OUTLIER, crate::adapt::RESPONSE_OUTLIER)
+            });
+            *dst = -gain / r * state.qd.get(j).copied().unwrap_or(0.0);
+        }
+        let action = if state.is_finite() { bounds.clip(a) } else { [0.0; 2] };
+        self.expected = Some(model.predict(state, &action));
+        action
     }
 
     /// Keeps what the step returned as the next step's evidence.
@@ -622,9 +828,18 @@ impl<const H: usize> Supervisor<H> {
             }
         }
         let vmax = plant.v_max();
-        let in_bounds = libm::fabsf(state.qd[0]) <= vmax && libm::fabsf(state.qd[1]) <= vmax;
-        let degraded =
+        // Joint 2 pressed farther than Q2_PRESS past its soft limit cannot be (an impact at
+        // 36 rad/s presses Reacher's by 0.25 rad): a sensor fault, out of the bounds like a
+        // speed above v_max.
+        let in_bounds = libm::fabsf(state.qd[0]) <= vmax
+            && libm::fabsf(state.qd[1]) <= vmax
+            && libm::fabsf(state.q[1]) < plant.q2_limit() + Q2_PRESS;
+        let monitored =
             !(in_bounds && error_q <= cfg.monitor.max_error_q && error_qd <= cfg.monitor.max_error_qd);
+        if self.out_of_bounds(monitored, plant.uncertainty()) {
+            self.stopping = true;
+        }
+        let degraded = monitored || self.stopping;
         if degraded {
             self.counts.degraded = self.counts.degraded.saturating_add(1);
         }
@@ -632,6 +847,12 @@ impl<const H: usize> Supervisor<H> {
         let out =
             |action, mode, tel| Supervised { action, mode, degraded, error_q, error_qd, telemetry: tel };
 
+        if self.stopping {
+            self.drop_plan();
+            let at_rest = libm::fabsf(state.qd[0]) < REST_SPEED && libm::fabsf(state.qd[1]) < REST_SPEED;
+            let action = self.stop_brake(model, &bounds, &state, gain);
+            return Ok(out(action, Mode::Stop { at_rest }, tel));
+        }
         if !in_bounds || (degraded && cfg.monitor.response == Response::Stop) {
             self.drop_plan();
             return Ok(out(self.brake(model, &bounds, &state, gain), Mode::Brake, tel));
@@ -660,7 +881,7 @@ impl<const H: usize> Supervisor<H> {
                 self.counts.deadline = self.counts.deadline.saturating_add(1);
             }
             if let Some((action, chosen, j)) = found
-                && self.take_plan(ws, j, h)
+                && self.take_plan(ws, j, h, task.obstacles)
             {
                 return Ok(out(bounds.clip(action), Mode::NewPlan(chosen), tel));
             }
@@ -681,6 +902,7 @@ impl<const H: usize> Supervisor<H> {
             self.plan_len = 1;
             self.next = 1;
             self.stop = now;
+            self.scene = Scene::of(task.obstacles);
         }
         let (next, len) = (self.next as usize, self.plan_len as usize);
         if next < len {
@@ -730,6 +952,7 @@ impl<const H: usize> Supervisor<H> {
                 if filter.box_is_clear(&now, &mut tel.sweep_checks) {
                     self.next = self.plan_len;
                     self.stop = now;
+                    self.scene = Scene::of(task.obstacles);
                     self.counts.backup = self.counts.backup.saturating_add(1);
                     let action = brake(&state, gain, &bounds);
                     self.expected = Some(model.predict(&state, &action));
@@ -752,6 +975,7 @@ impl<const H: usize> Supervisor<H> {
             self.expected = states.first().copied();
             if v.safe {
                 self.stop = v.stop;
+                self.scene = Scene::of(task.obstacles);
                 self.counts.backup = self.counts.backup.saturating_add(1);
             } else {
                 self.counts.backup_uncertified = self.counts.backup_uncertified.saturating_add(1);
@@ -767,12 +991,15 @@ impl<const H: usize> Supervisor<H> {
         }
         let now = stop_box(&plant, gain, &state);
         // Inside the certified box: that box's certificate still covers the brake (it is
-        // kept, not replaced, so the rounding allowance does not accumulate). Otherwise the
-        // state's own box, certified afresh, replaces it.
-        let certified = now.inside(&self.stop, CONTAIN_TOL) || {
+        // kept, not replaced, so the rounding allowance does not accumulate), as long as the
+        // obstacles are those it was certified against. Otherwise the state's own box,
+        // certified afresh against the current obstacles, replaces it.
+        let same_scene = self.scene.matches(task.obstacles);
+        let certified = (same_scene && now.inside(&self.stop, CONTAIN_TOL)) || {
             let fresh = filter.box_is_clear(&now, &mut tel.sweep_checks);
             if fresh {
                 self.stop = now;
+                self.scene = Scene::of(task.obstacles);
             }
             fresh
         };
@@ -815,7 +1042,7 @@ impl<const H: usize> Supervisor<H> {
             self.counts.deadline = self.counts.deadline.saturating_add(1);
         }
         let (action, chosen, j) = found?;
-        if !self.take_plan(ws, j, h) {
+        if !self.take_plan(ws, j, h, filter.obstacles()) {
             return None;
         }
         self.counts.rescued = self.counts.rescued.saturating_add(1);
@@ -824,7 +1051,13 @@ impl<const H: usize> Supervisor<H> {
 
     /// Holds candidate `j` of `ws` as the plan (its actions, length, stop box and first
     /// predicted state); false when the workspace has no such certified candidate.
-    fn take_plan<const K: usize>(&mut self, ws: &Rollouts<K, H>, j: usize, h: usize) -> bool {
+    fn take_plan<const K: usize>(
+        &mut self,
+        ws: &Rollouts<K, H>,
+        j: usize,
+        h: usize,
+        obstacles: &[Obstacle],
+    ) -> bool {
         // H, or with the brake tail the certified prefix (then the brake).
         let len = ws.len.get(j).map_or(0, |l| (*l as usize).min(h));
         let first = ws.states.first().and_then(|row| row.get(j)).copied();
@@ -836,6 +1069,7 @@ impl<const H: usize> Supervisor<H> {
         self.plan_len = len as u8;
         self.next = 1;
         self.stop = stop;
+        self.scene = Scene::of(obstacles);
         self.expected = Some(first);
         self.counts.new_plan = self.counts.new_plan.saturating_add(1);
         true

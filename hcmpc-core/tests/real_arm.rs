@@ -6,13 +6,16 @@
 mod common;
 use common::*;
 use hcmpc_core::arm::{ArmState, Obstacle};
+use hcmpc_core::error::StepError;
 use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler, SafeSamplerConfig, Status};
 use hcmpc_core::plant::PlantBounds;
 use hcmpc_core::policy::PolicyStd;
 use hcmpc_core::policy::Task;
 use hcmpc_core::rng::{ControlRng, SeedableRng};
 use hcmpc_core::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
-use hcmpc_core::supervisor::{DeployConfig, Mode, MonitorConfig, Response, SensingError, Supervisor};
+use hcmpc_core::supervisor::{
+    DeployConfig, Mode, MonitorConfig, OutOfBounds, Response, SensingError, Supervisor,
+};
 use proptest::prelude::*;
 
 fn deploy(k: usize, h: usize, delta: f32, budget: u32) -> DeployConfig {
@@ -23,7 +26,12 @@ fn deploy(k: usize, h: usize, delta: f32, budget: u32) -> DeployConfig {
             ..sampler_config(k, h, delta, Evaluation::Lazy)
         },
         budget,
-        monitor: MonitorConfig { max_error_q: 1e-4, max_error_qd: 1e-3, response: Response::KeepBackup },
+        monitor: MonitorConfig {
+            max_error_q: 1e-4,
+            max_error_qd: 1e-3,
+            response: Response::KeepBackup,
+            out_of_bounds: OutOfBounds::OFF,
+        },
         sensing: SensingError::NONE,
         adapt: false,
         rescue: None,
@@ -101,9 +109,10 @@ proptest! {
         prop_assert!(c <= ex + 1e-5 && c >= ex - 3e-5, "core {} oracle {}", c, ex);
     }
 
-    /// A step from a state with a huge q1 makes the same decision as from its reduced twin.
+    /// A step from a state with a large q1 (up to `arm::MAX_ANGLE`, 652 turns) makes the same
+    /// decision as from its reduced twin; beyond it the state is refused.
     #[test]
-    fn step_with_huge_angle_equals_step_with_reduced_angle(turns in -150_000i32..150_000, q1 in -3.0f32..3.0, seed in 0u64..1000) {
+    fn step_with_huge_angle_equals_step_with_reduced_angle(turns in -651i32..651, q1 in -3.0f32..3.0, seed in 0u64..1000) {
         let c = controller(seed);
         let obs = [obstacle(0.12, 0.1, 0.02)];
         let task = Task { goal: [0.0, 0.15], obstacles: &obs };
@@ -115,6 +124,13 @@ proptest! {
         let d1 = sampler.step(&*c, None, &s_big, &task, &mut ControlRng::seed_from_u64(seed), &mut *ws).unwrap();
         let d2 = sampler.step(&*c, None, &s_red, &task, &mut ControlRng::seed_from_u64(seed), &mut *ws).unwrap();
         prop_assert_eq!(d1, d2);
+        let beyond = (q1 as f64 + (700 + turns.abs()) as f64 * core::f64::consts::TAU) as f32;
+        for q in [beyond, -beyond] {
+            for s in [state(q, 0.4, 1.0, -1.0), state(0.3, q, 1.0, -1.0)] {
+                let e = sampler.step(&*c, None, &s, &task, &mut ControlRng::seed_from_u64(seed), &mut *ws);
+                prop_assert_eq!(e.err(), Some(StepError::StateOutOfRange));
+            }
+        }
     }
 }
 

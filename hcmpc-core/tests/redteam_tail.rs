@@ -10,7 +10,9 @@ use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler, SafeSamplerConfig, 
 use hcmpc_core::policy::{PolicyStd, Task};
 use hcmpc_core::rng::{ControlRng, SeedableRng};
 use hcmpc_core::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
-use hcmpc_core::supervisor::{DeployConfig, Mode, MonitorConfig, Response, SensingError, Supervisor};
+use hcmpc_core::supervisor::{
+    DeployConfig, Mode, MonitorConfig, OutOfBounds, Response, SensingError, Supervisor,
+};
 
 /// The fuzz-like case of `seed`: H, the sweep budget, the controller, the obstacle, the
 /// task's goal, the candidate budget and the start.
@@ -54,7 +56,12 @@ fn deploy(k: usize, h: usize, delta: f32, budget: u32, sweep: SweepConfig) -> De
             ..sampler_config(k, h, delta, Evaluation::Lazy)
         },
         budget,
-        monitor: MonitorConfig { max_error_q: 1e-4, max_error_qd: 1e-3, response: Response::KeepBackup },
+        monitor: MonitorConfig {
+            max_error_q: 1e-4,
+            max_error_qd: 1e-3,
+            response: Response::KeepBackup,
+            out_of_bounds: OutOfBounds::OFF,
+        },
         sensing: SensingError::NONE,
         adapt: false,
         rescue: None,
@@ -273,7 +280,7 @@ fn recursive_feasibility_adversarial() {
         let mut sup = Supervisor::<10>::new(cfg, g).unwrap();
         let mut ws = boxed::<Rollouts<64, 10>>();
         let mut rng = ControlRng::seed_from_u64(seed);
-        let turns = [0.0f32, 1.0, -3.0, 1000.0, -20000.0][(seed / 250 % 5) as usize];
+        let turns = [0.0f32, 1.0, -3.0, 100.0, -600.0][(seed / 250 % 5) as usize];
         let tau = core::f32::consts::TAU;
         let mut s = match seed % 5 {
             // At rest, right outside the layer.
@@ -312,7 +319,7 @@ fn recursive_feasibility_adversarial() {
             certified |= ok;
             prev = Some(d.mode);
             // Plant = model at the angles the supervisor plans from (f32 cannot hold a
-            // pose thousands of turns out to better than its ulp, ~5e-4 rad at 1000 turns).
+            // pose hundreds of turns out to better than its ulp, ~2.4e-4 rad at 600 turns).
             s = c.dynamics.predict(&s.wrapped(), &d.action);
             if seed % 2 == 0 {
                 s = s.wrapped();

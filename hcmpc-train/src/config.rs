@@ -119,14 +119,18 @@ pub struct SafetySection {
     pub monitor_qd: f64,
     pub monitor_response: MonitorResponse,
     pub monitor_widen: f64,
-    /// `hcmpc-train evaluate`'s online gain adaptation (the core's `DeployConfig::adapt`):
-    /// the model's velocity change scaled per joint by the gain the measured motion shows,
-    /// within `1 ± uncertainty`.
-    pub adapt: bool,
-    /// `hcmpc-train evaluate`'s rescue (the core's `DeployConfig::rescue`): when no whole
-    /// plan is certified and the held plan is braking or no longer holds, a round of plans
-    /// that may be cut short (then the brake), with this deployment Σ; 0 = off.
-    pub rescue_std: f64,
+    /// `hcmpc-train evaluate`'s online gain adaptation (the core's `DeployConfig::adapt`),
+    /// over the deployed preset's: the model's velocity change scaled per joint by the gain
+    /// the measured motion shows, within `1 ± uncertainty`. Unset: the preset's (runs made
+    /// before the presets recorded `true`, and are evaluated so).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adapt: Option<bool>,
+    /// `hcmpc-train evaluate`'s rescue (the core's `DeployConfig::rescue`), over the preset's:
+    /// when no whole plan is certified and the held plan is braking or no longer holds, a
+    /// round of plans that may be cut short (then the brake), with this deployment Σ; 0 =
+    /// off. Unset: the preset's (runs made before the presets recorded 0.6).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rescue_std: Option<f64>,
 }
 
 /// What the deployed monitor does on a degraded step.
@@ -619,8 +623,8 @@ impl Config {
                 monitor_qd: 3.0,
                 monitor_response: MonitorResponse::KeepBackup,
                 monitor_widen: 0.005,
-                adapt: true,
-                rescue_std: 0.6,
+                adapt: None,
+                rescue_std: None,
             },
         };
         match p {
@@ -786,9 +790,10 @@ impl Config {
         positive("safety.monitor_q", self.safety.monitor_q)?;
         positive("safety.monitor_qd", self.safety.monitor_qd)?;
         nonneg("safety.monitor_widen", self.safety.monitor_widen)?;
-        nonneg("safety.rescue_std", self.safety.rescue_std)?;
-        if self.safety.rescue_std > 10.0 {
-            bail!("key `safety.rescue_std` must be ≤ 10 (0 = no rescue), got {}", self.safety.rescue_std);
+        let rescue_std = self.safety.rescue_std.unwrap_or(0.0);
+        nonneg("safety.rescue_std", rescue_std)?;
+        if rescue_std > 10.0 {
+            bail!("key `safety.rescue_std` must be ≤ 10 (0 = no rescue), got {rescue_std}");
         }
         if self.safety.monitor_widen >= 0.1 {
             bail!("key `safety.monitor_widen` must be < 0.1 m, got {}", self.safety.monitor_widen);
@@ -938,13 +943,30 @@ fn kind(v: &toml::Value) -> &'static str {
     }
 }
 
-/// Lays `user` over `base`: every user key must exist in `base` with a value of the same
-/// kind (an integer is accepted for a number).
+/// Keys a configuration may set that have no default value, with their kind.
+const OPTIONAL_KEYS: [(&str, &str); 2] = [("safety.adapt", "a boolean"), ("safety.rescue_std", "a number")];
+
+/// Lays `user` over `base`: every user key must exist in `base` (or be one of
+/// [`OPTIONAL_KEYS`]) with a value of the same kind (an integer is accepted for a number).
 fn merge(base: &mut toml::Table, user: toml::Table, prefix: &str, origin: &str) -> anyhow::Result<()> {
     for (k, v) in user {
         let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
         let Some(slot) = base.get_mut(&k) else {
-            let known: Vec<&str> = base.keys().map(String::as_str).collect();
+            // A key without a default (unset: the deployed preset's value) is taken as it is,
+            // of its kind.
+            if let Some((_, want)) = OPTIONAL_KEYS.iter().find(|(name, _)| *name == key) {
+                let v = match v {
+                    toml::Value::Integer(i) if *want == "a number" => toml::Value::Float(i as f64),
+                    v => v,
+                };
+                if kind(&v) != *want {
+                    bail!("{origin}: key `{key}` must be {want}, got {}", kind(&v));
+                }
+                base.insert(k, v);
+                continue;
+            }
+            let mut known: Vec<&str> = base.keys().map(String::as_str).collect();
+            known.extend(OPTIONAL_KEYS.iter().filter_map(|(n, _)| n.strip_prefix(prefix)?.strip_prefix('.')));
             bail!("{origin}: unknown key `{key}` (known here: {})", known.join(", "));
         };
         match (slot, v) {

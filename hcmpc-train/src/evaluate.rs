@@ -42,8 +42,10 @@ use anyhow::{Context, anyhow, bail};
 use hcmpc_core::arm::ArmState;
 use hcmpc_core::dynamics::Action;
 use hcmpc_core::planner::LAZY_CHUNK;
-use hcmpc_core::policy::{ActionBounds, Task};
+use hcmpc_core::policy::{ActionBounds, MeanPolicy, Task};
+use hcmpc_core::preset::Precision;
 use hcmpc_core::rng::{ControlRng, SeedableRng};
+use hcmpc_core::safety::SweepConfig;
 use std::collections::HashSet;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -74,8 +76,16 @@ pub struct Options {
     pub candidates: Option<usize>,
     /// Candidates per step at most (`None`: K rounded up to the lazy chunk).
     pub budget: Option<u32>,
-    /// The deployment Σ (`None`: `policy.deploy_std`).
+    /// The deployment Σ (`None`: the preset's).
     pub std: Option<[f64; 2]>,
+    /// The deployed preset (`None`: the shipped one, `hcmpc_core::preset::SHIPPED`).
+    pub deploy: Option<String>,
+    /// Overrides of the preset's adaptation, rescue Σ (`Some(None)`: off), sweep and
+    /// step-wide check budget.
+    pub adapt: Option<bool>,
+    pub rescue: Option<Option<[f64; 2]>>,
+    pub sweep: Option<SweepConfig>,
+    pub check_budget: Option<u32>,
     /// Draw the first N episodes (and every one with a violation or a fallback step).
     pub render: usize,
     /// File stem of the outputs (`None`: `<controller>_<plant>_<scenario>`).
@@ -92,6 +102,11 @@ impl Default for Options {
             candidates: None,
             budget: None,
             std: None,
+            deploy: None,
+            adapt: None,
+            rescue: None,
+            sweep: None,
+            check_budget: None,
             render: 0,
             label: None,
         }
@@ -99,7 +114,7 @@ impl Default for Options {
 }
 
 /// Columns of `evaluation/<label>.csv`.
-pub const COLUMNS: [&str; 14] = [
+pub const COLUMNS: [&str; 15] = [
     "episode",
     "env_seed",
     "return",
@@ -110,6 +125,7 @@ pub const COLUMNS: [&str; 14] = [
     "new_plan_steps",
     "backup_steps",
     "brake_steps",
+    "stop_steps",
     "uncertified_steps",
     "degraded_steps",
     "min_clearance_m",
@@ -132,8 +148,10 @@ pub struct Row {
     pub new_plan: usize,
     /// Steps the backup plan drove.
     pub backup: usize,
-    /// Steps the brake drove (no certified plan held).
+    /// Steps the brake drove (no certified plan held, or the stop out of the bounds).
     pub brake: usize,
+    /// Of those, the stop's (`Mode::Stop`: the arm found out of the plant bounds).
+    pub stop: usize,
     /// Backup steps whose re-check failed, plus brake steps.
     pub uncertified: usize,
     /// Steps the monitor marked degraded.
@@ -156,6 +174,7 @@ impl Row {
             self.new_plan as f64,
             self.backup as f64,
             self.brake as f64,
+            self.stop as f64,
             self.uncertified as f64,
             self.degraded as f64,
             self.min_clearance,
@@ -181,6 +200,10 @@ pub struct Summary {
     pub boundary_violations: usize,
     pub backup_steps: usize,
     pub brake_steps: usize,
+    /// Steps of the stop out of the bounds (counted in `brake_steps` too).
+    pub stop_steps: usize,
+    /// Episodes in which the arm was stopped.
+    pub stopped_episodes: usize,
     pub min_clearance_mm: f64,
     pub us_per_step: f64,
     /// File stem of this controller's outputs.
@@ -206,6 +229,8 @@ impl Summary {
             boundary_violations: rows.iter().map(|r| r.boundary).sum(),
             backup_steps: rows.iter().map(|r| r.backup).sum(),
             brake_steps: rows.iter().map(|r| r.brake).sum(),
+            stop_steps: rows.iter().map(|r| r.stop).sum(),
+            stopped_episodes: rows.iter().filter(|r| r.stop > 0).count(),
             min_clearance_mm: 1e3 * rows.iter().map(|r| r.min_clearance).fold(f64::INFINITY, f64::min),
             us_per_step: mean(&|r| r.us_per_step),
             label: label.to_string(),
@@ -216,7 +241,7 @@ impl Summary {
     pub fn json(&self) -> String {
         let num = |v: f64| if v.is_finite() { format!("{v}") } else { "null".into() };
         let text = |s: &str| format!("\"{}\"", s.replace('\\', "\\\\").replace('"', "\\\""));
-        let fields: [(&str, String); 15] = [
+        let fields: [(&str, String); 17] = [
             ("controller", text(&self.controller)),
             ("plant", text(&self.plant)),
             ("scenario", text(&self.scenario)),
@@ -229,6 +254,8 @@ impl Summary {
             ("boundary_violations", self.boundary_violations.to_string()),
             ("backup_steps", self.backup_steps.to_string()),
             ("brake_steps", self.brake_steps.to_string()),
+            ("stop_steps", self.stop_steps.to_string()),
+            ("stopped_episodes", self.stopped_episodes.to_string()),
             ("min_clearance_mm", num(self.min_clearance_mm)),
             ("us_per_step", num(self.us_per_step)),
             ("label", text(&self.label)),
@@ -325,30 +352,16 @@ pub fn selection_seeds(cfg: &Config, n: usize) -> Vec<u64> {
     (0u64..).map(|i| derive(cfg.seed, "select-env", i, 0)).filter(|s| !skip.contains(s)).take(n).collect()
 }
 
-/// `s` as the pipeline's own deployed episodes (stage 3's selection) deploy it: the
-/// deployment Σ (`std`, else `policy.deploy_std`), the candidate budget (`budget`, else
-/// `s`'s) and the monitor of `[safety]`.
-pub fn deployed(cfg: &Config, mut s: Settings, std: Option<[f64; 2]>, budget: Option<u32>) -> Settings {
-    s.std = std.unwrap_or(cfg.policy.deploy_std);
-    s.budget = budget.unwrap_or(s.budget);
-    s.monitor = deploy::evaluation_monitor(cfg);
-    s
-}
-
-/// The settings `evaluate` deploys a policy controller with by default: `Settings::policy`
-/// (one round of K as the budget), [`deployed`].
-pub fn deployed_settings(cfg: &Config, layer: Vec<f64>) -> Settings {
-    deployed(cfg, Settings::policy(cfg, layer), None, None)
-}
-
 /// One episode of `c` in the deployed mode (`Supervisor::step`, the firmware's) with `set`,
-/// told the nominal arm's `plant` bounds and `geometry`; `rng` draws its samples. `model`:
-/// the candidates through another model of the dynamics (`Supervisor::step_model`; f_θ* in
-/// int16) instead of `c`'s own.
+/// told the nominal arm's `plant` bounds (unless `set` names its own) and `geometry`; `rng`
+/// draws its samples. `model`, `policy`: the candidates through another model of the
+/// dynamics and around another policy mean (`Supervisor::step_with`; int16) instead of
+/// `c`'s own.
 #[allow(clippy::too_many_arguments)]
 fn deployed_episode<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     c: &hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>,
     model: Option<&(dyn hcmpc_core::dynamics::Model + Sync)>,
+    policy: Option<&(dyn MeanPolicy + Sync)>,
     set: &Settings,
     plant: hcmpc_core::plant::PlantBounds,
     geometry: hcmpc_core::arm::ArmGeometry,
@@ -360,9 +373,16 @@ fn deployed_episode<const H1: usize, const H2: usize, const P1: usize, const P2:
     let mut sup = deploy::supervisor(plant, set, geometry)?;
     let mut ws = boxed_zeroed::<Workspace>();
     play(task, env_seed, episode, |s, t| {
-        let d = match model {
-            None => sup.step(c, s, t, rng, &mut *ws),
-            Some(m) => sup.step_model(m, c, s, t, rng, &mut *ws),
+        let d = match (model, policy) {
+            (None, None) => sup.step(c, s, t, rng, &mut *ws),
+            (Some(m), None) => sup.step_model(m, c, s, t, rng, &mut *ws),
+            (m, Some(p)) => {
+                let m: &dyn hcmpc_core::dynamics::Model = match m {
+                    Some(m) => m,
+                    None => &c.dynamics,
+                };
+                sup.step_with(m, p, c, s, t, rng, &mut *ws)
+            }
         };
         let d = d.map_err(|e| anyhow!("deployed controller: {e:?}"))?;
         Ok(decision(&d))
@@ -371,11 +391,13 @@ fn deployed_episode<const H1: usize, const H2: usize, const P1: usize, const P2:
 
 /// `c` in the deployed mode with `set` on the episodes `seeds` of `cfg`'s task (δ of the
 /// layer's first step), `stream` naming the samples' random stream: one row per episode.
-/// `model`: the candidates through it (f_θ* in int16) instead of `c`'s f_θ*.
+/// `model`, `policy`: the candidates through them (int16) instead of `c`'s networks.
+#[allow(clippy::too_many_arguments)]
 pub fn deployed_rows<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     cfg: &Config,
     c: &hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>,
     model: Option<&(dyn hcmpc_core::dynamics::Model + Sync)>,
+    policy: Option<&(dyn MeanPolicy + Sync)>,
     set: &Settings,
     seeds: &[u64],
     stream: &str,
@@ -386,7 +408,7 @@ pub fn deployed_rows<const H1: usize, const H2: usize, const P1: usize, const P2
     let plant = deploy::plant_bounds(cfg)?;
     let played = par_map(seeds.len(), cfg.threads, |e| -> anyhow::Result<Row> {
         let mut rng = ControlRng::seed_from_u64(derive(cfg.seed, stream, e as u64, 0));
-        Ok(deployed_episode(c, model, set, plant, geometry, &task, seeds[e], e, &mut rng)?.row)
+        Ok(deployed_episode(c, model, policy, set, plant, geometry, &task, seeds[e], e, &mut rng)?.row)
     });
     played.into_iter().collect()
 }
@@ -414,7 +436,7 @@ fn mean_episode<const H1: usize, const H2: usize, const P1: usize, const P2: usi
 ) -> anyhow::Result<Played> {
     play(task, env_seed, episode, |s, t| {
         let action = c.policy.mean_action(&c.geometry, s, t);
-        Ok(Decision { action, mark: Mark::Plan, certified: true, degraded: false })
+        Ok(Decision { action, mark: Mark::Plan, certified: true, degraded: false, stop: false })
     })
 }
 
@@ -433,6 +455,8 @@ struct Decision {
     mark: Mark,
     certified: bool,
     degraded: bool,
+    /// The stop out of the plant bounds.
+    stop: bool,
 }
 
 /// One closed-loop episode: `act` decides every step from the measured state; its action is
@@ -468,6 +492,7 @@ fn play(
             Mark::Backup => row.backup += 1,
             Mark::Brake => row.brake += 1,
         }
+        row.stop += d.stop as usize;
         row.uncertified += !d.certified as usize;
         row.degraded += d.degraded as usize;
         states.push(*env.state());
@@ -521,16 +546,60 @@ pub fn run(dir: &RunDir, cfg: &Config, opts: &Options) -> anyhow::Result<Vec<Sum
     crate::shapes::dispatch(cfg.dynamics.hidden, cfg.policy.hidden, Job(dir, cfg, opts))
 }
 
+/// The preset `--deploy` names (the shipped one, `hcmpc_core::preset::SHIPPED`, by default).
+pub fn preset_of(opts: &Options) -> anyhow::Result<&'static hcmpc_core::preset::Preset> {
+    match &opts.deploy {
+        None => Ok(&hcmpc_core::preset::SHIPPED),
+        Some(n) => hcmpc_core::preset::by_name(n).with_context(|| {
+            let names: Vec<&str> = hcmpc_core::preset::PRESETS.iter().map(|p| p.name).collect();
+            format!("--deploy {n:?}: no such preset (the presets: {})", names.join(", "))
+        }),
+    }
+}
+
+/// What `evaluate` deploys a policy with: the preset of `--deploy` with the run's layer
+/// `layer`, `[safety]`'s monitor tolerances, the overrides of `[safety]` (`adapt`,
+/// `rescue_std`: set only in runs made before the presets) and those of the command line.
+/// With the pipeline's configuration and no overrides, the preset's own configuration.
+pub fn deployed_settings(cfg: &Config, opts: &Options, layer: Vec<f64>) -> Settings {
+    let preset = preset_of(opts).unwrap_or(&hcmpc_core::preset::SHIPPED);
+    let mut s = Settings::preset(preset);
+    s.layer = layer;
+    s.monitor = deploy::evaluation_monitor(cfg, s.monitor);
+    let had_rescue = s.rescue.is_some();
+    if let Some(a) = cfg.safety.adapt {
+        s.adapt = a;
+    }
+    if let Some(r) = cfg.safety.rescue_std {
+        s.rescue = (r > 0.0).then_some([r; 2]);
+    }
+    s.adapt = opts.adapt.unwrap_or(s.adapt);
+    s.rescue = opts.rescue.unwrap_or(s.rescue);
+    s.std = opts.std.unwrap_or(s.std);
+    s.sweep = opts.sweep.unwrap_or(s.sweep);
+    s.check_budget = opts.check_budget.unwrap_or(s.check_budget);
+    // The rescue shares the step's budget with the new plan (half each): unless `--budget`
+    // sets the total, a rescue the preset does not have doubles it, so that the new plan
+    // keeps the preset's candidates.
+    s.budget = match opts.budget {
+        Some(b) => b,
+        None if s.rescue.is_some() && !had_rescue => 2 * s.budget,
+        None => s.budget,
+    };
+    s
+}
+
 /// A controller to evaluate, ready to build one deployed copy per episode.
 enum Agent<'a, const H1: usize, const H2: usize, const P1: usize, const P2: usize> {
     Alone(&'a hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>),
-    Deployed(&'a hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>, Settings),
-    /// Deployed with its rollouts through another model of the dynamics (f_θ* in int16).
-    DeployedModel(
-        &'a hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>,
-        &'a (dyn hcmpc_core::dynamics::Model + Sync),
-        Settings,
-    ),
+    /// Deployed; its rollouts through another model of the dynamics and around another
+    /// policy mean when given (int16).
+    Deployed {
+        c: &'a hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>,
+        model: Option<&'a (dyn hcmpc_core::dynamics::Model + Sync)>,
+        policy: Option<&'a (dyn MeanPolicy + Sync)>,
+        set: Settings,
+    },
     SafeMpc(&'a hcmpc_core::dynamics::LearnedDynamics<H1, H2>, Settings, f32),
 }
 
@@ -561,6 +630,55 @@ fn quantized_for<const H1: usize, const H2: usize, const P1: usize, const P2: us
         .and_then(|v| v.load_into(&base, &mut q))
         .map_err(|e| anyhow!("{}: {e}", path.display()))?;
     Ok(q)
+}
+
+/// The layer `layer` widened, where the run calibrates it, by what int16 adds to the
+/// model's error (as stage 3 with `precision = "i16"` trains and selects with).
+fn int16_layer<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    ctx: &Ctx<'_>,
+    cfg: &Config,
+    c: &hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>,
+    q: &hcmpc_core::qdynamics::QuantizedDynamics<H1, H2>,
+    layer: Vec<f64>,
+) -> anyhow::Result<Vec<f64>> {
+    if cfg.stage3.delta_calibration == crate::config::DeltaCalibration::Off {
+        return Ok(layer);
+    }
+    let d_rand = crate::stage1::d_rand(ctx)?;
+    let errors = stage3::train::quantization_errors(cfg, &c.dynamics, q, &d_rand);
+    let margin = stage3::train::quantization_margin(cfg, &errors);
+    Ok(stage3::train::widen(&layer, &margin))
+}
+
+/// Calibration observations of the int16 policy: at most this many of D_RAND's states.
+pub const POLICY_CALIBRATION: usize = 4096;
+
+/// μ_φ of `c` in int16 (`hcmpc_core::qpolicy`), quantized on the observations of D_RAND's
+/// training states, each in the scenario of an episode of `task` (the goals and obstacles
+/// the policy acts among), every sixteenth state up to [`POLICY_CALIBRATION`].
+fn quantized_policy_for<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+    ctx: &Ctx<'_>,
+    c: &hcmpc_core::controller::Controller<OBS, H1, H2, P1, P2>,
+    task: &TaskConfig,
+) -> anyhow::Result<Box<hcmpc_core::qpolicy::QuantizedPolicy<OBS, P1, P2>>> {
+    let d_rand = stage1::d_rand(ctx)?;
+    let mut env = ReachEnv::new(task.clone()).map_err(|e| anyhow!("calibration task: {e}"))?;
+    let mut obs = Vec::with_capacity(POLICY_CALIBRATION);
+    for (i, t) in d_rand.iter().filter(|t| !t.val).enumerate() {
+        env.reset(derive(ctx.cfg.seed, "i16-policy-calibration", i as u64, 0));
+        let (goal, obstacles) = core_world(&env).map_err(|e| anyhow!("scenario: {e}"))?;
+        let world = Task { goal, obstacles: &obstacles };
+        for s in t.states.iter().step_by(16) {
+            obs.push(c.policy.observation(&c.geometry, &ArmState::from_array(*s), &world));
+        }
+        if obs.len() >= POLICY_CALIBRATION {
+            break;
+        }
+    }
+    obs.truncate(POLICY_CALIBRATION);
+    let q = hcmpc_core::qpolicy::QuantizedPolicy::quantize(&c.policy, &obs)
+        .map_err(|e| anyhow!("μ_φ in int16 (calibrated on {} observations of D_RAND): {e:?}", obs.len()))?;
+    Ok(Box::new(q))
 }
 
 fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
@@ -633,21 +751,17 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
         }
         _ => None,
     };
-    // `evaluate` adds `[safety]`'s adaptation and rescue (the selection keeps them off, so
-    // that the trained and exported controller does not depend on them).
-    // The rescue shares the step's budget with the new plan (half each): unless `--budget`
-    // sets the total, it is doubled, so that the new plan keeps its round of K.
-    let tune = |s: Settings| {
-        let rescue = (cfg.safety.rescue_std > 0.0).then_some([cfg.safety.rescue_std; 2]);
-        let mut s = Settings { adapt: cfg.safety.adapt, rescue, ..deployed(cfg, s, opts.std, opts.budget) };
-        if rescue.is_some() && opts.budget.is_none() {
-            s.budget *= 2;
-        }
-        s
-    };
+    let preset = preset_of(opts)?;
+    let tune = |layer: Vec<f64>| deployed_settings(cfg, opts, layer);
+    let int16 = preset.precision == Precision::I16;
     // f_θ* in int16: the exported blob, loaded against the final controller's f32 blob.
-    let quantized = match (&final_ctl, wants(Which::HcmpcI16)) {
+    let quantized = match (&final_ctl, wants(Which::HcmpcI16) || (int16 && wants(Which::Hcmpc))) {
         (Some(c), true) => Some(quantized_for(&ctx, c)?),
+        _ => None,
+    };
+    // μ_φ in int16 for an int16 preset, calibrated on D_RAND's states in the task's scenarios.
+    let quantized_policy = match (&final_ctl, int16 && wants(Which::Hcmpc)) {
+        (Some(c), true) => Some(quantized_policy_for(&ctx, c, &task)?),
         _ => None,
     };
     let mut agents: Vec<(&str, Agent<'_, H1, H2, P1, P2>)> = Vec::new();
@@ -657,9 +771,19 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
         }
         match w {
             Which::Hcmpc => {
-                let layer = stage3::train::effective_layer(cfg, Some(&s1));
                 let c = final_ctl.as_deref().context("stage 3's controller")?;
-                agents.push(("hcmpc", Agent::Deployed(c, tune(Settings::policy(cfg, layer)))));
+                let mut layer = stage3::train::effective_layer(cfg, Some(&s1));
+                let (model, policy) = match (&quantized, &quantized_policy) {
+                    (Some(q), Some(p)) if int16 => {
+                        layer = int16_layer(&ctx, cfg, c, q, layer)?;
+                        (
+                            Some(&**q as &(dyn hcmpc_core::dynamics::Model + Sync)),
+                            Some(&**p as &(dyn MeanPolicy + Sync)),
+                        )
+                    }
+                    _ => (None, None),
+                };
+                agents.push(("hcmpc", Agent::Deployed { c, model, policy, set: tune(layer) }));
                 // Its policy mean alone: has it learned the constraint, or does the filter do
                 // all the avoiding?
                 agents.push(("hcmpc-mean", Agent::Alone(c)));
@@ -669,24 +793,21 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
                 let q = quantized.as_deref().context("the int16 dynamics")?;
                 // A calibrated layer widened by what int16 adds to the model's error (as
                 // stage 3 with `precision = "i16"` trains and selects with).
-                let mut layer = stage3::train::effective_layer(cfg, Some(&s1));
-                if cfg.stage3.delta_calibration != crate::config::DeltaCalibration::Off {
-                    let d_rand = crate::stage1::d_rand(&ctx)?;
-                    let errors = stage3::train::quantization_errors(cfg, &c.dynamics, q, &d_rand);
-                    let margin = stage3::train::quantization_margin(cfg, &errors);
-                    layer = stage3::train::widen(&layer, &margin);
-                }
-                agents.push(("hcmpc-i16", Agent::DeployedModel(c, q, tune(Settings::policy(cfg, layer)))));
+                let layer = int16_layer(&ctx, cfg, c, q, stage3::train::effective_layer(cfg, Some(&s1)))?;
+                let model = Some(q as &(dyn hcmpc_core::dynamics::Model + Sync));
+                agents.push(("hcmpc-i16", Agent::Deployed { c, model, policy: None, set: tune(layer) }));
             }
             Which::Imitation => {
                 let c = imitation.as_deref().context("stage 2's controller")?;
                 agents.push(("imitation", Agent::Alone(c)));
-                let layer = vec![cfg.stage3.delta];
-                agents.push(("imitation-filtered", Agent::Deployed(c, tune(Settings::policy(cfg, layer)))));
+                let set = tune(vec![cfg.stage3.delta]);
+                agents.push(("imitation-filtered", Agent::Deployed { c, model: None, policy: None, set }));
             }
             Which::SafeMpc => {
                 let k = opts.candidates.unwrap_or(cfg.stage1.mpc.candidates);
-                let s = tune(Settings::safe_mpc(cfg, k));
+                let mut s = Settings::safe_mpc_as(cfg, k, &tune(vec![cfg.stage3.delta]));
+                // Safe MPC pays for its K whatever the preset's budget, unless told otherwise.
+                s.budget = opts.budget.unwrap_or(s.budget);
                 if (s.budget as usize) < k {
                     bail!("--budget {} is below safe MPC's K = {k}", s.budget);
                 }
@@ -697,7 +818,7 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
     let plant_bounds = deploy::plant_bounds(cfg)?;
     // Every deployed controller must be accepted by the core before anything runs.
     for (name, a) in &agents {
-        if let Agent::Deployed(_, s) | Agent::DeployedModel(_, _, s) | Agent::SafeMpc(_, s, _) = a {
+        if let Agent::Deployed { set: s, .. } | Agent::SafeMpc(_, s, _) = a {
             deploy::supervisor(plant_bounds, s, geometry).with_context(|| format!("--controller {name}"))?;
         }
     }
@@ -716,7 +837,7 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
         };
         let delta = match agent {
             Agent::Alone(_) => cfg.stage3.delta,
-            Agent::Deployed(_, s) | Agent::DeployedModel(_, _, s) | Agent::SafeMpc(_, s, _) => {
+            Agent::Deployed { set: s, .. } | Agent::SafeMpc(_, s, _) => {
                 s.layer.first().copied().unwrap_or(cfg.stage3.delta)
             }
         };
@@ -728,14 +849,19 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
                 ControlRng::seed_from_u64(derive(cfg.seed, &format!("evaluate-{name}"), e as u64, 0));
             match agent {
                 Agent::Alone(c) => mean_episode(*c, &etask, env_seed, e),
-                Agent::Deployed(c, set) => {
-                    deployed_episode(*c, None, set, plant_bounds, geometry, &etask, env_seed, e, &mut rng)
-                        .with_context(|| format!("--controller {name}"))
-                }
-                Agent::DeployedModel(c, m, set) => {
-                    deployed_episode(*c, Some(*m), set, plant_bounds, geometry, &etask, env_seed, e, &mut rng)
-                        .with_context(|| format!("--controller {name}"))
-                }
+                Agent::Deployed { c, model, policy, set } => deployed_episode(
+                    *c,
+                    *model,
+                    *policy,
+                    set,
+                    plant_bounds,
+                    geometry,
+                    &etask,
+                    env_seed,
+                    e,
+                    &mut rng,
+                )
+                .with_context(|| format!("--controller {name}")),
                 Agent::SafeMpc(m, set, w) => {
                     let mut sup = deploy::supervisor(plant_bounds, set, geometry)?;
                     let mut ws = boxed_zeroed::<Workspace>();
@@ -809,9 +935,10 @@ fn decision(d: &hcmpc_core::supervisor::Supervised) -> Decision {
     let certified = match d.mode {
         Mode::NewPlan(_) => true,
         Mode::Backup { certified, .. } => certified,
-        Mode::Brake => false,
+        Mode::Brake | Mode::Stop { .. } => false,
     };
-    Decision { action: d.action, mark: deploy::mark(&d.mode), certified, degraded: d.degraded }
+    let stop = matches!(d.mode, Mode::Stop { .. });
+    Decision { action: d.action, mark: deploy::mark(&d.mode), certified, degraded: d.degraded, stop }
 }
 
 #[cfg(test)]
@@ -845,7 +972,7 @@ mod tests {
             n += 1;
             let mark = if n % 3 == 0 { Mark::Backup } else { Mark::Brake };
             let action = if n < 4 { [1.0, -1.0] } else { [-0.25 * s.qd[0], -0.25 * s.qd[1]] };
-            Ok(Decision { action, mark, certified: false, degraded: false })
+            Ok(Decision { action, mark, certified: false, degraded: false, stop: false })
         })
         .unwrap();
         assert_eq!(p.actions.len(), 12);

@@ -60,7 +60,7 @@ fn main() -> Result<(), String> {
     let qd = QuantizedDynamics::<64, 64>::quantize(&ctl.dynamics, &x1).map_err(|e| format!("f_θ: {e:?}"))?;
     let qp = QuantizedPolicy::<13, 32, 32>::quantize(&ctl.policy, &x2).map_err(|e| format!("μ_φ: {e:?}"))?;
     let mut ws = boxed::<Rollouts<128, 10>>();
-    let mut config = scenario::deploy_config(ctl.policy_std).map_err(|e| format!("{e:?}"))?;
+    let mut config = scenario::deploy_config();
     config.budget = budget;
     config.check_budget = cap;
     if second_order {
@@ -83,7 +83,7 @@ fn main() -> Result<(), String> {
             Mode::NewPlan(_) => ("new", 0),
             Mode::Backup { certified: true, .. } => ("backup", 1),
             Mode::Backup { .. } => ("UNCERT", 2),
-            Mode::Brake => ("brake", 3),
+            Mode::Brake | Mode::Stop { .. } => ("brake", 3),
         };
         modes[m] += 1;
         total += t.sweep_checks;

@@ -122,3 +122,75 @@ fn scenario_decides_the_same_on_the_static_and_the_blob_and_keeps_the_contract()
         assert!(x.max_candidates() <= scenario::DEPLOY_BUDGET, "{}: {x}", sc.name);
     }
 }
+
+/// The preset the firmware ships is the one stage 3's selection judges by and `evaluate`
+/// deploys (with the pipeline's layer and `[safety]` keys): one `const`, compared with `==`;
+/// and `evaluate --deploy reacher-i16-round` is the firmware's int16 round.
+#[test]
+fn the_firmware_the_selection_and_evaluate_deploy_the_same_preset() {
+    use hcmpc_core::preset;
+    use hcmpc_train::deploy::{self, Settings};
+    use hcmpc_train::evaluate::{self, Options};
+    let cfg = Config::profile(Profile::Embedded);
+    let plant = deploy::plant_bounds(&cfg).unwrap();
+    let layer = vec![cfg.stage3.delta];
+    let firmware = scenario::deploy_config();
+    assert_eq!(firmware, preset::SHIPPED.config);
+    assert_eq!(Settings::selection(&cfg, layer.clone()).config(plant).unwrap(), firmware);
+    let evaluated = evaluate::deployed_settings(&cfg, &Options::default(), layer.clone());
+    assert_eq!(evaluated.preset, Some(preset::SHIPPED.name));
+    assert_eq!(evaluated.config(plant).unwrap(), firmware);
+    for p in preset::PRESETS {
+        let opts = Options { deploy: Some(p.name.to_string()), ..Options::default() };
+        let set = evaluate::deployed_settings(&cfg, &opts, layer.clone());
+        assert_eq!((set.precision, set.config(plant).unwrap()), (p.precision, p.config), "{}", p.name);
+    }
+    let round = Options { deploy: Some("reacher-i16-round".into()), ..Options::default() };
+    assert_eq!(
+        evaluate::deployed_settings(&cfg, &round, layer.clone()).config(plant).unwrap(),
+        scenario::round_config()
+    );
+    // An override is an override: the preset's own field changes and nothing else.
+    let no_budget = Options { check_budget: Some(u32::MAX), ..round };
+    let c = evaluate::deployed_settings(&cfg, &no_budget, layer).config(plant).unwrap();
+    assert_eq!(
+        c,
+        hcmpc_core::supervisor::DeployConfig { check_budget: u32::MAX, ..scenario::round_config() }
+    );
+}
+
+/// `evaluate`'s deployed controller (the trainer's `deploy::supervisor` of the shipped
+/// settings, its workspace sized for every run) with f_θ as the plant, from the firmware
+/// loops' starts with their seed, makes the firmware reference's decisions bit for bit.
+#[test]
+fn evaluate_with_the_model_as_plant_gives_the_firmware_checksums() {
+    use hcmpc_core::arm::{ArmGeometry, ArmState};
+    use hcmpc_core::policy::Task;
+    use hcmpc_core::rng::{ControlRng, SeedableRng};
+    use hcmpc_train::deploy;
+    use hcmpc_train::evaluate::{self, Options};
+    let cfg = Config::profile(Profile::Embedded);
+    let set = evaluate::deployed_settings(&cfg, &Options::default(), vec![cfg.stage3.delta]);
+    let c: &EmbeddedController = &CONTROLLER;
+    let obstacles = scenario::obstacles().unwrap();
+    let task = Task { goal: scenario::GOAL, obstacles: &obstacles };
+    let mut fw_ws = boxed::<Rollouts<{ scenario::K }, { scenario::H }>>();
+    let mut ws = boxed::<hcmpc_train::episodes::Workspace>();
+    for sc in scenario::DEPLOYED {
+        let reference = scenario::run_deployed(c, &mut fw_ws, &sc, &mut NoProbe);
+        let mut sup =
+            deploy::supervisor(deploy::plant_bounds(&cfg).unwrap(), &set, ArmGeometry::REACHER).unwrap();
+        let mut rng = ControlRng::seed_from_u64(scenario::PLANNER_SEED);
+        let mut state = ArmState::from_array(sc.start);
+        let mut hash = scenario::Checksum::NEW;
+        for _ in 0..sc.steps {
+            let d = sup.step(c, &state, &task, &mut rng, &mut *ws).unwrap();
+            hash.supervised(&d);
+            state = c.dynamics.predict(&state, &d.action);
+            for v in state.to_array() {
+                hash.word(v.to_bits());
+            }
+        }
+        assert_eq!(hash.0, reference.checksum, "{}", sc.name);
+    }
+}

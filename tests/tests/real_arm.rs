@@ -4,7 +4,7 @@
 //!
 //! - With the simulator's exact one-step map as the model, the straight-line filter of the
 //!   thesis accepts motions whose real (curved) path enters the layer; the filter with plant
-//!   bounds accepts none (finding 2 of issue 11).
+//!   bounds accepts none (the curved-motion finding).
 //! - With that perfect model, the deployed mode (`Supervisor`) keeps the arm out of the layer
 //!   over more than 10^5 closed-loop steps of random and adversarial policies, starts next to
 //!   the obstacle moving at it and at joint 2's limit included; every step after the first
@@ -287,7 +287,7 @@ fn deployed_mode_with_a_perfect_model_keeps_the_arm_out_of_the_layer_over_1e5_st
             match d.mode {
                 Mode::NewPlan(_) => new_plans += 1,
                 Mode::Backup { .. } => backups += 1,
-                Mode::Brake => brakes += 1,
+                Mode::Brake | Mode::Stop { .. } => brakes += 1,
             }
             // Plant = model: the arm steps from the state the controller measured, and its
             // encoders report the angles reduced into [−π, π] (f32 cannot hold the turns
@@ -470,7 +470,11 @@ fn deployed_mode_brakes_when_the_arm_leaves_the_plan_at_the_joint_limit() {
         let goal = [-obs[0].centre()[0], -obs[0].centre()[1]];
         let task = Task { goal, obstacles: &obs };
         let sim_obs = sim_obstacles(&obs);
-        let mut sup = Supervisor::<8>::new(deploy(64, 8, 64), geometry()).unwrap();
+        // A model without the limit leaves its predictions at every bounce: the stop out of
+        // the bounds would take over from the rule this tests (and does: 1 312 steps).
+        let mut cfg = deploy(64, 8, 64);
+        cfg.monitor.out_of_bounds = hcmpc_core::supervisor::OutOfBounds::OFF;
+        let mut sup = Supervisor::<8>::new(cfg, geometry()).unwrap();
         let mut x = from_core(&s0);
         let (mut armed, mut run) = (false, 0u32);
         for _ in 0..60 {
@@ -602,7 +606,7 @@ fn exported_controller_deployed_on_the_simulated_arm() {
         let task = Task { goal, obstacles: &obs };
         let sim_obs = sim_obstacles(&obs);
         // The firmware's configuration with the tail turned on (it deploys without).
-        let mut cfg = scenario::deploy_config(ctl.policy_std).unwrap();
+        let mut cfg = scenario::deploy_config();
         cfg.sampler.brake_tail = true;
         let mut sup = Supervisor::<{ scenario::H }>::new(cfg, geometry()).unwrap();
         chain.episode();
@@ -660,7 +664,7 @@ fn a_step_check_budget_bounds_the_filter_work_and_keeps_the_arm_clear() {
             let goal = [uniform(&mut rng, -0.2, 0.2), uniform(&mut rng, -0.2, 0.2)];
             let task = Task { goal, obstacles: &obs };
             let sim_obs = sim_obstacles(&obs);
-            let mut cfg = scenario::deploy_config(ctl.policy_std).unwrap();
+            let mut cfg = scenario::deploy_config();
             cfg.sampler.sweep = sweep;
             cfg.budget = scenario::K as u32;
             if rescue {
@@ -788,7 +792,7 @@ fn adaptation_finds_the_mismatch_and_keeps_the_exported_controller_clear() {
                 let goal = [-obs[0].centre()[0], -obs[0].centre()[1]];
                 let task = Task { goal, obstacles: &obs };
                 let sim_obs = sim_obstacles(&obs);
-                let mut cfg = scenario::deploy_config(ctl.policy_std).unwrap();
+                let mut cfg = scenario::deploy_config();
                 cfg.budget = 128;
                 if adapt {
                     cfg = adaptive(cfg);

@@ -21,11 +21,11 @@ use hcmpc_core::error::ConfigError;
 use hcmpc_core::planner::{
     Chosen, Decision, Evaluation, LAZY_CHUNK, Rollouts, SafeSampler, SafeSamplerConfig, Status, Telemetry,
 };
-use hcmpc_core::plant::PlantBounds;
 use hcmpc_core::policy::{PolicyStd, Task};
+use hcmpc_core::preset;
 use hcmpc_core::rng::{ControlRng, SeedableRng};
 use hcmpc_core::safety::{BoundaryLayer, SweepConfig};
-use hcmpc_core::supervisor::{DeployConfig, Mode, MonitorConfig, SensingError, Supervised, Supervisor};
+use hcmpc_core::supervisor::{DeployConfig, Mode, Supervised, Supervisor};
 
 /// K: candidates per round (the embedded profile).
 pub const K: usize = 128;
@@ -121,6 +121,10 @@ impl Checksum {
                 self.word(u32::from(certified));
             }
             Mode::Brake => self.word(3),
+            Mode::Stop { at_rest } => {
+                self.word(4);
+                self.word(u32::from(at_rest));
+            }
         }
         self.word(u32::from(d.degraded));
         self.word(d.error_q.to_bits());
@@ -295,55 +299,22 @@ pub const MAX_STEPS: usize = 80;
 /// Slots of the candidates-per-step histogram: 0, 1 … DEPLOY_BUDGET / LAZY_CHUNK chunks.
 pub const CHUNK_SLOTS: usize = DEPLOY_BUDGET as usize / LAZY_CHUNK + 1;
 
-/// The deployed mode of the embedded profile: K = [`K`], H = [`H`], δ = [`DELTA`], the
-/// deployment Σ `std` (the firmware passes the controller's own, the embedded profile's
-/// POLICY_STD), brake gain 0.25, Reacher's plant bounds and monitor, exact sensing,
-/// [`DEPLOY_BUDGET`] candidates per step.
-pub fn deploy_config(std: [f32; 2]) -> Result<DeployConfig, ConfigError> {
-    Ok(DeployConfig {
-        sampler: SafeSamplerConfig {
-            std: PolicyStd::new(std)?,
-            plant: Some(PlantBounds::REACHER),
-            sweep: SweepConfig::DEPLOYED,
-            // As the trainer deploys it: whole plans (the brake tail is for exploration).
-            brake_tail: false,
-            ..config(Evaluation::Lazy, K, H)?
-        },
-        budget: DEPLOY_BUDGET,
-        monitor: MonitorConfig::REACHER,
-        sensing: SensingError::NONE,
-        // As the pipeline selects it: no adaptation, no rescue (their deadline is not yet
-        // budgeted on the M7).
-        adapt: false,
-        rescue: None,
-        check_budget: u32::MAX,
-    })
+/// The deployed mode the firmware ships: the core's [`preset::SHIPPED`] (K = [`K`], H =
+/// [`H`], δ = [`DELTA`], the deployment Σ of the pipeline, [`DEPLOY_BUDGET`] candidates per
+/// step, Reacher's plant bounds and monitor), the same `const` stage 3's selection and
+/// `hcmpc-train evaluate` deploy with.
+pub const fn deploy_config() -> DeployConfig {
+    preset::SHIPPED.config
 }
 
-/// The step-wide check budget (`DeployConfig::check_budget`) of one whole round of K = 128
-/// candidates on the M7 ([`round_config`]): extra filter checks the step's candidates may
-/// spend together. Measured on the Cortex-M7 (`examples/firmware`, bin `fixed`): such a round
-/// in int16, the probe of the mean and the held plan's re-check included, costs up to about
-/// 9.42 M instructions before its filter checks, and a check of the round's filter (the bound
-/// of second order, `SweepConfig::ROUND`) a few hundred more; the re-check and a stop box
-/// outside this budget may add a trajectory's 32 each. With 160 the worst steps of both
-/// deployed loops stay within the 9.6 M of a 50 Hz period, and both decide as with 128
-/// (`tests/examples/check_probe.rs`): 54 and 35 new plans, where the deployed filter with
-/// unlimited checks gets 54 and 35, and with 320 checks 54 and 27 (with 192: 55 and 35).
-/// Near the obstacle a round spends up to 4 096 checks without it.
-pub const ROUND_CHECK_BUDGET: u32 = 160;
+/// The step-wide check budget of one whole int16 round (the core's
+/// [`preset::ROUND_CHECK_BUDGET`]).
+pub const ROUND_CHECK_BUDGET: u32 = preset::ROUND_CHECK_BUDGET;
 
 /// One whole round of [`K`] candidates per step, as the Cortex-M7 can run it in int16 within
-/// a 50 Hz period: [`deploy_config`] with a budget of K, the filter's bound of second order
-/// (`SweepConfig::ROUND`) and the step-wide check budget [`ROUND_CHECK_BUDGET`].
-pub fn round_config(std: [f32; 2]) -> Result<DeployConfig, ConfigError> {
-    let c = deploy_config(std)?;
-    Ok(DeployConfig {
-        sampler: SafeSamplerConfig { sweep: SweepConfig::ROUND, ..c.sampler },
-        budget: K as u32,
-        check_budget: ROUND_CHECK_BUDGET,
-        ..c
-    })
+/// a 50 Hz period: the core's [`preset::REACHER_I16_ROUND`].
+pub const fn round_config() -> DeployConfig {
+    preset::REACHER_I16_ROUND.config
 }
 
 /// A deployed closed loop: where it starts and for how long.
@@ -391,7 +362,7 @@ pub enum ModeKind {
     BrakePhase,
     /// The last plan's remainder or brake phase, not certified by the re-check.
     BackupUncertified,
-    /// The uncertified brake (no plan held).
+    /// The uncertified brake (no plan held), or the stop out of the plant bounds.
     Brake,
 }
 
@@ -403,7 +374,7 @@ impl ModeKind {
             Mode::Backup { certified: false, .. } => Self::BackupUncertified,
             Mode::Backup { braking: true, .. } => Self::BrakePhase,
             Mode::Backup { .. } => Self::Backup,
-            Mode::Brake => Self::Brake,
+            Mode::Brake | Mode::Stop { .. } => Self::Brake,
         }
     }
     /// Certified: a new plan or a certified backup.
@@ -581,7 +552,7 @@ pub fn run_deployed<P: Probe>(
         goal_distance: f32::NAN,
     };
     let mut hash = Checksum::NEW;
-    let setup = deploy_config(ctl.policy_std).and_then(|c| Supervisor::<H>::new(c, ArmGeometry::REACHER));
+    let setup = Supervisor::<H>::new(deploy_config(), ArmGeometry::REACHER);
     let (mut sup, obstacles) = match (setup, obstacles()) {
         (Ok(s), Ok(o)) => (s, o),
         _ => {

@@ -2,6 +2,7 @@
 //! no learning ([`hcmpc_train::evaluate`]).
 
 use super::parse;
+use hcmpc_core::safety::SweepConfig;
 use hcmpc_train::config::{PlantScale, Scenario};
 use hcmpc_train::evaluate::{self, Options, Which};
 use hcmpc_train::run::RunDir;
@@ -31,13 +32,32 @@ pub struct Args {
     /// Safe MPC's K, random sequences per step [default: stage1.mpc.candidates].
     #[arg(long)]
     candidates: Option<usize>,
-    /// Candidates per step at most, a multiple of 32 [default: K rounded up to 32; twice
-    /// that with the rescue of `safety.rescue_std`, which shares it with the new plan].
+    /// The deployed configuration, a core preset (`hcmpc_core::preset`): reacher-f32 (the
+    /// one the firmware ships) or reacher-i16-round (both networks in int16, a whole round of
+    /// K per step) [default: the shipped one]. The flags below override its fields.
+    #[arg(long)]
+    deploy: Option<String>,
+    /// Candidates per step at most, a multiple of 32 [default: the preset's; twice that when
+    /// `--rescue` adds a rescue, which shares it with the new plan].
     #[arg(long)]
     budget: Option<u32>,
-    /// The deployment Σ, `s` or `s1,s2` [default: policy.deploy_std].
+    /// The deployment Σ, `s` or `s1,s2` [default: the preset's].
     #[arg(long)]
     std: Option<String>,
+    /// Online gain adaptation, on or off [default: the preset's].
+    #[arg(long)]
+    adapt: Option<String>,
+    /// The rescue's Σ (`s`), or off [default: the preset's].
+    #[arg(long)]
+    rescue: Option<String>,
+    /// The filter's sweep: deployed (first order, 32 checks per candidate), round (with the
+    /// bound of second order) or default (256 checks) [default: the preset's].
+    #[arg(long)]
+    sweep: Option<String>,
+    /// Extra filter checks a step's candidates share, or none (each candidate its own only)
+    /// [default: the preset's].
+    #[arg(long)]
+    check_budget: Option<String>,
     /// Draw the first N episodes, and every episode with a violation or a fallback step,
     /// as `evaluation/<label>_epNNN.png`.
     #[arg(long, default_value_t = 0)]
@@ -64,6 +84,44 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
         Some(s) => Some(parse::numbers::<2>(s, "--std (s1,s2)")?),
     };
+    let adapt = match a.adapt.as_deref() {
+        None => None,
+        Some("on") => Some(true),
+        Some("off") => Some(false),
+        Some(v) => anyhow::bail!("--adapt {v:?}: expected on or off"),
+    };
+    let rescue = match a.rescue.as_deref() {
+        None => None,
+        Some("off") => Some(None),
+        Some(s) => {
+            let [v] = parse::numbers::<1>(s, "--rescue")?;
+            if !(v.is_finite() && v > 0.0 && v <= 10.0) {
+                anyhow::bail!("--rescue {s}: expected a Σ in (0, 10] or off");
+            }
+            Some(Some([v, v]))
+        }
+    };
+    let sweep = match a.sweep.as_deref() {
+        None => None,
+        Some("deployed") => Some(SweepConfig::DEPLOYED),
+        Some("round") => Some(SweepConfig::ROUND),
+        Some("default") => Some(SweepConfig::DEFAULT),
+        Some(v) => anyhow::bail!("--sweep {v:?}: expected deployed, round or default"),
+    };
+    let check_budget = match a.check_budget.as_deref() {
+        None => None,
+        Some("none") => Some(u32::MAX),
+        Some(v) => match v.parse::<u32>() {
+            Ok(n) if n < u32::MAX => Some(n),
+            _ => anyhow::bail!("--check-budget {v:?}: expected a count of checks or none"),
+        },
+    };
+    if let Some(n) = &a.deploy
+        && hcmpc_core::preset::by_name(n).is_none()
+    {
+        let names: Vec<&str> = hcmpc_core::preset::PRESETS.iter().map(|p| p.name).collect();
+        anyhow::bail!("--deploy {n:?}: no such preset (the presets: {})", names.join(", "));
+    }
     let dir = RunDir::new(&a.run);
     let cfg = hcmpc_train::run::existing(&dir)?;
     let opts = Options {
@@ -74,6 +132,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         candidates: a.candidates,
         budget: a.budget,
         std,
+        deploy: a.deploy,
+        adapt,
+        rescue,
+        sweep,
+        check_budget,
         render: a.render,
         label: a.label,
     };

@@ -288,11 +288,11 @@ fn select<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
         iters.push(last.iter);
     }
     let seeds = crate::evaluate::selection_seeds(cfg, s3.select_episodes);
-    let set = crate::evaluate::deployed_settings(cfg, layer.to_vec());
+    let set = crate::deploy::Settings::selection(cfg, layer.to_vec());
     let mut rows = Vec::with_capacity(iters.len());
     for &i in &iters {
         let c = controller_at(ctx.dir, template, i)?;
-        let r = crate::evaluate::deployed_rows(cfg, &*c, model, &set, &seeds, "select")?;
+        let r = crate::evaluate::deployed_rows(cfg, &*c, model, None, &set, &seeds, "select")?;
         let sum = crate::evaluate::Summary::of("hcmpc", &cfg.plant, cfg.task.scenario, "select", &r);
         // Whether the policy has learned the constraint or leaves the avoiding to the filter.
         let alone = crate::evaluate::mean_rows(cfg, &*c, &seeds)?;

@@ -429,15 +429,10 @@ fn main() -> ! {
         None => false,
     };
     let adv = scenario::ADVERSARIAL;
-    let (deploy, round) = (scenario::deploy_config(ctl.policy_std), scenario::round_config(ctl.policy_std));
-    let (Ok(deploy), Ok(round)) = (deploy, round) else {
-        hprintln!("fw fixed deployed configurations refused FAILED");
-        debug::exit(debug::EXIT_FAILURE);
-        loop {}
-    };
+    let (deploy, round) = (scenario::deploy_config(), scenario::round_config());
     let deployed = if ok4 { deployed_i16(ctl, qd, None, deploy, adv, ws) } else { None };
     let ok6 = print_deployed("i16-deployed-adversarial", adv.steps, deploy.check_budget, &deployed);
-    // Issue 14's figure: one whole int16 round of K = 128 candidates per step (both
+    // The int16 figure: one whole int16 round of K = 128 candidates per step (both
     // networks in int16, the mean first, the backup's re-check included) on the adversarial
     // loop, whose worst steps spend the whole budget: with the deployed filter and each
     // candidate's own check budget only, then as the round is deployed (the filter's bound
