@@ -176,27 +176,30 @@ impl GainEstimator {
 
 /// Periods whose ratio [`ResponseEstimator`] keeps per joint (the median of the last ones).
 pub const RESPONSE_WINDOW: usize = 8;
-/// A period's action must change a joint's velocity by at least this share of a full
-/// action's change (`T_j·dt`, 4 rad/s on Reacher: 0.5 rad/s) to count for
-/// [`ResponseEstimator`]: the learned model's own error in a period's Δq̇ is a few
-/// hundredths of a rad/s, so a ratio taken from a smaller change would be mostly that error.
+/// A period's action must be at least this share of a full action (a velocity change of
+/// `T_j·dt·share`, 1 rad/s on Reacher) to count for [`ResponseEstimator`]: the learned
+/// model's own error in a period's Δq̇ is a few hundredths of a rad/s, so a ratio taken from a
+/// smaller action would be mostly that error (with 0.125, the pipeline's seed-1 model read
+/// 1.5 on arms at ±25 %).
 pub const RESPONSE_MIN_SHARE: f32 = 0.25;
-/// [`ResponseEstimator`] keeps ratios within `[1/RESPONSE_OUTLIER, RESPONSE_OUTLIER]`: wide
-/// enough to see a gear at half its value or an armature twice (ratios 0.5 and 2), narrow
-/// enough to drop the ratio of a period with a contact.
-pub const RESPONSE_OUTLIER: f32 = 4.0;
+/// And the action's acceleration `T_j·|a_j|` must be at least this many times the nominal
+/// damping's `D_j·|q̇_j|`: the ratio reads the whole prediction error as actuation, so an arm
+/// whose damping is 25 % off moves it by at most 0.25 / 4 ≈ 0.06.
+pub const RESPONSE_DAMPING_RATIO: f32 = 4.0;
 
 /// How the arm responds to its actions, relative to the model, without the adaptation's
 /// clamp: per joint, the median over the last [`RESPONSE_WINDOW`] periods that say something
 /// about it of `r = 1 + (v_measured − v_predicted) / (T_j·a_j·dt)`, the prediction's error
 /// read as a change of the actuation `T_j·a_j` (the plant bounds' nominal). An arm whose
-/// motor is k times the model's gives r = k whatever its damping; one twice as heavy gives
-/// about ½. The supervisor uses it to see an arm outside the plant bounds (a median outside
-/// `1 ± u`, beyond a margin) and to scale the brake that then stops it; it never changes a
-/// prediction.
+/// motor is k times the model's gives r = k (a dead motor 0, a reversed one −1), one twice
+/// as heavy about ½; periods where the damping is not small beside the action are left out
+/// ([`RESPONSE_DAMPING_RATIO`]). The supervisor uses it to see an arm outside the plant
+/// bounds (a median outside `1 ± u`, beyond a margin) and to scale the brake that then stops
+/// it; it never changes a prediction.
 ///
-/// A median is what one glitch cannot move: a single period's ratio changes it by at most
-/// one rank.
+/// Every finite ratio is evidence, however far out: a median is what one glitch (a contact,
+/// a bad sample) cannot move, a single period's ratio changes it by at most one rank, while
+/// an arm far outside the bounds gives such ratios period after period.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct ResponseEstimator {
@@ -204,14 +207,25 @@ pub struct ResponseEstimator {
     len: [u8; 2],
     next: [u8; 2],
     q2_limit: f32,
-    full_dv: [f32; 2],
+    torque_accel: [f32; 2],
+    damping: [f32; 2],
+    dt: f32,
 }
 
 impl ResponseEstimator {
-    /// No evidence yet, for an arm whose joint 2 has its soft limit at `|q2| = q2_limit` and
-    /// whose full action changes joint j's velocity by `full_dv[j] = T_j·dt` in a period.
-    pub const fn new(q2_limit: f32, full_dv: [f32; 2]) -> Self {
-        Self { ratios: [[0.0; RESPONSE_WINDOW]; 2], len: [0; 2], next: [0; 2], q2_limit, full_dv }
+    /// No evidence yet, for an arm whose joint 2 has its soft limit at `|q2| = q2_limit`,
+    /// whose full action accelerates joint j by `torque_accel[j]` (T_j) against a damping of
+    /// `damping[j]` (D_j, per unit inertia), sampled every `dt`.
+    pub const fn new(q2_limit: f32, torque_accel: [f32; 2], damping: [f32; 2], dt: f32) -> Self {
+        Self {
+            ratios: [[0.0; RESPONSE_WINDOW]; 2],
+            len: [0; 2],
+            next: [0; 2],
+            q2_limit,
+            torque_accel,
+            damping,
+            dt,
+        }
     }
 
     /// Forget the evidence.
@@ -222,8 +236,8 @@ impl ResponseEstimator {
 
     /// One period's evidence: the state it started from, the action applied, the model's
     /// prediction of its end and the measured end. Periods near joint 2's limit (the limit's
-    /// torque is no actuation), with a small action or a ratio outside
-    /// `[1/RESPONSE_OUTLIER, RESPONSE_OUTLIER]` (a contact, a glitch) are no evidence.
+    /// torque is no actuation), with a small action, or with a damping not small beside it,
+    /// are no evidence.
     pub fn update(&mut self, from: &ArmState, action: &Action, predicted: &ArmState, measured: &ArmState) {
         if !(from.is_finite() && predicted.is_finite() && measured.is_finite()) {
             return;
@@ -234,23 +248,37 @@ impl ResponseEstimator {
             return;
         }
         for j in 0..2 {
-            let (Some(&a), Some(&vp), Some(&vm), Some(&full), Some(row), Some(len), Some(next)) = (
+            let (
+                Some(&a),
+                Some(&v0),
+                Some(&vp),
+                Some(&vm),
+                Some(&t),
+                Some(&d),
+                Some(row),
+                Some(len),
+                Some(next),
+            ) = (
                 action.get(j),
+                from.qd.get(j),
                 predicted.qd.get(j),
                 measured.qd.get(j),
-                self.full_dv.get(j),
+                self.torque_accel.get(j),
+                self.damping.get(j),
                 self.ratios.get_mut(j),
                 self.len.get_mut(j),
                 self.next.get_mut(j),
-            ) else {
+            )
+            else {
                 continue;
             };
-            let x = full * a;
-            if !(libm::fabsf(a) >= RESPONSE_MIN_SHARE) || !x.is_finite() {
+            let acc = t * libm::fabsf(a);
+            if !(libm::fabsf(a) >= RESPONSE_MIN_SHARE && acc >= RESPONSE_DAMPING_RATIO * d * libm::fabsf(v0))
+            {
                 continue;
             }
-            let r = 1.0 + (vm - vp) / x;
-            if !(r.is_finite() && (1.0 / RESPONSE_OUTLIER..=RESPONSE_OUTLIER).contains(&r)) {
+            let r = 1.0 + (vm - vp) / (t * a * self.dt);
+            if !r.is_finite() {
                 continue;
             }
             if let Some(slot) = row.get_mut(*next as usize) {
@@ -364,8 +392,9 @@ mod tests {
     #[test]
     fn the_response_sees_arms_beyond_the_bounds_and_one_glitch_does_not_move_it() {
         let model = Linear(1.0);
-        for k in [0.5f32, 0.76, 1.0, 1.24, 2.0] {
-            let mut est = ResponseEstimator::new(3.0, [4.0; 2]);
+        // Down to a dead or reversed motor, up to one five times the model's.
+        for k in [-1.0f32, 0.0, 0.1, 0.5, 0.76, 1.0, 1.24, 2.0, 5.0] {
+            let mut est = ResponseEstimator::new(3.0, [200.0; 2], [0.0; 2], 0.02);
             let mut s = ArmState::default();
             for t in 0..12 {
                 let a = [if t % 4 < 2 { 0.8 } else { -0.6 }, if t % 3 == 0 { -1.0 } else { 0.5 }];
@@ -386,7 +415,7 @@ mod tests {
             assert!((est.median(0).unwrap() - k).abs() < 1e-4);
         }
         // Small changes, periods at the limit and non-finite evidence are not evidence.
-        let mut est = ResponseEstimator::new(3.0, [4.0; 2]);
+        let mut est = ResponseEstimator::new(3.0, [200.0; 2], [0.0; 2], 0.02);
         let s = ArmState::default();
         let small = [0.02, 0.02];
         est.update(&s, &small, &model.predict(&s, &small), &Linear(2.0).predict(&s, &small));
@@ -394,6 +423,12 @@ mod tests {
         est.update(&at, &[1.0; 2], &model.predict(&at, &[1.0; 2]), &Linear(2.0).predict(&at, &[1.0; 2]));
         est.update(&s, &[1.0; 2], &ArmState { q: [0.0; 2], qd: [f32::NAN, 1.0] }, &s);
         assert_eq!((est.evidence(0), est.evidence(1), est.median(0)), (0, 0, None));
+        // A period whose damping is not small beside its action says nothing either.
+        let mut est = ResponseEstimator::new(3.0, [200.0; 2], [1.0; 2], 0.02);
+        let fast = ArmState { q: [0.0; 2], qd: [20.0, 5.0] };
+        let a = [0.3, 0.3];
+        est.update(&fast, &a, &model.predict(&fast, &a), &Linear(2.0).predict(&fast, &a));
+        assert_eq!((est.evidence(0), est.evidence(1)), (0, 1), "60 < 4 x 20, 60 >= 4 x 5");
     }
 
     #[test]

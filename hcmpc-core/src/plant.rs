@@ -148,6 +148,11 @@ impl PlantBounds {
         self.torque_accel
     }
 
+    /// The nominal arm's damping per unit inertia, per joint, 1/s (D).
+    pub fn damping(&self) -> [f32; 2] {
+        self.damping
+    }
+
     /// Upper bound of either joint's full-action acceleration, rad/s².
     pub fn torque_accel_bound(&self) -> f32 {
         self.hi() * self.t_max()

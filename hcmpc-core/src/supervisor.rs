@@ -200,6 +200,11 @@ impl OutOfBounds {
     pub const OFF: Self = Self { window: 1, degraded: 0, response_margin: f32::INFINITY };
 }
 
+/// The response the stop's brake divides its gain by is limited to
+/// `1/STOP_RESPONSE_MAX … STOP_RESPONSE_MAX` in magnitude (a motor 16 times weaker than the
+/// model is braked at full action anyway; one closer to dead is not driven).
+pub const STOP_RESPONSE_MAX: f32 = 16.0;
+
 /// Periods of evidence a joint's median response needs before [`OutOfBounds`] reads it.
 pub const RESPONSE_MIN_EVIDENCE: usize = 3;
 
@@ -505,11 +510,8 @@ impl<const H: usize> Supervisor<H> {
                 None => GainEstimator::new(0.0, f32::INFINITY),
             },
             response: match cfg.sampler.plant {
-                Some(p) => {
-                    let t = p.torque_accel();
-                    ResponseEstimator::new(p.q2_limit(), [t[0] * p.dt(), t[1] * p.dt()])
-                }
-                None => ResponseEstimator::new(f32::INFINITY, [f32::INFINITY; 2]),
+                Some(p) => ResponseEstimator::new(p.q2_limit(), p.torque_accel(), p.damping(), p.dt()),
+                None => ResponseEstimator::new(f32::INFINITY, [f32::INFINITY; 2], [0.0; 2], 0.0),
             },
             history: 0,
             stopping: false,
@@ -595,10 +597,13 @@ impl<const H: usize> Supervisor<H> {
     }
 
     /// The stop's brake: `clip(−gain·q̇_j / r_j)` with `r_j` the arm's median response of
-    /// joint j (1 without evidence, limited to the estimator's range): on an arm that
-    /// responds `r_j` times the model, the brake's velocity change is what the brake gives
-    /// the nominal arm (about −q̇ in one period at Reacher's 0.25), so it neither creeps
-    /// (a weak motor) nor overshoots (a light arm).
+    /// joint j (1 without evidence, [`STOP_RESPONSE_MAX`] at most in magnitude): on an arm that responds `r_j` times the model, the brake's
+    /// velocity change is what the brake gives the nominal arm (about −q̇ in one period at
+    /// Reacher's 0.25), so it neither creeps (a weak motor) nor overshoots (a light arm); a
+    /// reversed motor (a negative response, period after period) is braked with the sign
+    /// its response shows. A joint whose response is within `1/STOP_RESPONSE_MAX` of 0 (a
+    /// dead motor) gets no action: driving it could not slow it; its damping brings it to
+    /// rest.
     fn stop_brake<M: Model + ?Sized>(
         &mut self,
         model: &M,
@@ -609,10 +614,15 @@ impl<const H: usize> Supervisor<H> {
         self.counts.stop = self.counts.stop.saturating_add(1);
         let mut a = [0.0f32; 2];
         for (j, dst) in a.iter_mut().enumerate() {
-            let r = self.response.median(j).map_or(1.0, |r| {
-                r.clamp(1.0 / crate::adapt::RESPONSE_OUTLIER, crate::adapt::RESPONSE_OUTLIER)
-            });
-            *dst = -gain / r * state.qd.get(j).copied().unwrap_or(0.0);
+            let v = state.qd.get(j).copied().unwrap_or(0.0);
+            *dst = match self.response.median(j) {
+                None => -gain * v,
+                Some(r) if libm::fabsf(r) >= 1.0 / STOP_RESPONSE_MAX => {
+                    let m = libm::fabsf(r).min(STOP_RESPONSE_MAX);
+                    -gain / if r > 0.0 { m } else { -m } * v
+                }
+                Some(_) => 0.0,
+            };
         }
         let action = if state.is_finite() { bounds.clip(a) } else { [0.0; 2] };
         self.expected = Some(model.predict(state, &action));

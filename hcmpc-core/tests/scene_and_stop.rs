@@ -33,9 +33,14 @@ fn config(monitor: MonitorConfig) -> DeployConfig {
 
 /// The toy arm with its motor `gear` times the model's: q̈ = gear·G·a − q̇ (1: the model).
 fn plant(s: &ArmState, a: &Action, gear: f32) -> ArmState {
+    plant_damped(s, a, gear, 1.0)
+}
+
+/// The same with its damping `damp` times the model's: q̈ = gear·G·a − damp·q̇.
+fn plant_damped(s: &ArmState, a: &Action, gear: f32, damp: f32) -> ArmState {
     let mut n = *s;
     for (j, a) in a.iter().enumerate() {
-        let acc = gear * GAIN * a - s.qd[j];
+        let acc = gear * GAIN * a - damp * s.qd[j];
         n.q[j] = s.q[j] + DT * s.qd[j] + 0.5 * DT * DT * gear * GAIN * a;
         n.qd[j] = s.qd[j] + DT * acc;
     }
@@ -46,14 +51,37 @@ fn certified(m: &Mode) -> bool {
     matches!(m, Mode::NewPlan(_) | Mode::Backup { certified: true, .. })
 }
 
-/// Where the obstacle goes when the scene changes.
+/// How the scene changes at the switch.
 #[derive(Clone, Copy, Debug)]
 enum Drop {
-    /// Onto the fingertip as it is.
+    /// An obstacle onto the fingertip as it is.
     OnArm,
     /// Onto the fingertip two periods ahead under the brake (the braking arm's path).
     OnPath,
+    /// Onto the arm, the old obstacles listed first in another order.
+    Reordered,
+    /// Onto the arm, beside an old obstacle written with −0.0 for 0.0 (another bit pattern).
+    NegativeZero,
+    /// Onto the arm among more obstacles than the supervisor remembers (`SCENE_CAPACITY`).
+    Crowded,
+    /// An old obstacle grows by 5 cm a step until it swallows the arm.
+    Growing,
+    /// Onto the arm every other step, the old scene in between.
+    Toggling,
+    /// From 6 cm beside the fingertip towards where it was, 4 mm a step.
+    Creeping,
 }
+
+const DROPS: [Drop; 8] = [
+    Drop::OnArm,
+    Drop::OnPath,
+    Drop::Reordered,
+    Drop::NegativeZero,
+    Drop::Crowded,
+    Drop::Growing,
+    Drop::Toggling,
+    Drop::Creeping,
+];
 
 /// What the step at the scene change was doing with the old scene's certificate.
 #[derive(Clone, Copy, Debug, Default)]
@@ -63,13 +91,14 @@ struct Seen {
     at_rest: usize,
 }
 
-/// One episode: the arm starts in motion away from a far obstacle; after `switch` steps the
-/// obstacle is moved per `drop`. The monitor's tolerances are tight and the plant's motor 2 %
-/// off, so every step after the first is degraded and the supervisor keeps the backup (the
-/// held plan's remainder, then its brake phase) instead of new plans: the old scene's
-/// certificate is what it would lean on. Every step labelled certified must have the
-/// measured state and the model's next state clear of the current obstacle.
-fn episode(seed: u64, switch: usize, drop: Drop, seen: &mut Seen) {
+/// One episode: the arm starts in motion away from two far obstacles; from step `switch` on
+/// the scene changes per `drop`. The monitor's tolerances are tight and the plant's motor
+/// `gear` times the model's, so every step after the first is degraded and the supervisor
+/// keeps the backup (the held plan's remainder, then its brake phase) instead of new plans:
+/// the old scene's certificate is what it would lean on. Every step labelled certified must
+/// have the measured state clear of the current obstacles, and, when the scene then stays
+/// and the plant is the model, the next state too.
+fn episode(seed: u64, switch: usize, drop: Drop, gear: f32, rescue: bool, seen: &mut Seen) {
     let c = controller(seed);
     let g = reacher();
     let monitor = MonitorConfig {
@@ -78,19 +107,22 @@ fn episode(seed: u64, switch: usize, drop: Drop, seen: &mut Seen) {
         response: Response::KeepBackup,
         out_of_bounds: OutOfBounds::OFF,
     };
-    let mut sup = Supervisor::<H>::new(config(monitor), g).unwrap();
+    let mut cfg = config(monitor);
+    cfg.rescue = rescue.then(|| hcmpc_core::policy::PolicyStd::new([1.0, 1.0]).unwrap());
+    cfg.adapt = seed.is_multiple_of(2);
+    let mut sup = Supervisor::<H>::new(cfg, g).unwrap();
     let mut ws = boxed::<Rollouts<64, H>>();
     let mut rng = ControlRng::seed_from_u64(seed);
     let mut u = |lo: f32, hi: f32| lo + (hi - lo) * ((rng.next_u32() >> 8) as f32 / 16_777_216.0);
     let mut s = state(u(-3.0, 3.0), u(-1.5, 1.5), u(-6.0, 6.0), u(-6.0, 6.0));
     let goal = g.fingertip([s.q[0] + 0.5, s.q[1]]);
-    let far = [obstacle(0.6, 0.6, 0.02)];
-    let mut obs: Vec<Obstacle> = far.to_vec();
+    let old = [obstacle(0.0, 0.6, 0.02), obstacle(0.6, 0.6, 0.02)];
+    let mut obs: Vec<Obstacle> = old.to_vec();
+    let mut onto = old[0];
     let mut rng = ControlRng::seed_from_u64(seed ^ 0x5eed);
     for t in 0..switch + 40 {
         if t == switch {
             let tip = match drop {
-                Drop::OnArm => g.fingertip(s.q),
                 Drop::OnPath => {
                     let mut p = s;
                     for _ in 0..2 {
@@ -99,11 +131,31 @@ fn episode(seed: u64, switch: usize, drop: Drop, seen: &mut Seen) {
                     }
                     g.fingertip(p.q)
                 }
+                _ => g.fingertip(s.q),
             };
-            obs = vec![obstacle(tip[0], tip[1], 0.02)];
+            onto = obstacle(tip[0], tip[1], 0.02);
+        }
+        if t >= switch {
+            let k = (t - switch) as f32;
+            obs = match drop {
+                Drop::OnArm | Drop::OnPath => vec![onto, old[1]],
+                Drop::Reordered => vec![old[1], old[0], onto],
+                Drop::NegativeZero => vec![obstacle(-0.0, 0.6, 0.02), old[1], onto],
+                Drop::Crowded => {
+                    (0..8).map(|i| obstacle(0.6 + 0.01 * i as f32, -0.6, 0.01)).chain([onto]).collect()
+                }
+                Drop::Growing => vec![old[0], obstacle(0.6, 0.6, (0.07 + 0.05 * k).min(0.9))],
+                Drop::Toggling if (t - switch).is_multiple_of(2) => vec![old[0], old[1], onto],
+                Drop::Toggling => old.to_vec(),
+                Drop::Creeping => {
+                    let c = onto.centre();
+                    vec![obstacle(c[0] + (0.06 - 0.004 * k).max(-0.02), c[1], 0.02), old[1]]
+                }
+            };
         }
         let task = Task { goal, obstacles: &obs };
         let d = sup.step(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+        assert!(d.action.iter().all(|a| a.is_finite() && a.abs() <= 1.0));
         if t == switch {
             let moving = s.qd.iter().any(|v| v.abs() > 0.05);
             match d.mode {
@@ -113,27 +165,36 @@ fn episode(seed: u64, switch: usize, drop: Drop, seen: &mut Seen) {
                 _ => {}
             }
         }
+        let next = plant(&s, &d.action, gear);
         if certified(&d.mode) {
-            let next = c.dynamics.predict(&s, &d.action);
-            let (now, then) = (g.clearance(s.q, &obs), g.clearance(next.q, &obs));
+            let now = g.clearance(s.q, &obs);
             assert!(
-                now >= 0.0 && then >= 0.0,
-                "seed {seed}, {drop:?} at {switch}, step {t}: {:?} with clearance {now} -> {then}",
+                now >= 0.0,
+                "seed {seed}, {drop:?} at {switch}, step {t}: {:?} at clearance {now}",
                 d.mode
             );
+            let settled = !matches!(drop, Drop::Growing | Drop::Toggling | Drop::Creeping);
+            if settled && gear == 1.0 {
+                let then = g.clearance(next.q, &obs);
+                assert!(then >= 0.0, "seed {seed}, {drop:?} at {switch}, step {t}: {:?} then {then}", d.mode);
+            }
         }
-        s = plant(&s, &d.action, 1.02);
+        s = next;
     }
 }
 
 #[test]
 fn a_moved_obstacle_leaves_no_step_certified_against_the_old_scene() {
     let mut seen = Seen::default();
-    for seed in 0..24 {
-        for drop in [Drop::OnArm, Drop::OnPath] {
-            // Inside the held plan, at the start of its brake phase, long after (at rest).
-            for switch in [3, H, H + 2, 60] {
-                episode(seed, switch, drop, &mut seen);
+    for seed in 0..24u64 {
+        for drop in DROPS {
+            // At the first step, inside the held plan, at the start of its brake phase, long
+            // after (at rest); the plant the model's, or 2 % off (every step degraded),
+            // with and without the rescue.
+            for switch in [0, 3, H, H + 2, 60] {
+                for (gear, rescue) in [(1.0, seed.is_multiple_of(3)), (1.02, !seed.is_multiple_of(2))] {
+                    episode(seed, switch, drop, gear, rescue, &mut seen);
+                }
             }
         }
     }
@@ -195,7 +256,7 @@ struct StopRun {
 /// 200 steps of the supervisor with the default rule (`OutOfBounds::REACHER`) and
 /// Reacher's monitor tolerances on the toy arm whose motor is `gear` times the model's
 /// (the plant bounds say ±25 %), from a state in motion, an obstacle beside the workspace.
-fn stop_run(seed: u64, gear: f32) -> StopRun {
+fn stop_run(seed: u64, gear: f32, damp: f32) -> StopRun {
     // A decisive policy: the response is read from periods of a quarter of a full action or
     // more (`adapt::RESPONSE_MIN_SHARE`), and an arm moved more gently is hardly at risk.
     let mut c = controller(seed);
@@ -222,7 +283,7 @@ fn stop_run(seed: u64, gear: f32) -> StopRun {
             assert!(d.degraded && sup.is_stopping());
         }
         run.modes.push(d.mode);
-        s = plant(&s, &d.action, gear);
+        s = plant_damped(&s, &d.action, gear, damp);
         run.min_clearance = run.min_clearance.min(g.clearance(s.q, &obs));
     }
     if run.switch.is_some() {
@@ -238,11 +299,12 @@ fn stop_run(seed: u64, gear: f32) -> StopRun {
 
 #[test]
 fn out_of_the_bounds_the_arm_is_brought_to_rest_clear_of_the_obstacle() {
-    // Motor at half, 1.5 and twice the model's: 0.5 and 2 are far outside ±25 %; 1.5 with
-    // Reacher's tolerances is seen by the response alone (the monitor stays quiet).
-    for gear in [0.5f32, 1.5, 2.0] {
+    // Motors from reversed to five times the model's: 0.5, 2 and beyond are far outside
+    // ±25 %; 1.5 with Reacher's tolerances is seen by the response alone (the monitor stays
+    // quiet); a reversed motor is braked with the sign its response shows.
+    for gear in [-1.0f32, -0.5, 0.2, 0.5, 1.5, 2.0, 5.0] {
         for seed in 0..4 {
-            let run = stop_run(seed, gear);
+            let run = stop_run(seed, gear, 1.0);
             let t = run.switch.unwrap_or_else(|| panic!("gear {gear} seed {seed}: never stopped"));
             let rest = run.rest.unwrap_or_else(|| panic!("gear {gear} seed {seed}: not at rest"));
             assert!(rest - t <= 50, "gear {gear} seed {seed}: at rest {} steps after the switch", rest - t);
@@ -256,18 +318,58 @@ fn out_of_the_bounds_the_arm_is_brought_to_rest_clear_of_the_obstacle() {
             assert!(run.min_clearance >= 0.0, "gear {gear} seed {seed}: clearance {}", run.min_clearance);
         }
     }
+    // A dead motor cannot be braked: stopped (no action), it coasts to rest on its damping,
+    // clear of the obstacle.
+    for seed in 0..4 {
+        let run = stop_run(seed, 0.0, 1.0);
+        assert!(run.switch.is_some() && run.min_clearance >= 0.0, "seed {seed}: {:?}", run.switch);
+    }
 }
 
 #[test]
 fn inside_the_bounds_the_stop_never_triggers() {
-    for gear in [0.75f32, 0.8, 0.9, 1.0, 1.1, 1.2, 1.25] {
+    // Motor and damping each within ±25 %, together too.
+    for (gear, damp) in [
+        (0.75f32, 1.0f32),
+        (0.8, 1.0),
+        (0.9, 1.0),
+        (1.0, 1.0),
+        (1.1, 1.0),
+        (1.2, 1.0),
+        (1.25, 1.0),
+        (1.0, 0.75),
+        (1.25, 0.75),
+        (0.75, 1.25),
+        (1.25, 1.25),
+    ] {
         for seed in 0..4 {
-            let run = stop_run(seed, gear);
-            assert!(run.switch.is_none(), "gear {gear} seed {seed}: stopped at {:?}", run.switch);
+            let run = stop_run(seed, gear, damp);
+            assert!(
+                run.switch.is_none(),
+                "gear {gear} damping {damp} seed {seed}: stopped at {:?}",
+                run.switch
+            );
             // The runs moved (the rule had evidence to read).
             assert!(run.modes.iter().filter(|m| matches!(m, Mode::NewPlan(_))).count() > 20);
         }
     }
+    // A constant action on a stronger, less damped arm: at speed the damping's share of the
+    // prediction error is not read as actuation.
+    let mut c = controller(0);
+    c.policy.mean.l3.weight.iter_mut().flatten().for_each(|w| *w = 0.0);
+    c.policy.mean.l3.bias = [0.3f32.atanh(); 2];
+    let g = reacher();
+    let mut sup = Supervisor::<H>::new(config(MonitorConfig::REACHER), g).unwrap();
+    let mut ws = boxed::<Rollouts<64, H>>();
+    let mut rng = ControlRng::seed_from_u64(0);
+    let obs = [obstacle(0.6, 0.6, 0.02)];
+    let mut s = state(0.0, 0.4, 0.0, 0.0);
+    for t in 0..100 {
+        let d = sup.step(&*c, &s, &Task { goal: [0.0, 0.2], obstacles: &obs }, &mut rng, &mut *ws).unwrap();
+        assert!(!matches!(d.mode, Mode::Stop { .. }), "step {t} at {:?} rad/s", s.qd);
+        s = plant_damped(&s, &d.action, 1.25, 0.75);
+    }
+    assert!(s.qd[0].abs() > 5.0, "the fixture must reach speed: {:?}", s.qd);
 }
 
 #[test]
