@@ -833,8 +833,11 @@ impl<const H: usize> Supervisor<H> {
                 else {
                     continue;
                 };
-                error_q = max_f(error_q, libm::fabsf(angle_diff(*q, *eq)));
-                error_qd = max_f(error_qd, libm::fabsf(v - ev));
+                // A prediction that is not a number is off by everything: degraded, never
+                // quiet (`max_f` alone would pass over the NaN).
+                let nan_inf = |x: f32| if x.is_nan() { f32::INFINITY } else { x };
+                error_q = max_f(error_q, nan_inf(libm::fabsf(angle_diff(*q, *eq))));
+                error_qd = max_f(error_qd, nan_inf(libm::fabsf(v - ev)));
             }
         }
         let vmax = plant.v_max();

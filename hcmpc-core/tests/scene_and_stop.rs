@@ -6,6 +6,7 @@
 mod common;
 use common::*;
 use hcmpc_core::arm::{Action, ArmState, Obstacle};
+use hcmpc_core::dynamics::Model;
 use hcmpc_core::planner::{Evaluation, Rollouts, SafeSamplerConfig};
 use hcmpc_core::policy::Task;
 use hcmpc_core::rng::{ControlRng, Rng, SeedableRng};
@@ -435,4 +436,35 @@ fn an_impossible_joint_angle_brakes_degraded_and_an_absurd_one_is_refused() {
         let e = sup.step(&*c, &s, &task, &mut ControlRng::seed_from_u64(0), &mut *ws);
         assert!(matches!(e, Err(StepError::StateOutOfRange | StepError::NonFiniteState)), "{s:?}: {e:?}");
     }
+}
+
+/// A model whose prediction comes out NaN (here: from any state with q1 > 1 rad) leaves the
+/// next step degraded, not quiet.
+#[test]
+fn a_prediction_that_is_not_a_number_degrades_the_next_step() {
+    struct NanBeyond<'m>(&'m dyn Model);
+    impl Model for NanBeyond<'_> {
+        fn predict(&self, s: &ArmState, a: &Action) -> ArmState {
+            let mut n = self.0.predict(s, a);
+            if s.q[0] > 1.0 {
+                n.qd = [f32::NAN; 2];
+            }
+            n
+        }
+    }
+    let c = controller(1);
+    let model = NanBeyond(&c.dynamics);
+    let mut sup = Supervisor::<H>::new(config(MonitorConfig::REACHER), reacher()).unwrap();
+    let mut ws = boxed::<Rollouts<64, H>>();
+    let mut rng = ControlRng::seed_from_u64(0);
+    let obs = [obstacle(0.6, 0.6, 0.02)];
+    let task = Task { goal: [0.0, 0.2], obstacles: &obs };
+    let s = state(1.2, 0.3, 0.0, 0.0);
+    // At rest the brake phase's box (the plant bounds', not the model's) may be certified;
+    // what the step predicts is NaN.
+    let d = sup.step_model(&model, &*c, &s, &task, &mut rng, &mut *ws).unwrap();
+    assert!(!matches!(d.mode, Mode::NewPlan(_)), "{:?} on a model that predicts NaN", d.mode);
+    let d = sup.step_model(&model, &*c, &s, &task, &mut rng, &mut *ws).unwrap();
+    assert!(d.degraded && d.error_qd.is_infinite(), "{d:?}");
+    assert!(d.action.iter().all(|a| a.is_finite() && a.abs() <= 1.0));
 }
