@@ -100,6 +100,13 @@ impl<M: Model + ?Sized> Model for Adapted<'_, M> {
     }
 }
 
+/// A period both estimators may learn from: every state finite, and neither end within
+/// [`LIMIT_ZONE`] of joint 2's limit at `q2_limit` (the limit's torque is no actuation).
+fn is_evidence(from: &ArmState, predicted: &ArmState, measured: &ArmState, q2_limit: f32) -> bool {
+    let near = |s: &ArmState| libm::fabsf(crate::safety::angle_diff(s.q[1], 0.0)) >= q2_limit - LIMIT_ZONE;
+    from.is_finite() && predicted.is_finite() && measured.is_finite() && !near(from) && !near(measured)
+}
+
 /// Recursive least squares of the per-joint gain between the measured and the model's
 /// velocity change, clamped to `[1 − u, 1 + u]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -132,12 +139,7 @@ impl GainEstimator {
     /// One period's evidence: the state it started from, the model's (uncorrected)
     /// prediction of its end, and the measured end.
     pub fn update(&mut self, from: &ArmState, predicted: &ArmState, measured: &ArmState) {
-        if !(from.is_finite() && predicted.is_finite() && measured.is_finite()) {
-            return;
-        }
-        let near =
-            |s: &ArmState| libm::fabsf(crate::safety::angle_diff(s.q[1], 0.0)) >= self.q2_limit - LIMIT_ZONE;
-        if near(from) || near(measured) {
+        if !is_evidence(from, predicted, measured, self.q2_limit) {
             return;
         }
         for j in 0..2 {
@@ -239,12 +241,7 @@ impl ResponseEstimator {
     /// torque is no actuation), with a small action, or with a damping not small beside it,
     /// are no evidence.
     pub fn update(&mut self, from: &ArmState, action: &Action, predicted: &ArmState, measured: &ArmState) {
-        if !(from.is_finite() && predicted.is_finite() && measured.is_finite()) {
-            return;
-        }
-        let near =
-            |s: &ArmState| libm::fabsf(crate::safety::angle_diff(s.q[1], 0.0)) >= self.q2_limit - LIMIT_ZONE;
-        if near(from) || near(measured) {
+        if !is_evidence(from, predicted, measured, self.q2_limit) {
             return;
         }
         for j in 0..2 {

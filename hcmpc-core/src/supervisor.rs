@@ -597,9 +597,9 @@ impl<const H: usize> Supervisor<H> {
     }
 
     /// The stop's brake: `clip(−gain·q̇_j / r_j)` with `r_j` the arm's median response of
-    /// joint j (1 without evidence, [`STOP_RESPONSE_MAX`] at most in magnitude): on an arm that responds `r_j` times the model, the brake's
-    /// velocity change is what the brake gives the nominal arm (about −q̇ in one period at
-    /// Reacher's 0.25), so it neither creeps (a weak motor) nor overshoots (a light arm); a
+    /// joint j (1 without evidence, [`STOP_RESPONSE_MAX`] at most in magnitude): on an arm
+    /// that responds `r_j` times the model, the brake's velocity change is what the brake
+    /// gives the nominal arm (about −q̇ in one period at Reacher's 0.25), so it neither creeps (a weak motor) nor overshoots (a light arm); a
     /// reversed motor (a negative response, period after period) is braked with the sign
     /// its response shows. A joint whose response is within `1/STOP_RESPONSE_MAX` of 0 (a
     /// dead motor) gets no action: driving it could not slow it; its damping brings it to
