@@ -616,7 +616,11 @@ pub fn check_instance(inst: &Instance) {
     };
     assert_eq!(layer.is_ok(), layer_ok, "layer δ {:e}, schedule {:?}: {layer:?}", inst.delta, inst.schedule);
     let Ok(layer) = layer else { return };
-    let sweep = SweepConfig { tolerance: inst.tolerance, max_checks: inst.max_checks, second_order: inst.second_order };
+    let sweep = SweepConfig {
+        tolerance: inst.tolerance,
+        max_checks: inst.max_checks,
+        second_order: inst.second_order,
+    };
     let filter = SafetyFilter::new(geometry, &obstacles, layer, sweep);
     assert_eq!(
         filter.is_ok(),
@@ -1107,7 +1111,8 @@ fn completeness(geometry: &ArmGeometry, obstacles: &[Obstacle], inst: &Instance,
     }
     COMPLETENESS_CHECKS.fetch_add(1, Ordering::Relaxed);
     let layer = BoundaryLayer::new(delta).expect("finite, ≥ 0");
-    let unlimited = SweepConfig { tolerance: inst.tolerance, max_checks: u32::MAX, second_order: inst.second_order };
+    let unlimited =
+        SweepConfig { tolerance: inst.tolerance, max_checks: u32::MAX, second_order: inst.second_order };
     let f = SafetyFilter::new(*geometry, obstacles, layer, unlimited).expect("accepted before");
     let v = f.check(&inst.start, &inst.states);
     assert!(

@@ -68,7 +68,7 @@ use hcmpc_core::adapt::Adapted;
 use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
 use hcmpc_core::controller::Controller;
 use hcmpc_core::dynamics::Model;
-use hcmpc_core::error::{ConfigError, StepError};
+use hcmpc_core::error::{ConfigError, DeployError, StepError};
 use hcmpc_core::mlp::{Activation, Mlp};
 use hcmpc_core::norm::Normalizer;
 use hcmpc_core::planner::{
@@ -868,16 +868,18 @@ impl Session<'_> {
         // Without plant bounds the deployed mode is refused.
         let bare = DeployConfig { sampler: SafeSamplerConfig { plant: None, ..sampler }, ..cfg };
         assert_eq!(
-            Supervisor::<10>::new(bare, geometry).err(),
-            Some(ConfigError::Deployment),
+            Supervisor::<10>::with_geometry(bare, geometry).err(),
+            Some(ConfigError::Deployment(DeployError::NoPlantBounds)),
             "P7: no plant bounds"
         );
-        let sup = Supervisor::<10>::new(cfg, geometry);
+        let sup = Supervisor::<10>::with_geometry(cfg, geometry);
         let expected = if plant.check_brake(self.brake_gain).is_err() {
             Some(ConfigError::BrakeGain)
-        } else if self.h > 10 || (rescue.is_some() && budget < 64) {
+        } else if self.h > 10 {
+            Some(ConfigError::Deployment(DeployError::Horizon))
+        } else if rescue.is_some() && budget < 64 {
             // The rescue needs a lazy chunk of the budget beside the plan's.
-            Some(ConfigError::Deployment)
+            Some(ConfigError::Deployment(DeployError::Budget))
         } else {
             None
         };
@@ -949,7 +951,7 @@ impl Session<'_> {
                 }
             }
             let task = Task { goal, obstacles: &self.obstacles };
-            let r = sup.step(self.c, &seen, &task, &mut self.rng, &mut *ws);
+            let r = sup.step_rng(self.c, &seen, &task, &mut self.rng, &mut *ws);
             // P2 for the deployed step.
             let expected_err = if k > 32 {
                 Some(StepError::Config(ConfigError::Candidates))

@@ -37,11 +37,60 @@ pub enum ConfigError {
     BrakeGain,
     /// Plant bounds with a non-finite, negative or out-of-range value.
     PlantBounds,
-    /// A deployment setting was refused: no plant bounds, a candidate budget below one
-    /// lazy chunk or not a multiple of it, or a non-finite monitor or sensing bound.
-    Deployment,
+    /// A deployment setting was refused; the [`DeployError`] says which.
+    Deployment(DeployError),
     /// The controller's arm geometry is not the one the firmware was built for.
     GeometryMismatch,
+}
+
+/// Which condition of the deployed mode ([`crate::supervisor::Supervisor`]) a configuration
+/// failed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum DeployError {
+    /// The sampler has no plant bounds: the deployed mode certifies the real arm, and needs them.
+    NoPlantBounds,
+    /// The sampler's horizon is above the supervisor's capacity `H`, or `H` above 255.
+    Horizon,
+    /// The candidate budget is not a positive multiple of [`crate::planner::LAZY_CHUNK`], or,
+    /// with the rescue, below two chunks.
+    Budget,
+    /// Safe MPC's K is above the candidate budget.
+    ShootingCandidates,
+    /// A monitor tolerance, or the widening of the layer, is negative or not finite.
+    Monitor,
+    /// The out-of-bounds rule's window is not in 1 … 32, its count of degraded steps above the
+    /// window, or its response margin negative or NaN.
+    OutOfBoundsRule,
+    /// A sensing error is negative, not finite, or 1 (rad or m) or more.
+    Sensing,
+    /// The controller's control period differs from the plant bounds' period.
+    Period,
+    /// The sampler's ρ, resampling rounds or evaluation, which the deployed mode sets itself
+    /// (0, from the budget, lazy), are given other values.
+    SamplerSettings,
+}
+
+impl core::fmt::Display for DeployError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            DeployError::NoPlantBounds => "the sampler has no plant bounds",
+            DeployError::Horizon => "the horizon is above the supervisor's capacity H (or H above 255)",
+            DeployError::Budget => {
+                "the candidate budget is not a positive multiple of the lazy chunk (two chunks with the rescue)"
+            }
+            DeployError::ShootingCandidates => "safe MPC's candidate count is above the budget",
+            DeployError::Monitor => "a monitor tolerance or the layer's widening is negative or not finite",
+            DeployError::OutOfBoundsRule => {
+                "the out-of-bounds rule's window, degraded count or response margin is out of range"
+            }
+            DeployError::Sensing => "a sensing error is negative, not finite, or 1 or more",
+            DeployError::Period => "the controller's period differs from the plant bounds' period",
+            DeployError::SamplerSettings => {
+                "rho, resampling rounds or evaluation differ from the deployed mode's (0, 0, lazy)"
+            }
+        })
+    }
 }
 
 /// Why a control step did not run. The planner never returns an action with these:
@@ -91,9 +140,7 @@ impl core::fmt::Display for ConfigError {
                 "brake gain is negative, not finite, or not certifiable under the plant bounds"
             }
             ConfigError::PlantBounds => "plant bounds have a non-finite, negative or out-of-range value",
-            ConfigError::Deployment => {
-                "deployment settings refused (plant bounds, candidate budget, monitor or sensing bounds)"
-            }
+            ConfigError::Deployment(e) => return write!(f, "deployment settings refused: {e}"),
             ConfigError::GeometryMismatch => "arm geometry differs from the one expected",
         };
         f.write_str(s)
@@ -114,3 +161,53 @@ impl core::fmt::Display for StepError {
 
 impl core::error::Error for ConfigError {}
 impl core::error::Error for StepError {}
+impl core::error::Error for DeployError {}
+
+/// Any error of the core: what firmware code that uses `?` across the blob, the configuration
+/// and the step returns.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Error {
+    /// A weight blob was refused.
+    Blob(crate::blob::BlobError),
+    /// A configuration or a parameter was refused.
+    Config(ConfigError),
+    /// A control step did not run.
+    Step(StepError),
+}
+
+impl From<crate::blob::BlobError> for Error {
+    fn from(e: crate::blob::BlobError) -> Self {
+        Error::Blob(e)
+    }
+}
+
+impl From<ConfigError> for Error {
+    fn from(e: ConfigError) -> Self {
+        Error::Config(e)
+    }
+}
+
+impl From<StepError> for Error {
+    fn from(e: StepError) -> Self {
+        Error::Step(e)
+    }
+}
+
+impl From<DeployError> for ConfigError {
+    fn from(e: DeployError) -> Self {
+        ConfigError::Deployment(e)
+    }
+}
+
+impl core::fmt::Display for Error {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Error::Blob(e) => write!(f, "weight blob refused: {e}"),
+            Error::Config(e) => write!(f, "configuration refused: {e}"),
+            Error::Step(e) => write!(f, "control step refused: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for Error {}

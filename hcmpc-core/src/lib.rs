@@ -26,6 +26,7 @@
 //! | [`navigation`] | | the cost-to-go of the reaching task over a joint-space grid: a planner cost without the distance's local minimum behind an obstacle |
 //! | [`supervisor`] | | the deployed mode: mean-first candidates, a deadline, the certified backup plan, the runtime monitor, the stop out of the bounds, the rescue |
 //! | [`preset`] | | the deployed configurations, each one `const` (the firmware's, the int16 round) |
+//! | [`prelude`] | | the firmware's one `use`: the controller, the blob, the presets, the supervisor |
 //! | [`adapt`] | | online gain adaptation: the model corrected by the arm's measured per-joint gain, within the plant bounds |
 //! | [`blob`] | | checked little-endian weight format of one trained controller |
 //! | [`rng`] | | xoshiro256++, uniform and Gaussian samples without std |
@@ -113,47 +114,29 @@
 //! ```
 //!
 //! ## The deployed mode: three calls
+//! [`prelude`] holds what firmware needs; a [`preset`] (or [`supervisor::DeployConfig::new`]
+//! for another arm) is the whole configuration.
 //! ```
-//! use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
-//! use hcmpc_core::controller::Controller;
-//! use hcmpc_core::planner::{Evaluation, Rollouts, SafeSamplerConfig};
-//! use hcmpc_core::plant::PlantBounds;
-//! use hcmpc_core::policy::{PolicyStd, Task};
-//! use hcmpc_core::rng::{ControlRng, SeedableRng};
-//! use hcmpc_core::safety::{BoundaryLayer, SweepConfig};
-//! use hcmpc_core::supervisor::{DeployConfig, Mode, MonitorConfig, SensingError, Supervisor};
-//!
-//! # let controller = Box::new(Controller::<13, 16, 16, 8, 8>::ZERO);
-//! let config = DeployConfig {
-//!     sampler: SafeSamplerConfig {
-//!         candidates: 64,
-//!         horizon: 10,
-//!         resample_rounds: 0,
-//!         layer: BoundaryLayer::new(0.003).unwrap(),
-//!         sweep: SweepConfig::DEFAULT,
-//!         std: PolicyStd::new([0.5, 0.5]).unwrap(),  // deployment Σ
-//!         rho: 0.0,
-//!         brake_gain: 0.25,
-//!         evaluation: Evaluation::Lazy,
-//!         plant: Some(PlantBounds::REACHER),
-//!         brake_tail: false,
-//!     },
-//!     budget: 64,                                    // candidates per step at most
-//!     monitor: MonitorConfig::REACHER,
-//!     sensing: SensingError::NONE,
-//!     adapt: true,                                   // online gain adaptation
-//!     rescue: Some(PolicyStd::new([0.6, 0.6]).unwrap()), // cut plans when the plan fails
-//!     check_budget: 64 * 32,                         // the candidates' filter checks per step
-//! };
-//! let mut sup = Supervisor::<10>::new(config, ArmGeometry::REACHER).unwrap(); // 1: once
-//! let mut ws = Box::new(Rollouts::<64, 10>::ZERO);
-//! let obstacles = [Obstacle::new([0.1, 0.1], 0.02).unwrap()];
+//! use hcmpc_core::prelude::*;
+//! # fn main() -> Result<(), Error> {
+//! # let mut bytes = [0u8; hcmpc_core::blob::encoded_len::<13, 64, 64, 32, 32>()];
+//! # let mut zero = EmbeddedController::ZERO;
+//! # zero.policy.obs = hcmpc_core::policy::ObservationKind::Reacher13;
+//! # zero.geometry = ArmGeometry::REACHER;
+//! # zero.dt = 0.02;
+//! # hcmpc_core::blob::write(&zero, &mut bytes)?;
+//! let mut controller = Box::new(EmbeddedController::ZERO);  // firmware: a `static`
+//! BlobView::new_checked(&bytes)?.load_into(&mut controller)?;
+//! let mut sup = Supervisor::<10>::new(SHIPPED.config, &controller, 1)?;     // 1: once
+//! let mut ws = Box::new(Rollouts::<128, 10>::ZERO);
+//! let obstacles = [Obstacle::new([0.1, 0.1], 0.02)?];
 //! let task = Task { goal: [0.0, 0.18], obstacles: &obstacles };
-//! let mut rng = ControlRng::seed_from_u64(1);
 //! let state = ArmState::from_array([-1.0, 0.5, 0.0, 0.0]);
-//! let d = sup.step(&*controller, &state, &task, &mut rng, &mut *ws).unwrap(); // 2: every period
+//! let d = sup.step(&controller, &state, &task, &mut ws)?;                    // 2: every period
 //! assert!(matches!(d.mode, Mode::NewPlan(_) | Mode::Backup { certified: true, .. }));
-//! sup.reset();                                                                   // 3: new episode
+//! sup.reset();                                                               // 3: new episode
+//! # Ok(())
+//! # }
 //! ```
 #![no_std]
 #![deny(missing_docs)]
@@ -189,6 +172,7 @@ pub mod norm;
 pub mod planner;
 pub mod plant;
 pub mod policy;
+pub mod prelude;
 pub mod preset;
 pub mod qdynamics;
 pub mod qpolicy;

@@ -139,7 +139,7 @@ mod tests {
     #[test]
     fn every_preset_is_accepted_and_runs_as_written() {
         for p in &PRESETS {
-            let sup = Supervisor::<10>::new(p.config, crate::arm::ArmGeometry::REACHER)
+            let sup = Supervisor::<10>::with_geometry(p.config, crate::arm::ArmGeometry::REACHER)
                 .unwrap_or_else(|e| panic!("{}: {e:?}", p.name));
             assert_eq!(*sup.config(), p.config);
             assert_eq!(by_name(p.name), Some(p));

@@ -5,10 +5,16 @@
 //! that the controller is the one the firmware was built for. Three calls:
 //!
 //! ```text
-//! let mut sup = Supervisor::<H>::new(config, ArmGeometry::REACHER)?;   // once
-//! let d = sup.step(&controller, &state, &task, &mut rng, &mut ws)?;    // every period
-//! sup.reset();                                                          // new episode
+//! let mut sup = Supervisor::<H>::new(config, &controller, seed)?;   // once
+//! let d = sup.step(&controller, &state, &task, &mut workspace)?;    // every period
+//! sup.reset();                                                       // new episode
 //! ```
+//!
+//! [`Supervisor::new`] takes the arm's geometry and control period from the controller and
+//! the plant bounds from the configuration, and owns the generator the candidates are drawn
+//! from. The trainer and the experiments reach every other capability through
+//! [`Supervisor::with_geometry`] and the `step_*` methods, which take a generator (and a
+//! model, a policy mean, or safe MPC's cost) of their own: the same step.
 //!
 //! # The deployed mode
 //! * Candidate 0 of every step is the **policy mean's** closed-loop rollout; candidates 1 …
@@ -145,13 +151,14 @@ use crate::arm::{ActionBounds, Task};
 use crate::arm::{ArmGeometry, ArmState, Obstacle};
 use crate::controller::Controller;
 use crate::dynamics::Model;
-use crate::error::{ConfigError, StepError};
+use crate::error::{ConfigError, DeployError, StepError};
 use crate::planner::{
     Chosen, LAZY_CHUNK, Rollouts, Run, SafeSampler, SafeSamplerConfig, SafeShooting, SafeShootingConfig,
     Status, Telemetry, TrajectoryCost, brake,
 };
+use crate::plant::PlantBounds;
 use crate::policy::{MeanPolicy, PolicyStd};
-use crate::rng::Rng;
+use crate::rng::{ControlRng, Rng, SeedableRng};
 use crate::safety::{BoundaryLayer, SafetyFilter, StopBox, angle_diff, stop_box};
 
 /// What the monitor does on a degraded step.
@@ -295,6 +302,20 @@ pub struct DeployConfig {
     pub check_budget: u32,
 }
 
+impl DeployConfig {
+    /// The shipped configuration ([`crate::preset::SHIPPED`]) for another arm's `plant`
+    /// bounds, boundary layer δ and deployment Σ; everything else is the shipped preset's:
+    /// K = 128 candidates over H = 10 steps, 64 of them per step at most, the sweep
+    /// [`SweepConfig::DEPLOYED`](crate::safety::SweepConfig::DEPLOYED), the brake gain 0.25,
+    /// [`MonitorConfig::REACHER`] (its tolerances and the stop out of the bounds), exact
+    /// sensing, gain adaptation on, no rescue, no shared check budget. Change a field to
+    /// depart from it; [`Supervisor::new`] checks the result.
+    pub const fn new(plant: PlantBounds, layer: BoundaryLayer, std: PolicyStd) -> Self {
+        let base = crate::preset::SHIPPED.config;
+        Self { sampler: SafeSamplerConfig { plant: Some(plant), layer, std, ..base.sampler }, ..base }
+    }
+}
+
 /// Which action the step returns, and why.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -371,7 +392,7 @@ pub struct Counts {
 }
 
 /// The deployed controller's state between steps: an explicit, fixed-size value.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub struct Supervisor<const H: usize> {
     sampler: SafeSampler,
     /// The sampler with the brake tail: the rescue when the held plan no longer holds.
@@ -399,6 +420,8 @@ pub struct Supervisor<const H: usize> {
     /// The last measured state and the action returned for it (the estimator's evidence).
     last: Option<(ArmState, Action)>,
     counts: Counts,
+    /// The generator of [`step`](Supervisor::step)'s candidates.
+    rng: ControlRng,
 }
 
 /// Obstacles the supervisor remembers a certificate's scene by, bit for bit: with more, the
@@ -441,11 +464,55 @@ impl Scene {
 }
 
 impl<const H: usize> Supervisor<H> {
+    /// The deployed controller of `controller`'s arm under `config` (a
+    /// [`preset`](crate::preset) or [`DeployConfig::new`]), drawing its candidates from a
+    /// generator seeded with `seed` (xoshiro256++'s `seed_from_u64`).
+    ///
+    /// Checked: everything [`with_geometry`](Self::with_geometry) checks, and also that
+    /// the controller was loaded (its geometry is a valid arm: [`ConfigError::Geometry`]), that
+    /// the plant bounds' period is the controller's `dt` ([`DeployError::Period`]), and that
+    /// the sampler's ρ, rounds and evaluation are left to the deployed mode (0, 0, lazy:
+    /// [`DeployError::SamplerSettings`]). The controller's geometry is the arm the supervisor
+    /// serves: a controller of another arm is refused at every step
+    /// ([`ConfigError::GeometryMismatch`]).
+    pub fn new<const O: usize, const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
+        config: DeployConfig,
+        controller: &Controller<O, H1, H2, P1, P2>,
+        seed: u64,
+    ) -> Result<Self, ConfigError> {
+        let s = &config.sampler;
+        if s.rho != 0.0 || s.resample_rounds != 0 || s.evaluation != crate::planner::Evaluation::Lazy {
+            return Err(DeployError::SamplerSettings.into());
+        }
+        let Some(plant) = s.plant else {
+            return Err(DeployError::NoPlantBounds.into());
+        };
+        let g = controller.geometry;
+        let geometry = ArmGeometry::new(g.l1(), g.l2(), g.radius())?;
+        // Exact: one model step spans one period of the plant bounds, or nothing they bound holds.
+        if plant.dt() != controller.dt {
+            return Err(DeployError::Period.into());
+        }
+        let mut sup = Self::with_geometry(config, geometry)?;
+        sup.rng = ControlRng::seed_from_u64(seed);
+        Ok(sup)
+    }
+
+    /// Starts [`step`](Self::step)'s generator afresh from `seed` (e.g. a per-episode seed).
+    pub fn reseed(&mut self, seed: u64) {
+        self.rng = ControlRng::seed_from_u64(seed);
+    }
+
+    /// The constructor below [`new`](Self::new), for the trainer and the experiments: any
+    /// `geometry`, no period check, and ρ, `resample_rounds` and `evaluation` set by the
+    /// deployed mode whatever `config` says (0, as many rounds as the budget pays for, lazy).
+    /// Its generator is seeded with 0.
+    ///
     /// Checked: the sampler's own checks, plant bounds given, H ≤ 255 and the sampler's
     /// horizon ≤ H, a budget that is a positive multiple of [`LAZY_CHUNK`], finite
     /// non-negative monitor and sensing bounds. `geometry` is the arm the firmware was built
     /// for: a controller with another geometry is refused at every step.
-    pub fn new(config: DeployConfig, geometry: ArmGeometry) -> Result<Self, ConfigError> {
+    pub fn with_geometry(config: DeployConfig, geometry: ArmGeometry) -> Result<Self, ConfigError> {
         let cfg = &config;
         let sampler_cfg = SafeSamplerConfig {
             rho: 0.0,
@@ -470,27 +537,34 @@ impl<const H: usize> Supervisor<H> {
             _ => true,
         };
         let oob = &cfg.monitor.out_of_bounds;
-        let ok = cfg.sampler.plant.is_some()
-            && (1..=32).contains(&oob.window)
+        let sensing = |v: f32| finite_nonneg(v) && v < 1.0;
+        let refused = if cfg.sampler.plant.is_none() {
+            Some(DeployError::NoPlantBounds)
+        } else if !(H <= u8::MAX as usize && cfg.sampler.horizon <= H) {
+            Some(DeployError::Horizon)
+        } else if !(cfg.budget >= LAZY_CHUNK as u32
+            && cfg.budget.is_multiple_of(LAZY_CHUNK as u32)
+            && (cfg.rescue.is_none() || cfg.budget >= 2 * LAZY_CHUNK as u32))
+        {
+            Some(DeployError::Budget)
+        } else if !(finite_nonneg(cfg.monitor.max_error_q)
+            && finite_nonneg(cfg.monitor.max_error_qd)
+            && widen)
+        {
+            Some(DeployError::Monitor)
+        } else if !((1..=32).contains(&oob.window)
             && oob.degraded <= oob.window
             && !oob.response_margin.is_nan()
-            && oob.response_margin >= 0.0
-            && H <= u8::MAX as usize
-            && cfg.sampler.horizon <= H
-            && cfg.budget >= LAZY_CHUNK as u32
-            && cfg.budget.is_multiple_of(LAZY_CHUNK as u32)
-            && (cfg.rescue.is_none() || cfg.budget >= 2 * LAZY_CHUNK as u32)
-            && finite_nonneg(cfg.monitor.max_error_q)
-            && finite_nonneg(cfg.monitor.max_error_qd)
-            && widen
-            && finite_nonneg(cfg.sensing.q[0])
-            && finite_nonneg(cfg.sensing.q[1])
-            && finite_nonneg(cfg.sensing.obstacle)
-            && cfg.sensing.obstacle < 1.0
-            && cfg.sensing.q[0] < 1.0
-            && cfg.sensing.q[1] < 1.0;
-        if !ok {
-            return Err(ConfigError::Deployment);
+            && oob.response_margin >= 0.0)
+        {
+            Some(DeployError::OutOfBoundsRule)
+        } else if !(sensing(cfg.sensing.q[0]) && sensing(cfg.sensing.q[1]) && sensing(cfg.sensing.obstacle)) {
+            Some(DeployError::Sensing)
+        } else {
+            None
+        };
+        if let Some(e) = refused {
+            return Err(e.into());
         }
         let extra = geometry.sweep_bound(cfg.sensing.q) + cfg.sensing.obstacle;
         let layer = widened(&cfg.sampler.layer, extra)?;
@@ -518,6 +592,7 @@ impl<const H: usize> Supervisor<H> {
             scene: Scene::NONE,
             last: None,
             counts: Counts::default(),
+            rng: ControlRng::seed_from_u64(0),
         })
     }
 
@@ -639,9 +714,33 @@ impl<const H: usize> Supervisor<H> {
         r
     }
 
-    /// One control period: the action to apply for the measured `state`, through the
-    /// controller's own f_θ*.
+    /// One control period: the action to apply for the measured `state` and the scene of
+    /// `task`, through the controller's own f_θ* and μ_φ, the candidates drawn from the
+    /// supervisor's generator. `ws` is the fixed workspace of K candidates over H steps
+    /// (K at least the config's candidate count).
     pub fn step<
+        const K: usize,
+        const O: usize,
+        const H1: usize,
+        const H2: usize,
+        const P1: usize,
+        const P2: usize,
+    >(
+        &mut self,
+        controller: &Controller<O, H1, H2, P1, P2>,
+        state: &ArmState,
+        task: &Task<'_>,
+        ws: &mut Rollouts<K, H>,
+    ) -> Result<Supervised, StepError> {
+        let mut rng = self.rng.clone();
+        let r = self.step_model(&controller.dynamics, controller, state, task, &mut rng, ws);
+        self.rng = rng;
+        r
+    }
+
+    /// [`step`](Self::step) with the candidates drawn from `rng` instead of the
+    /// supervisor's generator (which is left as it is).
+    pub fn step_rng<
         const K: usize,
         const O: usize,
         const H1: usize,
@@ -757,7 +856,7 @@ impl<const H: usize> Supervisor<H> {
     ) -> Result<Supervised, StepError> {
         let cfg = *self.sampler.config();
         if cfg.candidates as u32 > self.config.budget {
-            return Err(StepError::Config(ConfigError::Deployment));
+            return Err(StepError::Config(DeployError::ShootingCandidates.into()));
         }
         let model = &self.adapted(model, state);
         let shooting = SafeShooting::new(SafeShootingConfig {
@@ -819,7 +918,7 @@ impl<const H: usize> Supervisor<H> {
         let state = self.sampler.admit::<K, H, _>(model, none, state, task)?;
         let cfg = self.config;
         let Some(plant) = self.sampler.config().plant else {
-            return Err(StepError::Config(ConfigError::Deployment));
+            return Err(StepError::Config(DeployError::NoPlantBounds.into()));
         };
         let gain = self.sampler.config().brake_gain;
         self.counts.steps = self.counts.steps.saturating_add(1);

@@ -209,9 +209,9 @@ fn run_closed_loop(supervised: bool, h: usize, seed: u64, steps: usize) -> (f32,
     let mut modes = Vec::new();
     let g = reacher();
     if supervised {
-        let mut sup = Supervisor::<10>::new(deploy(64, h, 0.003, 64), g).unwrap();
+        let mut sup = Supervisor::<10>::with_geometry(deploy(64, h, 0.003, 64), g).unwrap();
         for _ in 0..steps {
-            let d = sup.step(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+            let d = sup.step_rng(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
             modes.push(d.mode);
             s = c.dynamics.predict(&s, &d.action);
             min_c = min_c.min(g.clearance(s.q, &obs));
@@ -326,13 +326,13 @@ proptest! {
         let g = reacher();
         let mut cfg = deploy(64, h, 0.003, 32 * budget_chunks);
         cfg.sampler.brake_tail = tail;
-        let mut sup = Supervisor::<10>::new(cfg, g).unwrap();
+        let mut sup = Supervisor::<10>::with_geometry(cfg, g).unwrap();
         let mut ws = boxed::<Rollouts<64, 10>>();
         let mut rng = ControlRng::seed_from_u64(seed);
         let mut s = state(q1, q2, v1, v2);
         let mut certified = false;
         for t in 0..40 {
-            let d = sup.step(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+            let d = sup.step_rng(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
             let ok = matches!(d.mode, Mode::NewPlan(_) | Mode::Backup { certified: true, .. });
             prop_assert!(!certified || ok, "step {}: {:?} after a certified step", t, d.mode);
             prop_assert!(d.telemetry.candidates <= 32 * budget_chunks);
@@ -363,8 +363,8 @@ fn finding5_the_step_never_exceeds_its_candidate_budget() {
     assert_eq!(d.telemetry.candidates, 384);
     // The deployed mode stops at its budget and falls back.
     for budget in [32u32, 64, 96, 256] {
-        let mut sup = Supervisor::<10>::new(deploy(128, 10, 0.003, budget), reacher()).unwrap();
-        let d = sup.step(&*c, &s, &task, &mut ControlRng::seed_from_u64(1), &mut *ws).unwrap();
+        let mut sup = Supervisor::<10>::with_geometry(deploy(128, 10, 0.003, budget), reacher()).unwrap();
+        let d = sup.step_rng(&*c, &s, &task, &mut ControlRng::seed_from_u64(1), &mut *ws).unwrap();
         assert_eq!(d.telemetry.candidates, budget);
         assert!(d.telemetry.budget_spent);
         assert_eq!(d.mode, Mode::Brake);
@@ -375,34 +375,34 @@ fn finding5_the_step_never_exceeds_its_candidate_budget() {
 #[test]
 fn deployment_settings_are_checked() {
     let g = reacher();
-    assert!(Supervisor::<10>::new(deploy(64, 10, 0.003, 64), g).is_ok());
+    assert!(Supervisor::<10>::with_geometry(deploy(64, 10, 0.003, 64), g).is_ok());
     for budget in [0u32, 16, 48] {
-        assert!(Supervisor::<10>::new(deploy(64, 10, 0.003, budget), g).is_err(), "{budget}");
+        assert!(Supervisor::<10>::with_geometry(deploy(64, 10, 0.003, budget), g).is_err(), "{budget}");
     }
     let mut no_plant = deploy(64, 10, 0.003, 64);
     no_plant.sampler.plant = None;
-    assert!(Supervisor::<10>::new(no_plant, g).is_err());
+    assert!(Supervisor::<10>::with_geometry(no_plant, g).is_err());
     let mut long = deploy(64, 10, 0.003, 64);
     long.sampler.horizon = 11;
-    assert!(Supervisor::<10>::new(long, g).is_err());
+    assert!(Supervisor::<10>::with_geometry(long, g).is_err());
     let mut bad = deploy(64, 10, 0.003, 64);
     bad.monitor.max_error_q = f32::NAN;
-    assert!(Supervisor::<10>::new(bad, g).is_err());
+    assert!(Supervisor::<10>::with_geometry(bad, g).is_err());
     let mut bad = deploy(64, 10, 0.003, 64);
     bad.sensing.obstacle = -1.0;
-    assert!(Supervisor::<10>::new(bad, g).is_err());
+    assert!(Supervisor::<10>::with_geometry(bad, g).is_err());
     // A brake gain the bounds cannot certify.
     let mut bad = deploy(64, 10, 0.003, 64);
     bad.sampler.brake_gain = 40.0;
-    assert!(Supervisor::<10>::new(bad, g).is_err());
+    assert!(Supervisor::<10>::with_geometry(bad, g).is_err());
     // Review findings: a candidate count of 2^32 (0 as u32) must not divide by zero, and a
     // widening that overflows the layer is refused up front, not at a degraded step.
     let mut huge = deploy(64, 10, 0.003, 64);
     huge.sampler.candidates = 1usize << 32;
-    let _ = Supervisor::<10>::new(huge, g);
+    let _ = Supervisor::<10>::with_geometry(huge, g);
     let mut over = deploy(64, 10, f32::MAX, 64);
     over.monitor.response = Response::WidenLayer(f32::MAX);
-    assert!(Supervisor::<10>::new(over, g).is_err());
+    assert!(Supervisor::<10>::with_geometry(over, g).is_err());
 }
 
 #[test]
@@ -410,10 +410,10 @@ fn a_controller_for_another_arm_is_refused() {
     let mut c = controller(1);
     let obs = [obstacle(0.1, 0.1, 0.02)];
     let task = Task { goal: [0.0, 0.15], obstacles: &obs };
-    let mut sup = Supervisor::<10>::new(deploy(64, 10, 0.003, 64), reacher()).unwrap();
+    let mut sup = Supervisor::<10>::with_geometry(deploy(64, 10, 0.003, 64), reacher()).unwrap();
     let mut ws = boxed::<Rollouts<64, 10>>();
     c.geometry = hcmpc_core::arm::ArmGeometry::new(0.1, 0.12, 0.01).unwrap();
-    let e = sup.step(&*c, &state(0.0, 0.0, 0.0, 0.0), &task, &mut ControlRng::seed_from_u64(0), &mut *ws);
+    let e = sup.step_rng(&*c, &state(0.0, 0.0, 0.0, 0.0), &task, &mut ControlRng::seed_from_u64(0), &mut *ws);
     assert_eq!(
         e,
         Err(hcmpc_core::error::StepError::Config(hcmpc_core::error::ConfigError::GeometryMismatch))
@@ -428,16 +428,16 @@ fn the_monitor_flags_a_model_that_is_off_and_applies_its_response() {
     for response in [Response::KeepBackup, Response::WidenLayer(0.01), Response::Stop] {
         let mut cfg = deploy(64, 8, 0.003, 64);
         cfg.monitor.response = response;
-        let mut sup = Supervisor::<10>::new(cfg, reacher()).unwrap();
+        let mut sup = Supervisor::<10>::with_geometry(cfg, reacher()).unwrap();
         let mut ws = boxed::<Rollouts<64, 10>>();
         let mut rng = ControlRng::seed_from_u64(2);
         let mut s = state(-1.0, 0.3, 0.0, 0.0);
-        let d = sup.step(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+        let d = sup.step_rng(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
         assert!(matches!(d.mode, Mode::NewPlan(_)) && !d.degraded);
         // The arm moved more than the model said: a 2x stronger motor.
         let pred = c.dynamics.predict(&s, &d.action);
         s = ArmState { q: pred.q, qd: [pred.qd[0] * 2.0 + 0.5, pred.qd[1] * 2.0 + 0.5] };
-        let d = sup.step(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+        let d = sup.step_rng(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
         assert!(d.degraded && d.error_qd > 0.4, "{d:?}");
         match response {
             Response::KeepBackup => assert!(matches!(d.mode, Mode::Backup { .. })),
@@ -454,10 +454,10 @@ fn a_speed_outside_the_plant_bounds_brakes_and_says_so() {
     let c = controller(5);
     let obs = [obstacle(0.15, 0.1, 0.02)];
     let task = Task { goal: [0.0, 0.18], obstacles: &obs };
-    let mut sup = Supervisor::<10>::new(deploy(64, 8, 0.003, 64), reacher()).unwrap();
+    let mut sup = Supervisor::<10>::with_geometry(deploy(64, 8, 0.003, 64), reacher()).unwrap();
     let mut ws = boxed::<Rollouts<64, 10>>();
     let d = sup
-        .step(&*c, &state(0.0, 0.0, 61.0, 0.0), &task, &mut ControlRng::seed_from_u64(0), &mut *ws)
+        .step_rng(&*c, &state(0.0, 0.0, 61.0, 0.0), &task, &mut ControlRng::seed_from_u64(0), &mut *ws)
         .unwrap();
     assert_eq!(d.mode, Mode::Brake);
     assert!(d.degraded);
@@ -469,17 +469,17 @@ fn the_first_step_brakes_uncertified_only_without_any_plan_and_reset_forgets() {
     let c = controller(6);
     let obs = [obstacle(0.0, 0.0, 0.05)];
     let task = Task { goal: [0.0, 0.15], obstacles: &obs };
-    let mut sup = Supervisor::<10>::new(deploy(64, 8, 0.003, 64), reacher()).unwrap();
+    let mut sup = Supervisor::<10>::with_geometry(deploy(64, 8, 0.003, 64), reacher()).unwrap();
     let mut ws = boxed::<Rollouts<64, 10>>();
     let d = sup
-        .step(&*c, &state(0.0, 0.0, 1.0, 0.0), &task, &mut ControlRng::seed_from_u64(0), &mut *ws)
+        .step_rng(&*c, &state(0.0, 0.0, 1.0, 0.0), &task, &mut ControlRng::seed_from_u64(0), &mut *ws)
         .unwrap();
     assert_eq!(d.mode, Mode::Brake);
     assert!(!sup.has_plan());
     let far = [obstacle(0.5, 0.5, 0.01)];
     let task = Task { goal: [0.0, 0.15], obstacles: &far };
     let d = sup
-        .step(&*c, &state(0.0, 0.0, 1.0, 0.0), &task, &mut ControlRng::seed_from_u64(0), &mut *ws)
+        .step_rng(&*c, &state(0.0, 0.0, 1.0, 0.0), &task, &mut ControlRng::seed_from_u64(0), &mut *ws)
         .unwrap();
     assert!(matches!(d.mode, Mode::NewPlan(ch) if ch.index == 0), "the mean is safe here: {:?}", d.mode);
     assert!(sup.has_plan());
@@ -546,7 +546,7 @@ fn deployed_safe_mpc_keeps_its_plans_certified_under_the_model() {
     let task = Task { goal: [-0.1, 0.15], obstacles: &obs };
     let g = reacher();
     let cost = ReacherCost::new(g, task.goal, 0.0).unwrap();
-    let mut sup = Supervisor::<10>::new(deploy(64, 6, 0.003, 64), g).unwrap();
+    let mut sup = Supervisor::<10>::with_geometry(deploy(64, 6, 0.003, 64), g).unwrap();
     let mut ws = boxed::<Rollouts<64, 10>>();
     let mut rng = ControlRng::seed_from_u64(3);
     let mut s = state(-1.5, 0.3, 10.0, 0.0);
@@ -563,7 +563,7 @@ fn deployed_safe_mpc_keeps_its_plans_certified_under_the_model() {
     }
     assert!(certified);
     // K above the budget is refused.
-    let mut sup = Supervisor::<10>::new(deploy(128, 6, 0.003, 64), g).unwrap();
+    let mut sup = Supervisor::<10>::with_geometry(deploy(128, 6, 0.003, 64), g).unwrap();
     assert!(sup.step_shooting(&c.dynamics, g, c.bounds, &cost, &s, &task, &mut rng, &mut *ws).is_err());
 }
 

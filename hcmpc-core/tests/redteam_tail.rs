@@ -137,7 +137,7 @@ fn recursive_feasibility_with_the_tail_and_small_sweep_budgets() {
     'outer: for seed in 0u64..3000 {
         let Case { h, max_checks, sweep, c, obs, budget, start } = case(seed);
         let task = Task { goal: [-obs[0].centre()[1], obs[0].centre()[0]], obstacles: &obs };
-        let mut sup = Supervisor::<10>::new(deploy(64, h, 0.003, budget, sweep), g).unwrap();
+        let mut sup = Supervisor::<10>::with_geometry(deploy(64, h, 0.003, budget, sweep), g).unwrap();
         let mut ws = boxed::<Rollouts<64, 10>>();
         let mut rng = ControlRng::seed_from_u64(seed);
         let mut s = start;
@@ -145,7 +145,7 @@ fn recursive_feasibility_with_the_tail_and_small_sweep_budgets() {
         let mut prev = None;
         runs += 1;
         for t in 0..40 {
-            let d = sup.step(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+            let d = sup.step_rng(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
             if let Mode::NewPlan(ch) = d.mode {
                 tails += ((ch.plan_len as usize) < h) as usize;
             }
@@ -181,14 +181,14 @@ fn replay(seed: u64, tail: bool) -> Option<String> {
     let task = Task { goal: [-obs[0].centre()[1], obs[0].centre()[0]], obstacles: &obs };
     let mut cfg = deploy(64, h, 0.003, budget, sweep);
     cfg.sampler.brake_tail = tail;
-    let mut sup = Supervisor::<10>::new(cfg, g).unwrap();
+    let mut sup = Supervisor::<10>::with_geometry(cfg, g).unwrap();
     let mut ws = boxed::<Rollouts<64, 10>>();
     let mut rng = ControlRng::seed_from_u64(seed);
     let mut s = start;
     let mut certified = false;
     let mut plan: Option<(Vec<[f32; 2]>, usize, usize)> = None; // actions, len, step
     for t in 0..40 {
-        let d = sup.step(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+        let d = sup.step_rng(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
         if let Mode::NewPlan(ch) = d.mode {
             let j = ch.index as usize % 32;
             let acts = (0..h).map(|i| ws.actions[i][j]).collect();
@@ -277,7 +277,7 @@ fn recursive_feasibility_adversarial() {
         if seed % 7 == 3 {
             cfg.sampler.std = PolicyStd::new([0.05, 0.05]).unwrap();
         }
-        let mut sup = Supervisor::<10>::new(cfg, g).unwrap();
+        let mut sup = Supervisor::<10>::with_geometry(cfg, g).unwrap();
         let mut ws = boxed::<Rollouts<64, 10>>();
         let mut rng = ControlRng::seed_from_u64(seed);
         let turns = [0.0f32, 1.0, -3.0, 100.0, -600.0][(seed / 250 % 5) as usize];
@@ -307,7 +307,7 @@ fn recursive_feasibility_adversarial() {
         let mut prev = None;
         runs += 1;
         for t in 0..40 {
-            let d = sup.step(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+            let d = sup.step_rng(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
             if let Mode::NewPlan(ch) = d.mode {
                 tails += ((ch.plan_len as usize) < h) as usize;
             }

@@ -111,7 +111,7 @@ fn episode(seed: u64, switch: usize, drop: Drop, gear: f32, rescue: bool, seen: 
     let mut cfg = config(monitor);
     cfg.rescue = rescue.then(|| hcmpc_core::policy::PolicyStd::new([1.0, 1.0]).unwrap());
     cfg.adapt = seed.is_multiple_of(2);
-    let mut sup = Supervisor::<H>::new(cfg, g).unwrap();
+    let mut sup = Supervisor::<H>::with_geometry(cfg, g).unwrap();
     let mut ws = boxed::<Rollouts<64, H>>();
     let mut rng = ControlRng::seed_from_u64(seed);
     let mut u = |lo: f32, hi: f32| lo + (hi - lo) * ((rng.next_u32() >> 8) as f32 / 16_777_216.0);
@@ -155,7 +155,7 @@ fn episode(seed: u64, switch: usize, drop: Drop, gear: f32, rescue: bool, seen: 
             };
         }
         let task = Task { goal, obstacles: &obs };
-        let d = sup.step(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+        let d = sup.step_rng(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
         assert!(d.action.iter().all(|a| a.is_finite() && a.abs() <= 1.0));
         if t == switch {
             let moving = s.qd.iter().any(|v| v.abs() > 0.05);
@@ -210,7 +210,7 @@ fn an_obstacle_put_onto_the_arm_at_rest_ends_its_certificate() {
     let c = controller(3);
     let g = reacher();
     let monitor = MonitorConfig { out_of_bounds: OutOfBounds::OFF, ..MonitorConfig::REACHER };
-    let mut sup = Supervisor::<H>::new(config(monitor), g).unwrap();
+    let mut sup = Supervisor::<H>::with_geometry(config(monitor), g).unwrap();
     let mut ws = boxed::<Rollouts<64, H>>();
     let mut rng = ControlRng::seed_from_u64(1);
     let s = state(0.3, 0.4, 0.0, 0.0);
@@ -230,13 +230,13 @@ fn an_obstacle_put_onto_the_arm_at_rest_ends_its_certificate() {
     let task = Task { goal: [0.0, 0.2], obstacles: &ring };
     let mut braking = false;
     for _ in 0..5 {
-        let d = sup.step(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+        let d = sup.step_rng(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
         braking |= matches!(d.mode, Mode::Backup { braking: true, certified: true, .. });
     }
     assert!(braking, "the fixture must reach the certified brake phase at rest");
     let onto = [obstacle(tip[0], tip[1], 0.02)];
     let task = Task { goal: [0.0, 0.2], obstacles: &onto };
-    let d = sup.step(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+    let d = sup.step_rng(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
     assert!(g.clearance(s.q, &onto) < -0.02);
     assert!(!certified(&d.mode), "{:?} inside the obstacle", d.mode);
     assert!(d.action.iter().all(|a| a.is_finite()));
@@ -263,7 +263,7 @@ fn stop_run(seed: u64, gear: f32, damp: f32) -> StopRun {
     let mut c = controller(seed);
     c.policy.mean.l3.weight.iter_mut().flatten().for_each(|w| *w *= 4.0);
     let g = reacher();
-    let mut sup = Supervisor::<H>::new(config(MonitorConfig::REACHER), g).unwrap();
+    let mut sup = Supervisor::<H>::with_geometry(config(MonitorConfig::REACHER), g).unwrap();
     let mut ws = boxed::<Rollouts<64, H>>();
     let mut rng = ControlRng::seed_from_u64(seed);
     let obs = [obstacle(0.12, 0.12, 0.03)];
@@ -273,7 +273,7 @@ fn stop_run(seed: u64, gear: f32, damp: f32) -> StopRun {
     for t in 0..200 {
         // A new goal every 40 steps keeps the arm moving (evidence for the estimator).
         let task = Task { goal: goals[(t / 40) % goals.len()], obstacles: &obs };
-        let d = sup.step(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+        let d = sup.step_rng(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
         if let Mode::Stop { at_rest } = d.mode {
             run.switch.get_or_insert(t);
             let rest = s.qd.iter().all(|v| v.abs() < REST_SPEED);
@@ -360,13 +360,14 @@ fn inside_the_bounds_the_stop_never_triggers() {
     c.policy.mean.l3.weight.iter_mut().flatten().for_each(|w| *w = 0.0);
     c.policy.mean.l3.bias = [0.3f32.atanh(); 2];
     let g = reacher();
-    let mut sup = Supervisor::<H>::new(config(MonitorConfig::REACHER), g).unwrap();
+    let mut sup = Supervisor::<H>::with_geometry(config(MonitorConfig::REACHER), g).unwrap();
     let mut ws = boxed::<Rollouts<64, H>>();
     let mut rng = ControlRng::seed_from_u64(0);
     let obs = [obstacle(0.6, 0.6, 0.02)];
     let mut s = state(0.0, 0.4, 0.0, 0.0);
     for t in 0..100 {
-        let d = sup.step(&*c, &s, &Task { goal: [0.0, 0.2], obstacles: &obs }, &mut rng, &mut *ws).unwrap();
+        let d =
+            sup.step_rng(&*c, &s, &Task { goal: [0.0, 0.2], obstacles: &obs }, &mut rng, &mut *ws).unwrap();
         assert!(!matches!(d.mode, Mode::Stop { .. }), "step {t} at {:?} rad/s", s.qd);
         s = plant_damped(&s, &d.action, 1.25, 0.75);
     }
@@ -384,11 +385,11 @@ fn the_stop_rule_is_checked() {
         OutOfBounds { window: 8, degraded: 4, response_margin: -0.1 },
     ] {
         let monitor = MonitorConfig { out_of_bounds: rule, ..MonitorConfig::REACHER };
-        assert!(Supervisor::<H>::new(config(monitor), g).is_err(), "{rule:?}");
+        assert!(Supervisor::<H>::with_geometry(config(monitor), g).is_err(), "{rule:?}");
     }
     for rule in [OutOfBounds::OFF, OutOfBounds::REACHER] {
         let monitor = MonitorConfig { out_of_bounds: rule, ..MonitorConfig::REACHER };
-        assert!(Supervisor::<H>::new(config(monitor), g).is_ok());
+        assert!(Supervisor::<H>::with_geometry(config(monitor), g).is_ok());
     }
 }
 
@@ -410,22 +411,24 @@ fn an_impossible_joint_angle_brakes_degraded_and_an_absurd_one_is_refused() {
     let limit = PlantBounds::REACHER.q2_limit() + Q2_PRESS;
     // Pressed into the soft limit as an impact does (3.25 rad): planned as usual.
     for q2 in [3.25f32, -3.25, limit - 0.01] {
-        let mut sup = Supervisor::<H>::new(cfg, reacher()).unwrap();
-        let d = sup.step(&*c, &state(0.3, q2, 0.0, 0.0), &task, &mut ControlRng::seed_from_u64(0), &mut *ws);
+        let mut sup = Supervisor::<H>::with_geometry(cfg, reacher()).unwrap();
+        let d =
+            sup.step_rng(&*c, &state(0.3, q2, 0.0, 0.0), &task, &mut ControlRng::seed_from_u64(0), &mut *ws);
         let d = d.unwrap();
         assert!(d.mode != Mode::Brake && !d.degraded, "q2 = {q2}: {d:?}");
     }
     // Farther than the arm can be (5 rad would read as −1.28 through sin and cos): the
     // brake, degraded.
     for q2 in [limit, 5.0, -5.0, 40.0] {
-        let mut sup = Supervisor::<H>::new(cfg, reacher()).unwrap();
-        let d = sup.step(&*c, &state(0.3, q2, 2.0, 0.0), &task, &mut ControlRng::seed_from_u64(0), &mut *ws);
+        let mut sup = Supervisor::<H>::with_geometry(cfg, reacher()).unwrap();
+        let d =
+            sup.step_rng(&*c, &state(0.3, q2, 2.0, 0.0), &task, &mut ControlRng::seed_from_u64(0), &mut *ws);
         let d = d.unwrap();
         assert!(d.mode == Mode::Brake && d.degraded, "q2 = {q2}: {d:?}");
         assert!(d.action[0] < 0.0 && d.action.iter().all(|a| a.is_finite() && a.abs() <= 1.0));
     }
     // Non-finite, or an angle past `arm::MAX_ANGLE`: a typed error, no action.
-    let mut sup = Supervisor::<H>::new(cfg, reacher()).unwrap();
+    let mut sup = Supervisor::<H>::with_geometry(cfg, reacher()).unwrap();
     for s in [
         state(f32::NAN, 0.0, 0.0, 0.0),
         state(0.0, 0.0, f32::INFINITY, 0.0),
@@ -433,7 +436,7 @@ fn an_impossible_joint_angle_brakes_degraded_and_an_absurd_one_is_refused() {
         state(hcmpc_core::arm::MAX_ANGLE * 1.01, 0.0, 0.0, 0.0),
         state(0.0, -1e30, 0.0, 0.0),
     ] {
-        let e = sup.step(&*c, &s, &task, &mut ControlRng::seed_from_u64(0), &mut *ws);
+        let e = sup.step_rng(&*c, &s, &task, &mut ControlRng::seed_from_u64(0), &mut *ws);
         assert!(matches!(e, Err(StepError::StateOutOfRange | StepError::NonFiniteState)), "{s:?}: {e:?}");
     }
 }
@@ -454,7 +457,7 @@ fn a_prediction_that_is_not_a_number_degrades_the_next_step() {
     }
     let c = controller(1);
     let model = NanBeyond(&c.dynamics);
-    let mut sup = Supervisor::<H>::new(config(MonitorConfig::REACHER), reacher()).unwrap();
+    let mut sup = Supervisor::<H>::with_geometry(config(MonitorConfig::REACHER), reacher()).unwrap();
     let mut ws = boxed::<Rollouts<64, H>>();
     let mut rng = ControlRng::seed_from_u64(0);
     let obs = [obstacle(0.6, 0.6, 0.02)];

@@ -229,7 +229,7 @@ pub fn evaluation_monitor(cfg: &Config, base: MonitorConfig) -> MonitorConfig {
 /// own) and `geometry` (reset: no plan yet).
 pub fn supervisor(plant: PlantBounds, s: &Settings, geometry: ArmGeometry) -> anyhow::Result<Deployed> {
     let config = s.config(plant)?;
-    Supervisor::new(config, geometry).map_err(|e| {
+    Supervisor::with_geometry(config, geometry).map_err(|e| {
         // The rescue shares the budget with the new plan: it needs two lazy chunks.
         let rescue = match s.rescue {
             Some(_) => format!(", with the rescue: a budget of at least {}", 2 * LAZY_CHUNK),

@@ -357,10 +357,9 @@ pub fn deployed_episode<const H1: usize, const H2: usize, const P1: usize, const
 ) -> anyhow::Result<Episode> {
     let mut sup = crate::deploy::supervisor(plant, settings, controller.geometry)?;
     let mut ws = boxed_zeroed::<Workspace>();
-    let mut rng = ControlRng::seed_from_u64(rng_seed);
+    sup.reseed(rng_seed);
     run_episode(task, env_seed, |s, t| {
-        let d =
-            sup.step(controller, s, t, &mut rng, &mut *ws).map_err(|e| anyhow!("deployed policy: {e:?}"))?;
+        let d = sup.step(controller, s, t, &mut *ws).map_err(|e| anyhow!("deployed policy: {e:?}"))?;
         Ok((d.action, crate::deploy::mark(&d.mode)))
     })
 }

@@ -374,7 +374,7 @@ fn deployed_episode<const H1: usize, const H2: usize, const P1: usize, const P2:
     let mut ws = boxed_zeroed::<Workspace>();
     play(task, env_seed, episode, |s, t| {
         let d = match (model, policy) {
-            (None, None) => sup.step(c, s, t, rng, &mut *ws),
+            (None, None) => sup.step_rng(c, s, t, rng, &mut *ws),
             (Some(m), None) => sup.step_model(m, c, s, t, rng, &mut *ws),
             (m, Some(p)) => {
                 let m: &dyn hcmpc_core::dynamics::Model = match m {

@@ -66,7 +66,7 @@ fn main() -> Result<(), String> {
     if second_order {
         config.sampler.sweep = hcmpc_core::safety::SweepConfig::ROUND;
     }
-    let mut sup = Supervisor::<{ scenario::H }>::new(config, ArmGeometry::REACHER)
+    let mut sup = Supervisor::<{ scenario::H }>::with_geometry(config, ArmGeometry::REACHER)
         .map_err(|e| format!("budget {budget}: {e:?}"))?;
     let obstacles = scenario::obstacles().map_err(|e| format!("{e:?}"))?;
     let task = Task { goal: scenario::GOAL, obstacles: &obstacles };

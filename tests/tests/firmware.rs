@@ -184,7 +184,7 @@ fn evaluate_with_the_model_as_plant_gives_the_firmware_checksums() {
         let mut state = ArmState::from_array(sc.start);
         let mut hash = scenario::Checksum::NEW;
         for _ in 0..sc.steps {
-            let d = sup.step(c, &state, &task, &mut rng, &mut *ws).unwrap();
+            let d = sup.step_rng(c, &state, &task, &mut rng, &mut *ws).unwrap();
             hash.supervised(&d);
             state = c.dynamics.predict(&state, &d.action);
             for v in state.to_array() {

@@ -279,7 +279,8 @@ fn the_deployed_mode_runs_on_the_int16_model() {
     for (what, int16_policy) in [("f_θ in int16", false), ("f_θ and μ_φ in int16", true)] {
         for sc in scenario::DEPLOYED {
             let mut sup =
-                Supervisor::<{ scenario::H }>::new(scenario::deploy_config(), ArmGeometry::REACHER).unwrap();
+                Supervisor::<{ scenario::H }>::with_geometry(scenario::deploy_config(), ArmGeometry::REACHER)
+                    .unwrap();
             let mut rng = ControlRng::seed_from_u64(scenario::PLANNER_SEED);
             let mut state = ArmState::from_array(sc.start);
             let (mut certified, mut min_clear, mut modes) = (false, f32::INFINITY, [0u32; 3]);

@@ -254,7 +254,7 @@ fn deployed_mode_with_a_perfect_model_keeps_the_arm_out_of_the_layer_over_1e5_st
         let Some((obs, mut s, ctl, goal)) = adversarial(e, &mut rng) else { continue };
         let task = Task { goal, obstacles: &obs };
         let sim_obs = sim_obstacles(&obs);
-        let mut sup = Supervisor::<8>::new(deploy(64, 8, 64), geometry()).unwrap();
+        let mut sup = Supervisor::<8>::with_geometry(deploy(64, 8, 64), geometry()).unwrap();
         let mut armed = false;
         episodes += 1;
         for t in 0..100 {
@@ -405,7 +405,7 @@ fn deployed_mode_keeps_mismatched_arms_out_of_the_obstacle_at_task_speeds() {
             let Some((obs, s0, ctl, goal)) = adversarial(e, &mut rng) else { continue };
             let task = Task { goal, obstacles: &obs };
             let sim_obs = sim_obstacles(&obs);
-            let mut sup = Supervisor::<8>::new(deploy(64, 8, 64), geometry()).unwrap();
+            let mut sup = Supervisor::<8>::with_geometry(deploy(64, 8, 64), geometry()).unwrap();
             let mut x = from_core(&s0);
             let mut armed = false;
             for _ in 0..60 {
@@ -474,7 +474,7 @@ fn deployed_mode_brakes_when_the_arm_leaves_the_plan_at_the_joint_limit() {
         // the bounds would take over from the rule this tests (and does: 1 312 steps).
         let mut cfg = deploy(64, 8, 64);
         cfg.monitor.out_of_bounds = hcmpc_core::supervisor::OutOfBounds::OFF;
-        let mut sup = Supervisor::<8>::new(cfg, geometry()).unwrap();
+        let mut sup = Supervisor::<8>::with_geometry(cfg, geometry()).unwrap();
         let mut x = from_core(&s0);
         let (mut armed, mut run) = (false, 0u32);
         for _ in 0..60 {
@@ -546,7 +546,7 @@ fn deployed_tail_on_the_simulated_arm() {
         let max_checks = [32u32, 32, 16, 8][(e / 3 % 4) as usize];
         let budget = 32 * (1 + e % 2);
         let gain = gains[(e as usize / 12) % gains.len()];
-        let mut sup = Supervisor::<10>::new(
+        let mut sup = Supervisor::<10>::with_geometry(
             deploy_with(
                 64,
                 h,
@@ -608,7 +608,7 @@ fn exported_controller_deployed_on_the_simulated_arm() {
         // The firmware's configuration with the tail turned on (it deploys without).
         let mut cfg = scenario::deploy_config();
         cfg.sampler.brake_tail = true;
-        let mut sup = Supervisor::<{ scenario::H }>::new(cfg, geometry()).unwrap();
+        let mut sup = Supervisor::<{ scenario::H }>::with_geometry(cfg, geometry()).unwrap();
         chain.episode();
         let mut prev = None;
         for t in 0..100 {
@@ -670,10 +670,11 @@ fn a_step_check_budget_bounds_the_filter_work_and_keeps_the_arm_clear() {
             if rescue {
                 cfg.rescue = Some(PolicyStd::new([0.6, 0.6]).unwrap());
             }
-            let free = Supervisor::<{ scenario::H }>::new(cfg, geometry()).unwrap();
+            let free = Supervisor::<{ scenario::H }>::with_geometry(cfg, geometry()).unwrap();
             cfg.check_budget = CHECKS;
             let bound = CHECKS + 2 * sweep.max_checks;
-            let (mut sup, mut free) = (Supervisor::<{ scenario::H }>::new(cfg, geometry()).unwrap(), free);
+            let (mut sup, mut free) =
+                (Supervisor::<{ scenario::H }>::with_geometry(cfg, geometry()).unwrap(), free);
             chain.episode();
             let mut prev = None;
             for t in 0..60 {
@@ -740,7 +741,8 @@ fn adaptation_and_rescue_keep_recursive_feasibility_under_a_perfect_model() {
         let sim_obs = sim_obstacles(&obs);
         let h = 2 + (e as usize * 7) % 9;
         let mut sup =
-            Supervisor::<10>::new(adaptive(deploy_with_tail(64, h, 64, false)), geometry()).unwrap();
+            Supervisor::<10>::with_geometry(adaptive(deploy_with_tail(64, h, 64, false)), geometry())
+                .unwrap();
         chain.episode();
         for t in 0..100 {
             let d = sup.step_model(&model, &*ctl, &s, &task, &mut rng, &mut *ws).unwrap();
@@ -797,7 +799,7 @@ fn adaptation_finds_the_mismatch_and_keeps_the_exported_controller_clear() {
                 if adapt {
                     cfg = adaptive(cfg);
                 }
-                let mut sup = Supervisor::<{ scenario::H }>::new(cfg, geometry()).unwrap();
+                let mut sup = Supervisor::<{ scenario::H }>::with_geometry(cfg, geometry()).unwrap();
                 let mut x = from_core(&ArmState { q, qd: [0.0; 2] });
                 for t in 0..50 {
                     let s = to_core(&x);
@@ -849,7 +851,7 @@ fn the_joint_limit_bounce_is_not_taken_for_a_gain() {
     let obs = [Obstacle::new([-0.2, 0.0], 0.01).unwrap()];
     let task = Task { goal: [0.0, 0.2], obstacles: &obs };
     let ctl = controller(PolicyKind::Constant([0.0, 1.0]));
-    let mut sup = Supervisor::<8>::new(adaptive(deploy(64, 8, 64)), geometry()).unwrap();
+    let mut sup = Supervisor::<8>::with_geometry(adaptive(deploy(64, 8, 64)), geometry()).unwrap();
     let mut rng = ControlRng::seed_from_u64(1);
     let mut x = from_core(&ArmState { q: [0.0, 1.5], qd: [0.0, 0.0] });
     let mut worst = 2.0f32;
@@ -890,7 +892,7 @@ fn a_stop_response_keeps_the_gain() {
     cfg.monitor.response = Response::Stop;
     let mut rng = ControlRng::seed_from_u64(2);
     let ctl = controller(PolicyKind::Random(5));
-    let mut sup = Supervisor::<8>::new(cfg, geometry()).unwrap();
+    let mut sup = Supervisor::<8>::with_geometry(cfg, geometry()).unwrap();
     let mut x = from_core(&ArmState { q: [0.0, 0.5], qd: [0.0, 0.0] });
     let (mut degraded, mut wiped) = (0u32, 0u32);
     for _ in 0..60 {

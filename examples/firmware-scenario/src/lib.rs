@@ -15,7 +15,7 @@
 
 pub mod fixed;
 
-use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
+use hcmpc_core::arm::{ArmState, Obstacle};
 use hcmpc_core::controller::EmbeddedController;
 use hcmpc_core::error::ConfigError;
 use hcmpc_core::planner::{
@@ -552,7 +552,7 @@ pub fn run_deployed<P: Probe>(
         goal_distance: f32::NAN,
     };
     let mut hash = Checksum::NEW;
-    let setup = Supervisor::<H>::new(deploy_config(), ArmGeometry::REACHER);
+    let setup = Supervisor::<H>::new(deploy_config(), ctl, PLANNER_SEED);
     let (mut sup, obstacles) = match (setup, obstacles()) {
         (Ok(s), Ok(o)) => (s, o),
         _ => {
@@ -561,12 +561,11 @@ pub fn run_deployed<P: Probe>(
         }
     };
     let task = Task { goal: GOAL, obstacles: &obstacles };
-    let mut rng = ControlRng::seed_from_u64(PLANNER_SEED);
     let mut state = ArmState::from_array(scenario.start);
     let (g, bounds) = (ctl.geometry, ctl.bounds);
     sum.start_clearance = g.clearance(state.q, &obstacles);
     for step in 0..scenario.steps.min(MAX_STEPS) {
-        let d = probe.around(step, || sup.step(ctl, &state, &task, &mut rng, ws));
+        let d = probe.around(step, || sup.step(ctl, &state, &task, ws));
         let d = match d {
             Ok(d) => d,
             Err(_) => {

@@ -106,7 +106,7 @@ fn main() -> ! {
         rescue: black_box(Some(std)),
         check_budget: black_box(2048),
     };
-    let Ok(mut supervisor) = Supervisor::<H>::new(deploy, black_box(ArmGeometry::REACHER)) else { loop {} };
+    let Ok(mut supervisor) = Supervisor::<H>::new(deploy, ctl, black_box(1)) else { loop {} };
     loop {
         for evaluation in [Evaluation::Full, Evaluation::Lazy] {
             let config = SafeSamplerConfig {
@@ -136,7 +136,7 @@ fn main() -> ! {
         // The deployed step; its state (plan, stop box, monitor) carries over between calls,
         // so every path (new plan, backup re-check, brake phase, uncertified brake) is live.
         let measured = black_box(state);
-        match supervisor.step(ctl, &measured, &task, &mut rng, ws) {
+        match supervisor.step(ctl, &measured, &task, ws) {
             Ok(d) => {
                 sink(d.action);
                 sink(d.degraded);
