@@ -54,7 +54,8 @@ fn main() {
     let tight = margins.iter().filter(|m| **m < 1e-4).count();
     println!("margins below 0.1 mm: {tight}, below 1 µm: {}", margins.iter().filter(|m| **m < 1e-6).count());
     // The properties over the same inputs: how many F9 completeness checks and plant-bound
-    // acceptances they made, and how many violations they tolerated as finding 2.
+    // acceptances they made, and how many violations they tolerated as large-angle midpoint
+    // snapping.
     let (mut large, mut plant) = (0usize, 0usize);
     for e in std::fs::read_dir(std::env::args().nth(1).unwrap()).unwrap() {
         let data = std::fs::read(e.unwrap().path()).unwrap();
@@ -73,7 +74,7 @@ fn main() {
     }
     let ld = |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
     println!(
-        "inputs with |q| > 4π {large}, with plant bounds {plant}: accepted under plant bounds {}, F9 checks {}, tolerated as finding 2 {}",
+        "inputs with |q| > 4π {large}, with plant bounds {plant}: accepted under plant bounds {}, F9 checks {}, tolerated at large angles {}",
         ld(&filter::PLANT_ACCEPTED),
         ld(&filter::COMPLETENESS_CHECKS),
         ld(&filter::TOLERATED)

@@ -292,8 +292,8 @@ pub fn check_bytes(b: &[u8]) {
     let doc = blob_ref::validate(b, Order::DOCUMENT);
     let got_err = got.as_ref().err().copied();
     let doc_err = doc.as_ref().err().cloned();
-    // Finding 1 (activation codes checked before shapes) is fixed in hcmpc-core; no finding is
-    // tolerated any more, with or without HCMPC_FUZZ_STRICT=1.
+    // Activation codes checked before shapes (fuzz/FINDINGS.md, finding 1) is fixed in
+    // hcmpc-core; no departure is tolerated any more, with or without HCMPC_FUZZ_STRICT=1.
     let _ = strict();
     assert!(
         got_err == doc_err,

@@ -52,8 +52,9 @@ fn f32_at(b: &[u8], o: usize) -> f32 {
     f32::from_bits(u32_at(b, o))
 }
 
-/// Which departures from the document's validation order to tolerate: see
-/// `fuzz/README.md`, "Findings". `HCMPC_FUZZ_STRICT=1` tolerates none.
+/// Which departures from the document's validation order to tolerate (fuzz/FINDINGS.md,
+/// finding 1; fixed, the target now checks `Order::DOCUMENT`). `HCMPC_FUZZ_STRICT=1`
+/// tolerates none.
 #[derive(Clone, Copy, Debug)]
 pub struct Order {
     /// The code reports an unknown activation code before a shape mismatch (the document

@@ -50,11 +50,13 @@
 //! fuzzer picks a `WildParam` or an `Injection`. F5 and F8 are checked inside the box
 //! (`HCMPC_FUZZ_WIDE=1`: everywhere); F9 only with |q| ≤ 4π.
 //!
-//! # Finding 2 (tolerated unless strict)
+//! # Large-angle bisection midpoints (fuzz/FINDINGS.md, finding 2; tolerated unless strict)
 //! For |q| beyond 4π the filter's bisection midpoints (and stop-box cells), computed in f32 at
-//! the magnitude of q, snap to the f32 grid of q (0.0625 rad at 1e6), so the configurations it
-//! checks are not those its Lipschitz certificate assumes; it accepts motions through
-//! obstacles (`regressions/safety_filter/finding-2-*`, README "Findings"). Unless
+//! the magnitude of q, snapped to the f32 grid of q (0.0625 rad at 1e6), so the configurations
+//! it checked were not those its Lipschitz certificate assumes, and it accepted motions
+//! through obstacles (reproducer
+//! `regressions/safety_filter/finding-2-large-angle-bisection-midpoints`). hcmpc-core now
+//! bisects around the reduced pose; the tolerance stays: unless
 //! `HCMPC_FUZZ_STRICT=1`, F5/F8 violations up to that snapping's effect
 //! ([`angle_rounding`]) on inputs with |q| > 4π are tolerated (counted in [`TOLERATED`]).
 
@@ -78,7 +80,8 @@ pub const ANGLE_BOX: f32 = 1.05e6;
 const TAU: f32 = core::f32::consts::TAU;
 const SMALL_ANGLES: f32 = 2.0 * TAU;
 
-/// Violations tolerated as finding 2 (F5, F8), and F9 checks made (for the stats example).
+/// Violations tolerated as large-angle midpoint snapping (F5, F8), and F9 checks made (for
+/// the stats example).
 pub static TOLERATED: AtomicU64 = AtomicU64::new(0);
 pub static COMPLETENESS_CHECKS: AtomicU64 = AtomicU64::new(0);
 pub static PLANT_ACCEPTED: AtomicU64 = AtomicU64::new(0);
@@ -222,7 +225,7 @@ fn obstacle_ok(c: [f32; 2], r: f32) -> bool {
 /// `PlantBounds::new`'s rule: "every value finite; dt, torque_accel, v_max > 0; the others
 /// ≥ 0; uncertainty in [0, 1); q2_limit = ∞ means no joint limit", plus the caps the code
 /// applies and its doc does not state (every value but the uncertainty and an infinite
-/// q2_limit below 1e6, dt < 10, coupling < 1: see README "Findings", observation 3).
+/// q2_limit below 1e6, dt < 10, coupling < 1: fuzz/FINDINGS.md, observation 3).
 fn plant_ok(p: &[f32; 12]) -> bool {
     let pos = |v: f32| v.is_finite() && v > 0.0 && v < 1e6;
     let nonneg = |v: f32| v.is_finite() && (0.0..1e6).contains(&v);
@@ -576,7 +579,7 @@ fn check_verdict(what: &str, filter: &SafetyFilter<'_>, inst: &Instance, v: &Ver
 /// The first motion's requirement as the filter states it, in its own f32 arithmetic:
 /// δ_1 for an arm outside the layer (c(s_t) ≥ δ_1 + slack), else max(0, c(s_t) − tol).
 /// Not monotone in δ: a start just inside a thicker layer is held to c(s_t) − tol, which may
-/// be below a thinner layer's δ_1 (README "Findings", observation 4), so F6 compares
+/// be below a thinner layer's δ_1 (fuzz/FINDINGS.md, observation 4), so F6 compares
 /// layers only where the thicker one's first requirement is the larger.
 fn first_requirement_f32(f: &SafetyFilter<'_>, inst: &Instance) -> f32 {
     let c0 = f.clearance(inst.start.q);
@@ -746,8 +749,9 @@ pub fn check_instance(inst: &Instance) {
     }
 }
 
-/// A violation beyond `slack + ORACLE_EPS` is an error, unless it is finding 2's (|q| > 4π and
-/// within `allowance`) and the run is not strict (then it is counted in [`TOLERATED`]).
+/// A violation beyond `slack + ORACLE_EPS` is an error, unless it is the large-angle midpoint
+/// snapping's (|q| > 4π and within `allowance`) and the run is not strict (then it is
+/// counted in [`TOLERATED`]).
 pub fn judge(m: &Margin, slack: f32, allowance: f64) -> Result<(), String> {
     let tol = f64::from(slack) + ORACLE_EPS;
     if m.margin >= -tol {
@@ -759,13 +763,14 @@ pub fn judge(m: &Margin, slack: f32, allowance: f64) -> Result<(), String> {
     }
     Err(format!(
         "accepted, but on {} ({:?} -> {:?}) at u = {:.9} (q = {:?}) the oracle clearance is \
-         {:.9e} < required {:.9e} − tolerance {:.1e} (short by {:.3e} m; c(s_t) = {:.9e}; finding-2 \
+         {:.9e} < required {:.9e} − tolerance {:.1e} (short by {:.3e} m; c(s_t) = {:.9e}; large-angle \
          allowance {:.1e})",
         m.what, m.from, m.to, m.u, m.q, m.clearance, m.required, tol, -m.margin, m.c0, allowance
     ))
 }
 
-/// The effect of finding 2 (midpoints and box cells snapped to the f32 grid of the angles)
+/// The effect of the large-angle midpoint snapping (midpoints and box cells snapped to the
+/// f32 grid of the angles)
 /// over `states`: `k · ((l1 + l2)·ulp(max |q1|) + l2·ulp(max |q2|))` when some |q| > 4π,
 /// else 0.
 pub fn angle_rounding<'s>(geometry: &ArmGeometry, states: impl Iterator<Item = &'s ArmState>, k: f64) -> f64 {
@@ -778,8 +783,8 @@ pub fn angle_rounding<'s>(geometry: &ArmGeometry, states: impl Iterator<Item = &
     k * ((l1 + l2) * ulp(m1) + l2 * ulp(m2))
 }
 
-/// Finding 2's allowance factors: lines and tubes (2×), and boxes, whose cells are split up
-/// to MAX_BOX_DEPTH times, each rounding once (24×).
+/// The large-angle allowance factors: lines and tubes (2×), and boxes, whose cells are split
+/// up to MAX_BOX_DEPTH times, each rounding once (24×).
 pub const LINE_ROUNDING: f64 = 2.0;
 pub const BOX_ROUNDING: f64 = 24.0;
 

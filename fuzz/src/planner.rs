@@ -54,7 +54,8 @@
 //!   from the controller's reduced prediction there), and, out of the brake phase, transitions
 //!   whose plant bounds do not describe the model (anything but the toy model with its own
 //!   parameters and the actuator range [-1, 1]): the theorem's brake phase needs the model to
-//!   brake within the bounds (finding 3; `HCMPC_FUZZ_STRICT=1` asserts it for every model).
+//!   brake within the bounds (fuzz/FINDINGS.md, finding 3; `HCMPC_FUZZ_STRICT=1` asserts it
+//!   for every model).
 //! * **P7s a certificate is the scene's**: after an obstacle is moved onto the arm, onto its
 //!   path under the brake, or onto the arm at rest (`SupInject::Scene`), no step is labelled
 //!   certified (`NewPlan`, certified `Backup`) whose measured state, or the model's next
@@ -412,7 +413,8 @@ fn in_range(a: &[f32; 2], b: &ActionBounds) -> bool {
     a.iter().zip(b.low().iter().zip(b.high())).all(|(x, (l, h))| x.is_finite() && *l <= *x && *x <= h)
 }
 
-struct Session<'a> {
+/// One input's planner, its settings and the state its operations act on.
+struct StepSequence<'a> {
     c: &'a Ctl,
     primary: Option<&'a GaussianPolicy<13, 16, 16>>,
     k: usize,
@@ -435,7 +437,7 @@ struct Session<'a> {
     /// The actuator range is [-1, 1] (what plant bounds assume of the brake).
     unit_bounds: bool,
     supervised: bool,
-    /// The sampler's brake tail (half the sessions: the seed's lowest bit, so that the input
+    /// The sampler's brake tail (half the inputs: the seed's lowest bit, so that the input
     /// format and the corpus stay as they were).
     brake_tail: bool,
 }
@@ -460,7 +462,7 @@ pub fn run(input: &PlannerInput) {
         };
         obstacles.push(Obstacle::new(centre, r).expect("box"));
     }
-    let mut s = Session {
+    let mut s = StepSequence {
         c: &c,
         primary: primary.as_deref(),
         k: 1 + input.k as usize % cap_k,
@@ -578,7 +580,7 @@ pub fn run(input: &PlannerInput) {
     }
 }
 
-impl Session<'_> {
+impl StepSequence<'_> {
     fn config(&self) -> SafeSamplerConfig {
         SafeSamplerConfig {
             candidates: self.k,
@@ -745,7 +747,7 @@ impl Session<'_> {
     }
 
     /// The `safety_filter` target's box for the angles (the geometry and obstacles are in
-    /// it by construction); finding 2's allowance applies beyond 4π.
+    /// it by construction); the large-angle allowance applies beyond 4π.
     fn in_sane_box(start: &ArmState, traj: &[ArmState]) -> bool {
         core::iter::once(start).chain(traj).all(|s| s.q.iter().all(|q| q.abs() <= crate::filter::ANGLE_BOX))
     }
@@ -836,7 +838,8 @@ impl Session<'_> {
         let Some(plant) = self.plant_bounds(&x.plant) else { return };
         // Plant bounds that describe the model itself, also under the brake: the toy model's
         // own parameters, with the actuator range the bounds assume. The theorem's brake phase
-        // relies on them (finding 3); strict runs check it as stated, for any model.
+        // relies on them (fuzz/FINDINGS.md, finding 3); strict runs check it as stated, for any
+        // model.
         let consistent = crate::blob::strict()
             || (matches!(x.plant, PlantSel::Model { .. }) && self.toy.is_some() && self.unit_bounds);
         let budget = 32 * (1 + u32::from(x.budget % 3));

@@ -21,8 +21,8 @@ fn replay(dir: &str, target: &str) -> usize {
     files.len()
 }
 
-/// The seed corpus and every saved reproducer, under the fuzz runs' own settings (reported
-/// findings that `blob` tolerates, see README "Findings", pass here).
+/// The seed corpus and every saved reproducer, under the fuzz runs' own settings (the reported
+/// findings the targets tolerate unless strict, fuzz/FINDINGS.md, findings 2 and 3, pass here).
 #[test]
 fn seed_corpus_and_regressions_pass() {
     for t in hcmpc_fuzz::TARGETS {
@@ -36,10 +36,14 @@ fn seed_corpus_and_regressions_pass() {
     assert!(failed.is_empty(), "reproducers that violate a property: {failed:#?}");
 }
 
-/// Every reproducer strictly (no tolerated finding): fails while a reported finding is open
-/// (finding 2, `safety_filter`: README "Findings"); run with `cargo test --release -- --ignored`.
+/// Every reproducer strictly (no tolerance, as `HCMPC_FUZZ_STRICT=1`): P7 and P7s then hold
+/// every model to the supervisor's theorem, also models that do not brake within the plant
+/// bounds, which is the theorem's hypothesis (fuzz/FINDINGS.md, finding 3), so the
+/// `planner_step` reproducers of such models fail; every other reproducer passes (the
+/// large-angle midpoints, finding 2, need no tolerance since the fix). Run with
+/// `cargo test --release -- --ignored`.
 #[test]
-#[ignore = "finding 2 (large-angle bisection midpoints) is open"]
+#[ignore = "strict P7 fails by design on models outside the plant bounds (fuzz/FINDINGS.md, finding 3)"]
 fn regressions_pass_strictly() {
     hcmpc_fuzz::blob::set_strict(true);
     let mut failed = Vec::new();

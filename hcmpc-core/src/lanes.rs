@@ -320,7 +320,7 @@ mod tests {
     /// Every f32 of the fast ranges (about 2·10⁹ for sincos): run once per change of this
     /// file, `cargo test --release -p hcmpc-core lanes -- --ignored`.
     #[test]
-    #[ignore]
+    #[ignore = "slow tier: cargo test --release -- --ignored"]
     fn equal_libm_on_every_fast_input() {
         let mut batch = std::vec::Vec::with_capacity(1 << 20);
         for hi in [0u32, 0x8000_0000] {

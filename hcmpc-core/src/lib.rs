@@ -33,33 +33,45 @@
 //! | [`error`] | | typed errors: configuration refused, bad input |
 //! | [`zeroable`] | | the one unsafe marker trait; with `alloc`, zeroed heap allocation for std users |
 //!
-//! ## What is guaranteed, and under which assumptions
-//! * **About the prediction** (every mode): an accepted plan's predicted states keep
-//!   clearance ≥ δ, and so does the motion between them; an arm outside the layer is never
-//!   accepted into it ([`safety`]).
-//! * **About the arm** (the filter with [`plant::PlantBounds`], as the deployed mode runs
-//!   it): if the arm moves within the plant bounds (torque-to-inertia ratio and damping within
-//!   1 ± u of nominal, speeds up to v_max, the action held over each period) and the model
-//!   predicts the sampled states exactly, the arm's real, curved path keeps clearance ≥ δ
-//!   during the plan, and the brake after it stops the arm clear of the layer.
-//! * **Recursive feasibility** ([`supervisor`], a theorem with its proof there): under
-//!   plant = model, a certified step is followed by a certified action, for ever; the arm
-//!   never enters the layer once one step was certified. Tested on the simulated arm with
-//!   its exact one-step map as the model over 10^5 steps (the workspace's `tests/`).
-//! * **Without any model** ([`safety::SafetyFilter::admits`]): a random action is applied
-//!   only if one period of it, then the brake, provably keeps the arm clear under the plant
-//!   bounds: exploration that is safe from the first sample.
-//! * **When the assumptions break**: model error at the samples is what δ is sized for; the
-//!   runtime monitor compares every measured state with its prediction and marks the step
-//!   degraded beyond the configured tolerance, with a configured response (keep the backup,
-//!   widen the layer, stop). A speed beyond the bounds' v_max brakes. A measured state is
-//!   assumed exact up to the stated [`supervisor::SensingError`], which widens the layer.
+//! ## What is guaranteed
+//! The statement and its proof live with the code they are about: the recursive-feasibility
+//! theorem of the deployed mode, its hypotheses and what happens when they break, in
+//! [`supervisor`]; the filter's guarantees about the prediction and about the real arm's
+//! motion under [`plant::PlantBounds`], in [`safety`]; the model-free shield,
+//! [`safety::SafetyFilter::admits`]. The repository's `docs/guarantees.md` says the same
+//! for a reader of the whole product, with the tests that check each part.
 //!
 //! Capacities are const generics (`Rollouts<K, H>`, `Controller<O, H1, H2, P1, P2>`, heapless
 //! style); runtime sizes (k ≤ K, h ≤ H) are checked at every step. Obstacle sets are passed as
 //! slices so code is not copied per capacity.
 //!
-//! ## One control step
+//! ## The deployed mode: three calls
+//! [`prelude`] holds what firmware needs; a [`preset`] (or [`supervisor::DeployConfig::new`]
+//! for another arm) is the whole configuration.
+//! ```
+//! use hcmpc_core::prelude::*;
+//! # fn main() -> Result<(), Error> {
+//! # let mut bytes = [0u8; hcmpc_core::blob::encoded_len::<13, 64, 64, 32, 32>()];
+//! # let mut zero = EmbeddedController::ZERO;
+//! # zero.policy.obs = hcmpc_core::policy::ObservationKind::Reacher13;
+//! # zero.geometry = ArmGeometry::REACHER;
+//! # zero.dt = 0.02;
+//! # hcmpc_core::blob::write(&zero, &mut bytes)?;
+//! let mut controller = Box::new(EmbeddedController::ZERO);  // firmware: a `static`
+//! BlobView::new_checked(&bytes)?.load_into(&mut controller)?;
+//! let mut sup = Supervisor::<10>::new(SHIPPED.config, &controller, 1)?;     // 1: once
+//! let mut ws = Box::new(Rollouts::<128, 10>::ZERO);
+//! let obstacles = [Obstacle::new([0.1, 0.1], 0.02)?];
+//! let task = Task { goal: [0.0, 0.18], obstacles: &obstacles };
+//! let state = ArmState::from_array([-1.0, 0.5, 0.0, 0.0]);
+//! let d = sup.step(&controller, &state, &task, &mut ws)?;                    // 2: every period
+//! assert!(matches!(d.mode, Mode::NewPlan(_) | Mode::Backup { certified: true, .. }));
+//! sup.reset();                                                               // 3: new episode
+//! # Ok(())
+//! # }
+//! ```
+//!
+//! ## Below the facade: one step of the sampler
 //! ```
 //! use hcmpc_core::arm::{ArmState, Obstacle};
 //! use hcmpc_core::blob::{self, BlobView};
@@ -113,31 +125,6 @@
 //! assert!(d.action.iter().all(|a| (-1.0..=1.0).contains(a)));
 //! ```
 //!
-//! ## The deployed mode: three calls
-//! [`prelude`] holds what firmware needs; a [`preset`] (or [`supervisor::DeployConfig::new`]
-//! for another arm) is the whole configuration.
-//! ```
-//! use hcmpc_core::prelude::*;
-//! # fn main() -> Result<(), Error> {
-//! # let mut bytes = [0u8; hcmpc_core::blob::encoded_len::<13, 64, 64, 32, 32>()];
-//! # let mut zero = EmbeddedController::ZERO;
-//! # zero.policy.obs = hcmpc_core::policy::ObservationKind::Reacher13;
-//! # zero.geometry = ArmGeometry::REACHER;
-//! # zero.dt = 0.02;
-//! # hcmpc_core::blob::write(&zero, &mut bytes)?;
-//! let mut controller = Box::new(EmbeddedController::ZERO);  // firmware: a `static`
-//! BlobView::new_checked(&bytes)?.load_into(&mut controller)?;
-//! let mut sup = Supervisor::<10>::new(SHIPPED.config, &controller, 1)?;     // 1: once
-//! let mut ws = Box::new(Rollouts::<128, 10>::ZERO);
-//! let obstacles = [Obstacle::new([0.1, 0.1], 0.02)?];
-//! let task = Task { goal: [0.0, 0.18], obstacles: &obstacles };
-//! let state = ArmState::from_array([-1.0, 0.5, 0.0, 0.0]);
-//! let d = sup.step(&controller, &state, &task, &mut ws)?;                    // 2: every period
-//! assert!(matches!(d.mode, Mode::NewPlan(_) | Mode::Backup { certified: true, .. }));
-//! sup.reset();                                                               // 3: new episode
-//! # Ok(())
-//! # }
-//! ```
 #![no_std]
 #![deny(missing_docs)]
 // NaN handling: `!(x >= y)` is meant to be true for NaN.

@@ -29,3 +29,125 @@ pub use crate::policy::PolicyStd;
 pub use crate::preset::{Preset, SHIPPED};
 pub use crate::safety::BoundaryLayer;
 pub use crate::supervisor::{DeployConfig, Mode, Supervised, Supervisor};
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::ObservationKind;
+    use crate::rng::{ControlRng, SeedableRng};
+    use crate::zeroable::boxed;
+
+    /// A controller as a loaded blob leaves it: Reacher's arm and period, zero weights.
+    fn loaded() -> alloc::boxed::Box<EmbeddedController> {
+        let mut c = boxed::<EmbeddedController>();
+        c.geometry = ArmGeometry::REACHER;
+        c.dt = 0.02;
+        c.policy.obs = ObservationKind::Reacher13;
+        c
+    }
+
+    fn refused(config: DeployConfig, c: &EmbeddedController) -> Option<ConfigError> {
+        Supervisor::<10>::new(config, c, 1).err()
+    }
+
+    #[test]
+    fn new_says_which_condition_failed() {
+        let c = loaded();
+        assert_eq!(refused(SHIPPED.config, &c), None);
+        let mut other_period = loaded();
+        other_period.dt = 0.01;
+        assert_eq!(refused(SHIPPED.config, &other_period), Some(DeployError::Period.into()));
+        let never_loaded = boxed::<EmbeddedController>();
+        assert_eq!(refused(SHIPPED.config, &never_loaded), Some(ConfigError::Geometry));
+        let mut cfg = SHIPPED.config;
+        cfg.sampler.plant = None;
+        assert_eq!(refused(cfg, &c), Some(DeployError::NoPlantBounds.into()));
+        for (rho, rounds, evaluation) in [
+            (0.1, 0, crate::planner::Evaluation::Lazy),
+            (0.0, 2, crate::planner::Evaluation::Lazy),
+            (0.0, 0, crate::planner::Evaluation::Full),
+        ] {
+            let mut cfg = SHIPPED.config;
+            cfg.sampler.rho = rho;
+            cfg.sampler.resample_rounds = rounds;
+            cfg.sampler.evaluation = evaluation;
+            assert_eq!(refused(cfg, &c), Some(DeployError::SamplerSettings.into()));
+        }
+        let mut cfg = SHIPPED.config;
+        cfg.budget = 48;
+        assert_eq!(refused(cfg, &c), Some(DeployError::Budget.into()));
+        cfg = SHIPPED.config;
+        cfg.sampler.horizon = 11;
+        assert_eq!(refused(cfg, &c), Some(DeployError::Horizon.into()));
+        cfg = SHIPPED.config;
+        cfg.monitor.max_error_q = f32::NAN;
+        assert_eq!(refused(cfg, &c), Some(DeployError::Monitor.into()));
+        cfg = SHIPPED.config;
+        cfg.monitor.out_of_bounds.window = 0;
+        assert_eq!(refused(cfg, &c), Some(DeployError::OutOfBoundsRule.into()));
+        cfg = SHIPPED.config;
+        cfg.sensing.obstacle = 1.0;
+        assert_eq!(refused(cfg, &c), Some(DeployError::Sensing.into()));
+    }
+
+    #[test]
+    fn a_controller_of_another_arm_is_refused_at_the_step() {
+        let c = loaded();
+        let mut sup = Supervisor::<10>::new(SHIPPED.config, &c, 1).unwrap();
+        let mut other = loaded();
+        other.geometry = ArmGeometry::new(0.1, 0.12, 0.01).unwrap();
+        let mut ws = boxed::<Rollouts<128, 10>>();
+        let task = Task { goal: [0.0, 0.18], obstacles: &[] };
+        let state = ArmState::from_array([0.0; 4]);
+        assert_eq!(
+            sup.step(&other, &state, &task, &mut ws).err(),
+            Some(StepError::Config(ConfigError::GeometryMismatch))
+        );
+    }
+
+    #[test]
+    fn deploy_config_new_is_the_shipped_one_for_another_arm() {
+        let (plant, layer, std) = (
+            SHIPPED.config.sampler.plant.unwrap(),
+            BoundaryLayer::new(0.005).unwrap(),
+            PolicyStd::new([0.3, 0.4]).unwrap(),
+        );
+        let cfg = DeployConfig::new(plant, layer, std);
+        let mut expected = SHIPPED.config;
+        expected.sampler.layer = layer;
+        expected.sampler.std = std;
+        assert_eq!(cfg, expected);
+        let shipped = SHIPPED.config.sampler;
+        assert_eq!(DeployConfig::new(plant, shipped.layer, shipped.std), SHIPPED.config);
+    }
+
+    /// The supervisor's own generator gives the bits of a generator the caller seeds the
+    /// same way, step after step, and `reseed` starts it afresh. (With trained weights the
+    /// same holds bit for bit: the firmware scenario's decision checksums and the pipeline's
+    /// evaluations, which moved to the owned generator, are unchanged.)
+    #[test]
+    fn the_owned_generator_is_a_seeded_one() {
+        let c = loaded();
+        let obstacles = [Obstacle::new([0.1, 0.1], 0.02).unwrap()];
+        let task = Task { goal: [0.0, 0.18], obstacles: &obstacles };
+        let mut ws = boxed::<Rollouts<128, 10>>();
+        let mut owned = Supervisor::<10>::new(SHIPPED.config, &*c, 7).unwrap();
+        let mut given = Supervisor::<10>::new(SHIPPED.config, &*c, 0).unwrap();
+        let mut rng = ControlRng::seed_from_u64(7);
+        let mut s = ArmState::from_array([-1.0, 0.5, 0.0, 0.0]);
+        for round in 0..2 {
+            for _ in 0..30 {
+                let a = owned.step(&*c, &s, &task, &mut ws).unwrap();
+                let b = given.step_rng(&*c, &s, &task, &mut rng, &mut ws).unwrap();
+                assert_eq!(a, b);
+                s = crate::dynamics::Model::predict(&c.dynamics, &s, &a.action);
+            }
+            // A new episode: the same start, the generator restarted on both sides.
+            owned.reset();
+            owned.reseed(7 + round);
+            given.reset();
+            rng = ControlRng::seed_from_u64(7 + round);
+            s = ArmState::from_array([-1.0, 0.5, 0.0, 0.0]);
+        }
+    }
+}

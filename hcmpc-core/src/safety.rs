@@ -1295,8 +1295,8 @@ mod tests {
     }
 
     /// A stop box of negative half-widths is refused, not mirrored: the bound of second
-    /// order reads them with their sign (red-team review: 622 of 2 135 such boxes not clear
-    /// over ±|half| were accepted before).
+    /// order reads them with their sign (before this was refused, 622 of 2 135 such boxes that
+    /// are not clear over ±|half| were accepted).
     #[test]
     fn a_box_of_negative_half_widths_is_refused() {
         let mut r = ControlRng::seed_from_u64(4);

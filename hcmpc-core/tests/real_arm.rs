@@ -1,7 +1,7 @@
-//! Safety of the arm, not only of the prediction: regression tests of the reviewer's five
-//! findings (large angles, the first motion, recursive feasibility, the deadline; the curved
-//! motion is tested against the simulator in the workspace's top-level `tests/`), and
-//! properties of the deployed mode with a perfect model.
+//! Safety of the arm, not only of the prediction: regression tests of large joint angles, the
+//! first motion out of the layer, recursive feasibility and the deadline (the curved motion
+//! between samples is tested against the simulator in the workspace's top-level `tests/`),
+//! and properties of the deployed mode with a perfect model.
 
 mod common;
 use common::*;
@@ -40,7 +40,7 @@ fn deploy(k: usize, h: usize, delta: f32, budget: u32) -> DeployConfig {
 }
 
 // ------------------------------------------------------------------------------------------
-// Finding 1: angles of any finite size.
+// Angles of any finite size.
 
 /// f64 clearance of the pose the f32 angles name (their exact values, reduced in f64).
 fn exact_clearance(q: [f32; 2], obs: &[Obstacle]) -> f64 {
@@ -50,8 +50,8 @@ fn exact_clearance(q: [f32; 2], obs: &[Obstacle]) -> f64 {
 }
 
 #[test]
-fn finding1_large_joint_angle_checks_the_given_pose() {
-    // The reviewer's case: q1 = 1e6, the arm 0.4 mm inside the obstacle.
+fn large_joint_angle_checks_the_given_pose() {
+    // q1 = 1e6, the arm 0.4 mm inside the obstacle.
     let q = [1e6f32, 0.031];
     let g = reacher();
     let tip = {
@@ -135,7 +135,7 @@ proptest! {
 }
 
 // ------------------------------------------------------------------------------------------
-// Finding 4: an arm outside the layer is never accepted into it.
+// An arm outside the layer is never accepted into it.
 
 /// A first motion that rotates the arm past an obstacle: clearance 3.07 mm at both ends,
 /// 2.59 mm at the middle (δ = 3 mm).
@@ -158,7 +158,7 @@ fn grazing() -> ([Obstacle; 1], ArmState, ArmState) {
 }
 
 #[test]
-fn finding4_first_motion_never_enters_the_layer() {
+fn first_motion_never_enters_the_layer() {
     let g = reacher();
     let (obs, a, b) = grazing();
     let ca = g.clearance(a.q, &obs);
@@ -167,7 +167,7 @@ fn finding4_first_motion_never_enters_the_layer() {
     assert!((ca - 0.00307).abs() < 5e-5 && (cb - 0.00307).abs() < 5e-5, "{ca} {cb}");
     assert!((swept - 0.00259).abs() < 2e-5, "{swept}");
     let f = SafetyFilter::new(g, &obs, BoundaryLayer::new(0.003).unwrap(), SweepConfig::DEFAULT).unwrap();
-    // Main accepted this (the first motion was held only to c(s_t) − tol = 2.07 mm).
+    // The former rule accepted this (the first motion was held only to c(s_t) − tol = 2.07 mm).
     assert!(!f.check(&a, [b].iter()).safe);
     // The same motion with a layer it keeps is accepted: the rejection is the layer's.
     let thin = SafetyFilter::new(g, &obs, BoundaryLayer::new(0.001).unwrap(), SweepConfig::DEFAULT).unwrap();
@@ -193,7 +193,7 @@ fn an_arm_inside_the_layer_may_only_leave_it() {
 }
 
 // ------------------------------------------------------------------------------------------
-// Finding 3: recursive feasibility.
+// Recursive feasibility.
 
 /// Closed loop with plant = model (the toy model): the arm starts fast at the obstacle.
 fn run_closed_loop(supervised: bool, h: usize, seed: u64, steps: usize) -> (f32, usize, Vec<Mode>) {
@@ -229,9 +229,9 @@ fn run_closed_loop(supervised: bool, h: usize, seed: u64, steps: usize) -> (f32,
 }
 
 #[test]
-fn finding3_a_certified_step_is_followed_by_a_certified_action() {
+fn a_certified_step_is_followed_by_a_certified_action() {
     // The thesis' filter with H = 3: "safe" plans run the arm into a state from which it
-    // cannot stop, and it collides (the reviewer's finding, reproduced on the toy model).
+    // cannot stop, and it collides (reproduced on the toy model).
     let (min_c, fails, _) = run_closed_loop(false, 3, 7, 60);
     assert!(fails > 0 && min_c < 0.0, "fixture too easy: min clearance {min_c}, {fails} fallbacks");
     // The deployed mode, same start, same H: never closer than δ, every step certified.
@@ -347,10 +347,10 @@ proptest! {
 }
 
 // ------------------------------------------------------------------------------------------
-// Finding 5: a deadline counted in candidates.
+// A deadline counted in candidates.
 
 #[test]
-fn finding5_the_step_never_exceeds_its_candidate_budget() {
+fn the_step_never_exceeds_its_candidate_budget() {
     let c = controller(3);
     // An obstacle over the shoulder: nothing is ever safe, every round is spent.
     let obs = [obstacle(0.0, 0.0, 0.05)];
@@ -395,7 +395,7 @@ fn deployment_settings_are_checked() {
     let mut bad = deploy(64, 10, 0.003, 64);
     bad.sampler.brake_gain = 40.0;
     assert!(Supervisor::<10>::with_geometry(bad, g).is_err());
-    // Review findings: a candidate count of 2^32 (0 as u32) must not divide by zero, and a
+    // A candidate count of 2^32 (0 as u32) must not divide by zero, and a
     // widening that overflows the layer is refused up front, not at a degraded step.
     let mut huge = deploy(64, 10, 0.003, 64);
     huge.sampler.candidates = 1usize << 32;
@@ -567,9 +567,10 @@ fn deployed_safe_mpc_keeps_its_plans_certified_under_the_model() {
     assert!(sup.step_shooting(&c.dynamics, g, c.bounds, &cost, &s, &task, &mut rng, &mut *ws).is_err());
 }
 
-/// Fuzz finding 2: at q1 ≈ 7.6e5 rad the f32 grid is 0.0625 rad, so bisection midpoints
-/// computed at that size named other configurations and a motion through the obstacle was
-/// accepted. The filter now bisects around the reduced pose.
+/// Found by fuzzing `safety_filter` (large-angle bisection midpoints, fuzz/FINDINGS.md,
+/// finding 2): at q1 ≈ 7.6e5 rad the f32 grid is 0.0625 rad, so bisection midpoints computed
+/// at that size named other configurations and a motion through the obstacle was accepted.
+/// The filter now bisects around the reduced pose.
 #[test]
 fn a_motion_at_a_huge_angle_is_checked_where_it_is() {
     let g = reacher();
@@ -588,8 +589,8 @@ fn a_motion_at_a_huge_angle_is_checked_where_it_is() {
     assert!(!fp.check(&a, [b].iter()).safe);
 }
 
-/// Review finding: a new plan is certified with a margin above the layer; an arm between the
-/// layer and layer + margin was taken for "inside" and allowed a first motion 1 mm deep
+/// A new plan is certified with a margin above the layer; an arm between the layer and
+/// layer + margin used to be taken for "inside" and allowed a first motion 1 mm deep
 /// into the layer. Whether the start is outside is now decided against the layer itself.
 #[test]
 fn a_certification_margin_does_not_move_the_layer_boundary() {

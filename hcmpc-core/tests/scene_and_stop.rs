@@ -184,10 +184,24 @@ fn episode(seed: u64, switch: usize, drop: Drop, gear: f32, rescue: bool, seen: 
     }
 }
 
+/// Seeds 0-5 (every combination of the seed's adaptation, even seeds, and rescue choices,
+/// multiples of 3 with the model's plant and odd seeds with the plant 2 % off), and 8 and 21,
+/// two of the four seeds in 0-23 whose scene changes while the arm is braking at rest.
 #[test]
 fn a_moved_obstacle_leaves_no_step_certified_against_the_old_scene() {
+    moved_obstacle_episodes([0, 1, 2, 3, 4, 5, 8, 21]);
+}
+
+/// `a_moved_obstacle_leaves_no_step_certified_against_the_old_scene` over seeds 0-23.
+#[test]
+#[ignore = "slow tier: cargo test --release -- --ignored"]
+fn a_moved_obstacle_leaves_no_step_certified_against_the_old_scene_all_seeds() {
+    moved_obstacle_episodes(0..24);
+}
+
+fn moved_obstacle_episodes(seeds: impl IntoIterator<Item = u64>) {
     let mut seen = Seen::default();
-    for seed in 0..24u64 {
+    for seed in seeds {
         for drop in DROPS {
             // At the first step, inside the held plan, at the start of its brake phase, long
             // after (at rest); the plant the model's, or 2 % off (every step degraded),

@@ -16,3 +16,9 @@ pub const BLOB_LEN: usize = blob::encoded_len::<13, 64, 64, 32, 32>();
 
 /// The weight blob. A blob of another size does not compile.
 pub static BLOB: [u8; BLOB_LEN] = *include_bytes!("../controller.blob");
+
+/// The repository README's firmware snippet, compiled and run as a doctest of the crate that
+/// holds the trained blob it loads.
+#[cfg(doctest)]
+#[doc = include_str!("../../../README.md")]
+pub struct ReadmeSnippet;

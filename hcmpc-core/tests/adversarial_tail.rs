@@ -1,8 +1,15 @@
-//! Red-team tests of the brake tail. The review found the tail's stop box certified with a
-//! check budget of its own while the supervisor's re-check of the remainder shares one
-//! budget between the motions and the box, so a certified step could be followed by an
-//! uncertified one (4 of 3000 runs here, with the deployed budget); a cut plan is now
-//! certified by `SafetyFilter::check` over its prefix, and these are its regression tests.
+//! Adversarial tests of the brake tail (a plan cut short where the rest of the horizon cannot
+//! be certified, its last state held by the brake). Searching for a certified step followed
+//! by an uncertified one under plant = model found that the tail's stop box was certified
+//! with a check budget of its own while the supervisor's re-check of the remainder shares
+//! one budget between the motions and the box: 4 of the 3000 runs of
+//! `recursive_feasibility_with_the_tail_and_small_sweep_budgets` (seeds 425, 1113, 1419 and
+//! 1657) had a certified step followed by an uncertified one. A cut plan is now certified by
+//! `SafetyFilter::check` over its prefix, and these are its regression tests.
+//!
+//! Two tiers: `cargo test --release` runs every 11th seed of the adversarial loop (all its
+//! variants: 11 is prime to every period the seed is split by); `cargo test --release --
+//! --ignored` runs all 3000.
 
 mod common;
 use common::*;
@@ -172,9 +179,26 @@ fn recursive_feasibility_with_the_tail_and_small_sweep_budgets() {
     );
 }
 
-/// Replays one run of `recursive_feasibility_with_the_tail_and_small_sweep_budgets` and,
-/// at the first uncertified step after a certified one, re-checks the remainder by hand.
-fn replay(seed: u64, tail: bool) -> Option<String> {
+/// What a replay of one run of `recursive_feasibility_with_the_tail_and_small_sweep_budgets`
+/// saw: how many steps were certified, how many new plans were cut short by the brake tail,
+/// at how many steps a held tail plan's remainder was re-checked by hand, and the first
+/// violation, if any, with a diagnosis.
+struct Replay {
+    certified_steps: usize,
+    tail_plans: usize,
+    tail_rechecks: usize,
+    failure: Option<String>,
+}
+
+/// Replays one run of `recursive_feasibility_with_the_tail_and_small_sweep_budgets` (with
+/// or without the brake tail) and checks at every step: the step returns `Ok` with a finite
+/// action inside the actuator range; once a step was certified, every later one is (a new
+/// plan or a certified backup) and the arm keeps the layer δ; and the remainder of the plan
+/// held from the last new one, re-checked by hand as the supervisor does (from the measured
+/// state, with the deployed sweep budget shared by the motions and the stop box, and the
+/// re-check's margin), is certified. At the first violation it re-checks the remainder
+/// with the deployed budget and with 10 000 checks, for the message.
+fn replay(seed: u64, tail: bool) -> Replay {
     use hcmpc_core::supervisor::RECHECK_MARGIN;
     let g = reacher();
     let Case { h, max_checks, sweep, c, obs, budget, start } = case(seed);
@@ -187,73 +211,153 @@ fn replay(seed: u64, tail: bool) -> Option<String> {
     let mut s = start;
     let mut certified = false;
     let mut plan: Option<(Vec<[f32; 2]>, usize, usize)> = None; // actions, len, step
+    let mut out = Replay { certified_steps: 0, tail_plans: 0, tail_rechecks: 0, failure: None };
+    let (low, high) = (c.bounds.low(), c.bounds.high());
+    // The remainder of the plan held at step `t`, re-checked from `s` with `mc` checks.
+    let recheck = |plan: &(Vec<[f32; 2]>, usize, usize), s: &hcmpc_core::arm::ArmState, t: usize, mc: u32| {
+        let (acts, len, t0) = plan;
+        let next = t - t0;
+        let from = s.wrapped();
+        let mut cur = from;
+        let mut st = Vec::new();
+        for a in acts.iter().skip(next).take(len - next) {
+            cur = c.dynamics.predict(&cur, a);
+            st.push(cur);
+        }
+        SafetyFilter::new(
+            g,
+            &obs,
+            BoundaryLayer::new(0.003).unwrap(),
+            SweepConfig { tolerance: 1e-3, max_checks: mc, second_order: false },
+        )
+        .unwrap()
+        .with_plant(toy_plant(), 1.0)
+        .unwrap()
+        .with_margin(RECHECK_MARGIN * (h + 1 - next) as f32)
+        .unwrap()
+        .check(&from, st.iter())
+    };
     for t in 0..40 {
-        let d = sup.step_rng(&*c, &s, &task, &mut rng, &mut *ws).unwrap();
+        let d = match sup.step_rng(&*c, &s, &task, &mut rng, &mut *ws) {
+            Ok(d) => d,
+            Err(e) => {
+                out.failure = Some(format!("seed {seed} tail {tail} step {t}: {e:?}"));
+                return out;
+            }
+        };
+        let in_range =
+            (0..2).all(|i| d.action[i].is_finite() && low[i] <= d.action[i] && d.action[i] <= high[i]);
+        let ok = matches!(d.mode, Mode::NewPlan(_) | Mode::Backup { certified: true, .. });
+        // The held plan's remainder, where one is left (before a new plan replaces it).
+        let held = plan.as_ref().filter(|(_, len, t0)| t - t0 < *len);
+        let held_ok = held.is_none_or(|p| recheck(p, &s, t, max_checks).safe);
+        if let Some((_, len, _)) = held
+            && *len < h
+        {
+            out.tail_rechecks += 1;
+        }
+        if !in_range || (certified && !ok) || !held_ok {
+            let mut msg = format!(
+                "seed {seed} tail {tail} h {h} max_checks {max_checks} step {t}: {:?}, action {:?}, s {s:?}\n",
+                d.mode, d.action
+            );
+            if let Some(p) = held {
+                msg += &format!("  plan of {} from step {}, remainder {}\n", p.1, p.2, p.1 - (t - p.2));
+                for mc in [max_checks, 10_000] {
+                    msg += &format!("  re-check with max_checks {mc}: {:?}\n", recheck(p, &s, t, mc));
+                }
+            }
+            out.failure = Some(msg);
+            return out;
+        }
         if let Mode::NewPlan(ch) = d.mode {
             let j = ch.index as usize % 32;
             let acts = (0..h).map(|i| ws.actions[i][j]).collect();
             plan = Some((acts, ch.plan_len as usize, t));
-        }
-        let ok = matches!(d.mode, Mode::NewPlan(_) | Mode::Backup { certified: true, .. });
-        if certified && !ok {
-            let (acts, len, t0) = plan.clone().unwrap();
-            let next = t - t0;
-            let n = len - next;
-            let mut out = format!(
-                "seed {seed} h {h} max_checks {max_checks} step {t}: {:?}; plan of {len} from step {t0}, remainder {n}, s {:?}\n",
-                d.mode, s
-            );
-            let ws_ = s.wrapped();
-            let mut cur = ws_;
-            let mut st = Vec::new();
-            for a in acts.iter().skip(next).take(n) {
-                cur = c.dynamics.predict(&cur, a);
-                st.push(cur);
-            }
-            for mc in [max_checks, 10_000] {
-                let f = SafetyFilter::new(
-                    g,
-                    &obs,
-                    BoundaryLayer::new(0.003).unwrap(),
-                    SweepConfig { tolerance: 1e-3, max_checks: mc, second_order: false },
-                )
-                .unwrap()
-                .with_plant(toy_plant(), 1.0)
-                .unwrap()
-                .with_margin(RECHECK_MARGIN * (h + 1 - next) as f32)
-                .unwrap();
-                let v = f.check(&ws_, st.iter());
-                out += &format!("  re-check with max_checks {mc}: {v:?}\n");
-            }
-            return Some(out);
+            out.tail_plans += ((ch.plan_len as usize) < h) as usize;
         }
         certified |= ok;
+        out.certified_steps += ok as usize;
         s = c.dynamics.predict(&s, &d.action);
+        if certified && g.clearance(s.q, &obs) < 0.003 {
+            out.failure = Some(format!(
+                "seed {seed} tail {tail} step {t}: clearance {} inside the layer",
+                g.clearance(s.q, &obs)
+            ));
+            return out;
+        }
     }
-    None
+    out
 }
 
+/// The four runs that failed before a cut plan was certified over its prefix (see the module
+/// doc), and four that hold the most tail plans today (the sampler has changed since: 1113,
+/// 1419 and 1657 no longer cut a plan short), replayed with and without the tail: none
+/// violates `replay`'s checks, and together they re-check a held tail plan's remainder with
+/// the shared budget (what used to fail) at 10 steps or more.
 #[test]
 fn replay_failures() {
-    for seed in [425u64, 1113, 1419, 1657] {
-        println!("{}", replay(seed, true).unwrap_or(format!("seed {seed}: no failure")));
-        println!("  without tail: {}", replay(seed, false).unwrap_or(format!("seed {seed}: no failure")));
+    let mut rechecks = 0;
+    for seed in [425u64, 1113, 1419, 1657, 39, 148, 319, 363] {
+        for tail in [true, false] {
+            let r = replay(seed, tail);
+            assert!(r.failure.is_none(), "{}", r.failure.unwrap());
+            assert!(r.certified_steps > 0, "seed {seed} tail {tail}: no certified step");
+            if !tail {
+                assert_eq!(r.tail_plans, 0, "seed {seed}: a tail plan with the tail off");
+            }
+            rechecks += r.tail_rechecks;
+        }
     }
+    assert!(rechecks >= 10, "fixture: a held tail plan re-checked at only {rechecks} steps");
+}
+
+/// `replay`'s checks in every one of the 3000 runs of
+/// `recursive_feasibility_with_the_tail_and_small_sweep_budgets` (which checks the modes and
+/// the clearance only): each held plan's remainder is certified by the hand re-check too.
+#[test]
+#[ignore = "slow tier: cargo test --release -- --ignored"]
+fn replay_checks_hold_in_every_run() {
+    let (mut tails, mut rechecks) = (0, 0);
+    for seed in 0..3000u64 {
+        let r = replay(seed, true);
+        assert!(r.failure.is_none(), "{}", r.failure.unwrap());
+        tails += r.tail_plans;
+        rechecks += r.tail_rechecks;
+    }
+    assert!(tails >= 100 && rechecks >= 100, "fixture: {tails} tail plans, {rechecks} re-checks of one");
+}
+
+/// Recursive feasibility under plant = model in adversarial variants, over every 11th of the
+/// 3000 runs (11 is prime to every period the seed is split by, so every variant is drawn):
+/// see `adversarial_runs`.
+#[test]
+fn recursive_feasibility_adversarial() {
+    adversarial_runs((0u64..3000).step_by(11), 10);
+}
+
+/// `recursive_feasibility_adversarial` over all 3000 runs (`HCMPC_ADVERSARIAL_RUNS=N`: the
+/// first N).
+#[test]
+#[ignore = "slow tier: cargo test --release -- --ignored"]
+fn recursive_feasibility_adversarial_all_runs() {
+    let n: u64 = std::env::var("HCMPC_ADVERSARIAL_RUNS").ok().and_then(|v| v.parse().ok()).unwrap_or(3000);
+    adversarial_runs(0..n, 10);
 }
 
 /// Adversarial variants: brake gains at the ends of the certifiable range, angles many turns
-/// away, an increasing per-step layer, starts at rest next to the layer and at speed.
-#[test]
-fn recursive_feasibility_adversarial() {
+/// away, an increasing per-step layer, starts at rest next to the layer and at speed. Once a
+/// step is certified every later one is, and the arm keeps 2 mm (the thinnest layer drawn) from
+/// the obstacle; at least `min_tails` plans are cut short by the tail.
+fn adversarial_runs(seeds: impl Iterator<Item = u64>, min_tails: usize) {
     let g = reacher();
     let plant = toy_plant();
     let gains: Vec<f32> =
         (1..4000).map(|i| i as f32 * 0.005).filter(|k| plant.check_brake(*k).is_ok()).collect();
     let (gmin, gmax) = (gains[0], *gains.last().unwrap());
-    let n: u64 = std::env::var("RT_N").ok().and_then(|v| v.parse().ok()).unwrap_or(3000);
     let mut fails = Vec::new();
     let (mut tails, mut runs) = (0usize, 0usize);
-    'outer: for seed in 0u64..n {
+    'outer: for seed in seeds {
         let mut r = ControlRng::seed_from_u64(seed ^ 0x5eed_0001);
         let mut u = |lo: f32, hi: f32| {
             lo + (hi - lo) * ((hcmpc_core::rng::Rng::next_u32(&mut r) >> 8) as f32 / 16_777_216.0)
@@ -337,7 +441,7 @@ fn recursive_feasibility_adversarial() {
     for f in fails.iter().take(15) {
         eprintln!("  {f}");
     }
-    assert!(tails >= 10 && fails.is_empty(), "{tails} tail plans, {} failures", fails.len());
+    assert!(tails >= min_tails && fails.is_empty(), "{tails} tail plans, {} failures", fails.len());
 }
 
 /// Training mode (SafeSampler::step, uniform pick) with the tail, Full and Lazy, resampling
