@@ -8,9 +8,10 @@
 //! Prints one JSON line per run and test set: mean and p95 fingertip error at step H (mm).
 
 use hcmpc_train::config::Config;
-use hcmpc_train::data::Traj;
+use hcmpc_train::deploy::episodes;
+use hcmpc_train::learn::data::Traj;
+use hcmpc_train::pipeline::stage1;
 use hcmpc_train::run::{self, Ctx, RunDir};
-use hcmpc_train::{episodes, stage1};
 
 fn held_out(cfg: &Config, shield: bool, n: usize) -> anyhow::Result<Vec<Traj>> {
     let mut c = cfg.clone();

@@ -10,8 +10,9 @@
 //! episodes, success rate, episodes ended ≥ 2 cm away, with a contact, mean final distance.
 
 use anyhow::{Context, bail};
+use hcmpc_train::deploy::{episodes, play};
 use hcmpc_train::run::{self, RunDir};
-use hcmpc_train::{episodes, evaluate, task::ReachEnv};
+use hcmpc_train::task::ReachEnv;
 
 struct Ep {
     turn_deg: f64,
@@ -37,7 +38,7 @@ fn read(label: &str, root: &str) -> anyhow::Result<Vec<Ep>> {
         .map(|l| l.split(',').map(|x| x.parse::<f64>().unwrap_or(f64::NAN)).collect())
         .collect();
     // The CSV's env_seed column is a float; the seeds themselves come from the same stream.
-    let seeds = evaluate::evaluation_seeds(&cfg, rows.len());
+    let seeds = play::evaluation_seeds(&cfg, rows.len());
     let task = episodes::task_config(&cfg);
     let geo = task.geometry();
     let mut env = ReachEnv::new(task).map_err(|e| anyhow::anyhow!("{e}"))?;

@@ -1,7 +1,8 @@
 //! The one bridge between the simulator (f64) and the core (f32): state conversion, the
 //! task's arm and world as the core sees them, the simulator's exact one-step map as a core
 //! [`Model`] (a perfect model, for tests and for measuring what the learned one misses), and
-//! the plant bounds of a simulated arm.
+//! the plant bounds of a simulated arm ([`plant_bounds`]) and of the nominal arm the
+//! controller is told of ([`nominal_plant_bounds`]).
 
 use hcmpc_core::arm::{ArmGeometry, ArmState as CoreState, Obstacle};
 use hcmpc_core::dynamics::{Action, Model};
@@ -116,6 +117,15 @@ pub fn plant_bounds(p: &ArmParams, uncertainty: f32, v_max: f32) -> Result<Plant
         limit_b as f32,
         limit_k as f32,
     )
+}
+
+/// The plant bounds the controller is given: Reacher-v5's nominal arm (never the `[plant]`
+/// scaling, which the controller does not know), trusted to within `uncertainty` at speeds up
+/// to `v_max` (the configuration's `safety.uncertainty`, `safety.v_max`, which the error
+/// names).
+pub fn nominal_plant_bounds(uncertainty: f64, v_max: f64) -> anyhow::Result<PlantBounds> {
+    plant_bounds(&ArmParams::reacher_v5(), uncertainty as f32, v_max as f32)
+        .map_err(|e| anyhow::anyhow!("plant bounds (keys `safety.uncertainty`, `safety.v_max`): {e:?}"))
 }
 
 #[cfg(test)]

@@ -1,35 +1,36 @@
 //! Desktop training for hcmpc (std): the planar arm simulator, the constrained reaching task
-//! and its pictures, and the training pipeline: stage 1 (model-based RL, Alg. 1: [`stage1`]),
-//! stage 2 (imitation, eq. 2.8: [`stage2`]), stage 3 (HCMPC with TRPO, Alg. 2: [`stage3`],
-//! [`trpo`]), the training mathematics ([`nn`], [`fit`]), the export into the core
-//! ([`export`]), configuration ([`config`]), the compiled network shapes ([`shapes`]), run directories ([`run`]) and the thesis'
-//! chapter-3 experiments ([`experiment`]).
+//! and the training pipeline of the thesis, from the learned model to the controller the
+//! firmware embeds. Modules by job, each importing only those listed before it (the import
+//! graph between them is acyclic: `scripts/module_cycles.py`):
+//!
+//! * [`rng`], [`shapes`]: seeded randomness; the network shapes the core's const-generic types
+//!   are compiled at;
+//! * [`sim`]: the arm (Reacher-v5 in closed form) and its CSV trajectories;
+//! * [`task`]: the constrained reaching task (scenarios, reward, the swept clearance);
+//! * [`bridge`]: the simulator (f64) as the core (f32) sees it, and the plant bounds;
+//! * [`config`]: every hyperparameter as a TOML key (schema, profiles, loading, validation);
+//! * [`run`]: run directories, checkpoints and the rules their files keep;
+//! * [`learn`]: the training mathematics (networks, fitting, data sets, TRPO);
+//! * [`report`]: what a run shows (tables, plots, pictures, the safety accounting);
+//! * [`deploy`]: the core's controllers on the simulated arm (the deployed mode, episodes,
+//!   the export into the core, held-out episodes scored);
+//! * [`pipeline`]: stage 1 (model-based RL, Alg. 1), stage 2 (imitation, eq. 2.8), stage 3
+//!   (HCMPC with TRPO, Alg. 2) and the run's report, in order on one run directory;
+//! * [`evaluate`]: a trained run's controllers on held-out episodes, no learning;
+//! * [`experiment`]: the thesis' chapter-3 experiments and those beyond it, over trials.
 
-pub mod accounting;
+#![deny(missing_docs)]
+
 pub mod bridge;
 pub mod config;
-pub mod cost;
-pub mod data;
 pub mod deploy;
-pub mod episodes;
 pub mod evaluate;
 pub mod experiment;
-pub mod export;
-pub mod fit;
-pub mod mismatch;
-pub mod nn;
+pub mod learn;
 pub mod pipeline;
-pub mod plot;
-pub mod render;
 pub mod report;
 pub mod rng;
 pub mod run;
 pub mod shapes;
 pub mod sim;
-pub mod stage1;
-pub mod stage2;
-pub mod stage3;
 pub mod task;
-pub mod trajectory;
-pub mod trpo;
-pub mod vs_safe_mpc;

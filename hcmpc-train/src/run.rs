@@ -4,14 +4,14 @@
 //! * progress is committed by checkpoints (`checkpoints/stage1_iter003.ckpt`, …), each
 //!   holding the complete state after that iteration, so a killed run resumes from its last
 //!   checkpoint and loses at most the iteration it was in;
-//! * every random stream derives from (seed, purpose, index) ([`crate::episodes::derive`]),
+//! * every random stream derives from (seed, purpose, index) ([`crate::deploy::episodes::derive`]),
 //!   never from how far another stream got, so a resumed run equals an uninterrupted one bit
 //!   for bit; wall-clock times go to `timing.csv` only, the one file that is not reproducible.
 //!
 //! | path | what |
 //! |---|---|
 //! | `config.toml` | the resolved configuration (every key) |
-//! | `datasets/d_rand.bin`, `d_rl.bin`, `d_star.bin` | D_RAND, D_RL, D* ([`crate::data`] codec) |
+//! | `datasets/d_rand.bin`, `d_rl.bin`, `d_star.bin` | D_RAND, D_RL, D* ([`crate::learn::data`] codec) |
 //! | `checkpoints/*.ckpt` | stage state after each iteration / DAgger round / evaluation / stage-3 iteration |
 //! | `metrics/*.csv` | per-iteration and per-epoch figures, model error per horizon step, returns, stage 3 (`stage3.csv`) |
 //! | `plots/*.png` | losses, open-loop predictions, model error, returns, stage 3 |
@@ -27,6 +27,7 @@ use std::path::{Path, PathBuf};
 /// A run's directory.
 #[derive(Clone, Debug)]
 pub struct RunDir {
+    /// The directory itself (`runs/<name>/`).
     pub root: PathBuf,
 }
 
@@ -44,15 +45,19 @@ impl std::fmt::Display for Stopped {
 impl std::error::Error for Stopped {}
 
 impl RunDir {
+    /// The run directory at `root` (nothing is created).
     pub fn new(root: impl Into<PathBuf>) -> Self {
         Self { root: root.into() }
     }
+    /// A path inside the run directory.
     pub fn path(&self, rel: &str) -> PathBuf {
         self.root.join(rel)
     }
+    /// `config.toml`: the resolved configuration.
     pub fn config(&self) -> PathBuf {
         self.path("config.toml")
     }
+    /// `checkpoints/<name>.ckpt`.
     pub fn checkpoint(&self, name: &str) -> PathBuf {
         self.path(&format!("checkpoints/{name}.ckpt"))
     }
@@ -128,17 +133,22 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
 
 /// State shared by the stages of one invocation.
 pub struct Ctx<'a> {
+    /// The run's configuration.
     pub cfg: &'a crate::config::Config,
+    /// The run's directory.
     pub dir: &'a RunDir,
     /// Stop (as if killed) once this many checkpoints were committed by this process.
     pub stop_after: Option<usize>,
+    /// Checkpoints committed by this process.
     pub committed: usize,
     /// Print the per-iteration summary lines.
     pub verbose: bool,
+    /// When this invocation started.
     pub started: std::time::Instant,
 }
 
 impl<'a> Ctx<'a> {
+    /// A context that prints its summary lines and never stops early.
     pub fn new(cfg: &'a crate::config::Config, dir: &'a RunDir) -> Self {
         Self { cfg, dir, stop_after: None, committed: 0, verbose: true, started: std::time::Instant::now() }
     }
@@ -171,6 +181,7 @@ impl<'a> Ctx<'a> {
         Ok(())
     }
 
+    /// Prints a summary line unless quiet.
     pub fn say(&self, line: &str) {
         if self.verbose {
             println!("{line}");

@@ -55,6 +55,7 @@ fn field<'a>(json: &'a str, key: &str) -> &'a str {
 }
 
 #[test]
+#[ignore = "slow tier: cargo test --release -- --ignored"]
 fn evaluate_reports_every_controller_writes_its_files_and_refuses_bad_input() {
     let runs = scratch("e");
     let rd = runs.to_str().unwrap();

@@ -45,6 +45,7 @@ fn without_wall(p: &Path) -> String {
 }
 
 #[test]
+#[ignore = "slow tier: cargo test --release -- --ignored"]
 fn vs_trpo_writes_trials_summaries_plots_and_claims() {
     let out = scratch("all");
     let o = experiment(&out, &["--jobs", "2"]);
@@ -119,6 +120,7 @@ fn vs_trpo_writes_trials_summaries_plots_and_claims() {
 }
 
 #[test]
+#[ignore = "slow tier: cargo test --release -- --ignored"]
 fn model_uncertainty_compares_delta_ensemble_and_per_step_layer() {
     let out = scratch("uncertainty");
     let o = run(&[
@@ -163,6 +165,7 @@ fn model_uncertainty_compares_delta_ensemble_and_per_step_layer() {
 }
 
 #[test]
+#[ignore = "slow tier: cargo test --release -- --ignored"]
 fn plant_mismatch_trains_on_the_nominal_arm_and_evaluates_every_arm() {
     let out = scratch("mismatch");
     let o = run(&[
@@ -236,6 +239,7 @@ fn close(a: f64, b: f64, what: &str) {
 }
 
 #[test]
+#[ignore = "slow tier: cargo test --release -- --ignored"]
 fn vs_safe_mpc_evaluates_both_scenarios_and_summarises_the_trials_paired() {
     let out = scratch("vs-safe-mpc");
     let o = run(&[

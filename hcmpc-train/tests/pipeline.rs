@@ -7,8 +7,10 @@ use hcmpc_core::controller::Controller;
 use hcmpc_core::planner::{RandomShooting, RandomShootingConfig, ReacherCost, Rollouts};
 use hcmpc_core::policy::{ActionBounds, Task};
 use hcmpc_core::rng::{ControlRng, SeedableRng, uniform};
-use hcmpc_train::nn::boxed_zeroed;
-use hcmpc_train::{config::Config, export, stage1, stage2};
+use hcmpc_train::config::Config;
+use hcmpc_train::deploy::export;
+use hcmpc_train::learn::nn::boxed_zeroed;
+use hcmpc_train::pipeline::{stage1, stage2};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -195,14 +197,14 @@ fn tiny_pipeline_runs_end_to_end_deterministically_and_resumes_after_a_kill() {
     let cfg = Config::load(&runs.join("a/config.toml"), None).unwrap();
     let st = stage1::State::decode(&a["checkpoints/stage1_iter003.ckpt"]).unwrap();
     assert_eq!(st.d_rl.len(), 3 * cfg.stage1.episodes_per_iter);
-    let d_rand = hcmpc_train::data::decode_trajs(&a["datasets/d_rand.bin"]).unwrap();
+    let d_rand = hcmpc_train::learn::data::decode_trajs(&a["datasets/d_rand.bin"]).unwrap();
     let train_steps =
-        |t: &[hcmpc_train::data::Traj]| t.iter().filter(|t| !t.val).map(|t| t.len()).sum::<usize>();
+        |t: &[hcmpc_train::learn::data::Traj]| t.iter().filter(|t| !t.val).map(|t| t.len()).sum::<usize>();
     for (k, row) in st.rows.iter().enumerate() {
         let expect = train_steps(&d_rand) + train_steps(&st.d_rl[..k * cfg.stage1.episodes_per_iter]);
         assert_eq!(row[1] as usize, expect, "iteration {}", k + 1);
     }
-    assert_eq!(hcmpc_train::data::decode_trajs(&a["datasets/d_rl.bin"]).unwrap(), st.d_rl);
+    assert_eq!(hcmpc_train::learn::data::decode_trajs(&a["datasets/d_rl.bin"]).unwrap(), st.d_rl);
 
     // The exported blob, loaded through the firmware's checked path, decides like the trainer.
     let view = BlobView::new_checked(&a["export/controller.blob"]).expect("blob");
@@ -252,6 +254,7 @@ fn tiny_pipeline_runs_end_to_end_deterministically_and_resumes_after_a_kill() {
 }
 
 #[test]
+#[ignore = "slow tier: cargo test --release -- --ignored"]
 fn stage_commands_run_one_stage_each() {
     let runs = scratch("stages");
     let r = runs.join("s");
@@ -367,6 +370,7 @@ fn bad_input_fails_naming_the_key_or_file_and_damages_nothing() {
 }
 
 #[test]
+#[ignore = "slow tier: cargo test --release -- --ignored"]
 fn baseline_command_needs_no_stages_resumes_and_keeps_costs_apart() {
     let runs = scratch("baseline");
     let base = |name: &str, extra: &[&str]| {
@@ -448,6 +452,7 @@ fn baseline_command_needs_no_stages_resumes_and_keeps_costs_apart() {
 }
 
 #[test]
+#[ignore = "slow tier: cargo test --release -- --ignored"]
 fn stage3_options_ensemble_per_step_delta_and_failure_weight_run_end_to_end() {
     let runs = scratch("options");
     let cfg = runs.join("options.toml");
@@ -512,6 +517,7 @@ fn scenario_random_is_a_flag_with_a_run_of_its_own() {
 /// exported `hcmpc_i16.blob`'s network) and its selection deploys it; the run differs from the
 /// f32 one only from stage 3 on, and a precision the key does not know is refused by name.
 #[test]
+#[ignore = "slow tier: cargo test --release -- --ignored"]
 fn stage3_runs_on_the_int16_model_when_asked() {
     let runs = scratch("i16");
     let tiny = std::fs::read_to_string(TINY).unwrap();
@@ -542,7 +548,7 @@ fn stage3_runs_on_the_int16_model_when_asked() {
     f2.load_into(&mut c2).unwrap();
     f3.load_into(&mut c3).unwrap();
     assert_eq!(c2.dynamics, c3.dynamics, "stage 3 exported another f_θ than it started from");
-    let d_rand = hcmpc_train::data::decode_trajs(&q["datasets/d_rand.bin"]).unwrap();
+    let d_rand = hcmpc_train::learn::data::decode_trajs(&q["datasets/d_rand.bin"]).unwrap();
     let in_memory = export::quantized(&c2.dynamics, &d_rand).unwrap();
     let mut loaded = boxed_zeroed::<hcmpc_core::qdynamics::QuantizedDynamics<16, 16>>();
     hcmpc_core::blob::quantized::QuantizedView::new_checked(&q["export/hcmpc_i16.blob"])

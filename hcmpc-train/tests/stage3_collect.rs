@@ -4,9 +4,9 @@
 use hcmpc_core::planner::{Evaluation, Rollouts, SafeSampler, SafeSamplerConfig};
 use hcmpc_core::policy::PolicyStd;
 use hcmpc_core::safety::{BoundaryLayer, SweepConfig};
-use hcmpc_train::episodes::Shield;
+use hcmpc_train::deploy::episodes::Shield;
+use hcmpc_train::pipeline::stage3::collect::{hcmpc_episode, policy_episode};
 use hcmpc_train::sim::ArmState;
-use hcmpc_train::stage3::collect::{hcmpc_episode, policy_episode};
 use hcmpc_train::task::{Obstacle, ReachEnv, Scenario, TaskConfig};
 
 mod common;

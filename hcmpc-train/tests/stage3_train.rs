@@ -4,8 +4,8 @@
 //! violation cost.
 
 use hcmpc_train::config::{Config, Profile};
-use hcmpc_train::stage3::train::{Method, State, Trainer};
-use hcmpc_train::stage3::update::{advantages, batch, mean_kl};
+use hcmpc_train::pipeline::stage3::train::{Method, State, Trainer};
+use hcmpc_train::pipeline::stage3::update::{advantages, batch, mean_kl};
 
 mod common;
 use common::controller;

@@ -9,8 +9,8 @@ use hcmpc_core::norm::Normalizer;
 use hcmpc_core::policy::{GaussianPolicy, ObservationKind};
 use hcmpc_core::rng::{ControlRng, SeedableRng, uniform};
 use hcmpc_train::config::{Config, Profile};
-use hcmpc_train::export;
-use hcmpc_train::nn::{Net, boxed_zeroed};
+use hcmpc_train::deploy::export;
+use hcmpc_train::learn::nn::{Net, boxed_zeroed};
 
 use hcmpc_tests::controller_tiny as generated;
 

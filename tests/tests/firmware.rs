@@ -14,7 +14,7 @@ use hcmpc_firmware_controller::{BLOB, CONTROLLER};
 use hcmpc_firmware_scenario as scenario;
 use hcmpc_tests::{NoProbe, boxed};
 use hcmpc_train::config::{Config, Profile};
-use hcmpc_train::export;
+use hcmpc_train::deploy::export;
 
 /// The generated source, as regenerate.sh committed it.
 const SOURCE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/firmware-controller/src/weights.rs");
@@ -83,7 +83,7 @@ fn static_controller_is_the_blobs_bit_for_bit() {
 #[test]
 fn committed_source_is_what_the_exporter_writes_for_the_blob() {
     let cfg = Config::profile(Profile::Embedded);
-    let provenance = hcmpc_train::stage3::run::hcmpc_provenance(&cfg);
+    let provenance = hcmpc_train::pipeline::stage3::run::hcmpc_provenance(&cfg);
     let generated = export::rust_source(&*loaded(), &provenance);
     // regenerate.sh puts one line naming its command above the exporter's output.
     let source = std::fs::read_to_string(SOURCE).expect("the committed source");
@@ -129,10 +129,10 @@ fn scenario_decides_the_same_on_the_static_and_the_blob_and_keeps_the_contract()
 #[test]
 fn the_firmware_the_selection_and_evaluate_deploy_the_same_preset() {
     use hcmpc_core::preset;
-    use hcmpc_train::deploy::{self, Settings};
+    use hcmpc_train::deploy::Settings;
     use hcmpc_train::evaluate::{self, Options};
     let cfg = Config::profile(Profile::Embedded);
-    let plant = deploy::plant_bounds(&cfg).unwrap();
+    let plant = cfg.plant_bounds().unwrap();
     let layer = vec![cfg.stage3.delta];
     let firmware = scenario::deploy_config();
     assert_eq!(firmware, preset::SHIPPED.config);
@@ -175,11 +175,10 @@ fn evaluate_with_the_model_as_plant_gives_the_firmware_checksums() {
     let obstacles = scenario::obstacles().unwrap();
     let task = Task { goal: scenario::GOAL, obstacles: &obstacles };
     let mut fw_ws = boxed::<Rollouts<{ scenario::K }, { scenario::H }>>();
-    let mut ws = boxed::<hcmpc_train::episodes::Workspace>();
+    let mut ws = boxed::<hcmpc_train::deploy::episodes::Workspace>();
     for sc in scenario::DEPLOYED {
         let reference = scenario::run_deployed(c, &mut fw_ws, &sc, &mut NoProbe);
-        let mut sup =
-            deploy::supervisor(deploy::plant_bounds(&cfg).unwrap(), &set, ArmGeometry::REACHER).unwrap();
+        let mut sup = deploy::supervisor(cfg.plant_bounds().unwrap(), &set, ArmGeometry::REACHER).unwrap();
         let mut rng = ControlRng::seed_from_u64(scenario::PLANNER_SEED);
         let mut state = ArmState::from_array(sc.start);
         let mut hash = scenario::Checksum::NEW;

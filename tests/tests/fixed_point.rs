@@ -13,9 +13,10 @@ use hcmpc_core::dynamics::{LearnedDynamics, features};
 use hcmpc_core::mlp::fixed::{QMlp, quantize};
 use hcmpc_firmware_controller::CONTROLLER;
 use hcmpc_train::config::{Config, Profile};
-use hcmpc_train::episodes::{Episode, Shield, random_episode, task_config};
+use hcmpc_train::deploy::episodes::{Episode, Shield, random_episode, task_config};
 
-/// Model steps of the open-loop error (the 10-step fingertip error).
+/// Model steps of the open-loop error (the int16 model is accepted on its 10-step fingertip
+/// error).
 const H: usize = 10;
 
 /// Random episodes of the embedded task, through the pipeline's shield (its D_RAND) or not.
@@ -143,8 +144,8 @@ fn the_trained_dynamics_quantize_within_the_proof_and_keep_the_model_error() {
             md * 1e3,
             pd * 1e3
         );
-        // The acceptance: the int16 model's p95 10-step fingertip error at most
-        // 1.05x the f32 model's.
+        // The acceptance: the int16 model's p95 10-step fingertip error at most 1.05x the f32
+        // model's.
         assert!(p16 <= 1.05 * p32, "{name}: int16 p95 {p16} vs f32 {p32}");
     }
 }
@@ -305,6 +306,8 @@ fn the_deployed_mode_runs_on_the_int16_model() {
                     assert!(c >= scenario::DELTA, "{}: clearance {c} inside the layer", sc.name);
                 }
             }
+            // The layer check above ran: some step was certified.
+            assert!(certified, "{what}, {}: no step was certified", sc.name);
             let goal = ArmGeometry::REACHER.fingertip(state.q);
             println!(
                 "{what}, {}: {} steps on the int16 model, new plan / certified backup / other {:?}, min clearance after the first certified step {:.2} mm, goal distance {:.1} mm",

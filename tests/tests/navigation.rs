@@ -7,10 +7,10 @@ use hcmpc_core::policy::ActionBounds;
 use hcmpc_core::rng::{ControlRng, SeedableRng};
 use hcmpc_train::bridge::SimModel;
 use hcmpc_train::config::{Config, MpcCost, Profile};
-use hcmpc_train::cost::Navigator;
-use hcmpc_train::deploy::{Settings, mark, plant_bounds, supervisor};
-use hcmpc_train::episodes::{Workspace, run_episode, task_config};
-use hcmpc_train::nn::boxed_zeroed;
+use hcmpc_train::deploy::cost::Navigator;
+use hcmpc_train::deploy::episodes::{Workspace, run_episode, task_config};
+use hcmpc_train::deploy::{Settings, mark, supervisor};
+use hcmpc_train::learn::nn::boxed_zeroed;
 use hcmpc_train::sim::Arm;
 
 const EPISODES: u64 = 16;
@@ -25,7 +25,7 @@ fn safe_mpc(cost: MpcCost) -> (usize, u64, u64) {
     let g = hcmpc_train::bridge::controller_geometry(&task);
     let (mut reached, mut inside, mut actual) = (0, 0, 0);
     for e in 0..EPISODES {
-        let mut sup = supervisor(plant_bounds(&cfg).unwrap(), &set, g).unwrap();
+        let mut sup = supervisor(cfg.plant_bounds().unwrap(), &set, g).unwrap();
         let mut nav = Navigator::of(cost, 0.0);
         let mut ws = boxed_zeroed::<Workspace>();
         let mut rng = ControlRng::seed_from_u64(e);

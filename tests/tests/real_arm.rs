@@ -72,7 +72,8 @@ fn certified(m: &Mode) -> bool {
 }
 
 #[test]
-fn finding2_the_curved_motion_between_samples_is_certified_for_the_arm() {
+#[ignore = "slow tier: cargo test --release -- --ignored"]
+fn the_curved_motion_between_samples_is_certified_for_the_arm() {
     let arm = reacher();
     let model = SimModel::new(arm.clone());
     let g = geometry();
@@ -240,6 +241,7 @@ impl Chain {
 }
 
 #[test]
+#[ignore = "slow tier: cargo test --release -- --ignored"]
 fn deployed_mode_with_a_perfect_model_keeps_the_arm_out_of_the_layer_over_1e5_steps() {
     let arm = reacher();
     let model = SimModel::new(arm.clone());
@@ -392,6 +394,7 @@ fn the_shield_keeps_random_exploration_clear_on_arms_20_percent_off() {
 /// and reported apart. (The remainder applied open loop, as before the feedback: gear ×1.2
 /// 27 violating steps, down to −9.5 mm.)
 #[test]
+#[ignore = "slow tier: cargo test --release -- --ignored"]
 fn deployed_mode_keeps_mismatched_arms_out_of_the_obstacle_at_task_speeds() {
     const TASK_SPEED: f32 = 20.0;
     let model = SimModel::new(reacher());
@@ -768,6 +771,7 @@ fn adaptation_and_rescue_keep_recursive_feasibility_under_a_perfect_model() {
 /// touch the obstacle; this slower controller does not touch it without them either (the
 /// trained default-profile controllers of `evaluate` did: README, "Evaluate").
 #[test]
+#[ignore = "slow tier: cargo test --release -- --ignored"]
 fn adaptation_finds_the_mismatch_and_keeps_the_exported_controller_clear() {
     use hcmpc_firmware_controller::CONTROLLER;
     use hcmpc_firmware_scenario as scenario;
@@ -838,8 +842,7 @@ fn adaptation_finds_the_mismatch_and_keeps_the_exported_controller_clear() {
 /// Joint 2 driven into its soft limit on an arm whose gear is ×1.2 (truth: gain 1.2), with a
 /// model that does not know the limit (the trained model never saw the bounce either): the
 /// bounce was taken as evidence and drove the estimate to the bounds' floor (0.75) for as long
-/// as the torque pushed into the limit (red-team review); periods near the limit are no
-/// evidence now.
+/// as the torque pushed into the limit; periods near the limit are no evidence now.
 #[test]
 fn the_joint_limit_bounce_is_not_taken_for_a_gain() {
     let mut unlimited = ArmParams::reacher_v5();
@@ -878,7 +881,7 @@ fn the_joint_limit_bounce_is_not_taken_for_a_gain() {
 }
 
 /// `Response::Stop` (a `[safety] monitor_response` option) resets the supervisor on every
-/// degraded step; that reset forgot the gain too (red-team review), so on a mismatched arm,
+/// degraded step; that reset forgot the gain too, so on a mismatched arm,
 /// what makes the monitor flag, the estimate never survived. It keeps it now.
 #[test]
 fn a_stop_response_keeps_the_gain() {

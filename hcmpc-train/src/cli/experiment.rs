@@ -3,7 +3,7 @@
 
 use anyhow::bail;
 use hcmpc_train::config::{Config, Profile, Scenario};
-use hcmpc_train::experiment::{self, Lengths};
+use hcmpc_train::experiment::{self, Experiment, Lengths};
 use std::path::PathBuf;
 
 #[derive(clap::Args, Debug)]
@@ -13,7 +13,7 @@ pub struct Args {
     /// controllers evaluated on arms ±20 % off) or vs-safe-mpc (HCMPC's final controller
     /// against safe MPC at K = 1000 and at HCMPC's K, fixed and random scenarios; all three
     /// beyond the thesis).
-    name: String,
+    name: Experiment,
     /// Configuration file (TOML) laid over the profile.
     #[arg(long)]
     config: Option<PathBuf>,
@@ -63,14 +63,11 @@ fn config_for(a: &Args, scenario: Option<Scenario>) -> anyhow::Result<Config> {
 
 fn resolve(a: &Args) -> anyhow::Result<(Config, Lengths)> {
     let cfg = config_for(a, None)?;
-    if !experiment::NAMES.contains(&a.name.as_str()) {
-        bail!("unknown experiment {:?}; known: {}", a.name, experiment::NAMES.join(", "));
-    }
     let hcmpc = a.iterations.unwrap_or(cfg.stage3.iterations);
     if hcmpc == 0 || a.trials == 0 {
         bail!("--iterations and --trials must be >= 1");
     }
-    let episodes = a.episodes.unwrap_or(if a.name == hcmpc_train::vs_safe_mpc::NAME { 100 } else { 20 });
+    let episodes = a.episodes.unwrap_or(a.name.default_episodes());
     if episodes == 0 {
         bail!("--episodes must be >= 1");
     }
@@ -97,13 +94,13 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             trials.len(),
             len.hcmpc,
             len.trpo,
-            experiment::dir(&a.out, &a.name).display()
+            experiment::dir(&a.out, a.name).display()
         );
     }
-    let results = hcmpc_train::episodes::par_map(trials.len(), jobs, |k| {
+    let results = hcmpc_train::deploy::episodes::par_map(trials.len(), jobs, |k| {
         let i = trials[k];
         let t = std::time::Instant::now();
-        let r = experiment::run_trial(&a.out, &a.name, &cfg, &by_scenario, len, i, threads);
+        let r = experiment::run_trial(&a.out, a.name, &cfg, &by_scenario, len, i, threads);
         if !a.quiet {
             match &r {
                 Ok(()) => println!("trial {i}: done in {:.1} s", t.elapsed().as_secs_f64()),
@@ -117,7 +114,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     let wall = t0.elapsed().as_secs_f64();
     if a.trial.is_none() {
-        let p = experiment::merge(&a.out, &a.name, &cfg, len, Some(wall))?;
+        let p = experiment::merge(&a.out, a.name, &cfg, len, Some(wall))?;
         if !a.quiet {
             println!("done in {wall:.1} s: {}", p.display());
         }
@@ -130,7 +127,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
 /// `merge`: aggregate whatever trials are on disk.
 pub fn merge(a: Args) -> anyhow::Result<()> {
     let (cfg, len) = resolve(&a)?;
-    let p = experiment::merge(&a.out, &a.name, &cfg, len, None)?;
+    let p = experiment::merge(&a.out, a.name, &cfg, len, None)?;
     if !a.quiet {
         println!("{}", p.display());
     }

@@ -2,7 +2,7 @@
 
 use anyhow::{Context, anyhow, bail};
 use hcmpc_train::sim::ArmState;
-use hcmpc_train::trajectory::{self, ActionFile, Row};
+use hcmpc_train::sim::trajectory::{self, ActionFile, Row};
 use std::path::Path;
 
 /// `N` comma-separated finite numbers, e.g. `--start 0.1,0,0,0`.

@@ -3,11 +3,11 @@
 use super::output::{self, Writer};
 use super::parse;
 use anyhow::{Context, anyhow, bail};
-use hcmpc_train::render::{self, Picture};
+use hcmpc_train::report::render::{self, Picture};
 use hcmpc_train::rng::seeded;
+use hcmpc_train::sim::trajectory;
 use hcmpc_train::sim::{Arm, ArmState};
 use hcmpc_train::task::{Obstacle, Safety, ScenarioKind, TaskConfig, sweep};
-use hcmpc_train::trajectory;
 use std::path::{Path, PathBuf};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]

@@ -3,7 +3,7 @@
 use super::{output, parse};
 use anyhow::bail;
 use hcmpc_train::sim::Arm;
-use hcmpc_train::trajectory;
+use hcmpc_train::sim::trajectory;
 use std::io::Write;
 use std::path::PathBuf;
 

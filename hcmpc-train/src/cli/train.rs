@@ -138,7 +138,10 @@ fn run_job(a: Args, job: Job) -> anyhow::Result<std::process::ExitCode> {
         Job::Baseline(c, n) => {
             let cost = c.unwrap_or(cfg.stage3.violation_cost);
             let iterations = n.unwrap_or(4 * cfg.stage3.iterations);
-            (pipeline::baseline(&mut ctx, cost, iterations), hcmpc_train::stage3::run::baseline_name(cost))
+            (
+                pipeline::baseline(&mut ctx, cost, iterations),
+                hcmpc_train::pipeline::stage3::run::baseline_name(cost),
+            )
         }
     };
     match result {

@@ -2,6 +2,7 @@
 //! ([`Summary`]), and the figures the report quotes of it (totals, final values, the samples
 //! to reach a return).
 
+use super::Experiment;
 use super::trials::{dir, trial_columns};
 use super::variants::Variant;
 use anyhow::{Context, anyhow};
@@ -10,9 +11,11 @@ use std::path::{Path, PathBuf};
 /// Per-iteration mean and std over trials of one variant.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Summary {
+    /// Trials found on disk.
     pub trials: usize,
     /// `mean[iter][col]`.
     pub mean: Vec<Vec<f64>>,
+    /// `std[iter][col]`, over the trials.
     pub std: Vec<Vec<f64>>,
     /// Per trial, the raw rows.
     pub raw: Vec<Vec<Vec<f64>>>,
@@ -39,8 +42,8 @@ fn read_csv(p: &Path) -> anyhow::Result<Vec<Vec<f64>>> {
 }
 
 /// Aggregates the trial CSVs of a variant (over the iterations every trial reached).
-pub fn summarize(out: &Path, name: &str, v: &Variant) -> anyhow::Result<Summary> {
-    let d = dir(out, name).join("trials").join(&v.name);
+pub fn summarize(out: &Path, exp: Experiment, v: &Variant) -> anyhow::Result<Summary> {
+    let d = dir(out, exp).join("trials").join(&v.name);
     let mut files: Vec<PathBuf> = match std::fs::read_dir(&d) {
         Ok(rd) => {
             rd.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "csv")).collect()

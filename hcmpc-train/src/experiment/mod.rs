@@ -1,13 +1,15 @@
 //! The thesis' chapter-3 experiments (fig. 3.2-3.10), each a set of variants of stage 3 run
-//! over `trials` seeds.
+//! over `trials` seeds, and two beyond the thesis that evaluate trained runs instead
+//! ([`mismatch`]: `plant-mismatch`, [`vs_safe_mpc`]: `vs-safe-mpc`). [`Experiment`] names
+//! them all; [`run_trial`] and [`merge`] dispatch on it.
 //!
 //! Layout under `<out>/`:
 //!
 //! | path | what |
 //! |---|---|
 //! | `base/seed_<s>/` | a run directory with stages 1-2 and the export of trial seed `s` (shared by every experiment with the same configuration) |
-//! | `base_random/seed_<s>/` | the same on the random scenario, stages 1-3 ([`crate::vs_safe_mpc`]) |
-//! | `<name>/trials/<variant>/trial_<i>.csv` | per iteration: [`crate::stage3::train::COLUMNS`] + `wall_s` |
+//! | `base_random/seed_<s>/` | the same on the random scenario, stages 1-3 ([`vs_safe_mpc`]) |
+//! | `<name>/trials/<variant>/trial_<i>.csv` | per iteration: [`crate::pipeline::stage3::train::COLUMNS`] + `wall_s` |
 //! | `<name>/summary/<variant>.csv` | per iteration: mean and std over the trials of each column |
 //! | `<name>/plots/*.png` | mean curves with ±1 std bands |
 //! | `<name>/report.md` | each thesis claim beside the measured figure |
@@ -26,16 +28,20 @@
 //! obstacle.
 
 mod aggregate;
+mod kind;
+pub mod mismatch;
 mod report;
 mod trials;
 mod variants;
+pub mod vs_safe_mpc;
 
 pub use aggregate::{Summary, summarize};
+pub use kind::Experiment;
 pub use trials::{dir, run_trial, trial_columns, trial_config};
-pub use variants::{Lengths, NAMES, Variant, variants};
+pub use variants::{Lengths, Variant, variants};
 
 use crate::config::Config;
-use crate::report::csv;
+use crate::report::table::csv;
 use crate::run::write_atomic;
 use anyhow::bail;
 use std::path::{Path, PathBuf};
@@ -44,19 +50,19 @@ use std::path::{Path, PathBuf};
 /// time when this process ran it.
 pub fn merge(
     out: &Path,
-    name: &str,
+    exp: Experiment,
     cfg: &Config,
     len: Lengths,
     wall: Option<f64>,
 ) -> anyhow::Result<PathBuf> {
-    if name == crate::mismatch::NAME {
-        return crate::mismatch::merge(out, cfg, wall);
+    match exp {
+        Experiment::PlantMismatch => return mismatch::merge(out, cfg, wall),
+        Experiment::VsSafeMpc => return vs_safe_mpc::merge(out, cfg, wall),
+        _ => {}
     }
-    if name == crate::vs_safe_mpc::NAME {
-        return crate::vs_safe_mpc::merge(out, cfg, wall);
-    }
-    let vs = variants(name, cfg, len)?;
-    let d = dir(out, name);
+    let name = exp.name();
+    let vs = variants(exp, cfg, len);
+    let d = dir(out, exp);
     std::fs::create_dir_all(d.join("summary"))?;
     // The wall time of the last complete `experiment` invocation survives later merges.
     let wall_file = d.join("wall_s.txt");
@@ -68,7 +74,7 @@ pub fn merge(
         None => std::fs::read_to_string(&wall_file).ok().and_then(|t| t.trim().parse().ok()),
     };
     std::fs::create_dir_all(d.join("plots"))?;
-    let sums: Vec<Summary> = vs.iter().map(|v| summarize(out, name, v)).collect::<Result<_, _>>()?;
+    let sums: Vec<Summary> = vs.iter().map(|v| summarize(out, exp, v)).collect::<Result<_, _>>()?;
     if sums.iter().all(|s| s.trials == 0) {
         bail!("{}: no trial results yet; run `hcmpc-train experiment {name}` first", d.display());
     }
@@ -93,7 +99,7 @@ pub fn merge(
         ("actual violations, cumulative", Some("samples"), "violations_total"),
     ];
     report::figure(&d.join("plots").join(format!("{name}.png")), &panels, &curves)?;
-    let md = report::markdown(name, cfg, len, &vs, &sums, wall);
+    let md = report::markdown(exp, cfg, len, &vs, &sums, wall);
     let p = d.join("report.md");
     write_atomic(&p, md.as_bytes())?;
     Ok(p)

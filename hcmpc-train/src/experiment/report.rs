@@ -1,10 +1,11 @@
 //! An experiment's figure and `report.md`: every variant's figures, and each thesis claim
 //! beside the measurement and the rule that decides it.
 
+use super::Experiment;
 use super::aggregate::{Summary, col, final_of, samples_to_reach, total, total_violations};
 use super::variants::{Lengths, Variant};
 use crate::config::Config;
-use crate::plot::{self, Band, BandPanel};
+use crate::report::plot::{self, Band, BandPanel};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -66,13 +67,14 @@ fn fmt_ms((m, s): (f64, f64)) -> String {
 }
 
 pub(super) fn markdown(
-    name: &str,
+    exp: Experiment,
     cfg: &Config,
     len: Lengths,
     vs: &[Variant],
     sums: &[Summary],
     wall: Option<f64>,
 ) -> String {
+    let name = exp.name();
     let mut m = format!("# Experiment `{name}`\n\n");
     let trials = sums.iter().map(|s| s.trials).max().unwrap_or(0);
     let _ = writeln!(
@@ -133,8 +135,8 @@ pub(super) fn markdown(
     m.push_str("| thesis claim | measured | reproduced? |\n|---|---|---|\n");
     let find = |label: &str| vs.iter().position(|v| v.label == label).filter(|&i| sums[i].trials > 0);
     let yes = |b: bool| if b { "yes" } else { "**no**" };
-    match name {
-        "vs-trpo" => {
+    match exp {
+        Experiment::VsTrpo => {
             if let Some(h) = find("HCMPC") {
                 let v = total(&sums[h], "violations");
                 let _ = writeln!(
@@ -195,7 +197,7 @@ pub(super) fn markdown(
                 }
             }
         }
-        "std" | "failure" => {
+        Experiment::Std | Experiment::Failure => {
             let fin: Vec<(f64, (f64, f64))> = [0.5, 1.3, 1.7, 3.0]
                 .iter()
                 .filter_map(|s| {
@@ -205,7 +207,7 @@ pub(super) fn markdown(
             let txt =
                 fin.iter().map(|(s, r)| format!("std {s}: {}", fmt_ms(*r))).collect::<Vec<_>>().join("; ");
             let get = |s: f64| fin.iter().find(|x| x.0 == s).map(|x| x.1);
-            if name == "std" {
+            if exp == Experiment::Std {
                 if let (Some(a), Some(b), Some(c), Some(d)) = (get(0.5), get(1.3), get(1.7), get(3.0)) {
                     let mid = b.0.max(c.0);
                     let _ = writeln!(
@@ -240,7 +242,7 @@ pub(super) fn markdown(
                 );
             }
         }
-        "boundary-layer" => {
+        Experiment::BoundaryLayer => {
             if let (Some(a), Some(b)) = (find("δ = 0.003"), find("δ = 0 (no layer)")) {
                 let (va, vb) = (total(&sums[a], "violations"), total(&sums[b], "violations"));
                 let _ = writeln!(
@@ -259,7 +261,7 @@ pub(super) fn markdown(
                 );
             }
         }
-        "std-vs-delta" => {
+        Experiment::StdVsDelta => {
             for s in [1.3, 1.7, 3.0] {
                 let v: Vec<String> = [0.003, 0.006, 0.015]
                     .iter()
@@ -283,7 +285,7 @@ pub(super) fn markdown(
                 );
             }
         }
-        "step-size" => {
+        Experiment::StepSize => {
             if let (Some(a), Some(b)) = (find("δ_TRPO 0.05"), find("δ_TRPO 0.01")) {
                 let (ra, rb) =
                     (final_of(&sums[a], "avg_task_return", 0.1), final_of(&sums[b], "avg_task_return", 0.1));
@@ -298,7 +300,7 @@ pub(super) fn markdown(
                 );
             }
         }
-        "model-uncertainty" => {
+        Experiment::ModelUncertainty => {
             let d = cfg.stage3.delta;
             let v = |label: &str| find(label).map(|i| total(&sums[i], "violations"));
             if let (Some(a), Some(b)) = (v("one model, δ 0"), v("ensemble of 3, δ 0")) {
@@ -335,7 +337,7 @@ pub(super) fn markdown(
                 );
             }
         }
-        _ => {}
+        Experiment::PlantMismatch | Experiment::VsSafeMpc => {}
     }
     m.push_str(
         "\n\"Reproduced\" is decided by the stated rule on these numbers (a comparison of mean returns counts only \

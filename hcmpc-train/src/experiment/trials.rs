@@ -2,14 +2,16 @@
 //! by every experiment with the same configuration), then stage 3 of every variant whose CSV
 //! is missing.
 
-use super::variants::{Lengths, NAMES, Variant, variant_config, variants};
+use super::Experiment;
+use super::variants::{Lengths, Variant, variant_config, variants};
 use crate::config::Config;
+use crate::deploy::export;
+use crate::pipeline::stage3::train;
 use crate::pipeline::{self, Stages};
-use crate::report::csv;
+use crate::pipeline::{stage1, stage2};
+use crate::report::table::csv;
 use crate::run::{self, Ctx, RunDir, write_atomic};
 use crate::shapes::{self, AtShapes, OBS};
-use crate::stage3::train;
-use crate::{export, stage1, stage2};
 use anyhow::{Context, anyhow};
 use std::path::{Path, PathBuf};
 
@@ -21,12 +23,12 @@ pub fn trial_config(cfg: &Config, i: usize) -> Config {
 }
 
 /// Where an experiment lives.
-pub fn dir(out: &Path, name: &str) -> PathBuf {
-    out.join(name)
+pub fn dir(out: &Path, exp: Experiment) -> PathBuf {
+    out.join(exp.name())
 }
 
-fn trial_csv(out: &Path, name: &str, v: &Variant, i: usize) -> PathBuf {
-    dir(out, name).join("trials").join(&v.name).join(format!("trial_{i:02}.csv"))
+fn trial_csv(out: &Path, exp: Experiment, v: &Variant, i: usize) -> PathBuf {
+    dir(out, exp).join("trials").join(&v.name).join(format!("trial_{i:02}.csv"))
 }
 
 /// Columns of a per-trial CSV.
@@ -36,27 +38,29 @@ pub fn trial_columns() -> Vec<&'static str> {
     c
 }
 
-/// Runs trial `i` of experiment `name`: stages 1-2 (or loads them), then every variant whose
-/// CSV is missing. `threads` workers for episodes.
+/// Runs trial `i` of experiment `exp`: stages 1-2 (or loads them), then every variant whose
+/// CSV is missing (`plant-mismatch`, `vs-safe-mpc`: their own trial). `threads` workers for
+/// episodes.
 pub fn run_trial(
     out: &Path,
-    name: &str,
+    exp: Experiment,
     cfg: &Config,
     by_scenario: &[Config; 2],
     len: Lengths,
     i: usize,
     threads: usize,
 ) -> anyhow::Result<()> {
-    if name == crate::mismatch::NAME {
-        return crate::mismatch::run_trial(out, cfg, i, threads, len.episodes);
-    }
-    if name == crate::vs_safe_mpc::NAME {
-        return crate::vs_safe_mpc::run_trial(out, by_scenario, i, threads, len.episodes);
+    match exp {
+        Experiment::PlantMismatch => return super::mismatch::run_trial(out, cfg, i, threads, len.episodes),
+        Experiment::VsSafeMpc => {
+            return super::vs_safe_mpc::run_trial(out, by_scenario, i, threads, len.episodes);
+        }
+        _ => {}
     }
     let mut tcfg = trial_config(cfg, i);
     tcfg.threads = threads;
-    let vs = variants(name, &tcfg, len)?;
-    if vs.iter().all(|v| trial_csv(out, name, v, i).exists()) {
+    let vs = variants(exp, &tcfg, len);
+    if vs.iter().all(|v| trial_csv(out, exp, v, i).exists()) {
         return Ok(());
     }
     // Stages 1-2 on the trial's run directory (their results do not depend on `threads`, which
@@ -73,12 +77,12 @@ pub fn run_trial(
     pipeline::run(&mut ctx, Stages::Base).with_context(|| format!("trial {i}: stages 1-2"))?;
     ctx.time("base", t0.elapsed().as_secs_f64())?;
     for v in &vs {
-        let p = trial_csv(out, name, v, i);
+        let p = trial_csv(out, exp, v, i);
         if p.exists() {
             continue;
         }
         // The same variant of another experiment (e.g. `failure` and `std`): the same numbers.
-        if let Some(q) = NAMES.iter().map(|n| trial_csv(out, n, v, i)).find(|q| q.exists()) {
+        if let Some(q) = Experiment::ALL.iter().map(|e| trial_csv(out, *e, v, i)).find(|q| q.exists()) {
             std::fs::create_dir_all(p.parent().expect("has a parent"))?;
             write_atomic(&p, &std::fs::read(&q)?)?;
             continue;

@@ -1,9 +1,9 @@
 //! The variants of each experiment: the stage-3 settings (method, Σ, δ or its per-step
 //! calibration, δ_TRPO, iterations, ensemble) of each curve of the thesis' figures.
 
+use super::Experiment;
 use crate::config::Config;
-use crate::stage3::train::Method;
-use anyhow::bail;
+use crate::pipeline::stage3::train::Method;
 
 /// One curve of an experiment.
 #[derive(Clone, Debug, PartialEq)]
@@ -12,6 +12,7 @@ pub struct Variant {
     pub name: String,
     /// Legend label.
     pub label: String,
+    /// HCMPC or the TRPO baseline.
     pub method: Method,
     /// Σ's std (both dimensions).
     pub std: f64,
@@ -28,19 +29,6 @@ pub struct Variant {
     pub per_step: Option<crate::config::DeltaCalibration>,
 }
 
-/// The experiment names.
-pub const NAMES: [&str; 9] = [
-    "std",
-    "boundary-layer",
-    "std-vs-delta",
-    "failure",
-    "step-size",
-    "vs-trpo",
-    "model-uncertainty",
-    crate::mismatch::NAME,
-    crate::vs_safe_mpc::NAME,
-];
-
 /// Iteration counts an experiment runs with.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Lengths {
@@ -53,8 +41,9 @@ pub struct Lengths {
     pub episodes: usize,
 }
 
-/// The variants of experiment `name` on top of `cfg`.
-pub fn variants(name: &str, cfg: &Config, len: Lengths) -> anyhow::Result<Vec<Variant>> {
+/// The variants of experiment `exp` on top of `cfg` (none for `plant-mismatch` and
+/// `vs-safe-mpc`, which are no sets of stage-3 variants).
+pub fn variants(exp: Experiment, cfg: &Config, len: Lengths) -> Vec<Variant> {
     let s3 = &cfg.stage3;
     let h = |std: f64, delta: f64, max_kl: f64| Variant {
         name: format!("hcmpc_std{std}_delta{delta}_kl{max_kl}_it{}", len.hcmpc),
@@ -71,18 +60,18 @@ pub fn variants(name: &str, cfg: &Config, len: Lengths) -> anyhow::Result<Vec<Va
         v.label = label;
         v
     };
-    Ok(match name {
+    match exp {
         // Fig. 3.2 and 3.7: δ = 0.003, δ_TRPO = 0.001.
-        "std" | "failure" => {
+        Experiment::Std | Experiment::Failure => {
             [0.5, 1.3, 1.7, 3.0].iter().map(|&s| relabel(h(s, 0.003, 0.001), format!("std {s}"))).collect()
         }
         // Fig. 3.3-3.4: std 1.3 with and without the layer.
-        "boundary-layer" => vec![
+        Experiment::BoundaryLayer => vec![
             relabel(h(1.3, 0.003, 0.001), "δ = 0.003".into()),
             relabel(h(1.3, 0.0, 0.001), "δ = 0 (no layer)".into()),
         ],
         // Fig. 3.5-3.6.
-        "std-vs-delta" => {
+        Experiment::StdVsDelta => {
             let mut v = Vec::new();
             for s in [1.3, 1.7, 3.0] {
                 for d in [0.003, 0.006, 0.015] {
@@ -92,11 +81,11 @@ pub fn variants(name: &str, cfg: &Config, len: Lengths) -> anyhow::Result<Vec<Va
             v
         }
         // Fig. 3.8: std 1.3.
-        "step-size" => {
+        Experiment::StepSize => {
             [0.05, 0.01].iter().map(|&k| relabel(h(1.3, 0.003, k), format!("δ_TRPO {k}"))).collect()
         }
         // Fig. 3.9-3.10: the configuration's HCMPC against TRPO with violation cost 20 / 100.
-        "vs-trpo" => {
+        Experiment::VsTrpo => {
             let std = cfg.policy.std[0];
             let mut v = vec![relabel(h(std, s3.delta, s3.max_kl), "HCMPC".into())];
             for cost in [20.0, 100.0] {
@@ -116,7 +105,7 @@ pub fn variants(name: &str, cfg: &Config, len: Lengths) -> anyhow::Result<Vec<Va
         }
         // Beyond the thesis: what covers model error, δ, an ensemble (its future work), or a
         // calibrated per-step δ; at the configuration's std and δ_TRPO.
-        "model-uncertainty" => {
+        Experiment::ModelUncertainty => {
             let (std, d, kl) = (cfg.policy.std[0], s3.delta, s3.max_kl);
             let ens = |mut v: Variant, e: usize| {
                 v.name = format!("{}_ens{e}", v.name);
@@ -139,10 +128,9 @@ pub fn variants(name: &str, cfg: &Config, len: Lengths) -> anyhow::Result<Vec<Va
                 step(C::P99, "p99"),
             ]
         }
-        // Not sets of stage-3 variants: [`crate::mismatch`] and [`crate::vs_safe_mpc`] run them.
-        n if n == crate::mismatch::NAME || n == crate::vs_safe_mpc::NAME => Vec::new(),
-        _ => bail!("unknown experiment {name:?}; known: {}", NAMES.join(", ")),
-    })
+        // Not sets of stage-3 variants: [`super::mismatch`] and [`super::vs_safe_mpc`] run them.
+        Experiment::PlantMismatch | Experiment::VsSafeMpc => Vec::new(),
+    }
 }
 
 pub(super) fn variant_config(cfg: &Config, v: &Variant) -> Config {

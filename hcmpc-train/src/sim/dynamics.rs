@@ -15,6 +15,7 @@ pub struct ArmState {
 }
 
 impl ArmState {
+    /// A state from the joint angles (rad) and speeds (rad/s).
     pub fn new(q1: f64, q2: f64, qd1: f64, qd2: f64) -> Self {
         Self { q: [q1, q2], qd: [qd1, qd2] }
     }
@@ -24,6 +25,7 @@ impl ArmState {
         [self.q[0], self.q[1], self.qd[0], self.qd[1]]
     }
 
+    /// Whether every component is finite.
     pub fn is_finite(&self) -> bool {
         self.to_array().iter().all(|v| v.is_finite())
     }
@@ -57,6 +59,7 @@ impl Arm {
         }
     }
 
+    /// The arm of `params`, or why they are no arm.
     pub fn try_new(params: ArmParams) -> Result<Self, super::params::ParamError> {
         params.validate()?;
         let p = &params;
@@ -70,6 +73,7 @@ impl Arm {
         Ok(Self { params, a, b, d, limit })
     }
 
+    /// Its parameters.
     pub fn params(&self) -> &ArmParams {
         &self.params
     }

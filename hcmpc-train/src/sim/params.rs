@@ -125,9 +125,19 @@ impl ArmParams {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ParamError {
     /// Must be finite and > 0.
-    NotPositive { name: &'static str, value: f64 },
+    NotPositive {
+        /// The parameter.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
     /// Must be finite and >= 0.
-    Negative { name: &'static str, value: f64 },
+    Negative {
+        /// The parameter.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
     /// `frame_skip` = 0.
     FrameSkip,
     /// The task's δ not finite or negative, or an episode of no steps.

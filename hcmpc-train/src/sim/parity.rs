@@ -11,10 +11,12 @@ pub const SEED_BASE: u64 = 0x5EED_0000;
 pub struct SplitMix64(u64);
 
 impl SplitMix64 {
+    /// The generator of `seed`.
     pub fn new(seed: u64) -> Self {
         Self(seed)
     }
 
+    /// The next 64 bits (splitmix64).
     pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;
@@ -23,6 +25,7 @@ impl SplitMix64 {
         z ^ (z >> 31)
     }
 
+    /// U(lo, hi) from the top 53 bits, as the reference script draws it.
     pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
         lo + (hi - lo) * ((self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64))
     }
@@ -42,8 +45,11 @@ pub fn case(run: u64, steps: usize) -> (ArmState, Vec<[f64; 2]>) {
 /// One row of the reference: MuJoCo's state of `run` after `step` env steps.
 #[derive(Clone, Copy, Debug)]
 pub struct RefRow {
+    /// Which reference run.
     pub run: u64,
+    /// Env steps taken.
     pub step: usize,
+    /// MuJoCo's state after them.
     pub state: ArmState,
 }
 
@@ -78,7 +84,9 @@ pub fn parse_reference(text: &str) -> Result<Vec<RefRow>, String> {
 /// Largest deviations from the reference over all its rows.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct ParityReport {
+    /// Reference runs compared.
     pub runs: usize,
+    /// Reference rows compared.
     pub rows: usize,
     /// max |Δq| over all rows, rad.
     pub max_dq: f64,

@@ -35,9 +35,13 @@ impl Safety {
 /// What one transition returns.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Step {
+    /// The observation after the step.
     pub obs: Observation,
+    /// The task's reward of the step.
     pub reward: f64,
+    /// Its terms.
     pub terms: RewardTerms,
+    /// The swept clearance of the step against δ and 0.
     pub safety: Safety,
     /// The episode is over (time limit or failure); call `reset` before stepping again.
     pub done: bool,
@@ -166,6 +170,7 @@ impl ReachEnv {
         st
     }
 
+    /// The observation of the current state.
     pub fn observation(&self) -> Observation {
         observe(&self.geo, &self.state, self.scenario.goal, &self.scenario.obstacles)
     }
@@ -180,30 +185,37 @@ impl ReachEnv {
         self.cfg.episode_len.saturating_sub(self.t)
     }
 
+    /// Steps taken in this episode.
     pub fn t(&self) -> usize {
         self.t
     }
 
+    /// Whether the episode is over.
     pub fn is_done(&self) -> bool {
         self.done
     }
 
+    /// The current state.
     pub fn state(&self) -> &ArmState {
         &self.state
     }
 
+    /// The episode's world.
     pub fn scenario(&self) -> &Scenario {
         &self.scenario
     }
 
+    /// The task.
     pub fn config(&self) -> &TaskConfig {
         &self.cfg
     }
 
+    /// The simulated arm.
     pub fn arm(&self) -> &Arm {
         &self.arm
     }
 
+    /// The arm's shape for the clearance.
     pub fn geometry(&self) -> &ArmGeometry {
         &self.geo
     }

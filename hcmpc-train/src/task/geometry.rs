@@ -5,8 +5,11 @@
 /// A circular (in 3D: spherical) obstacle in the arm's plane.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Obstacle {
+    /// Centre, x, m.
     pub x: f64,
+    /// Centre, y, m.
     pub y: f64,
+    /// Radius, m.
     pub radius: f64,
 }
 
@@ -15,8 +18,11 @@ pub struct Obstacle {
 /// the fingertip sphere (same radius), so "the fingertip penetrates" is included.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ArmGeometry {
+    /// Shoulder-elbow length, m.
     pub l1: f64,
+    /// Elbow-fingertip length, m.
     pub l2: f64,
+    /// Radius of both link capsules (and of the fingertip sphere), m.
     pub capsule_radius: f64,
 }
 

@@ -23,7 +23,9 @@ pub struct TaskConfig {
     pub arm: ArmParams,
     /// Radius of both link capsules, m (Reacher-v5: 0.01).
     pub capsule_radius: f64,
+    /// Fixed (fig. 3.1) or random goals and obstacles.
     pub scenario: ScenarioKind,
+    /// Bounds of the random scenario.
     pub scenario_params: ScenarioParams,
     /// Steps per episode (Reacher-v5: 50).
     pub episode_len: usize,
@@ -32,6 +34,7 @@ pub struct TaskConfig {
     /// Continuous-check tolerance, m: the reported minimum clearance `c` of a step is never
     /// below the exact one and at most `sweep_tol + 5% of c` above it (see [`sweep`]).
     pub sweep_tol: f64,
+    /// The reward's terms and weights.
     pub reward: RewardParams,
 }
 

@@ -9,8 +9,11 @@ use rand_core::Rng;
 /// One episode's world: where to reach, what to avoid, where the arm starts.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Scenario {
+    /// Where the fingertip should go, m.
     pub goal: [f64; 2],
+    /// What the arm must not touch.
     pub obstacles: Vec<Obstacle>,
+    /// Where the arm starts.
     pub start: ArmState,
 }
 
@@ -30,6 +33,7 @@ pub enum ScenarioKind {
 /// start fingertip (0.21, 0) and the goal, 11 mm outside link 1's reach, so the arm must
 /// swing link 2 around it.
 pub const FIXED_GOAL: [f64; 2] = [0.02, 0.18];
+/// The obstacle of fig. 3.1, halfway on the straight fingertip path to [`FIXED_GOAL`].
 pub const FIXED_OBSTACLE: Obstacle = Obstacle { x: 0.115, y: 0.09, radius: 0.025 };
 
 /// Bounds of the randomised scenario.
@@ -37,6 +41,7 @@ pub const FIXED_OBSTACLE: Obstacle = Obstacle { x: 0.115, y: 0.09, radius: 0.025
 pub struct ScenarioParams {
     /// Start angles `~ U(±start_q_noise)` and velocities `~ U(±start_qd_noise)` (Reacher-v5).
     pub start_q_noise: f64,
+    /// See `start_q_noise`.
     pub start_qd_noise: f64,
     /// Radius of the disc the goal is drawn from (Reacher-v5: 0.2).
     pub goal_disc: f64,

@@ -6,7 +6,7 @@ use hcmpc_core::mlp::{Activation, Mlp};
 use hcmpc_core::norm::Normalizer;
 use hcmpc_core::policy::ObservationKind;
 use hcmpc_core::rng::{ControlRng, Rng, SeedableRng};
-pub use hcmpc_train::nn::boxed_zeroed as boxed;
+pub use hcmpc_train::learn::nn::boxed_zeroed as boxed;
 
 pub type Ctl = Controller<13, 8, 8, 16, 16>;
 
