@@ -150,7 +150,7 @@ fn deployed_i16(
     sc: scenario::Deployed,
     ws: &mut Rollouts<128, 10>,
 ) -> Option<(Worst, [u32; 4])> {
-    let mut sup = Supervisor::<{ scenario::H }>::new(config, ArmGeometry::REACHER).ok()?;
+    let mut sup = Supervisor::<{ scenario::H }>::with_geometry(config, ArmGeometry::REACHER).ok()?;
     let obstacles = scenario::obstacles().ok()?;
     let task = Task { goal: scenario::GOAL, obstacles: &obstacles };
     let mut rng = ControlRng::seed_from_u64(scenario::PLANNER_SEED);
