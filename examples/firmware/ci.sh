@@ -28,7 +28,7 @@ DEPLOY_BUDGET=64             # the deployed mode's candidates per step (scenario
 BUDGET_MAC_MILLI=1300        # dense kernel, instructions per multiply-accumulate x 1000
 BUDGET_I16_MAC_MILLI=700     # int16 block kernel, 64x64 layers, the same unit
 BUDGET_STACK=16384           # bytes of stack for one control step
-# The full profile (K=128, H=10) does not fit BUDGET_STEP (see README.md); this ceiling only
+# The full profile (K=128, H=10) does not fit BUDGET_STEP (see docs/firmware.md); this ceiling only
 # catches regressions of it. Its worst step depends on the trained weights (how close the
 # candidates run to the obstacle: bisection checks): 15.5 M with one controller, 17.1 M with
 # the next (median 15.3 / 15.4 M).
@@ -235,7 +235,7 @@ per_round=$((full_max / ${full_rounds:-1}))
 if le "$per_round" "$BUDGET_STEP"; then
   v=ok
 else
-  v="NOT MET (known: K=128 H=10 does not fit; see the fit lines and README.md)"
+  v="NOT MET (known: K=128 H=10 does not fit; see the fit lines and docs/firmware.md)"
   [ "$strict_profile" = 1 ] && fail "full K=128 H=10: $per_round instructions per round > $BUDGET_STEP"
   le "$per_round" "$PROFILE_CEILING" || fail "full K=128 H=10: $per_round instructions per round > regression ceiling $PROFILE_CEILING"
 fi

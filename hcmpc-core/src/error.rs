@@ -39,7 +39,8 @@ pub enum ConfigError {
     PlantBounds,
     /// A deployment setting was refused; the [`DeployError`] says which.
     Deployment(DeployError),
-    /// The controller's arm geometry is not the one the firmware was built for.
+    /// The controller's arm geometry is not the one expected: the blob's is not the arm the
+    /// firmware loads for, or a step's controller is not of the arm its supervisor serves.
     GeometryMismatch,
 }
 
@@ -64,11 +65,15 @@ pub enum DeployError {
     OutOfBoundsRule,
     /// A sensing error is negative, not finite, or 1 (rad or m) or more.
     Sensing,
-    /// The controller's control period differs from the plant bounds' period.
+    /// The controller's control period differs, bit for bit, from the plant bounds' period
+    /// (at construction), or from the period of the controller the supervisor was built with
+    /// (at a step).
     Period,
-    /// The sampler's ρ, resampling rounds or evaluation, which the deployed mode sets itself
-    /// (0, from the budget, lazy), are given other values.
+    /// The sampler's ρ, resampling rounds or evaluation are not 0, 0 and lazy: the deployed
+    /// mode never explores, derives its rounds from the budget and evaluates lazily.
     SamplerSettings,
+    /// The boundary layer shrinks along the horizon: recursive feasibility needs δ_{i+1} ≥ δ_i.
+    LayerSchedule,
 }
 
 impl core::fmt::Display for DeployError {
@@ -89,6 +94,7 @@ impl core::fmt::Display for DeployError {
             DeployError::SamplerSettings => {
                 "rho, resampling rounds or evaluation differ from the deployed mode's (0, 0, lazy)"
             }
+            DeployError::LayerSchedule => "the boundary layer shrinks along the horizon",
         })
     }
 }

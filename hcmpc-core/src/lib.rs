@@ -58,7 +58,7 @@
 //! # zero.dt = 0.02;
 //! # hcmpc_core::blob::write(&zero, &mut bytes)?;
 //! let mut controller = Box::new(EmbeddedController::ZERO);  // firmware: a `static`
-//! BlobView::new_checked(&bytes)?.load_into(&mut controller)?;
+//! BlobView::new_checked(&bytes)?.load_into_for(&mut controller, &ArmGeometry::REACHER)?;
 //! let mut sup = Supervisor::<10>::new(SHIPPED.config, &controller, 1)?;     // 1: once
 //! let mut ws = Box::new(Rollouts::<128, 10>::ZERO);
 //! let obstacles = [Obstacle::new([0.1, 0.1], 0.02)?];

@@ -19,22 +19,21 @@
 //! # }
 //! ```
 
-pub use crate::arm::{Action, ArmGeometry, ArmState, Obstacle, Task};
+pub use crate::arm::{Action, ActionBounds, ArmGeometry, ArmState, Obstacle, Task};
 pub use crate::blob::{BlobError, BlobView};
 pub use crate::controller::{Controller, EmbeddedController};
 pub use crate::error::{ConfigError, DeployError, Error, StepError};
-pub use crate::planner::Rollouts;
+pub use crate::planner::{Rollouts, brake};
 pub use crate::plant::PlantBounds;
 pub use crate::policy::PolicyStd;
 pub use crate::preset::{Preset, SHIPPED};
 pub use crate::safety::BoundaryLayer;
-pub use crate::supervisor::{DeployConfig, Mode, Supervised, Supervisor};
+pub use crate::supervisor::{DeployConfig, Mode, Supervised, Supervisor, actuation_state};
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::policy::ObservationKind;
-    use crate::rng::{ControlRng, SeedableRng};
     use crate::zeroable::boxed;
 
     /// A controller as a loaded blob leaves it: Reacher's arm and period, zero weights.
@@ -43,6 +42,8 @@ mod tests {
         c.geometry = ArmGeometry::REACHER;
         c.dt = 0.02;
         c.policy.obs = ObservationKind::Reacher13;
+        c.policy_std = [1.0; 2];
+        c.bounds = ActionBounds::UNIT;
         c
     }
 
@@ -57,8 +58,9 @@ mod tests {
         let mut other_period = loaded();
         other_period.dt = 0.01;
         assert_eq!(refused(SHIPPED.config, &other_period), Some(DeployError::Period.into()));
-        let never_loaded = boxed::<EmbeddedController>();
-        assert_eq!(refused(SHIPPED.config, &never_loaded), Some(ConfigError::Geometry));
+        let mut no_arm = loaded();
+        no_arm.geometry = boxed::<EmbeddedController>().geometry;
+        assert_eq!(refused(SHIPPED.config, &no_arm), Some(ConfigError::Geometry));
         let mut cfg = SHIPPED.config;
         cfg.sampler.plant = None;
         assert_eq!(refused(cfg, &c), Some(DeployError::NoPlantBounds.into()));
@@ -121,33 +123,36 @@ mod tests {
         assert_eq!(DeployConfig::new(plant, shipped.layer, shipped.std), SHIPPED.config);
     }
 
-    /// The supervisor's own generator gives the bits of a generator the caller seeds the
-    /// same way, step after step, and `reseed` starts it afresh. (With trained weights the
-    /// same holds bit for bit: the firmware scenario's decision checksums and the pipeline's
-    /// evaluations, which moved to the owned generator, are unchanged.)
     #[test]
-    fn the_owned_generator_is_a_seeded_one() {
+    fn storage_no_blob_was_loaded_into_is_refused() {
+        let mut storage = alloc::boxed::Box::new(EmbeddedController::ZERO);
+        assert_eq!(refused(SHIPPED.config, &storage), Some(ConfigError::ObservationSize));
+        storage.policy.obs = ObservationKind::Reacher13;
+        assert_eq!(refused(SHIPPED.config, &storage), None);
+    }
+
+    #[test]
+    fn a_controller_of_another_period_is_refused_at_the_step() {
         let c = loaded();
-        let obstacles = [Obstacle::new([0.1, 0.1], 0.02).unwrap()];
-        let task = Task { goal: [0.0, 0.18], obstacles: &obstacles };
+        let mut sup = Supervisor::<10>::new(SHIPPED.config, &c, 1).unwrap();
+        let mut other = loaded();
+        other.dt = 0.01;
         let mut ws = boxed::<Rollouts<128, 10>>();
-        let mut owned = Supervisor::<10>::new(SHIPPED.config, &*c, 7).unwrap();
-        let mut given = Supervisor::<10>::new(SHIPPED.config, &*c, 0).unwrap();
-        let mut rng = ControlRng::seed_from_u64(7);
-        let mut s = ArmState::from_array([-1.0, 0.5, 0.0, 0.0]);
-        for round in 0..2 {
-            for _ in 0..30 {
-                let a = owned.step(&*c, &s, &task, &mut ws).unwrap();
-                let b = given.step_rng(&*c, &s, &task, &mut rng, &mut ws).unwrap();
-                assert_eq!(a, b);
-                s = crate::dynamics::Model::predict(&c.dynamics, &s, &a.action);
-            }
-            // A new episode: the same start, the generator restarted on both sides.
-            owned.reset();
-            owned.reseed(7 + round);
-            given.reset();
-            rng = ControlRng::seed_from_u64(7 + round);
-            s = ArmState::from_array([-1.0, 0.5, 0.0, 0.0]);
-        }
+        let task = Task { goal: [0.0, 0.18], obstacles: &[] };
+        let state = ArmState::from_array([0.0; 4]);
+        assert_eq!(
+            sup.step(&other, &state, &task, &mut ws).err(),
+            Some(StepError::Config(DeployError::Period.into()))
+        );
+        assert!(sup.step(&c, &state, &task, &mut ws).is_ok());
+    }
+
+    #[test]
+    fn a_shrinking_layer_is_refused() {
+        let mut cfg = SHIPPED.config;
+        cfg.sampler.layer = BoundaryLayer::per_step(&[0.004, 0.003]).unwrap();
+        assert_eq!(refused(cfg, &loaded()), Some(DeployError::LayerSchedule.into()));
+        cfg.sampler.layer = BoundaryLayer::per_step(&[0.003, 0.004]).unwrap();
+        assert_eq!(refused(cfg, &loaded()), None);
     }
 }

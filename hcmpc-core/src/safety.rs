@@ -27,8 +27,9 @@
 //! with end clearances c_a, c_b, every configuration has c ≥ (c_a + c_b − B)/2. A piece whose
 //! bound is short of the requirement is bisected (new checked configurations) until it is
 //! certified, or until B/2 ≤ `tol` (then it is rejected), or the trajectory's budget of extra
-//! checks is spent (rejected). So the filter accepts every trajectory whose swept clearance
-//! is ≥ δ + tol and rejects every one whose swept clearance is < δ; in between it may do
+//! checks is spent (rejected). So the filter rejects every trajectory whose swept clearance
+//! is < δ and, given the checks it needs, accepts every one whose swept clearance is
+//! ≥ δ + tol (a spent budget refuses: fewer plans, never a weaker certificate); in between it may do
 //! either (with a per-step layer, the margin for acceptance also includes the change
 //! |δ_i − δ_{i−1}| across the last bisected interval). Nothing is ever accepted on a NaN.
 //!

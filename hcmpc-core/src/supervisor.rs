@@ -136,7 +136,7 @@
 //! of the obstacle, and stays there; on Reacher's simulated arms at gear ×0.5 and ×1.5,
 //! armature ×0.5 and ×2 every episode of the pipeline's controllers is stopped at about its
 //! third step, none touching the obstacle, and on arms inside the bounds the rule never
-//! fires (the README).
+//! fires (`docs/results/2026-12-24-out-of-bounds.md` in the repository).
 //!
 //! # Timing and sensing
 //! The certificate assumes the action computed from s_t is applied at t. On a robot it is
@@ -309,7 +309,9 @@ impl DeployConfig {
     /// [`SweepConfig::DEPLOYED`](crate::safety::SweepConfig::DEPLOYED), the brake gain 0.25,
     /// [`MonitorConfig::REACHER`] (its tolerances and the stop out of the bounds), exact
     /// sensing, gain adaptation on, no rescue, no shared check budget. Change a field to
-    /// depart from it; [`Supervisor::new`] checks the result.
+    /// depart from it (the monitor's tolerances and the out-of-bounds rule were sized for
+    /// Reacher's links and models: set `monitor` for another arm); [`Supervisor::new`] checks
+    /// the result.
     pub const fn new(plant: PlantBounds, layer: BoundaryLayer, std: PolicyStd) -> Self {
         let base = crate::preset::SHIPPED.config;
         Self { sampler: SafeSamplerConfig { plant: Some(plant), layer, std, ..base.sampler }, ..base }
@@ -399,6 +401,9 @@ pub struct Supervisor<const H: usize> {
     rescue: Option<SafeSampler>,
     config: DeployConfig,
     geometry: ArmGeometry,
+    /// The control period of the controller [`Supervisor::new`] was given (`None` from
+    /// [`Supervisor::with_geometry`]): a controller of another period is refused at every step.
+    period: Option<f32>,
     /// Layer widened by the sensing error.
     layer: BoundaryLayer,
     plan: [Action; H],
@@ -468,13 +473,20 @@ impl<const H: usize> Supervisor<H> {
     /// [`preset`](crate::preset) or [`DeployConfig::new`]), drawing its candidates from a
     /// generator seeded with `seed` (xoshiro256++'s `seed_from_u64`).
     ///
-    /// Checked: everything [`with_geometry`](Self::with_geometry) checks, and also that
-    /// the controller was loaded (its geometry is a valid arm: [`ConfigError::Geometry`]), that
-    /// the plant bounds' period is the controller's `dt` ([`DeployError::Period`]), and that
-    /// the sampler's ρ, rounds and evaluation are left to the deployed mode (0, 0, lazy:
-    /// [`DeployError::SamplerSettings`]). The controller's geometry is the arm the supervisor
-    /// serves: a controller of another arm is refused at every step
-    /// ([`ConfigError::GeometryMismatch`]).
+    /// Checked: everything [`with_geometry`](Self::with_geometry) checks, and also the
+    /// controller's own consistency ([`Controller::check`]: finite weights, an observation
+    /// layout of the policy's size; `EmbeddedController::ZERO` storage, whose layout is
+    /// Reacher10 for a policy of 13 inputs, is refused until a blob is loaded), a valid
+    /// geometry, the plant bounds' period equal to the controller's `dt` bit for bit
+    /// ([`DeployError::Period`]; both are the f32 of timestep × frame skip), the sampler's ρ,
+    /// rounds and evaluation left to the deployed mode (0, 0, lazy:
+    /// [`DeployError::SamplerSettings`]) and a boundary layer that does not shrink along the
+    /// horizon ([`DeployError::LayerSchedule`], a hypothesis of the theorem above). The
+    /// controller's geometry and period are those the supervisor serves: a controller of
+    /// another arm or period is refused at every step ([`ConfigError::GeometryMismatch`],
+    /// [`DeployError::Period`]). Which arm that is, is the blob's: firmware built for one arm
+    /// loads with [`BlobView::load_into_for`](crate::blob::BlobView::load_into_for), which
+    /// refuses a blob of another.
     pub fn new<const O: usize, const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
         config: DeployConfig,
         controller: &Controller<O, H1, H2, P1, P2>,
@@ -484,6 +496,10 @@ impl<const H: usize> Supervisor<H> {
         if s.rho != 0.0 || s.resample_rounds != 0 || s.evaluation != crate::planner::Evaluation::Lazy {
             return Err(DeployError::SamplerSettings.into());
         }
+        if s.layer.schedule().windows(2).any(|w| matches!(w, [a, b] if !(b >= a))) {
+            return Err(DeployError::LayerSchedule.into());
+        }
+        controller.check()?;
         let Some(plant) = s.plant else {
             return Err(DeployError::NoPlantBounds.into());
         };
@@ -495,10 +511,13 @@ impl<const H: usize> Supervisor<H> {
         }
         let mut sup = Self::with_geometry(config, geometry)?;
         sup.rng = ControlRng::seed_from_u64(seed);
+        sup.period = Some(controller.dt);
         Ok(sup)
     }
 
     /// Starts [`step`](Self::step)'s generator afresh from `seed` (e.g. a per-episode seed).
+    /// [`reset`](Self::reset) leaves the generator as it is, and a `clone` of a supervisor
+    /// repeats its candidates' stream.
     pub fn reseed(&mut self, seed: u64) {
         self.rng = ControlRng::seed_from_u64(seed);
     }
@@ -573,6 +592,7 @@ impl<const H: usize> Supervisor<H> {
             rescue,
             config,
             geometry,
+            period: None,
             layer,
             plan: [[0.0; 2]; H],
             plan_len: 0,
@@ -810,6 +830,9 @@ impl<const H: usize> Supervisor<H> {
         rng: &mut R,
         ws: &mut Rollouts<K, H>,
     ) -> Result<Supervised, StepError> {
+        if self.period.is_some_and(|dt| dt != controller.dt) {
+            return Err(StepError::Config(DeployError::Period.into()));
+        }
         let model = &self.adapted(model, state);
         let (sampler, rescue) = (self.sampler, self.rescue);
         let budget = plan_budget(&self.config);
@@ -841,7 +864,9 @@ impl<const H: usize> Supervisor<H> {
     /// certified sequence among K uniform random ones (K must fit the budget), with the same
     /// backup plan, monitor and checks as [`step`](Self::step). In the returned
     /// [`Chosen`], `index` is the candidate, `min_clearance` its clearance, `raw` its first
-    /// action.
+    /// action. With K above the budget (the shipped preset's K = 128 against its budget of
+    /// 64) every step is refused with [`DeployError::ShootingCandidates`]: give safe MPC a
+    /// budget that pays for its K.
     #[allow(clippy::too_many_arguments)]
     pub fn step_shooting<const K: usize, M: Model + ?Sized, C: TrajectoryCost, R: Rng + ?Sized>(
         &mut self,
@@ -1262,4 +1287,48 @@ fn widened(layer: &BoundaryLayer, extra: f32) -> Result<BoundaryLayer, ConfigErr
 #[inline]
 fn max_f(a: f32, b: f32) -> f32 {
     if a > b || b.is_nan() { a } else { b }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::controller::EmbeddedController;
+    use crate::policy::ObservationKind;
+    use crate::preset::SHIPPED;
+    use crate::zeroable::boxed;
+
+    /// `step` draws from the supervisor's generator exactly what `step_rng` draws from a
+    /// generator seeded the same way: the two generators are equal after every step (also
+    /// after a refused one), and `reseed` restarts it.
+    #[test]
+    fn the_owned_generator_is_a_seeded_one_step_by_step() {
+        let mut c = boxed::<EmbeddedController>();
+        c.geometry = ArmGeometry::REACHER;
+        c.bounds = ActionBounds::UNIT;
+        c.dt = 0.02;
+        c.policy_std = [1.0; 2];
+        c.policy.obs = ObservationKind::Reacher13;
+        let obstacles = [Obstacle::new([0.1, 0.1], 0.02).unwrap()];
+        let task = Task { goal: [0.0, 0.18], obstacles: &obstacles };
+        let mut ws = boxed::<Rollouts<128, 10>>();
+        let mut owned = Supervisor::<10>::new(SHIPPED.config, &*c, 7).unwrap();
+        let mut given = Supervisor::<10>::with_geometry(SHIPPED.config, c.geometry).unwrap();
+        let mut rng = ControlRng::seed_from_u64(7);
+        let fresh = ControlRng::seed_from_u64(7);
+        let states = [
+            ArmState::from_array([-1.0, 0.5, 0.0, 0.0]),
+            ArmState::from_array([0.6, 0.4, 3.0, -2.0]),
+            ArmState::from_array([f32::NAN, 0.0, 0.0, 0.0]),
+            ArmState::from_array([0.7, 0.3, -1.0, 1.0]),
+        ];
+        for (i, s) in states.iter().cycle().take(24).enumerate() {
+            let a = owned.step(&*c, s, &task, &mut ws);
+            let b = given.step_rng(&*c, s, &task, &mut rng, &mut ws);
+            assert_eq!(a, b, "step {i}");
+            assert!(owned.rng == rng, "step {i}: the generators parted");
+        }
+        assert!(owned.rng != fresh, "the steps drew nothing");
+        owned.reseed(7);
+        assert!(owned.rng == fresh);
+    }
 }

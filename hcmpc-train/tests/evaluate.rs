@@ -109,7 +109,7 @@ fn evaluate_reports_every_controller_writes_its_files_and_refuses_bad_input() {
     // The unfiltered policy never falls back; the deployed ones report their modes. (The
     // tiny run's model is far too poor for the certificate to carry over to the arm: its
     // violations are reported, not asserted away; the default profile's are measured in
-    // the README.)
+    // docs/results/.)
     for unfiltered in [lines[1], lines[2]] {
         assert_eq!((field(unfiltered, "backup_steps"), field(unfiltered, "brake_steps")), ("0", "0"));
     }

@@ -17,7 +17,7 @@
 //!   (the brake from a state the shield admitted stays inside the box it certified);
 //!   otherwise the plan's next action applies (the backup, certified under the model only),
 //!   and without one the brake. The deployed `Supervisor` applies the remainder first; its
-//!   backup has no shield (see the README).
+//!   backup has no shield (`docs/training.md`, "Safe from the first sample").
 //! * [`OnFailure::Reset`](crate::config::OnFailure::Reset) (the thesis): the thesis' filter, the episode ends where the arm
 //!   is.
 //!
