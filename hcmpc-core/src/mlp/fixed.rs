@@ -40,6 +40,9 @@
 #[cfg(target_arch = "x86_64")]
 mod x86;
 
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+
 #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
 mod arm;
 
@@ -353,6 +356,12 @@ impl<const I: usize, const O: usize> QDense<I, O> {
             unsafe { x86::layer_vnni(self, x, y, rq) };
             return;
         }
+        #[cfg(target_arch = "x86_64")]
+        if avx2::available() {
+            // SAFETY: `available` found AVX2 usable.
+            unsafe { avx2::layer_avx2(self, x, y, rq) };
+            return;
+        }
         #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
         arm::layer(self, x, y, rq);
         #[cfg(not(all(target_arch = "arm", target_feature = "dsp")))]
@@ -635,12 +644,16 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
     }
 }
 
-/// The block kernel this build runs on this CPU: `"avx512-vnni"` (x86-64, asked at run
-/// time), `"cortex-m7-smlad"` (Arm with the DSP extension) or `"portable"`.
+/// The block kernel this build runs on this CPU: `"avx512-vnni"` or `"avx2"` (x86-64, asked
+/// at run time), `"cortex-m7-smlad"` (Arm with the DSP extension) or `"portable"`.
 pub fn kernel() -> &'static str {
     #[cfg(target_arch = "x86_64")]
     if x86::vnni() {
         return "avx512-vnni";
+    }
+    #[cfg(target_arch = "x86_64")]
+    if avx2::available() {
+        return "avx2";
     }
     #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
     return "cortex-m7-smlad";

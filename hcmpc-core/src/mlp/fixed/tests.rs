@@ -119,6 +119,13 @@ fn all_block_kernels<const I: usize, const O: usize>(
         unsafe { x86::layer_vnni(d, x, &mut y, Requant::of(d, act)) };
         out.push(y);
     }
+    #[cfg(target_arch = "x86_64")]
+    if avx2::available() {
+        y = [[0i16; LANES]; O];
+        // SAFETY: available() said AVX2 is usable.
+        unsafe { avx2::layer_avx2(d, x, &mut y, Requant::of(d, act)) };
+        out.push(y);
+    }
     out
 }
 
@@ -197,6 +204,33 @@ fn tanh_q_equals_its_former_code() {
     for a in 0..=(TANH_N as i32) << TANH_SHIFT {
         assert_eq!(tanh_q(a, 16), tanh_q_before(a, 16));
         assert_eq!(tanh_q(-a, 16), tanh_q_before(-a, 16));
+    }
+}
+
+/// The AVX2 tanh gives the scalar one's bits at every accumulator scale the format allows
+/// (both shift directions), at the ends of the i32 range and in between.
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn avx2_tanh_equals_scalar_tanh() {
+    if !avx2::available() {
+        return;
+    }
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(12);
+    let edges = [i32::MIN, i32::MIN + 1, -1, 0, 1, i32::MAX, 1 << 19, -(1 << 19), 65_535, -65_536];
+    for acc_frac in 0..=2 * MAX_FRAC as u32 {
+        for round in 0..400 {
+            let acc: [i32; 8] = core::array::from_fn(|l| match (round, l) {
+                (0, l) => edges[l],
+                (1, l) => edges[l + 2],
+                // Values spread over every magnitude.
+                _ => (rng.next_u32() as i32) >> (rng.next_u32() % 32),
+            });
+            // SAFETY: available() said AVX2 is usable.
+            let got = unsafe { avx2::tanh_lanes(&acc, acc_frac) };
+            for (a, g) in acc.iter().zip(got) {
+                assert_eq!(g, tanh_q(*a, acc_frac) as i32, "acc {a} frac {acc_frac}");
+            }
+        }
     }
 }
 
