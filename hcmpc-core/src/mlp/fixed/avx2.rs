@@ -12,6 +12,7 @@
 //! one register and the high four to the other. `vpackssdw` of the two (the saturation to
 //! i16 the format needs anyway) interleaves them back by 128-bit halves: candidate order.
 
+use super::x86::pair;
 use super::{LANES, QBlock, QDense, Requant};
 use crate::mlp::Activation;
 use core::arch::x86_64::*;
@@ -20,12 +21,6 @@ const _: () = assert!(LANES == 32);
 
 /// Output rows per tile: 2 × 4 accumulators and 4 interleaved inputs (12 of the 16 ymm).
 const ROWS: usize = 2;
-
-/// Two weights as one 32-bit lane: `lo` in the low half, as `vpmaddwd` pairs them.
-#[inline(always)]
-fn pair(lo: i16, hi: i16) -> i32 {
-    (lo as u16 as u32 | (hi as u16 as u32) << 16) as i32
-}
 
 /// The two inputs `a`, `b` of 32 candidates as four registers of candidate pairs:
 /// candidates 0-3 and 8-11, 4-7 and 12-15, 16-19 and 24-27, 20-23 and 28-31.

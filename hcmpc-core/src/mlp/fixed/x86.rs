@@ -18,9 +18,10 @@ const _: () = assert!(LANES == 32);
 /// Output rows per tile: 12 x 2 accumulators (24 of the 32 zmm), as the f32 AVX-512 tile.
 const ROWS: usize = 12;
 
-/// Two weights as one 32-bit lane: `lo` in the low half, as `vpdpwssd` pairs them.
+/// Two weights as one 32-bit lane: `lo` in the low half, as `vpdpwssd` (and the AVX2
+/// kernel's `vpmaddwd`) pair them.
 #[inline(always)]
-fn pair(lo: i16, hi: i16) -> i32 {
+pub(super) fn pair(lo: i16, hi: i16) -> i32 {
     (lo as u16 as u32 | (hi as u16 as u32) << 16) as i32
 }
 
