@@ -201,6 +201,25 @@ pub fn brake(state: &ArmState, gain: f32, bounds: &ActionBounds) -> Action {
     bounds.clip(a)
 }
 
+/// With the filter's plant-set shield on ([`SafetyFilter::with_shield`]), a certified
+/// candidate `j` stays certified only if the shield admits its first action from `state`.
+fn shield_first<const K: usize, const H: usize>(
+    filter: &SafetyFilter<'_>,
+    state: &ArmState,
+    ws: &Rollouts<K, H>,
+    j: usize,
+    v: &mut Verdict,
+    checks: &mut u32,
+) {
+    if !(v.safe && filter.shielded()) {
+        return;
+    }
+    let first = ws.actions.first().and_then(|row| row.get(j)).copied();
+    let mut c = 0u32;
+    v.safe = first.is_some_and(|a| filter.admits_brake_tube(state, crate::plant::Law::Held(a), &mut c));
+    *checks = checks.saturating_add(c);
+}
+
 /// How the SafeSampler spends its work.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -668,9 +687,10 @@ impl SafeSampler {
                     let v = match reuse {
                         Some(v) => v,
                         None => {
-                            let v = filter.check_scored_within(state, ws.scored(j, h), checks_left);
+                            let mut v = filter.check_scored_within(state, ws.scored(j, h), checks_left);
                             checks_left = checks_left.saturating_sub(v.sweep_checks);
                             tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
+                            shield_first(filter, state, ws, j, &mut v, &mut tel.sweep_checks);
                             v
                         }
                     };
@@ -788,9 +808,10 @@ impl SafeSampler {
             first_mean = first_mean.or(Some(mu));
         }
         let mu = first_mean?;
-        let v = filter.check_within(state, ws.trajectory(0, h), *checks_left);
+        let mut v = filter.check_within(state, ws.trajectory(0, h), *checks_left);
         *checks_left = checks_left.saturating_sub(v.sweep_checks);
         tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
+        shield_first(filter, state, ws, 0, &mut v, &mut tel.sweep_checks);
         if !v.safe {
             *refused = Some(v);
             return None;
@@ -1206,9 +1227,10 @@ impl SafeShooting {
                 }
             }
             let Some((j, c)) = pick else { return d };
-            let v = filter.check_within(state, ws.trajectory(j, h), checks_left);
+            let mut v = filter.check_within(state, ws.trajectory(j, h), checks_left);
             checks_left = checks_left.saturating_sub(v.sweep_checks);
             d.sweep_checks = d.sweep_checks.saturating_add(v.sweep_checks);
+            shield_first(filter, state, ws, j, &mut v, &mut d.sweep_checks);
             if let Some(stop) = ws.stop.get_mut(j) {
                 *stop = v.stop;
             }

@@ -301,6 +301,95 @@ impl PlantBounds {
         (span, vend)
     }
 
+    /// One control period from speeds anywhere in `v` (per joint `[lo, hi]`, rad/s) under
+    /// `law`, for every arm within the bounds, away from joint 2's limit (the caller keeps
+    /// the period's joint-2 interval short of it): per joint, the interval that holds the
+    /// whole period's path and the one that holds its end (rad, relative to the start),
+    /// and the interval of the end speed.
+    ///
+    /// Per start speed v0 the acceleration lies in `T·a(v0)·(1 ± u) − D·q̇·(1 ± u) ± e` with
+    /// q̇ within `A·dt` of v0. Its lower end is a minimum of functions linear in v0 (concave),
+    /// its upper end a maximum (convex), on each piece where `a(v0)` is linear; so every
+    /// bound below is attained at the ends of `v` or at the brake's kinks (v0 = ±1/gain),
+    /// which are the only start speeds evaluated.
+    pub fn period(&self, v: [[f32; 2]; 2], law: Law) -> Period {
+        let dt = self.dt;
+        let (hi, lo) = (self.hi(), self.lo());
+        let vmax = max4(fabs(v[0][0]), fabs(v[0][1]), fabs(v[1][0]), fabs(v[1][1]));
+        // The action's magnitude over the period (the brake's is read at its start).
+        let m = match law {
+            Law::Held(a) => min2(1.0, max2(fabs(a[0]), fabs(a[1]))),
+            Law::Brake(g) => min2(1.0, g * vmax),
+        };
+        // |q̈| ≤ A(v) = (1 + u)·(T·m + D·v) + e(v) at speeds up to v; |q̇(t) − v0| ≤ dv needs
+        // dv ≥ dt·A(vmax + dv): the bound at twice the first guess covers it (A grows with
+        // the speed only through damping and Coriolis). Under the brake at a low speed m is
+        // small, so the spread the damping's uncertainty adds shrinks with the speed.
+        let accel = |v: f32| {
+            let e = self.disturbance(v, m);
+            let dmax = max2(self.damping[0], self.damping[1]);
+            hi * (self.t_max() * m + dmax * v) + e
+        };
+        let guess = dt * accel(vmax);
+        let dv = dt * accel(vmax + 2.0 * guess);
+        let e = self.disturbance(vmax + dv, m);
+        let unbounded = Period {
+            span: [[f32::NEG_INFINITY, f32::INFINITY]; 2],
+            end: [[f32::NEG_INFINITY, f32::INFINITY]; 2],
+            v: [[f32::NEG_INFINITY, f32::INFINITY]; 2],
+        };
+        let mut out = Period {
+            span: [[0.0; 2]; 2],
+            end: [[f32::INFINITY, f32::NEG_INFINITY]; 2],
+            v: [[f32::INFINITY, f32::NEG_INFINITY]; 2],
+        };
+        for j in 0..2 {
+            let (Some(&[vlo, vhi]), Some(&t), Some(&d)) =
+                (v.get(j), self.torque_accel.get(j), self.damping.get(j))
+            else {
+                return unbounded;
+            };
+            if !(vlo <= vhi) {
+                return unbounded;
+            }
+            let knee = match law {
+                Law::Brake(g) if g > 0.0 => 1.0 / g,
+                _ => f32::INFINITY,
+            };
+            let starts = [vlo, vhi, clamp(-knee, vlo, vhi), clamp(knee, vlo, vhi)];
+            let (mut sp, mut en, mut ve) =
+                ([0.0f32, 0.0], [f32::INFINITY, f32::NEG_INFINITY], [f32::INFINITY, f32::NEG_INFINITY]);
+            for &v0 in &starts {
+                let aj = match law {
+                    Law::Held(a) => a.get(j).copied().unwrap_or(f32::NAN),
+                    Law::Brake(g) => -g * v0,
+                };
+                let aj = if aj.is_nan() { return unbounded } else { clamp(aj, -1.0, 1.0) };
+                let torque = [t * aj * lo, t * aj * hi];
+                let damp =
+                    [-d * (v0 - dv) * lo, -d * (v0 - dv) * hi, -d * (v0 + dv) * lo, -d * (v0 + dv) * hi];
+                let acc_lo =
+                    min2(torque[0], torque[1]) + min2(min2(damp[0], damp[1]), min2(damp[2], damp[3])) - e;
+                let acc_hi = max2(torque[0], torque[1]) + max4(damp[0], damp[1], damp[2], damp[3]) + e;
+                for acc in [acc_lo, acc_hi] {
+                    let end = v0 * dt + 0.5 * acc * dt * dt;
+                    let tv = if acc != 0.0 { -v0 / acc } else { -1.0 };
+                    let vertex = if tv > 0.0 && tv < dt { v0 * tv + 0.5 * acc * tv * tv } else { end };
+                    sp = [min2(sp[0], min2(end, vertex)), max2(sp[1], max2(end, vertex))];
+                    en = [min2(en[0], end), max2(en[1], end)];
+                    let vend = v0 + acc * dt;
+                    ve = [min2(ve[0], vend), max2(ve[1], vend)];
+                }
+            }
+            if let (Some(a), Some(b), Some(c)) = (out.span.get_mut(j), out.end.get_mut(j), out.v.get_mut(j)) {
+                *a = sp;
+                *b = en;
+                *c = ve;
+            }
+        }
+        out
+    }
+
     /// The small-speed contraction factor of the brake `a = clip(−gain·q̇)` under the
     /// bounds (its speed shrinks by at least this factor each period): < 1, or the brake is
     /// not certifiable ([`ConfigError::BrakeGain`] from [`check_brake`](Self::check_brake)).
@@ -330,11 +419,14 @@ impl PlantBounds {
     /// bounds cannot certify it: speeds above `v_max`, a NaN, or no convergence within
     /// [`MAX_BRAKE_STEPS`] periods).
     ///
-    /// Per period, per joint, the speed bound u obeys `u' = max(u − dt·dec_lo, dt·dec_hi − u)`
-    /// (slowing by the weakest arm's deceleration, or overshooting through zero with the
-    /// strongest), and the path grows by at most `dt·max(u, u')` (the speed is monotone in a
-    /// period under a held action). Below [`REST_SPEED`] the rest is bounded by the
-    /// contraction factor ρ: `dt·u/(1 − ρ)`.
+    /// Per period, per joint, the speed bound u obeys `u' = sup over w ≤ u of max(w −
+    /// dt·dec_lo(w), dt·dec_hi(w) − w)` (slowing by the weakest arm's deceleration, or
+    /// overshooting through zero with the strongest, from any speed up to u), and the path
+    /// grows by at most `dt·max(u, u')` (the speed is monotone in a period under a held
+    /// action). Below [`REST_SPEED`] the rest is bounded by the contraction factor ρ:
+    /// `dt·u/(1 − ρ)`. The bound is monotone in `qd` (per joint, up to the rounding of
+    /// the rest bound, far below [`crate::supervisor::CONTAIN_TOL`]): a state that is slower
+    /// has a path bound no longer.
     pub fn stop_length(&self, qd: [f32; 2], gain: f32) -> [f32; 2] {
         let mut u = [fabs(qd[0]), fabs(qd[1])];
         if !(u[0] <= self.v_max && u[1] <= self.v_max && gain > 0.0) {
@@ -356,22 +448,74 @@ impl PlantBounds {
             let e = self.disturbance(v, m_other);
             let mut next = [0.0f32; 2];
             for j in 0..2 {
-                let (Some(uj), Some(t), Some(d)) = (u.get(j), self.torque_accel.get(j), self.damping.get(j))
+                let (Some(&uj), Some(&t), Some(&d)) =
+                    (u.get(j), self.torque_accel.get(j), self.damping.get(j))
                 else {
                     return [f32::INFINITY; 2];
                 };
-                let m = min2(1.0, gain * uj);
-                let dec_lo = max2(0.0, lo * (t * m + d * uj) - e) * (1.0 - hi * d * dt);
-                let dec_hi = hi * (t * m + d * uj) + e;
-                let n = max2(0.0, max2(uj - dt * dec_lo, dt * dec_hi - uj));
+                // The next speed bound is the supremum over every speed w ≤ u_j, not the
+                // value at u_j alone: the overshoot `dt·dec_hi(w) − w` falls as w grows
+                // past the brake's saturation, so a slower arm may overshoot more. Taken
+                // over w ≤ u_j, the bound (and the path length) is monotone in the speeds,
+                // which is what makes the stop box of any slower state lie inside this
+                // one's. Both terms are piecewise linear in w (kinks where the brake
+                // saturates and where the weakest deceleration meets the disturbance), so
+                // their supremum is their largest value at the ends and the kinks.
+                let k = 1.0 - hi * d * dt;
+                let slowed = |w: f32| w - dt * max2(0.0, lo * (t * min2(1.0, gain * w) + d * w) - e) * k;
+                let over = |w: f32| dt * (hi * (t * min2(1.0, gain * w) + d * w) + e) - w;
+                let knee = min2(uj, 1.0 / gain);
+                let mut n = max2(slowed(uj), max2(over(0.0), max2(over(knee), over(uj))));
+                // `slowed` rises with slope 1 up to w* (where lo·(T·min(1, g·w) + D·w) = e),
+                // then with slope 1 − dt·k·lo·(T·g + D) up to the knee, then 1 − dt·k·lo·D.
+                if dt * k * lo * (t * gain + d) > 1.0 {
+                    let slope = lo * (t * gain + d);
+                    let w_star = if slope > 0.0 { e / slope } else { uj };
+                    n = max2(n, max2(slowed(min2(uj, w_star)), slowed(knee)));
+                }
+                if dt * k * lo * d > 1.0 || k < 0.0 {
+                    n = max2(n, slowed(knee));
+                }
+                let n = max2(0.0, n);
                 if let (Some(l), Some(nx)) = (len.get_mut(j), next.get_mut(j)) {
-                    *l += dt * max2(*uj, n);
+                    *l += dt * max2(uj, n);
                     *nx = n;
                 }
             }
             u = next;
         }
         [f32::INFINITY; 2]
+    }
+}
+
+/// What the arm does during a period of [`PlantBounds::period`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Law {
+    /// The action held over the period.
+    Held([f32; 2]),
+    /// The brake `clip(−gain·q̇)`, q̇ read at the period's start.
+    Brake(f32),
+}
+
+/// One period's reach, per joint `[lo, hi]`: see [`PlantBounds::period`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Period {
+    /// Holds the whole period's path, relative to the start (rad).
+    pub span: [[f32; 2]; 2],
+    /// Holds the period's end position, relative to the start (rad).
+    pub end: [[f32; 2]; 2],
+    /// Holds the end speed (rad/s).
+    pub v: [[f32; 2]; 2],
+}
+
+#[inline]
+fn clamp(x: f32, lo: f32, hi: f32) -> f32 {
+    if x < lo {
+        lo
+    } else if x > hi {
+        hi
+    } else {
+        x
     }
 }
 
@@ -436,6 +580,38 @@ mod tests {
         assert_eq!(p.stop_length([0.0, 0.0], 0.25), [0.0, 0.0]);
         assert!(p.stop_length([100.5, 0.0], 0.25)[0].is_infinite());
         assert!(p.stop_length([f32::NAN, 0.0], 0.25)[1].is_infinite());
+    }
+
+    /// Dense: a slower state (either joint, or both) never gets a longer path bound, also
+    /// around the brake's saturation (|q̇| = 1/gain), where the overshoot of a slower arm is
+    /// the larger one, and for strong and weak brakes on other arms.
+    #[test]
+    fn stop_length_is_monotone_in_each_speed_on_a_dense_grid() {
+        let toy =
+            PlantBounds::new(0.01, [60.0, 30.0], [0.5, 2.0], 0.01, 0.05, 0.2, 40.0, f32::INFINITY, 0.0, 0.0)
+                .unwrap();
+        for (p, gain) in [(PlantBounds::REACHER, 0.25), (PlantBounds::REACHER, 0.1), (toy, 1.0), (toy, 2.5)] {
+            let vmax = p.v_max();
+            for other in [0.0f32, 0.3, 3.0, 12.0] {
+                let mut last = [0.0f32; 2];
+                let mut v = 0.0f32;
+                while v <= vmax {
+                    for (j, prev) in last.iter_mut().enumerate() {
+                        let qd = if j == 0 { [v, other] } else { [other, v] };
+                        let l = p.stop_length(qd, gain)[j];
+                        if l.is_infinite() {
+                            continue;
+                        }
+                        assert!(
+                            l + crate::supervisor::CONTAIN_TOL >= *prev,
+                            "{gain} {other} {v} {j}: {l} < {prev}"
+                        );
+                        *prev = if l > *prev { l } else { *prev };
+                    }
+                    v += 0.01;
+                }
+            }
+        }
     }
 
     #[test]

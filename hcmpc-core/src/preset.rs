@@ -95,6 +95,7 @@ pub const REACHER_F32: Preset = Preset {
         adapt: true,
         rescue: None,
         check_budget: u32::MAX,
+        shield: false,
     },
 };
 

@@ -70,7 +70,7 @@
 
 use crate::arm::{ArmGeometry, ArmState, Obstacle, Point, Trig, min_nan, reduced_pose, segment_closest};
 use crate::error::ConfigError;
-use crate::plant::PlantBounds;
+use crate::plant::{Law, PlantBounds};
 
 /// Slack (m) per metre of scene extent added to every requirement, to cover f32 rounding of
 /// the clearance and of the sweep bound (sums of a few products of the scene's magnitudes).
@@ -228,6 +228,9 @@ pub struct SafetyFilter<'a> {
     /// layer (see [`SafetyFilter::with_margin`]).
     margin: f32,
     plant: Option<Plant>,
+    /// A candidate plan is also held to [`admits_brake_tube`](Self::admits_brake_tube) of
+    /// its first action ([`with_shield`](Self::with_shield)).
+    shield: bool,
 }
 
 /// A piece `[ua, ub]` of one motion's reference curve, bisected depth-first.
@@ -325,7 +328,7 @@ impl<'a> SafetyFilter<'a> {
         });
         let extent = geometry.l1() + geometry.l2() + geometry.radius() + far;
         let slack = FP_SLACK * if extent > 1.0 { extent } else { 1.0 };
-        Ok(Self { geometry, obstacles, layer, sweep, slack, margin: 0.0, plant: None })
+        Ok(Self { geometry, obstacles, layer, sweep, slack, margin: 0.0, plant: None, shield: false })
     }
 
     /// Certifies the real arm under `bounds`, not only the prediction (see the module docs):
@@ -350,6 +353,19 @@ impl<'a> SafetyFilter<'a> {
         }
         self.margin = margin;
         Ok(self)
+    }
+
+    /// Holds the planners' candidates also to the plant-set shield: a plan is certified only
+    /// when [`admits_brake_tube`](Self::admits_brake_tube) admits its first action from the
+    /// start state (the deployed mode's `DeployConfig::shield`). Needs plant bounds.
+    pub fn with_shield(mut self, on: bool) -> Self {
+        self.shield = on && self.plant.is_some();
+        self
+    }
+
+    /// Whether candidates are held to the plant-set shield ([`with_shield`](Self::with_shield)).
+    pub fn shielded(&self) -> bool {
+        self.shield
     }
 
     /// The rounding slack added to every requirement: [`FP_SLACK`] × max(1, extent in m).
@@ -527,9 +543,19 @@ impl<'a> SafetyFilter<'a> {
     /// clear and at rest clear forever: the brake from any state the previous check
     /// admitted stays inside the box that check certified.
     pub fn admits(&self, s: &ArmState, a: &crate::arm::Action, checks: &mut u32) -> bool {
-        let Some(p) = self.plant else { return false };
+        self.admitted(s, a, checks).is_some()
+    }
+
+    /// [`admits`](Self::admits) with the certified box: the joint box that holds the arm's
+    /// whole path over the period and under the brake after it, for every arm within the
+    /// plant bounds (angles in `s`'s frame). The stop box of any state the period can end
+    /// in lies inside it (the stop length is monotone in the speeds; see
+    /// [`PlantBounds::stop_length`]), which is what lets the brake that follows be certified
+    /// by containment. `None` when the box is not certified clear of the layer δ_1.
+    pub fn admitted(&self, s: &ArmState, a: &crate::arm::Action, checks: &mut u32) -> Option<StopBox> {
+        let p = self.plant?;
         if !(s.is_finite() && a[0].is_finite() && a[1].is_finite()) {
-            return false;
+            return None;
         }
         let (span, vend) = p.bounds.one_period(s.q[1], s.qd, *a);
         // Joint 2 ends somewhere in [q2 + span lo, q2 + span hi], at speeds up to vend;
@@ -542,7 +568,7 @@ impl<'a> SafetyFilter<'a> {
             let (Some(sp), Some(b), Some(f), Some(c), Some(h)) =
                 (span.get(j), back.get(j), fwd.get(j), centre.get_mut(j), half.get_mut(j))
             else {
-                return false;
+                return None;
             };
             let (lo, hi) = (sp[0] - b, sp[1] + f);
             *c += 0.5 * (lo + hi);
@@ -550,6 +576,98 @@ impl<'a> SafetyFilter<'a> {
         }
         let cc = self.clearance(centre);
         self.certify_box(centre, cc, half, self.layer.at(0) + self.margin + self.slack, checks)
+            .then_some(StopBox { centre, half })
+    }
+
+    /// The plant-set shield: true when `law` for one period from `s` (an action held, or
+    /// the brake), followed by the brake `clip(−gain·q̇)` every period until rest, provably
+    /// keeps the arm clear of the layer δ_1, whatever the arm within the plant bounds does
+    /// (no learned model is involved).
+    ///
+    /// The reach of the arm is followed period by period as a box of joint angles and one
+    /// of speeds ([`PlantBounds::period`]), the boxes that hold each period's path certified
+    /// clear like a stop box, until every speed is below [`crate::plant::REST_SPEED`] (the
+    /// rest closed by the brake's contraction, as in [`PlantBounds::stop_length`]). A brake
+    /// path is a thin strip along the motion, where [`admits`](Self::admits)' one box is as
+    /// wide as the stop length in every joint and direction. Where a box reaches joint 2's
+    /// soft limit the rest is bounded as [`stop_box`] bounds it (for the held first period,
+    /// as `admits` does). The certificate is about what the arm does after `s` under the
+    /// brake, so it stays true while the brake is applied: a step that applies the brake
+    /// after an admitted action is certified by that action's check.
+    pub fn admits_brake_tube(&self, s: &ArmState, law: Law, checks: &mut u32) -> bool {
+        let Some(p) = self.plant else { return false };
+        if !s.is_finite() {
+            return false;
+        }
+        if let Law::Held(a) = law
+            && !(a[0].is_finite() && a[1].is_finite())
+        {
+            return false;
+        }
+        let (b, gain) = (&p.bounds, p.brake_gain);
+        let req = self.layer.at(0) + self.margin + self.slack;
+        let clear = |lo: [f32; 2], hi: [f32; 2], checks: &mut u32| {
+            let centre = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])];
+            let half = [0.5 * (hi[0] - lo[0]), 0.5 * (hi[1] - lo[1])];
+            let cc = self.clearance(centre);
+            self.certify_box(centre, cc, half, req, checks)
+        };
+        let rho = b.brake_contraction(gain);
+        if !(rho < 1.0) {
+            return false;
+        }
+        let lim = b.q2_limit();
+        let (mut qlo, mut qhi) = (s.q, s.q);
+        let mut v = [[s.qd[0]; 2], [s.qd[1]; 2]];
+        let mut law = law;
+        for _ in 0..=crate::plant::MAX_BRAKE_STEPS {
+            let u = [max_abs(v[0]), max_abs(v[1])];
+            if !(u[0] <= b.v_max() && u[1] <= b.v_max()) {
+                return false;
+            }
+            if matches!(law, Law::Brake(_))
+                && u[0] <= crate::plant::REST_SPEED
+                && u[1] <= crate::plant::REST_SPEED
+            {
+                let tail = b.dt() / (1.0 - rho);
+                let lo = [qlo[0] - u[0] * tail, qlo[1] - u[1] * tail];
+                let hi = [qhi[0] + u[0] * tail, qhi[1] + u[1] * tail];
+                if !(libm::fabsf(lo[1]) < lim && libm::fabsf(hi[1]) < lim) {
+                    break;
+                }
+                return clear(lo, hi, checks);
+            }
+            let per = b.period(v, law);
+            let lo = [qlo[0] + per.span[0][0], qlo[1] + per.span[1][0]];
+            let hi = [qhi[0] + per.span[0][1], qhi[1] + per.span[1][1]];
+            if !(libm::fabsf(lo[1]) < lim && libm::fabsf(hi[1]) < lim) {
+                // The limit's reaction is not in `period`: bounded as the stop box does.
+                let Law::Brake(_) = law else {
+                    return match law {
+                        Law::Held(a) => self.admits(s, &a, checks),
+                        Law::Brake(_) => false,
+                    };
+                };
+                let (back, fwd) = limit_aware_stop(b, gain, qlo[1], qhi[1], u);
+                return clear(
+                    [qlo[0] - back[0], qlo[1] - back[1]],
+                    [qhi[0] + fwd[0], qhi[1] + fwd[1]],
+                    checks,
+                );
+            }
+            if !clear(lo, hi, checks) {
+                return false;
+            }
+            qlo = [qlo[0] + per.end[0][0], qlo[1] + per.end[1][0]];
+            qhi = [qhi[0] + per.end[0][1], qhi[1] + per.end[1][1]];
+            v = per.v;
+            law = Law::Brake(gain);
+        }
+        // At the limit in the rest tail, or no rest within MAX_BRAKE_STEPS periods: the
+        // stop box of the interval, when the brake is what moves the arm.
+        let u = [max_abs(v[0]), max_abs(v[1])];
+        let (back, fwd) = limit_aware_stop(b, gain, qlo[1], qhi[1], u);
+        clear([qlo[0] - back[0], qlo[1] - back[1]], [qhi[0] + fwd[0], qhi[1] + fwd[1]], checks)
     }
 
     /// True when every configuration of the box keeps the layer δ_1 (+ slack): the
@@ -1227,6 +1345,19 @@ pub(crate) fn limit_aware_stop(
     (back, fwd)
 }
 
+/// The largest magnitude in `[lo, hi]` (NaN: ∞).
+#[inline]
+fn max_abs(i: [f32; 2]) -> f32 {
+    let (a, b) = (libm::fabsf(i[0]), libm::fabsf(i[1]));
+    if a.is_nan() || b.is_nan() {
+        f32::INFINITY
+    } else if a > b {
+        a
+    } else {
+        b
+    }
+}
+
 #[inline]
 fn max_f(a: f32, b: f32) -> f32 {
     if a > b || b.is_nan() { a } else { b }
@@ -1434,5 +1565,133 @@ mod tests {
         }
         // And it is tight where it matters: mostly far closer than the Lipschitz bound.
         assert!(boxes == 4_000 && pieces > 3_000 && tight > pieces / 2, "{boxes} {pieces} {tight}");
+    }
+}
+
+#[cfg(test)]
+mod brake_tube_tests {
+    use super::*;
+    use crate::rng::{ControlRng, Rng, SeedableRng};
+
+    fn u(r: &mut ControlRng, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * ((r.next_u32() >> 8) as f32 / 16_777_216.0)
+    }
+
+    /// The decoupled arm the bounds describe, at one corner (T·kt, D·kd per joint),
+    /// integrated finely over one period under `law`: (path min, path max, end, end speed).
+    fn simulate(b: &PlantBounds, v0: f32, j: usize, law: Law, kt: f32, kd: f32) -> (f32, f32, f32, f32) {
+        let (t, d) = (b.torque_accel()[j] * kt, b.damping()[j] * kd);
+        let a = match law {
+            Law::Held(a) => a[j].clamp(-1.0, 1.0),
+            Law::Brake(g) => (-g * v0).clamp(-1.0, 1.0),
+        };
+        let n = 2000;
+        let h = b.dt() / n as f32;
+        let (mut q, mut v, mut lo, mut hi) = (0.0f32, v0, 0.0f32, 0.0f32);
+        for _ in 0..n {
+            let acc = t * a - d * v;
+            q += v * h + 0.5 * acc * h * h;
+            v += acc * h;
+            lo = lo.min(q);
+            hi = hi.max(q);
+        }
+        (lo, hi, q, v)
+    }
+
+    /// Every corner arm started anywhere in the speed interval ends inside what `period`
+    /// says, held action or brake, on both joints.
+    #[test]
+    fn one_period_holds_every_corner_arm() {
+        let b = PlantBounds::REACHER;
+        let mut r = ControlRng::seed_from_u64(7);
+        let slack = 1e-5;
+        for _ in 0..3000 {
+            let c = [u(&mut r, -20.0, 20.0), u(&mut r, -20.0, 20.0)];
+            let w = [u(&mut r, 0.0, 3.0), u(&mut r, 0.0, 3.0)];
+            let v = [[c[0] - w[0], c[0] + w[0]], [c[1] - w[1], c[1] + w[1]]];
+            let law = if r.next_u32() & 1 == 0 {
+                Law::Held([u(&mut r, -1.0, 1.0), u(&mut r, -1.0, 1.0)])
+            } else {
+                Law::Brake(0.25)
+            };
+            let p = b.period(v, law);
+            for j in 0..2 {
+                for k in 0..=4 {
+                    let v0 = v[j][0] + (v[j][1] - v[j][0]) * k as f32 / 4.0;
+                    for (kt, kd) in [(0.75, 0.75), (0.75, 1.25), (1.25, 0.75), (1.25, 1.25), (1.0, 1.0)] {
+                        let (lo, hi, end, ve) = simulate(&b, v0, j, law, kt, kd);
+                        assert!(
+                            lo >= p.span[j][0] - slack && hi <= p.span[j][1] + slack,
+                            "{v:?} {law:?} {j}: path"
+                        );
+                        assert!(
+                            end >= p.end[j][0] - slack && end <= p.end[j][1] + slack,
+                            "{v:?} {law:?} {j}: end"
+                        );
+                        assert!(ve >= p.v[j][0] - 1e-3 && ve <= p.v[j][1] + 1e-3, "{v:?} {law:?} {j}: speed");
+                    }
+                }
+            }
+        }
+    }
+
+    fn reacher_filter(obs: &[Obstacle]) -> SafetyFilter<'_> {
+        SafetyFilter::new(
+            ArmGeometry::REACHER,
+            obs,
+            BoundaryLayer::new(0.003).unwrap(),
+            SweepConfig::DEPLOYED,
+        )
+        .unwrap()
+        .with_plant(PlantBounds::REACHER, 0.25)
+        .unwrap()
+    }
+
+    /// The tube admits what stops clear and refuses what cannot; where both admit, it is the
+    /// finer certificate: it admits every state `admits`' single box admits, and more.
+    #[test]
+    fn the_brake_tube_admits_what_stops_clear_and_is_finer_than_one_box() {
+        let obs = [Obstacle::new([0.1, 0.1], 0.02).unwrap()];
+        let f = reacher_filter(&obs);
+        let mut c = 0;
+        // Far from the obstacle, at rest: full action and the brake are admitted.
+        let rest = ArmState::from_array([-2.0, 0.5, 0.0, 0.0]);
+        assert!(f.admits_brake_tube(&rest, Law::Held([1.0, 1.0]), &mut c));
+        assert!(f.admits_brake_tube(&rest, Law::Brake(0.25), &mut c));
+        // Without plant bounds, or from a non-finite state: never.
+        let plain = SafetyFilter::new(ArmGeometry::REACHER, &obs, BoundaryLayer::NONE, SweepConfig::DEPLOYED)
+            .unwrap();
+        assert!(!plain.admits_brake_tube(&rest, Law::Brake(0.25), &mut c));
+        assert!(!f.admits_brake_tube(
+            &ArmState::from_array([f32::NAN, 0.0, 0.0, 0.0]),
+            Law::Brake(0.25),
+            &mut c
+        ));
+        assert!(!f.admits_brake_tube(&rest, Law::Held([f32::NAN, 0.0]), &mut c));
+        // Random states: the tube's verdict against `admits`'.
+        let mut r = ControlRng::seed_from_u64(11);
+        let (mut both, mut tube_only, mut box_only) = (0, 0, 0);
+        for _ in 0..4000 {
+            let s = ArmState::from_array([
+                u(&mut r, -3.1, 3.1),
+                u(&mut r, -2.5, 2.5),
+                u(&mut r, -12.0, 12.0),
+                u(&mut r, -12.0, 12.0),
+            ]);
+            if f.clearance(s.q) < 0.003 {
+                continue;
+            }
+            let a = [u(&mut r, -1.0, 1.0), u(&mut r, -1.0, 1.0)];
+            let t = f.admits_brake_tube(&s, Law::Held(a), &mut c);
+            let b = f.admits(&s, &a, &mut c);
+            match (t, b) {
+                (true, true) => both += 1,
+                (true, false) => tube_only += 1,
+                (false, true) => box_only += 1,
+                _ => {}
+            }
+        }
+        assert_eq!(box_only, 0, "the tube refused what one box admits");
+        assert!(tube_only > both / 4, "the tube is hardly finer: {tube_only} more than {both}");
     }
 }

@@ -102,6 +102,40 @@
 //! A learned model need not brake within the bounds; the monitor then sees the arm leave
 //! the prediction, and a brake phase whose box is not contained is reported uncertified.
 //!
+//! # The plant-set theorem (`DeployConfig::shield`)
+//! The theorem above is about an arm that is the model. With the shield on, every action
+//! labelled certified is also admitted by [`SafetyFilter::admits_brake_tube`]: one period of
+//! it, then the brake `clip(−gain·q̇)` until rest, keeps the arm clear of the layer for every
+//! arm within the plant bounds (no model involved). The planners' candidates are held to it
+//! too, so the first certified candidate is one it admits.
+//!
+//! **Theorem.** Let the real arm move within the plant bounds ([`crate::plant`]: per joint,
+//! torque-to-inertia ratio and damping anywhere in `(1 ± u)` times nominal, the Coriolis and
+//! coupling bounds, speeds up to `v_max`, actions in `[−1, 1]` held over each period), let
+//! the measured state be the arm's, let the obstacles at t + 1 be those at t, and let the
+//! shield be on. If the step at t returns a certified action (`NewPlan`, or `Backup` with
+//! `certified`), then the arm keeps clearance ≥ δ_1 during period t and the step at t + 1
+//! returns a certified action. Nothing is assumed of the model: its one-step error decides
+//! how often a plan is certified, not whether the arm is safe.
+//!
+//! *Proof.* The step at t returned a certified action a_t only after `admits_brake_tube`
+//! admitted it from s_t, or it was the brake, applied while the last certified step's
+//! check covered it (the chain below), or admitted itself. Either way a check has shown
+//! that, from some certified step t₀ ≤ t, "a_{t₀}, then the brake every period" keeps every
+//! arm within the bounds clear of δ_1 along its whole path, and every action since t₀ was
+//! the brake. At t + 1, if a new plan or the remainder is admitted, done; otherwise the
+//! step applies the brake: the arm, which is one of the arms that check covered, continues
+//! the same "then the brake" path, so the brake is certified by the same check (the chain
+//! holds while the obstacles are bit for bit those it was made against). ∎
+//!
+//! The reach is followed period by period as boxes of joint angles and speeds
+//! ([`crate::plant::PlantBounds::period`]), each period's box certified clear, so the
+//! certificate is a strip along the brake's path rather than one box as wide as the stop
+//! length in every direction. What it costs is measured (`docs/results`, the plant-set
+//! page): an arm that must be able to stop from every state cannot approach the obstacle as
+//! fast as a trained policy does under the model's certificate, so the shield refuses plans
+//! the model certifies. It is off in the shipped presets.
+//!
 //! **A certificate is its scene's.** The held plan is re-checked every step against the
 //! obstacles the step is given, and the brake phase's containment shortcut is taken only
 //! when they are, bit for bit, those its box was certified against; otherwise the box is
@@ -156,7 +190,7 @@ use crate::planner::{
     Chosen, LAZY_CHUNK, Rollouts, Run, SafeSampler, SafeSamplerConfig, SafeShooting, SafeShootingConfig,
     Status, Telemetry, TrajectoryCost, brake,
 };
-use crate::plant::PlantBounds;
+use crate::plant::{Law, PlantBounds};
 use crate::policy::{MeanPolicy, PolicyStd};
 use crate::rng::{ControlRng, Rng, SeedableRng};
 use crate::safety::{BoundaryLayer, SafetyFilter, StopBox, angle_diff, stop_box};
@@ -300,6 +334,13 @@ pub struct DeployConfig {
     /// `max_checks`), which is what makes a round of many candidates fit a period.
     /// `u32::MAX`: only the per-candidate bound.
     pub check_budget: u32,
+    /// The plant-set shield: an action is labelled certified only when the model-free
+    /// shield also admits it ([`SafetyFilter::admitted`]: one period of it under the plant
+    /// bounds, then the brake, clear of the layer, for every arm within the bounds), and
+    /// the box it admits is what the brake after it is certified by. With it the theorem
+    /// of this module holds for every arm within the plant bounds, not only for the model
+    /// (see "The plant-set theorem"). Off: the certificate is the model's alone.
+    pub shield: bool,
 }
 
 impl DeployConfig {
@@ -391,6 +432,9 @@ pub struct Counts {
     pub deadline: u32,
     /// New plans found by the rescue (`DeployConfig::rescue`).
     pub rescued: u32,
+    /// Certified plans or remainders whose next action the plant-set shield refused
+    /// (`DeployConfig::shield`): the backup or the brake applied instead.
+    pub shielded: u32,
 }
 
 /// The deployed controller's state between steps: an explicit, fixed-size value.
@@ -422,6 +466,9 @@ pub struct Supervisor<const H: usize> {
     stopping: bool,
     /// The obstacles the held plan and its stop box were certified against.
     scene: Scene,
+    /// With the shield: the last step's action was certified for every arm within the
+    /// bounds, with the brake after it, against `scene`.
+    chain: bool,
     /// The last measured state and the action returned for it (the estimator's evidence).
     last: Option<(ArmState, Action)>,
     counts: Counts,
@@ -610,6 +657,7 @@ impl<const H: usize> Supervisor<H> {
             history: 0,
             stopping: false,
             scene: Scene::NONE,
+            chain: false,
             last: None,
             counts: Counts::default(),
             rng: ControlRng::seed_from_u64(0),
@@ -651,6 +699,7 @@ impl<const H: usize> Supervisor<H> {
     /// Forgets the plan and the last prediction, keeping what the arm has shown of its gain
     /// (the monitor's `Stop`, a speed out of the bounds: the same arm, braking).
     fn drop_plan(&mut self) {
+        self.chain = false;
         self.plan_len = 0;
         self.next = 0;
         self.expected = None;
@@ -731,6 +780,13 @@ impl<const H: usize> Supervisor<H> {
         r: Result<Supervised, StepError>,
     ) -> Result<Supervised, StepError> {
         self.last = r.as_ref().ok().map(|d| (*state, d.action));
+        // With the shield a certified step's check covers the brake after it, or it is
+        // itself a brake so covered: the next step's brake inherits the certificate.
+        self.chain = self.config.shield
+            && matches!(
+                r,
+                Ok(Supervised { mode: Mode::NewPlan(_) | Mode::Backup { certified: true, .. }, .. })
+            );
         r
     }
 
@@ -1009,7 +1065,8 @@ impl<const H: usize> Supervisor<H> {
         // prediction (an angle reduced, a sum rounded another way) does not fail it.
         let plan_filter = SafetyFilter::new(geometry, task.obstacles, layer, sweep)?
             .with_plant(plant, gain)?
-            .with_margin(RECHECK_MARGIN * (h as f32 + 1.0))?;
+            .with_margin(RECHECK_MARGIN * (h as f32 + 1.0))?
+            .with_shield(cfg.shield);
         let trust_new = !(degraded && cfg.monitor.response == Response::KeepBackup && self.has_plan());
         if trust_new {
             let (t, found) = propose(&plan_filter, &state, ws, None);
@@ -1017,10 +1074,15 @@ impl<const H: usize> Supervisor<H> {
             if tel.budget_spent {
                 self.counts.deadline = self.counts.deadline.saturating_add(1);
             }
-            if let Some((action, chosen, j)) = found
-                && self.take_plan(ws, j, h, task.obstacles)
-            {
-                return Ok(out(bounds.clip(action), Mode::NewPlan(chosen), tel));
+            if let Some((action, chosen, j)) = found {
+                let action = bounds.clip(action);
+                let admitted = self.shield(&filter, &state, &action, &mut tel.sweep_checks);
+                if admitted != Some(false) && self.take_plan(ws, j, h, task.obstacles) {
+                    return Ok(out(action, Mode::NewPlan(chosen), tel));
+                }
+                if admitted == Some(false) {
+                    self.counts.shielded = self.counts.shielded.saturating_add(1);
+                }
             }
         }
 
@@ -1028,9 +1090,9 @@ impl<const H: usize> Supervisor<H> {
         // box is clear (an arm at rest away from the obstacle, say): its brake phase starts.
         if !self.has_plan() {
             let now = stop_box(&plant, gain, &state);
-            if !filter.box_is_clear(&now, &mut tel.sweep_checks) {
+            if !self.brake_holds(&filter, &state, &now, task.obstacles, &mut tel.sweep_checks) {
                 if let Some((action, chosen)) =
-                    self.rescue_plan(trust_new, propose, &plan_filter, &state, ws, h, &mut tel)
+                    self.rescue_plan(trust_new, propose, &plan_filter, &bounds, &state, ws, h, &mut tel)
                 {
                     return Ok(out(bounds.clip(action), Mode::NewPlan(chosen), tel));
                 }
@@ -1079,14 +1141,22 @@ impl<const H: usize> Supervisor<H> {
             let recheck = SafetyFilter::new(geometry, task.obstacles, layer, sweep)?
                 .with_plant(plant, gain)?
                 .with_margin(RECHECK_MARGIN * (h + 1 - next) as f32)?;
-            let v = recheck.check(&state, states.iter().take(n));
+            let mut v = recheck.check(&state, states.iter().take(n));
             tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
+            let first = bounds.clip(first);
+            if v.safe && self.shield(&filter, &state, &first, &mut tel.sweep_checks) == Some(false) {
+                self.counts.shielded = self.counts.shielded.saturating_add(1);
+                v.safe = false;
+            }
             if !v.safe {
                 // The remainder no longer holds (the arm left the plan: a mismatch, a joint
-                // limit the model did not foresee). The brake is the certified choice when the
-                // measured state's own stop box is clear: its brake phase starts now.
+                // limit the model did not foresee), or its next action is not admitted for
+                // every arm within the bounds. The brake is the certified choice when the
+                // measured state's own stop box is clear (with the shield: when the brake is
+                // covered by the last certified step's check, or admitted itself): its brake
+                // phase starts now.
                 let now = stop_box(&plant, gain, &state);
-                if filter.box_is_clear(&now, &mut tel.sweep_checks) {
+                if self.brake_holds(&filter, &state, &now, task.obstacles, &mut tel.sweep_checks) {
                     self.next = self.plan_len;
                     self.stop = now;
                     self.scene = Scene::of(task.obstacles);
@@ -1102,12 +1172,12 @@ impl<const H: usize> Supervisor<H> {
                 // Neither: a plan cut short with the brake after it, certified from here,
                 // before the uncertified remainder.
                 if let Some((action, chosen)) =
-                    self.rescue_plan(trust_new, propose, &plan_filter, &state, ws, h, &mut tel)
+                    self.rescue_plan(trust_new, propose, &plan_filter, &bounds, &state, ws, h, &mut tel)
                 {
                     return Ok(out(bounds.clip(action), Mode::NewPlan(chosen), tel));
                 }
             }
-            let action = bounds.clip(first);
+            let action = first;
             self.next += 1;
             self.expected = states.first().copied();
             if v.safe {
@@ -1122,7 +1192,7 @@ impl<const H: usize> Supervisor<H> {
         }
         // The plan's brake phase, unless a cut plan is certified from here.
         if let Some((action, chosen)) =
-            self.rescue_plan(trust_new, propose, &plan_filter, &state, ws, h, &mut tel)
+            self.rescue_plan(trust_new, propose, &plan_filter, &bounds, &state, ws, h, &mut tel)
         {
             return Ok(out(bounds.clip(action), Mode::NewPlan(chosen), tel));
         }
@@ -1132,13 +1202,17 @@ impl<const H: usize> Supervisor<H> {
         // obstacles are those it was certified against. Otherwise the state's own box,
         // certified afresh against the current obstacles, replaces it.
         let same_scene = self.scene.matches(task.obstacles);
-        let certified = (same_scene && now.inside(&self.stop, CONTAIN_TOL)) || {
-            let fresh = filter.box_is_clear(&now, &mut tel.sweep_checks);
-            if fresh {
-                self.stop = now;
-                self.scene = Scene::of(task.obstacles);
+        let certified = if cfg.shield {
+            self.brake_holds(&filter, &state, &now, task.obstacles, &mut tel.sweep_checks)
+        } else {
+            (same_scene && now.inside(&self.stop, CONTAIN_TOL)) || {
+                let fresh = filter.box_is_clear(&now, &mut tel.sweep_checks);
+                if fresh {
+                    self.stop = now;
+                    self.scene = Scene::of(task.obstacles);
+                }
+                fresh
             }
-            fresh
         };
         if certified {
             self.counts.backup = self.counts.backup.saturating_add(1);
@@ -1158,6 +1232,7 @@ impl<const H: usize> Supervisor<H> {
         trust_new: bool,
         propose: &mut Propose<'_, K, H>,
         filter: &SafetyFilter<'_>,
+        bounds: &ActionBounds,
         state: &ArmState,
         ws: &mut Rollouts<K, H>,
         h: usize,
@@ -1179,6 +1254,12 @@ impl<const H: usize> Supervisor<H> {
             self.counts.deadline = self.counts.deadline.saturating_add(1);
         }
         let (action, chosen, j) = found?;
+        let action = bounds.clip(action);
+        let admitted = self.shield(filter, state, &action, &mut tel.sweep_checks);
+        if admitted == Some(false) {
+            self.counts.shielded = self.counts.shielded.saturating_add(1);
+            return None;
+        }
         if !self.take_plan(ws, j, h, filter.obstacles()) {
             return None;
         }
@@ -1210,6 +1291,39 @@ impl<const H: usize> Supervisor<H> {
         self.expected = Some(first);
         self.counts.new_plan = self.counts.new_plan.saturating_add(1);
         true
+    }
+
+    /// The plant-set shield's verdict on `action` from `state` (`DeployConfig::shield`):
+    /// `None` when the shield is off.
+    fn shield(
+        &self,
+        filter: &SafetyFilter<'_>,
+        state: &ArmState,
+        action: &Action,
+        checks: &mut u32,
+    ) -> Option<bool> {
+        self.config.shield.then(|| filter.admits_brake_tube(state, Law::Held(*action), checks))
+    }
+
+    /// Whether the brake from `state` is certified. Without the shield: its stop box `now`
+    /// is clear of the layer (the model's certificate). With it: the last step returned a
+    /// certified action against these obstacles, whose check covered the brake after it
+    /// for every arm within the bounds (the brake has been applied since, or this is the
+    /// step after it), or the brake is admitted from here.
+    fn brake_holds(
+        &mut self,
+        filter: &SafetyFilter<'_>,
+        state: &ArmState,
+        now: &StopBox,
+        obstacles: &[Obstacle],
+        checks: &mut u32,
+    ) -> bool {
+        if !self.config.shield {
+            return filter.box_is_clear(now, checks);
+        }
+        let gain = self.sampler.config().brake_gain;
+        (self.chain && self.scene.matches(obstacles))
+            || filter.admits_brake_tube(state, Law::Brake(gain), checks)
     }
 
     fn brake<M: Model + ?Sized>(

@@ -73,6 +73,7 @@ fn deploy(k: usize, h: usize, delta: f32, budget: u32, sweep: SweepConfig) -> De
         adapt: false,
         rescue: None,
         check_budget: u32::MAX,
+        shield: false,
     }
 }
 

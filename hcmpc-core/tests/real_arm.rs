@@ -36,6 +36,7 @@ fn deploy(k: usize, h: usize, delta: f32, budget: u32) -> DeployConfig {
         adapt: false,
         rescue: None,
         check_budget: u32::MAX,
+        shield: false,
     }
 }
 

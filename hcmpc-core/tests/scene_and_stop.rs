@@ -29,6 +29,7 @@ fn config(monitor: MonitorConfig) -> DeployConfig {
         adapt: false,
         rescue: None,
         check_budget: u32::MAX,
+        shield: false,
     }
 }
 

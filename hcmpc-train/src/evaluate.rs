@@ -92,6 +92,8 @@ pub struct Options {
     /// Overrides of the preset's adaptation, rescue Σ (`Some(None)`: off), sweep and
     /// step-wide check budget.
     pub adapt: Option<bool>,
+    /// Override of the preset's plant-set shield (`DeployConfig::shield`).
+    pub shield: Option<bool>,
     /// Override of the preset's rescue Σ (`Some(None)`: no rescue).
     pub rescue: Option<Option<[f64; 2]>>,
     /// Override of the filter's sweep.
@@ -116,6 +118,7 @@ impl Default for Options {
             std: None,
             deploy: None,
             adapt: None,
+            shield: None,
             rescue: None,
             sweep: None,
             check_budget: None,
@@ -222,6 +225,7 @@ pub fn deployed_settings(cfg: &Config, opts: &Options, layer: Vec<f64>) -> Setti
         s.rescue = (r > 0.0).then_some([r; 2]);
     }
     s.adapt = opts.adapt.unwrap_or(s.adapt);
+    s.shield = opts.shield.unwrap_or(s.shield);
     s.rescue = opts.rescue.unwrap_or(s.rescue);
     s.std = opts.std.unwrap_or(s.std);
     s.sweep = opts.sweep.unwrap_or(s.sweep);

@@ -64,6 +64,7 @@ fn deploy_with(k: usize, h: usize, budget: u32, tail: bool, sweep: SweepConfig, 
         adapt: false,
         rescue: None,
         check_budget: u32::MAX,
+        shield: false,
     }
 }
 

@@ -47,6 +47,10 @@ pub struct Args {
     /// Online gain adaptation, on or off [default: the preset's].
     #[arg(long)]
     adapt: Option<String>,
+    /// The plant-set shield (every certified action also admitted for every arm within the
+    /// plant bounds), on or off [default: the preset's].
+    #[arg(long)]
+    shield: Option<String>,
     /// The rescue's Σ (`s`), or off [default: the preset's].
     #[arg(long)]
     rescue: Option<String>,
@@ -89,6 +93,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         Some("on") => Some(true),
         Some("off") => Some(false),
         Some(v) => anyhow::bail!("--adapt {v:?}: expected on or off"),
+    };
+    let shield = match a.shield.as_deref() {
+        None => None,
+        Some("on") => Some(true),
+        Some("off") => Some(false),
+        Some(v) => anyhow::bail!("--shield {v:?}: expected on or off"),
     };
     let rescue = match a.rescue.as_deref() {
         None => None,
@@ -134,6 +144,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         std,
         deploy: a.deploy,
         adapt,
+        shield,
         rescue,
         sweep,
         check_budget,

@@ -53,6 +53,8 @@ pub struct Settings {
     pub monitor: MonitorConfig,
     /// Online gain adaptation (`DeployConfig::adapt`).
     pub adapt: bool,
+    /// The plant-set shield (`DeployConfig::shield`).
+    pub shield: bool,
     /// The rescue's deployment Σ (`DeployConfig::rescue`; `None`: off).
     pub rescue: Option<[f64; 2]>,
     /// The filter's sweep (`SweepConfig::DEPLOYED`, or the bound of second order).
@@ -80,6 +82,7 @@ impl Settings {
             brake_tail: c.sampler.brake_tail,
             monitor: c.monitor,
             adapt: c.adapt,
+            shield: c.shield,
             rescue: c.rescue.map(|r| f(r.get())),
             sweep: c.sampler.sweep,
             check_budget: c.check_budget,
@@ -119,6 +122,7 @@ impl Settings {
             brake_tail: false,
             monitor: TRAINING_MONITOR,
             adapt: false,
+            shield: false,
             rescue: None,
             sweep: SweepConfig::DEPLOYED,
             check_budget: u32::MAX,
@@ -186,6 +190,7 @@ impl Settings {
             monitor: self.monitor,
             sensing: SensingError::NONE,
             adapt: self.adapt,
+            shield: self.shield,
             rescue,
             check_budget: self.check_budget,
         })

@@ -105,6 +105,7 @@ fn main() -> ! {
         adapt: black_box(true),
         rescue: black_box(Some(std)),
         check_budget: black_box(2048),
+        shield: black_box(true),
     };
     let Ok(mut supervisor) = Supervisor::<H>::new(deploy, ctl, black_box(1)) else { loop {} };
     loop {
