@@ -100,14 +100,14 @@ pub fn plant_bounds(p: &ArmParams, uncertainty: f32, v_max: f32) -> Result<Plant
     let (a, b, d) = arm.inertia_constants();
     let m1 = p.armature[0] + a - 2.0 * b;
     let m2 = p.armature[1] + d;
-    let torque = p.gear * p.ctrl_limit;
+    let torque = p.joint_gears().map(|g| g * p.ctrl_limit);
     let tc = p.solref[0].max(2.0 * p.timestep);
     let dmax = p.solimp[1];
     let (limit_b, limit_k) =
         (2.0 / (dmax * tc * p.solref[1].max(1e-9)), 1.0 / (dmax * tc * p.solref[1]).powi(2));
     PlantBounds::new(
         (p.timestep * p.frame_skip as f64) as f32,
-        [(torque / m1) as f32, (torque / m2) as f32],
+        [(torque[0] / m1) as f32, (torque[1] / m2) as f32],
         [(p.damping[0] / m1) as f32, (p.damping[1] / m2) as f32],
         (b / m1.min(m2)) as f32,
         ((d + b) / m1.min(m2)) as f32,

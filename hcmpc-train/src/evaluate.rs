@@ -550,7 +550,8 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
         write_atomic(p, bytes)?;
     }
     let arm = crate::sim::Arm::try_new(task.arm.clone()).map_err(|e| anyhow!("evaluation arm: {e}"))?;
-    let geo = task.geometry();
+    // The real arm among the real obstacles, as the ground truth counted them.
+    let geo = task.truth_geometry();
     for (path, p, delta) in &pictures {
         let steps: Vec<(Safety, [f64; 2])> = p
             .states

@@ -217,6 +217,25 @@ fn evaluate_reports_every_controller_writes_its_files_and_refuses_bad_input() {
     let json = std::fs::read_to_string(r.join("evaluation/hcmpc_gear0.8_armature1.2_random.json")).unwrap();
     assert_eq!(field(&json, "plant"), "gear=0.8,armature=1.2");
 
+    // The per-joint, link-1, capsule and obstacle-offset keys: their label and list.
+    let o = run(&[
+        "evaluate",
+        "--run",
+        rs,
+        "--plant",
+        "obstacle_dx=-0.002,gear1=0.8,l1=1.01,radius=1.1",
+        "--episodes",
+        "2",
+        "--render",
+        "1",
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stem = "evaluation/hcmpc_gear1x0.8_l1x1.01_radius1.1_obstacle_dx-0.002_fixed";
+    let json = std::fs::read_to_string(r.join(format!("{stem}.json"))).unwrap();
+    assert_eq!(field(&json, "plant"), "gear1=0.8,l1=1.01,radius=1.1,obstacle_dx=-0.002");
+    assert!(r.join(format!("{stem}_ep000.png")).exists());
+
     // Bad input: named, nothing written.
     let before = listing(&r);
     for (args, needle) in [
@@ -225,6 +244,12 @@ fn evaluate_reports_every_controller_writes_its_files_and_refuses_bad_input() {
         (vec!["--plant", "gear=NaN"], "`gear` must be a finite factor > 0, got NaN"),
         (vec!["--plant", "armature=inf"], "`armature` must be a finite factor > 0, got inf"),
         (vec!["--plant", "stiffness=1.1"], "--plant: unknown key `stiffness`"),
+        (vec!["--plant", "gear2=0"], "--plant: `gear2` must be a finite factor > 0, got 0"),
+        (vec!["--plant", "radius=-1"], "`radius` must be a finite factor > 0, got -1"),
+        (
+            vec!["--plant", "obstacle_dy=0.1"],
+            "--plant: `obstacle_dy` must be a finite offset in metres with |value| <= 0.05 (0: none), got 0.1",
+        ),
         (vec!["--episodes", "0"], "--episodes must be >= 1"),
         (vec!["--budget", "40"], "--budget must be a positive multiple of 32"),
         (vec!["--std", "0"], "--std must be finite and > 0"),

@@ -19,8 +19,11 @@ pub struct Args {
     #[arg(long, value_enum, value_delimiter = ',', default_value = "hcmpc")]
     controller: Vec<Which>,
     /// The evaluation arm: factors on Reacher-v5's parameters, e.g.
-    /// `mass=1.2,damping=0.8,gear=0.8,armature=1.2,l2=1.05` [default: the arm the run
-    /// trained on]. The controller keeps its trained model and is told the nominal arm.
+    /// `mass=1.2,damping=0.8,gear=0.8,armature=1.2,l2=1.05`, per joint `gear1`, `gear2`,
+    /// `damping1`, `damping2`, `armature1`, `armature2`, link 1 `l1`, the capsules' `radius`,
+    /// and the real obstacle's offset in metres `obstacle_dx`, `obstacle_dy` (|value| ≤ 0.05)
+    /// [default: the arm the run trained on]. The controller keeps its trained model and is
+    /// told the nominal arm and the stated obstacle.
     #[arg(long)]
     plant: Option<String>,
     /// Episodes per controller.

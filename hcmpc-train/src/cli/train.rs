@@ -23,7 +23,9 @@ pub struct Args {
     #[arg(long)]
     seed: Option<u64>,
     /// Train on a mismatched arm: factors on Reacher-v5's parameters, e.g.
-    /// `mass=1.2,damping=0.8,gear=0.8,armature=1.2,l2=1.05` (overrides the file's `[plant]`).
+    /// `mass=1.2,damping=0.8,gear=0.8,armature=1.2,l2=1.05` (per joint `gear1`, `damping2`,
+    /// …, link 1 `l1`, the capsules' `radius`; the real obstacle's offset `obstacle_dx`,
+    /// `obstacle_dy` in metres) (overrides the file's `[plant]`).
     #[arg(long)]
     plant: Option<String>,
     /// Train on the fixed scenario (fig. 3.1) or on random ones (goal and obstacle drawn per

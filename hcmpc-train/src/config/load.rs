@@ -118,8 +118,24 @@ fn kind(v: &toml::Value) -> &'static str {
     }
 }
 
-/// Keys a configuration may set that have no default value, with their kind.
-const OPTIONAL_KEYS: [(&str, &str); 2] = [("safety.adapt", "a boolean"), ("safety.rescue_std", "a number")];
+/// Keys a configuration may set that the serialised profile does not hold, with their kind:
+/// keys without a default value (unset: the deployed preset's), and the `[plant]` keys a
+/// run's `config.toml` writes only when they differ from Reacher-v5 (their default comes
+/// from the schema).
+const OPTIONAL_KEYS: [(&str, &str); 12] = [
+    ("safety.adapt", "a boolean"),
+    ("safety.rescue_std", "a number"),
+    ("plant.gear1", "a number"),
+    ("plant.gear2", "a number"),
+    ("plant.damping1", "a number"),
+    ("plant.damping2", "a number"),
+    ("plant.armature1", "a number"),
+    ("plant.armature2", "a number"),
+    ("plant.l1", "a number"),
+    ("plant.radius", "a number"),
+    ("plant.obstacle_dx", "a number"),
+    ("plant.obstacle_dy", "a number"),
+];
 
 /// Lays `user` over `base`: every user key must exist in `base` (or be one of
 /// [`OPTIONAL_KEYS`]) with a value of the same kind (an integer is accepted for a number).

@@ -99,9 +99,10 @@ pub struct Config {
     pub stage2: Stage2,
     /// `[stage3]`: HCMPC with TRPO (Alg. 2).
     pub stage3: Stage3,
-    /// The simulated arm's physical parameters as factors of Reacher-v5's: a run (or an
-    /// evaluation) on a mismatched arm. The controller's stated knowledge (geometry, plant
-    /// bounds) stays that of the nominal arm.
+    /// The simulated arm's physical parameters as factors of Reacher-v5's, and the real
+    /// obstacles' offsets from their stated positions: a run (or an evaluation) on a
+    /// mismatched arm. The controller's stated knowledge (model, geometry, plant bounds, the
+    /// obstacles' positions) stays that of the nominal arm and the stated scenario.
     pub plant: PlantScale,
     /// `[safety]`: what the safety machinery is told of the arm, and `evaluate`'s monitor.
     pub safety: SafetySection,
@@ -158,9 +159,13 @@ pub enum MonitorResponse {
     Stop,
 }
 
-/// Factors on the simulated arm's physical parameters (1.0: Reacher-v5). The same keys are
+/// Factors on the simulated arm's physical parameters (1.0: Reacher-v5), and offsets of the
+/// real obstacles from where the controller is told they are (0: none). The same keys are
 /// the `[plant]` section of a configuration and the `--plant` list of the command line
-/// (`mass=1.2,damping=0.8,gear=0.8,armature=1.2,l2=1.05`), both through [`PlantScale::set`].
+/// (`mass=1.2,damping=0.8,gear=0.8,armature=1.2,l2=1.05`, `gear1=0.8,obstacle_dx=-0.002`), both
+/// through [`PlantScale::set`]. A per-joint factor multiplies joint j's value on top of the
+/// both-joint key. The keys after `l2` are written to a run's `config.toml` only when they
+/// differ from their default (so a nominal run's file is what it always was).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantScale {
@@ -168,20 +173,107 @@ pub struct PlantScale {
     pub mass: f64,
     /// Both joints' viscous damping.
     pub damping: f64,
-    /// The motor gear (torque per unit action).
+    /// The motor gear (torque per unit action), both joints.
     pub gear: f64,
     /// Both joints' rotor armature (Reacher's dominant inertia, ~1 kg m²).
     pub armature: f64,
     /// Link 2 stretched uniformly: elbow-fingertip length and centre of mass by the factor,
     /// its inertia by the factor squared (the constraint's geometry follows the real arm).
     pub l2: f64,
+    /// Joint 1's gear, on top of `gear`.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub gear1: f64,
+    /// Joint 2's gear, on top of `gear`.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub gear2: f64,
+    /// Joint 1's damping, on top of `damping`.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub damping1: f64,
+    /// Joint 2's damping, on top of `damping`.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub damping2: f64,
+    /// Joint 1's armature, on top of `armature`.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub armature1: f64,
+    /// Joint 2's armature, on top of `armature`.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub armature2: f64,
+    /// Link 1 stretched uniformly, as `l2` does link 2: shoulder-elbow length and centre of
+    /// mass by the factor, its inertia by the factor squared (the ground truth's link bodies
+    /// follow the real arm; link 2 rides on the longer link).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub l1: f64,
+    /// The link capsules' radius in the ground truth's clearance (Reacher-v5: 1 cm); the
+    /// controller, its geometry and the scenarios keep the stated radius.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub radius: f64,
+    /// The real obstacles' displacement along x from where the scenario puts them, m (an
+    /// offset, not a factor: 0 is none, |value| ≤ [`PlantScale::MAX_OFFSET`]). The ground truth
+    /// counts violations against the displaced obstacle, and the pictures draw it; the
+    /// controller and its observation keep the stated position.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub obstacle_dx: f64,
+    /// The same along y, m.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub obstacle_dy: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn is_one(v: &f64) -> bool {
+    *v == 1.0
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl PlantScale {
     /// Reacher-v5 itself.
-    pub const NOMINAL: Self = Self { mass: 1.0, damping: 1.0, gear: 1.0, armature: 1.0, l2: 1.0 };
-    /// The keys, in the order of [`label`](Self::label).
-    pub const KEYS: [&'static str; 5] = ["mass", "damping", "gear", "armature", "l2"];
+    pub const NOMINAL: Self = Self {
+        mass: 1.0,
+        damping: 1.0,
+        gear: 1.0,
+        armature: 1.0,
+        l2: 1.0,
+        gear1: 1.0,
+        gear2: 1.0,
+        damping1: 1.0,
+        damping2: 1.0,
+        armature1: 1.0,
+        armature2: 1.0,
+        l1: 1.0,
+        radius: 1.0,
+        obstacle_dx: 0.0,
+        obstacle_dy: 0.0,
+    };
+    /// The keys, in the order of [`label`](Self::label) and [`list`](Self::list).
+    pub const KEYS: [&'static str; 15] = [
+        "mass",
+        "damping",
+        "gear",
+        "armature",
+        "l2",
+        "gear1",
+        "gear2",
+        "damping1",
+        "damping2",
+        "armature1",
+        "armature2",
+        "l1",
+        "radius",
+        "obstacle_dx",
+        "obstacle_dy",
+    ];
+    /// The keys that are offsets in metres (the others are factors).
+    pub const OFFSETS: [&'static str; 2] = ["obstacle_dx", "obstacle_dy"];
+    /// The largest obstacle offset [`set`](Self::set) accepts, m.
+    pub const MAX_OFFSET: f64 = 0.05;
+    /// Keys whose label is the key and the value side by side, as they always were
+    /// (`l21.05`); a later key ending in a digit puts an `x` between (`gear1x0.8`).
+    const LEGACY_LABELS: usize = 5;
 
     fn slot(&mut self, key: &str) -> Option<&mut f64> {
         Some(match key {
@@ -190,6 +282,16 @@ impl PlantScale {
             "gear" => &mut self.gear,
             "armature" => &mut self.armature,
             "l2" => &mut self.l2,
+            "gear1" => &mut self.gear1,
+            "gear2" => &mut self.gear2,
+            "damping1" => &mut self.damping1,
+            "damping2" => &mut self.damping2,
+            "armature1" => &mut self.armature1,
+            "armature2" => &mut self.armature2,
+            "l1" => &mut self.l1,
+            "radius" => &mut self.radius,
+            "obstacle_dx" => &mut self.obstacle_dx,
+            "obstacle_dy" => &mut self.obstacle_dy,
             _ => return None,
         })
     }
@@ -199,14 +301,34 @@ impl PlantScale {
         c.slot(key).map_or(f64::NAN, |v| *v)
     }
 
-    /// Sets one factor: the key must be known and the value finite and > 0. `what` names the
-    /// source in errors (`--plant`, or the configuration's `plant`).
+    /// Whether `key` is an offset (m) rather than a factor.
+    pub fn is_offset(key: &str) -> bool {
+        Self::OFFSETS.contains(&key)
+    }
+
+    /// The value of `key` on Reacher-v5 itself: 1 for a factor, 0 for an offset.
+    pub fn default_of(key: &str) -> f64 {
+        if Self::is_offset(key) { 0.0 } else { 1.0 }
+    }
+
+    /// What `key` must be, for the errors.
+    fn requirement(key: &str) -> String {
+        if Self::is_offset(key) {
+            format!("a finite offset in metres with |value| <= {} (0: none)", Self::MAX_OFFSET)
+        } else {
+            "a finite factor > 0".into()
+        }
+    }
+
+    /// Sets one value: the key must be known, a factor finite and > 0, an offset finite and
+    /// within ±[`MAX_OFFSET`](Self::MAX_OFFSET) m. `what` names the source in errors
+    /// (`--plant`, or the configuration's `plant`).
     pub fn set(&mut self, key: &str, value: f64, what: &str) -> anyhow::Result<()> {
         let Some(slot) = self.slot(key) else {
             bail!("{what}: unknown key `{key}` (known: {})", Self::KEYS.join(", "));
         };
-        if !Self::valid(value) {
-            bail!("{what}: `{key}` must be a finite factor > 0, got {value}");
+        if !Self::valid_for(key, value) {
+            bail!("{what}: `{key}` must be {}, got {value}", Self::requirement(key));
         }
         *slot = value;
         Ok(())
@@ -236,13 +358,22 @@ impl PlantScale {
         v.is_finite() && v > 0.0
     }
 
-    /// Checks every factor as [`set`](Self::set) does (a configuration's `[plant]`; the
+    /// An offset [`set`](Self::set) accepts.
+    pub fn valid_offset(v: f64) -> bool {
+        v.is_finite() && v.abs() <= Self::MAX_OFFSET
+    }
+
+    fn valid_for(key: &str, v: f64) -> bool {
+        if Self::is_offset(key) { Self::valid_offset(v) } else { Self::valid(v) }
+    }
+
+    /// Checks every value as [`set`](Self::set) does (a configuration's `[plant]`; the
     /// error names the key, e.g. `plant.mass`).
     pub fn check(&self) -> anyhow::Result<()> {
         for k in Self::KEYS {
             let v = self.get(k);
-            if !Self::valid(v) {
-                bail!("key `plant.{k}` must be a finite factor > 0, got {v}");
+            if !Self::valid_for(k, v) {
+                bail!("key `plant.{k}` must be {}, got {v}", Self::requirement(k));
             }
         }
         Ok(())
@@ -253,36 +384,71 @@ impl PlantScale {
         *self == Self::NOMINAL
     }
 
-    /// A file-safe name: `nominal`, or the factors that differ, e.g. `mass1.2_gear0.8`.
+    /// The keys that differ from Reacher-v5, in [`KEYS`](Self::KEYS) order, with their index.
+    fn changed(&self) -> impl Iterator<Item = (usize, &'static str, f64)> + '_ {
+        Self::KEYS
+            .iter()
+            .enumerate()
+            .map(|(i, k)| (i, *k, self.get(k)))
+            .filter(|(_, k, v)| *v != Self::default_of(k))
+    }
+
+    /// A file-safe name: `nominal`, or the values that differ, e.g. `mass1.2_gear0.8`,
+    /// `gear1x0.8` (an `x` after a new key ending in a digit, so that it cannot read as
+    /// another key's value), `obstacle_dx-0.002`.
     pub fn label(&self) -> String {
-        let parts: Vec<String> =
-            Self::KEYS.iter().filter(|k| self.get(k) != 1.0).map(|k| format!("{k}{}", self.get(k))).collect();
+        let parts: Vec<String> = self
+            .changed()
+            .map(|(i, k, v)| {
+                let sep = if i >= Self::LEGACY_LABELS && k.ends_with(|c: char| c.is_ascii_digit()) {
+                    "x"
+                } else {
+                    ""
+                };
+                format!("{k}{sep}{v}")
+            })
+            .collect();
         if parts.is_empty() { "nominal".into() } else { parts.join("_") }
     }
 
     /// The list form `--plant` takes (`nominal` for none), e.g. `mass=1.2,gear=0.8`.
     pub fn list(&self) -> String {
-        let parts: Vec<String> = Self::KEYS
-            .iter()
-            .filter(|k| self.get(k) != 1.0)
-            .map(|k| format!("{k}={}", self.get(k)))
-            .collect();
+        let parts: Vec<String> = self.changed().map(|(_, k, v)| format!("{k}={v}")).collect();
         if parts.is_empty() { "nominal".into() } else { parts.join(",") }
     }
 
-    /// `nominal` with these factors applied.
+    /// `nominal` with these factors applied (the offsets and `radius` are the task's:
+    /// [`real_world`](Self::real_world)). Every factor at 1 leaves every number as it was,
+    /// bit for bit.
     pub fn apply(&self, nominal: &crate::sim::ArmParams) -> crate::sim::ArmParams {
         let mut p = nominal.clone();
         p.m1 *= self.mass;
         p.m2 *= self.mass;
-        p.i1 *= self.mass;
+        p.i1 *= self.mass * self.l1 * self.l1;
         p.i2 *= self.mass * self.l2 * self.l2;
         p.damping = p.damping.map(|d| d * self.damping);
+        p.damping[0] *= self.damping1;
+        p.damping[1] *= self.damping2;
         p.gear *= self.gear;
+        p.joint_gear[0] *= self.gear1;
+        p.joint_gear[1] *= self.gear2;
         p.armature = p.armature.map(|a| a * self.armature);
+        p.armature[0] *= self.armature1;
+        p.armature[1] *= self.armature2;
+        p.l1 *= self.l1;
+        p.lc1 *= self.l1;
         p.l2 *= self.l2;
         p.lc2 *= self.l2;
         p
+    }
+
+    /// What only the ground truth sees: the real capsules' radius factor and the real
+    /// obstacles' offset.
+    pub fn real_world(&self) -> crate::task::RealWorld {
+        crate::task::RealWorld {
+            radius_factor: self.radius,
+            obstacle_offset: [self.obstacle_dx, self.obstacle_dy],
+        }
     }
 }
 

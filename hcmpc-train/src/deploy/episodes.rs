@@ -46,10 +46,13 @@ pub fn derive(seed: u64, tag: &str, a: u64, b: u64) -> u64 {
     mix(mix(mix(seed ^ mix(h)) ^ a) ^ b.wrapping_mul(0xD6E8_FEB8_6659_FD93))
 }
 
-/// The simulator task of a configuration: the arm is Reacher-v5 scaled by `[plant]`.
+/// The simulator task of a configuration: the arm is Reacher-v5 scaled by `[plant]`, and
+/// the real world (the capsules' radius, the obstacles' positions) is `[plant]`'s
+/// ([`PlantScale::real_world`](crate::config::PlantScale::real_world)).
 pub fn task_config(cfg: &Config) -> TaskConfig {
     TaskConfig {
         arm: cfg.plant.apply(&crate::sim::ArmParams::reacher_v5()),
+        real: cfg.plant.real_world(),
         scenario: match cfg.task.scenario {
             ScenarioCfg::Fixed => ScenarioKind::Fixed,
             ScenarioCfg::Random => ScenarioKind::Random,
@@ -67,7 +70,11 @@ pub fn task_config(cfg: &Config) -> TaskConfig {
 /// The task of a configuration on the nominal arm (`[plant]` ignored): what the controller
 /// is told of the arm (its geometry, its plant bounds), whatever arm it runs on.
 pub fn nominal_task(cfg: &Config) -> TaskConfig {
-    TaskConfig { arm: crate::sim::ArmParams::reacher_v5(), ..task_config(cfg) }
+    TaskConfig {
+        arm: crate::sim::ArmParams::reacher_v5(),
+        real: crate::task::RealWorld::STATED,
+        ..task_config(cfg)
+    }
 }
 
 /// Observation (the core's Reacher13 layout, unnormalized) of a state.
@@ -422,5 +429,75 @@ mod tests {
         assert_eq!(ep.traj.actions[..20], t.actions[..]);
         assert!(ep.traj.actions.iter().flatten().all(|a| (-1.0..=1.0).contains(a)));
         assert!(ep.ret < 0.0 && ep.final_dist > 0.0);
+    }
+
+    /// The env of the embedded profile on the arm of the `--plant` list `list`, at rest at the
+    /// pose q = (0, π/2) (link 1 along x, link 2 straight up from the elbow) beside an obstacle
+    /// of radius 2 cm stated at (0.16, 0.05): 6 cm from link 2's axis and 7.8 cm from the elbow,
+    /// so the stated arm's clearance is 0.06 − 0.02 − 0.01 = 3 cm.
+    fn at_the_known_pose(list: &str) -> ReachEnv {
+        let mut cfg = Config::profile(crate::config::Profile::Embedded);
+        cfg.plant = crate::config::PlantScale::parse(list, "--plant").unwrap();
+        let mut env = ReachEnv::new(task_config(&cfg)).unwrap();
+        env.reset_to(crate::task::Scenario {
+            goal: [0.0, 0.15],
+            obstacles: vec![crate::task::Obstacle { x: 0.16, y: 0.05, radius: 0.02 }],
+            start: crate::sim::ArmState::new(0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0),
+        });
+        env
+    }
+
+    /// The ground truth's clearance of the known pose: over a step at rest (the arm does not
+    /// move: no torque, no speed, no gravity in the plane) and at the pose itself.
+    fn truth(env: &mut ReachEnv) -> f64 {
+        let swept = env.step([0.0, 0.0]).safety.min_clearance;
+        assert_eq!(env.state().q, [0.0, std::f64::consts::FRAC_PI_2], "at rest");
+        let still = env.fail().safety.min_clearance;
+        assert_eq!(swept, still);
+        still
+    }
+
+    #[test]
+    fn a_longer_link_1_and_thicker_capsules_reach_the_obstacle_sooner_in_the_ground_truth() {
+        let nominal = truth(&mut at_the_known_pose(""));
+        assert!((nominal - 0.03).abs() < 1e-12, "{nominal}");
+        // l1 × 1.01: link 1 is 1 mm longer, the elbow and link 2 with it 1 mm nearer.
+        let mut env = at_the_known_pose("l1=1.01");
+        assert_eq!(env.truth_geometry().l1, 0.1 * 1.01);
+        assert!((nominal - truth(&mut env) - 0.001).abs() < 1e-12);
+        // radius × 1.1: the capsules are 1 mm thicker (1 cm → 1.1 cm).
+        let mut env = at_the_known_pose("radius=1.1");
+        assert!((env.truth_geometry().capsule_radius - 0.011).abs() < 1e-15);
+        assert_eq!(env.geometry().capsule_radius, 0.01, "the stated radius is kept");
+        assert!((nominal - truth(&mut env) - 0.001).abs() < 1e-12);
+        // Both: 2 mm.
+        assert!((nominal - truth(&mut at_the_known_pose("l1=1.01,radius=1.1")) - 0.002).abs() < 1e-12);
+        // Joint factors and the other keys leave the geometry alone.
+        assert_eq!(truth(&mut at_the_known_pose("gear1=0.8,armature2=1.2,damping1=2")), nominal);
+    }
+
+    #[test]
+    fn an_obstacle_offset_moves_the_real_obstacle_and_not_the_stated_one() {
+        let mut env = at_the_known_pose("obstacle_dx=0.01,obstacle_dy=-0.004");
+        let stated = crate::task::Obstacle { x: 0.16, y: 0.05, radius: 0.02 };
+        assert_eq!(env.scenario().obstacles, vec![stated]);
+        let real = env.real_obstacles()[0];
+        assert!((real.x - 0.17).abs() < 1e-15 && (real.y - 0.046).abs() < 1e-15 && real.radius == 0.02);
+        assert_eq!(env.real_scenario().obstacles, vec![real]);
+        assert_eq!(
+            (env.real_scenario().goal, env.real_scenario().start),
+            (env.scenario().goal, env.scenario().start)
+        );
+        // The controller's world and the observation keep the stated obstacle.
+        let (_, told) = crate::bridge::core_world(&env).unwrap();
+        assert_eq!((told[0].centre(), told[0].radius()), ([0.16f32, 0.05], 0.02));
+        let obs = env.observation();
+        let tip = env.geometry().tip(env.state().q);
+        assert_eq!((obs[10], obs[11]), (tip[0] - 0.16, tip[1] - 0.05));
+        // The ground truth counts against the real one: 1 cm further from link 2 (y stays
+        // within link 2's span).
+        assert!((truth(&mut env) - 0.04).abs() < 1e-12);
+        // 1 cm towards the arm.
+        assert!((truth(&mut at_the_known_pose("obstacle_dx=-0.01")) - 0.02).abs() < 1e-12);
     }
 }

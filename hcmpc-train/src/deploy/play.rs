@@ -347,6 +347,8 @@ pub(crate) fn mean_episode<const H1: usize, const H2: usize, const P1: usize, co
 /// An episode as played, for the row and the picture.
 pub(crate) struct Played {
     pub(crate) row: Row,
+    /// The episode's world as it really is (the real obstacles: what the ground truth
+    /// counted and a picture draws).
     pub(crate) world: World,
     pub(crate) states: Vec<SimState>,
     pub(crate) actions: Vec<[f64; 2]>,
@@ -406,7 +408,7 @@ pub(crate) fn play(
     row.final_distance = env.distance();
     row.success = row.final_distance < 0.02 && row.violations == 0;
     row.us_per_step = micros / actions.len().max(1) as f64;
-    Ok(Played { row, world: env.scenario().clone(), states, actions, marks })
+    Ok(Played { row, world: env.real_scenario(), states, actions, marks })
 }
 
 pub(crate) fn decision(d: &hcmpc_core::supervisor::Supervised) -> Decision {
@@ -468,6 +470,49 @@ mod tests {
             assert_eq!(env.state(), s);
         }
         assert_eq!(p.row.final_distance, env.distance());
+    }
+
+    #[test]
+    fn the_controller_is_told_the_stated_obstacle_and_the_ground_truth_uses_the_real_one() {
+        let mut cfg = Config::profile(Profile::Embedded);
+        cfg.task.episode_len = 5;
+        let stated = crate::deploy::episodes::task_config(&cfg);
+        cfg.plant = PlantScale::parse("obstacle_dx=0.02,obstacle_dy=-0.01,radius=1.5", "--plant").unwrap();
+        let task = crate::deploy::episodes::task_config(&cfg);
+        let brake = |s: &ArmState| [-0.25 * s.qd[0], -0.25 * s.qd[1]];
+        let mut told = Vec::new();
+        let p = play(&task, 7, 0, |s, t| {
+            told.push(t.obstacles.iter().map(|o| (o.centre(), o.radius())).collect::<Vec<_>>());
+            Ok(Decision {
+                action: brake(s),
+                mark: Mark::Brake,
+                certified: false,
+                degraded: false,
+                stop: false,
+            })
+        })
+        .unwrap();
+        let q = play(&stated, 7, 0, |s, _| {
+            Ok(Decision {
+                action: brake(s),
+                mark: Mark::Brake,
+                certified: false,
+                degraded: false,
+                stop: false,
+            })
+        })
+        .unwrap();
+        // The same episode (the scenario is drawn as stated), the same motion.
+        assert_eq!(p.states, q.states);
+        let o = q.world.obstacles[0];
+        assert_eq!(told.len(), 5);
+        assert!(told.iter().all(|w| *w == vec![([o.x as f32, o.y as f32], o.radius as f32)]), "{told:?}");
+        // What the picture draws and the ground truth counted: the displaced obstacle.
+        let r = p.world.obstacles[0];
+        assert_eq!((r.x, r.y, r.radius), (o.x + 0.02, o.y - 0.01, o.radius));
+        assert_ne!(p.row.min_clearance, q.row.min_clearance);
+        // The controller's geometry is the stated arm's (1 cm capsules).
+        assert_eq!(controller_geometry(&task), controller_geometry(&stated));
     }
 
     #[test]

@@ -87,8 +87,8 @@ impl Arm {
     #[inline]
     pub fn torque(&self, action: [f64; 2]) -> [f64; 2] {
         let lim = self.params.ctrl_limit;
-        let g = self.params.gear;
-        [g * action[0].clamp(-lim, lim), g * action[1].clamp(-lim, lim)]
+        let g = self.params.joint_gears();
+        [g[0] * action[0].clamp(-lim, lim), g[1] * action[1].clamp(-lim, lim)]
     }
 
     /// Mass matrix entries `(M11, M12, M22)` at elbow angle `q2` (M is independent of `q1`).

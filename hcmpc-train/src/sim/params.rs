@@ -27,8 +27,10 @@ pub struct ArmParams {
     pub damping: [f64; 2],
     /// Rotor armature added to the diagonal of the mass matrix, kg m^2.
     pub armature: [f64; 2],
-    /// Motor gear: torque = gear * clamped control.
+    /// Motor gear: joint j's torque = `gear * joint_gear[j] * clamped control`.
     pub gear: f64,
+    /// Per-joint factors on `gear` (Reacher-v5: 1, 1; both motors have gear 200).
+    pub joint_gear: [f64; 2],
     /// Controls are clamped to `[-ctrl_limit, ctrl_limit]`.
     pub ctrl_limit: f64,
     /// Joint 2 is limited to `|q2| <= q2_limit` (rad) by a soft constraint.
@@ -66,6 +68,7 @@ impl ArmParams {
             damping: [1.0, 1.0],
             armature: [1.0, 1.0],
             gear: 200.0,
+            joint_gear: [1.0, 1.0],
             ctrl_limit: 1.0,
             q2_limit: 3.0,
             solref: [0.02, 1.0],
@@ -73,6 +76,11 @@ impl ArmParams {
             timestep: 0.01,
             frame_skip: 2,
         }
+    }
+
+    /// Joint j's gear, `gear * joint_gear[j]` (torque per unit control).
+    pub fn joint_gears(&self) -> [f64; 2] {
+        [self.gear * self.joint_gear[0], self.gear * self.joint_gear[1]]
     }
 
     /// Duration of one environment step, s.
@@ -90,6 +98,8 @@ impl ArmParams {
             ("i1", self.i1),
             ("i2", self.i2),
             ("gear", self.gear),
+            ("joint_gear[0]", self.joint_gear[0]),
+            ("joint_gear[1]", self.joint_gear[1]),
             ("ctrl_limit", self.ctrl_limit),
             ("q2_limit", self.q2_limit),
             ("timestep", self.timestep),
@@ -138,6 +148,13 @@ pub enum ParamError {
         /// Its value.
         value: f64,
     },
+    /// Must be finite.
+    NotFinite {
+        /// The parameter.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
     /// `frame_skip` = 0.
     FrameSkip,
     /// The task's δ not finite or negative, or an episode of no steps.
@@ -149,6 +166,7 @@ impl std::fmt::Display for ParamError {
         match self {
             Self::NotPositive { name, value } => write!(f, "{name} must be finite and > 0, got {value}"),
             Self::Negative { name, value } => write!(f, "{name} must be finite and >= 0, got {value}"),
+            Self::NotFinite { name, value } => write!(f, "{name} must be finite, got {value}"),
             Self::FrameSkip => write!(f, "frame_skip must be >= 1"),
             Self::Task => write!(f, "delta must be finite and >= 0, episode_len >= 1"),
         }

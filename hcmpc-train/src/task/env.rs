@@ -1,7 +1,7 @@
 //! The Gym-like environment: `reset(seed)`, `step(action)`, and `fail()` for learning from
 //! failure.
 
-use super::geometry::ArmGeometry;
+use super::geometry::{ArmGeometry, Obstacle};
 use super::observation::{Observation, observe};
 use super::reward::RewardTerms;
 use super::scenario::Scenario;
@@ -55,7 +55,11 @@ pub struct ReachEnv {
     cfg: TaskConfig,
     arm: Arm,
     geo: ArmGeometry,
+    /// The real arm's shape for the ground truth ([`TaskConfig::truth_geometry`]).
+    truth_geo: ArmGeometry,
     scenario: Scenario,
+    /// The scenario's obstacles where they really are ([`super::RealWorld`]).
+    real_obstacles: Vec<Obstacle>,
     state: ArmState,
     t: usize,
     done: bool,
@@ -66,21 +70,36 @@ impl ReachEnv {
     /// An environment for `cfg`, reset with seed 0.
     pub fn new(cfg: TaskConfig) -> Result<Self, crate::sim::ParamError> {
         let arm = Arm::try_new(cfg.arm.clone())?;
-        for (name, v) in [("capsule_radius", cfg.capsule_radius), ("sweep_tol", cfg.sweep_tol)] {
+        for (name, v) in [
+            ("capsule_radius", cfg.capsule_radius),
+            ("sweep_tol", cfg.sweep_tol),
+            ("real.radius_factor", cfg.real.radius_factor),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(crate::sim::ParamError::NotPositive { name, value: v });
+            }
+        }
+        for (name, v) in [
+            ("real.obstacle_offset[0]", cfg.real.obstacle_offset[0]),
+            ("real.obstacle_offset[1]", cfg.real.obstacle_offset[1]),
+        ] {
+            if !v.is_finite() {
+                return Err(crate::sim::ParamError::NotFinite { name, value: v });
             }
         }
         if !cfg.delta.is_finite() || cfg.delta < 0.0 || cfg.episode_len == 0 {
             return Err(crate::sim::ParamError::Task);
         }
         let geo = cfg.geometry();
+        let truth_geo = cfg.truth_geometry();
         let scenario = Scenario { goal: [0.0; 2], obstacles: vec![], start: ArmState::default() };
         let mut env = Self {
             cfg,
             arm,
             geo,
+            truth_geo,
             scenario,
+            real_obstacles: Vec::new(),
             state: ArmState::default(),
             t: 0,
             done: false,
@@ -98,8 +117,11 @@ impl ReachEnv {
         self.reset_to(sc)
     }
 
-    /// Starts an episode in a given scenario.
+    /// Starts an episode in a given scenario (as stated: its obstacles are where the
+    /// controller is told they are; the real ones are displaced by the task's
+    /// [`RealWorld`](super::RealWorld)).
     pub fn reset_to(&mut self, scenario: Scenario) -> Observation {
+        self.real_obstacles = self.cfg.real.obstacles(&scenario.obstacles);
         self.state = scenario.start;
         self.scenario = scenario;
         self.t = 0;
@@ -117,8 +139,8 @@ impl ReachEnv {
         self.arm.step_recording(&mut self.state, action, &mut self.substeps);
         self.substeps.insert(0, before);
         let c = sweep::min_clearance(
-            &self.geo,
-            &self.scenario.obstacles,
+            &self.truth_geo,
+            &self.real_obstacles,
             &self.substeps,
             self.cfg.arm.timestep,
             self.cfg.sweep_tol,
@@ -147,7 +169,7 @@ impl ReachEnv {
         assert!(!self.done, "fail after the episode ended; call reset");
         let terms = self.cfg.reward.failure_terms(self.distance(), self.remaining());
         self.done = true;
-        let c = self.geo.clearance(self.state.q, &self.scenario.obstacles);
+        let c = self.truth_geo.clearance(self.state.q, &self.real_obstacles);
         Step {
             obs: self.observation(),
             reward: terms.total(&self.cfg.reward),
@@ -170,7 +192,7 @@ impl ReachEnv {
         st
     }
 
-    /// The observation of the current state.
+    /// The observation of the current state (of the stated obstacles).
     pub fn observation(&self) -> Observation {
         observe(&self.geo, &self.state, self.scenario.goal, &self.scenario.obstacles)
     }
@@ -200,9 +222,21 @@ impl ReachEnv {
         &self.state
     }
 
-    /// The episode's world.
+    /// The episode's world as stated: what the controller is told and observes.
     pub fn scenario(&self) -> &Scenario {
         &self.scenario
+    }
+
+    /// The episode's obstacles where they really are: what the ground truth counts
+    /// violations against.
+    pub fn real_obstacles(&self) -> &[Obstacle] {
+        &self.real_obstacles
+    }
+
+    /// The episode's world as it really is (the real obstacles; goal and start as stated):
+    /// what a picture draws.
+    pub fn real_scenario(&self) -> Scenario {
+        Scenario { obstacles: self.real_obstacles.clone(), ..self.scenario.clone() }
     }
 
     /// The task.
@@ -215,8 +249,14 @@ impl ReachEnv {
         &self.arm
     }
 
-    /// The arm's shape for the clearance.
+    /// The simulated arm's links with the stated capsule radius ([`TaskConfig::geometry`]):
+    /// the scenarios' and the fingertip's.
     pub fn geometry(&self) -> &ArmGeometry {
         &self.geo
+    }
+
+    /// The real arm's shape for the ground truth's clearance ([`TaskConfig::truth_geometry`]).
+    pub fn truth_geometry(&self) -> &ArmGeometry {
+        &self.truth_geo
     }
 }
