@@ -91,6 +91,7 @@ fn tiny_pipeline_runs_end_to_end_deterministically_and_resumes_after_a_kill() {
         "metrics/stage1_epochs.csv",
         "metrics/model_error.csv",
         "metrics/model_error_mpc.csv",
+        "metrics/one_step_error.json",
         "metrics/stage2.csv",
         "metrics/returns.csv",
         "metrics/violations.csv",
@@ -150,6 +151,19 @@ fn tiny_pipeline_runs_end_to_end_deterministically_and_resumes_after_a_kill() {
     }
     let s1 = String::from_utf8(a["metrics/stage1.csv"].clone()).unwrap();
     assert_eq!(s1.lines().count(), 4, "{s1}");
+    // ε of the final model, in its file and one line of the report.
+    let eps = String::from_utf8(a["metrics/one_step_error.json"].clone()).unwrap();
+    assert!(
+        eps.starts_with("{\"model\": ") && eps.contains("\"iter\": 3, \"held_out\": {\"transitions\": "),
+        "{eps}"
+    );
+    // (A source without a transition, here the validation episodes of D_RL, has null figures.)
+    let all = eps.split("\"by_source\"").next().unwrap();
+    assert!(eps.contains("\"final_mpc_episodes\": {\"transitions\": 40,") && !all.contains("null"), "{eps}");
+    assert!(
+        report.contains("One-step error ε of the final model") && report.contains("|Δq| max "),
+        "{report}"
+    );
     let errs = String::from_utf8(a["metrics/model_error.csv"].clone()).unwrap();
     assert_eq!(errs.lines().count(), 1 + 3 * 5, "{errs}");
     assert!(runs.join("a/timing.csv").exists());

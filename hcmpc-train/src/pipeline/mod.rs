@@ -189,7 +189,11 @@ fn run_sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>
         _ => None,
     };
     let safety = safety_lines(ctx.dir, Some(&s1), s2.as_ref(), eval.as_ref(), s3.as_ref())?;
-    report::write(ctx.dir, cfg, &s1, s2.as_ref(), eval.as_ref(), info.as_ref(), &safety)?;
+    // ε: the final model's one-step error on the transitions it was not fitted to.
+    let t0 = std::time::Instant::now();
+    let eps = stage1::one_step_error_json(cfg, &*model, &s1, &stage1::d_rand(ctx)?);
+    ctx.time("one_step_error", t0.elapsed().as_secs_f64())?;
+    report::write(ctx.dir, cfg, &s1, &eps, s2.as_ref(), eval.as_ref(), info.as_ref(), &safety)?;
     if let Some(s3) = &s3 {
         stage3::run::write_outputs(ctx.dir, cfg, s3)?;
         stage3::run::append_report(ctx.dir, cfg, s3)?;

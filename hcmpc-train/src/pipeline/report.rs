@@ -13,15 +13,21 @@ use crate::shapes::OBS;
 use plotters::style::RGBColor;
 use std::fmt::Write as _;
 
+/// The final model's one-step error ε ([`stage1::one_step_error_json`]).
+pub const ONE_STEP_ERROR: &str = "metrics/one_step_error.json";
+
 fn pts(rows: &[Vec<f64>], x: usize, y: usize) -> Vec<(f64, f64)> {
     rows.iter().map(|r| (r[x], r[y])).collect()
 }
 
-/// Writes every CSV, plot and `report.md` the checkpoints allow.
+/// Writes every CSV, plot and `report.md` the checkpoints allow; `eps` is the final model's
+/// one-step error and its JSON ([`stage1::one_step_error_json`]).
+#[allow(clippy::too_many_arguments)]
 pub fn write(
     dir: &RunDir,
     cfg: &Config,
     s1: &stage1::State,
+    eps: &(stage1::OneStepError, String),
     s2: Option<&stage2::State>,
     eval: Option<&Eval>,
     export: Option<&ExportInfo>,
@@ -42,6 +48,7 @@ pub fn write(
         &dir.path("metrics/model_error_mpc.csv"),
         csv(&ERROR_COLUMNS, s1.errors_mpc.iter().map(|r| r.to_vec())).as_bytes(),
     )?;
+    write_atomic(&dir.path(ONE_STEP_ERROR), eps.1.as_bytes())?;
 
     // Loss per epoch over all iterations (log10).
     let epoch_x: Vec<f64> = (1..=s1.epochs.len()).map(|k| k as f64).collect();
@@ -168,13 +175,14 @@ pub fn write(
             .as_bytes(),
         )?;
     }
-    write_atomic(&dir.path("report.md"), markdown(cfg, s1, s2, eval, export, safety).as_bytes())?;
+    write_atomic(&dir.path("report.md"), markdown(cfg, s1, &eps.0, s2, eval, export, safety).as_bytes())?;
     Ok(())
 }
 
 fn markdown(
     cfg: &Config,
     s1: &stage1::State,
+    eps: &stage1::OneStepError,
     s2: Option<&stage2::State>,
     eval: Option<&Eval>,
     export: Option<&ExportInfo>,
@@ -263,6 +271,17 @@ fn markdown(
             );
         }
     }
+    let _ = writeln!(
+        m,
+        "\nOne-step error ε of the final model (f_θ*, as exported) on {} held-out transitions (stage 1's \
+         validation split and its last iteration's MPC episodes, none trained on; [{ONE_STEP_ERROR}]({ONE_STEP_ERROR})): \
+         |Δq| max {:.5} rad (p99 {:.5}), |Δq̇| max {:.4} rad/s (p99 {:.4}), the larger joint's.",
+        eps.transitions,
+        eps.eps_q(),
+        eps.p99_q(),
+        eps.eps_qd(),
+        eps.p99_qd()
+    );
     let _ = writeln!(
         m,
         "\n![losses](plots/losses.png)\n\n![model error](plots/model_error.png)\n\n![open loop](plots/open_loop.png)\n"

@@ -9,6 +9,8 @@
 //!    simulator trajectories, then run `episodes_per_iter` episodes of π_MPC (the core's
 //!    `RandomShooting`, eq. 2.6-2.7) and add them to D_RL.
 //! 3. A checkpoint after every iteration holds everything the next one needs.
+//! 4. The final model's one-step error ε on the transitions it was not fitted to
+//!    ([`held_out`], [`one_step_error`]): `metrics/one_step_error.json`.
 
 use crate::config::Config;
 use crate::deploy::episodes::{self, Mpc, Shield, derive, par_map};
@@ -303,6 +305,130 @@ pub fn open_loop_error<M: hcmpc_core::dynamics::Model + ?Sized>(
         })
         .collect();
     (rows, examples)
+}
+
+/// Where [`one_step_error`] measures: the transitions of stage 1's data its final model was
+/// not fitted to, by source (disjoint): D_RAND's validation trajectories, D_RL's validation
+/// trajectories of the iterations before the last, and every MPC episode of the last
+/// iteration (collected after the final fit, so none of them was trained on).
+pub fn held_out<'a>(cfg: &Config, st: &'a State, d_rand: &'a [Traj]) -> [(&'static str, Vec<&'a Traj>); 3] {
+    let last =
+        if st.iter == 0 { st.d_rl.len() } else { st.d_rl.len().saturating_sub(cfg.stage1.episodes_per_iter) };
+    [
+        ("d_rand_validation", d_rand.iter().filter(|t| t.val).collect()),
+        ("d_rl_validation", st.d_rl[..last].iter().filter(|t| t.val).collect()),
+        ("final_mpc_episodes", st.d_rl[last..].iter().collect()),
+    ]
+}
+
+/// The one-step error of a model over a set of transitions, per joint: of the predicted
+/// next angles |q̂_{t+1} − q_{t+1}| (rad; from the recorded s_t and a_t, so it is the error
+/// of the predicted Δq) and of the predicted next speeds |q̂̇_{t+1} − q̇_{t+1}| (rad/s).
+#[derive(Clone, Debug, PartialEq)]
+pub struct OneStepError {
+    /// Transitions measured.
+    pub transitions: usize,
+    /// Largest angle error per joint, rad (NaN if a prediction was).
+    pub q_max: [f64; 2],
+    /// 99th percentile (nearest rank) of the angle error per joint, rad.
+    pub q_p99: [f64; 2],
+    /// Largest speed error per joint, rad/s.
+    pub qd_max: [f64; 2],
+    /// 99th percentile of the speed error per joint, rad/s.
+    pub qd_p99: [f64; 2],
+}
+
+impl OneStepError {
+    /// ε_q: the largest angle error over both joints, rad.
+    pub fn eps_q(&self) -> f64 {
+        worst(self.q_max)
+    }
+    /// ε_q̇: the largest speed error over both joints, rad/s.
+    pub fn eps_qd(&self) -> f64 {
+        worst(self.qd_max)
+    }
+    /// The larger joint's 99th percentile of the angle error, rad.
+    pub fn p99_q(&self) -> f64 {
+        worst(self.q_p99)
+    }
+    /// The larger joint's 99th percentile of the speed error, rad/s.
+    pub fn p99_qd(&self) -> f64 {
+        worst(self.qd_p99)
+    }
+
+    /// One JSON object (a non-finite number is `null`).
+    pub fn json(&self) -> String {
+        let num = |v: f64| if v.is_finite() { format!("{v}") } else { "null".into() };
+        let pair = |v: [f64; 2]| format!("[{}, {}]", num(v[0]), num(v[1]));
+        format!(
+            "{{\"transitions\": {}, \"eps_q_rad\": {}, \"eps_qd_rad_s\": {}, \"p99_q_rad\": {}, \"p99_qd_rad_s\": {}, \"q_max_rad\": {}, \"q_p99_rad\": {}, \"qd_max_rad_s\": {}, \"qd_p99_rad_s\": {}}}",
+            self.transitions,
+            num(self.eps_q()),
+            num(self.eps_qd()),
+            num(self.p99_q()),
+            num(self.p99_qd()),
+            pair(self.q_max),
+            pair(self.q_p99),
+            pair(self.qd_max),
+            pair(self.qd_p99),
+        )
+    }
+}
+
+/// The larger of two errors, NaN if either is.
+fn worst(v: [f64; 2]) -> f64 {
+    if v.iter().any(|x| x.is_nan()) { f64::NAN } else { v[0].max(v[1]) }
+}
+
+/// [`OneStepError`] of `model` over every transition of `trajs` (one `predict` per
+/// transition, in the order given: deterministic).
+pub fn one_step_error<M: hcmpc_core::dynamics::Model + ?Sized>(model: &M, trajs: &[&Traj]) -> OneStepError {
+    let mut err: [Vec<f64>; 4] = Default::default();
+    for tr in trajs {
+        for (t, a) in tr.actions.iter().enumerate() {
+            let p = model.predict(&ArmState::from_array(tr.states[t]), a).to_array();
+            let next = tr.states[t + 1];
+            for (e, (p, n)) in err.iter_mut().zip(p.iter().zip(next)) {
+                e.push((*p as f64 - n as f64).abs());
+            }
+        }
+    }
+    let (mut max, mut p99) = ([f64::NAN; 4], [f64::NAN; 4]);
+    for (i, e) in err.iter_mut().enumerate() {
+        // NaN (a diverged model) sorts last: the largest error is then NaN.
+        e.sort_by(|a, b| a.total_cmp(b));
+        max[i] = e.last().copied().unwrap_or(f64::NAN);
+        p99[i] = percentile(e, 0.99);
+    }
+    OneStepError {
+        transitions: err[0].len(),
+        q_max: [max[0], max[1]],
+        q_p99: [p99[0], p99[1]],
+        qd_max: [max[2], max[3]],
+        qd_p99: [p99[2], p99[3]],
+    }
+}
+
+/// `metrics/one_step_error.json`: ε of the final model over all of [`held_out`] and per
+/// source.
+pub fn one_step_error_json<M: hcmpc_core::dynamics::Model + ?Sized>(
+    cfg: &Config,
+    model: &M,
+    st: &State,
+    d_rand: &[Traj],
+) -> (OneStepError, String) {
+    let sets = held_out(cfg, st, d_rand);
+    let all: Vec<&Traj> = sets.iter().flat_map(|(_, t)| t.iter().copied()).collect();
+    let total = one_step_error(model, &all);
+    let parts: Vec<String> =
+        sets.iter().map(|(name, t)| format!("\"{name}\": {}", one_step_error(model, t).json())).collect();
+    let json = format!(
+        "{{\"model\": \"stage 1 final (exported f_theta*)\", \"iter\": {}, \"held_out\": {}, \"by_source\": {{{}}}}}\n",
+        st.iter,
+        total.json(),
+        parts.join(", ")
+    );
+    (total, json)
 }
 
 fn mean_std(v: &[f64]) -> (f64, f64) {
@@ -623,6 +749,70 @@ mod tests {
             }
             assert!(err < 0.5 * still, "member error {err} vs no-change {still}");
         }
+    }
+
+    #[test]
+    fn one_step_error_is_per_joint_held_out_and_deterministic() {
+        // A "no change" model (zero net, identity normalizers) against a known motion: joint 1
+        // moves 0.01 rad and speeds up by 0.5 rad/s per step, joint 2 by 0.002 and 0.1; one
+        // step of joint 1 is a hundred times off.
+        let mut m = boxed_zeroed::<LearnedDynamics<16, 16>>();
+        m.input = Normalizer::IDENTITY;
+        m.delta = Normalizer::IDENTITY;
+        let mut t = Traj { states: vec![[0.0; 4]; 201], actions: vec![[0.0; 2]; 200], val: true };
+        for (k, s) in t.states.iter_mut().enumerate() {
+            let k = k as f32;
+            *s = [0.01 * k, 0.002 * k, 0.5 * k, 0.1 * k];
+        }
+        let e = one_step_error(&*m, &[&t]);
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-5 * b.max(1.0);
+        assert_eq!(e.transitions, 200);
+        assert!(close(e.q_max[0], 0.01) && close(e.q_max[1], 0.002), "{e:?}");
+        assert!(close(e.qd_max[0], 0.5) && close(e.qd_max[1], 0.1), "{e:?}");
+        t.states[101][0] += 1.0;
+        let e = one_step_error(&*m, &[&t]);
+        // Two of 200 steps off (into and out of the bad state): the largest error is theirs,
+        // the 99th percentile (the 198th smallest) is not.
+        assert!(close(e.eps_q(), 1.01) && close(e.p99_q(), 0.01), "{e:?}");
+        assert!(
+            close(e.q_max[1], 0.002) && close(e.eps_qd(), 0.5),
+            "joint 2 and the speeds unchanged: {e:?}"
+        );
+        // Twelve of 300: the 99th percentile is an outlier's too.
+        let mut more = t.clone();
+        more.states.truncate(101);
+        more.actions.truncate(100);
+        for s in more.states.iter_mut().skip(10).step_by(20) {
+            s[0] += 2.0;
+        }
+        let f = one_step_error(&*m, &[&t, &more]);
+        assert!(close(f.eps_q(), 2.01) && f.p99_q() > 1.0, "{f:?}");
+        assert_eq!(f, one_step_error(&*m, &[&t, &more]), "deterministic");
+        assert!(f.json().starts_with("{\"transitions\": 300, \"eps_q_rad\": 2.0"), "{}", f.json());
+        // The simulator's own step as the model: only f32 rounding is left.
+        let cfg = tiny();
+        let (d, tally) = collect_random(&cfg).unwrap();
+        let sim = crate::bridge::SimModel::new(crate::sim::Arm::new(episodes::task_config(&cfg).arm));
+        let held: Vec<&Traj> = d.iter().filter(|t| t.val).collect();
+        let p = one_step_error(&sim, &held);
+        assert_eq!(p.transitions, 4 * 30);
+        assert!(p.eps_q() < 1e-5 && p.eps_qd() < 1e-3, "{p:?}");
+        // The held-out sources: disjoint, none trained on; the last iteration's episodes whole.
+        let mut st = initial_state(&cfg, &d, tally).unwrap();
+        st.iter = 2;
+        let ep = |val| Traj { states: vec![[0.0; 4]; 3], actions: vec![[0.0; 2]; 2], val };
+        let n = cfg.stage1.episodes_per_iter;
+        st.d_rl = (0..2 * n).map(|i| ep(i % 3 == 0)).collect();
+        let [(a, x), (b, y), (c, z)] = held_out(&cfg, &st, &d);
+        assert_eq!((a, b, c), ("d_rand_validation", "d_rl_validation", "final_mpc_episodes"));
+        assert_eq!((x.len(), y.len(), z.len()), (4, (0..n).filter(|i| i % 3 == 0).count(), n));
+        let (total, json) = one_step_error_json(&cfg, &sim, &st, &d);
+        assert_eq!(total.transitions, 4 * 30 + 2 * (y.len() + z.len()));
+        assert!(
+            json.contains("\"by_source\": {\"d_rand_validation\": {\"transitions\": 120,")
+                && json.ends_with("}}\n"),
+            "{json}"
+        );
     }
 
     #[test]
