@@ -1,70 +1,103 @@
 #!/usr/bin/env python3
-"""The deployed controllers at the edges of the plant bounds, with and without the shield.
+"""The shipped controller on arms at the edges of what its certificate states.
 
-    python3 scripts/plant_set.py RUN_DIR [RUN_DIR ...] [--episodes N] [--per-joint]
+    python3 scripts/plant_set.py RUN_DIR [RUN_DIR ...] [--set dynamics|geometry|all]
+        [--shield on|off] [--controllers hcmpc[,safe-mpc]] [--episodes N]
 
-For every run directory (a finished `pipeline` run) and every arm at the edges of the plant
-bounds' (T, D) box, runs `evaluate` of HCMPC and safe MPC in the shipped preset, with the
-plant-set shield off and on (`--shield`), and prints one markdown table: per arm and mode the
-mean success over the runs, the worst run's success, and the actual violations summed over
-the runs. `--per-joint` adds the per-joint armature arms (`armature1`, `armature2`).
+For every finished `pipeline` run given and every arm of the set, runs `evaluate` in the
+shipped preset (`--shield` overrides the plant-set shield) on the run's held-out episodes, and
+prints one markdown table: per arm and controller, the mean success over the runs, the worst
+run's success (and which), the actual violations summed over the runs, and the stopped
+episodes. The sets:
+
+- dynamics: the (T, D) box's 4 corners and 4 edge midpoints at x0.76 / x1.24 (gear and
+  damping), armature x0.8 and x1.33 on both joints and per joint (x0.8, x1.33), (x1.33, x0.8);
+- geometry: the 8 corners of (l1, l2, capsule radius) +-1 mm, each with the obstacle +-2 mm off
+  in x and y (4 offsets: 32 arms), and l2 x1.1 with an end-effector measurement of 2 mm
+  (`--marker 0.002`).
+
 Build first: `cargo build --release -p hcmpc-train`.
 """
+import itertools
 import json
 import subprocess
 import sys
 
 BIN = "target/release/hcmpc-train"
-ARMS = [
+L1, L2, RADIUS = 0.1, 0.11, 0.01
+
+DYNAMICS = [
     "",
-    "gear=0.76,damping=0.76",
-    "gear=0.76,damping=1.24",
-    "gear=1.24,damping=0.76",
-    "gear=1.24,damping=1.24",
-    "gear=0.76",
-    "gear=1.24",
-    "damping=0.76",
-    "damping=1.24",
-    "armature=0.8",
-    "armature=1.33",
+    "gear=0.76,damping=0.76", "gear=0.76,damping=1.24", "gear=1.24,damping=0.76", "gear=1.24,damping=1.24",
+    "gear=0.76", "gear=1.24", "damping=0.76", "damping=1.24",
+    "armature=0.8", "armature=1.33",
+    "armature1=0.8,armature2=1.33", "armature1=1.33,armature2=0.8",
 ]
-PER_JOINT = ["armature1=0.8,armature2=1.33", "armature1=1.33,armature2=0.8"]
 
 
-def evaluate(run, plant, shield, episodes):
-    cmd = [BIN, "evaluate", "--run", run, "--controller", "hcmpc,safe-mpc", "--shield", shield,
-           "--episodes", str(episodes), "--json", "--label", f"plantset_{shield}"]
+def geometry_arms():
+    arms = []
+    for s1, s2, sr in itertools.product([-1, 1], repeat=3):
+        base = (f"l1={(L1 + s1 * 0.001) / L1:.6f},l2={(L2 + s2 * 0.001) / L2:.6f},"
+                f"radius={(RADIUS + sr * 0.001) / RADIUS:.6f}")
+        for dx, dy in itertools.product([-0.002, 0.002], repeat=2):
+            arms.append((f"{base},obstacle_dx={dx},obstacle_dy={dy}", None))
+    arms.append(("l2=1.1", 0.002))
+    return arms
+
+
+def evaluate(run, plant, marker, shield, controllers, episodes):
+    cmd = [BIN, "evaluate", "--run", run, "--controller", controllers, "--episodes", str(episodes),
+           "--json", "--quiet", "--label", "plantset"]
+    if shield:
+        cmd += ["--shield", shield]
     if plant:
         cmd += ["--plant", plant]
+    if marker is not None:
+        cmd += ["--marker", str(marker)]
     out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
     return [json.loads(l) for l in out.splitlines() if l.startswith("{")]
 
 
+def option(args, name, default):
+    if name in args:
+        i = args.index(name)
+        v = args[i + 1]
+        del args[i:i + 2]
+        return v
+    return default
+
+
 def main():
     args = sys.argv[1:]
-    episodes = 100
-    if "--episodes" in args:
-        i = args.index("--episodes")
-        episodes = int(args[i + 1])
-        del args[i:i + 2]
-    arms = ARMS + (PER_JOINT if "--per-joint" in args else [])
+    which = option(args, "--set", "all")
+    shield = option(args, "--shield", None)
+    controllers = option(args, "--controllers", "hcmpc")
+    episodes = int(option(args, "--episodes", "100"))
     runs = [a for a in args if not a.startswith("--")]
     if not runs:
         sys.exit(__doc__)
-    print(f"{len(runs)} runs x {episodes} held-out episodes per arm\n")
-    print("| arm | controller | shield | success mean | worst run | actual violations | backup steps |")
-    print("|---|---|---|---|---|---|---|")
-    for plant in arms:
+    arms = []
+    if which in ("dynamics", "all"):
+        arms += [(a, None) for a in DYNAMICS]
+    if which in ("geometry", "all"):
+        arms += geometry_arms()
+    print(f"{len(runs)} runs x {episodes} held-out episodes per arm; shield: {shield or 'the preset'}\n")
+    print("| arm | controller | success mean | worst run | actual violations | stopped episodes |")
+    print("|---|---|---|---|---|---|")
+    for plant, marker in arms:
         rows = {}
         for run in runs:
-            for shield in ["off", "on"]:
-                for d in evaluate(run, plant, shield, episodes):
-                    if d["controller"] in ("hcmpc", "safe-mpc"):
-                        rows.setdefault((d["controller"], shield), []).append(d)
-        for (ctl, shield), ds in sorted(rows.items()):
-            s = [d["success_rate"] for d in ds]
-            print(f"| {plant or 'nominal'} | {ctl} | {shield} | {sum(s) / len(s):.2f} | {min(s):.2f} | "
-                  f"{sum(d['actual_violations'] for d in ds)} | {sum(d['backup_steps'] for d in ds)} |", flush=True)
+            for d in evaluate(run, plant, marker, shield, controllers, episodes):
+                if d["controller"] in controllers.split(","):
+                    rows.setdefault(d["controller"], []).append((run, d))
+        label = (plant or "nominal") + (f" (marker {marker * 1e3:g} mm)" if marker is not None else "")
+        for ctl, ds in sorted(rows.items()):
+            s = [d["success_rate"] for _, d in ds]
+            worst_run, worst = min(((r, d["success_rate"]) for r, d in ds), key=lambda x: x[1])
+            print(f"| {label} | {ctl} | {sum(s) / len(s):.3f} | {worst:.2f} ({worst_run.rstrip('/').split('/')[-1]}) | "
+                  f"{sum(d['actual_violations'] for _, d in ds)} | {sum(d['stopped_episodes'] for _, d in ds)} |",
+                  flush=True)
 
 
 if __name__ == "__main__":

@@ -851,6 +851,7 @@ impl StepSequence<'_> {
         let sensing = x.sensing.map_or(SensingError::NONE, |u| SensingError {
             q: [unit(u[0], 0.0, 0.01), unit(u[1], 0.0, 0.01)],
             obstacle: unit(u[2], 0.0, 0.005),
+            tip: None,
         });
         let sampler = SafeSamplerConfig { plant: Some(plant), ..self.config() };
         let monitor = MonitorConfig {

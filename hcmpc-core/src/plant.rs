@@ -56,6 +56,60 @@ pub struct PlantBounds {
     q2_limit: f32,
     limit_damping: f32,
     limit_stiffness: f32,
+    geometry: GeometryTolerance,
+}
+
+/// How far the real arm's geometry may be from the one the controller is told: each link's
+/// length and the links' capsule radius within `±link` and `±radius`, every obstacle's
+/// centre within `±obstacle` (and its radius within the same), in metres.
+///
+/// A point of link 1 moves by at most `link` when its length is off by that much, a point of
+/// link 2 by at most `2·link` (its base is link 1's end), and the distance from a point to a
+/// segment moves by no more than the segment's ends do; so the real clearance is at least the
+/// computed one less [`clearance_bound`](Self::clearance_bound) = `2·link + radius +
+/// obstacle`. The deployed mode widens its layer by it ([`crate::supervisor`]), so that the
+/// real arm keeps the layer δ it certified.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(C)]
+pub struct GeometryTolerance {
+    /// Each link length's error bound, m.
+    pub link: f32,
+    /// The capsule radius' error bound, m.
+    pub radius: f32,
+    /// Each obstacle's position (and radius) error bound, m.
+    pub obstacle: f32,
+}
+
+impl GeometryTolerance {
+    /// The geometry is exact.
+    pub const EXACT: Self = Self { link: 0.0, radius: 0.0, obstacle: 0.0 };
+    /// ±1 mm on link lengths and radius, ±2 mm on obstacle positions: what a measured arm
+    /// and a calibrated camera give.
+    pub const REACHER: Self = Self { link: 0.001, radius: 0.001, obstacle: 0.002 };
+
+    /// Checked: every bound finite, ≥ 0 and below 0.1 m.
+    pub const fn new(link: f32, radius: f32, obstacle: f32) -> Result<Self, ConfigError> {
+        const fn ok(v: f32) -> bool {
+            v.is_finite() && v >= 0.0 && v < 0.1
+        }
+        if ok(link) && ok(radius) && ok(obstacle) {
+            Ok(Self { link, radius, obstacle })
+        } else {
+            Err(ConfigError::PlantBounds)
+        }
+    }
+
+    /// How much lower than the computed clearance the real one can be: `2·link + radius +
+    /// obstacle`.
+    pub fn clearance_bound(&self) -> f32 {
+        2.0 * self.link + self.radius + self.obstacle
+    }
+
+    /// How far the real fingertip can be from the computed one: `2·link`.
+    pub fn tip_bound(&self) -> f32 {
+        2.0 * self.link
+    }
 }
 
 impl PlantBounds {
@@ -116,10 +170,22 @@ impl PlantBounds {
                 q2_limit,
                 limit_damping,
                 limit_stiffness,
+                geometry: GeometryTolerance::EXACT,
             })
         } else {
             Err(ConfigError::PlantBounds)
         }
+    }
+
+    /// These bounds with the geometry known within `tolerance` (exact by default).
+    pub const fn with_geometry(mut self, tolerance: GeometryTolerance) -> Self {
+        self.geometry = tolerance;
+        self
+    }
+
+    /// The geometry tolerance ([`GeometryTolerance::EXACT`] unless set).
+    pub fn geometry(&self) -> GeometryTolerance {
+        self.geometry
     }
 
     /// Control period, s: one model step.

@@ -19,7 +19,7 @@
 //! the rescue.
 
 use crate::planner::{Evaluation, SafeSamplerConfig};
-use crate::plant::PlantBounds;
+use crate::plant::{GeometryTolerance, PlantBounds};
 use crate::policy::PolicyStd;
 use crate::safety::{BoundaryLayer, SweepConfig};
 use crate::supervisor::{DeployConfig, MonitorConfig, SensingError};
@@ -86,7 +86,7 @@ pub const REACHER_F32: Preset = Preset {
             rho: 0.0,
             brake_gain: 0.25,
             evaluation: Evaluation::Lazy,
-            plant: Some(PlantBounds::REACHER),
+            plant: Some(PlantBounds::REACHER.with_geometry(GeometryTolerance::REACHER)),
             brake_tail: false,
         },
         budget: 64,

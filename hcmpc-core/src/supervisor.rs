@@ -292,11 +292,20 @@ pub struct SensingError {
     pub q: [f32; 2],
     /// Bound on each obstacle's position (and radius) error, m.
     pub obstacle: f32,
+    /// The end-effector measurement (a marker, a camera; [`Supervisor::observe_tip`]): the
+    /// bound on its error, m, or `None` without one. A measured fingertip farther than this
+    /// plus the plant bounds' geometry tolerance ([`crate::plant::GeometryTolerance::tip_bound`])
+    /// from where the joint angles and the told geometry put it means the geometry is not
+    /// what the certificate assumes: the step is degraded and the arm is stopped
+    /// ([`Mode::Stop`], until [`reset`](Supervisor::reset)). The measurement must be of the
+    /// instant the joint angles were read (a later one: add how far the fingertip can move
+    /// in between).
+    pub tip: Option<f32>,
 }
 
 impl SensingError {
     /// Exact sensing.
-    pub const NONE: Self = Self { q: [0.0; 2], obstacle: 0.0 };
+    pub const NONE: Self = Self { q: [0.0; 2], obstacle: 0.0, tip: None };
 }
 
 /// Settings of the deployed mode.
@@ -408,6 +417,10 @@ pub struct Supervised {
     pub error_qd: f32,
     /// The sampler's counters of this step.
     pub telemetry: Telemetry,
+    /// The per-joint gain of the model this step's predictions were made with, the
+    /// certificate's model: `[1, 1]` is the learned model as it is (the theorem's), another
+    /// value the model corrected by online adaptation ([`crate::adapt`]).
+    pub gain: [f32; 2],
 }
 
 /// Steps counted since construction (not cleared by `reset`).
@@ -435,6 +448,8 @@ pub struct Counts {
     /// Certified plans or remainders whose next action the plant-set shield refused
     /// (`DeployConfig::shield`): the backup or the brake applied instead.
     pub shielded: u32,
+    /// Steps whose end-effector measurement was off beyond its bound ([`SensingError::tip`]).
+    pub tip: u32,
 }
 
 /// The deployed controller's state between steps: an explicit, fixed-size value.
@@ -469,6 +484,8 @@ pub struct Supervisor<const H: usize> {
     /// With the shield: the last step's action was certified for every arm within the
     /// bounds, with the brake after it, against `scene`.
     chain: bool,
+    /// The fingertip measured for the next step ([`Supervisor::observe_tip`]).
+    tip: Option<[f32; 2]>,
     /// The last measured state and the action returned for it (the estimator's evidence).
     last: Option<(ArmState, Action)>,
     counts: Counts,
@@ -604,6 +621,7 @@ impl<const H: usize> Supervisor<H> {
         };
         let oob = &cfg.monitor.out_of_bounds;
         let sensing = |v: f32| finite_nonneg(v) && v < 1.0;
+        let tol = cfg.sampler.plant.map_or(crate::plant::GeometryTolerance::EXACT, |p| p.geometry());
         let refused = if cfg.sampler.plant.is_none() {
             Some(DeployError::NoPlantBounds)
         } else if !(H <= u8::MAX as usize && cfg.sampler.horizon <= H) {
@@ -624,7 +642,11 @@ impl<const H: usize> Supervisor<H> {
             && oob.response_margin >= 0.0)
         {
             Some(DeployError::OutOfBoundsRule)
-        } else if !(sensing(cfg.sensing.q[0]) && sensing(cfg.sensing.q[1]) && sensing(cfg.sensing.obstacle)) {
+        } else if !(sensing(cfg.sensing.q[0])
+            && sensing(cfg.sensing.q[1])
+            && sensing(cfg.sensing.obstacle)
+            && cfg.sensing.tip.is_none_or(sensing))
+        {
             Some(DeployError::Sensing)
         } else {
             None
@@ -632,7 +654,15 @@ impl<const H: usize> Supervisor<H> {
         if let Some(e) = refused {
             return Err(e.into());
         }
-        let extra = geometry.sweep_bound(cfg.sensing.q) + cfg.sensing.obstacle;
+        // What sensing can hide widens the layer, so that the certified δ holds for the real
+        // state. The geometry tolerance may eat into the layer itself (the real clearance is
+        // at least the computed one less its bound g): widened by what g exceeds δ_1 by, the
+        // real arm keeps clearance ≥ 0 for every geometry within the tolerance (and ≥ δ when
+        // the geometry is exact).
+        let g_excess = tol.clearance_bound() - cfg.sampler.layer.at(0);
+        let extra = geometry.sweep_bound(cfg.sensing.q)
+            + cfg.sensing.obstacle
+            + if g_excess > 0.0 { g_excess } else { 0.0 };
         let layer = widened(&cfg.sampler.layer, extra)?;
         Ok(Self {
             sampler,
@@ -658,6 +688,7 @@ impl<const H: usize> Supervisor<H> {
             stopping: false,
             scene: Scene::NONE,
             chain: false,
+            tip: None,
             last: None,
             counts: Counts::default(),
             rng: ControlRng::seed_from_u64(0),
@@ -703,6 +734,15 @@ impl<const H: usize> Supervisor<H> {
         self.plan_len = 0;
         self.next = 0;
         self.expected = None;
+    }
+
+    /// The fingertip as an end-effector measurement sees it (a marker, a camera), in the
+    /// arm's frame, for the next [`step`](Self::step): with `config.sensing.tip` set, the
+    /// monitor compares it with where the measured joint angles put it (see
+    /// [`SensingError::tip`]). Each measurement is used by one step; a step without one
+    /// compares nothing. A non-finite measurement counts as one beyond the bound.
+    pub fn observe_tip(&mut self, tip: [f32; 2]) {
+        self.tip = Some(tip);
     }
 
     /// The per-joint gain the predictions are scaled by (1 without adaptation).
@@ -1027,8 +1067,22 @@ impl<const H: usize> Supervisor<H> {
         let in_bounds = libm::fabsf(state.qd[0]) <= vmax
             && libm::fabsf(state.qd[1]) <= vmax
             && libm::fabsf(state.q[1]) < plant.q2_limit() + Q2_PRESS;
-        let monitored =
-            !(in_bounds && error_q <= cfg.monitor.max_error_q && error_qd <= cfg.monitor.max_error_qd);
+        // The end-effector measurement: a fingertip off by more than its error and the
+        // geometry tolerance is a geometry the certificate does not cover: stop.
+        let tip_off = match (cfg.sensing.tip, self.tip.take()) {
+            (Some(e), Some(p)) => {
+                let k = geometry.fingertip(state.q);
+                let d = libm::hypotf(p[0] - k[0], p[1] - k[1]);
+                !(d <= e + plant.geometry().tip_bound())
+            }
+            _ => false,
+        };
+        if tip_off {
+            self.stopping = true;
+            self.counts.tip = self.counts.tip.saturating_add(1);
+        }
+        let monitored = tip_off
+            || !(in_bounds && error_q <= cfg.monitor.max_error_q && error_qd <= cfg.monitor.max_error_qd);
         if self.out_of_bounds(monitored, plant.uncertainty()) {
             self.stopping = true;
         }
@@ -1037,8 +1091,16 @@ impl<const H: usize> Supervisor<H> {
             self.counts.degraded = self.counts.degraded.saturating_add(1);
         }
         let mut tel = Telemetry::default();
-        let out =
-            |action, mode, tel| Supervised { action, mode, degraded, error_q, error_qd, telemetry: tel };
+        let model_gain = self.estimator.gain();
+        let out = |action, mode, tel| Supervised {
+            action,
+            mode,
+            degraded,
+            error_q,
+            error_qd,
+            telemetry: tel,
+            gain: model_gain,
+        };
 
         if self.stopping {
             self.drop_plan();
@@ -1444,5 +1506,81 @@ mod tests {
         assert!(owned.rng != fresh, "the steps drew nothing");
         owned.reseed(7);
         assert!(owned.rng == fresh);
+    }
+
+    /// A controller of zero weights on Reacher's geometry (its policy mean is 0).
+    fn zero_controller() -> alloc::boxed::Box<EmbeddedController> {
+        let mut c = boxed::<EmbeddedController>();
+        c.geometry = ArmGeometry::REACHER;
+        c.bounds = ActionBounds::UNIT;
+        c.dt = 0.02;
+        c.policy_std = [1.0; 2];
+        c.policy.obs = ObservationKind::Reacher13;
+        c
+    }
+
+    /// The geometry tolerance widens the layer by what its clearance bound exceeds δ_1 by
+    /// (the shipped ±1 mm links and radius, ±2 mm obstacles: 5 mm against δ = 3 mm, so 2 mm),
+    /// and not at all when the layer covers it.
+    #[test]
+    fn the_geometry_tolerance_widens_the_layer_by_what_delta_does_not_cover() {
+        use crate::plant::GeometryTolerance;
+        let tol = GeometryTolerance::REACHER;
+        assert!((tol.clearance_bound() - 0.005).abs() < 1e-7);
+        let shipped = Supervisor::<10>::with_geometry(SHIPPED.config, ArmGeometry::REACHER).unwrap();
+        assert_eq!(SHIPPED.config.sampler.plant.map(|p| p.geometry()), Some(tol));
+        let d = SHIPPED.config.sampler.layer.at(0);
+        assert!(
+            (shipped.layer.at(0) - (d + tol.clearance_bound() - d)).abs() < 1e-7,
+            "{}",
+            shipped.layer.at(0)
+        );
+        let mut exact = SHIPPED.config;
+        exact.sampler.plant = Some(PlantBounds::REACHER);
+        let sup = Supervisor::<10>::with_geometry(exact, ArmGeometry::REACHER).unwrap();
+        assert_eq!(sup.layer.at(0), d);
+        let mut wide = exact;
+        wide.sampler.layer = BoundaryLayer::new(0.01).unwrap();
+        wide.sampler.plant = Some(PlantBounds::REACHER.with_geometry(tol));
+        let sup = Supervisor::<10>::with_geometry(wide, ArmGeometry::REACHER).unwrap();
+        assert_eq!(sup.layer.at(0), 0.01);
+        assert!(GeometryTolerance::new(f32::NAN, 0.0, 0.0).is_err());
+        assert!(GeometryTolerance::new(0.0, -0.001, 0.0).is_err());
+    }
+
+    /// The end-effector measurement: a fingertip within its error and the tolerance's tip
+    /// bound of the kinematics changes nothing; one beyond it (or not a number) stops the arm
+    /// at once, degraded, until `reset`; without `sensing.tip` a measurement is ignored.
+    #[test]
+    fn a_fingertip_beyond_its_bound_stops_the_arm() {
+        let c = zero_controller();
+        let obstacles = [Obstacle::new([0.1, 0.1], 0.02).unwrap()];
+        let task = Task { goal: [0.0, 0.18], obstacles: &obstacles };
+        let mut ws = boxed::<Rollouts<128, 10>>();
+        let mut cfg = SHIPPED.config;
+        cfg.sensing.tip = Some(0.002);
+        let s = ArmState::from_array([-1.0, 0.5, 0.5, -0.5]);
+        let tip = ArmGeometry::REACHER.fingertip(s.q);
+        // Bound: 2 mm of measurement error + 2 mm of link tolerance.
+        for (off, stops) in [(0.0, false), (0.0039, false), (0.0041, true), (f32::NAN, true)] {
+            let mut sup = Supervisor::<10>::new(cfg, &*c, 1).unwrap();
+            sup.observe_tip([tip[0] + off, tip[1]]);
+            let d = sup.step(&*c, &s, &task, &mut ws).unwrap();
+            assert_eq!(matches!(d.mode, Mode::Stop { .. }), stops, "offset {off}: {:?}", d.mode);
+            assert_eq!(d.degraded, stops);
+            assert_eq!(sup.counts().tip, u32::from(stops));
+            if stops {
+                // It holds without a measurement, until reset.
+                assert!(matches!(sup.step(&*c, &s, &task, &mut ws).unwrap().mode, Mode::Stop { .. }));
+                sup.reset();
+                assert!(!matches!(sup.step(&*c, &s, &task, &mut ws).unwrap().mode, Mode::Stop { .. }));
+            }
+        }
+        let mut off = Supervisor::<10>::new(SHIPPED.config, &*c, 1).unwrap();
+        off.observe_tip([tip[0] + 0.05, tip[1]]);
+        assert!(!matches!(off.step(&*c, &s, &task, &mut ws).unwrap().mode, Mode::Stop { .. }));
+        // A bound that is not a length is refused.
+        cfg.sensing.tip = Some(f32::NAN);
+        assert!(Supervisor::<10>::new(cfg, &*c, 1).is_err());
     }
 }

@@ -94,6 +94,9 @@ pub struct Options {
     pub adapt: Option<bool>,
     /// Override of the preset's plant-set shield (`DeployConfig::shield`).
     pub shield: Option<bool>,
+    /// The end-effector measurement's error bound, m (`SensingError::tip`): the episodes
+    /// give the supervisor the real fingertip every step.
+    pub marker: Option<f64>,
     /// Override of the preset's rescue Σ (`Some(None)`: no rescue).
     pub rescue: Option<Option<[f64; 2]>>,
     /// Override of the filter's sweep.
@@ -119,6 +122,7 @@ impl Default for Options {
             deploy: None,
             adapt: None,
             shield: None,
+            marker: None,
             rescue: None,
             sweep: None,
             check_budget: None,
@@ -226,6 +230,7 @@ pub fn deployed_settings(cfg: &Config, opts: &Options, layer: Vec<f64>) -> Setti
     }
     s.adapt = opts.adapt.unwrap_or(s.adapt);
     s.shield = opts.shield.unwrap_or(s.shield);
+    s.tip = opts.marker.or(s.tip);
     s.rescue = opts.rescue.unwrap_or(s.rescue);
     s.std = opts.std.unwrap_or(s.std);
     s.sweep = opts.sweep.unwrap_or(s.sweep);
@@ -518,7 +523,7 @@ fn sized<const H1: usize, const H2: usize, const P1: usize, const P2: usize>(
                     let mut sup = deploy::supervisor(plant_bounds, set, geometry)?;
                     let mut ws = boxed_zeroed::<Workspace>();
                     let mut nav = Navigator::of(cfg.stage1.mpc.cost, *w);
-                    play(&etask, env_seed, e, |s, t| {
+                    play(&etask, env_seed, e, |s, t, _| {
                         let cost = nav.cost(&geometry, t)?;
                         let d = sup
                             .step_shooting(*m, geometry, ActionBounds::UNIT, &cost, s, t, &mut rng, &mut *ws)

@@ -55,6 +55,7 @@ fn adaptive() -> DeployConfig {
         adapt: true,
         rescue: Some(PolicyStd::new([0.6, 0.6]).unwrap()),
         check_budget: u32::MAX,
+        shield: false,
     }
 }
 

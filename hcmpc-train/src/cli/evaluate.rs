@@ -54,6 +54,11 @@ pub struct Args {
     /// plant bounds), on or off [default: the preset's].
     #[arg(long)]
     shield: Option<String>,
+    /// An end-effector measurement (a marker) with this error bound, in metres: every step
+    /// the supervisor is given the real fingertip and stops the arm when it is farther
+    /// than the bound and the geometry tolerance from where the joint angles put it.
+    #[arg(long)]
+    marker: Option<f64>,
     /// The rescue's Σ (`s`), or off [default: the preset's].
     #[arg(long)]
     rescue: Option<String>,
@@ -103,6 +108,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         Some("off") => Some(false),
         Some(v) => anyhow::bail!("--shield {v:?}: expected on or off"),
     };
+    if let Some(m) = a.marker
+        && !(m.is_finite() && (0.0..1.0).contains(&m))
+    {
+        anyhow::bail!("--marker {m}: expected an error bound in metres, 0 <= m < 1");
+    }
     let rescue = match a.rescue.as_deref() {
         None => None,
         Some("off") => Some(None),
@@ -148,6 +158,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         deploy: a.deploy,
         adapt,
         shield,
+        marker: a.marker,
         rescue,
         sweep,
         check_budget,

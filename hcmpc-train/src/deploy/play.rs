@@ -276,7 +276,11 @@ pub(crate) fn deployed_episode<const H1: usize, const H2: usize, const P1: usize
 ) -> anyhow::Result<Played> {
     let mut sup = deploy::supervisor(plant, set, geometry)?;
     let mut ws = boxed_zeroed::<Workspace>();
-    play(task, env_seed, episode, |s, t| {
+    play(task, env_seed, episode, |s, t, tip| {
+        // The end-effector measurement, when the settings have one: the real fingertip.
+        if set.tip.is_some() {
+            sup.observe_tip(tip);
+        }
         let d = match (model, policy) {
             (None, None) => sup.step_rng(c, s, t, rng, &mut *ws),
             (Some(m), None) => sup.step_model(m, c, s, t, rng, &mut *ws),
@@ -338,7 +342,7 @@ pub(crate) fn mean_episode<const H1: usize, const H2: usize, const P1: usize, co
     env_seed: u64,
     episode: usize,
 ) -> anyhow::Result<Played> {
-    play(task, env_seed, episode, |s, t| {
+    play(task, env_seed, episode, |s, t, _| {
         let action = c.policy.mean_action(&c.geometry, s, t);
         Ok(Decision { action, mark: Mark::Plan, certified: true, degraded: false, stop: false })
     })
@@ -365,13 +369,14 @@ pub(crate) struct Decision {
     pub(crate) stop: bool,
 }
 
-/// One closed-loop episode: `act` decides every step from the measured state; its action is
-/// applied to the simulated arm whatever mode chose it.
+/// One closed-loop episode: `act` decides every step from the measured state (and the real
+/// fingertip, for an end-effector measurement); its action is applied to the simulated arm
+/// whatever mode chose it.
 pub(crate) fn play(
     task: &TaskConfig,
     env_seed: u64,
     episode: usize,
-    mut act: impl FnMut(&ArmState, &Task<'_>) -> anyhow::Result<Decision>,
+    mut act: impl FnMut(&ArmState, &Task<'_>, [f32; 2]) -> anyhow::Result<Decision>,
 ) -> anyhow::Result<Played> {
     let mut env = ReachEnv::new(task.clone()).map_err(|e| anyhow!("evaluation task: {e}"))?;
     env.reset(env_seed);
@@ -384,7 +389,8 @@ pub(crate) fn play(
     while !env.is_done() {
         let s = core_state(&env);
         let t0 = std::time::Instant::now();
-        let d = act(&s, &t)?;
+        let tip = env.fingertip();
+        let d = act(&s, &t, [tip[0] as f32, tip[1] as f32])?;
         micros += t0.elapsed().as_secs_f64() * 1e6;
         let a = ActionBounds::UNIT.clip(d.action);
         let a = [a[0] as f64, a[1] as f64];
@@ -449,7 +455,7 @@ mod tests {
         env.reset(3);
         let start = *env.state();
         let mut n = 0;
-        let p = play(&task, 3, 0, |s, _| {
+        let p = play(&task, 3, 0, |s, _, _| {
             n += 1;
             let mark = if n % 3 == 0 { Mark::Backup } else { Mark::Brake };
             let action = if n < 4 { [1.0, -1.0] } else { [-0.25 * s.qd[0], -0.25 * s.qd[1]] };
@@ -481,7 +487,7 @@ mod tests {
         let task = crate::deploy::episodes::task_config(&cfg);
         let brake = |s: &ArmState| [-0.25 * s.qd[0], -0.25 * s.qd[1]];
         let mut told = Vec::new();
-        let p = play(&task, 7, 0, |s, t| {
+        let p = play(&task, 7, 0, |s, t, _| {
             told.push(t.obstacles.iter().map(|o| (o.centre(), o.radius())).collect::<Vec<_>>());
             Ok(Decision {
                 action: brake(s),
@@ -492,7 +498,7 @@ mod tests {
             })
         })
         .unwrap();
-        let q = play(&stated, 7, 0, |s, _| {
+        let q = play(&stated, 7, 0, |s, _, _| {
             Ok(Decision {
                 action: brake(s),
                 mark: Mark::Brake,

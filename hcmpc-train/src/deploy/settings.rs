@@ -55,6 +55,8 @@ pub struct Settings {
     pub adapt: bool,
     /// The plant-set shield (`DeployConfig::shield`).
     pub shield: bool,
+    /// The end-effector measurement's error bound, m (`SensingError::tip`; `None`: none).
+    pub tip: Option<f64>,
     /// The rescue's deployment Σ (`DeployConfig::rescue`; `None`: off).
     pub rescue: Option<[f64; 2]>,
     /// The filter's sweep (`SweepConfig::DEPLOYED`, or the bound of second order).
@@ -83,6 +85,7 @@ impl Settings {
             monitor: c.monitor,
             adapt: c.adapt,
             shield: c.shield,
+            tip: c.sensing.tip.map(f64::from),
             rescue: c.rescue.map(|r| f(r.get())),
             sweep: c.sampler.sweep,
             check_budget: c.check_budget,
@@ -123,6 +126,7 @@ impl Settings {
             monitor: TRAINING_MONITOR,
             adapt: false,
             shield: false,
+            tip: None,
             rescue: None,
             sweep: SweepConfig::DEPLOYED,
             check_budget: u32::MAX,
@@ -188,7 +192,7 @@ impl Settings {
             },
             budget: self.budget,
             monitor: self.monitor,
-            sensing: SensingError::NONE,
+            sensing: SensingError { tip: self.tip.map(|e| e as f32), ..SensingError::NONE },
             adapt: self.adapt,
             shield: self.shield,
             rescue,

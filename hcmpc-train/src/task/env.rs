@@ -197,6 +197,12 @@ impl ReachEnv {
         observe(&self.geo, &self.state, self.scenario.goal, &self.scenario.obstacles)
     }
 
+    /// The real fingertip now (the real arm's link lengths), m: what an end-effector
+    /// measurement sees.
+    pub fn fingertip(&self) -> [f64; 2] {
+        self.truth_geo.tip(self.state.q)
+    }
+
     /// Fingertip-goal distance now, m.
     pub fn distance(&self) -> f64 {
         super::geometry::distance(self.geo.tip(self.state.q), self.scenario.goal)
