@@ -2,11 +2,11 @@
 """The shipped controller on arms at the edges of what its certificate states.
 
     python3 scripts/plant_set.py RUN_DIR [RUN_DIR ...] [--set dynamics|geometry|all]
-        [--shield on|off] [--controllers hcmpc[,safe-mpc]] [--episodes N]
+        [--shield on|off] [--controllers hcmpc[,safe-mpc]] [--episodes N] [--first N]
 
 For every finished `pipeline` run given and every arm of the set, runs `evaluate` in the
 shipped preset (`--shield` overrides the plant-set shield) on the run's held-out episodes, and
-prints one markdown table: per arm and controller, the mean success over the runs, the worst
+prints one markdown table: per arm, controller and scenario, the mean success over the runs, the worst
 run's success (and which), the actual violations summed over the runs, and the stopped
 episodes. The sets:
 
@@ -16,14 +16,17 @@ episodes. The sets:
   in x and y (4 offsets: 32 arms), and l2 x1.1 with an end-effector measurement of 2 mm
   (`--marker 0.002`).
 
-Build first: `cargo build --release -p hcmpc-train`.
+`--first N` keeps the set's first N arms (dynamics: nominal, then the four corners).
+
+Build first: `cargo build --release -p hcmpc-train` (or name another binary in HCMPC_TRAIN).
 """
 import itertools
+import os
 import json
 import subprocess
 import sys
 
-BIN = "target/release/hcmpc-train"
+BIN = os.environ.get("HCMPC_TRAIN", "target/release/hcmpc-train")
 L1, L2, RADIUS = 0.1, 0.11, 0.01
 
 DYNAMICS = [
@@ -74,6 +77,7 @@ def main():
     shield = option(args, "--shield", None)
     controllers = option(args, "--controllers", "hcmpc")
     episodes = int(option(args, "--episodes", "100"))
+    first = int(option(args, "--first", "0"))
     runs = [a for a in args if not a.startswith("--")]
     if not runs:
         sys.exit(__doc__)
@@ -82,20 +86,22 @@ def main():
         arms += [(a, None) for a in DYNAMICS]
     if which in ("geometry", "all"):
         arms += geometry_arms()
+    if first > 0:
+        arms = arms[:first]
     print(f"{len(runs)} runs x {episodes} held-out episodes per arm; shield: {shield or 'the preset'}\n")
-    print("| arm | controller | success mean | worst run | actual violations | stopped episodes |")
-    print("|---|---|---|---|---|---|")
+    print("| arm | controller | scenario | success mean | worst run | actual violations | stopped episodes |")
+    print("|---|---|---|---|---|---|---|")
     for plant, marker in arms:
         rows = {}
         for run in runs:
             for d in evaluate(run, plant, marker, shield, controllers, episodes):
                 if d["controller"] in controllers.split(","):
-                    rows.setdefault(d["controller"], []).append((run, d))
+                    rows.setdefault((d["controller"], d["scenario"]), []).append((run, d))
         label = (plant or "nominal") + (f" (marker {marker * 1e3:g} mm)" if marker is not None else "")
-        for ctl, ds in sorted(rows.items()):
+        for (ctl, scenario), ds in sorted(rows.items()):
             s = [d["success_rate"] for _, d in ds]
             worst_run, worst = min(((r, d["success_rate"]) for r, d in ds), key=lambda x: x[1])
-            print(f"| {label} | {ctl} | {sum(s) / len(s):.3f} | {worst:.2f} ({worst_run.rstrip('/').split('/')[-1]}) | "
+            print(f"| {label} | {ctl} | {scenario} | {sum(s) / len(s):.3f} | {worst:.2f} ({worst_run.rstrip('/').split('/')[-1]}) | "
                   f"{sum(d['actual_violations'] for _, d in ds)} | {sum(d['stopped_episodes'] for _, d in ds)} |",
                   flush=True)
 

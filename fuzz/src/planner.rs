@@ -867,7 +867,10 @@ impl StepSequence<'_> {
         // A budget byte of 192 or more also shares a check budget of 0 to 496 among the step's
         // candidates (fewer checks only refuse more: the properties hold for any).
         let check_budget = if x.budget >= 192 { u32::from(x.budget % 32) * 16 } else { u32::MAX };
-        let cfg = DeployConfig { sampler, budget, monitor, sensing, adapt, rescue, check_budget };
+        // The plant-set shield stays off: these properties are the model's certificate's (the
+        // shield's theorem is tested on simulated corner arms, tests/tests/plant_set.rs).
+        let cfg =
+            DeployConfig { sampler, budget, monitor, sensing, adapt, rescue, check_budget, shield: false };
         let geometry = self.c.geometry;
         // Without plant bounds the deployed mode is refused.
         let bare = DeployConfig { sampler: SafeSamplerConfig { plant: None, ..sampler }, ..cfg };

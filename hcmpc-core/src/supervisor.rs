@@ -178,6 +178,16 @@
 //! the state at actuation time, from the measured state and the action still being applied)
 //! to close that gap. A stated sensing error ([`SensingError`]: on the joint angles, and on
 //! obstacle positions) widens the layer by what it can hide.
+//!
+//! # Geometry
+//! The clearance is computed with the told geometry. The plant bounds'
+//! [`GeometryTolerance`](crate::plant::GeometryTolerance) states how far the real one may be
+//! (link lengths, capsule radius, obstacles); the real clearance is then at least the
+//! computed one less its bound g, and the layer is widened by what g exceeds δ_1 by, so both
+//! theorems above hold with "clearance ≥ δ" read as "≥ 0" on every arm within the tolerance
+//! (and as written when the geometry is exact). A geometry beyond the tolerance (a link 10 %
+//! longer) is invisible in joint space; an end-effector measurement
+//! ([`SensingError::tip`], [`Supervisor::observe_tip`]) sees it and stops the arm.
 
 use crate::adapt::{Adapted, GainEstimator, ResponseEstimator};
 use crate::arm::Action;
