@@ -3,12 +3,13 @@
 
     python3 scripts/plant_set.py RUN_DIR [RUN_DIR ...] [--set dynamics|geometry|all]
         [--shield on|off] [--controllers hcmpc[,safe-mpc]] [--episodes N] [--first N]
+        [--deploy PRESET] [--arms "PLANT;PLANT;..."] [--evaluate "MORE EVALUATE ARGS"]
 
 For every finished `pipeline` run given and every arm of the set, runs `evaluate` in the
-shipped preset (`--shield` overrides the plant-set shield) on the run's held-out episodes, and
-prints one markdown table: per arm, controller and scenario, the mean success over the runs, the worst
-run's success (and which), the actual violations summed over the runs, and the stopped
-episodes. The sets:
+shipped preset, or `--deploy PRESET` (`--shield` overrides the plant-set shield), on the run's
+held-out episodes, and prints one markdown table: per arm, controller and scenario, the mean
+success over the runs, the worst run's success (and which), the actual violations summed over
+the runs, and the stopped episodes. The sets:
 
 - dynamics: the (T, D) box's 4 corners and 4 edge midpoints at x0.76 / x1.24 (gear and
   damping), armature x0.8 and x1.33 on both joints and per joint (x0.8, x1.33), (x1.33, x0.8);
@@ -16,7 +17,9 @@ episodes. The sets:
   in x and y (4 offsets: 32 arms), and l2 x1.1 with an end-effector measurement of 2 mm
   (`--marker 0.002`).
 
-`--first N` keeps the set's first N arms (dynamics: nominal, then the four corners).
+`--first N` keeps the set's first N arms (dynamics: nominal, then the four corners); `--arms`
+names the arms instead (`--plant` lists, `nominal` for the nominal arm); `--evaluate` passes
+more options to every `evaluate` (e.g. "--adapt off").
 
 Build first: `cargo build --release -p hcmpc-train` (or name another binary in HCMPC_TRAIN).
 """
@@ -49,9 +52,11 @@ def geometry_arms():
     return arms
 
 
-def evaluate(run, plant, marker, shield, controllers, episodes):
+def evaluate(run, plant, marker, shield, controllers, episodes, deploy, extra):
     cmd = [BIN, "evaluate", "--run", run, "--controller", controllers, "--episodes", str(episodes),
-           "--json", "--quiet", "--label", "plantset"]
+           "--json", "--quiet", "--label", "plantset"] + extra
+    if deploy:
+        cmd += ["--deploy", deploy]
     if shield:
         cmd += ["--shield", shield]
     if plant:
@@ -78,6 +83,9 @@ def main():
     controllers = option(args, "--controllers", "hcmpc")
     episodes = int(option(args, "--episodes", "100"))
     first = int(option(args, "--first", "0"))
+    deploy = option(args, "--deploy", None)
+    extra = option(args, "--evaluate", "").split()
+    only = option(args, "--arms", None)
     runs = [a for a in args if not a.startswith("--")]
     if not runs:
         sys.exit(__doc__)
@@ -88,13 +96,16 @@ def main():
         arms += geometry_arms()
     if first > 0:
         arms = arms[:first]
-    print(f"{len(runs)} runs x {episodes} held-out episodes per arm; shield: {shield or 'the preset'}\n")
+    if only is not None:
+        arms = [(a if a != "nominal" else "", None) for a in only.split(";")]
+    print(f"{len(runs)} runs x {episodes} held-out episodes per arm; preset: {deploy or 'the shipped one'}; "
+          f"shield: {shield or 'the preset'}\n")
     print("| arm | controller | scenario | success mean | worst run | actual violations | stopped episodes |")
     print("|---|---|---|---|---|---|---|")
     for plant, marker in arms:
         rows = {}
         for run in runs:
-            for d in evaluate(run, plant, marker, shield, controllers, episodes):
+            for d in evaluate(run, plant, marker, shield, controllers, episodes, deploy, extra):
                 if d["controller"] in controllers.split(","):
                     rows.setdefault((d["controller"], d["scenario"]), []).append((run, d))
         label = (plant or "nominal") + (f" (marker {marker * 1e3:g} mm)" if marker is not None else "")

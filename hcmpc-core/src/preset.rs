@@ -63,15 +63,16 @@ const fn checked<T: Copy>(r: Result<T, crate::error::ConfigError>) -> T {
 /// The deployed mode in f32 on MuJoCo's Reacher (the embedded profile's K = 128, H = 10,
 /// δ = 3 mm): the policy mean first, then lazy chunks of 32 samples, at most 64 candidates
 /// per step, each with at most 32 extra filter checks (first order), the certified backup
-/// plan, Reacher's plant bounds and monitor (with the stop out of the bounds), exact
-/// sensing, online gain adaptation, no rescue.
+/// plan, Reacher's plant bounds with their geometry tolerance (±1 mm links and radius, ±2 mm
+/// obstacles: the layer widened by 2 mm) and monitor (with the stop out of the bounds), exact
+/// sensing, online gain adaptation, no rescue, the plant-set shield off.
 ///
-/// Adaptation is what keeps arms inside the bounds clear: without it the trained
-/// controllers of seeds 0-2 touched the obstacle on gear ×1.2 and ×1.25, armature ×0.8 and
-/// gear ×0.75 (1 to 51 violating steps in 100 episodes, to −4.1 mm: uncertified remainders
-/// of a plan the faster arm left); with it, 0 on every arm of ±20 % and ±25 % measured, at
-/// the cost of one more prediction per step. The rescue added nothing measurable there and
-/// would halve the candidates of a new plan within the 64.
+/// Adaptation is what keeps most arms inside the bounds clear: on 20 trained runs at the
+/// edges of the bounds (`docs/results/2026-12-25-plant-set.md`) it leaves 84 violating steps
+/// in 26 000 episodes on four of 26 arm-scenario cells, where without it the slow arms
+/// (gear ×0.76) collide instead (38-98 steps per arm). The rescue added nothing measurable
+/// and would halve the candidates of a new plan within the 64. The shield (0 violations on
+/// every arm within the bounds) costs the trained policies most of their success.
 pub const REACHER_F32: Preset = Preset {
     name: "reacher-f32",
     precision: Precision::F32,
