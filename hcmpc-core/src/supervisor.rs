@@ -354,9 +354,9 @@ pub struct DeployConfig {
     /// `u32::MAX`: only the per-candidate bound.
     pub check_budget: u32,
     /// The plant-set shield: an action is labelled certified only when the model-free
-    /// shield also admits it ([`SafetyFilter::admitted`]: one period of it under the plant
-    /// bounds, then the brake, clear of the layer, for every arm within the bounds), and
-    /// the box it admits is what the brake after it is certified by. With it the theorem
+    /// shield also admits it ([`SafetyFilter::admits_brake_tube`]: one period of it, then the
+    /// brake until rest, clear of the layer for every arm within the plant bounds), and the
+    /// brake after a certified step is certified by that step's check. With it the theorem
     /// of this module holds for every arm within the plant bounds, not only for the model
     /// (see "The plant-set theorem"). Off: the certificate is the model's alone.
     pub shield: bool,
