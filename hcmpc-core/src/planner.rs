@@ -202,14 +202,14 @@ pub fn brake(state: &ArmState, gain: f32, bounds: &ActionBounds) -> Action {
 }
 
 /// With the filter's plant-set shield on ([`SafetyFilter::with_shield`]), a certified
-/// candidate `j` stays certified only if the shield admits its first action from `state`;
-/// the shield's checks are the verdict's, so the budgets that charge it pay for them too.
+/// candidate `j` stays certified only if the shield admits its first action from `state`.
 fn shield_first<const K: usize, const H: usize>(
     filter: &SafetyFilter<'_>,
     state: &ArmState,
     ws: &Rollouts<K, H>,
     j: usize,
     v: &mut Verdict,
+    checks: &mut u32,
 ) {
     if !(v.safe && filter.shielded()) {
         return;
@@ -217,7 +217,7 @@ fn shield_first<const K: usize, const H: usize>(
     let first = ws.actions.first().and_then(|row| row.get(j)).copied();
     let mut c = 0u32;
     v.safe = first.is_some_and(|a| filter.admits_brake_tube(state, crate::plant::Law::Held(a), &mut c));
-    v.sweep_checks = v.sweep_checks.saturating_add(c);
+    *checks = checks.saturating_add(c);
 }
 
 /// How the SafeSampler spends its work.
@@ -688,9 +688,9 @@ impl SafeSampler {
                         Some(v) => v,
                         None => {
                             let mut v = filter.check_scored_within(state, ws.scored(j, h), checks_left);
-                            shield_first(filter, state, ws, j, &mut v);
                             checks_left = checks_left.saturating_sub(v.sweep_checks);
                             tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
+                            shield_first(filter, state, ws, j, &mut v, &mut tel.sweep_checks);
                             v
                         }
                     };
@@ -809,9 +809,9 @@ impl SafeSampler {
         }
         let mu = first_mean?;
         let mut v = filter.check_within(state, ws.trajectory(0, h), *checks_left);
-        shield_first(filter, state, ws, 0, &mut v);
         *checks_left = checks_left.saturating_sub(v.sweep_checks);
         tel.sweep_checks = tel.sweep_checks.saturating_add(v.sweep_checks);
+        shield_first(filter, state, ws, 0, &mut v, &mut tel.sweep_checks);
         if !v.safe {
             *refused = Some(v);
             return None;
@@ -987,15 +987,9 @@ fn brake_tails<const K: usize, const H: usize>(
         }
         let mut m = p;
         while m >= 1 && *budget >= per_try.saturating_add(m as u32) {
-            let mut v = filter.check_scored_within(state, ws.scored(j, m), limit);
-            // Every prefix starts with the same action: one the shield refuses ends the tries.
-            let certified = v.safe;
-            shield_first(filter, state, ws, j, &mut v);
+            let v = filter.check_scored_within(state, ws.scored(j, m), limit);
             *budget = budget.saturating_sub(v.sweep_checks.saturating_add(m as u32));
             *checks = checks.saturating_add(v.sweep_checks);
-            if certified && !v.safe {
-                break;
-            }
             if v.safe {
                 if let (Some(acc), Some(sc), Some(stop), Some(len)) =
                     (ws.accepted.get_mut(j), ws.score.get_mut(j), ws.stop.get_mut(j), ws.len.get_mut(j))
@@ -1234,9 +1228,9 @@ impl SafeShooting {
             }
             let Some((j, c)) = pick else { return d };
             let mut v = filter.check_within(state, ws.trajectory(j, h), checks_left);
-            shield_first(filter, state, ws, j, &mut v);
             checks_left = checks_left.saturating_sub(v.sweep_checks);
             d.sweep_checks = d.sweep_checks.saturating_add(v.sweep_checks);
+            shield_first(filter, state, ws, j, &mut v, &mut d.sweep_checks);
             if let Some(stop) = ws.stop.get_mut(j) {
                 *stop = v.stop;
             }

@@ -543,9 +543,19 @@ impl<'a> SafetyFilter<'a> {
     /// clear and at rest clear forever: the brake from any state the previous check
     /// admitted stays inside the box that check certified.
     pub fn admits(&self, s: &ArmState, a: &crate::arm::Action, checks: &mut u32) -> bool {
-        let Some(p) = self.plant else { return false };
+        self.admitted(s, a, checks).is_some()
+    }
+
+    /// [`admits`](Self::admits) with the certified box: the joint box that holds the arm's
+    /// whole path over the period and under the brake after it, for every arm within the
+    /// plant bounds (angles in `s`'s frame). The stop box of any state the period can end
+    /// in lies inside it (the stop length is monotone in the speeds; see
+    /// [`PlantBounds::stop_length`]), which is what lets the brake that follows be certified
+    /// by containment. `None` when the box is not certified clear of the layer δ_1.
+    pub fn admitted(&self, s: &ArmState, a: &crate::arm::Action, checks: &mut u32) -> Option<StopBox> {
+        let p = self.plant?;
         if !(s.is_finite() && a[0].is_finite() && a[1].is_finite()) {
-            return false;
+            return None;
         }
         let (span, vend) = p.bounds.one_period(s.q[1], s.qd, *a);
         // Joint 2 ends somewhere in [q2 + span lo, q2 + span hi], at speeds up to vend;
@@ -558,7 +568,7 @@ impl<'a> SafetyFilter<'a> {
             let (Some(sp), Some(b), Some(f), Some(c), Some(h)) =
                 (span.get(j), back.get(j), fwd.get(j), centre.get_mut(j), half.get_mut(j))
             else {
-                return false;
+                return None;
             };
             let (lo, hi) = (sp[0] - b, sp[1] + f);
             *c += 0.5 * (lo + hi);
@@ -566,6 +576,7 @@ impl<'a> SafetyFilter<'a> {
         }
         let cc = self.clearance(centre);
         self.certify_box(centre, cc, half, self.layer.at(0) + self.margin + self.slack, checks)
+            .then_some(StopBox { centre, half })
     }
 
     /// The plant-set shield: true when `law` for one period from `s` (an action held, or
@@ -630,11 +641,13 @@ impl<'a> SafetyFilter<'a> {
             let lo = [qlo[0] + per.span[0][0], qlo[1] + per.span[1][0]];
             let hi = [qhi[0] + per.span[0][1], qhi[1] + per.span[1][1]];
             if !(libm::fabsf(lo[1]) < lim && libm::fabsf(hi[1]) < lim) {
-                // The limit's reaction is not in `period`: bounded as the stop box does (for
-                // the held first period, as `admits` does).
-                if let Law::Held(a) = law {
-                    return self.admits(s, &a, checks);
-                }
+                // The limit's reaction is not in `period`: bounded as the stop box does.
+                let Law::Brake(_) = law else {
+                    return match law {
+                        Law::Held(a) => self.admits(s, &a, checks),
+                        Law::Brake(_) => false,
+                    };
+                };
                 let (back, fwd) = limit_aware_stop(b, gain, qlo[1], qhi[1], u);
                 return clear(
                     [qlo[0] - back[0], qlo[1] - back[1]],

@@ -354,9 +354,9 @@ pub struct DeployConfig {
     /// `u32::MAX`: only the per-candidate bound.
     pub check_budget: u32,
     /// The plant-set shield: an action is labelled certified only when the model-free
-    /// shield also admits it ([`SafetyFilter::admits_brake_tube`]: one period of it, then the
-    /// brake until rest, clear of the layer for every arm within the plant bounds), and the
-    /// brake after a certified step is certified by that step's check. With it the theorem
+    /// shield also admits it ([`SafetyFilter::admitted`]: one period of it under the plant
+    /// bounds, then the brake, clear of the layer, for every arm within the bounds), and
+    /// the box it admits is what the brake after it is certified by. With it the theorem
     /// of this module holds for every arm within the plant bounds, not only for the model
     /// (see "The plant-set theorem"). Off: the certificate is the model's alone.
     pub shield: bool,
@@ -455,9 +455,8 @@ pub struct Counts {
     pub deadline: u32,
     /// New plans found by the rescue (`DeployConfig::rescue`).
     pub rescued: u32,
-    /// Re-checked remainders whose next action the plant-set shield refused
-    /// (`DeployConfig::shield`): the brake applied instead (new plans it refuses are among
-    /// the sampler's rejected candidates).
+    /// Certified plans or remainders whose next action the plant-set shield refused
+    /// (`DeployConfig::shield`): the backup or the brake applied instead.
     pub shielded: u32,
     /// Steps whose end-effector measurement was off beyond its bound ([`SensingError::tip`]).
     pub tip: u32,
@@ -1147,12 +1146,15 @@ impl<const H: usize> Supervisor<H> {
             if tel.budget_spent {
                 self.counts.deadline = self.counts.deadline.saturating_add(1);
             }
-            // With the shield, the proposer's filter (`plan_filter`) admitted the plan's
-            // first action already.
-            if let Some((action, chosen, j)) = found
-                && self.take_plan(ws, j, h, task.obstacles)
-            {
-                return Ok(out(bounds.clip(action), Mode::NewPlan(chosen), tel));
+            if let Some((action, chosen, j)) = found {
+                let action = bounds.clip(action);
+                let admitted = self.shield(&filter, &state, &action, &mut tel.sweep_checks);
+                if admitted != Some(false) && self.take_plan(ws, j, h, task.obstacles) {
+                    return Ok(out(action, Mode::NewPlan(chosen), tel));
+                }
+                if admitted == Some(false) {
+                    self.counts.shielded = self.counts.shielded.saturating_add(1);
+                }
             }
         }
 
@@ -1162,7 +1164,7 @@ impl<const H: usize> Supervisor<H> {
             let now = stop_box(&plant, gain, &state);
             if !self.brake_holds(&filter, &state, &now, task.obstacles, &mut tel.sweep_checks) {
                 if let Some((action, chosen)) =
-                    self.rescue_plan(trust_new, propose, &plan_filter, &state, ws, h, &mut tel)
+                    self.rescue_plan(trust_new, propose, &plan_filter, &bounds, &state, ws, h, &mut tel)
                 {
                     return Ok(out(bounds.clip(action), Mode::NewPlan(chosen), tel));
                 }
@@ -1242,7 +1244,7 @@ impl<const H: usize> Supervisor<H> {
                 // Neither: a plan cut short with the brake after it, certified from here,
                 // before the uncertified remainder.
                 if let Some((action, chosen)) =
-                    self.rescue_plan(trust_new, propose, &plan_filter, &state, ws, h, &mut tel)
+                    self.rescue_plan(trust_new, propose, &plan_filter, &bounds, &state, ws, h, &mut tel)
                 {
                     return Ok(out(bounds.clip(action), Mode::NewPlan(chosen), tel));
                 }
@@ -1262,7 +1264,7 @@ impl<const H: usize> Supervisor<H> {
         }
         // The plan's brake phase, unless a cut plan is certified from here.
         if let Some((action, chosen)) =
-            self.rescue_plan(trust_new, propose, &plan_filter, &state, ws, h, &mut tel)
+            self.rescue_plan(trust_new, propose, &plan_filter, &bounds, &state, ws, h, &mut tel)
         {
             return Ok(out(bounds.clip(action), Mode::NewPlan(chosen), tel));
         }
@@ -1302,6 +1304,7 @@ impl<const H: usize> Supervisor<H> {
         trust_new: bool,
         propose: &mut Propose<'_, K, H>,
         filter: &SafetyFilter<'_>,
+        bounds: &ActionBounds,
         state: &ArmState,
         ws: &mut Rollouts<K, H>,
         h: usize,
@@ -1323,6 +1326,12 @@ impl<const H: usize> Supervisor<H> {
             self.counts.deadline = self.counts.deadline.saturating_add(1);
         }
         let (action, chosen, j) = found?;
+        let action = bounds.clip(action);
+        let admitted = self.shield(filter, state, &action, &mut tel.sweep_checks);
+        if admitted == Some(false) {
+            self.counts.shielded = self.counts.shielded.saturating_add(1);
+            return None;
+        }
         if !self.take_plan(ws, j, h, filter.obstacles()) {
             return None;
         }
@@ -1479,7 +1488,12 @@ mod tests {
     /// after a refused one), and `reseed` restarts it.
     #[test]
     fn the_owned_generator_is_a_seeded_one_step_by_step() {
-        let c = zero_controller();
+        let mut c = boxed::<EmbeddedController>();
+        c.geometry = ArmGeometry::REACHER;
+        c.bounds = ActionBounds::UNIT;
+        c.dt = 0.02;
+        c.policy_std = [1.0; 2];
+        c.policy.obs = ObservationKind::Reacher13;
         let obstacles = [Obstacle::new([0.1, 0.1], 0.02).unwrap()];
         let task = Task { goal: [0.0, 0.18], obstacles: &obstacles };
         let mut ws = boxed::<Rollouts<128, 10>>();

@@ -28,7 +28,7 @@ const TOL: f64 = 2e-5;
 /// The arms at the edges of the plant bounds' (T, D) box: torque-to-inertia ratio (gear)
 /// and damping at ×0.76 / ×1.24 alone and together, armature ×0.8 and ×1.33 (T ×1.25 and
 /// ×0.75 with the links' own inertia beside the armature), and per joint.
-fn corners() -> Vec<(String, ArmParams)> {
+fn corners() -> Vec<(&'static str, ArmParams)> {
     let base = ArmParams::reacher_v5;
     let mut out = Vec::new();
     for (g, d) in [
@@ -44,7 +44,7 @@ fn corners() -> Vec<(String, ArmParams)> {
         let mut p = base();
         p.gear *= g;
         p.damping = p.damping.map(|x| x * d);
-        out.push((format!("gear x{g} damping x{d}"), p));
+        out.push((Box::leak(format!("gear x{g} damping x{d}").into_boxed_str()) as &str, p));
     }
     for (name, a) in [
         ("armature x0.8", [0.8, 0.8]),
@@ -54,7 +54,7 @@ fn corners() -> Vec<(String, ArmParams)> {
     ] {
         let mut p = base();
         p.armature = [p.armature[0] * a[0], p.armature[1] * a[1]];
-        out.push((name.to_string(), p));
+        out.push((name, p));
     }
     out
 }
@@ -173,7 +173,7 @@ fn run(steps: u64, seed: u64) {
             || armed_steps * 10 < total * 9
             || new_plans * 20 < total
         {
-            failures.push(name.clone());
+            failures.push(name);
         }
     }
     assert!(failures.is_empty(), "the plant-set theorem fails on {failures:?}");

@@ -485,20 +485,29 @@ mod tests {
         let stated = crate::deploy::episodes::task_config(&cfg);
         cfg.plant = PlantScale::parse("obstacle_dx=0.02,obstacle_dy=-0.01,radius=1.5", "--plant").unwrap();
         let task = crate::deploy::episodes::task_config(&cfg);
-        let brake = |s: &ArmState| Decision {
-            action: [-0.25 * s.qd[0], -0.25 * s.qd[1]],
-            mark: Mark::Brake,
-            certified: false,
-            degraded: false,
-            stop: false,
-        };
+        let brake = |s: &ArmState| [-0.25 * s.qd[0], -0.25 * s.qd[1]];
         let mut told = Vec::new();
         let p = play(&task, 7, 0, |s, t, _| {
             told.push(t.obstacles.iter().map(|o| (o.centre(), o.radius())).collect::<Vec<_>>());
-            Ok(brake(s))
+            Ok(Decision {
+                action: brake(s),
+                mark: Mark::Brake,
+                certified: false,
+                degraded: false,
+                stop: false,
+            })
         })
         .unwrap();
-        let q = play(&stated, 7, 0, |s, _, _| Ok(brake(s))).unwrap();
+        let q = play(&stated, 7, 0, |s, _, _| {
+            Ok(Decision {
+                action: brake(s),
+                mark: Mark::Brake,
+                certified: false,
+                degraded: false,
+                stop: false,
+            })
+        })
+        .unwrap();
         // The same episode (the scenario is drawn as stated), the same motion.
         assert_eq!(p.states, q.states);
         let o = q.world.obstacles[0];
