@@ -125,32 +125,39 @@ impl ObservationKind {
             _ => None,
         };
         let dim = self.dim();
-        for (i, row) in out.iter_mut().enumerate() {
-            // Value i of the layout for each lane (0 past the layout, or without an obstacle).
-            let value = |l: usize| -> f32 {
-                let (Some(st), Some(&[s1, c1, s2, c2]), Some(t)) = (s.get(l), sc.get(l), tip.get(l)) else {
-                    return 0.0;
-                };
-                match (i, obstacle) {
-                    _ if i >= dim => 0.0,
-                    (0, _) => c1,
-                    (1, _) => c2,
-                    (2, _) => s1,
-                    (3, _) => s2,
-                    (4, _) => goal[0],
-                    (5, _) => goal[1],
-                    (6, _) => st.qd[0],
-                    (7, _) => st.qd[1],
-                    (8, _) => t[0] - goal[0],
-                    (9, _) => t[1] - goal[1],
-                    (10, Some((c, _))) => t[0] - c[0],
-                    (11, Some((c, _))) => t[1] - c[1],
-                    (12, Some((_, r))) => r,
-                    _ => 0.0,
-                }
-            };
+        // Feature by feature, a plain loop over the lanes (one branch per feature, not per
+        // value): the same values as `observe`, vectorised.
+        #[inline(always)]
+        fn fill<const O: usize>(
+            norm: &Normalizer<O>,
+            i: usize,
+            row: &mut [f32; LANES],
+            f: impl Fn(usize) -> f32,
+        ) {
             for (l, x) in row.iter_mut().enumerate() {
-                *x = norm.normalize_one(i, value(l));
+                *x = norm.normalize_one(i, f(l));
+            }
+        }
+        for (i, row) in out.iter_mut().enumerate() {
+            let sc = |l: usize, k: usize| sc.get(l).and_then(|v| v.get(k)).copied().unwrap_or(0.0);
+            let tip = |l: usize, k: usize| tip.get(l).and_then(|v| v.get(k)).copied().unwrap_or(0.0);
+            let qd = |l: usize, k: usize| s.get(l).and_then(|v| v.qd.get(k)).copied().unwrap_or(0.0);
+            match (i, obstacle) {
+                _ if i >= dim => fill(norm, i, row, |_| 0.0),
+                (0, _) => fill(norm, i, row, |l| sc(l, 1)),
+                (1, _) => fill(norm, i, row, |l| sc(l, 3)),
+                (2, _) => fill(norm, i, row, |l| sc(l, 0)),
+                (3, _) => fill(norm, i, row, |l| sc(l, 2)),
+                (4, _) => fill(norm, i, row, |_| goal[0]),
+                (5, _) => fill(norm, i, row, |_| goal[1]),
+                (6, _) => fill(norm, i, row, |l| qd(l, 0)),
+                (7, _) => fill(norm, i, row, |l| qd(l, 1)),
+                (8, _) => fill(norm, i, row, |l| tip(l, 0) - goal[0]),
+                (9, _) => fill(norm, i, row, |l| tip(l, 1) - goal[1]),
+                (10, Some((c, _))) => fill(norm, i, row, |l| tip(l, 0) - c[0]),
+                (11, Some((c, _))) => fill(norm, i, row, |l| tip(l, 1) - c[1]),
+                (12, Some((_, r))) => fill(norm, i, row, |_| r),
+                _ => fill(norm, i, row, |_| 0.0),
             }
         }
     }

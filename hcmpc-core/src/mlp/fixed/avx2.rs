@@ -16,6 +16,7 @@ use super::x86::pair;
 use super::{LANES, QBlock, QDense, Requant};
 use crate::mlp::Activation;
 use core::arch::x86_64::*;
+use core::mem::MaybeUninit;
 
 const _: () = assert!(LANES == 32);
 
@@ -42,7 +43,8 @@ unsafe fn interleave(a: &[i16; LANES], b: &[i16; LANES]) -> [__m256i; 4] {
     }
 }
 
-/// `R` rows of outputs for the 32 candidates.
+/// `R` rows of outputs for the 32 candidates, from the inputs interleaved in pairs
+/// (`pairs[k]`: inputs 2k and 2k + 1, an odd last input with 0; [`interleave`]).
 ///
 /// # Safety
 /// Only where avx2 is enabled.
@@ -51,20 +53,19 @@ unsafe fn interleave(a: &[i16; LANES], b: &[i16; LANES]) -> [__m256i; 4] {
 unsafe fn tile<const I: usize, const R: usize>(
     rows: &[[i16; I]; R],
     bias: &[i32; R],
-    x: &QBlock<I>,
+    pairs: &[[__m256i; 4]],
     y: &mut [[i16; LANES]; R],
     rq: Requant,
 ) {
-    // SAFETY: register operations, the loads of `interleave`, and 32-byte stores of 16 of
-    // the 32 values of an output row.
+    // SAFETY: register operations, and 32-byte stores of 16 of the 32 values of an output
+    // row.
     unsafe {
         let mut acc = [[_mm256_setzero_si256(); 4]; R];
         for r in 0..R {
             acc[r] = [_mm256_set1_epi32(bias[r]); 4];
         }
-        let (pairs, rest) = x.as_chunks::<2>();
-        for (k, p) in pairs.iter().enumerate() {
-            let xs = interleave(&p[0], &p[1]);
+        let (full, odd) = pairs.split_at(I / 2);
+        for (k, xs) in full.iter().enumerate() {
             for r in 0..R {
                 let w = _mm256_set1_epi32(pair(rows[r][2 * k], rows[r][2 * k + 1]));
                 for q in 0..4 {
@@ -72,9 +73,8 @@ unsafe fn tile<const I: usize, const R: usize>(
                 }
             }
         }
-        if let [last] = rest {
+        if let [xs] = odd {
             // An odd input count: the last input paired with a zero weight.
-            let xs = interleave(last, &[0; LANES]);
             for r in 0..R {
                 let w = _mm256_set1_epi32(pair(rows[r][I - 1], 0));
                 for q in 0..4 {
@@ -143,7 +143,9 @@ unsafe fn tanh8(acc: __m256i, acc_frac: u32) -> __m256i {
     }
 }
 
-/// A layer in tiles of [`ROWS`], then 1 row.
+/// A layer in tiles of [`ROWS`], then 1 row. The inputs are interleaved once for all the
+/// tiles (on the stack: `64·I` bytes); interleaving them in every tile was a quarter of its
+/// vector instructions.
 ///
 /// # Safety
 /// The CPU must support AVX2 and the OS save the ymm state ([`available`] said so).
@@ -154,19 +156,31 @@ pub(super) unsafe fn layer_avx2<const I: usize, const O: usize>(
     y: &mut QBlock<O>,
     rq: Requant,
 ) {
-    let (rows_n, rows_rest) = d.weight.as_chunks::<ROWS>();
-    let (b_n, b_rest) = d.bias.as_chunks::<ROWS>();
-    let (y_n, y_rest) = y.as_chunks_mut::<ROWS>();
-    // SAFETY: the ISA is this function's.
+    // Room for I pairs, of which the first ⌈I/2⌉ are written and read.
+    let mut buf = MaybeUninit::<[[__m256i; 4]; I]>::uninit();
+    let base = buf.as_mut_ptr().cast::<[__m256i; 4]>();
+    let (full, odd) = x.as_chunks::<2>();
+    // SAFETY: k < ⌈I/2⌉ <= I slots of `buf` are written, then exactly those are read as a
+    // slice; the ISA is this function's.
     unsafe {
+        for (k, p) in full.iter().enumerate() {
+            base.add(k).write(interleave(&p[0], &p[1]));
+        }
+        if let [last] = odd {
+            base.add(full.len()).write(interleave(last, &[0; LANES]));
+        }
+        let pairs = core::slice::from_raw_parts(base, I.div_ceil(2));
+        let (rows_n, rows_rest) = d.weight.as_chunks::<ROWS>();
+        let (b_n, b_rest) = d.bias.as_chunks::<ROWS>();
+        let (y_n, y_rest) = y.as_chunks_mut::<ROWS>();
         for ((rows, b), y) in rows_n.iter().zip(b_n).zip(y_n) {
-            tile::<I, ROWS>(rows, b, x, y, rq);
+            tile::<I, ROWS>(rows, b, pairs, y, rq);
         }
         for ((row, b), y) in rows_rest.iter().zip(b_rest).zip(y_rest.iter_mut()) {
             tile::<I, 1>(
                 core::array::from_ref(row),
                 core::array::from_ref(b),
-                x,
+                pairs,
                 core::array::from_mut(y),
                 rq,
             );
