@@ -519,10 +519,12 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> Mlp<I, H1
     /// `(H1 + H2) x LANES x 4` bytes.
     pub fn forward_block(&self, x: &Block<I>, y: &mut Block<O>) {
         #[cfg(target_arch = "x86_64")]
-        if x86::detect() == x86::Isa::Avx512 {
+        match x86::detect() {
             // SAFETY: `detect` found AVX-512F, AVX2 and FMA usable on this CPU and OS.
-            unsafe { x86::mlp_avx512(self, x, y) };
-            return;
+            x86::Isa::Avx512 => return unsafe { x86::mlp_avx512(self, x, y) },
+            // SAFETY: `detect` found AVX2 and FMA usable on this CPU and OS.
+            x86::Isa::Avx2 => return unsafe { x86::mlp_avx2(self, x, y) },
+            x86::Isa::Portable => {}
         }
         let mut h1 = [[0.0; LANES]; H1];
         let mut h2 = [[0.0; LANES]; H2];

@@ -636,6 +636,12 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
             unsafe { x86::mlp_vnni(self, x, y) };
             return;
         }
+        #[cfg(target_arch = "x86_64")]
+        if avx2::available() {
+            // SAFETY: `available` found AVX2 usable.
+            unsafe { avx2::mlp_avx2(self, x, y) };
+            return;
+        }
         let mut h1 = [[0i16; LANES]; H1];
         let mut h2 = [[0i16; LANES]; H2];
         self.l1.forward_block(x, &mut h1, self.hidden);

@@ -165,17 +165,24 @@ pub(super) unsafe fn mlp_avx512<const I: usize, const H1: usize, const H2: usize
     }
 }
 
+/// `R` rows of outputs, written through `y` (the first of `R` consecutive rows), then tanh
+/// on them when asked.
+///
+/// # Safety
+/// As [`tile_avx512`], for avx2 and fma.
 #[inline(always)]
 #[allow(clippy::indexing_slicing, clippy::needless_range_loop)] // r < R, i < I, k < Y: loop ranges are the array lengths.
-fn tile_avx2<const I: usize, const R: usize>(
+unsafe fn tile_avx2<const I: usize, const R: usize>(
     rows: &[[f32; I]; R],
     bias: &[f32; R],
     x: &Block<I>,
-    y: &mut [[f32; LANES]; R],
-    relu: bool,
+    y: *mut [f32; LANES],
+    act: Activation,
 ) {
+    let relu = act == Activation::Relu;
     // SAFETY: as for avx512: 8-float loads/stores at offsets 8k < LANES of
-    // `[f32; LANES]`; run only where avx2 and fma are enabled.
+    // `[f32; LANES]` (the inputs' rows, and the caller's R output rows); run only where
+    // avx2 and fma are enabled.
     unsafe {
         let mut acc = [[_mm256_setzero_ps(); Y]; R];
         for r in 0..R {
@@ -204,11 +211,70 @@ fn tile_avx2<const I: usize, const R: usize>(
             }
         }
         for r in 0..R {
-            let p = y[r].as_mut_ptr();
+            let p = y.add(r).cast::<f32>();
             for k in 0..Y {
                 _mm256_storeu_ps(p.add(8 * k), acc[r][k]);
             }
         }
+        if act == Activation::Tanh {
+            for r in 0..R {
+                let p = y.add(r).cast::<f32>();
+                for l in 0..LANES {
+                    p.add(l).write(super::tanh(p.add(l).read()));
+                }
+            }
+        }
+    }
+}
+
+/// The rows of a layer through [`tile_avx2`], written through `y`: tiles of [`AVX2_ROWS`],
+/// then one row.
+///
+/// # Safety
+/// `y` is valid for writes of `O` rows of `LANES` floats; as [`tile_avx2`] for the ISA.
+#[inline(always)]
+unsafe fn rows_avx2<const I: usize, const O: usize>(
+    d: &super::Dense<I, O>,
+    x: &Block<I>,
+    y: *mut [f32; LANES],
+    act: Activation,
+) {
+    let (rows_n, rest) = d.weight.as_chunks::<AVX2_ROWS>();
+    let (b_n, b_rest) = d.bias.as_chunks::<AVX2_ROWS>();
+    let mut r = 0usize;
+    // SAFETY: the tiles cover rows 0..O once each, so every y.add(r) tile is inside the
+    // caller's O rows.
+    unsafe {
+        for (rows, b) in rows_n.iter().zip(b_n) {
+            tile_avx2::<I, AVX2_ROWS>(rows, b, x, y.add(r), act);
+            r += AVX2_ROWS;
+        }
+        for (row, b) in rest.iter().zip(b_rest) {
+            tile_avx2::<I, 1>(core::array::from_ref(row), core::array::from_ref(b), x, y.add(r), act);
+            r += 1;
+        }
+    }
+}
+
+/// The network through the AVX2 tiles, its hidden activations never zeroed (as
+/// [`mlp_avx512`]; zeroing them was 4 % of the small full-K step on an AVX2 host).
+///
+/// # Safety
+/// As [`layer_avx2`].
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn mlp_avx2<const I: usize, const H1: usize, const H2: usize, const O: usize>(
+    m: &super::Mlp<I, H1, H2, O>,
+    x: &Block<I>,
+    y: &mut Block<O>,
+) {
+    let mut h1 = core::mem::MaybeUninit::<Block<H1>>::uninit();
+    let mut h2 = core::mem::MaybeUninit::<Block<H2>>::uninit();
+    // SAFETY: `rows_avx2` writes all H1 (H2) rows of its output, so each buffer is
+    // initialised before `assume_init_ref`; the pointers are the buffers' own.
+    unsafe {
+        rows_avx2(&m.l1, x, h1.as_mut_ptr().cast(), m.hidden);
+        rows_avx2(&m.l2, h1.assume_init_ref(), h2.as_mut_ptr().cast(), m.hidden);
+        rows_avx2(&m.l3, h2.assume_init_ref(), y.as_mut_ptr(), m.output);
     }
 }
 
@@ -240,10 +306,9 @@ impl super::Tile for Avx2 {
         y: &mut [[f32; LANES]; R],
         act: Activation,
     ) {
-        tile_avx2(rows, bias, x, y, act == Activation::Relu);
-        if act == Activation::Tanh {
-            y.iter_mut().flatten().for_each(|v| *v = super::tanh(*v));
-        }
+        // SAFETY: y is R rows of LANES floats, borrowed mutably; `Avx2` runs only inside
+        // `layer_avx2` (avx2 and fma enabled).
+        unsafe { tile_avx2(rows, bias, x, y.as_mut_ptr(), act) }
     }
 }
 

@@ -13,7 +13,7 @@
 //! i16 the format needs anyway) interleaves them back by 128-bit halves: candidate order.
 
 use super::x86::pair;
-use super::{LANES, QBlock, QDense, Requant};
+use super::{LANES, QBlock, QDense, QMlp, Requant};
 use crate::mlp::Activation;
 use core::arch::x86_64::*;
 use core::mem::MaybeUninit;
@@ -47,18 +47,19 @@ unsafe fn interleave(a: &[i16; LANES], b: &[i16; LANES]) -> [__m256i; 4] {
 /// (`pairs[k]`: inputs 2k and 2k + 1, an odd last input with 0; [`interleave`]).
 ///
 /// # Safety
-/// Only where avx2 is enabled.
+/// `y` is valid for writes of `R` rows of `LANES` values (the first of `R` consecutive
+/// rows); only where avx2 is enabled.
 #[inline(always)]
 #[allow(clippy::indexing_slicing, clippy::needless_range_loop)] // r < R, 2k + 1 < I: loop ranges are the array lengths.
 unsafe fn tile<const I: usize, const R: usize>(
     rows: &[[i16; I]; R],
     bias: &[i32; R],
     pairs: &[[__m256i; 4]],
-    y: &mut [[i16; LANES]; R],
+    y: *mut [i16; LANES],
     rq: Requant,
 ) {
-    // SAFETY: register operations, and 32-byte stores of 16 of the 32 values of an output
-    // row.
+    // SAFETY: register operations, and 32-byte stores of 16 of the 32 values of one of the
+    // caller's R output rows.
     unsafe {
         let mut acc = [[_mm256_setzero_si256(); 4]; R];
         for r in 0..R {
@@ -100,7 +101,7 @@ unsafe fn tile<const I: usize, const R: usize>(
                         (l, hh)
                     }
                 };
-                _mm256_storeu_si256(y[r].as_mut_ptr().add(16 * h).cast(), _mm256_packs_epi32(l, hh));
+                _mm256_storeu_si256(y.add(r).cast::<i16>().add(16 * h).cast(), _mm256_packs_epi32(l, hh));
             }
         }
     }
@@ -143,17 +144,17 @@ unsafe fn tanh8(acc: __m256i, acc_frac: u32) -> __m256i {
     }
 }
 
-/// A layer in tiles of [`ROWS`], then 1 row. The inputs are interleaved once for all the
-/// tiles (on the stack: `64·I` bytes); interleaving them in every tile was a quarter of its
-/// vector instructions.
+/// A layer in tiles of [`ROWS`], then 1 row, written through `y`. The inputs are
+/// interleaved once for all the tiles (on the stack: `64·I` bytes); interleaving them in
+/// every tile was a quarter of its vector instructions.
 ///
 /// # Safety
-/// The CPU must support AVX2 and the OS save the ymm state ([`available`] said so).
-#[target_feature(enable = "avx2")]
-pub(super) unsafe fn layer_avx2<const I: usize, const O: usize>(
+/// `y` is valid for writes of `O` rows of `LANES` values; only where avx2 is enabled.
+#[inline(always)]
+unsafe fn rows<const I: usize, const O: usize>(
     d: &QDense<I, O>,
     x: &QBlock<I>,
-    y: &mut QBlock<O>,
+    y: *mut [i16; LANES],
     rq: Requant,
 ) {
     // Room for I pairs, of which the first ⌈I/2⌉ are written and read.
@@ -161,7 +162,8 @@ pub(super) unsafe fn layer_avx2<const I: usize, const O: usize>(
     let base = buf.as_mut_ptr().cast::<[__m256i; 4]>();
     let (full, odd) = x.as_chunks::<2>();
     // SAFETY: k < ⌈I/2⌉ <= I slots of `buf` are written, then exactly those are read as a
-    // slice; the ISA is this function's.
+    // slice; the tiles cover rows 0..O once each, so every y.add(r) tile is inside the
+    // caller's O rows.
     unsafe {
         for (k, p) in full.iter().enumerate() {
             base.add(k).write(interleave(&p[0], &p[1]));
@@ -172,19 +174,53 @@ pub(super) unsafe fn layer_avx2<const I: usize, const O: usize>(
         let pairs = core::slice::from_raw_parts(base, I.div_ceil(2));
         let (rows_n, rows_rest) = d.weight.as_chunks::<ROWS>();
         let (b_n, b_rest) = d.bias.as_chunks::<ROWS>();
-        let (y_n, y_rest) = y.as_chunks_mut::<ROWS>();
-        for ((rows, b), y) in rows_n.iter().zip(b_n).zip(y_n) {
-            tile::<I, ROWS>(rows, b, pairs, y, rq);
+        let mut r = 0usize;
+        for (w, b) in rows_n.iter().zip(b_n) {
+            tile::<I, ROWS>(w, b, pairs, y.add(r), rq);
+            r += ROWS;
         }
-        for ((row, b), y) in rows_rest.iter().zip(b_rest).zip(y_rest.iter_mut()) {
-            tile::<I, 1>(
-                core::array::from_ref(row),
-                core::array::from_ref(b),
-                pairs,
-                core::array::from_mut(y),
-                rq,
-            );
+        for (w, b) in rows_rest.iter().zip(b_rest) {
+            tile::<I, 1>(core::array::from_ref(w), core::array::from_ref(b), pairs, y.add(r), rq);
+            r += 1;
         }
+    }
+}
+
+/// A layer through [`rows`].
+///
+/// # Safety
+/// The CPU must support AVX2 and the OS save the ymm state ([`available`] said so).
+#[target_feature(enable = "avx2")]
+pub(super) unsafe fn layer_avx2<const I: usize, const O: usize>(
+    d: &QDense<I, O>,
+    x: &QBlock<I>,
+    y: &mut QBlock<O>,
+    rq: Requant,
+) {
+    // SAFETY: `y` is O rows, borrowed mutably; the ISA is this function's.
+    unsafe { rows(d, x, y.as_mut_ptr(), rq) }
+}
+
+/// The network, its hidden activations never zeroed: each layer writes every value before
+/// the next reads it (as the f32 kernels').
+///
+/// # Safety
+/// As [`layer_avx2`].
+#[target_feature(enable = "avx2")]
+pub(super) unsafe fn mlp_avx2<const I: usize, const H1: usize, const H2: usize, const O: usize>(
+    m: &QMlp<I, H1, H2, O>,
+    x: &QBlock<I>,
+    y: &mut QBlock<O>,
+) {
+    let mut h1 = MaybeUninit::<QBlock<H1>>::uninit();
+    let mut h2 = MaybeUninit::<QBlock<H2>>::uninit();
+    let (hidden, output) = (m.hidden, m.output);
+    // SAFETY: `rows` writes all H1 (H2) rows of its output, so each buffer is initialised
+    // before `assume_init_ref`; the pointers are the buffers' own.
+    unsafe {
+        rows(&m.l1, x, h1.as_mut_ptr().cast(), Requant::of(&m.l1, hidden));
+        rows(&m.l2, h1.assume_init_ref(), h2.as_mut_ptr().cast(), Requant::of(&m.l2, hidden));
+        rows(&m.l3, h2.assume_init_ref(), y.as_mut_ptr(), Requant::of(&m.l3, output));
     }
 }
 
