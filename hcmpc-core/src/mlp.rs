@@ -718,6 +718,10 @@ mod tests {
         check::<5, 1>(4);
         check::<33, 15>(5);
         check::<10, 37>(6);
+        // Wider than the AVX2 kernel's narrow bound: its 6-row tiles and their 4-, 2- and
+        // 1-row tails.
+        check::<129, 23>(7);
+        check::<200, 14>(8);
     }
 
     #[test]
@@ -764,6 +768,7 @@ mod tests {
         check::<10, 64, 64, 2>(9, Activation::Relu, Activation::Tanh);
         check::<13, 32, 32, 2>(11, Activation::Tanh, Activation::Tanh);
         check::<3, 25, 7, 5>(13, Activation::Relu, Activation::Relu);
+        check::<8, 150, 131, 4>(15, Activation::Relu, Activation::Identity);
     }
 
     #[test]

@@ -10,8 +10,6 @@ use core::arch::x86_64::*;
 
 /// 512-bit registers per block row.
 const Z: usize = LANES / 16;
-/// 256-bit registers per block row.
-const Y: usize = LANES / 8;
 const _: () = assert!(LANES.is_multiple_of(16));
 
 /// Output rows per AVX-512 tile: 12 x 2 accumulators (24 of the 32 zmm; the FMA latency
@@ -20,9 +18,24 @@ const _: () = assert!(LANES.is_multiple_of(16));
 /// Xeon (same run, best of 10): 64x64 layer 131 / 140 / 155 / 153 GFLOP/s with 4 / 6 / 8 /
 /// 12 rows, 500x500 148 / 164 / 170 / 179.
 pub(super) const AVX512_ROWS: usize = 12;
-/// Output rows per AVX2 tile: 2 x 4 accumulators, the 4 inputs and the broadcast weight fit
-/// the 16 ymm (AVX2 has no broadcast memory operand).
-pub(super) const AVX2_ROWS: usize = 2;
+/// Output rows per AVX2 tile, which covers half a block (16 candidates, two ymm per row):
+/// 4 rows x 2 accumulators for a layer of at most [`AVX2_NARROW`] inputs, 6 x 2 for a wider
+/// one (12 accumulators, 2 inputs and the broadcast weight: 15 of the 16 ymm). Per input,
+/// 2 loads of the candidates' values feed 2·R FMAs: the wide tile reads a third of the
+/// inputs the whole-block 2 x 4 tile read per FMA, which counts when the inputs are not in
+/// L1 (500 inputs x 32 candidates are 64 KB); on a narrow layer the shorter tile's lower
+/// overhead wins. Measured on an AMD EPYC (AVX2, same run, best of 15, share of the FMA
+/// peak): 64x64 0.92 with 2 x 4, 0.98 with 4 x 2, 0.86 with 6 x 2; 500x500 0.86, 0.82,
+/// 0.90.
+pub(super) const AVX2_ROWS_NARROW: usize = 4;
+/// See [`AVX2_ROWS_NARROW`].
+pub(super) const AVX2_ROWS_WIDE: usize = 6;
+/// The widest layer (inputs) that takes [`AVX2_ROWS_NARROW`] rows per tile: 128 inputs of
+/// a block are 16 KB, half of a 32 KB L1.
+pub(super) const AVX2_NARROW: usize = 128;
+/// Candidates per AVX2 tile: half a block.
+const HALF: usize = LANES / 2;
+const _: () = assert!(HALF == 16);
 
 /// The hardware `vfmadd` on one float. Only inside functions with `fma` enabled.
 pub(super) struct Hw;
@@ -165,38 +178,36 @@ pub(super) unsafe fn mlp_avx512<const I: usize, const H1: usize, const H2: usize
     }
 }
 
-/// `R` rows of outputs, written through `y` (the first of `R` consecutive rows), then tanh
-/// on them when asked.
+/// `R` rows of outputs for the 16 candidates from `off` (0 or [`HALF`]), written through
+/// `y` (the first of `R` consecutive rows), ReLU when asked.
 ///
 /// # Safety
-/// As [`tile_avx512`], for avx2 and fma.
+/// `off + 16 <= LANES`; `y` valid for writes of `R` rows of `LANES` floats; only where avx2
+/// and fma are enabled.
 #[inline(always)]
-#[allow(clippy::indexing_slicing, clippy::needless_range_loop)] // r < R, i < I, k < Y: loop ranges are the array lengths.
-unsafe fn tile_avx2<const I: usize, const R: usize>(
+#[allow(clippy::indexing_slicing, clippy::needless_range_loop)] // r < R, i < I, k < 2: loop ranges are the array lengths.
+unsafe fn half_avx2<const I: usize, const R: usize>(
     rows: &[[f32; I]; R],
     bias: &[f32; R],
     x: &Block<I>,
     y: *mut [f32; LANES],
-    act: Activation,
+    relu: bool,
+    off: usize,
 ) {
-    let relu = act == Activation::Relu;
-    // SAFETY: as for avx512: 8-float loads/stores at offsets 8k < LANES of
-    // `[f32; LANES]` (the inputs' rows, and the caller's R output rows); run only where
-    // avx2 and fma are enabled.
+    // SAFETY: 8-float loads/stores at offsets off + 8k, k < 2, inside a `[f32; LANES]` (the
+    // inputs' rows, and the caller's R output rows); run only where avx2 and fma are
+    // enabled.
     unsafe {
-        let mut acc = [[_mm256_setzero_ps(); Y]; R];
+        let mut acc = [[_mm256_setzero_ps(); 2]; R];
         for r in 0..R {
-            acc[r] = [_mm256_set1_ps(bias[r]); Y];
+            acc[r] = [_mm256_set1_ps(bias[r]); 2];
         }
         for i in 0..I {
-            let p = x[i].as_ptr();
-            let mut xs = [_mm256_setzero_ps(); Y];
-            for (k, v) in xs.iter_mut().enumerate() {
-                *v = _mm256_loadu_ps(p.add(8 * k));
-            }
+            let p = x[i].as_ptr().add(off);
+            let xs = [_mm256_loadu_ps(p), _mm256_loadu_ps(p.add(8))];
             for r in 0..R {
                 let w = _mm256_set1_ps(rows[r][i]);
-                for k in 0..Y {
+                for k in 0..2 {
                     acc[r][k] = _mm256_fmadd_ps(w, xs[k], acc[r][k]);
                 }
             }
@@ -205,17 +216,38 @@ unsafe fn tile_avx2<const I: usize, const R: usize>(
             // max(0, x) returns its second operand for NaN and for ±0: exactly `relu`.
             let z = _mm256_setzero_ps();
             for r in 0..R {
-                for k in 0..Y {
+                for k in 0..2 {
                     acc[r][k] = _mm256_max_ps(z, acc[r][k]);
                 }
             }
         }
         for r in 0..R {
-            let p = y.add(r).cast::<f32>();
-            for k in 0..Y {
+            let p = y.add(r).cast::<f32>().add(off);
+            for k in 0..2 {
                 _mm256_storeu_ps(p.add(8 * k), acc[r][k]);
             }
         }
+    }
+}
+
+/// `R` rows of outputs for the block, in two halves, written through `y` (the first of `R`
+/// consecutive rows), then tanh on them when asked.
+///
+/// # Safety
+/// As [`tile_avx512`], for avx2 and fma.
+#[inline(always)]
+unsafe fn tile_avx2<const I: usize, const R: usize>(
+    rows: &[[f32; I]; R],
+    bias: &[f32; R],
+    x: &Block<I>,
+    y: *mut [f32; LANES],
+    act: Activation,
+) {
+    let relu = act == Activation::Relu;
+    // SAFETY: the halves at 0 and HALF cover the LANES candidates; the caller's promises.
+    unsafe {
+        half_avx2(rows, bias, x, y, relu, 0);
+        half_avx2(rows, bias, x, y, relu, HALF);
         if act == Activation::Tanh {
             for r in 0..R {
                 let p = y.add(r).cast::<f32>();
@@ -227,31 +259,65 @@ unsafe fn tile_avx2<const I: usize, const R: usize>(
     }
 }
 
-/// The rows of a layer through [`tile_avx2`], written through `y`: tiles of [`AVX2_ROWS`],
-/// then one row.
+/// The rows of a layer through [`tile_avx2`], written through `y`: tiles of `RW` rows,
+/// then the tail in tiles of 4, 2, 1 (as `Dense::layer_with`).
 ///
 /// # Safety
 /// `y` is valid for writes of `O` rows of `LANES` floats; as [`tile_avx2`] for the ISA.
 #[inline(always)]
-unsafe fn rows_avx2<const I: usize, const O: usize>(
+unsafe fn rows_avx2<const I: usize, const O: usize, const RW: usize>(
     d: &super::Dense<I, O>,
     x: &Block<I>,
     y: *mut [f32; LANES],
     act: Activation,
 ) {
-    let (rows_n, rest) = d.weight.as_chunks::<AVX2_ROWS>();
-    let (b_n, b_rest) = d.bias.as_chunks::<AVX2_ROWS>();
+    let (rows_n, rest) = d.weight.as_chunks::<RW>();
+    let (b_n, b_rest) = d.bias.as_chunks::<RW>();
+    let (rows4, rest) = rest.as_chunks::<4>();
+    let (b4, b_rest) = b_rest.as_chunks::<4>();
+    let (rows2, rest) = rest.as_chunks::<2>();
+    let (b2, b_rest) = b_rest.as_chunks::<2>();
     let mut r = 0usize;
-    // SAFETY: the tiles cover rows 0..O once each, so every y.add(r) tile is inside the
-    // caller's O rows.
+    // SAFETY: the tiles cover rows 0..O once each (the chunks partition the weight rows), so
+    // every y.add(r) tile is inside the caller's O rows.
     unsafe {
         for (rows, b) in rows_n.iter().zip(b_n) {
-            tile_avx2::<I, AVX2_ROWS>(rows, b, x, y.add(r), act);
-            r += AVX2_ROWS;
+            tile_avx2::<I, RW>(rows, b, x, y.add(r), act);
+            r += RW;
+        }
+        for (rows, b) in rows4.iter().zip(b4) {
+            tile_avx2::<I, 4>(rows, b, x, y.add(r), act);
+            r += 4;
+        }
+        for (rows, b) in rows2.iter().zip(b2) {
+            tile_avx2::<I, 2>(rows, b, x, y.add(r), act);
+            r += 2;
         }
         for (row, b) in rest.iter().zip(b_rest) {
             tile_avx2::<I, 1>(core::array::from_ref(row), core::array::from_ref(b), x, y.add(r), act);
             r += 1;
+        }
+    }
+}
+
+/// [`rows_avx2`] with the tile height for `I` inputs ([`AVX2_ROWS_NARROW`] or
+/// [`AVX2_ROWS_WIDE`]).
+///
+/// # Safety
+/// As [`rows_avx2`].
+#[inline(always)]
+unsafe fn layer_rows_avx2<const I: usize, const O: usize>(
+    d: &super::Dense<I, O>,
+    x: &Block<I>,
+    y: *mut [f32; LANES],
+    act: Activation,
+) {
+    // SAFETY: the caller's promises.
+    unsafe {
+        if I <= AVX2_NARROW {
+            rows_avx2::<I, O, AVX2_ROWS_NARROW>(d, x, y, act)
+        } else {
+            rows_avx2::<I, O, AVX2_ROWS_WIDE>(d, x, y, act)
         }
     }
 }
@@ -269,12 +335,12 @@ pub(super) unsafe fn mlp_avx2<const I: usize, const H1: usize, const H2: usize, 
 ) {
     let mut h1 = core::mem::MaybeUninit::<Block<H1>>::uninit();
     let mut h2 = core::mem::MaybeUninit::<Block<H2>>::uninit();
-    // SAFETY: `rows_avx2` writes all H1 (H2) rows of its output, so each buffer is
+    // SAFETY: `layer_rows_avx2` writes all H1 (H2) rows of its output, so each buffer is
     // initialised before `assume_init_ref`; the pointers are the buffers' own.
     unsafe {
-        rows_avx2(&m.l1, x, h1.as_mut_ptr().cast(), m.hidden);
-        rows_avx2(&m.l2, h1.assume_init_ref(), h2.as_mut_ptr().cast(), m.hidden);
-        rows_avx2(&m.l3, h2.assume_init_ref(), y.as_mut_ptr(), m.output);
+        layer_rows_avx2(&m.l1, x, h1.as_mut_ptr().cast(), m.hidden);
+        layer_rows_avx2(&m.l2, h1.assume_init_ref(), h2.as_mut_ptr().cast(), m.hidden);
+        layer_rows_avx2(&m.l3, h2.assume_init_ref(), y.as_mut_ptr(), m.output);
     }
 }
 
@@ -292,23 +358,6 @@ impl super::Tile for Avx512 {
         // SAFETY: y is R rows of LANES floats, borrowed mutably; `Avx512` runs only inside
         // `layer_avx512` (avx512f enabled).
         unsafe { tile_avx512(rows, bias, x, y.as_mut_ptr(), act) }
-    }
-}
-
-/// The AVX2 + FMA tile (tanh, when asked, after the stores).
-pub(super) struct Avx2;
-impl super::Tile for Avx2 {
-    #[inline(always)]
-    fn tile<const I: usize, const R: usize>(
-        rows: &[[f32; I]; R],
-        bias: &[f32; R],
-        x: &Block<I>,
-        y: &mut [[f32; LANES]; R],
-        act: Activation,
-    ) {
-        // SAFETY: y is R rows of LANES floats, borrowed mutably; `Avx2` runs only inside
-        // `layer_avx2` (avx2 and fma enabled).
-        unsafe { tile_avx2(rows, bias, x, y.as_mut_ptr(), act) }
     }
 }
 
@@ -427,7 +476,8 @@ pub(super) unsafe fn layer_avx2<const I: usize, const O: usize>(
     y: &mut Block<O>,
     act: Activation,
 ) {
-    d.layer_with::<Avx2, AVX2_ROWS>(x, y, act);
+    // SAFETY: `y` is O rows, borrowed mutably; the ISA is this function's.
+    unsafe { layer_rows_avx2(d, x, y.as_mut_ptr(), act) }
 }
 
 /// The single-input kernel with the hardware FMA.
