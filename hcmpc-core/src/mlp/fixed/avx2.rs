@@ -20,8 +20,15 @@ use core::mem::MaybeUninit;
 
 const _: () = assert!(LANES == 32);
 
-/// Output rows per tile: 2 × 4 accumulators and 4 interleaved inputs (12 of the 16 ymm).
-const ROWS: usize = 2;
+/// Output rows per tile, which covers half a block (16 candidates: two registers of
+/// candidate pairs per row), as the f32 AVX2 tile: 4 rows x 2 accumulators for a layer of
+/// at most [`NARROW`] inputs, 6 x 2 for a wider one (with the 2 inputs and the broadcast
+/// weight pair, 15 of the 16 ymm).
+const ROWS_NARROW: usize = 4;
+/// See [`ROWS_NARROW`].
+const ROWS_WIDE: usize = 6;
+/// The widest layer (inputs) that takes [`ROWS_NARROW`] rows per tile.
+const NARROW: usize = 128;
 
 /// The two inputs `a`, `b` of 32 candidates as four registers of candidate pairs:
 /// candidates 0-3 and 8-11, 4-7 and 12-15, 16-19 and 24-27, 20-23 and 28-31.
@@ -43,42 +50,46 @@ unsafe fn interleave(a: &[i16; LANES], b: &[i16; LANES]) -> [__m256i; 4] {
     }
 }
 
-/// `R` rows of outputs for the 32 candidates, from the inputs interleaved in pairs
+/// `R` rows of outputs for the 16 candidates of half `h` (0 or 1: candidates `16h..16h+16`,
+/// the registers `2h` and `2h + 1` of each pair), from the inputs interleaved in pairs
 /// (`pairs[k]`: inputs 2k and 2k + 1, an odd last input with 0; [`interleave`]).
 ///
 /// # Safety
-/// `y` is valid for writes of `R` rows of `LANES` values (the first of `R` consecutive
-/// rows); only where avx2 is enabled.
+/// `h < 2`; `y` is valid for writes of `R` rows of `LANES` values (the first of `R`
+/// consecutive rows); only where avx2 is enabled.
 #[inline(always)]
-#[allow(clippy::indexing_slicing, clippy::needless_range_loop)] // r < R, 2k + 1 < I: loop ranges are the array lengths.
+#[allow(clippy::indexing_slicing, clippy::needless_range_loop)] // r < R, q < 2, 2h + 1 < 4, 2k + 1 < I: loop ranges are the array lengths.
 unsafe fn tile<const I: usize, const R: usize>(
     rows: &[[i16; I]; R],
     bias: &[i32; R],
     pairs: &[[__m256i; 4]],
     y: *mut [i16; LANES],
     rq: Requant,
+    h: usize,
 ) {
-    // SAFETY: register operations, and 32-byte stores of 16 of the 32 values of one of the
-    // caller's R output rows.
+    // SAFETY: register operations, and a 32-byte store of the 16 values of half h of one of
+    // the caller's R output rows.
     unsafe {
-        let mut acc = [[_mm256_setzero_si256(); 4]; R];
+        let mut acc = [[_mm256_setzero_si256(); 2]; R];
         for r in 0..R {
-            acc[r] = [_mm256_set1_epi32(bias[r]); 4];
+            acc[r] = [_mm256_set1_epi32(bias[r]); 2];
         }
         let (full, odd) = pairs.split_at(I / 2);
-        for (k, xs) in full.iter().enumerate() {
+        for (k, p) in full.iter().enumerate() {
+            let xs = [p[2 * h], p[2 * h + 1]];
             for r in 0..R {
                 let w = _mm256_set1_epi32(pair(rows[r][2 * k], rows[r][2 * k + 1]));
-                for q in 0..4 {
+                for q in 0..2 {
                     acc[r][q] = _mm256_add_epi32(acc[r][q], _mm256_madd_epi16(xs[q], w));
                 }
             }
         }
-        if let [xs] = odd {
+        if let [p] = odd {
             // An odd input count: the last input paired with a zero weight.
+            let xs = [p[2 * h], p[2 * h + 1]];
             for r in 0..R {
                 let w = _mm256_set1_epi32(pair(rows[r][I - 1], 0));
-                for q in 0..4 {
+                for q in 0..2 {
                     acc[r][q] = _mm256_add_epi32(acc[r][q], _mm256_madd_epi16(xs[q], w));
                 }
             }
@@ -87,22 +98,20 @@ unsafe fn tile<const I: usize, const R: usize>(
         let count = _mm_cvtsi32_si128(rq.shift as i32);
         let zero = _mm256_setzero_si256();
         for r in 0..R {
-            for h in 0..2 {
-                let (lo, hi) = (acc[r][2 * h], acc[r][2 * h + 1]);
-                let (l, hh) = match rq.act {
-                    Activation::Tanh => (tanh8(lo, rq.acc_frac), tanh8(hi, rq.acc_frac)),
-                    act => {
-                        let mut l = _mm256_sra_epi32(_mm256_add_epi32(lo, half), count);
-                        let mut hh = _mm256_sra_epi32(_mm256_add_epi32(hi, half), count);
-                        if act == Activation::Relu {
-                            l = _mm256_max_epi32(l, zero);
-                            hh = _mm256_max_epi32(hh, zero);
-                        }
-                        (l, hh)
+            let [lo, hi] = acc[r];
+            let (l, hh) = match rq.act {
+                Activation::Tanh => (tanh8(lo, rq.acc_frac), tanh8(hi, rq.acc_frac)),
+                act => {
+                    let mut l = _mm256_sra_epi32(_mm256_add_epi32(lo, half), count);
+                    let mut hh = _mm256_sra_epi32(_mm256_add_epi32(hi, half), count);
+                    if act == Activation::Relu {
+                        l = _mm256_max_epi32(l, zero);
+                        hh = _mm256_max_epi32(hh, zero);
                     }
-                };
-                _mm256_storeu_si256(y.add(r).cast::<i16>().add(16 * h).cast(), _mm256_packs_epi32(l, hh));
-            }
+                    (l, hh)
+                }
+            };
+            _mm256_storeu_si256(y.add(r).cast::<i16>().add(16 * h).cast(), _mm256_packs_epi32(l, hh));
         }
     }
 }
@@ -144,14 +153,14 @@ unsafe fn tanh8(acc: __m256i, acc_frac: u32) -> __m256i {
     }
 }
 
-/// A layer in tiles of [`ROWS`], then 1 row, written through `y`. The inputs are
-/// interleaved once for all the tiles (on the stack: `64·I` bytes); interleaving them in
-/// every tile was a quarter of its vector instructions.
+/// A layer in tiles of `RW` rows (then 4, 2, 1) over each half block, written through `y`.
+/// The inputs are interleaved once for all the tiles (on the stack: `64·I` bytes);
+/// interleaving them in every tile was a quarter of its vector instructions.
 ///
 /// # Safety
 /// `y` is valid for writes of `O` rows of `LANES` values; only where avx2 is enabled.
 #[inline(always)]
-unsafe fn rows<const I: usize, const O: usize>(
+unsafe fn rows_n<const I: usize, const O: usize, const RW: usize>(
     d: &QDense<I, O>,
     x: &QBlock<I>,
     y: *mut [i16; LANES],
@@ -161,9 +170,15 @@ unsafe fn rows<const I: usize, const O: usize>(
     let mut buf = MaybeUninit::<[[__m256i; 4]; I]>::uninit();
     let base = buf.as_mut_ptr().cast::<[__m256i; 4]>();
     let (full, odd) = x.as_chunks::<2>();
+    let (rows_n, rest) = d.weight.as_chunks::<RW>();
+    let (b_n, b_rest) = d.bias.as_chunks::<RW>();
+    let (rows4, rest) = rest.as_chunks::<4>();
+    let (b4, b_rest) = b_rest.as_chunks::<4>();
+    let (rows2, rest) = rest.as_chunks::<2>();
+    let (b2, b_rest) = b_rest.as_chunks::<2>();
     // SAFETY: k < ⌈I/2⌉ <= I slots of `buf` are written, then exactly those are read as a
-    // slice; the tiles cover rows 0..O once each, so every y.add(r) tile is inside the
-    // caller's O rows.
+    // slice; the tiles cover rows 0..O once each (the chunks partition the weight rows), so
+    // every y.add(r) tile is inside the caller's O rows; h < 2.
     unsafe {
         for (k, p) in full.iter().enumerate() {
             base.add(k).write(interleave(&p[0], &p[1]));
@@ -172,16 +187,45 @@ unsafe fn rows<const I: usize, const O: usize>(
             base.add(full.len()).write(interleave(last, &[0; LANES]));
         }
         let pairs = core::slice::from_raw_parts(base, I.div_ceil(2));
-        let (rows_n, rows_rest) = d.weight.as_chunks::<ROWS>();
-        let (b_n, b_rest) = d.bias.as_chunks::<ROWS>();
-        let mut r = 0usize;
-        for (w, b) in rows_n.iter().zip(b_n) {
-            tile::<I, ROWS>(w, b, pairs, y.add(r), rq);
-            r += ROWS;
+        for h in 0..2 {
+            let mut r = 0usize;
+            for (w, b) in rows_n.iter().zip(b_n) {
+                tile::<I, RW>(w, b, pairs, y.add(r), rq, h);
+                r += RW;
+            }
+            for (w, b) in rows4.iter().zip(b4) {
+                tile::<I, 4>(w, b, pairs, y.add(r), rq, h);
+                r += 4;
+            }
+            for (w, b) in rows2.iter().zip(b2) {
+                tile::<I, 2>(w, b, pairs, y.add(r), rq, h);
+                r += 2;
+            }
+            for (w, b) in rest.iter().zip(b_rest) {
+                tile::<I, 1>(core::array::from_ref(w), core::array::from_ref(b), pairs, y.add(r), rq, h);
+                r += 1;
+            }
         }
-        for (w, b) in rows_rest.iter().zip(b_rest) {
-            tile::<I, 1>(core::array::from_ref(w), core::array::from_ref(b), pairs, y.add(r), rq);
-            r += 1;
+    }
+}
+
+/// [`rows_n`] with the tile height for `I` inputs ([`ROWS_NARROW`] or [`ROWS_WIDE`]).
+///
+/// # Safety
+/// As [`rows_n`].
+#[inline(always)]
+unsafe fn rows<const I: usize, const O: usize>(
+    d: &QDense<I, O>,
+    x: &QBlock<I>,
+    y: *mut [i16; LANES],
+    rq: Requant,
+) {
+    // SAFETY: the caller's promises.
+    unsafe {
+        if I <= NARROW {
+            rows_n::<I, O, ROWS_NARROW>(d, x, y, rq)
+        } else {
+            rows_n::<I, O, ROWS_WIDE>(d, x, y, rq)
         }
     }
 }

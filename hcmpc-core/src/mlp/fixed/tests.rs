@@ -49,7 +49,7 @@ fn inputs<const I: usize>(seed: u64, n: usize) -> Vec<[f32; I]> {
 /// The plain integer reference: exact sums in i64 (no wrapping), then the format's
 /// requantization written out in i64. Returns `None` if a sum leaves the i32 range.
 fn reference_layer(
-    w: &[[i16; 64]],
+    w: &[[i16; 256]],
     b: &[i32],
     x: &[i16],
     fr: (u8, u8, u8),
@@ -72,11 +72,11 @@ fn reference_layer(
     Some(y)
 }
 
-fn pad<const I: usize, const O: usize>(d: &QDense<I, O>) -> Vec<[i16; 64]> {
+fn pad<const I: usize, const O: usize>(d: &QDense<I, O>) -> Vec<[i16; 256]> {
     d.weight
         .iter()
         .map(|r| {
-            let mut p = [0i16; 64];
+            let mut p = [0i16; 256];
             p[..I].copy_from_slice(r);
             p
         })
@@ -299,6 +299,8 @@ fn every_kernel_equals_the_integer_reference() {
     check::<7, 13, 9, 3>(3, Relu, Relu);
     check::<5, 27, 15, 1>(4, Tanh, Identity);
     check::<10, 37, 33, 4>(5, Identity, Tanh);
+    // Wider than the AVX2 kernel's narrow bound (its 6-row tiles and their tails).
+    check::<9, 150, 131, 4>(6, Relu, Identity);
 }
 
 /// Full-range weights and inputs (the proof refuses such rows): the kernels
@@ -328,6 +330,7 @@ fn kernels_agree_even_where_sums_wrap() {
     check::<64, 64>(1);
     check::<13, 5>(2);
     check::<3, 17>(3);
+    check::<131, 23>(4);
 }
 
 /// The loader's proof: an accumulator that can exceed 2³¹ − 1 is refused, one that reaches
