@@ -1,13 +1,13 @@
 #!/usr/bin/env python3
 """Checks torch_step_bench.py's vectorized filter (level-0 Lipschitz bound, breadth-first
-bisection) against a scalar, depth-first port of `SafetyFilter::check` (safety.rs, no plant
+bisection) against a scalar, depth-first port of `SafetyFilter::check` (safety/filter.rs, no plant
 bounds, margin 0), on candidates rolled out by torch_step_bench's own step from starts near
 the obstacle, with the delta scale multiplied by --scale so that motions need bisection.
 
     /work/torchenv/bin/python scripts/torch_filter_check.py --scale 20 --trials 20
 
 Prints agreements and exits 1 on any disagreement. (A port in Python, not the Rust code: it
-checks the torch mirror against the algorithm as written in safety.rs.)
+checks the torch mirror against the algorithm as written in safety/filter.rs.)
 """
 
 import argparse
