@@ -201,18 +201,19 @@ pub fn log_lanes<const N: usize>(x: &[f32; N], y: &mut [f32; N]) {
 
 /// Whether [`sqrtf`] is the hardware instruction on this build (`vsqrt.f32`): the firmware
 /// prints it, and its CI requires it, so that the fast path cannot compile out unnoticed.
-pub const HW_SQRT: bool = cfg!(all(target_arch = "arm", target_feature = "vfp2"));
+pub const HW_SQRT: bool = cfg!(hcmpc_arm_vsqrt);
 
 /// `libm::sqrtf`: IEEE 754 requires a correctly rounded square root, so every
 /// implementation gives the same bits for every input whose root is not NaN (a NaN's payload
 /// and sign may differ: libm returns `0x7fc00000`, `vsqrt` keeps a NaN input's). Assumes the
 /// FPU's defaults, as all the core's float arithmetic does (round to nearest, no flush to
-/// zero). On 32-bit Arm with a VFP it is one `vsqrt.f32`: libm 0.2.16 has no
+/// zero). On 32-bit Arm with a VFP it is one `vsqrt.f32` (on a single-precision M-profile
+/// FPU with a move in and out): libm 0.2.16 has no
 /// Arm implementation and computes it in integer arithmetic there (about 50 instructions
 /// on the Cortex-M7, twice per clearance). Elsewhere libm (`sqrtss` on x86-64).
 #[inline(always)]
 pub fn sqrtf(x: f32) -> f32 {
-    #[cfg(all(target_arch = "arm", target_feature = "vfp2"))]
+    #[cfg(hcmpc_arm_vfp2)]
     {
         let r: f32;
         // SAFETY: one register-only instruction of every VFP, which the cfg guarantees. Not
@@ -223,7 +224,20 @@ pub fn sqrtf(x: f32) -> f32 {
         }
         r
     }
-    #[cfg(not(all(target_arch = "arm", target_feature = "vfp2")))]
+    // An M-profile single-precision FPU (Cortex-M4F, M33): no s-register operands, so `x`
+    // comes in a core register and goes through s0, declared clobbered.
+    #[cfg(all(hcmpc_arm_vsqrt, not(hcmpc_arm_vfp2)))]
+    {
+        let r: f32;
+        // SAFETY: register-only instructions of every VFP, which `hcmpc_arm_vsqrt` guarantees;
+        // s0 is declared as clobbered. Not `preserves_flags`: `vsqrt` sets FPSCR's flags.
+        unsafe {
+            core::arch::asm!("vmov s0, {x}", "vsqrt.f32 s0, s0", "vmov {r}, s0", x = in(reg) x,
+                r = lateout(reg) r, out("s0") _, options(pure, nomem, nostack));
+        }
+        r
+    }
+    #[cfg(not(hcmpc_arm_vsqrt))]
     {
         libm::sqrtf(x)
     }

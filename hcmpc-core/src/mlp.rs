@@ -13,7 +13,7 @@
 //! |---|---|
 //! | x86-64 with AVX-512F (+ FMA) | `vfmadd` on zmm (`_mm512_fmadd_ps`) |
 //! | x86-64 with AVX2 + FMA | `vfmadd` on ymm (`_mm256_fmadd_ps`) |
-//! | Cortex-M7/M55/M85 (FPv5), Arm with VFPv4 | `vfma.f32` (`asm!`) |
+//! | Cortex-M4F (FPv4-SP), M7, M33 (FPv5), Arm with VFPv4 | `vfma.f32` (`asm!`) |
 //! | the trainer (std) | `f32::mul_add` |
 //! | anything else (an x86-64 CPU without FMA, …) | `libm::fmaf` (software) |
 //!
@@ -33,11 +33,7 @@ pub(crate) mod x86;
 
 pub mod fixed;
 
-#[cfg(all(
-    target_arch = "arm",
-    target_feature = "vfp2",
-    any(target_feature = "mclass", target_feature = "vfp4")
-))]
+#[cfg(hcmpc_arm_vfma)]
 mod arm;
 
 /// Candidates evaluated together by the block kernel: two zmm (or four ymm) registers per
@@ -51,26 +47,17 @@ pub const LANES: usize = 4;
 
 /// Output rows per pass of the portable block kernel (register blocking: `ROWS x LANES`
 /// accumulators); x86-64 picks its own per kernel.
-/// 32-bit Arm with `vfma` and s0-s31: two rows x four lanes, see `arm::tile2`.
-#[cfg(all(
-    target_arch = "arm",
-    target_feature = "vfp2",
-    any(target_feature = "mclass", target_feature = "vfp4")
-))]
+/// 32-bit Arm with `vfma` (s0-s31): two rows x four lanes, see `arm::tile2`.
+#[cfg(hcmpc_arm_vfma)]
 const ROWS: usize = 2;
-#[cfg(not(any(
-    target_arch = "x86_64",
-    all(
-        target_arch = "arm",
-        target_feature = "vfp2",
-        any(target_feature = "mclass", target_feature = "vfp4")
-    )
-)))]
+#[cfg(not(any(target_arch = "x86_64", hcmpc_arm_vfma)))]
 const ROWS: usize = 4;
 
 /// The block kernel this build runs on this CPU: `"avx512"`, `"avx2"` (AVX2 + FMA; x86-64,
-/// a plain build asks the CPU), `"cortex-m7"` (32-bit Arm with `vfma`), or `"portable"` (the
-/// software `fmaf`). Benchmarks print it beside their figures.
+/// a plain build asks the CPU), `"cortex-m7"` (32-bit Arm with `vfma` and s-register
+/// operands), `"cortex-m33"` or `"cortex-m4"` (an M-profile single-precision FPU, with or
+/// without FPv5's `vsel`), or `"portable"` (the software `fmaf`). Benchmarks print it beside
+/// their figures.
 pub fn kernel() -> &'static str {
     #[cfg(target_arch = "x86_64")]
     {
@@ -80,22 +67,19 @@ pub fn kernel() -> &'static str {
             x86::Isa::Portable => "portable",
         }
     }
-    #[cfg(all(
-        target_arch = "arm",
-        target_feature = "vfp2",
-        any(target_feature = "mclass", target_feature = "vfp4")
-    ))]
+    #[cfg(hcmpc_arm_sreg)]
     {
         "cortex-m7"
     }
-    #[cfg(not(any(
-        target_arch = "x86_64",
-        all(
-            target_arch = "arm",
-            target_feature = "vfp2",
-            any(target_feature = "mclass", target_feature = "vfp4")
-        )
-    )))]
+    #[cfg(all(hcmpc_arm_vfma, not(hcmpc_arm_sreg), hcmpc_arm_fpv5))]
+    {
+        "cortex-m33"
+    }
+    #[cfg(all(hcmpc_arm_vfma, not(hcmpc_arm_sreg), not(hcmpc_arm_fpv5)))]
+    {
+        "cortex-m4"
+    }
+    #[cfg(not(any(target_arch = "x86_64", hcmpc_arm_vfma)))]
     {
         "portable"
     }
@@ -108,14 +92,7 @@ pub(crate) trait Fma {
 
 /// The software fused multiply-add (`libm::fmaf`, correctly rounded): targets with no
 /// hardware one.
-#[cfg_attr(
-    all(
-        target_arch = "arm",
-        target_feature = "vfp2",
-        any(target_feature = "mclass", target_feature = "vfp4")
-    ),
-    allow(dead_code)
-)]
+#[cfg_attr(hcmpc_arm_vfma, allow(dead_code))]
 pub(crate) struct Soft;
 impl Fma for Soft {
     #[inline(always)]
@@ -125,20 +102,9 @@ impl Fma for Soft {
 }
 
 /// What this target's kernels use outside x86-64 (which chooses at run time).
-#[cfg(all(
-    target_arch = "arm",
-    target_feature = "vfp2",
-    any(target_feature = "mclass", target_feature = "vfp4")
-))]
+#[cfg(hcmpc_arm_vfma)]
 type Native = arm::Vfma;
-#[cfg(not(any(
-    target_arch = "x86_64",
-    all(
-        target_arch = "arm",
-        target_feature = "vfp2",
-        any(target_feature = "mclass", target_feature = "vfp4")
-    )
-)))]
+#[cfg(not(any(target_arch = "x86_64", hcmpc_arm_vfma)))]
 type Native = Soft;
 
 /// A block of activations: `x[feature][lane]`.
@@ -408,11 +374,7 @@ fn tile_portable<F: Fma, const I: usize, const R: usize>(
     y: &mut [[f32; LANES]; R],
     act: Activation,
 ) {
-    #[cfg(all(
-        target_arch = "arm",
-        target_feature = "vfp2",
-        any(target_feature = "mclass", target_feature = "vfp4")
-    ))]
+    #[cfg(hcmpc_arm_vfma)]
     if let (Ok(rows), Ok(bias), Ok(y)) = (
         <&[[f32; I]; 2]>::try_from(rows.as_slice()),
         <&[f32; 2]>::try_from(bias.as_slice()),

@@ -48,8 +48,11 @@ static mut LOADED: MaybeUninit<EmbeddedController> = MaybeUninit::zeroed();
 static mut WORKSPACE: MaybeUninit<Rollouts<K, H>> = MaybeUninit::zeroed();
 
 /// Guest instructions per SysTick count with `-icount shift=0` (1 ns per instruction, 25 MHz).
-#[cfg(not(feature = "board"))]
+#[cfg(all(not(feature = "board"), not(fw_systick_20mhz)))]
 const INSTR_PER_COUNT: u32 = 40;
+/// The same on mps2-an505 (Cortex-M33), whose SysTick runs at 20 MHz.
+#[cfg(all(not(feature = "board"), fw_systick_20mhz))]
+const INSTR_PER_COUNT: u32 = 50;
 /// What the figures count: under QEMU, guest instructions.
 #[cfg(not(feature = "board"))]
 const UNIT: &str = "instructions";

@@ -43,7 +43,7 @@ mod x86;
 #[cfg(target_arch = "x86_64")]
 mod avx2;
 
-#[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+#[cfg(hcmpc_arm_dsp)]
 mod arm;
 
 use super::{Activation, Block, Dense, LANES, Mlp};
@@ -145,7 +145,7 @@ fn pow2(k: i32) -> f32 {
 /// in a handful of instructions instead of libm's software `roundf` (a tenth of the int16
 /// step's time on x86 before). Clamping first equals clamping after, as both ends are
 /// integers; then `t` truncates exactly and `c − t` is exact (|c| ≤ 2¹⁵).
-#[cfg(not(all(target_arch = "arm", feature = "fpv5")))]
+#[cfg(not(hcmpc_arm_vcvta))]
 #[inline(always)]
 pub(crate) fn round_sat16(v: f32) -> i16 {
     // max/min (not `clamp`, whose NaN check branches) and no branches below: the fractions
@@ -163,7 +163,7 @@ pub(crate) fn round_sat16(v: f32) -> i16 {
 
 /// The same on the Cortex-M7: `vcvta` rounds half away from zero to i32 (saturating; NaN to
 /// 0), `ssat` saturates to 16 bits: 3 instructions instead of about 15.
-#[cfg(all(target_arch = "arm", feature = "fpv5"))]
+#[cfg(all(hcmpc_arm_vcvta, hcmpc_arm_sreg))]
 #[inline(always)]
 pub(crate) fn round_sat16(v: f32) -> i16 {
     let r: i32;
@@ -177,6 +177,29 @@ pub(crate) fn round_sat16(v: f32) -> i16 {
             v = in(sreg) v,
             t = out(sreg) _,
             r = out(reg) r,
+            options(pure, nomem, nostack),
+        );
+    }
+    r as i16
+}
+
+/// The same on a single-precision FPv5 (Cortex-M33), where `asm!` has no s-register operands:
+/// `v` arrives in a core register and goes through s0, declared clobbered.
+#[cfg(all(hcmpc_arm_vcvta, not(hcmpc_arm_sreg)))]
+#[inline(always)]
+pub(crate) fn round_sat16(v: f32) -> i16 {
+    let r: i32;
+    // SAFETY: register-only instructions of FPv5 (which `hcmpc_arm_vcvta` promises) and of
+    // Armv7-M/Armv8-M Mainline (`ssat`); s0 is declared as clobbered.
+    unsafe {
+        core::arch::asm!(
+            "vmov s0, {v}",
+            "vcvta.s32.f32 s0, s0",
+            "vmov {r}, s0",
+            "ssat {r}, #16, {r}",
+            v = in(reg) v,
+            r = out(reg) r,
+            out("s0") _,
             options(pure, nomem, nostack),
         );
     }
@@ -323,7 +346,7 @@ impl TanhArg {
 
 /// One row's accumulator: `b + Σ w·x`, wrapping (the order does not matter modulo 2³²).
 /// The M7 has its own (`arm::dot`, `smlad`).
-#[cfg(not(all(target_arch = "arm", target_feature = "dsp")))]
+#[cfg(not(hcmpc_arm_dsp))]
 #[inline(always)]
 fn dot(row: &[i16], x: &[i16], b: i32) -> i32 {
     row.iter().zip(x).fold(b, |acc, (&w, &x)| acc.wrapping_add((w as i32).wrapping_mul(x as i32)))
@@ -336,11 +359,11 @@ impl<const I: usize, const O: usize> QDense<I, O> {
     /// The layer for one input.
     pub fn forward(&self, x: &[i16; I], y: &mut [i16; O], act: Activation) {
         let rq = Requant::of(self, act);
-        #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+        #[cfg(hcmpc_arm_dsp)]
         for ((row, &b), y) in self.weight.iter().zip(&self.bias).zip(y.iter_mut()) {
             *y = rq.apply(arm::dot(row, x, b));
         }
-        #[cfg(not(all(target_arch = "arm", target_feature = "dsp")))]
+        #[cfg(not(hcmpc_arm_dsp))]
         for ((row, &b), y) in self.weight.iter().zip(&self.bias).zip(y.iter_mut()) {
             *y = rq.apply(dot(row, x, b));
         }
@@ -362,14 +385,14 @@ impl<const I: usize, const O: usize> QDense<I, O> {
             unsafe { avx2::layer_avx2(self, x, y, rq) };
             return;
         }
-        #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+        #[cfg(hcmpc_arm_dsp)]
         arm::layer(self, x, y, rq);
-        #[cfg(not(all(target_arch = "arm", target_feature = "dsp")))]
+        #[cfg(not(hcmpc_arm_dsp))]
         self.layer_portable(x, y, rq);
     }
 
     /// The block layer in plain Rust, four rows per tile.
-    #[cfg_attr(all(target_arch = "arm", target_feature = "dsp"), allow(dead_code))]
+    #[cfg_attr(hcmpc_arm_dsp, allow(dead_code))]
     pub(crate) fn layer_portable(&self, x: &QBlock<I>, y: &mut QBlock<O>, rq: Requant) {
         let (rows4, rows_rest) = self.weight.as_chunks::<4>();
         let (b4, b_rest) = self.bias.as_chunks::<4>();
@@ -486,7 +509,7 @@ pub struct QMlp<const I: usize, const H1: usize, const H2: usize, const O: usize
     hidden: Activation,
     output: Activation,
     /// The layers in the M7 network kernel's order, built by the checked constructor.
-    #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+    #[cfg(hcmpc_arm_dsp)]
     tiled: arm::TiledMlp<I, H1, H2, O>,
 }
 
@@ -505,7 +528,7 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
         l3: QDense::ZERO,
         hidden: Activation::Identity,
         output: Activation::Identity,
-        #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+        #[cfg(hcmpc_arm_dsp)]
         tiled: arm::TiledMlp::ZERO,
     };
 
@@ -519,7 +542,7 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
         hidden: Activation,
         output: Activation,
     ) -> Result<Self, QuantError> {
-        #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+        #[cfg(hcmpc_arm_dsp)]
         let tiled = arm::TiledMlp::new(&l1, &l2, &l3, hidden, output);
         let m = Self {
             l1,
@@ -527,7 +550,7 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
             l3,
             hidden,
             output,
-            #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+            #[cfg(hcmpc_arm_dsp)]
             tiled,
         };
         m.check()?;
@@ -626,7 +649,7 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
     /// `(H1 + H2) x LANES x 2` bytes (on the M7's network kernel `(I + H1 + H2) x 8`, and
     /// `24·N` for the raw accumulators and outputs of a tanh layer of `N`).
     pub fn forward_block_q(&self, x: &QBlock<I>, y: &mut QBlock<O>) {
-        #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+        #[cfg(hcmpc_arm_dsp)]
         if self.tiled.forward((&self.l1, &self.l2, &self.l3), (self.hidden, self.output), x, y) {
             return;
         }
@@ -645,7 +668,8 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
 }
 
 /// The block kernel this build runs on this CPU: `"avx512-vnni"` or `"avx2"` (x86-64, asked
-/// at run time), `"cortex-m7-smlad"` (Arm with the DSP extension) or `"portable"`.
+/// at run time), `"cortex-m7-smlad"` (the M7 build), `"cortex-m-smlad"` (another Arm with
+/// the DSP extension: a Cortex-M4F, M33) or `"portable"`.
 pub fn kernel() -> &'static str {
     #[cfg(target_arch = "x86_64")]
     if x86::vnni() {
@@ -655,8 +679,10 @@ pub fn kernel() -> &'static str {
     if avx2::available() {
         return "avx2";
     }
-    #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+    #[cfg(all(hcmpc_arm_dsp, hcmpc_arm_sreg))]
     return "cortex-m7-smlad";
+    #[cfg(all(hcmpc_arm_dsp, not(hcmpc_arm_sreg)))]
+    return "cortex-m-smlad";
     #[allow(unreachable_code)]
     "portable"
 }

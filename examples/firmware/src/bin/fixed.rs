@@ -57,12 +57,19 @@ fn panic(_: &core::panic::PanicInfo) -> ! {
     loop {}
 }
 
-/// Instructions `f` took (one SysTick count is 40 under `-icount shift=0`).
+/// Instructions `f` took (one SysTick count is 40 under `-icount shift=0`, 50 on mps2-an505).
 fn instructions(f: &mut dyn FnMut()) -> u32 {
     let start = SYST::get_current();
     f();
-    (start.wrapping_sub(SYST::get_current()) & 0x00FF_FFFF) * 40
+    (start.wrapping_sub(SYST::get_current()) & 0x00FF_FFFF) * INSTR_PER_COUNT
 }
+
+/// Guest instructions per SysTick count under `-icount shift=0`: 25 MHz (mps2-an500, an386).
+#[cfg(not(fw_systick_20mhz))]
+const INSTR_PER_COUNT: u32 = 40;
+/// mps2-an505 (Cortex-M33): 20 MHz.
+#[cfg(fw_systick_20mhz)]
+const INSTR_PER_COUNT: u32 = 50;
 
 fn print(name: &str, macs: usize, r: &Report, want: (u64, u64)) -> bool {
     let per = |t: u32| t as f32 / (INPUTS * macs) as f32;
@@ -437,14 +444,16 @@ fn main() -> ! {
     // loop, whose worst steps spend the whole budget: with the deployed filter and each
     // candidate's own check budget only, then as the round is deployed (the filter's bound
     // of second order, the round's step-wide check budget), on both loops.
-    let mut both = |config, sc| if ok4 && qp_ok { deployed_i16(ctl, qd, Some(qp), config, sc, ws) } else { None };
+    let mut both =
+        |config, sc| if ok4 && qp_ok { deployed_i16(ctl, qd, Some(qp), config, sc, ws) } else { None };
     let whole = DeployConfig { budget: scenario::K as u32, ..deploy };
     let r = both(whole, adv);
     let ok8 = print_deployed("i16-both-deployed-adversarial-k128", adv.steps, whole.check_budget, &r);
     let r = both(round, adv);
     let ok9 = print_deployed("i16-both-deployed-adversarial-k128-bounded", adv.steps, round.check_budget, &r);
     let r = both(round, scenario::EASY);
-    let ok10 = print_deployed("i16-both-deployed-easy-k128-bounded", scenario::EASY.steps, round.check_budget, &r);
+    let ok10 =
+        print_deployed("i16-both-deployed-easy-k128-bounded", scenario::EASY.steps, round.check_budget, &r);
     let edges = fixed::edge_cases();
     hprintln!(
         "fw fixed edge_cases outputs={} {}",
