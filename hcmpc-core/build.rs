@@ -17,8 +17,8 @@
 //!   Armv8-M Mainline core (`thumbv8m.main`, `thumbv8.1m.main`: FPv5 only). An M4F has FPv4:
 //!   no `vsel`.
 //! - `hcmpc_arm_vcvta`: FPv5's `vcvta` rounds an int16 input: an Armv8-M Mainline FPU, or a
-//!   build that says its CPU has FPv5 with the `fpv5` feature (a Cortex-M7: `thumbv7em`
-//!   alone does not tell an M7 from an M4F).
+//!   build that asks for it with the `fpv5` feature (the M7 firmware; an M7 build without
+//!   it keeps the portable rounding, as it always has).
 //! - `hcmpc_arm_dsp`: the DSP extension's `smlad` (Armv7E-M; an M33 with
 //!   `-C target-cpu=cortex-m33`).
 use std::env;

@@ -78,7 +78,7 @@ fn sweep(
     ws: &mut Rollouts<128, 10>,
 ) -> Option<(u32, u32, bool)> {
     let config = scenario::config(Evaluation::Full, LAZY_CHUNK, h).ok()?;
-    let sampler = SafeSampler::new(SafeSamplerConfig { resample_rounds: 1, ..config }).ok()?;
+    let sampler = SafeSampler::new(SafeSamplerConfig { resample_rounds: 0, ..config }).ok()?;
     let obstacles = scenario::obstacles().ok()?;
     let task = Task { goal: scenario::GOAL, obstacles: &obstacles };
     let mut rng = ControlRng::seed_from_u64(scenario::PLANNER_SEED);
