@@ -6,28 +6,28 @@
 //! then both of libm's f64 kernels), for `logf` a normal positive x. Written as straight-line
 //! code over arrays, with selects instead of branches, so the compiler vectorises it; on
 //! x86-64 it runs in a function compiled for AVX-512F when the CPU has it (chosen at run
-//! time). Lanes outside that range go through libm itself. IEEE arithmetic without
-//! contraction gives the same bits in every lane width, so the results are libm's on every
-//! target (tests: exhaustive over the Gaussian draw's inputs and, `--ignored`, over every f32
-//! in the fast range). Other targets call libm per lane (the Cortex-M7 has no float SIMD to
-//! gain from).
+//! time), on aarch64 with NEON (baseline there; two f64 per q register). Lanes outside that
+//! range go through libm itself. IEEE arithmetic without contraction gives the same bits in
+//! every lane width, so the results are libm's on every target (tests: exhaustive over the
+//! Gaussian draw's inputs and, `--ignored`, over every f32 in the fast range). Other targets
+//! call libm per lane (the Cortex-M7 has no float SIMD to gain from).
 //!
 //! The rollouts need three `sincosf` and one `logf` per candidate and horizon step (the
 //! state's two angles, the Box–Muller angle and radius); per lane in libm they were about a
 //! tenth of the small full-K step on x86.
 
 /// libm's multiples of π/2 (its `S1PIO2` … `S4PIO2`).
-#[cfg(target_arch = "x86_64")]
+#[cfg(any(target_arch = "x86_64", target_arch = "aarch64"))]
 const P1: f64 = core::f64::consts::FRAC_PI_2;
-#[cfg(target_arch = "x86_64")]
+#[cfg(any(target_arch = "x86_64", target_arch = "aarch64"))]
 const P2: f64 = 2.0 * P1;
-#[cfg(target_arch = "x86_64")]
+#[cfg(any(target_arch = "x86_64", target_arch = "aarch64"))]
 const P3: f64 = 3.0 * P1;
-#[cfg(target_arch = "x86_64")]
+#[cfg(any(target_arch = "x86_64", target_arch = "aarch64"))]
 const P4: f64 = 4.0 * P1;
 
 /// libm's `k_sinf` (its constants as it spells them).
-#[cfg(target_arch = "x86_64")]
+#[cfg(any(target_arch = "x86_64", target_arch = "aarch64"))]
 #[inline(always)]
 #[allow(clippy::excessive_precision)]
 fn k_sin(x: f64) -> f32 {
@@ -43,7 +43,7 @@ fn k_sin(x: f64) -> f32 {
 }
 
 /// libm's `k_cosf`.
-#[cfg(target_arch = "x86_64")]
+#[cfg(any(target_arch = "x86_64", target_arch = "aarch64"))]
 #[inline(always)]
 #[allow(clippy::excessive_precision)]
 fn k_cos(x: f64) -> f32 {
@@ -59,7 +59,7 @@ fn k_cos(x: f64) -> f32 {
 
 /// One lane of `sincosf` for |x| ≤ 9π/4 (libm's bounds, by the bits of |x|), and whether
 /// `x` is in that range (if not, the values are meaningless).
-#[cfg(target_arch = "x86_64")]
+#[cfg(any(target_arch = "x86_64", target_arch = "aarch64"))]
 #[inline(always)]
 fn sincos_fast(x: f32) -> (f32, f32, bool) {
     let bits = x.to_bits();
@@ -91,7 +91,7 @@ fn sincos_fast(x: f32) -> (f32, f32, bool) {
 }
 
 /// One lane of `logf` for a normal positive `x`, and whether `x` is one.
-#[cfg(target_arch = "x86_64")]
+#[cfg(any(target_arch = "x86_64", target_arch = "aarch64"))]
 #[inline(always)]
 #[allow(clippy::excessive_precision)]
 fn log_fast(x: f32) -> (f32, bool) {
@@ -119,7 +119,7 @@ fn log_fast(x: f32) -> (f32, bool) {
     (s * (hfsq + r) + dk * LN2_LO - hfsq + f + dk * LN2_HI, ok)
 }
 
-#[cfg(target_arch = "x86_64")]
+#[cfg(any(target_arch = "x86_64", target_arch = "aarch64"))]
 #[inline(always)]
 fn sincos_body<const N: usize>(x: &[f32; N], s: &mut [f32; N], c: &mut [f32; N]) {
     let mut fast = [false; N];
@@ -133,7 +133,7 @@ fn sincos_body<const N: usize>(x: &[f32; N], s: &mut [f32; N], c: &mut [f32; N])
     }
 }
 
-#[cfg(target_arch = "x86_64")]
+#[cfg(any(target_arch = "x86_64", target_arch = "aarch64"))]
 #[inline(always)]
 fn log_body<const N: usize>(x: &[f32; N], y: &mut [f32; N]) {
     let mut fast = [false; N];
@@ -175,7 +175,10 @@ pub fn sincos_lanes<const N: usize>(x: &[f32; N], s: &mut [f32; N], c: &mut [f32
             sincos_body(x, s, c);
         }
     }
-    #[cfg(not(target_arch = "x86_64"))]
+    // NEON is baseline on aarch64: the straight-line code vectorises there as it is.
+    #[cfg(target_arch = "aarch64")]
+    sincos_body(x, s, c);
+    #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
     for ((x, s), c) in x.iter().zip(s.iter_mut()).zip(c.iter_mut()) {
         (*s, *c) = libm::sincosf(*x);
     }
@@ -193,7 +196,9 @@ pub fn log_lanes<const N: usize>(x: &[f32; N], y: &mut [f32; N]) {
             log_body(x, y);
         }
     }
-    #[cfg(not(target_arch = "x86_64"))]
+    #[cfg(target_arch = "aarch64")]
+    log_body(x, y);
+    #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
     for (x, y) in x.iter().zip(y.iter_mut()) {
         *y = libm::logf(*x);
     }
@@ -201,7 +206,12 @@ pub fn log_lanes<const N: usize>(x: &[f32; N], y: &mut [f32; N]) {
 
 /// Whether [`sqrtf`] is the hardware instruction on this build (`vsqrt.f32`): the firmware
 /// prints it, and its CI requires it, so that the fast path cannot compile out unnoticed.
+/// On aarch64 it is `fsqrt`.
+#[cfg(not(target_arch = "aarch64"))]
 pub const HW_SQRT: bool = cfg!(all(target_arch = "arm", target_feature = "vfp2"));
+/// Whether [`sqrtf`] is the hardware instruction on this build: `fsqrt` on aarch64.
+#[cfg(target_arch = "aarch64")]
+pub const HW_SQRT: bool = true;
 
 /// `libm::sqrtf`: IEEE 754 requires a correctly rounded square root, so every
 /// implementation gives the same bits for every input whose root is not NaN (a NaN's payload
@@ -209,7 +219,8 @@ pub const HW_SQRT: bool = cfg!(all(target_arch = "arm", target_feature = "vfp2")
 /// FPU's defaults, as all the core's float arithmetic does (round to nearest, no flush to
 /// zero). On 32-bit Arm with a VFP it is one `vsqrt.f32`: libm 0.2.16 has no
 /// Arm implementation and computes it in integer arithmetic there (about 50 instructions
-/// on the Cortex-M7, twice per clearance). Elsewhere libm (`sqrtss` on x86-64).
+/// on the Cortex-M7, twice per clearance). On aarch64 one `fsqrt` (libm's own aarch64
+/// routine is that instruction too, behind a call). Elsewhere libm (`sqrtss` on x86-64).
 #[inline(always)]
 pub fn sqrtf(x: f32) -> f32 {
     #[cfg(all(target_arch = "arm", target_feature = "vfp2"))]
@@ -223,7 +234,14 @@ pub fn sqrtf(x: f32) -> f32 {
         }
         r
     }
-    #[cfg(not(all(target_arch = "arm", target_feature = "vfp2")))]
+    #[cfg(target_arch = "aarch64")]
+    {
+        use core::arch::aarch64::{vdup_n_f32, vget_lane_f32, vsqrt_f32};
+        // SAFETY: register-only NEON, which every aarch64 target enables; the lane is
+        // `fsqrt` on one float.
+        unsafe { vget_lane_f32::<0>(vsqrt_f32(vdup_n_f32(x))) }
+    }
+    #[cfg(not(any(all(target_arch = "arm", target_feature = "vfp2"), target_arch = "aarch64")))]
     {
         libm::sqrtf(x)
     }

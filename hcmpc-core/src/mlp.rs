@@ -14,10 +14,12 @@
 //! | x86-64 with AVX-512F (+ FMA) | `vfmadd` on zmm (`_mm512_fmadd_ps`) |
 //! | x86-64 with AVX2 + FMA | `vfmadd` on ymm (`_mm256_fmadd_ps`) |
 //! | Cortex-M7/M55/M85 (FPv5), Arm with VFPv4 | `vfma.f32` (`asm!`) |
+//! | aarch64 (NEON) | `fmla` by element on q registers (`vfmaq_laneq_f32`), `fmadd` |
 //! | the trainer (std) | `f32::mul_add` |
 //! | anything else (an x86-64 CPU without FMA, …) | `libm::fmaf` (software) |
 //!
-//! x86-64 picks at run time (`cpuid`), so a plain build runs the FMA kernels on a CPU that has
+//! x86-64 picks at run time (`cpuid`), aarch64 at compile time (NEON is part of the base
+//! architecture), so a plain build runs the FMA kernels on a CPU that has
 //! them; the software `fmaf` is never the path on a CPU with FMA. The activations are not part
 //! of the chain: [`tanh`] is separate multiplies and adds, ReLU a comparison.
 //!
@@ -30,6 +32,9 @@
 
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod x86;
+
+#[cfg(target_arch = "aarch64")]
+mod neon;
 
 pub mod fixed;
 
@@ -45,8 +50,12 @@ mod arm;
 /// four scalar accumulators per row on a core without float SIMD.
 #[cfg(target_arch = "x86_64")]
 pub const LANES: usize = 32;
+/// Candidates evaluated together by the block kernel: four q registers per output row on
+/// aarch64, so that a tile of `neon::ROWS` rows keeps 16 accumulators in flight.
+#[cfg(target_arch = "aarch64")]
+pub const LANES: usize = 16;
 /// Candidates evaluated together by the block kernel.
-#[cfg(not(target_arch = "x86_64"))]
+#[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
 pub const LANES: usize = 4;
 
 /// Output rows per pass of the portable block kernel (register blocking: `ROWS x LANES`
@@ -60,6 +69,7 @@ pub const LANES: usize = 4;
 const ROWS: usize = 2;
 #[cfg(not(any(
     target_arch = "x86_64",
+    target_arch = "aarch64",
     all(
         target_arch = "arm",
         target_feature = "vfp2",
@@ -69,8 +79,8 @@ const ROWS: usize = 2;
 const ROWS: usize = 4;
 
 /// The block kernel this build runs on this CPU: `"avx512"`, `"avx2"` (AVX2 + FMA; x86-64,
-/// a plain build asks the CPU), `"cortex-m7"` (32-bit Arm with `vfma`), or `"portable"` (the
-/// software `fmaf`). Benchmarks print it beside their figures.
+/// a plain build asks the CPU), `"cortex-m7"` (32-bit Arm with `vfma`), `"neon"` (aarch64),
+/// or `"portable"` (the software `fmaf`). Benchmarks print it beside their figures.
 pub fn kernel() -> &'static str {
     #[cfg(target_arch = "x86_64")]
     {
@@ -88,8 +98,13 @@ pub fn kernel() -> &'static str {
     {
         "cortex-m7"
     }
+    #[cfg(target_arch = "aarch64")]
+    {
+        "neon"
+    }
     #[cfg(not(any(
         target_arch = "x86_64",
+        target_arch = "aarch64",
         all(
             target_arch = "arm",
             target_feature = "vfp2",
@@ -116,6 +131,7 @@ pub(crate) trait Fma {
     ),
     allow(dead_code)
 )]
+#[cfg_attr(target_arch = "aarch64", allow(dead_code))] // the tests' reference there
 pub(crate) struct Soft;
 impl Fma for Soft {
     #[inline(always)]
@@ -131,8 +147,11 @@ impl Fma for Soft {
     any(target_feature = "mclass", target_feature = "vfp4")
 ))]
 type Native = arm::Vfma;
+#[cfg(target_arch = "aarch64")]
+type Native = neon::Hw;
 #[cfg(not(any(
     target_arch = "x86_64",
+    target_arch = "aarch64",
     all(
         target_arch = "arm",
         target_feature = "vfp2",
@@ -171,6 +190,7 @@ impl Activation {
     }
 
     #[inline(always)]
+    #[cfg_attr(target_arch = "aarch64", allow(dead_code))] // only the portable tile's
     fn apply(self, x: f32) -> f32 {
         match self {
             Activation::Identity => x,
@@ -321,7 +341,9 @@ impl<const I: usize, const O: usize> Dense<I, O> {
             x86::Isa::Avx2 => unsafe { x86::layer_avx2(self, x, y, act) },
             x86::Isa::Portable => self.layer_with::<Portable<Soft>, 4>(x, y, act),
         }
-        #[cfg(not(target_arch = "x86_64"))]
+        #[cfg(target_arch = "aarch64")]
+        self.layer_with::<neon::Neon, { neon::ROWS }>(x, y, act);
+        #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
         self.layer_with::<Portable<Native>, ROWS>(x, y, act);
     }
 
@@ -382,6 +404,7 @@ pub(crate) trait Tile {
 
 /// The plain-Rust tile with the fused multiply-add `F` (and, on 32-bit Arm, the `vfma` tile
 /// behind it).
+#[cfg_attr(target_arch = "aarch64", allow(dead_code))] // the tests' reference there
 pub(crate) struct Portable<F>(core::marker::PhantomData<F>);
 
 impl<F: Fma> Tile for Portable<F> {
@@ -401,6 +424,7 @@ impl<F: Fma> Tile for Portable<F> {
 /// hands two-row tiles to `arm::tile2` and runs only a layer's odd last row itself.
 #[inline(always)]
 #[allow(clippy::indexing_slicing)] // r < R, i < I, l < LANES: loop ranges are the array lengths.
+#[cfg_attr(target_arch = "aarch64", allow(dead_code))] // the tests' reference there
 fn tile_portable<F: Fma, const I: usize, const R: usize>(
     rows: &[[f32; I]; R],
     bias: &[f32; R],
@@ -716,6 +740,93 @@ mod tests {
         check::<5, 1>(4);
         check::<33, 15>(5);
         check::<10, 37>(6);
+    }
+
+    /// The NEON kernels (aarch64) give the portable tile's bits (the software fmaf) for every
+    /// activation, at layer sizes that exercise every row tail (4, 2, 1) and every input tail
+    /// (I mod 4 = 0..3), with outputs beyond the tanh clamp; the single-input kernel
+    /// (`fmadd`) likewise.
+    #[cfg(target_arch = "aarch64")]
+    #[test]
+    fn every_neon_kernel_gives_the_portable_bits() {
+        fn check<const I: usize, const O: usize>(seed: u64) {
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+            let mut d = Dense::<I, O>::ZERO;
+            fill(&mut rng, d.weight.as_flattened_mut(), 0.7);
+            fill(&mut rng, &mut d.bias, 0.2);
+            let mut x: Block<I> = [[0.0; LANES]; I];
+            // Wide enough that tanh clamps (|y| > 7.9) in some lanes.
+            fill(&mut rng, x.as_flattened_mut(), 12.0);
+            for act in [Activation::Identity, Activation::Relu, Activation::Tanh] {
+                let mut want: Block<O> = [[0.0; LANES]; O];
+                d.layer_with::<Portable<Soft>, 4>(&x, &mut want, act);
+                let mut got: Block<O> = [[f32::NAN; LANES]; O];
+                d.layer_with::<neon::Neon, { neon::ROWS }>(&x, &mut got, act);
+                assert!(same_bits(got.as_flattened(), want.as_flattened()), "{I}x{O} {act:?}");
+                let mut got: Block<O> = [[f32::NAN; LANES]; O];
+                d.forward_block(&x, &mut got, act);
+                assert!(same_bits(got.as_flattened(), want.as_flattened()), "{I}x{O} {act:?}");
+            }
+            #[allow(clippy::needless_range_loop)] // l indexes every row of the block.
+            for l in 0..LANES {
+                let xl: [f32; I] = core::array::from_fn(|i| x[i][l]);
+                let mut want = [0.0; O];
+                d.forward_with::<Soft>(&xl, &mut want);
+                let mut got = [f32::NAN; O];
+                d.forward_with::<neon::Hw>(&xl, &mut got);
+                assert!(same_bits(&got, &want), "{I}x{O} lane {l}");
+                let mut got = [f32::NAN; O];
+                d.forward(&xl, &mut got);
+                assert!(same_bits(&got, &want), "{I}x{O} lane {l}");
+            }
+        }
+        check::<7, 13>(1);
+        check::<64, 64>(2);
+        check::<13, 3>(3);
+        check::<5, 1>(4);
+        check::<33, 15>(5);
+        check::<10, 37>(6);
+        check::<1, 1>(7);
+        check::<2, 6>(8);
+        check::<3, 2>(9);
+        check::<4, 4>(10);
+        check::<8, 64>(11);
+        check::<64, 4>(12);
+        check::<32, 2>(13);
+        assert_eq!(kernel(), "neon");
+    }
+
+    /// The NEON tanh and ReLU are the scalar ones bit for bit: at the clamp and its
+    /// neighbours, at ±0, subnormals, infinities, and over a stride of every bit pattern;
+    /// NaN stays NaN.
+    #[cfg(target_arch = "aarch64")]
+    #[test]
+    fn neon_tanh_and_relu_are_the_scalar_ones() {
+        let c = tanh_k::CLAMP;
+        let mut xs =
+            std::vec![0.0f32, -0.0, 1e-45, -1e-45, f32::MIN_POSITIVE, f32::INFINITY, f32::NEG_INFINITY];
+        for v in [c, -c, 1.0, -1.0, 0.5] {
+            for d in 0..4u32 {
+                xs.push(f32::from_bits(v.to_bits().wrapping_add(d)));
+                xs.push(f32::from_bits(v.to_bits().wrapping_sub(d)));
+            }
+        }
+        xs.extend((0..=u32::MAX).step_by(65_537).map(f32::from_bits));
+        xs.retain(|x| !x.is_nan());
+        while !xs.len().is_multiple_of(4) {
+            xs.push(0.25);
+        }
+        for q in xs.chunks_exact(4) {
+            let q: [f32; 4] = [q[0], q[1], q[2], q[3]];
+            let (t, r) = (neon::tanh_lanes(&q), neon::relu_lanes(&q));
+            for l in 0..4 {
+                assert_eq!(t[l].to_bits(), tanh(q[l]).to_bits(), "tanh({:e})", q[l]);
+                assert_eq!(r[l].to_bits(), relu(q[l]).to_bits(), "relu({:e})", q[l]);
+            }
+        }
+        let nan = [f32::NAN, -f32::NAN, 1.0, -0.0];
+        assert!(neon::tanh_lanes(&nan)[..2].iter().chain(&neon::relu_lanes(&nan)[..2]).all(|v| v.is_nan()));
+        assert_eq!(neon::relu_lanes(&nan)[3].to_bits(), (-0.0f32).to_bits());
     }
 
     #[test]

@@ -10,8 +10,8 @@
 //! - Weights are i16 with the layer's `w_frac`; biases are i32 at the accumulator's scale,
 //!   `acc_frac = in_frac + w_frac`.
 //! - The accumulator is i32: `acc = b + Σ w·x` with wrapping adds (two's complement, what
-//!   `vpdpwssd` and `smlad` do). Addition modulo 2³² is associative, so every kernel, in any
-//!   order, gives the same bits; the loader's proof ([`QMlp::from_parts`]) shows the sum
+//!   `vpdpwssd`, `smlad` and `smlal` do). Addition modulo 2³² is associative, so every
+//!   kernel, in any order, gives the same bits; the loader's proof ([`QMlp::from_parts`]) shows the sum
 //!   cannot leave the i32 range, so those bits are also the exact integer sum.
 //! - Requantization: `sat16((acc + 2^(s−1)) >> s)` with `s = acc_frac − out_frac` in
 //!   `0..=30` (round half up, arithmetic shift, saturation to i16). ReLU is `max(q, 0)` on
@@ -45,6 +45,9 @@ mod avx2;
 
 #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
 mod arm;
+
+#[cfg(target_arch = "aarch64")]
+mod neon;
 
 use super::{Activation, Block, Dense, LANES, Mlp};
 use crate::zeroable::Zeroable;
@@ -364,12 +367,15 @@ impl<const I: usize, const O: usize> QDense<I, O> {
         }
         #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
         arm::layer(self, x, y, rq);
-        #[cfg(not(all(target_arch = "arm", target_feature = "dsp")))]
+        #[cfg(target_arch = "aarch64")]
+        neon::layer(self, x, y, rq);
+        #[cfg(not(any(all(target_arch = "arm", target_feature = "dsp"), target_arch = "aarch64")))]
         self.layer_portable(x, y, rq);
     }
 
     /// The block layer in plain Rust, four rows per tile.
     #[cfg_attr(all(target_arch = "arm", target_feature = "dsp"), allow(dead_code))]
+    #[cfg_attr(target_arch = "aarch64", allow(dead_code))] // the tests' reference there
     pub(crate) fn layer_portable(&self, x: &QBlock<I>, y: &mut QBlock<O>, rq: Requant) {
         let (rows4, rows_rest) = self.weight.as_chunks::<4>();
         let (b4, b_rest) = self.bias.as_chunks::<4>();
@@ -645,7 +651,8 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
 }
 
 /// The block kernel this build runs on this CPU: `"avx512-vnni"` or `"avx2"` (x86-64, asked
-/// at run time), `"cortex-m7-smlad"` (Arm with the DSP extension) or `"portable"`.
+/// at run time), `"cortex-m7-smlad"` (Arm with the DSP extension), `"neon"` (aarch64) or
+/// `"portable"`.
 pub fn kernel() -> &'static str {
     #[cfg(target_arch = "x86_64")]
     if x86::vnni() {
@@ -657,6 +664,8 @@ pub fn kernel() -> &'static str {
     }
     #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
     return "cortex-m7-smlad";
+    #[cfg(target_arch = "aarch64")]
+    return "neon";
     #[allow(unreachable_code)]
     "portable"
 }

@@ -126,6 +126,12 @@ fn all_block_kernels<const I: usize, const O: usize>(
         unsafe { avx2::layer_avx2(d, x, &mut y, Requant::of(d, act)) };
         out.push(y);
     }
+    #[cfg(target_arch = "aarch64")]
+    {
+        y = [[0i16; LANES]; O];
+        neon::layer(d, x, &mut y, Requant::of(d, act));
+        out.push(y);
+    }
     out
 }
 
@@ -258,6 +264,75 @@ fn vector_tanh_equals_scalar_tanh() {
             }
         }
     }
+}
+
+/// The NEON tanh (aarch64) gives the scalar one's bits at every accumulator scale the format
+/// allows (both shift directions, and beyond: a shift of 32 or more), at the ends of the i32
+/// range and in between.
+#[cfg(target_arch = "aarch64")]
+#[test]
+fn neon_tanh_equals_scalar_tanh() {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(13);
+    let edges = [i32::MIN, i32::MIN + 1, -1, 0, 1, i32::MAX, 1 << 19, -(1 << 19), 65_535, -65_536];
+    for acc_frac in 0..=64 {
+        for round in 0..400usize {
+            let acc: [i32; 4] = core::array::from_fn(|l| match (round, l) {
+                (0..3, l) => edges[(4 * round + l) % edges.len()],
+                // Values spread over every magnitude.
+                _ => (rng.next_u32() as i32) >> (rng.next_u32() % 32),
+            });
+            let got = neon::tanh_lanes(&acc, acc_frac);
+            for (a, g) in acc.iter().zip(got) {
+                assert_eq!(g, tanh_q(*a, acc_frac) as i32, "acc {a} frac {acc_frac}");
+            }
+        }
+    }
+}
+
+/// The NEON kernel at every input tail (I mod 8 = 0..7) and row tail (4, 2, 1), every
+/// activation and scale direction, with full-range weights, inputs and biases whose sums
+/// wrap: the portable tile's bits (addition modulo 2³² in any order).
+#[cfg(target_arch = "aarch64")]
+#[test]
+fn neon_kernel_equals_the_portable_tile_at_every_tail() {
+    fn check<const I: usize, const O: usize>(seed: u64) {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        for (in_frac, w_frac, out_frac) in
+            [(10u8, 12u8, 9u8), (4, 6, 0), (12, 12, 20), (0, 0, 0), (24, 24, 18)]
+        {
+            let mut d = QDense::<I, O> { in_frac, w_frac, out_frac, ..QDense::ZERO };
+            fill_i16(&mut rng, d.weight.as_flattened_mut(), 32767);
+            d.bias.iter_mut().for_each(|b| *b = rng.next_u32() as i32);
+            let mut x = [[0i16; LANES]; I];
+            fill_i16(&mut rng, x.as_flattened_mut(), 32767);
+            x[0][0] = i16::MIN;
+            for act in [Activation::Identity, Activation::Relu, Activation::Tanh] {
+                let rq = Requant::of(&d, act);
+                let mut want = [[0i16; LANES]; O];
+                d.layer_portable(&x, &mut want, rq);
+                let mut got = [[i16::MIN; LANES]; O];
+                neon::layer(&d, &x, &mut got, rq);
+                assert_eq!(got, want, "{I}x{O} {act:?} fracs {in_frac} {w_frac} {out_frac}");
+                let mut got = [[i16::MIN; LANES]; O];
+                d.forward_block(&x, &mut got, act);
+                assert_eq!(got, want, "{I}x{O} {act:?} fracs {in_frac} {w_frac} {out_frac}");
+            }
+        }
+    }
+    check::<1, 1>(1);
+    check::<2, 2>(2);
+    check::<3, 3>(3);
+    check::<4, 4>(4);
+    check::<5, 5>(5);
+    check::<6, 6>(6);
+    check::<7, 7>(7);
+    check::<8, 8>(8);
+    check::<9, 9>(9);
+    check::<13, 32>(10);
+    check::<15, 2>(11);
+    check::<64, 64>(12);
+    check::<32, 37>(13);
+    assert_eq!(kernel(), "neon");
 }
 
 /// Equal to the integer reference bit for bit: quantized random networks of the trained
