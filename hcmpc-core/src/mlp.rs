@@ -39,7 +39,7 @@ mod neon;
 pub mod fixed;
 
 #[cfg(hcmpc_arm_vfma)]
-mod arm;
+mod cortex_m;
 
 /// Candidates evaluated together by the block kernel: two zmm (or four ymm) registers per
 /// output row on x86-64, whichever kernel runs (a plain build asks the CPU at run time),
@@ -56,7 +56,7 @@ pub const LANES: usize = 4;
 
 /// Output rows per pass of the portable block kernel (register blocking: `ROWS x LANES`
 /// accumulators); x86-64 picks its own per kernel.
-/// 32-bit Arm with `vfma` (s0-s31): two rows x four lanes, see `arm::tile2`.
+/// 32-bit Arm with `vfma` (s0-s31): two rows x four lanes, see `cortex_m::tile2`.
 #[cfg(hcmpc_arm_vfma)]
 const ROWS: usize = 2;
 #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64", hcmpc_arm_vfma)))]
@@ -117,7 +117,7 @@ impl Fma for Soft {
 
 /// What this target's kernels use outside x86-64 (which chooses at run time).
 #[cfg(hcmpc_arm_vfma)]
-type Native = arm::Vfma;
+type Native = cortex_m::Vfma;
 #[cfg(target_arch = "aarch64")]
 type Native = neon::Hw;
 #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64", hcmpc_arm_vfma)))]
@@ -384,7 +384,7 @@ impl<F: Fma> Tile for Portable<F> {
 }
 
 /// The tile in plain Rust: targets without an explicit kernel. On 32-bit Arm with `vfma` it
-/// hands two-row tiles to `arm::tile2` and runs only a layer's odd last row itself.
+/// hands two-row tiles to `cortex_m::tile2` and runs only a layer's odd last row itself.
 #[inline(always)]
 #[allow(clippy::indexing_slicing)] // r < R, i < I, l < LANES: loop ranges are the array lengths.
 #[cfg_attr(target_arch = "aarch64", allow(dead_code))] // the tests' reference there
@@ -401,7 +401,7 @@ fn tile_portable<F: Fma, const I: usize, const R: usize>(
         <&[f32; 2]>::try_from(bias.as_slice()),
         <&mut [[f32; LANES]; 2]>::try_from(y.as_mut_slice()),
     ) {
-        arm::tile2(rows, bias, x, y, act);
+        cortex_m::tile2(rows, bias, x, y, act);
         return;
     }
     let mut acc = [[0.0f32; LANES]; R];

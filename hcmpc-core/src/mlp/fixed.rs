@@ -44,7 +44,7 @@ mod x86;
 mod avx2;
 
 #[cfg(hcmpc_arm_dsp)]
-mod arm;
+mod cortex_m;
 
 #[cfg(target_arch = "aarch64")]
 mod neon;
@@ -348,7 +348,7 @@ impl TanhArg {
 }
 
 /// One row's accumulator: `b + Σ w·x`, wrapping (the order does not matter modulo 2³²).
-/// The M7 has its own (`arm::dot`, `smlad`).
+/// The M7 has its own (`cortex_m::dot`, `smlad`).
 #[cfg(not(hcmpc_arm_dsp))]
 #[inline(always)]
 fn dot(row: &[i16], x: &[i16], b: i32) -> i32 {
@@ -364,7 +364,7 @@ impl<const I: usize, const O: usize> QDense<I, O> {
         let rq = Requant::of(self, act);
         #[cfg(hcmpc_arm_dsp)]
         for ((row, &b), y) in self.weight.iter().zip(&self.bias).zip(y.iter_mut()) {
-            *y = rq.apply(arm::dot(row, x, b));
+            *y = rq.apply(cortex_m::dot(row, x, b));
         }
         #[cfg(not(hcmpc_arm_dsp))]
         for ((row, &b), y) in self.weight.iter().zip(&self.bias).zip(y.iter_mut()) {
@@ -389,7 +389,7 @@ impl<const I: usize, const O: usize> QDense<I, O> {
             return;
         }
         #[cfg(hcmpc_arm_dsp)]
-        arm::layer(self, x, y, rq);
+        cortex_m::layer(self, x, y, rq);
         #[cfg(target_arch = "aarch64")]
         neon::layer(self, x, y, rq);
         #[cfg(not(any(hcmpc_arm_dsp, target_arch = "aarch64")))]
@@ -516,7 +516,7 @@ pub struct QMlp<const I: usize, const H1: usize, const H2: usize, const O: usize
     output: Activation,
     /// The layers in the M7 network kernel's order, built by the checked constructor.
     #[cfg(hcmpc_arm_dsp)]
-    tiled: arm::TiledMlp<I, H1, H2, O>,
+    tiled: cortex_m::TiledMlp<I, H1, H2, O>,
 }
 
 // SAFETY: QDense is Zeroable and Activation's discriminant 0 (Identity) exists; all zero
@@ -535,7 +535,7 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
         hidden: Activation::Identity,
         output: Activation::Identity,
         #[cfg(hcmpc_arm_dsp)]
-        tiled: arm::TiledMlp::ZERO,
+        tiled: cortex_m::TiledMlp::ZERO,
     };
 
     /// The loader: accepts the layers only if the scales chain (each `in_frac` is the
@@ -549,7 +549,7 @@ impl<const I: usize, const H1: usize, const H2: usize, const O: usize> QMlp<I, H
         output: Activation,
     ) -> Result<Self, QuantError> {
         #[cfg(hcmpc_arm_dsp)]
-        let tiled = arm::TiledMlp::new(&l1, &l2, &l3, hidden, output);
+        let tiled = cortex_m::TiledMlp::new(&l1, &l2, &l3, hidden, output);
         let m = Self {
             l1,
             l2,
