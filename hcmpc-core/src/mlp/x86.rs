@@ -114,20 +114,69 @@ unsafe fn tile_avx512<const I: usize, const R: usize>(
     }
 }
 
-/// The rows of a layer through [`tile_avx512`], written through `y`: tiles of
-/// [`AVX512_ROWS`], then the tail in tiles of 4, 2, 1 (as `Dense::layer_with`).
+/// A tile written through a raw pointer: the networks' hidden buffers are uninitialised
+/// until a layer writes them, so no `&mut` to them is made.
+trait RawTile {
+    /// `R` rows of outputs through `y` (the first of `R` consecutive rows), activated.
+    ///
+    /// # Safety
+    /// `y` is valid for writes (and, for tanh, reads after them) of `R` rows of `LANES`
+    /// floats; only where the tile's ISA is enabled.
+    unsafe fn tile<const I: usize, const R: usize>(
+        rows: &[[f32; I]; R],
+        bias: &[f32; R],
+        x: &Block<I>,
+        y: *mut [f32; LANES],
+        act: Activation,
+    );
+}
+
+/// The AVX-512F tile ([`tile_avx512`]; tanh, when asked, after the stores).
+struct Avx512;
+impl RawTile for Avx512 {
+    #[inline(always)]
+    unsafe fn tile<const I: usize, const R: usize>(
+        rows: &[[f32; I]; R],
+        bias: &[f32; R],
+        x: &Block<I>,
+        y: *mut [f32; LANES],
+        act: Activation,
+    ) {
+        // SAFETY: the caller's promises.
+        unsafe { tile_avx512(rows, bias, x, y, act) }
+    }
+}
+
+/// The AVX2 + FMA tile ([`tile_avx2`]).
+struct Avx2;
+impl RawTile for Avx2 {
+    #[inline(always)]
+    unsafe fn tile<const I: usize, const R: usize>(
+        rows: &[[f32; I]; R],
+        bias: &[f32; R],
+        x: &Block<I>,
+        y: *mut [f32; LANES],
+        act: Activation,
+    ) {
+        // SAFETY: the caller's promises.
+        unsafe { tile_avx2(rows, bias, x, y, act) }
+    }
+}
+
+/// The rows of a layer through the tile `T`, written through `y`: tiles of `RW` rows, then
+/// the tail in tiles of 4, 2, 1 (as `Dense::layer_with`).
 ///
 /// # Safety
-/// `y` is valid for writes of `O` rows of `LANES` floats; as [`tile_avx512`] for the ISA.
+/// `y` is valid for writes of `O` rows of `LANES` floats; as [`RawTile::tile`] for the ISA.
 #[inline(always)]
-unsafe fn rows_avx512<const I: usize, const O: usize>(
+unsafe fn rows<T: RawTile, const I: usize, const O: usize, const RW: usize>(
     d: &super::Dense<I, O>,
     x: &Block<I>,
     y: *mut [f32; LANES],
     act: Activation,
 ) {
-    let (rows_n, rest) = d.weight.as_chunks::<AVX512_ROWS>();
-    let (b_n, b_rest) = d.bias.as_chunks::<AVX512_ROWS>();
+    let (rows_n, rest) = d.weight.as_chunks::<RW>();
+    let (b_n, b_rest) = d.bias.as_chunks::<RW>();
     let (rows4, rest) = rest.as_chunks::<4>();
     let (b4, b_rest) = b_rest.as_chunks::<4>();
     let (rows2, rest) = rest.as_chunks::<2>();
@@ -136,23 +185,38 @@ unsafe fn rows_avx512<const I: usize, const O: usize>(
     // SAFETY: the tiles cover rows 0..O once each (the chunks partition the weight rows), so
     // every y.add(r) tile is inside the caller's O rows.
     unsafe {
-        for (rows, b) in rows_n.iter().zip(b_n) {
-            tile_avx512::<I, AVX512_ROWS>(rows, b, x, y.add(r), act);
-            r += AVX512_ROWS;
+        for (w, b) in rows_n.iter().zip(b_n) {
+            T::tile::<I, RW>(w, b, x, y.add(r), act);
+            r += RW;
         }
-        for (rows, b) in rows4.iter().zip(b4) {
-            tile_avx512::<I, 4>(rows, b, x, y.add(r), act);
+        for (w, b) in rows4.iter().zip(b4) {
+            T::tile::<I, 4>(w, b, x, y.add(r), act);
             r += 4;
         }
-        for (rows, b) in rows2.iter().zip(b2) {
-            tile_avx512::<I, 2>(rows, b, x, y.add(r), act);
+        for (w, b) in rows2.iter().zip(b2) {
+            T::tile::<I, 2>(w, b, x, y.add(r), act);
             r += 2;
         }
-        for (row, b) in rest.iter().zip(b_rest) {
-            tile_avx512::<I, 1>(core::array::from_ref(row), core::array::from_ref(b), x, y.add(r), act);
+        for (w, b) in rest.iter().zip(b_rest) {
+            T::tile::<I, 1>(core::array::from_ref(w), core::array::from_ref(b), x, y.add(r), act);
             r += 1;
         }
     }
+}
+
+/// [`rows`] through the AVX-512F tile, [`AVX512_ROWS`] rows per tile.
+///
+/// # Safety
+/// As [`rows`].
+#[inline(always)]
+unsafe fn rows_avx512<const I: usize, const O: usize>(
+    d: &super::Dense<I, O>,
+    x: &Block<I>,
+    y: *mut [f32; LANES],
+    act: Activation,
+) {
+    // SAFETY: the caller's promises.
+    unsafe { rows::<Avx512, I, O, AVX512_ROWS>(d, x, y, act) }
 }
 
 /// The network through the AVX-512F tiles, its hidden activations never zeroed: each
@@ -259,52 +323,11 @@ unsafe fn tile_avx2<const I: usize, const R: usize>(
     }
 }
 
-/// The rows of a layer through [`tile_avx2`], written through `y`: tiles of `RW` rows,
-/// then the tail in tiles of 4, 2, 1 (as `Dense::layer_with`).
+/// [`rows`] through the AVX2 tile, with the tile height for `I` inputs
+/// ([`AVX2_ROWS_NARROW`] or [`AVX2_ROWS_WIDE`]).
 ///
 /// # Safety
-/// `y` is valid for writes of `O` rows of `LANES` floats; as [`tile_avx2`] for the ISA.
-#[inline(always)]
-unsafe fn rows_avx2<const I: usize, const O: usize, const RW: usize>(
-    d: &super::Dense<I, O>,
-    x: &Block<I>,
-    y: *mut [f32; LANES],
-    act: Activation,
-) {
-    let (rows_n, rest) = d.weight.as_chunks::<RW>();
-    let (b_n, b_rest) = d.bias.as_chunks::<RW>();
-    let (rows4, rest) = rest.as_chunks::<4>();
-    let (b4, b_rest) = b_rest.as_chunks::<4>();
-    let (rows2, rest) = rest.as_chunks::<2>();
-    let (b2, b_rest) = b_rest.as_chunks::<2>();
-    let mut r = 0usize;
-    // SAFETY: the tiles cover rows 0..O once each (the chunks partition the weight rows), so
-    // every y.add(r) tile is inside the caller's O rows.
-    unsafe {
-        for (rows, b) in rows_n.iter().zip(b_n) {
-            tile_avx2::<I, RW>(rows, b, x, y.add(r), act);
-            r += RW;
-        }
-        for (rows, b) in rows4.iter().zip(b4) {
-            tile_avx2::<I, 4>(rows, b, x, y.add(r), act);
-            r += 4;
-        }
-        for (rows, b) in rows2.iter().zip(b2) {
-            tile_avx2::<I, 2>(rows, b, x, y.add(r), act);
-            r += 2;
-        }
-        for (row, b) in rest.iter().zip(b_rest) {
-            tile_avx2::<I, 1>(core::array::from_ref(row), core::array::from_ref(b), x, y.add(r), act);
-            r += 1;
-        }
-    }
-}
-
-/// [`rows_avx2`] with the tile height for `I` inputs ([`AVX2_ROWS_NARROW`] or
-/// [`AVX2_ROWS_WIDE`]).
-///
-/// # Safety
-/// As [`rows_avx2`].
+/// As [`rows`].
 #[inline(always)]
 unsafe fn layer_rows_avx2<const I: usize, const O: usize>(
     d: &super::Dense<I, O>,
@@ -315,9 +338,9 @@ unsafe fn layer_rows_avx2<const I: usize, const O: usize>(
     // SAFETY: the caller's promises.
     unsafe {
         if I <= AVX2_NARROW {
-            rows_avx2::<I, O, AVX2_ROWS_NARROW>(d, x, y, act)
+            rows::<Avx2, I, O, AVX2_ROWS_NARROW>(d, x, y, act)
         } else {
-            rows_avx2::<I, O, AVX2_ROWS_WIDE>(d, x, y, act)
+            rows::<Avx2, I, O, AVX2_ROWS_WIDE>(d, x, y, act)
         }
     }
 }
@@ -341,23 +364,6 @@ pub(super) unsafe fn mlp_avx2<const I: usize, const H1: usize, const H2: usize, 
         layer_rows_avx2(&m.l1, x, h1.as_mut_ptr().cast(), m.hidden);
         layer_rows_avx2(&m.l2, h1.assume_init_ref(), h2.as_mut_ptr().cast(), m.hidden);
         layer_rows_avx2(&m.l3, h2.assume_init_ref(), y.as_mut_ptr(), m.output);
-    }
-}
-
-/// The AVX-512F tile (tanh, when asked, after the stores).
-pub(super) struct Avx512;
-impl super::Tile for Avx512 {
-    #[inline(always)]
-    fn tile<const I: usize, const R: usize>(
-        rows: &[[f32; I]; R],
-        bias: &[f32; R],
-        x: &Block<I>,
-        y: &mut [[f32; LANES]; R],
-        act: Activation,
-    ) {
-        // SAFETY: y is R rows of LANES floats, borrowed mutably; `Avx512` runs only inside
-        // `layer_avx512` (avx512f enabled).
-        unsafe { tile_avx512(rows, bias, x, y.as_mut_ptr(), act) }
     }
 }
 
@@ -461,7 +467,8 @@ pub(super) unsafe fn layer_avx512<const I: usize, const O: usize>(
     y: &mut Block<O>,
     act: Activation,
 ) {
-    d.layer_with::<Avx512, AVX512_ROWS>(x, y, act);
+    // SAFETY: `y` is O rows, borrowed mutably; the ISA is this function's.
+    unsafe { rows_avx512(d, x, y.as_mut_ptr(), act) }
 }
 
 /// A layer through the AVX2 tile, compiled with the features enabled.
