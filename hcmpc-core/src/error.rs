@@ -42,6 +42,22 @@ pub enum ConfigError {
     /// The controller's arm geometry is not the one expected: the blob's is not the arm the
     /// firmware loads for, or a step's controller is not of the arm its supervisor serves.
     GeometryMismatch,
+    /// A shape of a scene was refused; the [`ShapeError`] says which field.
+    Shape(ShapeError),
+    /// More shapes than the scene's fixed capacity.
+    TooManyShapes,
+    /// A link of a planar chain has a length not finite and in (0, 100) m, or a capsule
+    /// radius not finite and in [0, 100) m; `link` is the first such link (0 is the one at the
+    /// base). A chain of no link is refused with `link` 0.
+    ChainLink {
+        /// The first refused link.
+        link: usize,
+    },
+    /// A joint range has a NaN bound or `lo >= hi`; `joint` is the first such joint.
+    JointRange {
+        /// The first refused joint.
+        joint: usize,
+    },
 }
 
 /// Which condition of the deployed mode ([`crate::supervisor::Supervisor`]) a configuration
@@ -148,6 +164,17 @@ impl core::fmt::Display for ConfigError {
             ConfigError::PlantBounds => "plant bounds have a non-finite, negative or out-of-range value",
             ConfigError::Deployment(e) => return write!(f, "deployment settings refused: {e}"),
             ConfigError::GeometryMismatch => "arm geometry differs from the one expected",
+            ConfigError::Shape(e) => return write!(f, "scene shape refused: {e}"),
+            ConfigError::TooManyShapes => "more shapes than the scene's fixed capacity",
+            ConfigError::ChainLink { link } => {
+                return write!(
+                    f,
+                    "chain link {link}: length not finite and in (0, 100) m, or radius not finite and in [0, 100) m"
+                );
+            }
+            ConfigError::JointRange { joint } => {
+                return write!(f, "joint {joint}: range bound is NaN or lo >= hi");
+            }
         };
         f.write_str(s)
     }
@@ -217,3 +244,37 @@ impl core::fmt::Display for Error {
 }
 
 impl core::error::Error for Error {}
+
+/// Which field of a scene's shape ([`crate::scene::Shape`]) was refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ShapeError {
+    /// A disc's centre is not finite or a coordinate is [`crate::arm::MAX_COORD`] (1 km) or more.
+    DiscCentre,
+    /// A disc's radius is not finite and in [0, 1000) m.
+    DiscRadius,
+    /// A capsule's end is not finite or a coordinate is 1 km or more.
+    CapsuleEnd,
+    /// A capsule's radius is not finite and in [0, 1000) m.
+    CapsuleRadius,
+    /// A half-plane's normal is not finite or its length differs from 1 by more than
+    /// [`crate::scene::HalfPlane::NORMAL_TOLERANCE`] (a zero normal among them).
+    HalfPlaneNormal,
+    /// A half-plane's offset is not finite or is 1 km or more.
+    HalfPlaneOffset,
+}
+
+impl core::fmt::Display for ShapeError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            ShapeError::DiscCentre => "disc centre is not finite or 1 km or more from the base",
+            ShapeError::DiscRadius => "disc radius is not finite and in [0, 1000) m",
+            ShapeError::CapsuleEnd => "capsule end is not finite or 1 km or more from the base",
+            ShapeError::CapsuleRadius => "capsule radius is not finite and in [0, 1000) m",
+            ShapeError::HalfPlaneNormal => "half-plane normal is not finite or not of unit length",
+            ShapeError::HalfPlaneOffset => "half-plane offset is not finite or 1 km or more",
+        })
+    }
+}
+
+impl core::error::Error for ShapeError {}

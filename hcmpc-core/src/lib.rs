@@ -20,6 +20,7 @@
 //! | [`policy`] | eq. 2.9 | Gaussian policy N(μ_φ(o(s)), Σ), observation layouts, actuator range |
 //! | [`qpolicy`] | | the policy mean with its network in int16 fixed point |
 //! | [`arm`] | fig. 3.1 | 2-link arm kinematics (exact for angles of any size), sphere obstacles, clearance; actions, actuator range, the task |
+//! | [`scene`] | | scenes of discs, capsules and walls; the N-link planar chain's kinematics, clearance and sweep bound; joint ranges |
 //! | [`plant`] | | what the guarantee assumes of the real arm: acceleration, its spread in a period, braking, ±u |
 //! | [`safety`] | eq. 2.12, fig. 2.6 | G(τ) with the boundary layer (one δ, or one per horizon step), conservative over the motion; with plant bounds over the real arm's curved motion and a stop box; the model-free shield |
 //! | [`planner`] | eq. 2.6-2.7, Alg. 2 | `RandomShooting`, `SafeShooting` (safe MPC), `SafeSampler` (full or lazy; optionally safe under an ensemble of models), fallback |
@@ -165,5 +166,6 @@ pub mod qdynamics;
 pub mod qpolicy;
 pub mod rng;
 pub mod safety;
+pub mod scene;
 pub mod supervisor;
 pub mod zeroable;
