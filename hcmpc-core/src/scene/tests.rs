@@ -737,3 +737,16 @@ fn constructors_run_at_compile_time_and_errors_name_the_culprit() {
         assert!(t.starts_with("scene shape refused: ") && t.contains(word), "{t}");
     }
 }
+
+// Refusals at compile time, as a firmware's `const` scene would meet them.
+const _: () =
+    assert!(matches!(HalfPlane::new([0.0, 0.0], 0.0), Err(ConfigError::Shape(ShapeError::HalfPlaneNormal))));
+const _: () = assert!(matches!(Disc::new([0.0, 0.0], -1.0), Err(ConfigError::Shape(ShapeError::DiscRadius))));
+const _: () = assert!(matches!(
+    Capsule::new([f32::NAN, 0.0], [0.0, 0.0], 0.0),
+    Err(ConfigError::Shape(ShapeError::CapsuleEnd))
+));
+const _: () =
+    assert!(matches!(ChainGeometry::new([0.1, 0.0], [0.0; 2]), Err(ConfigError::ChainLink { link: 1 })));
+const _: () =
+    assert!(matches!(JointRanges::new([0.0, 1.0], [1.0, 1.0]), Err(ConfigError::JointRange { joint: 1 })));
