@@ -22,6 +22,7 @@
 #![deny(missing_docs)]
 
 pub mod bridge;
+pub mod chain;
 pub mod config;
 pub mod deploy;
 pub mod evaluate;
