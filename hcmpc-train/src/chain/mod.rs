@@ -16,6 +16,7 @@ mod limit;
 mod linalg;
 pub mod mjcf;
 pub mod parity;
+pub mod urdf;
 
 pub use description::{
     ArmDescription, DEFAULT_SOLIMP, DEFAULT_SOLREF, DescriptionError, HARD_SOLIMP, IMPEDANCE_RANGE, Joint,

@@ -556,3 +556,109 @@ fn wrong_lengths_are_refused_and_leave_the_state() {
     assert_eq!(bad, ChainState::zero(3));
     assert!(chain.mass_matrix(&[0.0; 4]).is_err() && chain.fingertip(&[]).is_err());
 }
+
+const ARM3_URDF: &str = include_str!("../../tests/data/arm3.urdf");
+
+#[test]
+fn urdf_of_arm3_imports_as_arm3() {
+    let got = urdf::from_urdf_str(ARM3_URDF).unwrap();
+    let want = ArmDescription::from_toml_str(include_str!("../../../examples/arms/arm3.toml")).unwrap();
+    assert_eq!(got.name, "arm3");
+    assert_eq!((got.timestep, got.frame_skip), (0.01, 2));
+    assert_eq!(got.len(), 3);
+    for i in 0..3 {
+        let (g, w) = (&got.links[i], &want.links[i]);
+        assert_eq!((g.length, g.mass, g.com, g.inertia), (w.length, w.mass, w.com, w.inertia), "link {i}");
+        let (g, w) = (&got.joints[i], &want.joints[i]);
+        assert_eq!(g.armature, 0.0, "URDF has no armature");
+        assert_eq!(
+            (g.damping, g.gear, g.ctrl_range, &g.limit),
+            (w.damping, w.gear, w.ctrl_range, &w.limit),
+            "joint {i}"
+        );
+    }
+}
+
+#[test]
+fn urdf_tip_mass_is_welded_and_inertial_frames_turned() {
+    // 0.01 kg at the tip (0.08 m out) onto link2's 0.06 kg at 0.045 m: centre
+    // (0.06 0.045 + 0.01 0.08) / 0.07 = 0.05 m, moment 3.5e-5 + 0.06 0.005^2 + 1e-7 + 0.01 0.03^2.
+    let text = ARM3_URDF.replace(
+        "<link name=\"tip\"/>",
+        "<link name=\"tip\"><inertial><mass value=\"0.01\"/><inertia ixx=\"1e-7\" ixy=\"0\" ixz=\"0\" iyy=\"1e-7\" iyz=\"0\" izz=\"1e-7\"/></inertial></link>",
+    );
+    let d = urdf::from_urdf_str(&text).unwrap();
+    let l = &d.links[2];
+    assert!((l.mass - 0.07).abs() < 1e-15 && (l.com - 0.05).abs() < 1e-15, "{l:?}");
+    assert!((l.inertia - (3.5e-5 + 1.5e-6 + 1e-7 + 9e-6)).abs() < 1e-18, "{l:?}");
+    // Rolled by a quarter turn, the inertial frame's y axis is the link's z: the moment about
+    // z is its iyy.
+    let text = ARM3_URDF
+        .replace(
+            "<origin xyz=\"0.05 0 0\"/>\n      <mass value=\"0.12\"/>",
+            "<origin xyz=\"0.05 0 0\" rpy=\"1.5707963267948966 0 0\"/>\n      <mass value=\"0.12\"/>",
+        )
+        .replace("iyy=\"1.1e-4\" iyz=\"0\" izz=\"1.1e-4\"", "iyy=\"1.1e-4\" iyz=\"0\" izz=\"2e-5\"");
+    let d = urdf::from_urdf_str(&text).unwrap();
+    assert!((d.links[0].inertia - 1.1e-4).abs() < 1e-18, "{}", d.links[0].inertia);
+}
+
+#[test]
+fn urdf_that_is_no_planar_chain_is_refused_naming_the_culprit() {
+    let cases: [(&str, &str, &str); 8] = [
+        (
+            "<joint name=\"elbow\" type=\"revolute\">",
+            "<joint name=\"elbow\" type=\"prismatic\">",
+            "URDF joint 'elbow': is Prismatic",
+        ),
+        (
+            "<joint name=\"wrist\" type=\"revolute\">\n    <parent link=\"link1\"/>\n    <child link=\"link2\"/>\n    <origin xyz=\"0.1 0 0\"/>\n    <axis xyz=\"0 0 1\"/>",
+            "<joint name=\"wrist\" type=\"revolute\">\n    <parent link=\"link1\"/>\n    <child link=\"link2\"/>\n    <origin xyz=\"0.1 0 0\"/>\n    <axis xyz=\"1 0 0\"/>",
+            "URDF joint 'wrist': axis must be +z",
+        ),
+        (
+            "<axis xyz=\"0 0 1\"/>\n    <limit effort=\"0.5\"",
+            "<axis xyz=\"0 0 -1\"/>\n    <limit effort=\"0.5\"",
+            "URDF joint 'shoulder': axis must be +z",
+        ),
+        (
+            "<dynamics damping=\"0.04\"/>",
+            "<dynamics damping=\"0.04\" friction=\"0.1\"/>",
+            "URDF joint 'elbow': dynamics friction must be 0",
+        ),
+        (
+            "<limit lower=\"-2.4\" upper=\"2.4\" effort=\"0.3\"",
+            "<limit effort=\"0.3\"",
+            "URDF joint 'elbow': a revolute joint needs finite limits",
+        ),
+        (
+            "<origin xyz=\"0.08 0 0\"/>",
+            "<origin xyz=\"0.08 0.02 0\"/>",
+            "URDF joint 'tip_frame': origin must lie on the parent link's x axis",
+        ),
+        (
+            "<link name=\"tip\"/>",
+            "<link name=\"tip\"/><link name=\"side\"/><joint name=\"branch\" type=\"continuous\"><parent link=\"link1\"/><child link=\"side\"/><axis xyz=\"0 0 1\"/><limit effort=\"1\" velocity=\"1\"/></joint>",
+            "URDF link 'link1': a serial chain has one joint out of each link",
+        ),
+        (
+            "<origin xyz=\"0.05 0 0.01\" rpy=\"0 0 0.7\"/>",
+            "<origin xyz=\"0.05 0.003 0.01\" rpy=\"0 0 0.7\"/>",
+            "URDF link 'link1': centre of mass must lie on the link's x axis",
+        ),
+    ];
+    for (from, to, want) in cases {
+        assert!(ARM3_URDF.contains(from), "{from}");
+        let e = urdf::from_urdf_str(&ARM3_URDF.replacen(from, to, 1)).unwrap_err().to_string();
+        assert!(e.starts_with(want), "{e}\n  wanted: {want}");
+    }
+    let start = ARM3_URDF.find("  <joint name=\"tip_frame\"").unwrap();
+    let end = start + ARM3_URDF[start..].find("</joint>").unwrap() + "</joint>".len();
+    let no_tip = format!("{}{}", &ARM3_URDF[..start], &ARM3_URDF[end..]).replace("<link name=\"tip\"/>", "");
+    let e = urdf::from_urdf_str(&no_tip).unwrap_err().to_string();
+    assert!(e.starts_with("URDF link 'link2': the last link needs one fixed joint to a tip frame"), "{e}");
+    let two_roots = ARM3_URDF.replace("<link name=\"tip\"/>", "<link name=\"tip\"/><link name=\"loose\"/>");
+    assert!(matches!(urdf::from_urdf_str(&two_roots), Err(urdf::UrdfError::Structure(_))));
+    assert!(matches!(urdf::from_urdf_str("<robot"), Err(urdf::UrdfError::Parse(_))));
+    assert!(matches!(urdf::load_urdf("/nonexistent.urdf"), Err(urdf::UrdfError::Parse(_))));
+}
