@@ -13,8 +13,8 @@ pub const MAX_LINKS: usize = 8;
 pub const DEFAULT_SOLREF: [f64; 2] = [0.02, 1.0];
 /// MuJoCo's default limit `solimp`: (dmin, dmax, width m or rad, midpoint, power).
 pub const DEFAULT_SOLIMP: [f64; 5] = [0.9, 0.95, 0.001, 0.5, 2.0];
-/// `solimp` of a `hard` limit: the impedance close to MuJoCo's bound of 0.9999, so the
-/// regulariser is 1 % of the default's.
+/// `solimp` of a `hard` limit: impedance 0.99 at every depth, so the regulariser
+/// `(1 - d) / d` is a fifth of the default's at full depth (0.0101 against 0.0526).
 pub const HARD_SOLIMP: [f64; 5] = [0.99, 0.99, 0.001, 0.5, 2.0];
 /// MuJoCo's bounds on `solimp`'s dmin, dmax and midpoint (`mjMINIMP`, `mjMAXIMP`).
 pub const IMPEDANCE_RANGE: [f64; 2] = [1e-4, 0.9999];
@@ -287,13 +287,12 @@ impl ArmDescription {
     }
 
     /// The description as an arm file (`[arm]` table).
-    pub fn to_toml_string(&self) -> String {
+    pub fn to_toml_string(&self) -> Result<String, DescriptionError> {
         #[derive(Serialize)]
         struct Out<'a> {
             arm: &'a ArmDescription,
         }
-        // Serialising plain numbers, strings and arrays cannot fail.
-        toml::to_string(&Out { arm: self }).unwrap_or_default()
+        toml::to_string(&Out { arm: self }).map_err(|e| DescriptionError::Parse(e.to_string()))
     }
 
     /// Number of links (= joints).

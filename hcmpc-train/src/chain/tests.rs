@@ -542,7 +542,7 @@ fn toml_round_trips() {
         ArmDescription::from_toml_str(include_str!("../../../examples/arms/arm3.toml")).unwrap(),
         ArmDescription::from_toml_str(include_str!("../../../examples/arms/arm4.toml")).unwrap(),
     ] {
-        assert_eq!(ArmDescription::from_toml_str(&d.to_toml_string()).unwrap(), d);
+        assert_eq!(ArmDescription::from_toml_str(&d.to_toml_string().unwrap()).unwrap(), d);
     }
 }
 
