@@ -24,6 +24,8 @@
 pub mod bridge;
 pub mod config;
 pub mod deploy;
+#[cfg(feature = "mujoco")]
+pub mod engine;
 pub mod evaluate;
 pub mod experiment;
 pub mod learn;

@@ -1,7 +1,7 @@
-//! Parity with MuJoCo 4.0.1's `mj_step` without Python: `tests/data/mujoco_reacher_v5.csv` holds
-//! MuJoCo's states every 10th of 200 env steps for the 100 runs of
-//! `scripts/parity/mujoco_reference.py` (which see for regenerating it; the full per-step
-//! comparison is `cargo run --release -p hcmpc-train --example parity -- FILE`).
+//! Parity with MuJoCo 3.17.0's `mj_step` (4.0.1's is the same) without Python:
+//! `tests/data/mujoco_reacher_v5.csv` holds MuJoCo's states every 10th of 200 env steps for the
+//! 100 runs of `scripts/parity/mujoco_reference.py` (which see for regenerating it; the full
+//! per-step comparison is `cargo run --release -p hcmpc-train --example parity -- FILE`).
 
 use hcmpc_train::sim::{Arm, parity};
 

@@ -1,6 +1,6 @@
 //! Physical parameters of the planar two-link arm.
 //!
-//! The defaults are gymnasium 1.4.0's `reacher.xml` as compiled by MuJoCo 4.0.1 (see
+//! The defaults are gymnasium 1.4.0's `reacher.xml` as compiled by MuJoCo 3.17.0 and 4.0.1 (see
 //! `docs/reacher-physics.md`). Every value is configuration so that other arms, and
 //! deliberately mismatched ones (the thesis' model-mismatch problem), run through the same code.
 
@@ -52,7 +52,7 @@ impl Default for ArmParams {
 }
 
 impl ArmParams {
-    /// Gymnasium's Reacher-v5 arm under MuJoCo 4.0.1.
+    /// Gymnasium's Reacher-v5 arm under MuJoCo 3.17.0 and 4.0.1.
     pub fn reacher_v5() -> Self {
         Self {
             l1: 0.1,
