@@ -60,8 +60,11 @@ fn reacher_matches_the_closed_form_arm_at_every_step() {
         }
         runs_hitting_limit += hit as u64;
     }
-    println!("{runs} runs x {STEPS} steps: max |dq| {max_dq:e} rad, max |dqd| {max_dqd:e} rad/s");
-    // Past |q2| = 3 only the soft limit acts, so this checks the constraint model on both sides.
+    println!(
+        "{runs} runs x {STEPS} steps: max |dq| {max_dq:e} rad, max |dqd| {max_dqd:e} rad/s, \
+         {runs_hitting_limit} runs past the joint-2 limit"
+    );
+    // Past |q2| = 3 only the soft limit holds the arm: the two constraint models are compared.
     assert!(runs_hitting_limit > runs / 4, "{runs_hitting_limit} of {runs} runs hit the joint-2 limit");
     assert!(max_dq > 0.0, "the two simulators are independent, so they differ somewhat");
 }
