@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs the MuJoCo engine that hcmpc-train's `mujoco` feature links (docs/mujoco.md):
-# the pinned `mujoco` wheel from PyPI in a venv at a fixed path, whose shared library and C
-# headers are the engine (MuJoCo's own build, as its Python bindings load it), and a lib/ folder holding the names the binding links against.
+# the pinned `mujoco` wheel from PyPI in a venv at a fixed path (its shared library and C
+# headers are MuJoCo's own build, the one its Python bindings load), and a lib/ folder with the
+# names the binding's build and the loader look for.
 # Idempotent: a second run only checks the install and prints the environment again.
 #
 #     eval "$(bash scripts/install-mujoco.sh)"
@@ -13,8 +14,8 @@
 # Environment: HCMPC_MUJOCO_HOME (default $HOME/.local/share/hcmpc), PYTHON (default python3).
 set -euo pipefail
 
-# One version everywhere: the binding's build (mujoco-rs 7.0.0+mj-3.17.0 is generated from
-# MuJoCo 3.17.0's headers and refuses another library at load time) and this wheel.
+# One version for the binding and the library: mujoco-rs 7.0.0+mj-3.17.0 is generated from
+# MuJoCo 3.17.0's headers, and hcmpc-train refuses another library when it loads a model.
 version=3.17.0
 prefix="${HCMPC_MUJOCO_HOME:-$HOME/.local/share/hcmpc}/mujoco-$version"
 python="${PYTHON:-python3}"
