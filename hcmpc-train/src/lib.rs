@@ -8,6 +8,7 @@
 //! * [`sim`]: the arm (Reacher-v5 in closed form) and its CSV trajectories;
 //! * [`chain`]: planar arms of 1 to 8 revolute joints from a TOML (or URDF) description,
 //!   simulated with MuJoCo's semantics, and their MJCF;
+//! * `engine` (feature `mujoco`): any MJCF model stepped by MuJoCo itself;
 //! * [`task`]: the constrained reaching task (scenarios, reward, the swept clearance);
 //! * [`bridge`]: the simulator (f64) as the core (f32) sees it, and the plant bounds;
 //! * [`config`]: every hyperparameter as a TOML key (schema, profiles, loading, validation);

@@ -1,4 +1,4 @@
-//! The N-link chain against MuJoCo 4.0.1's `mj_step`, without Python: `tests/data/mujoco_arm3.csv`
+//! The N-link chain against MuJoCo 3.17.0's `mj_step`, without Python: `tests/data/mujoco_arm3.csv`
 //! and `mujoco_arm4.csv` hold MuJoCo's states every 10th of 200 env steps for 20 runs of
 //! `scripts/parity/mujoco_chain.py` on the committed `examples/arms/arm{3,4}.xml` (which see
 //! for regenerating them; `docs/arm-description.md`).

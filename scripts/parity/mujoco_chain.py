@@ -11,7 +11,7 @@ hcmpc-train's `chain::parity::case` draws the same numbers, so the file holds Mu
 only. One env step is `frame_skip` mj_steps (the model's custom numeric `frame_skip`).
 
 Output CSV: run,step,q1..qN,qd1..qdN (the state after `step` env steps; step 0 is the start),
-every `--every`-th step. Usage (needs `pip install mujoco==4.0.1`):
+every `--every`-th step. Usage (needs `pip install mujoco==3.17.0`, the version hcmpc-train's `mujoco` feature links):
 
     python3 scripts/parity/mujoco_chain.py examples/arms/arm3.xml --runs 20 --steps 200 \\
         --every 10 --out hcmpc-train/tests/data/mujoco_arm3.csv

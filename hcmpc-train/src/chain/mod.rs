@@ -1,6 +1,6 @@
 //! Planar serial arms of 1 to [`MAX_LINKS`] revolute joints, described in a TOML file
 //! (`docs/arm-description.md`) and simulated with MuJoCo's semantics: the same equations,
-//! its RK4, its soft joint limits (several active at once), checked against MuJoCo 4.0.1's
+//! its RK4, its soft joint limits (several active at once), checked against MuJoCo 3.17.0's
 //! `mj_step` through the MJCF model [`mjcf::to_mjcf`] writes (`tests/chain_parity.rs`).
 //! The two-link [`crate::sim`] stays Reacher's closed form; its preset here,
 //! [`ArmDescription::reacher`], runs the same trajectories to rounding.

@@ -68,7 +68,7 @@ fn reacher_preset_has_the_closed_form_arms_numbers() {
 
 #[test]
 fn invweight0_is_mujocos() {
-    // `model.dof_invweight0` of the committed MJCF models as MuJoCo 4.0.1 compiles them.
+    // `model.dof_invweight0` of the committed MJCF models as MuJoCo 3.17.0 (and 4.0.1) compiles them.
     for (toml, want) in [
         (
             include_str!("../../../examples/arms/arm3.toml"),
