@@ -21,24 +21,9 @@ import argparse
 import math
 import sys
 
-SEED_BASE = 0x5EED_0000
-MASK = (1 << 64) - 1
-
-
-class SplitMix64:
-    def __init__(self, seed):
-        self.state = seed & MASK
-
-    def next_u64(self):
-        self.state = (self.state + 0x9E3779B97F4A7C15) & MASK
-        z = self.state
-        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & MASK
-        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & MASK
-        return z ^ (z >> 31)
-
-    def uniform(self, lo, hi):
-        u = (self.next_u64() >> 11) * (1.0 / (1 << 53))
-        return lo + (hi - lo) * u
+# The same generator and seeds as the Reacher reference (this folder is on sys.path when the
+# script runs).
+from mujoco_reference import SEED_BASE, SplitMix64
 
 
 def main():
