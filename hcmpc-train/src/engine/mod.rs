@@ -22,6 +22,7 @@
 
 mod error;
 mod sim;
+pub mod systems;
 
 pub use error::EngineError;
 pub use sim::{MUJOCO_VERSION, MujocoModel, MujocoSim};
