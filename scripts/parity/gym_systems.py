@@ -4,7 +4,8 @@
 Three commands:
 
   models      compiles gymnasium 1.4.0's InvertedPendulum-v5 and HalfCheetah-v5 models and the
-              project's (hcmpc-train/models/), and compares their compiled physics field by field.
+              project's (hcmpc-train/models/), and compares their compiled physics field by field;
+              with --dm-control DIR, dm_control's cartpole.xml and the swing-up's model too.
   reference   runs gymnasium's own envs (env.unwrapped, so no wrapper) and writes, per run and
               env step, the observation, reward and termination gymnasium returned.
   swingup     evaluates dm_control's cartpole.swingup reward (dm_control's own Balance task on
@@ -32,7 +33,7 @@ which the observation leaves out. Floats are Python's repr (they parse back exac
 Usage (gymnasium[mujoco]==1.4.0, mujoco==3.17.0; `swingup` needs dm_control 1.0.54 with the
 mujoco it requires, docs/systems.md):
 
-    python3 scripts/parity/gym_systems.py models
+    python3 scripts/parity/gym_systems.py models [--dm-control .../site-packages/dm_control]
     python3 scripts/parity/gym_systems.py reference --system pendulum --out hcmpc-train/tests/data/gym_inverted_pendulum_v5.csv
     python3 scripts/parity/gym_systems.py reference --system cheetah --out hcmpc-train/tests/data/gym_half_cheetah_v5.csv
     python3 scripts/parity/gym_systems.py swingup --out hcmpc-train/tests/data/gym_dm_control_swingup_reward.csv
@@ -86,7 +87,7 @@ def noise(rng, kind, scale, center):
     return center + scale * rng.normal()
 
 
-def models(_args):
+def models(args):
     import gymnasium
     import mujoco
     import numpy as np
@@ -102,10 +103,25 @@ def models(_args):
               "actuator_gainprm", "actuator_biasprm"]
     options = ["timestep", "integrator", "gravity", "disableflags", "enableflags", "cone",
                "solver", "iterations", "tolerance", "impratio", "noslip_iterations"]
-    ok = True
-    for name, (gid, xml, *_rest) in SYSTEMS.items():
-        ref = gymnasium.make(gid).unwrapped.model
+    pairs = [(name, gid, gymnasium.make(gid).unwrapped.model, xml, fields, arrays)
+             for name, (gid, xml, *_rest) in SYSTEMS.items()]
+    if args.dm_control:
+        # dm_control's cart-pole has a floor and two rails the project's model leaves out (its
+        # contacts are off), so the geoms are compared for the cart and the pole only.
+        ref = mujoco.MjModel.from_xml_path(os.path.join(args.dm_control, "suite", "cartpole.xml"))
+        keep = [f for f in arrays if not f.startswith("geom_")]
+        pairs.append(("swingup", "dm_control cartpole.xml", ref, "cartpole_swingup.xml",
+                      [f for f in fields if f != "ngeom"], keep))
+    all_ok = True
+    for name, gid, ref, xml, fields, arrays in pairs:
+        ok = True
         own = mujoco.MjModel.from_xml_path(os.path.join(MODELS, xml))
+        if name == "swingup":
+            moving = [g for g in range(ref.ngeom) if ref.geom_bodyid[g] != 0]
+            for f in ("geom_type", "geom_size", "geom_pos", "geom_quat", "geom_bodyid"):
+                if not np.array_equal(getattr(ref, f)[moving], getattr(own, f)):
+                    print(f"{name}: {f} of the moving geoms differs")
+                    ok = False
         worst = 0.0
         for f in fields:
             if getattr(ref, f) != getattr(own, f):
@@ -125,7 +141,8 @@ def models(_args):
                 ok = False
         print(f"{name}: {gid} vs models/{xml}: {len(fields) + len(arrays) + len(options)} fields compared, "
               f"{'all equal' if ok else 'DIFFERENT'}")
-    sys.exit(0 if ok else 1)
+        all_ok = all_ok and ok
+    sys.exit(0 if all_ok else 1)
 
 
 def reference(args):
@@ -212,7 +229,10 @@ def swingup(args):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
-    sub.add_parser("models").set_defaults(func=models)
+    m = sub.add_parser("models")
+    m.add_argument("--dm-control", metavar="DIR",
+                   help="dm_control's package directory: also compare the swing-up's model with its cartpole.xml")
+    m.set_defaults(func=models)
     r = sub.add_parser("reference")
     r.add_argument("--system", choices=sorted(SYSTEMS), required=True)
     r.add_argument("--runs", type=int, default=2)
