@@ -379,6 +379,15 @@ fn misuse_and_divergence_are_typed_errors() {
     let mut wrong = inverted_pendulum();
     wrong.reset.qvel_center = vec![0.0];
     assert!(matches!(Env::new(wrong), Err(SystemError::Model { what: "reset.qvel_center", .. })));
+    let mut wrong = half_cheetah();
+    wrong.obs_size = 18;
+    assert!(matches!(
+        Env::new(wrong),
+        Err(SystemError::Model { what: "obs_size", expected: 17, got: 18, .. })
+    ));
+    let mut wrong = cartpole_swingup();
+    wrong.frame_skip = 0;
+    assert!(matches!(Env::new(wrong), Err(SystemError::Model { what: "frame_skip", .. })));
     let mut broken = cartpole_swingup();
     broken.mjcf = "<mujoco><worldbody><body></mujoco>";
     assert!(matches!(Env::new(broken), Err(SystemError::Engine(EngineError::Load { .. }))));

@@ -3,7 +3,8 @@
 
 use std::f64::consts::PI;
 
-/// splitmix64: tiny, and the same numbers in the reference script.
+/// splitmix64: tiny, and the same numbers in the reference script (`engine` imports nothing of
+/// the crate, so it has its own copy of `sim::parity`'s).
 #[derive(Clone, Debug)]
 pub struct SplitMix64(u64);
 

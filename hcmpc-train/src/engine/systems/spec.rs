@@ -69,7 +69,9 @@ pub struct System {
 }
 
 impl System {
-    /// Compiles the model and checks it against the description's sizes.
+    /// Compiles the model and checks the description against it: `nq`, `nv`, `nu`, the action
+    /// bounds' and reset centres' lengths, `obs_size` (what `observe` gives), a frame skip and
+    /// an episode length of at least 1.
     pub fn model(&self) -> Result<MujocoModel, SystemError> {
         let model = MujocoModel::from_xml_str(self.mjcf)?;
         for (what, expected, got) in
@@ -89,6 +91,15 @@ impl System {
             if expected != got {
                 return Err(SystemError::Model { system: self.name, what, expected, got });
             }
+        }
+        let obs = self.observation(&self.reset.qpos_center, &self.reset.qvel_center).len();
+        if obs != self.obs_size {
+            return Err(SystemError::Model {
+                system: self.name,
+                what: "obs_size",
+                expected: obs,
+                got: self.obs_size,
+            });
         }
         if self.frame_skip == 0 || self.episode_steps == 0 {
             let what = if self.frame_skip == 0 { "frame_skip" } else { "episode_steps" };
