@@ -10,7 +10,7 @@ use std::path::Path;
 
 use hcmpc_core::arm::ArmGeometry;
 use hcmpc_core::safety::{SafetyFilter, SweepConfig};
-use hcmpc_fuzz::{blob, decode, filter, planner, qblob};
+use hcmpc_fuzz::{blob, decode, filter, planner, qblob, scene};
 
 fn filter_signature(data: &[u8]) -> Option<String> {
     let x: filter::FilterInput = decode(data)?;
@@ -120,17 +120,48 @@ fn planner_signature(data: &[u8]) -> Option<String> {
     ))
 }
 
+fn scene_signature(data: &[u8]) -> Option<String> {
+    let x: scene::SceneInput = decode(data)?;
+    let i = x.decode();
+    let n = i.n;
+    let chain = hcmpc_fuzz::scene::chain_accepted(&i);
+    let kind = |s: &scene::ShapeIn| match s {
+        scene::ShapeIn::Disc { .. } => 0,
+        scene::ShapeIn::Capsule { .. } => 1,
+        scene::ShapeIn::HalfPlane { .. } => 2,
+        scene::ShapeIn::TouchDisc { .. }
+        | scene::ShapeIn::TouchCapsule { .. }
+        | scene::ShapeIn::TouchPlane { .. } => 3,
+        scene::ShapeIn::Raw { .. } => 4,
+    };
+    let kinds = x.shapes.iter().take(scene::MAX_INPUT_SHAPES).fold(0u8, |m, s| m | 1 << kind(s));
+    let count = match x.shapes.len().min(scene::MAX_INPUT_SHAPES) {
+        0 => 0,
+        1..=8 => 1,
+        _ => 2,
+    };
+    let finite = i.q[..n].iter().all(|v| v.is_finite());
+    let big = x.offset.iter().any(Option::is_some);
+    Some(format!(
+        "n{n}-{chain}-{count}-k{kinds:02x}-{finite}-{big}-{}-{}-{}",
+        x.ranges.is_some(),
+        x.equal_radii && n == 2,
+        !x.wild.is_empty()
+    ))
+}
+
 fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("corpus");
     // Targets named on the command line (default: all); each has its own random stream, so
     // regenerating one never changes another's seeds.
     let only: Vec<String> = std::env::args().skip(1).collect();
     type Sig = fn(&[u8]) -> Option<String>;
-    let targets: [(&str, Sig, usize, usize); 4] = [
+    let targets: [(&str, Sig, usize, usize); 5] = [
         ("safety_filter", filter_signature, 60, 300),
         ("blob", blob_signature, 30, 400),
         ("planner_step", planner_signature, 50, 400),
         ("qblob", qblob_signature, 20, 200),
+        ("scene", scene_signature, 60, 300),
     ];
     for (name, sig, keep, max_len) in targets {
         if !only.is_empty() && !only.iter().any(|t| t == name) {

@@ -1,4 +1,4 @@
-//! Properties of the four cargo-fuzz targets (`fuzz_targets/*.rs` are thin wrappers), so that
+//! Properties of the five cargo-fuzz targets (`fuzz_targets/*.rs` are thin wrappers), so that
 //! the fuzz targets, the seed-corpus generator (`examples/gen_corpus.rs`) and the stable replay
 //! test (`tests/replay.rs`) run exactly the same code. See `fuzz/README.md`.
 
@@ -8,6 +8,8 @@ pub mod filter;
 pub mod oracle;
 pub mod planner;
 pub mod qblob;
+pub mod scene;
+pub mod scene_oracle;
 pub mod values;
 
 use arbitrary::{Arbitrary, Unstructured};
@@ -41,9 +43,14 @@ pub fn run_target(target: &str, data: &[u8]) {
                 qblob::run(&x)
             }
         }
+        "scene" => {
+            if let Some(x) = decode::<scene::SceneInput>(data) {
+                scene::run(&x)
+            }
+        }
         other => panic!("unknown target {other}"),
     }
 }
 
 /// The targets, in the order CI runs them.
-pub const TARGETS: [&str; 4] = ["safety_filter", "blob", "planner_step", "qblob"];
+pub const TARGETS: [&str; 5] = ["safety_filter", "blob", "planner_step", "qblob", "scene"];
