@@ -10,7 +10,7 @@
 # prints executions, exec/s and libFuzzer's coverage counters (cov: edges, ft: features).
 # A crashing input is printed in base64 so it can be recovered from a CI log.
 #
-# Environment: CARGO_TARGET_DIR (default fuzz/target), FUZZ_TARGETS (default all four),
+# Environment: CARGO_TARGET_DIR (default fuzz/target), FUZZ_TARGETS (default all five),
 # FUZZ_SANITIZER (cargo fuzz -s: address (default) or none).
 set -euo pipefail
 
@@ -19,7 +19,7 @@ case "$secs" in '' | *[!0-9]*) echo "usage: fuzz/ci.sh [SECONDS]" >&2; exit 2 ;;
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 cd "$here"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$here/target}"
-targets="${FUZZ_TARGETS:-safety_filter blob planner_step qblob}"
+targets="${FUZZ_TARGETS:-safety_filter blob planner_step qblob scene}"
 sanitizer="${FUZZ_SANITIZER:-address}"
 
 if ! rustup run nightly rustc --version >/dev/null 2>&1; then

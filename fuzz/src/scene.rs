@@ -86,8 +86,23 @@ pub const UNDERFLOW: f64 = 8.673_617_379_884_035e-19;
 /// (oracle) checks, S4 contacts, S6 (arm) comparisons, S7 sweep checks, NaN poses (S5).
 pub static STATS: [AtomicU64; 7] = [const { AtomicU64::new(0) }; 7];
 
+/// The largest error / tolerance seen: points (S3), clearance (S3), clearance change /
+/// (bound + tolerance) along a motion (S7); f64 bits (non-negative, so they order as numbers).
+pub static WORST: [AtomicU64; 3] = [const { AtomicU64::new(0) }; 3];
+
 fn count(i: usize) {
     STATS[i].fetch_add(1, Ordering::Relaxed);
+}
+
+fn worst(i: usize, ratio: f64) {
+    if ratio.is_finite() {
+        WORST[i].fetch_max(ratio.max(0.0).to_bits(), Ordering::Relaxed);
+    }
+}
+
+/// [`WORST`] as numbers.
+pub fn worst_ratios() -> [f64; 3] {
+    core::array::from_fn(|i| f64::from_bits(WORST[i].load(Ordering::Relaxed)))
 }
 
 #[derive(Arbitrary, Clone, Debug)]
@@ -129,9 +144,9 @@ pub enum ShapeIn {
     HalfPlane { angle: u16, length: u16, offset: u16 },
     /// Beside the point at fraction `along` of link `link`, on one side, surface gap `gap`.
     TouchDisc { link: u8, along: u16, left: bool, gap: u16, radius: u16 },
-    /// Through (or `gap` beside) the point at `along` of `link`, at `angle` to the link
-    /// (none: parallel to it, collinear at zero gap), of half length `half`·reach; `end`: its
-    /// end on the point (a T).
+    /// Through the point at `along` of `link` (or `gap` beside it, along the link's normal),
+    /// at `angle` to the link (none: parallel to it, collinear at zero gap), of half length
+    /// `half`·reach; `end`: its end on the point (a T at zero gap).
     TouchCapsule { link: u8, along: u16, angle: Option<u16>, half: u16, gap: u16, radius: u16, end: bool },
     /// A wall whose surface is `gap` beyond the capsule of `link` at its point `along`.
     TouchPlane { link: u8, along: u16, angle: u16, gap: u16 },
@@ -178,6 +193,24 @@ const PI: f32 = core::f32::consts::PI;
 fn gap(u: u16, reach: f64) -> f64 {
     let t = f64::from(unit(u, -1.0, 1.0));
     0.02 * t * t * t * reach
+}
+
+/// The core's link end points (widened to f64) when it accepts the chain and the pose is finite.
+fn core_points(n: usize, lengths: &[f32; 4], radii: &[f32; 4], q: &[f32; 4]) -> Option<Vec<P64>> {
+    fn at<const N: usize>(lengths: &[f32; 4], radii: &[f32; 4], q: &[f32; 4]) -> Option<Vec<P64>> {
+        let g =
+            ChainGeometry::<N>::new(core::array::from_fn(|j| lengths[j]), core::array::from_fn(|j| radii[j]))
+                .ok()?;
+        let q: [f32; N] = core::array::from_fn(|j| q[j]);
+        q.iter()
+            .all(|v| v.is_finite())
+            .then(|| g.forward_kinematics(&q).iter().map(|p| [f64::from(p[0]), f64::from(p[1])]).collect())
+    }
+    match n {
+        2 => at::<2>(lengths, radii, q),
+        3 => at::<3>(lengths, radii, q),
+        _ => at::<4>(lengths, radii, q),
+    }
 }
 
 fn f32p(p: P64) -> [f32; 2] {
@@ -229,8 +262,10 @@ impl SceneInput {
                 WildParam::Shape(..) => {}
             }
         }
-        // Shapes placed against the chain at its pose (before injections).
-        let pts = oracle::chain_points(&lengths[..n], &q[..n]);
+        // Shapes placed against the chain at its pose (before injections): at the core's own
+        // f32 points where it accepts the chain, so that ends meet exactly.
+        let pts = core_points(n, &lengths, &radii, &q)
+            .unwrap_or_else(|| oracle::chain_points(&lengths[..n], &q[..n]));
         let axes = oracle::links(&pts);
         let reach: f64 = lengths[..n].iter().map(|&l| f64::from(l)).sum();
         let scale = if reach.is_finite() && reach > 0.0 { reach } else { 1.0 };
@@ -277,13 +312,13 @@ impl SceneInput {
                     }
                 }
                 ShapeIn::TouchCapsule { link, along, angle, half, gap: g, radius, end } => {
-                    let (x, d, r) = on_link(link, along);
+                    let (x, d, _) = on_link(link, along);
                     let ro = f64::from(unit(radius, 0.0, 0.05)) * scale;
                     let psi = angle.map_or(0.0, |a| f64::from(unit(a, -PI, PI)));
                     let v = [d[0] * psi.cos() - d[1] * psi.sin(), d[0] * psi.sin() + d[1] * psi.cos()];
-                    // Offset from the link's point along its normal: the surfaces `gap` apart
-                    // when parallel, the axes crossing when not (gap 0: exactly through it).
-                    let h = if angle.is_none() { r + ro + gap(g, scale) } else { gap(g, scale) };
+                    // The axis `gap` from the link's point along its normal: at gap 0 through
+                    // it (collinear with the link when parallel).
+                    let h = gap(g, scale);
                     let m = [x[0] - d[1] * h, x[1] + d[0] * h];
                     let l = f64::from(unit(half, 0.0, 0.5)) * scale;
                     let (a, b) = if end {
@@ -613,6 +648,7 @@ fn check<const N: usize>(inst: &Instance) {
     for (j, (p, w)) in points.iter().zip(&want_points).enumerate() {
         let e = oracle::dist([f64::from(p[0]), f64::from(p[1])], *w);
         assert!(e <= ptol, "S3: point {j} at {q:?}: {p:?} vs {w:?}, error {e:e} > {ptol:e}");
+        worst(0, e / ptol);
     }
     let tol = tolerance(N, &lengths, &radii, &raws);
     let want = oracle::clearance(&lengths, &radii, &q, &raws);
@@ -620,6 +656,7 @@ fn check<const N: usize>(inst: &Instance) {
         assert_eq!(want, f64::INFINITY);
     } else {
         let e = (f64::from(c) - want).abs();
+        worst(1, e / tol);
         assert!(
             e <= tol,
             "S3: clearance at {q:?} is {c}, the oracle's {want}: error {e:e} > {tol:e} \
@@ -644,6 +681,7 @@ fn check<const N: usize>(inst: &Instance) {
         let cu = g.clearance(&qu, &chain_trig(&qu), scene);
         let b = f64::from(g.sweep_bound(&made)) * (1.0 + (4 * N + 2) as f64 * U);
         let change = (f64::from(cu) - f64::from(c)).abs();
+        worst(2, change / (b + 2.0 * tol));
         assert!(
             change <= b + 2.0 * tol,
             "S7: from {q:?} to {qu:?} the clearance went {c} -> {cu}, more than the bound {b} + {}",
