@@ -145,7 +145,7 @@ pub enum ShapeIn {
     /// Beside the point at fraction `along` of link `link`, on one side, surface gap `gap`.
     TouchDisc { link: u8, along: u16, left: bool, gap: u16, radius: u16 },
     /// Through the point at `along` of `link` (or `gap` beside it, along the link's normal),
-    /// at `angle` to the link (none: parallel to it, collinear at zero gap), of half length
+    /// at `angle` to the link (π·t³, t in [-1, 1]; none: parallel to it, collinear at zero gap), of half length
     /// `half`·reach; `end`: its end on the point (a T at zero gap).
     TouchCapsule { link: u8, along: u16, angle: Option<u16>, half: u16, gap: u16, radius: u16, end: bool },
     /// A wall whose surface is `gap` beyond the capsule of `link` at its point `along`.
@@ -314,7 +314,11 @@ impl SceneInput {
                 ShapeIn::TouchCapsule { link, along, angle, half, gap: g, radius, end } => {
                     let (x, d, _) = on_link(link, along);
                     let ro = f64::from(unit(radius, 0.0, 0.05)) * scale;
-                    let psi = angle.map_or(0.0, |a| f64::from(unit(a, -PI, PI)));
+                    // π·t³: dense near parallel, where crossings are hardest to decide.
+                    let psi = angle.map_or(0.0, |a| {
+                        let t = f64::from(unit(a, -1.0, 1.0));
+                        core::f64::consts::PI * t * t * t
+                    });
                     let v = [d[0] * psi.cos() - d[1] * psi.sin(), d[0] * psi.sin() + d[1] * psi.cos()];
                     // The axis `gap` from the link's point along its normal: at gap 0 through
                     // it (collinear with the link when parallel).
