@@ -51,9 +51,10 @@
 //! within ±π, reversed ones refused); up to [`MAX_INPUT_SHAPES`] shapes: free discs and
 //! capsules within 1.5 × the reach, half-planes with normals of length 1 ± 1.2e-3 (so the
 //! constructor's tolerance is crossed), and shapes **placed against the chain** at its pose
-//! (a disc beside a link, a capsule across, along (collinear at zero gap) or ending on a link,
-//! a wall through a link's point; surface gaps `0.02·reach·t³`, t in [-1, 1], dense near
-//! contact), raw constructor values of any bits; plus on demand non-finite values injected
+//! (at the core's f32 points: a disc beside a link, a capsule across a link at an angle π·t³
+//! (dense near parallel), along it (collinear at zero gap) or ending on it, a wall through a
+//! link's point; gaps `0.02·reach·t³`, t in [-1, 1], dense near contact), raw constructor
+//! values of any bits; plus on demand non-finite values injected
 //! into the pose or the motion, and wild values (any bits, ±∞, NaN, 0, −0, denormals, ±MAX,
 //! powers of ten) for any length, radius, angle, motion component, range bound or shape
 //! parameter.
