@@ -1,7 +1,7 @@
 //! Prints what a fuzz input decodes to, then runs the target's properties on it:
 //! `cargo run --release --example show TARGET FILE`.
 
-use hcmpc_fuzz::{blob, decode, filter, planner};
+use hcmpc_fuzz::{blob, decode, filter, planner, scene};
 
 fn main() {
     let mut args = std::env::args().skip(1);
@@ -17,6 +17,7 @@ fn main() {
         }
         "blob" => println!("{:#?}", decode::<blob::BlobInput>(&data)),
         "planner_step" => println!("{:#?}", decode::<planner::PlannerInput>(&data)),
+        "scene" => println!("{:#?}", decode::<scene::SceneInput>(&data)),
         t => panic!("unknown target {t}"),
     }
     hcmpc_fuzz::run_target(&target, &data);
