@@ -44,7 +44,9 @@ import math
 import os
 import sys
 
-MASK = (1 << 64) - 1
+# The generator of the other parity references (this folder is on sys.path when the script
+# runs).
+from mujoco_reference import MASK, SplitMix64
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 MODELS = os.path.join(ROOT, "hcmpc-train", "models")
 
@@ -56,29 +58,6 @@ SYSTEMS = {
                 (("uniform", 0.1), ("normal", 0.1))),
 }
 ACTION_SCALE = 1.2
-
-
-class SplitMix64:
-    def __init__(self, seed):
-        self.state = seed & MASK
-
-    def next_u64(self):
-        self.state = (self.state + 0x9E3779B97F4A7C15) & MASK
-        z = self.state
-        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & MASK
-        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & MASK
-        return z ^ (z >> 31)
-
-    def unit(self):
-        return (self.next_u64() >> 11) * (1.0 / (1 << 53))
-
-    def uniform(self, lo, hi):
-        return lo + (hi - lo) * self.unit()
-
-    def normal(self):
-        u1 = self.unit()
-        u2 = self.unit()
-        return math.sqrt(-2.0 * math.log(1.0 - u1)) * math.cos(2.0 * math.pi * u2)
 
 
 def noise(rng, kind, scale, center):

@@ -32,9 +32,17 @@ class SplitMix64:
         z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & MASK
         return z ^ (z >> 31)
 
+    def unit(self):
+        return (self.next_u64() >> 11) * (1.0 / (1 << 53))
+
     def uniform(self, lo, hi):
-        u = (self.next_u64() >> 11) * (1.0 / (1 << 53))
-        return lo + (hi - lo) * u
+        return lo + (hi - lo) * self.unit()
+
+    def normal(self):
+        """Box-Muller, the cosine branch; 1 - u1 is in (0, 1], so the log is finite."""
+        u1 = self.unit()
+        u2 = self.unit()
+        return math.sqrt(-2.0 * math.log(1.0 - u1)) * math.cos(2.0 * math.pi * u2)
 
 
 def main():
