@@ -7,29 +7,7 @@ use std::f64::consts::PI;
 /// The script's seed of run `i` is `SEED_BASE + i`.
 pub const SEED_BASE: u64 = 0x5EED_0000;
 
-/// splitmix64: tiny and easy to reproduce bit for bit in Python.
-pub struct SplitMix64(u64);
-
-impl SplitMix64 {
-    /// The generator of `seed`.
-    pub fn new(seed: u64) -> Self {
-        Self(seed)
-    }
-
-    /// The next 64 bits (splitmix64).
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// U(lo, hi) from the top 53 bits, as the reference script draws it.
-    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * ((self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64))
-    }
-}
+pub use crate::rng::SplitMix64;
 
 /// Start state and action sequence of parity run `run`, as the script draws them.
 pub fn case(run: u64, steps: usize) -> (ArmState, Vec<[f64; 2]>) {
