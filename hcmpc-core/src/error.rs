@@ -58,6 +58,12 @@ pub enum ConfigError {
         /// The first refused joint.
         joint: usize,
     },
+    /// A system model's input feature names a state or action component beyond the system's
+    /// size; `index` is the first such feature.
+    Feature {
+        /// The first refused feature.
+        index: usize,
+    },
 }
 
 /// Which condition of the deployed mode ([`crate::supervisor::Supervisor`]) a configuration
@@ -174,6 +180,9 @@ impl core::fmt::Display for ConfigError {
             }
             ConfigError::JointRange { joint } => {
                 return write!(f, "joint {joint}: range bound is NaN or lo >= hi");
+            }
+            ConfigError::Feature { index } => {
+                return write!(f, "feature {index} names a state or action component beyond the system's size");
             }
         };
         f.write_str(s)

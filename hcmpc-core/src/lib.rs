@@ -24,6 +24,7 @@
 //! | [`plant`] | | what the guarantee assumes of the real arm: acceleration, its spread in a period, braking, ±u |
 //! | [`safety`] | eq. 2.12, fig. 2.6 | G(τ) with the boundary layer (one δ, or one per horizon step), conservative over the motion; with plant bounds over the real arm's curved motion and a stop box; the model-free shield |
 //! | [`planner`] | eq. 2.6-2.7, Alg. 2 | `RandomShooting`, `SafeShooting` (safe MPC), `SafeSampler` (full or lazy; optionally safe under an ensemble of models), fallback |
+//! | [`system`] | Alg. 1, eq. 2.2-2.7 | systems of any size (a cart-pole, a half-cheetah): the model's features as data, f_θ over them, random-shooting MPC with a cost and a state constraint |
 //! | [`navigation`] | | the cost-to-go of the reaching task over a joint-space grid: a planner cost without the distance's local minimum behind an obstacle |
 //! | [`supervisor`] | | the deployed mode: mean-first candidates, a deadline, the certified backup plan, the runtime monitor, the stop out of the bounds, the rescue |
 //! | [`preset`] | | the deployed configurations, each one `const` (the firmware's, the int16 round) |
@@ -168,4 +169,5 @@ pub mod rng;
 pub mod safety;
 pub mod scene;
 pub mod supervisor;
+pub mod system;
 pub mod zeroable;

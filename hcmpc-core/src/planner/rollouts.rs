@@ -72,7 +72,7 @@ impl<const K: usize, const H: usize> Rollouts<K, H> {
 
 /// Seeds candidate `j` of a round: a distinct odd multiple keeps streams apart.
 #[inline]
-pub(super) fn candidate_rng(round_seed: u64, j: usize) -> ControlRng {
+pub(crate) fn candidate_rng(round_seed: u64, j: usize) -> ControlRng {
     ControlRng::seed_from_u64(round_seed ^ (j as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15))
 }
 

@@ -1,0 +1,30 @@
+//! Systems of any size: a learned model of `S` state components driven by `A` actions, and
+//! random-shooting MPC over it (Alg. 1's π_MPC, eq. 2.6-2.7), for the systems the arm's
+//! fixed layout does not describe (a cart-pole, a half-cheetah, a user's MJCF model).
+//!
+//! Read bottom-up:
+//! * [`features`]: which numbers the model sees, as data ([`Feature`], [`FeatureMap`]): a
+//!   state component as it is, an angle as its cosine and sine, an action. A component no
+//!   feature names (a cheetah's forward position, which the dynamics do not depend on) is
+//!   still predicted, never an input.
+//! * [`model`]: [`SystemModel`], and f_θ for such a system ([`DeltaModel`]): the same
+//!   normalized-delta MLP as the arm's (eq. 2.2-2.4), its layout given by a `FeatureMap`.
+//! * [`shooting`]: [`RandomShooting`], K uniform action sequences over H steps through the
+//!   model, scored by a [`StageCost`], optionally kept within a [`Constraint`] on the
+//!   predicted states; the first action of the cheapest one.
+//!
+//! Everything is allocation-free and fixed-size; a step refuses a non-finite state or an
+//! invalid model with a [`StepError`](crate::error::StepError). The planner's choice does not
+//! depend on the SIMD width: every candidate has its own generator, and the block kernel
+//! gives the single-input kernel's bits (`crate::mlp`'s arithmetic contract).
+
+pub mod features;
+pub mod model;
+pub mod shooting;
+
+#[cfg(test)]
+mod tests;
+
+pub use features::{Feature, FeatureMap};
+pub use model::{DeltaModel, SystemModel};
+pub use shooting::{Constraint, RandomShooting, ShootingConfig, ShootingDecision, StageCost, Unconstrained};
