@@ -17,6 +17,8 @@ pub unsafe trait Zeroable {}
 unsafe impl Zeroable for f32 {}
 // SAFETY: as above.
 unsafe impl Zeroable for bool {}
+// SAFETY: as above.
+unsafe impl Zeroable for u16 {}
 // SAFETY: an array of zeroable values is zeroable.
 unsafe impl<T: Zeroable, const N: usize> Zeroable for [T; N] {}
 

@@ -1,10 +1,15 @@
 //! The model's input layout, as data.
 
 use crate::error::ConfigError;
+use crate::zeroable::Zeroable;
 
 /// One input feature of a system's model.
+///
+/// `repr(C, u16)`: a tag and a `u16`, so that all-zero bytes are `State(0)` (a model is
+/// allocated zeroed, [`Zeroable`], then loaded).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(C, u16)]
 pub enum Feature {
     /// State component `i` as it is (a position, a velocity).
     State(u16),
@@ -42,9 +47,15 @@ impl Feature {
 /// The `F` features of a model, in the order its network reads them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(C)]
 pub struct FeatureMap<const F: usize> {
     features: [Feature; F],
 }
+
+// SAFETY: `repr(C, u16)`: the tag 0 is `State` and its payload a `u16`; zero is `State(0)`.
+unsafe impl Zeroable for Feature {}
+// SAFETY: an array of `Feature`s.
+unsafe impl<const F: usize> Zeroable for FeatureMap<F> {}
 
 impl<const F: usize> FeatureMap<F> {
     /// Checked: every feature names a component of a system of `state` states and `action`

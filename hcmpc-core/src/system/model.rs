@@ -4,6 +4,7 @@ use super::FeatureMap;
 use crate::error::ConfigError;
 use crate::mlp::{Block, LANES, Mlp, from_block};
 use crate::norm::Normalizer;
+use crate::zeroable::Zeroable;
 
 /// A one-step model ŝ_{t+1} = f(s_t, a_t) of a system, over one control period.
 pub trait SystemModel<const S: usize, const A: usize> {
@@ -28,12 +29,23 @@ pub trait SystemModel<const S: usize, const A: usize> {
 /// normalized by `input` (eq. 2.3); its output `y` is denormalized by `delta`,
 /// `Δ̂ = μ_Δ + σ_Δ ⊙ y`, and `ŝ_{t+1} = s_t + Δ̂` (eq. 2.2). The arm's
 /// [`LearnedDynamics`](crate::dynamics::LearnedDynamics) is this model for its fixed layout.
+///
+/// A large model (the thesis' 2 × 500) is allocated zeroed on the heap or in `.bss`
+/// ([`Zeroable`]) and loaded in place: [`net_mut`](Self::net_mut), then
+/// [`set_layout`](Self::set_layout).
 #[derive(Clone, Debug, PartialEq)]
+#[repr(C)]
 pub struct DeltaModel<const S: usize, const A: usize, const F: usize, const H1: usize, const H2: usize> {
     net: Mlp<F, H1, H2, S>,
     input: Normalizer<F>,
     delta: Normalizer<S>,
     features: FeatureMap<F>,
+}
+
+// SAFETY: every field is Zeroable.
+unsafe impl<const S: usize, const A: usize, const F: usize, const H1: usize, const H2: usize> Zeroable
+    for DeltaModel<S, A, F, H1, H2>
+{
 }
 
 impl<const S: usize, const A: usize, const F: usize, const H1: usize, const H2: usize> DeltaModel<S, A, F, H1, H2> {
@@ -55,6 +67,29 @@ impl<const S: usize, const A: usize, const F: usize, const H1: usize, const H2: 
             return Err(ConfigError::Weights);
         }
         Ok(Self { net, input, delta, features })
+    }
+
+    /// Sets the statistics and the layout of a model loaded in place; a layout that does not
+    /// fit `S` and `A` is refused ([`ConfigError::Feature`]) and nothing changes. The weights
+    /// are checked at every step ([`SystemModel::is_valid`]).
+    pub fn set_layout(
+        &mut self,
+        input: Normalizer<F>,
+        delta: Normalizer<S>,
+        features: FeatureMap<F>,
+    ) -> Result<(), ConfigError> {
+        if let Some(index) = features.features().iter().position(|f| !f.fits(S, A)) {
+            return Err(ConfigError::Feature { index });
+        }
+        self.input = input;
+        self.delta = delta;
+        self.features = features;
+        Ok(())
+    }
+
+    /// The network, to load weights into.
+    pub fn net_mut(&mut self) -> &mut Mlp<F, H1, H2, S> {
+        &mut self.net
     }
 
     /// The network.
