@@ -78,6 +78,12 @@ pub struct ShootingDecision<const A: usize> {
 /// cheapest acceptable one is applied (eq. 2.7). Candidate `j` draws from its own generator,
 /// seeded from one draw of the caller's per step, so the choice is the same whatever the
 /// block width. Ties go to the lowest index.
+///
+/// A [`Constraint`] on the predicted states is checked, not guaranteed for the future: it is
+/// not recursively feasible by itself (from a state moving fast toward the boundary, no
+/// sampled sequence may stay within), and the step then returns the configured fallback with
+/// `best: None`. A system whose constraint must hold needs a backup known to keep it (the
+/// arm's [`Supervisor`](crate::supervisor::Supervisor) with its certified brake).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RandomShooting<const A: usize> {
     config: ShootingConfig<A>,
