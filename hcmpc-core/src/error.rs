@@ -64,6 +64,9 @@ pub enum ConfigError {
         /// The first refused feature.
         index: usize,
     },
+    /// A rail's half length less its layer is not finite or shorter than its plant bounds'
+    /// smallest invariant set ([`crate::system::Rail`]).
+    Rail,
 }
 
 /// Which condition of the deployed mode ([`crate::supervisor::Supervisor`]) a configuration
@@ -181,6 +184,7 @@ impl core::fmt::Display for ConfigError {
             ConfigError::JointRange { joint } => {
                 return write!(f, "joint {joint}: range bound is NaN or lo >= hi");
             }
+            ConfigError::Rail => "rail half length less the layer is shorter than its plant bounds allow",
             ConfigError::Feature { index } => {
                 return write!(f, "feature {index} names a state or action component beyond the system's size");
             }

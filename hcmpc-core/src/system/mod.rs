@@ -12,6 +12,9 @@
 //! * [`shooting`]: [`RandomShooting`], K uniform action sequences over H steps through the
 //!   model, scored by a [`StageCost`], optionally kept within a [`Constraint`] on the
 //!   predicted states; the first action of the cheapest one.
+//! * [`rail`]: a cart kept on its rail whatever the plan proposes ([`Rail`]): a robust
+//!   control invariant set under plant bounds, proved in its documentation, and the shield
+//!   that applies a proposal only when its period stays in it.
 //!
 //! Everything is allocation-free and fixed-size; a step refuses a non-finite state or an
 //! invalid model with a [`StepError`](crate::error::StepError). The planner's choice does not
@@ -20,11 +23,15 @@
 
 pub mod features;
 pub mod model;
+pub mod rail;
 pub mod shooting;
 
+#[cfg(test)]
+mod rail_tests;
 #[cfg(test)]
 mod tests;
 
 pub use features::{Feature, FeatureMap};
 pub use model::{DeltaModel, SystemModel};
+pub use rail::{Rail, RailConfig, RailConstraint, RailDecision, RailPlant, RailStatus};
 pub use shooting::{Constraint, RandomShooting, ShootingConfig, ShootingDecision, StageCost, Unconstrained};
