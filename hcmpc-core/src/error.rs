@@ -186,7 +186,10 @@ impl core::fmt::Display for ConfigError {
             }
             ConfigError::Rail => "rail half length less the layer is shorter than its plant bounds allow",
             ConfigError::Feature { index } => {
-                return write!(f, "feature {index} names a state or action component beyond the system's size");
+                return write!(
+                    f,
+                    "feature {index} names a state or action component beyond the system's size"
+                );
             }
         };
         f.write_str(s)

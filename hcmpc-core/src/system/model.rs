@@ -48,7 +48,9 @@ unsafe impl<const S: usize, const A: usize, const F: usize, const H1: usize, con
 {
 }
 
-impl<const S: usize, const A: usize, const F: usize, const H1: usize, const H2: usize> DeltaModel<S, A, F, H1, H2> {
+impl<const S: usize, const A: usize, const F: usize, const H1: usize, const H2: usize>
+    DeltaModel<S, A, F, H1, H2>
+{
     /// Multiply-accumulates of one prediction.
     pub const MACS: usize = Mlp::<F, H1, H2, S>::MACS;
 

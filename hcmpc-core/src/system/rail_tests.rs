@@ -41,7 +41,13 @@ fn sample(r: &Rail, rng: &mut ControlRng) -> (f32, f32) {
                 if v >= 0.0 { c - stop } else { -c + stop }
             }
             1 => uniform(rng, -c, c),
-            _ => if v >= 0.0 { c } else { -c },
+            _ => {
+                if v >= 0.0 {
+                    c
+                } else {
+                    -c
+                }
+            }
         };
         let x = if rng.next_u32().is_multiple_of(2) { x } else { next_down(x) };
         if r.margin(x, v) >= 0.0 {
@@ -124,7 +130,13 @@ fn the_shielded_cart_never_leaves_its_rail_whatever_is_proposed() {
         let (mut x, mut v) = (f64::from(uniform(&mut rng, -0.5, 0.5)), 0.0f64);
         for _ in 0..1000 {
             let p = match episode % 4 {
-                0 | 1 => if x >= 0.0 { 1.0 } else { -1.0 },
+                0 | 1 => {
+                    if x >= 0.0 {
+                        1.0
+                    } else {
+                        -1.0
+                    }
+                }
                 _ => uniform(&mut rng, -1.0, 1.0),
             };
             let d = r.shield(x as f32, v as f32, p, true);

@@ -104,9 +104,12 @@ impl<const A: usize> RandomShooting<A> {
         if config.horizon == 0 || config.horizon > MAX_EXTENT {
             return Err(ConfigError::Horizon);
         }
-        let range_ok = config.low.iter().zip(&config.high).zip(&config.fallback).all(|((lo, hi), f)| {
-            lo.is_finite() && hi.is_finite() && lo <= hi && *lo <= *f && *f <= *hi
-        });
+        let range_ok = config
+            .low
+            .iter()
+            .zip(&config.high)
+            .zip(&config.fallback)
+            .all(|((lo, hi), f)| lo.is_finite() && hi.is_finite() && lo <= hi && *lo <= *f && *f <= *hi);
         if !range_ok {
             return Err(ConfigError::ActionBounds);
         }
@@ -190,7 +193,9 @@ impl<const A: usize> RandomShooting<A> {
                 core::mem::swap(&mut cur, &mut next);
             }
             for l in 0..live {
-                let (Some(&c), Some(&m), Some(a)) = (total.get(l), margin.get(l), first.get(l)) else { continue };
+                let (Some(&c), Some(&m), Some(a)) = (total.get(l), margin.get(l), first.get(l)) else {
+                    continue;
+                };
                 if !(c.is_finite() && m >= 0.0) {
                     refused = refused.saturating_add(1);
                     continue;
@@ -218,7 +223,10 @@ impl<const A: usize> RandomShooting<A> {
     #[inline]
     fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> [f32; A] {
         core::array::from_fn(|i| {
-            let (lo, hi) = (self.config.low.get(i).copied().unwrap_or(0.0), self.config.high.get(i).copied().unwrap_or(0.0));
+            let (lo, hi) = (
+                self.config.low.get(i).copied().unwrap_or(0.0),
+                self.config.high.get(i).copied().unwrap_or(0.0),
+            );
             uniform(rng, lo, hi)
         })
     }

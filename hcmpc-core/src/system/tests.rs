@@ -10,8 +10,14 @@ fn fill(rng: &mut ControlRng, xs: &mut [f32], scale: f32) {
 }
 
 /// A pendulum-like layout: `[x, cos θ, sin θ, ẋ, θ̇, a]` over `(x, θ, ẋ, θ̇)`.
-const CART: [Feature; 6] =
-    [Feature::State(0), Feature::Cos(1), Feature::Sin(1), Feature::State(2), Feature::State(3), Feature::Action(0)];
+const CART: [Feature; 6] = [
+    Feature::State(0),
+    Feature::Cos(1),
+    Feature::Sin(1),
+    Feature::State(2),
+    Feature::State(3),
+    Feature::Action(0),
+];
 
 fn random_model(seed: u64) -> DeltaModel<4, 1, 6, 16, 12> {
     let mut rng = ControlRng::seed_from_u64(seed);
@@ -46,14 +52,10 @@ fn a_layout_names_components_of_the_system() {
     assert_eq!(FeatureMap::new(bad, 4, 1), Err(ConfigError::Feature { index: 4 }));
     bad[2] = Feature::Action(1);
     assert_eq!(FeatureMap::new(bad, 4, 1), Err(ConfigError::Feature { index: 2 }));
-    assert_eq!(MAP.raw(&[0.5, 1.0, -2.0, 3.0], &[0.25]), [
-        0.5,
-        libm::cosf(1.0),
-        libm::sinf(1.0),
-        -2.0,
-        3.0,
-        0.25
-    ]);
+    assert_eq!(
+        MAP.raw(&[0.5, 1.0, -2.0, 3.0], &[0.25]),
+        [0.5, libm::cosf(1.0), libm::sinf(1.0), -2.0, 3.0, 0.25]
+    );
     extern crate std;
     let text = std::format!("{}", ConfigError::Feature { index: 4 });
     assert!(text.contains("feature 4"), "{text}");
@@ -206,7 +208,9 @@ fn reference<const S: usize, M: SystemModel<S, 1>, C: StageCost<S, 1>, G: Constr
         }
     }
     match best {
-        Some((j, c, m, a)) => ShootingDecision { action: a, best: Some(j as u32), cost: c, min_margin: m, refused },
+        Some((j, c, m, a)) => {
+            ShootingDecision { action: a, best: Some(j as u32), cost: c, min_margin: m, refused }
+        }
         None => ShootingDecision {
             action: cfg.fallback,
             best: None,

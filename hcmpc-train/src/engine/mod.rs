@@ -25,4 +25,4 @@ mod sim;
 pub mod systems;
 
 pub use error::EngineError;
-pub use sim::{MUJOCO_VERSION, MujocoModel, MujocoSim};
+pub use sim::{Inertial, MUJOCO_VERSION, MujocoModel, MujocoSim};

@@ -89,6 +89,55 @@ impl MujocoModel {
     pub fn timestep(&self) -> f64 {
         self.model.ffi().opt.timestep
     }
+
+    /// Number of bodies, the world (body 0) included.
+    pub fn nbody(&self) -> usize {
+        self.model.ffi().nbody as usize
+    }
+
+    /// The compiled inertial properties of body `i` (0 is the world); `None` past the last.
+    pub fn body_inertial(&self, i: usize) -> Option<Inertial> {
+        Some(Inertial {
+            mass: *self.model.body_mass().get(i)?,
+            com: *self.model.body_ipos().get(i)?,
+            inertia: *self.model.body_inertia().get(i)?,
+            frame: *self.model.body_iquat().get(i)?,
+        })
+    }
+
+    /// Each degree of freedom's damping, N·s/m or N·m·s/rad.
+    pub fn dof_damping(&self) -> &[f64] {
+        self.model.dof_damping()
+    }
+
+    /// Each degree of freedom's armature, kg or kg·m².
+    pub fn dof_armature(&self) -> &[f64] {
+        self.model.dof_armature()
+    }
+
+    /// The gear (first transmission component) of actuator `i`; `None` past the last.
+    pub fn actuator_gear(&self, i: usize) -> Option<f64> {
+        self.model.actuator_gear().get(i).map(|g| g[0])
+    }
+
+    /// Gravity, m/s².
+    pub fn gravity(&self) -> [f64; 3] {
+        self.model.ffi().opt.gravity
+    }
+}
+
+/// A body's compiled inertial properties (MuJoCo's `body_mass`, `body_ipos`, `body_inertia`,
+/// `body_iquat`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Inertial {
+    /// Mass, kg.
+    pub mass: f64,
+    /// Centre of mass in the body's frame, m.
+    pub com: [f64; 3],
+    /// Principal moments of inertia about the centre of mass, kg·m².
+    pub inertia: [f64; 3],
+    /// Orientation of the principal axes in the body's frame (w, x, y, z).
+    pub frame: [f64; 4],
 }
 
 fn load_message(e: mujoco_rs::error::MjModelError) -> String {

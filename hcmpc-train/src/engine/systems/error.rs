@@ -40,6 +40,8 @@ pub enum SystemError {
         /// Env steps the episode had.
         steps: usize,
     },
+    /// A rail's bounds or settings were refused (the core's reason).
+    Rail(hcmpc_core::error::ConfigError),
     /// The state diverged during env step `step` (1-based); `reset` before stepping again.
     Diverged {
         /// The env step.
@@ -64,6 +66,7 @@ impl fmt::Display for SystemError {
             Self::EpisodeOver { steps } => {
                 write!(f, "the episode ended after {steps} steps; reset before stepping")
             }
+            Self::Rail(e) => write!(f, "rail refused: {e}"),
             Self::Diverged { step, what } => {
                 write!(f, "the simulation diverged ({what}) at env step {step}; reset")
             }

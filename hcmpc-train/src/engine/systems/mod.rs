@@ -5,7 +5,9 @@
 //! * [`inverted_pendulum`]: gymnasium 1.4.0's InvertedPendulum-v5;
 //! * [`half_cheetah`]: gymnasium 1.4.0's HalfCheetah-v5;
 //! * [`cartpole_swingup`]: dm_control 1.0.54's `cartpole.swingup`, the pole free to turn and
-//!   the rail's half length a field of the description.
+//!   the rail's half length a field of the description;
+//! * [`CartPoleRail`]: the cart-pole's cart kept on a rail by the core's rail shield, its
+//!   plant bounds derived from the compiled model.
 //!
 //! Their definitions, sources and checks: `docs/systems.md`.
 //!
@@ -26,6 +28,7 @@ mod draw;
 mod env;
 mod error;
 mod pendulum;
+mod rail;
 mod spec;
 mod tolerance;
 
@@ -35,5 +38,6 @@ pub use draw::{Noise, Reset, SplitMix64};
 pub use env::{Env, Step};
 pub use error::SystemError;
 pub use pendulum::inverted_pendulum;
+pub use rail::{CartPoleRail, RailSettings};
 pub use spec::{ObserveFn, RewardFn, System, TerminatedFn, Transition};
 pub use tolerance::{Sigmoid, Tolerance, ToleranceError};
