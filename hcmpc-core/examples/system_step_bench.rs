@@ -31,8 +31,8 @@ use hcmpc_core::mlp::{Activation, Dense, Mlp};
 use hcmpc_core::norm::{EPSILON, Normalizer};
 use hcmpc_core::rng::{ControlRng, Rng, SeedableRng, uniform};
 use hcmpc_core::system::{
-    DeltaModel, Feature, FeatureMap, RandomShooting, ShootingConfig, ShootingDecision, StageCost, SystemModel,
-    Unconstrained,
+    DeltaModel, Feature, FeatureMap, RandomShooting, ShootingConfig, ShootingDecision, StageCost,
+    SystemModel, Unconstrained,
 };
 use hcmpc_core::zeroable::boxed;
 
@@ -94,11 +94,14 @@ fn model<const N: usize>(seed: u64) -> Result<Box<DeltaModel<S, A, F, N, N>>, St
     init_dense(&mut net.l3, &mut rng);
     net.hidden = Activation::Relu;
     net.output = Activation::Identity;
-    let features: [Feature; F] =
-        core::array::from_fn(|i| if i < S - 1 { Feature::State(i as u16 + 1) } else { Feature::Action((i - (S - 1)) as u16) });
+    let features: [Feature; F] = core::array::from_fn(|i| {
+        if i < S - 1 { Feature::State(i as u16 + 1) } else { Feature::Action((i - (S - 1)) as u16) }
+    });
     let features = FeatureMap::new(features, S, A).map_err(|e| format!("feature map: {e:?}"))?;
-    let input = Normalizer::new([0.0; F], input_std(), EPSILON).map_err(|e| format!("input statistics: {e:?}"))?;
-    let delta = Normalizer::new([0.0; S], delta_std(), EPSILON).map_err(|e| format!("delta statistics: {e:?}"))?;
+    let input =
+        Normalizer::new([0.0; F], input_std(), EPSILON).map_err(|e| format!("input statistics: {e:?}"))?;
+    let delta =
+        Normalizer::new([0.0; S], delta_std(), EPSILON).map_err(|e| format!("delta statistics: {e:?}"))?;
     m.set_layout(input, delta, features).map_err(|e| format!("layout: {e:?}"))?;
     if !m.is_valid() {
         return Err("random weights not finite".into());
@@ -118,7 +121,8 @@ struct Args {
 }
 
 fn parse() -> Result<Args, String> {
-    let mut a = Args { k: 1000, h: 10, hidden: 500, steps: 40, warmup: 3, seed: 7, export: None, export_steps: 5 };
+    let mut a =
+        Args { k: 1000, h: 10, hidden: 500, steps: 40, warmup: 3, seed: 7, export: None, export_steps: 5 };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
         let v = it.next().ok_or(format!("{flag} needs a value"))?;
@@ -148,7 +152,12 @@ fn parse() -> Result<Args, String> {
 fn cpu() -> String {
     std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).and_then(|l| l.split(':').nth(1)).map(|m| m.trim().to_string()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|m| m.trim().to_string())
+        })
         .unwrap_or_else(|| "unknown".into())
 }
 
@@ -160,8 +169,14 @@ fn advance<M: SystemModel<S, A>>(m: &M, s: &[f32; S], a: &[f32; A]) -> [f32; S] 
 
 fn run<const N: usize>(a: &Args) -> Result<(), String> {
     let m = model::<N>(a.seed)?;
-    let mpc = RandomShooting::new(ShootingConfig { candidates: a.k, horizon: a.h, low: [-1.0; A], high: [1.0; A], fallback: [0.0; A] })
-        .map_err(|e| format!("--k {} --h {}: {e:?}", a.k, a.h))?;
+    let mpc = RandomShooting::new(ShootingConfig {
+        candidates: a.k,
+        horizon: a.h,
+        low: [-1.0; A],
+        high: [1.0; A],
+        fallback: [0.0; A],
+    })
+    .map_err(|e| format!("--k {} --h {}: {e:?}", a.k, a.h))?;
     let mut rng = ControlRng::seed_from_u64(a.seed ^ 0x5EED);
     if let Some(path) = &a.export {
         return export(&*m, &mpc, a, &mut rng, path);
@@ -171,7 +186,9 @@ fn run<const N: usize>(a: &Args) -> Result<(), String> {
     let mut refused = 0u64;
     for step in 0..a.warmup + a.steps {
         let t0 = Instant::now();
-        let d = mpc.step(&*m, &CheetahCost, &Unconstrained, &s, &mut rng).map_err(|e| format!("step {step}: {e:?}"))?;
+        let d = mpc
+            .step(&*m, &CheetahCost, &Unconstrained, &s, &mut rng)
+            .map_err(|e| format!("step {step}: {e:?}"))?;
         let dt = t0.elapsed().as_secs_f64();
         if step >= a.warmup {
             times.push(dt);
@@ -260,7 +277,10 @@ fn export<const N: usize>(
         }
         let mine = best.map(|(j, c)| (j as u32, c.to_bits()));
         if mine != d.best.map(|j| (j, d.cost.to_bits())) {
-            return Err(format!("step {step}: regenerated actions give {mine:?}, the step {:?} cost {}", d.best, d.cost));
+            return Err(format!(
+                "step {step}: regenerated actions give {mine:?}, the step {:?} cost {}",
+                d.best, d.cost
+            ));
         }
         push(&mut blob, &s);
         for seq in &seqs {
