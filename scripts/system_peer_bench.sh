@@ -47,7 +47,7 @@ TARGET_DIR="$(cargo metadata --format-version 1 --no-deps | "$TORCH_PYTHON" -c '
 BENCH="$TARGET_DIR/release/examples/system_step_bench"
 TORCH_BENCH="$ROOT/scripts/torch_system_step_bench.py"
 
-echo "{\"meta\":\"machine\",\"cpu\":\"$(lscpu | sed -n 's/^Model name: *//p' | head -1)\",\"cpus\":$(nproc),\"kernel\":\"$(uname -r)\",\"avx512f\":$(grep -qw avx512f /proc/cpuinfo && echo true || echo false),\"torch\":\"$("$TORCH_PYTHON" -c 'import torch; print(torch.__version__)')\",\"load_before\":\"$(cut -d' ' -f1-3 /proc/loadavg)\",\"date\":\"$(date -u +%FT%TZ)\"}" | tee "$OUT"
+echo "{\"meta\":\"machine\",\"cpu\":\"$(lscpu | sed -n 's/^Model name: *//p' | head -1)\",\"cpus\":$(getconf _NPROCESSORS_ONLN),\"affinity\":\"$(taskset -cp $$ 2>/dev/null | sed 's/.*: //')\",\"policy\":\"$(chrt -p $$ 2>/dev/null | sed -n 's/.*policy: //p')\",\"kernel\":\"$(uname -r)\",\"avx512f\":$(grep -qw avx512f /proc/cpuinfo && echo true || echo false),\"torch\":\"$("$TORCH_PYTHON" -c 'import torch; print(torch.__version__)')\",\"load_before\":\"$(cut -d' ' -f1-3 /proc/loadavg)\",\"date\":\"$(date -u +%FT%TZ)\"}" | tee "$OUT"
 
 tag() { # round < JSON lines: adds the round to each line
     sed -e "s/^{/{\"round\":$1,/"
@@ -91,7 +91,8 @@ for r in runs:
     if col(r) not in cols:
         cols.append(col(r))
 print()
-print(f"machine: {meta['cpu']}, {meta['cpus']} CPUs, Linux {meta['kernel']}, avx512f {meta['avx512f']}; torch {meta['torch']}; "
+print(f"machine: {meta['cpu']}, {meta['cpus']} CPUs (this run on CPUs {meta['affinity']}, {meta['policy']}), Linux {meta['kernel']}, "
+      f"avx512f {meta['avx512f']}; torch {meta['torch']}; "
       f"load before {meta['load_before']}, after {rows[-1].get('load_after')}")
 rf = {r.get("rustflags") for r in runs if r["impl"] == "hcmpc"}
 kern = {r.get("kernel") for r in runs if r["impl"] == "hcmpc"}
