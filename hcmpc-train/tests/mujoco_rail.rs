@@ -122,7 +122,7 @@ fn run(proposer: Proposer, shielded: bool, episodes: u64, periods: usize) -> Tal
                 }
             };
             let u = if shielded {
-                let d = shield.shield(sim.qpos(), sim.qvel(), p);
+                let d = shield.shield(sim.qpos(), sim.qvel(), p as f32);
                 match d.status {
                     RailStatus::Proposed => t.proposed += 1,
                     RailStatus::Brake => t.braked += 1,

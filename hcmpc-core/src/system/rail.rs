@@ -37,11 +37,13 @@
 //! * `v < 0`, `|v| < a_B T`, `x <= c − k`, `k = a_B T²/2 + (a_B T)²/(2 a_S)`, brake `hi`:
 //!   `E⁻` as before; `x' <= x + a_B T²/2` and `max(v', 0) <= a_B T`, so `E⁺ <= x + k <= c`.
 //! * `v < 0`, `|v| < a_B T`, `x > c − k`, push `lo`: `v'` stays `< 0` and `x(t) < x`, so
-//!   `E⁺ <= c`; `E⁻ <= −x + |v| T + a_B T²/2 + (2 a_B T)²/(2 a_S) < −c + c_min <= c`, and
-//!   `x(t) >= x − |v| T − a_B T²/2 > −c`. ∎
+//!   `E⁺ <= c`; `E⁻ <= −x + |v| T + a_B T²/2 + (2 a_B T)²/(2 a_S) < −c + k + 1.5 a_B T² +
+//!   2 (a_B T)²/a_S <= −c + 2 c_min <= c`, and `x(t) >= x − |v| T − a_B T²/2 > −c`. ∎
 //!
-//! The shield evaluates exactly these boxes (in f64; the strict inequalities above leave room
-//! for its rounding), so from a state in `S` it always finds a certified action: by induction
+//! The shield evaluates exactly these boxes in f64, its inputs f64 too (an f32 sensor's value
+//! converts exactly). The tightest strict inequality above leaves `10⁻³ a_b T²/2`, which
+//! [`Rail::new`] requires to exceed f64's rounding at the rail's scale a thousandfold. So
+//! from a state in `S` the shield always finds a certified action: by induction
 //! the cart never leaves `|x| <= c` while the plant stays within its bounds (the masses, the
 //! actuator's band, and whatever the disturbance bound assumes, for a cart-pole `|θ̇| <=
 //! ω_max` over the whole period; the caller monitors that and says so in `within_bounds`).
@@ -54,23 +56,25 @@ use crate::error::ConfigError;
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct RailPlant {
     /// Force per unit action, lowest and highest, N.
-    pub force: [f32; 2],
+    pub force: [f64; 2],
     /// The bound `W` of every other force on the cart, N.
-    pub disturbance: f32,
+    pub disturbance: f64,
     /// The effective mass, lowest and highest, kg.
-    pub mass: [f32; 2],
+    pub mass: [f64; 2],
 }
 
-/// Settings of a [`Rail`].
+/// Settings of a [`Rail`], in f64: the certificate's arithmetic is f64 throughout (a few dozen
+/// operations per period), so that a period, a position or a bound is never rounded to f32
+/// on its way in (a 10 ms period as f32 is 0.2 ns short, and its box is not the period's).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct RailConfig {
     /// Half the rail's travel `L` (the cart's position is kept within `±(L − δ)`), m.
-    pub half_length: f32,
+    pub half_length: f64,
     /// The boundary layer δ kept from each end, m.
-    pub layer: f32,
+    pub layer: f64,
     /// The control period `T`, s.
-    pub period: f32,
+    pub period: f64,
     /// The action's range: the brakes are its ends.
     pub action: [f32; 2],
     /// The plant bounds.
@@ -99,7 +103,7 @@ pub struct RailDecision {
     /// Which one it is.
     pub status: RailStatus,
     /// Its reach margin ([`Rail::reach_margin`]), m.
-    pub margin: f32,
+    pub margin: f64,
 }
 
 /// The rail's invariant set and shield, checked once; see the module's documentation.
@@ -116,16 +120,21 @@ pub struct Rail {
 /// rounding.
 const SET_SLACK: f64 = 1e-3;
 
+/// How many f64 roundings of the rail's scale the proof's room must hold.
+const ROUNDING_MARGIN: f64 = 1024.0;
+
 impl Rail {
     /// Checked: finite positive period, half length and masses (`lo <= hi`), finite forces
     /// `0 < lo <= hi`, a finite disturbance `>= 0`, an action range `lo < 0 < hi` (else
     /// [`ConfigError::PlantBounds`] or [`ConfigError::ActionBounds`]); a layer finite and
     /// `>= 0` ([`ConfigError::BoundaryLayer`]); brakes that are sure to decelerate the cart
-    /// (`a_b > 0`: the force beats the disturbance, else `PlantBounds`), and a kept half
-    /// length `L − δ >= c_min` ([`ConfigError::Rail`]).
+    /// (`a_b > 0`: the force beats the disturbance, else `PlantBounds`), a kept half length
+    /// `L − δ >= c_min`, and room in the proof a thousandfold f64's rounding at the rail's
+    /// scale (`10⁻³ a_b T²/2 >= 1024 ε (c + a_B T² + (a_B T)²/a_S)`; a very short period on a
+    /// very long rail fails it) ([`ConfigError::Rail`]).
     pub fn new(config: RailConfig) -> Result<Self, ConfigError> {
         let RailConfig { half_length, layer, period, action, plant } = config;
-        let pos = |x: f32| x.is_finite() && x > 0.0;
+        let pos = |x: f64| x.is_finite() && x > 0.0;
         let [f_lo, f_hi] = plant.force;
         let [m_lo, m_hi] = plant.mass;
         if !(pos(period) && pos(f_lo) && f_lo <= f_hi && f_hi.is_finite() && pos(m_lo) && m_lo <= m_hi)
@@ -140,16 +149,23 @@ impl Rail {
         if !(layer.is_finite() && layer >= 0.0) {
             return Err(ConfigError::BoundaryLayer);
         }
-        let (t, w) = (f64::from(period), f64::from(plant.disturbance));
-        let brake = (f64::from(f_lo) * f64::from(u_hi.min(-u_lo)) - w) / f64::from(m_hi);
+        let (t, w) = (period, plant.disturbance);
+        let brake = (f_lo * f64::from(u_hi.min(-u_lo)) - w) / m_hi;
         if !(brake > 0.0 && brake.is_finite()) {
             return Err(ConfigError::PlantBounds);
         }
-        let max_accel = (f64::from(f_hi) * f64::from(u_hi.max(-u_lo)) + w) / f64::from(m_lo);
+        let max_accel = (f_hi * f64::from(u_hi.max(-u_lo)) + w) / m_lo;
         let set_decel = brake / (1.0 + SET_SLACK);
-        let keep = f64::from(half_length) - f64::from(layer);
+        let keep = half_length - layer;
         let c_min = min_keep(max_accel, set_decel, t);
         if !(half_length.is_finite() && keep.is_finite() && keep >= c_min && max_accel.is_finite()) {
+            return Err(ConfigError::Rail);
+        }
+        // The proof's room, `SET_SLACK · a_b T²/2` at the tightest, must dwarf f64's rounding
+        // of positions of the rail's size (a very short period on a long rail would not).
+        let room = SET_SLACK * set_decel * t * t / 2.0;
+        let scale = keep + max_accel * t * t + (max_accel * t) * (max_accel * t) / set_decel;
+        if !(room >= ROUNDING_MARGIN * f64::EPSILON * scale) {
             return Err(ConfigError::Rail);
         }
         Ok(Self { config, keep, brake, set_decel, max_accel })
@@ -172,7 +188,7 @@ impl Rail {
 
     /// The smallest kept half length `c_min` these bounds allow, m.
     pub fn min_keep(&self) -> f64 {
-        min_keep(self.max_accel, self.set_decel, f64::from(self.config.period))
+        min_keep(self.max_accel, self.set_decel, self.config.period)
     }
 
     /// The largest speed inside the set, `sqrt(4 a_S c)` (a cart at one end braking to the
@@ -182,11 +198,7 @@ impl Rail {
     }
 
     /// The set's margin at `(x, v)`, `c − max(E⁺, E⁻)`, m: `>= 0` inside (NaN for a NaN state).
-    pub fn margin(&self, x: f32, v: f32) -> f32 {
-        self.margin64(f64::from(x), f64::from(v)) as f32
-    }
-
-    fn margin64(&self, x: f64, v: f64) -> f64 {
+    pub fn margin(&self, x: f64, v: f64) -> f64 {
         let stop = v * v / (2.0 * self.set_decel);
         let (up, down) = if v > 0.0 { (x + stop, -x) } else { (x, -x + stop) };
         // NaN propagates (a NaN state has no margin).
@@ -196,11 +208,9 @@ impl Rail {
 
     /// The acceleration bounds `[a_lo(u), a_hi(u)]` of an action, m/s².
     pub fn accel(&self, u: f32) -> [f64; 2] {
-        let RailPlant { force: [f_lo, f_hi], disturbance, mass: [m_lo, m_hi] } = self.config.plant;
+        let RailPlant { force: [f_lo, f_hi], disturbance: w, mass: [m_lo, m_hi] } = self.config.plant;
         let u = f64::from(u);
-        let (f_lo, f_hi, w) = (f64::from(f_lo), f64::from(f_hi), f64::from(disturbance));
         let (n_lo, n_hi) = if u >= 0.0 { (f_lo * u - w, f_hi * u + w) } else { (f_hi * u - w, f_lo * u + w) };
-        let (m_lo, m_hi) = (f64::from(m_lo), f64::from(m_hi));
         let lo = if n_lo >= 0.0 { n_lo / m_hi } else { n_lo / m_lo };
         let hi = if n_hi >= 0.0 { n_hi / m_lo } else { n_hi / m_hi };
         [lo, hi]
@@ -209,12 +219,8 @@ impl Rail {
     /// The worst margin over one period of `u` from `(x, v)`: of the set at the box of states
     /// the period can end in, and of the rail's kept part over the period's motion, m. `>= 0`
     /// certifies `u` (while the plant is within its bounds). NaN for a NaN input.
-    pub fn reach_margin(&self, x: f32, v: f32, u: f32) -> f32 {
-        self.reach64(f64::from(x), f64::from(v), u) as f32
-    }
-
-    fn reach64(&self, x: f64, v: f64, u: f32) -> f64 {
-        let t = f64::from(self.config.period);
+    pub fn reach_margin(&self, x: f64, v: f64, u: f32) -> f64 {
+        let t = self.config.period;
         let [a_lo, a_hi] = self.accel(u);
         let (x_lo, x_hi) = (x + v * t + a_lo * t * t / 2.0, x + v * t + a_hi * t * t / 2.0);
         let (v_lo, v_hi) = (v + a_lo * t, v + a_hi * t);
@@ -231,21 +237,21 @@ impl Rail {
     /// check of what the disturbance bound assumes) holds, else the certified brake with the
     /// larger margin; [`RailStatus::Uncertified`] when neither brake certifies (the state
     /// outside the set) or the plant is out of its bounds. A NaN proposal is never applied.
-    pub fn shield(&self, x: f32, v: f32, proposed: f32, within_bounds: bool) -> RailDecision {
-        let (x64, v64) = (f64::from(x), f64::from(v));
+    /// The measured state is f64 (an f32 sensor's value converts exactly).
+    pub fn shield(&self, x: f64, v: f64, proposed: f32, within_bounds: bool) -> RailDecision {
         let [lo, hi] = self.config.action;
         let in_range = proposed >= lo && proposed <= hi;
         if within_bounds && in_range {
-            let m = self.reach64(x64, v64, proposed);
+            let m = self.reach_margin(x, v, proposed);
             if m >= 0.0 {
-                return RailDecision { action: proposed, status: RailStatus::Proposed, margin: m as f32 };
+                return RailDecision { action: proposed, status: RailStatus::Proposed, margin: m };
             }
         }
-        let (m_lo, m_hi) = (self.reach64(x64, v64, lo), self.reach64(x64, v64, hi));
+        let (m_lo, m_hi) = (self.reach_margin(x, v, lo), self.reach_margin(x, v, hi));
         // NaN margins (a NaN state) pick `lo`, uncertified.
         let (action, m) = if m_hi > m_lo { (hi, m_hi) } else { (lo, m_lo) };
         let status = if within_bounds && m >= 0.0 { RailStatus::Brake } else { RailStatus::Uncertified };
-        RailDecision { action, status, margin: m as f32 }
+        RailDecision { action, status, margin: m }
     }
 }
 
@@ -262,7 +268,8 @@ fn extreme(x: f64, v: f64, a: f64, t: f64, sign: f64) -> f64 {
     if sign * a < 0.0 {
         let ts = -v / a;
         if ts > 0.0 && ts < t {
-            let mid = x + v * ts + a * ts * ts / 2.0;
+            // `x + v ts + a ts²/2` at `ts = −v/a`, in the form the set's margin takes.
+            let mid = x - v * v / (2.0 * a);
             if sign * mid > sign * best {
                 best = mid;
             }
@@ -284,10 +291,27 @@ pub struct RailConstraint {
 }
 
 impl<const S: usize> Constraint<S> for RailConstraint {
+    /// The set's margin, rounded toward −∞ to f32 (a state the planner keeps is in the set).
     fn margin(&self, s: &[f32; S]) -> f32 {
         match (s.get(self.position), s.get(self.velocity)) {
-            (Some(&x), Some(&v)) => self.rail.margin(x, v),
+            (Some(&x), Some(&v)) => down(self.rail.margin(f64::from(x), f64::from(v))),
             _ => f32::NAN,
         }
+    }
+}
+
+/// The largest f32 at most `x` (NaN stays NaN).
+fn down(x: f64) -> f32 {
+    let y = x as f32;
+    if f64::from(y) > x {
+        if y == 0.0 {
+            -f32::from_bits(1)
+        } else if y > 0.0 {
+            f32::from_bits(y.to_bits() - 1)
+        } else {
+            f32::from_bits(y.to_bits() + 1)
+        }
+    } else {
+        y
     }
 }

@@ -28,8 +28,9 @@ fn the_bounds_give_the_brake_and_the_largest_acceleration() {
     assert!(r.margin(0.99, 0.0) < 0.0 && r.margin(0.5, 3.0) < 0.0 && r.margin(-0.5, 1.0) > 0.0);
 }
 
-/// A state of the set on or just inside its boundary, or anywhere in it.
-fn sample(r: &Rail, rng: &mut ControlRng) -> (f32, f32) {
+/// A state of the set on or just inside its boundary, or anywhere in it, as an f32 sensor
+/// gives it.
+fn sample(r: &Rail, rng: &mut ControlRng) -> (f64, f64) {
     let c = 0.98f32;
     let vmax = r.max_speed() as f32;
     loop {
@@ -50,6 +51,7 @@ fn sample(r: &Rail, rng: &mut ControlRng) -> (f32, f32) {
             }
         };
         let x = if rng.next_u32().is_multiple_of(2) { x } else { next_down(x) };
+        let (x, v) = (f64::from(x), f64::from(v));
         if r.margin(x, v) >= 0.0 {
             return (x, v);
         }
@@ -65,7 +67,7 @@ fn from_every_state_of_the_set_a_brake_is_certified() {
     // The theorem, checked where it is tight: 10^6 states on and near the boundary.
     let r = rail();
     let mut rng = ControlRng::seed_from_u64(1);
-    let mut worst = f32::INFINITY;
+    let mut worst = f64::INFINITY;
     for _ in 0..1_000_000 {
         let (x, v) = sample(&r, &mut rng);
         let best = r.reach_margin(x, v, -1.0).max(r.reach_margin(x, v, 1.0));
@@ -80,7 +82,8 @@ fn from_every_state_of_the_set_a_brake_is_certified() {
     let vmax = r.max_speed() as f32;
     for i in 0..=400 {
         for j in 0..=400 {
-            let (x, v) = (-0.98 + 1.96 * i as f32 / 400.0, -vmax + 2.0 * vmax * j as f32 / 400.0);
+            let (x, v) =
+                (-0.98 + 1.96 * f64::from(i) / 400.0, f64::from(-vmax + 2.0 * vmax * j as f32 / 400.0));
             if r.margin(x, v) >= 0.0 {
                 assert!(r.shield(x, v, 0.0, true).status != RailStatus::Uncertified, "x {x} v {v}");
             }
@@ -139,7 +142,7 @@ fn the_shielded_cart_never_leaves_its_rail_whatever_is_proposed() {
                 }
                 _ => uniform(&mut rng, -1.0, 1.0),
             };
-            let d = r.shield(x as f32, v as f32, p, true);
+            let d = r.shield(x, v, p, true);
             assert_ne!(d.status, RailStatus::Uncertified, "x {x} v {v}");
             match d.status {
                 RailStatus::Proposed => proposed += 1,
@@ -166,9 +169,9 @@ fn out_of_its_bounds_or_its_set_nothing_is_certified_and_no_proposal_runs() {
     let d = r.shield(0.9, 3.0, 0.0, true);
     assert_eq!((d.status, d.action), (RailStatus::Uncertified, -1.0));
     // A NaN state or proposal: never applied; the brake `lo`, uncertified for the NaN state.
-    let d = r.shield(f32::NAN, 0.0, 0.0, true);
+    let d = r.shield(f64::NAN, 0.0, 0.0, true);
     assert_eq!((d.status, d.action), (RailStatus::Uncertified, -1.0));
-    assert!(d.margin.is_nan() && r.margin(f32::NAN, 0.0).is_nan());
+    assert!(d.margin.is_nan() && r.margin(f64::NAN, 0.0).is_nan());
     let d = r.shield(0.0, 0.0, f32::NAN, true);
     assert_eq!(d.status, RailStatus::Brake);
     // A proposal out of the range is not applied either.
@@ -187,21 +190,76 @@ fn refused_bounds() {
     assert_eq!(with(|c| c.plant.disturbance = 9.5).map(|_| ()), Err(ConfigError::PlantBounds));
     assert_eq!(with(|c| c.plant.force = [10.0, 9.0]).map(|_| ()), Err(ConfigError::PlantBounds));
     assert_eq!(with(|c| c.plant.mass = [0.0, 1.0]).map(|_| ()), Err(ConfigError::PlantBounds));
-    assert_eq!(with(|c| c.plant.disturbance = f32::NAN).map(|_| ()), Err(ConfigError::PlantBounds));
+    assert_eq!(with(|c| c.plant.disturbance = f64::NAN).map(|_| ()), Err(ConfigError::PlantBounds));
     assert_eq!(with(|c| c.period = 0.0).map(|_| ()), Err(ConfigError::PlantBounds));
     assert_eq!(with(|c| c.action = [0.0, 1.0]).map(|_| ()), Err(ConfigError::ActionBounds));
     assert_eq!(with(|c| c.layer = -0.01).map(|_| ()), Err(ConfigError::BoundaryLayer));
     // A rail shorter than the bounds' smallest set, or a layer that eats it.
     assert_eq!(with(|c| c.half_length = 0.01).map(|_| ()), Err(ConfigError::Rail));
     assert_eq!(with(|c| c.layer = 0.995).map(|_| ()), Err(ConfigError::Rail));
-    assert_eq!(with(|c| c.half_length = f32::INFINITY).map(|_| ()), Err(ConfigError::Rail));
+    assert_eq!(with(|c| c.half_length = f64::INFINITY).map(|_| ()), Err(ConfigError::Rail));
+    // A very short period on a very long rail: the proof's room is below f64's rounding.
+    assert_eq!(
+        with(|c| {
+            c.half_length = 5000.0;
+            c.period = 1e-6;
+        })
+        .map(|_| ()),
+        Err(ConfigError::Rail)
+    );
 }
 
 #[test]
 fn the_constraint_is_the_sets_margin_on_the_named_components() {
     let c = RailConstraint { rail: rail(), position: 0, velocity: 2 };
     let s = [0.5f32, 3.0, 1.0, -7.0];
-    assert_eq!(<RailConstraint as Constraint<4>>::margin(&c, &s), c.rail.margin(0.5, 1.0));
+    let m = <RailConstraint as Constraint<4>>::margin(&c, &s);
+    let exact = c.rail.margin(0.5, 1.0);
+    assert!(f64::from(m) <= exact && exact - f64::from(m) < 1e-7, "{m} {exact}");
     let off = RailConstraint { position: 4, ..c };
     assert!(<RailConstraint as Constraint<4>>::margin(&off, &s).is_nan());
+}
+
+#[test]
+fn on_the_boundary_in_f64_and_at_rounding_edges_a_brake_is_certified() {
+    // States of the set in f64, on its boundary to the last bit, with and without the layer
+    // and rail lengths that do not round well.
+    let mut rng = ControlRng::seed_from_u64(4);
+    for (half, layer) in [(1.0, 0.02), (1.0, 5.960464477539063e-8 - 3.552713678800501e-15), (87.89, 34.12)] {
+        let r = Rail::new(RailConfig { half_length: half, layer, ..CONFIG }).unwrap();
+        let c = half - layer;
+        let vmax = r.max_speed();
+        let a_s = r.brake_decel() / 1.001;
+        for _ in 0..200_000 {
+            let v = f64::from(uniform(&mut rng, -1.0, 1.0)) * vmax;
+            let stop = v * v / (2.0 * a_s);
+            let mut x = if v >= 0.0 { c - stop } else { -c + stop };
+            // Walk to the last representable state inside.
+            for _ in 0..4 {
+                if r.margin(x, v) >= 0.0 {
+                    break;
+                }
+                x = if v >= 0.0 {
+                    f64::from_bits(x.to_bits() - 1)
+                } else {
+                    -f64::from_bits((-x).to_bits() - 1)
+                };
+            }
+            if r.margin(x, v) < 0.0 {
+                continue;
+            }
+            let d = r.shield(x, v, f32::NAN, true);
+            assert_eq!(
+                d.status,
+                RailStatus::Brake,
+                "L {half} δ {layer}: x {x:e} v {v:e}, margin {}",
+                r.margin(x, v)
+            );
+        }
+    }
+    // A state an f32 margin once rounded into the set, at rest next to the end.
+    let r = Rail::new(RailConfig { layer: 5.960464477539063e-8 - 3.552713678800501e-15, ..CONFIG }).unwrap();
+    let (x, v) = (f64::from(f32::from_bits(0x3f7f_ffff)), f64::from(f32::from_bits(0x342f_6ba8)));
+    let d = r.shield(x, v, 0.0, true);
+    assert!(r.margin(x, v) < 0.0 || d.status != RailStatus::Uncertified, "{} {:?}", r.margin(x, v), d);
 }

@@ -15,7 +15,10 @@
 //! The hypothesis `|θ̇| <= ω` must hold over each whole period: the pole's angular
 //! acceleration is at most `α = (m g₀ l + m l a_B + b_θ ω) / J`, so a period that starts with
 //! `|θ̇| <= ω − α T` keeps it ([`CartPoleRail::within_bounds`]). `|ẋ| <= v` holds inside the
-//! invariant set whenever `v >= Rail::max_speed`, which [`CartPoleRail::new`] checks.
+//! invariant set and its periods whenever `v >= Rail::max_speed + a_B T`, which
+//! [`CartPoleRail::new`] checks. The pole's `m l` and `J` are taken as those of a hinge at the
+//! pole body's origin, its axis across the pole (the cart-pole's shape; exact for this model:
+//! `J` is MuJoCo's mass matrix entry of the hinge).
 
 use super::{System, SystemError};
 use hcmpc_core::system::{Rail, RailConfig, RailDecision, RailPlant};
@@ -87,25 +90,26 @@ impl CartPoleRail {
             + b_x * speed_max
             + m * l * b_th * w_max / j;
         let plant = RailPlant {
-            force: [(gear * (1.0 - force_band)) as f32, (gear * (1.0 + force_band)) as f32],
-            disturbance: disturbance as f32,
-            mass: [(total - m * m * l * l / j) as f32, total as f32],
+            force: [gear * (1.0 - force_band), gear * (1.0 + force_band)],
+            disturbance,
+            mass: [total - m * m * l * l / j, total],
         };
-        let period = (model.timestep() * system.frame_skip as f64) as f32;
+        let period = model.timestep() * system.frame_skip as f64;
         let action = [system.action_low[0] as f32, system.action_high[0] as f32];
         let valid =
             force_band.is_finite() && (0.0..1.0).contains(&force_band) && w_max.is_finite() && w_max > 0.0;
         if !valid {
             return Err(SystemError::Rail(hcmpc_core::error::ConfigError::PlantBounds));
         }
-        let config =
-            RailConfig { half_length: half_length as f32, layer: layer as f32, period, action, plant };
+        let config = RailConfig { half_length, layer, period, action, plant };
         let rail = Rail::new(config).map_err(SystemError::Rail)?;
-        if rail.max_speed().is_nan() || rail.max_speed() > speed_max {
+        // Within a period the speed may exceed the set's by one period's acceleration.
+        let fastest = rail.max_speed() + rail.max_accel() * period;
+        if fastest.is_nan() || fastest > speed_max {
             return Err(SystemError::Rail(hcmpc_core::error::ConfigError::PlantBounds));
         }
         let alpha = (m * g0 * l + m * l * rail.max_accel() + b_th * w_max) / j;
-        let omega_admit = w_max - alpha * f64::from(period);
+        let omega_admit = w_max - alpha * period;
         if omega_admit.is_nan() || omega_admit <= 0.0 {
             return Err(SystemError::Rail(hcmpc_core::error::ConfigError::PlantBounds));
         }
@@ -133,10 +137,12 @@ impl CartPoleRail {
     }
 
     /// The shield at the state `(qpos, qvel)` for the proposed action.
-    pub fn shield(&self, qpos: &[f64], qvel: &[f64], proposed: f64) -> RailDecision {
-        let x = qpos.first().copied().unwrap_or(f64::NAN) as f32;
-        let v = qvel.first().copied().unwrap_or(f64::NAN) as f32;
-        self.rail.shield(x, v, proposed as f32, self.within_bounds(qvel))
+    /// The state as the engine has it (f64, not rounded on the way in); the proposal is an
+    /// f32 action.
+    pub fn shield(&self, qpos: &[f64], qvel: &[f64], proposed: f32) -> RailDecision {
+        let x = qpos.first().copied().unwrap_or(f64::NAN);
+        let v = qvel.first().copied().unwrap_or(f64::NAN);
+        self.rail.shield(x, v, proposed, self.within_bounds(qvel))
     }
 
     /// `|x| − (L − δ)`: above 0 when the cart is outside the kept part of the rail, m.
