@@ -33,6 +33,8 @@ pub mod engine;
 pub mod evaluate;
 pub mod experiment;
 pub mod learn;
+#[cfg(feature = "mujoco")]
+pub mod mbrl;
 pub mod pipeline;
 pub mod report;
 pub mod rng;

@@ -29,8 +29,9 @@ enum Command {
     /// Draw a scenario and a trajectory to PNG and/or SVG.
     Render(render::Args),
     /// Run every training stage into `runs/<name>/` (resumes an interrupted run): stage 1
-    /// (model-based RL), stage 2 (imitation), export, stage 3 (HCMPC), report.
-    Pipeline(train::Args),
+    /// (model-based RL), stage 2 (imitation), export, stage 3 (HCMPC), report. With
+    /// `--system`: Alg. 1 on a MuJoCo system (feature `mujoco`, docs/systems.md).
+    Pipeline(train::PipelineArgs),
     /// Stage 1 only: learn the dynamics model with MPC data aggregation (Alg. 1).
     Model(train::Args),
     /// Stage 2 only, on a run whose stage 1 is complete: imitate the MPC (eq. 2.8).
@@ -59,7 +60,7 @@ pub fn run(cli: Cli) -> anyhow::Result<std::process::ExitCode> {
     match cli.command {
         Command::Simulate(a) => ok(simulate::run(a)),
         Command::Render(a) => ok(render::run(a)),
-        Command::Pipeline(a) => train::run(a, Stages::All),
+        Command::Pipeline(a) => train::pipeline(a),
         Command::Model(a) => train::run(a, Stages::Model),
         Command::Imitate(a) => train::run(a, Stages::Imitate),
         Command::Export(a) => train::run(a, Stages::Export),

@@ -12,9 +12,10 @@ pub struct Args {
     /// Configuration file (TOML) laid over the profile; only the keys it changes.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Defaults to start from [default: the file's `profile` key, else embedded].
+    /// Defaults to start from [default: the file's `profile` key, else embedded]; with
+    /// `pipeline --system`: `smoke` or `default` [default: default].
     #[arg(long, value_enum)]
-    profile: Option<Profile>,
+    profile: Option<ProfileArg>,
     /// Run name: the run lives in `<runs-dir>/<name>/` [default: the profile's name, with
     /// `-random` appended on the random scenario].
     #[arg(long)]
@@ -46,12 +47,40 @@ pub struct Args {
     stop_after: Option<usize>,
 }
 
+/// `--profile`: the arm's profiles, and those of `pipeline --system` (docs/systems.md).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ProfileArg {
+    /// The arm's embedded profile.
+    Embedded,
+    /// The arm's thesis profile.
+    Thesis,
+    /// `--system` only: two tiny iterations, seconds.
+    Smoke,
+    /// `--system` only: the system's appendix A.2 run.
+    Default,
+}
+
+impl ProfileArg {
+    /// The arm's profile, or why this one is not.
+    fn arm(self) -> anyhow::Result<Profile> {
+        match self {
+            ProfileArg::Embedded => Ok(Profile::Embedded),
+            ProfileArg::Thesis => Ok(Profile::Thesis),
+            ProfileArg::Smoke | ProfileArg::Default => bail!(
+                "--profile {}: a profile of `pipeline --system` (docs/systems.md); the arm's are embedded and thesis",
+                if self == ProfileArg::Smoke { "smoke" } else { "default" }
+            ),
+        }
+    }
+}
+
 fn resolve(a: &Args) -> anyhow::Result<Config> {
+    let profile = a.profile.map(ProfileArg::arm).transpose()?;
     // `--scenario` is applied as the file's `task.scenario` would be: the random scenario's
     // defaults lie under the file's keys.
     let mut cfg = match &a.config {
-        Some(p) => Config::load_for(p, a.profile, a.scenario)?,
-        None => Config::parse_for("", a.profile, a.scenario, "defaults")?,
+        Some(p) => Config::load_for(p, profile, a.scenario)?,
+        None => Config::parse_for("", profile, a.scenario, "defaults")?,
     };
     if let Some(s) = a.seed {
         cfg.seed = s;
@@ -90,6 +119,94 @@ pub struct BaselineArgs {
 enum Job {
     Stages(Stages),
     Baseline(Option<f64>, Option<usize>),
+}
+
+/// `pipeline`: the arm's stages, or Alg. 1 on a MuJoCo system (`--system`).
+#[derive(clap::Args, Debug)]
+pub struct PipelineArgs {
+    #[command(flatten)]
+    run: Args,
+    /// Alg. 1 (model-based RL with MPC data aggregation) on a MuJoCo system instead of the arm,
+    /// into `<runs-dir>/<system>-<profile>-s<seed>/` (or `--name`); needs the `mujoco` feature
+    /// (docs/mujoco.md, docs/systems.md).
+    #[arg(long, value_enum, conflicts_with_all = ["config", "plant", "scenario", "run"])]
+    system: Option<SystemArg>,
+}
+
+/// `--system`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum SystemArg {
+    /// gymnasium's InvertedPendulum-v5 (the thesis' cart-pole, fig. A.1).
+    CartPole,
+    /// gymnasium's HalfCheetah-v5 (fig. A.2).
+    HalfCheetah,
+    /// dm_control's cart-pole swing-up.
+    CartPoleSwingup,
+}
+
+/// `pipeline`: every arm stage, or Alg. 1 on `--system`.
+pub fn pipeline(a: PipelineArgs) -> anyhow::Result<std::process::ExitCode> {
+    match a.system {
+        None => run(a.run, Stages::All),
+        Some(system) => run_system(a.run, system),
+    }
+}
+
+#[cfg(not(feature = "mujoco"))]
+fn run_system(_: Args, system: SystemArg) -> anyhow::Result<std::process::ExitCode> {
+    use clap::ValueEnum;
+    let name = system.to_possible_value().map(|v| v.get_name().to_string()).unwrap_or_default();
+    bail!(
+        "--system {name} steps the system in MuJoCo: build with the `mujoco` feature (`cargo run --release -p hcmpc-train --features mujoco -- pipeline --system {name}`; the library's install: docs/mujoco.md)"
+    )
+}
+
+#[cfg(feature = "mujoco")]
+fn run_system(a: Args, system: SystemArg) -> anyhow::Result<std::process::ExitCode> {
+    use hcmpc_train::mbrl::{self, Options, Profile as SystemProfile, ProfileName, SystemName};
+    let system = match system {
+        SystemArg::CartPole => SystemName::CartPole,
+        SystemArg::HalfCheetah => SystemName::HalfCheetah,
+        SystemArg::CartPoleSwingup => SystemName::CartPoleSwingup,
+    };
+    let profile_name = match a.profile {
+        None | Some(ProfileArg::Default) => ProfileName::Default,
+        Some(ProfileArg::Smoke) => ProfileName::Smoke,
+        Some(p @ (ProfileArg::Embedded | ProfileArg::Thesis)) => {
+            bail!("--profile {p:?} is an arm profile; `--system` takes smoke or default (docs/systems.md)")
+        }
+    };
+    let seed = a.seed.unwrap_or(0);
+    let dir = match &a.name {
+        Some(n) if n.is_empty() || n.contains(['/', '\\']) || n == "." || n == ".." => {
+            bail!("--name {n:?}: a run name is one path component")
+        }
+        Some(n) => a.runs_dir.join(n),
+        None => Options::default_dir(&a.runs_dir, system, profile_name, seed),
+    };
+    let o = Options {
+        system,
+        profile_name,
+        profile: SystemProfile::of(system, profile_name),
+        seed,
+        dir,
+        verbose: !a.quiet,
+        stop_after: a.stop_after,
+    };
+    let t0 = std::time::Instant::now();
+    match mbrl::run(&o) {
+        Ok(_) => {
+            if o.verbose {
+                println!("done in {:.1} s: {}", t0.elapsed().as_secs_f64(), o.dir.display());
+            }
+            Ok(std::process::ExitCode::SUCCESS)
+        }
+        Err(e) if e.chain().any(|c| c.is::<Stopped>()) => {
+            eprintln!("{e:#}");
+            Ok(std::process::ExitCode::from(3))
+        }
+        Err(e) => Err(e),
+    }
 }
 
 /// Runs `which` stages; returns the process exit code (3 after the stop hook).

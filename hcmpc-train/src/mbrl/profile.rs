@@ -1,0 +1,185 @@
+//! Alg. 1's hyperparameters per system, in one place (shown in `docs/systems.md`).
+
+/// A system Alg. 1 runs on (`--system`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum SystemName {
+    /// gymnasium's InvertedPendulum-v5 (the thesis' cart-pole, fig. A.1).
+    CartPole,
+    /// gymnasium's HalfCheetah-v5 (fig. A.2).
+    HalfCheetah,
+    /// dm_control's cart-pole swing-up.
+    CartPoleSwingup,
+}
+
+impl SystemName {
+    /// The name on the command line and in run directories.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::CartPole => "cart-pole",
+            Self::HalfCheetah => "half-cheetah",
+            Self::CartPoleSwingup => "cart-pole-swingup",
+        }
+    }
+}
+
+/// A profile's name (`--profile`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ProfileName {
+    /// Two tiny iterations, seconds: the end-to-end check.
+    Smoke,
+    /// The system's appendix A.2 run.
+    Default,
+}
+
+impl ProfileName {
+    /// The name on the command line and in run directories.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Smoke => "smoke",
+            Self::Default => "default",
+        }
+    }
+}
+
+/// The hidden sizes a model can have (the core's networks are const-generic).
+pub const HIDDEN_MENU: [[usize; 2]; 6] = [[16, 16], [32, 32], [64, 64], [128, 128], [250, 250], [500, 500]];
+
+/// Everything Alg. 1 needs besides the system and the seed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Profile {
+    /// f_θ's hidden sizes (ReLU), one of [`HIDDEN_MENU`].
+    pub hidden: [usize; 2],
+    /// D_RAND: rollouts of π_RAND (uniform actions), each until the episode ends or
+    /// `rand_steps`.
+    pub rand_rollouts: usize,
+    /// Longest D_RAND rollout, env steps.
+    pub rand_steps: usize,
+    /// Share of D_RAND's (and each iteration's MPC) trajectories held out for validation.
+    pub val_fraction: f64,
+    /// Iterations of fit, MPC episodes, aggregation.
+    pub iterations: usize,
+    /// Epochs of the first fit.
+    pub epochs_initial: usize,
+    /// Epochs of every later fit (warm start).
+    pub epochs: usize,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Adam's step size.
+    pub learning_rate: f64,
+    /// ε of the normalization (eq. 2.3).
+    pub epsilon: f64,
+    /// K: candidate sequences per MPC step.
+    pub candidates: usize,
+    /// H: their length, env steps.
+    pub horizon: usize,
+    /// MPC episodes per iteration (aggregated into D_RL).
+    pub mpc_episodes: usize,
+    /// Longest MPC episode, env steps (at most the system's episode length).
+    pub mpc_steps: usize,
+    /// π_RAND episodes per iteration, for reference (not aggregated).
+    pub random_episodes: usize,
+    /// Threads the episodes run on (results do not depend on it).
+    pub threads: usize,
+}
+
+impl Profile {
+    /// The profile `name` of `system`.
+    pub fn of(system: SystemName, name: ProfileName) -> Self {
+        let smoke = Self {
+            hidden: [16, 16],
+            rand_rollouts: 6,
+            rand_steps: 30,
+            val_fraction: 0.2,
+            iterations: 2,
+            epochs_initial: 5,
+            epochs: 2,
+            batch_size: 64,
+            learning_rate: 1e-3,
+            epsilon: 1e-8,
+            candidates: 32,
+            horizon: 5,
+            mpc_episodes: 2,
+            mpc_steps: 20,
+            random_episodes: 2,
+            threads: 2,
+        };
+        match (system, name) {
+            (_, ProfileName::Smoke) => smoke,
+            // π_RAND's episodes end after about 5 steps: many short rollouts. The reward is
+            // only "alive", so every candidate that stays up for H steps ties; a long horizon
+            // (1.2 s) lets the model see the rail's end coming.
+            (SystemName::CartPole, ProfileName::Default) => Self {
+                hidden: [64, 64],
+                rand_rollouts: 200,
+                rand_steps: 1000,
+                iterations: 10,
+                epochs_initial: 60,
+                epochs: 30,
+                batch_size: 256,
+                candidates: 500,
+                horizon: 30,
+                mpc_episodes: 4,
+                mpc_steps: 1000,
+                random_episodes: 10,
+                ..smoke
+            },
+            // 10 ms steps: a 50-step horizon sees 0.5 s.
+            (SystemName::CartPoleSwingup, ProfileName::Default) => Self {
+                hidden: [64, 64],
+                rand_rollouts: 20,
+                rand_steps: 1000,
+                iterations: 6,
+                epochs_initial: 40,
+                epochs: 20,
+                batch_size: 512,
+                candidates: 200,
+                horizon: 50,
+                mpc_episodes: 4,
+                mpc_steps: 1000,
+                random_episodes: 4,
+                ..smoke
+            },
+            // Nagabandi et al. (2017)'s sizes: f_θ 2 × 500, K = 1000, H = 10, full 1000-step
+            // MPC episodes; about 0.1-0.15 s per MPC step on one core, 4-5 min per iteration
+            // on 2 (docs/systems.md).
+            (SystemName::HalfCheetah, ProfileName::Default) => Self {
+                hidden: [500, 500],
+                rand_rollouts: 10,
+                rand_steps: 1000,
+                iterations: 4,
+                epochs_initial: 60,
+                epochs: 30,
+                batch_size: 512,
+                candidates: 1000,
+                horizon: 10,
+                mpc_episodes: 2,
+                mpc_steps: 1000,
+                random_episodes: 2,
+                ..smoke
+            },
+        }
+    }
+
+    /// The profile as `key = value` lines (the run's `alg1.toml`, compared on resume).
+    pub fn to_toml(&self) -> String {
+        format!(
+            "hidden = [{}, {}]\nrand_rollouts = {}\nrand_steps = {}\nval_fraction = {:?}\niterations = {}\nepochs_initial = {}\nepochs = {}\nbatch_size = {}\nlearning_rate = {:?}\nepsilon = {:?}\ncandidates = {}\nhorizon = {}\nmpc_episodes = {}\nmpc_steps = {}\nrandom_episodes = {}\n",
+            self.hidden[0],
+            self.hidden[1],
+            self.rand_rollouts,
+            self.rand_steps,
+            self.val_fraction,
+            self.iterations,
+            self.epochs_initial,
+            self.epochs,
+            self.batch_size,
+            self.learning_rate,
+            self.epsilon,
+            self.candidates,
+            self.horizon,
+            self.mpc_episodes,
+            self.mpc_steps,
+            self.random_episodes,
+        )
+    }
+}
