@@ -191,3 +191,35 @@ fn a_non_finite_state_is_a_typed_error() {
     assert!(format!("{e:#}").contains("[20, 20]"), "{e:#}");
     assert!(!dir.exists());
 }
+
+#[test]
+fn the_command_line_runs_a_system_into_its_run_directory() {
+    let runs = scratch("cli");
+    let cmd = |extra: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_hcmpc-train"))
+            .args(["pipeline", "--system", "cart-pole", "-q", "--runs-dir"])
+            .arg(&runs)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    // Killed after the first checkpoint (exit 3), then resumed to the end.
+    let out = cmd(&["--profile", "smoke", "--seed", "4", "--stop-after", "1"]);
+    assert_eq!(out.status.code(), Some(3), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = cmd(&["--profile", "smoke", "--seed", "4"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let dir = runs.join("cart-pole-smoke-s4");
+    assert_eq!(read(&dir, "metrics/alg1.csv").lines().count(), 3);
+    assert!(read(&dir, "alg1.toml").starts_with("system = \"cart-pole\"\nprofile = \"smoke\"\nseed = 4\n"));
+    // An arm profile, or an arm option, with `--system`: refused by name.
+    let out = cmd(&["--profile", "thesis"]);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("arm profile"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = cmd(&["--scenario", "random"]);
+    assert!(!out.status.success());
+    let _ = std::fs::remove_dir_all(&runs);
+}
