@@ -20,7 +20,8 @@ pub const CKPT_MAGIC: &[u8; 8] = b"HCMPCA1S";
 /// Prefix of the checkpoints' names.
 pub const CKPT_PREFIX: &str = "alg1_iter";
 /// Columns of `metrics/alg1.csv`, one row per iteration. `samples_fit`: the env transitions
-/// f_θ was fitted on (D_RAND ∪ D_RL before the iteration's episodes); `samples`: with them.
+/// of D_RAND ∪ D_RL when f_θ was fitted (its held-out part included); `samples`: with the
+/// iteration's MPC episodes.
 /// `one_step_rmse_*`: RMS over the state components of ŝ_{t+1} − s_{t+1} (raw units), on the
 /// held-out trajectories and on the iteration's MPC episodes (not yet trained on). `*_steps`:
 /// mean episode length (InvertedPendulum's alive steps). `max_abs_x`: the cart's largest |x|
