@@ -20,7 +20,9 @@
 //! * [`pipeline`]: stage 1 (model-based RL, Alg. 1), stage 2 (imitation, eq. 2.8), stage 3
 //!   (HCMPC with TRPO, Alg. 2) and the run's report, in order on one run directory;
 //! * [`evaluate`]: a trained run's controllers on held-out episodes, no learning;
-//! * [`experiment`]: the thesis' chapter-3 experiments and those beyond it, over trials.
+//! * [`experiment`]: the thesis' chapter-3 experiments and those beyond it, over trials;
+//! * `mbrl` (feature `mujoco`): Alg. 1 on the MuJoCo systems (cart-pole, half-cheetah, the
+//!   swing-up, and the swing-up kept on a rail).
 
 #![deny(missing_docs)]
 

@@ -232,3 +232,18 @@ fn bounds_that_do_not_give_a_rail_are_refused_by_name() {
     let text = CartPoleRail::new(&swingup, short).unwrap_err().to_string();
     assert!(text.contains("rail"), "{text}");
 }
+
+#[test]
+fn the_planners_constraint_is_the_set_and_the_admitted_rate() {
+    use hcmpc_core::system::Constraint;
+    let shield = CartPoleRail::new(&cartpole_swingup(), RailSettings::new(HALF)).unwrap();
+    let c = shield.constraint(0, 2, 3);
+    let w = shield.omega_admit() as f32;
+    let inside = [0.1f32, 3.0, 0.2, 0.9 * w];
+    let m = <_ as Constraint<4>>::margin(&c, &inside);
+    assert!(m > 0.0 && (f64::from(m) - shield.rail().margin(0.1, f64::from(0.2f32))).abs() < 1e-6, "{m}");
+    // Spinning faster than admitted, or off the set: refused; NaN: refused.
+    assert!(<_ as Constraint<4>>::margin(&c, &[0.1, 3.0, 0.2, 1.1 * w]) < 0.0);
+    assert!(<_ as Constraint<4>>::margin(&c, &[0.47, 3.0, 2.0, 0.0]) < 0.0);
+    assert!(<_ as Constraint<4>>::margin(&c, &[0.1, 3.0, 0.2, f32::NAN]).is_nan());
+}

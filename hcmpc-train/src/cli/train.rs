@@ -142,6 +142,8 @@ pub enum SystemArg {
     HalfCheetah,
     /// dm_control's cart-pole swing-up.
     CartPoleSwingup,
+    /// The swing-up with the cart kept on a 1 m half rail by the rail shield (docs/rail.md).
+    CartPoleSwingupRail,
 }
 
 /// `pipeline`: every arm stage, or Alg. 1 on `--system`.
@@ -168,6 +170,7 @@ fn run_system(a: Args, system: SystemArg) -> anyhow::Result<std::process::ExitCo
         SystemArg::CartPole => SystemName::CartPole,
         SystemArg::HalfCheetah => SystemName::HalfCheetah,
         SystemArg::CartPoleSwingup => SystemName::CartPoleSwingup,
+        SystemArg::CartPoleSwingupRail => SystemName::CartPoleSwingupRail,
     };
     let profile_name = match a.profile {
         None | Some(ProfileArg::Default) => ProfileName::Default,

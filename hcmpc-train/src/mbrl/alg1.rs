@@ -12,7 +12,9 @@ use hcmpc_core::error::StepError;
 use hcmpc_core::mlp::Activation;
 use hcmpc_core::norm::Normalizer;
 use hcmpc_core::rng::{ControlRng, SeedableRng, uniform};
-use hcmpc_core::system::{DeltaModel, RandomShooting, ShootingConfig, SystemModel, Unconstrained};
+use hcmpc_core::system::{
+    Constraint, DeltaModel, RailStatus, RandomShooting, ShootingConfig, SystemModel, Unconstrained,
+};
 use std::path::PathBuf;
 
 /// Magic of a checkpoint (`checkpoints/alg1_iterNNN.ckpt`).
@@ -44,8 +46,65 @@ pub const COLUMNS: [&str; 16] = [
     "mpc_max_abs_x_max",
     "mpc_refused_mean",
 ];
-/// Columns of `metrics/alg1_episodes.csv` (`policy`: 1 = MPC, 0 = π_RAND).
-pub const EPISODE_COLUMNS: [&str; 6] = ["iter", "policy", "episode", "return", "steps", "max_abs_x"];
+/// Columns of `metrics/alg1_episodes.csv` (`policy`: 1 = MPC, 0 = π_RAND); the `rail_*`
+/// ones are the episode's [`RailTally`].
+pub const EPISODE_COLUMNS: [&str; 10] = [
+    "iter",
+    "policy",
+    "episode",
+    "return",
+    "steps",
+    "max_abs_x",
+    "rail_violations",
+    "rail_worst_excess",
+    "rail_brakes",
+    "rail_uncertified",
+];
+/// Columns of `metrics/violations.csv`: per phase (`d_rand`, and each iteration's `mpc` and
+/// `random` episodes) the env steps, the actual violations (steps that end with the cart
+/// beyond `L − δ`, counted on the simulated cart), the largest `|x| − (L − δ)`, and the
+/// shield's braked and uncertified periods. Only for a system with a rail.
+pub const VIOLATION_COLUMNS: [&str; 8] =
+    ["phase", "iter", "episodes", "steps", "violations", "worst_excess_m", "brakes", "uncertified"];
+
+/// What the rail shield did over episodes (zero counts and a NaN excess without a rail).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RailTally {
+    /// Env steps that ended with the cart beyond `L − δ`: actual violations.
+    pub violations: usize,
+    /// The largest `|x| − (L − δ)` over the states, m (NaN without a rail).
+    pub worst_excess: f64,
+    /// Periods the shield braked in place of the proposal (certified).
+    pub brakes: usize,
+    /// Periods nothing certified (the brake applied anyway).
+    pub uncertified: usize,
+}
+
+/// A phase's episodes, env steps and rail tally.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PhaseTally {
+    /// Episodes.
+    pub episodes: usize,
+    /// Env steps.
+    pub steps: usize,
+    /// The rail shield's work.
+    pub rail: RailTally,
+}
+
+impl RailTally {
+    /// Nothing counted yet.
+    pub const NONE: Self = Self { violations: 0, worst_excess: f64::NAN, brakes: 0, uncertified: 0 };
+
+    /// Both tallies together.
+    pub fn and(self, o: Self) -> Self {
+        Self {
+            violations: self.violations + o.violations,
+            worst_excess: self.worst_excess.max(o.worst_excess),
+            brakes: self.brakes + o.brakes,
+            uncertified: self.uncertified + o.uncertified,
+        }
+    }
+}
 
 /// One trajectory `s_0, a_0, …, a_{T−1}, s_T` of a system.
 #[derive(Clone, Debug, PartialEq)]
@@ -71,6 +130,8 @@ pub struct EpisodeStats {
     pub refused: f64,
     /// Wall time spent planning, s (not reproducible; timing only).
     pub plan_seconds: f64,
+    /// The rail shield's work, for a system with a rail.
+    pub rail: RailTally,
 }
 
 /// Everything after `iter` completed iterations.
@@ -91,7 +152,7 @@ pub struct State<const S: usize, const A: usize, const F: usize> {
     /// One row per iteration, [`COLUMNS`].
     pub rows: Vec<Vec<f64>>,
     /// [`EPISODE_COLUMNS`] rows.
-    pub episodes: Vec<[f64; 6]>,
+    pub episodes: Vec<[f64; 10]>,
     /// `[iter, epoch, train, val]` per epoch.
     pub epochs: Vec<[f64; 4]>,
     /// `[iter, wall seconds, µs per MPC step]` per iteration (not reproducible).
@@ -177,7 +238,7 @@ impl<const S: usize, const A: usize, const F: usize> State<S, A, F> {
         if let Some(r) = rows.iter().find(|r| r.len() != COLUMNS.len()) {
             return Err(DecodeError::Count { what: "metric row", got: r.len(), want: COLUMNS.len() });
         }
-        let episodes = table::<6>(d.f64s()?, "episodes")?;
+        let episodes = table::<10>(d.f64s()?, "episodes")?;
         let epochs = table::<4>(d.f64s()?, "epochs")?;
         let timing = table::<3>(d.f64s()?, "timing")?;
         d.end()?;
@@ -215,12 +276,30 @@ pub fn episode<const S: usize, const A: usize, const F: usize>(
     let mut s = spec.state(env.qpos(), env.qvel());
     let (mut states, mut actions) = (vec![s], Vec::new());
     let (mut ret, mut max_abs_x, mut refused, mut plan) = (0.0, x_of(env), 0u64, 0.0);
+    let mut rail = RailTally::NONE;
+    let excess = |env: &Env, r: &crate::engine::systems::CartPoleRail| {
+        r.excess(env.qpos().first().copied().unwrap_or(f64::NAN))
+    };
+    if let Some(r) = &spec.rail {
+        rail.worst_excess = excess(env, r);
+    }
     let mut action = vec![0.0f64; A];
     for _ in 0..max_steps {
         let t0 = std::time::Instant::now();
-        let (a, r) = act(&s)?;
+        let (mut a, r) = act(&s)?;
         plan += t0.elapsed().as_secs_f64();
         refused += u64::from(r);
+        // Every action the system gets passes the rail shield, whoever proposed it; the
+        // trajectory records what was applied.
+        if let (Some(r), Some(u)) = (&spec.rail, a.first_mut()) {
+            let d = r.shield(env.qpos(), env.qvel(), *u);
+            match d.status {
+                RailStatus::Proposed => {}
+                RailStatus::Brake => rail.brakes += 1,
+                RailStatus::Uncertified => rail.uncertified += 1,
+            }
+            *u = d.action;
+        }
         for (x, v) in action.iter_mut().zip(a) {
             *x = v as f64;
         }
@@ -231,6 +310,11 @@ pub fn episode<const S: usize, const A: usize, const F: usize>(
         states.push(s);
         actions.push(a);
         max_abs_x = max_abs_x.max(x_of(env));
+        if let Some(r) = &spec.rail {
+            let e = excess(env, r);
+            rail.worst_excess = rail.worst_excess.max(e);
+            rail.violations += usize::from(e > 0.0 || e.is_nan());
+        }
         if step.terminated || step.truncated {
             break;
         }
@@ -242,6 +326,7 @@ pub fn episode<const S: usize, const A: usize, const F: usize>(
         max_abs_x,
         refused: refused as f64 / steps.max(1) as f64,
         plan_seconds: plan,
+        rail,
     };
     Ok((Rollout { states, actions, val: false }, stats))
 }
@@ -282,8 +367,36 @@ pub fn mpc_action<const S: usize, const A: usize, M: SystemModel<S, A> + ?Sized>
     s: &[f32; S],
     rng: &mut ControlRng,
 ) -> Result<([f32; A], u32), StepError> {
-    let d = planner.step(model, cost, &Unconstrained, s, rng)?;
+    mpc_action_within(planner, model, cost, &Unconstrained, s, rng)
+}
+
+/// [`mpc_action`] keeping the predicted states within `constraint` (a rail's set).
+pub fn mpc_action_within<const S: usize, const A: usize, M, G>(
+    planner: &RandomShooting<A>,
+    model: &M,
+    cost: &RewardCost<'_>,
+    constraint: &G,
+    s: &[f32; S],
+    rng: &mut ControlRng,
+) -> Result<([f32; A], u32), StepError>
+where
+    M: SystemModel<S, A> + ?Sized,
+    G: Constraint<S> + ?Sized,
+{
+    let d = planner.step(model, cost, constraint, s, rng)?;
     Ok((d.action, d.refused))
+}
+
+/// The planner's constraint of a system: for a cart on a rail, its set on the cart's position
+/// (state 0) and velocity (state `nq`) and the pole's admitted rate (state `nq + 1`); or none.
+fn constraint_of<const S: usize, const A: usize, const F: usize>(
+    spec: &Spec<S, A, F>,
+) -> Box<dyn Constraint<S> + Sync + '_> {
+    let nq = spec.system.nq;
+    match &spec.rail {
+        Some(r) => Box::new(r.constraint(0, nq, nq + 1)),
+        None => Box::new(Unconstrained),
+    }
 }
 
 /// D_RAND: `rand_rollouts` π_RAND rollouts, deterministic in the seed; a seeded choice of
@@ -293,6 +406,15 @@ pub fn collect_random<const S: usize, const A: usize, const F: usize>(
     p: &Profile,
     seed: u64,
 ) -> anyhow::Result<Vec<Rollout<S, A>>> {
+    Ok(collect_random_tallied(spec, p, seed)?.0)
+}
+
+/// [`collect_random`] and the rail shield's work over D_RAND.
+pub fn collect_random_tallied<const S: usize, const A: usize, const F: usize>(
+    spec: &Spec<S, A, F>,
+    p: &Profile,
+    seed: u64,
+) -> anyhow::Result<(Vec<Rollout<S, A>>, PhaseTally)> {
     let out = par_map(p.rand_rollouts, p.threads, |r| {
         let mut env = Env::new(spec.system.clone())?;
         let r = r as u64;
@@ -304,10 +426,15 @@ pub fn collect_random<const S: usize, const A: usize, const F: usize>(
             p.rand_steps,
         )
     });
-    let mut d: Vec<Rollout<S, A>> =
-        out.into_iter().map(|r| r.map(|(t, _)| t)).collect::<anyhow::Result<_>>().context("D_RAND")?;
+    let out = out.into_iter().collect::<anyhow::Result<Vec<_>>>().context("D_RAND")?;
+    let tally = PhaseTally {
+        episodes: out.len(),
+        steps: out.iter().map(|(_, s)| s.steps).sum(),
+        rail: out.iter().fold(RailTally::NONE, |t, (_, s)| t.and(s.rail)),
+    };
+    let mut d: Vec<Rollout<S, A>> = out.into_iter().map(|(t, _)| t).collect();
     hold_out(&mut d, p.val_fraction, seed, 0);
-    Ok(d)
+    Ok((d, tally))
 }
 
 /// Marks `round(fraction · n)` of the rollouts, a seeded choice, as held out.
@@ -451,7 +578,9 @@ pub struct Outcome {
     /// [`COLUMNS`] rows.
     pub rows: Vec<Vec<f64>>,
     /// [`EPISODE_COLUMNS`] rows.
-    pub episodes: Vec<[f64; 6]>,
+    pub episodes: Vec<[f64; 10]>,
+    /// D_RAND's episodes, env steps and rail tally.
+    pub d_rand_rail: PhaseTally,
     /// `[iter, wall seconds, µs per MPC step]`.
     pub timing: Vec<[f64; 3]>,
 }
@@ -499,7 +628,7 @@ pub fn run_with<const S: usize, const A: usize, const F: usize, const H1: usize,
         );
     }
     let dir = open(o)?;
-    let d_rand = collect_random(spec, p, o.seed)?;
+    let (d_rand, d_rand_rail) = collect_random_tallied(spec, p, o.seed)?;
     let mut st = match dir.latest(CKPT_PREFIX)? {
         Some((_, path)) => {
             let s = State::<S, A, F>::decode(&dir.read(&path)?)
@@ -520,6 +649,7 @@ pub fn run_with<const S: usize, const A: usize, const F: usize, const H1: usize,
         None => initial_state(spec, p, o.seed, &d_rand)?,
     };
     let planner = planner(spec, p)?;
+    let constraint = constraint_of(spec);
     let dt = Env::new(spec.system.clone())?.dt();
     let mut committed = 0usize;
     while st.iter < p.iterations {
@@ -556,7 +686,7 @@ pub fn run_with<const S: usize, const A: usize, const F: usize, const H1: usize,
                 let cost = RewardCost::new(&spec.system, dt);
                 let mut rng = ControlRng::seed_from_u64(derive(o.seed, "alg1-mpc-act", iter as u64, k));
                 episode(spec, &mut env, derive(o.seed, "alg1-mpc-env", iter as u64, k), steps, |s| {
-                    mpc_action(&planner, &*model, &cost, s, &mut rng)
+                    mpc_action_within(&planner, &*model, &cost, &*constraint, s, &mut rng)
                         .map_err(|e| anyhow!("{name}: MPC step refused: {e:?}"))
                 })
             } else {
@@ -580,7 +710,19 @@ pub fn run_with<const S: usize, const A: usize, const F: usize, const H1: usize,
         st.d_rl.extend(fresh);
         for (policy, set) in [(1.0, mpc), (0.0, random)] {
             for (e, (_, s)) in set.iter().enumerate() {
-                st.episodes.push([iter as f64, policy, e as f64, s.ret, s.steps as f64, s.max_abs_x]);
+                let r = s.rail;
+                st.episodes.push([
+                    iter as f64,
+                    policy,
+                    e as f64,
+                    s.ret,
+                    s.steps as f64,
+                    s.max_abs_x,
+                    r.violations as f64,
+                    r.worst_excess,
+                    r.brakes as f64,
+                    r.uncertified as f64,
+                ]);
             }
         }
         let (m_ret, m_std) = mean_std(mpc.iter().map(|(_, s)| s.ret));
@@ -616,7 +758,7 @@ pub fn run_with<const S: usize, const A: usize, const F: usize, const H1: usize,
         st.iter = iter;
         write_atomic(&dir.checkpoint(&format!("{CKPT_PREFIX}{iter:03}")), &st.encode())?;
         append_timing(&dir, iter, secs, us)?;
-        write_outputs(&dir, o, &st)?;
+        write_outputs(&dir, o, &st, spec, d_rand_rail)?;
         if o.verbose {
             println!(
                 "{name} iter {iter}: samples {samples}, val loss {:.4}, MPC return {m_ret:.2} ± {m_std:.2} ({m_steps:.0} steps), π_RAND {r_ret:.2}, {us:.0} µs per MPC step, {secs:.1} s",
@@ -628,8 +770,8 @@ pub fn run_with<const S: usize, const A: usize, const F: usize, const H1: usize,
             return Err(Stopped(committed).into());
         }
     }
-    write_outputs(&dir, o, &st)?;
-    Ok(Outcome { rows: st.rows, episodes: st.episodes, timing: st.timing })
+    write_outputs(&dir, o, &st, spec, d_rand_rail)?;
+    Ok(Outcome { rows: st.rows, episodes: st.episodes, d_rand_rail, timing: st.timing })
 }
 
 fn append_timing(dir: &RunDir, iter: usize, secs: f64, us: f64) -> anyhow::Result<()> {
@@ -666,7 +808,12 @@ fn write_outputs<const S: usize, const A: usize, const F: usize>(
     dir: &RunDir,
     o: &Options,
     st: &State<S, A, F>,
+    spec: &Spec<S, A, F>,
+    d_rand_rail: PhaseTally,
 ) -> anyhow::Result<()> {
+    if spec.rail.is_some() {
+        write_atomic(&dir.path("metrics/violations.csv"), violations_csv(st, d_rand_rail).as_bytes())?;
+    }
     write_atomic(&dir.path("metrics/alg1.csv"), csv(&COLUMNS, st.rows.iter().cloned()).as_bytes())?;
     write_atomic(
         &dir.path("metrics/alg1_episodes.csv"),
@@ -681,4 +828,38 @@ fn write_outputs<const S: usize, const A: usize, const F: usize>(
         &dir.path("report.md"),
         super::report::markdown(o, &st.rows, &st.episodes, &st.timing).as_bytes(),
     )
+}
+
+/// `metrics/violations.csv` ([`VIOLATION_COLUMNS`]).
+fn violations_csv<const S: usize, const A: usize, const F: usize>(
+    st: &State<S, A, F>,
+    d_rand: PhaseTally,
+) -> String {
+    let mut out = VIOLATION_COLUMNS.join(",");
+    out.push('\n');
+    let line = |phase: &str, iter: usize, p: PhaseTally| {
+        let t = p.rail;
+        format!(
+            "{phase},{iter},{},{},{},{},{},{}\n",
+            p.episodes, p.steps, t.violations, t.worst_excess, t.brakes, t.uncertified
+        )
+    };
+    out.push_str(&line("d_rand", 0, d_rand));
+    for iter in 1..=st.iter {
+        for (policy, phase) in [(1.0, "mpc"), (0.0, "random")] {
+            let rows: Vec<&[f64; 10]> =
+                st.episodes.iter().filter(|e| e[0] == iter as f64 && e[1] == policy).collect();
+            let t = rows.iter().fold(RailTally::NONE, |t, e| {
+                t.and(RailTally {
+                    violations: e[6] as usize,
+                    worst_excess: e[7],
+                    brakes: e[8] as usize,
+                    uncertified: e[9] as usize,
+                })
+            });
+            let steps = rows.iter().map(|e| e[4] as usize).sum();
+            out.push_str(&line(phase, iter, PhaseTally { episodes: rows.len(), steps, rail: t }));
+        }
+    }
+    out
 }

@@ -43,6 +43,7 @@ pub fn run(o: &Options) -> anyhow::Result<Outcome> {
     match o.system {
         SystemName::CartPole => at_hidden!(spec::pendulum()?, o, 4, 1, 6),
         SystemName::CartPoleSwingup => at_hidden!(spec::swingup()?, o, 4, 1, 6),
+        SystemName::CartPoleSwingupRail => at_hidden!(spec::swingup_rail()?, o, 4, 1, 6),
         SystemName::HalfCheetah => at_hidden!(spec::cheetah()?, o, 18, 6, spec::CHEETAH_FEATURES),
     }
 }

@@ -9,6 +9,9 @@ pub enum SystemName {
     HalfCheetah,
     /// dm_control's cart-pole swing-up.
     CartPoleSwingup,
+    /// The swing-up with the cart kept on a rail of half length
+    /// [`SWINGUP_RAIL`](super::spec::SWINGUP_RAIL) by the core's rail shield (`docs/rail.md`).
+    CartPoleSwingupRail,
 }
 
 impl SystemName {
@@ -18,6 +21,7 @@ impl SystemName {
             Self::CartPole => "cart-pole",
             Self::HalfCheetah => "half-cheetah",
             Self::CartPoleSwingup => "cart-pole-swingup",
+            Self::CartPoleSwingupRail => "cart-pole-swingup-rail",
         }
     }
 }
@@ -124,7 +128,7 @@ impl Profile {
                 ..smoke
             },
             // 10 ms steps: a 50-step horizon sees 0.5 s.
-            (SystemName::CartPoleSwingup, ProfileName::Default) => Self {
+            (SystemName::CartPoleSwingup | SystemName::CartPoleSwingupRail, ProfileName::Default) => Self {
                 hidden: [64, 64],
                 rand_rollouts: 20,
                 rand_steps: 1000,

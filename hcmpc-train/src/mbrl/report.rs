@@ -43,7 +43,7 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 }
 
 /// `report.md`: the profile, the per-iteration table, the cart's travel, the wall times.
-pub fn markdown(o: &Options, rows: &[Vec<f64>], episodes: &[[f64; 6]], timing: &[[f64; 3]]) -> String {
+pub fn markdown(o: &Options, rows: &[Vec<f64>], episodes: &[[f64; 10]], timing: &[[f64; 3]]) -> String {
     let mut s = String::new();
     let _ =
         writeln!(s, "# Alg. 1 on {} (profile {}, seed {})\n", o.system.name(), o.profile_name.name(), o.seed);

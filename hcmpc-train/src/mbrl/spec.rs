@@ -1,6 +1,8 @@
 //! Each system's model layout, as data: the state the model predicts, the features it reads.
 
-use crate::engine::systems::{System, cartpole_swingup, half_cheetah, inverted_pendulum};
+use crate::engine::systems::{
+    CartPoleRail, RailSettings, System, cartpole_swingup, half_cheetah, inverted_pendulum,
+};
 use hcmpc_core::system::{Feature, FeatureMap};
 
 /// A system with its model's layout: `S = nq + nv` states (`[qpos, qvel]` in f32), `A = nu`
@@ -11,6 +13,9 @@ pub struct Spec<const S: usize, const A: usize, const F: usize> {
     pub system: System,
     /// The model's input features.
     pub features: FeatureMap<F>,
+    /// The rail every action applied to the system passes through, for a cart kept on one
+    /// (`docs/rail.md`): the shield on the env's actions, its set as the planner's constraint.
+    pub rail: Option<CartPoleRail>,
 }
 
 impl<const S: usize, const A: usize, const F: usize> Spec<S, A, F> {
@@ -26,7 +31,7 @@ impl<const S: usize, const A: usize, const F: usize> Spec<S, A, F> {
         }
         let features = FeatureMap::new(features, S, A)
             .map_err(|e| anyhow::anyhow!("{}: feature layout refused: {e:?}", system.name))?;
-        Ok(Self { system, features })
+        Ok(Self { system, features, rail: None })
     }
 
     /// The model's state of `(qpos, qvel)`: both, rounded once to f32.
@@ -68,6 +73,21 @@ pub fn pendulum() -> anyhow::Result<Spec<4, 1, 6>> {
 /// dm_control's cart-pole swing-up.
 pub fn swingup() -> anyhow::Result<Spec<4, 1, 6>> {
     Spec::new(cartpole_swingup(), CART_POLE)
+}
+
+/// The constrained swing-up's rail half length, m. Every unconstrained swing-up episode of
+/// Alg. 1 runs the cart past 1.87 m (docs/results/2026-12-25-alg1-systems.md), so a 1 m rail
+/// binds in all of them.
+pub const SWINGUP_RAIL: f64 = 1.0;
+
+/// The swing-up with the cart kept within `±(SWINGUP_RAIL − δ)` by the rail shield, its bounds
+/// derived from the model ([`CartPoleRail`], the defaults of [`RailSettings::new`]).
+pub fn swingup_rail() -> anyhow::Result<Spec<4, 1, 6>> {
+    let mut spec = swingup()?;
+    let rail = CartPoleRail::new(&spec.system, RailSettings::new(SWINGUP_RAIL))
+        .map_err(|e| anyhow::anyhow!("{}: {e}", spec.system.name))?;
+    spec.rail = Some(rail);
+    Ok(spec)
 }
 
 /// Input features of the half-cheetah: 24.

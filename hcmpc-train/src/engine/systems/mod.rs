@@ -38,6 +38,6 @@ pub use draw::{Noise, Reset, SplitMix64};
 pub use env::{Env, Step};
 pub use error::SystemError;
 pub use pendulum::inverted_pendulum;
-pub use rail::{CartPoleRail, RailSettings};
+pub use rail::{CartPoleRail, PlanConstraint, RailSettings};
 pub use spec::{ObserveFn, RewardFn, System, TerminatedFn, Transition};
 pub use tolerance::{Sigmoid, Tolerance, ToleranceError};

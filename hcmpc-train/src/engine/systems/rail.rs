@@ -21,7 +21,7 @@
 //! `J` is MuJoCo's mass matrix entry of the hinge).
 
 use super::{System, SystemError};
-use hcmpc_core::system::{Rail, RailConfig, RailDecision, RailPlant};
+use hcmpc_core::system::{Constraint, Rail, RailConfig, RailConstraint, RailDecision, RailPlant};
 
 /// The rail's settings and what the bounds assume.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -145,8 +145,41 @@ impl CartPoleRail {
         self.rail.shield(x, v, proposed, self.within_bounds(qvel))
     }
 
+    /// The planner's constraint on a predicted state (the cart's position, velocity and the
+    /// pole's rate at the given components): in the rail's set, and the pole's rate within
+    /// what the bounds admit, so that the plans the planner keeps are ones the shield can
+    /// certify. On predictions only: the shield decides on the measured state.
+    pub fn constraint(&self, position: usize, velocity: usize, rate: usize) -> PlanConstraint {
+        PlanConstraint {
+            rail: RailConstraint { rail: self.rail, position, velocity },
+            rate,
+            omega: self.omega_admit as f32,
+        }
+    }
+
     /// `|x| − (L − δ)`: above 0 when the cart is outside the kept part of the rail, m.
     pub fn excess(&self, x: f64) -> f64 {
         x.abs() - (self.settings.half_length - self.settings.layer)
+    }
+}
+
+/// [`CartPoleRail::constraint`]: the rail's set and the pole's admitted rate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlanConstraint {
+    rail: RailConstraint,
+    rate: usize,
+    omega: f32,
+}
+
+impl<const S: usize> Constraint<S> for PlanConstraint {
+    /// The rail's margin (m), or, when the pole turns faster than admitted, the excess rate
+    /// negated (rad/s): only the sign is compared.
+    fn margin(&self, s: &[f32; S]) -> f32 {
+        let rail = <RailConstraint as Constraint<S>>::margin(&self.rail, s);
+        match s.get(self.rate) {
+            Some(w) if w.abs() <= self.omega => rail,
+            Some(w) if w.is_finite() => rail.min(self.omega - w.abs()),
+            _ => f32::NAN,
+        }
     }
 }
