@@ -45,6 +45,24 @@ impl std::fmt::Display for Stopped {
 impl std::error::Error for Stopped {}
 
 impl RunDir {
+    /// Appends `step,value` to `timing.csv` (wall times: the run's only non-reproducible
+    /// file), its header first when new.
+    pub fn time(&self, step: &str, value: f64) -> anyhow::Result<()> {
+        use std::io::Write;
+        let p = self.path("timing.csv");
+        let new = !p.exists();
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&p)
+            .with_context(|| format!("cannot write {}", p.display()))?;
+        if new {
+            writeln!(f, "step,seconds")?;
+        }
+        writeln!(f, "{step},{value:.3}")?;
+        Ok(())
+    }
+
     /// The run directory at `root` (nothing is created).
     pub fn new(root: impl Into<PathBuf>) -> Self {
         Self { root: root.into() }
@@ -166,19 +184,7 @@ impl<'a> Ctx<'a> {
 
     /// Appends a wall time to `timing.csv` (the run's only non-reproducible file).
     pub fn time(&self, step: &str, seconds: f64) -> anyhow::Result<()> {
-        use std::io::Write;
-        let p = self.dir.path("timing.csv");
-        let new = !p.exists();
-        let mut f = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&p)
-            .with_context(|| format!("cannot write {}", p.display()))?;
-        if new {
-            writeln!(f, "step,seconds")?;
-        }
-        writeln!(f, "{step},{seconds:.3}")?;
-        Ok(())
+        self.dir.time(step, seconds)
     }
 
     /// Prints a summary line unless quiet.

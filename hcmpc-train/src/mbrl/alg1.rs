@@ -6,6 +6,7 @@ use crate::engine::systems::Env;
 use crate::learn::data::{self, Dec, DecodeError, Enc};
 use crate::learn::fit::{Samples, fit};
 use crate::learn::nn::{Adam, Net};
+use crate::report::table;
 use crate::run::{RunDir, Stopped, write_atomic};
 use anyhow::{Context, anyhow, bail};
 use hcmpc_core::error::StepError;
@@ -775,31 +776,8 @@ pub fn run_with<const S: usize, const A: usize, const F: usize, const H1: usize,
 }
 
 fn append_timing(dir: &RunDir, iter: usize, secs: f64, us: f64) -> anyhow::Result<()> {
-    use std::io::Write;
-    let p = dir.path("timing.csv");
-    let new = !p.exists();
-    let mut f = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&p)
-        .with_context(|| format!("cannot write {}", p.display()))?;
-    if new {
-        writeln!(f, "step,seconds")?;
-    }
-    writeln!(f, "alg1_iter{iter:03},{secs:.3}")?;
-    writeln!(f, "alg1_iter{iter:03}_mpc_step_us,{us:.1}")?;
-    Ok(())
-}
-
-fn csv(columns: &[&str], rows: impl Iterator<Item = Vec<f64>>) -> String {
-    let mut s = columns.join(",");
-    s.push('\n');
-    for r in rows {
-        let cells: Vec<String> = r.iter().map(|v| format!("{v}")).collect();
-        s.push_str(&cells.join(","));
-        s.push('\n');
-    }
-    s
+    dir.time(&format!("alg1_iter{iter:03}"), secs)?;
+    dir.time(&format!("alg1_iter{iter:03}_mpc_step_us"), us)
 }
 
 /// `metrics/alg1.csv`, `alg1_episodes.csv`, `alg1_epochs.csv`, `plots/alg1_return.png`,
@@ -814,14 +792,15 @@ fn write_outputs<const S: usize, const A: usize, const F: usize>(
     if spec.rail.is_some() {
         write_atomic(&dir.path("metrics/violations.csv"), violations_csv(st, d_rand_rail).as_bytes())?;
     }
-    write_atomic(&dir.path("metrics/alg1.csv"), csv(&COLUMNS, st.rows.iter().cloned()).as_bytes())?;
+    write_atomic(&dir.path("metrics/alg1.csv"), table::csv(&COLUMNS, st.rows.iter().cloned()).as_bytes())?;
     write_atomic(
         &dir.path("metrics/alg1_episodes.csv"),
-        csv(&EPISODE_COLUMNS, st.episodes.iter().map(|r| r.to_vec())).as_bytes(),
+        table::csv(&EPISODE_COLUMNS, st.episodes.iter().map(|r| r.to_vec())).as_bytes(),
     )?;
     write_atomic(
         &dir.path("metrics/alg1_epochs.csv"),
-        csv(&["iter", "epoch", "train_loss", "val_loss"], st.epochs.iter().map(|r| r.to_vec())).as_bytes(),
+        table::csv(&["iter", "epoch", "train_loss", "val_loss"], st.epochs.iter().map(|r| r.to_vec()))
+            .as_bytes(),
     )?;
     super::report::plot(&dir.path("plots/alg1_return.png"), o, &st.rows)?;
     write_atomic(
