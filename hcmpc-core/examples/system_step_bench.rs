@@ -43,10 +43,6 @@ const F: usize = 23;
 const INV_DT: f32 = 20.0;
 const CTRL_COST: f32 = 0.1;
 const QVEL_LIMIT: f32 = 50.0;
-/// The candidates' generators are `ControlRng::seed_from_u64(round ^ (j + 1) · GOLDEN)`,
-/// as `RandomShooting::step` seeds them; `--export` regenerates the actions with it and
-/// checks them against the step's decision.
-const GOLDEN: u64 = 0x9E37_79B9_7F4A_7C15;
 
 /// HalfCheetah-v5's reward, negated: forward progress of rootx over the step, less the
 /// control cost.
@@ -221,7 +217,9 @@ fn run<const N: usize>(a: &Args) -> Result<(), String> {
 
 /// Candidate `j`'s actions, `[t][component]`, as the step draws them from `round`.
 fn actions(round: u64, j: usize, h: usize) -> Vec<[f32; A]> {
-    let mut r = ControlRng::seed_from_u64(round ^ (j as u64 + 1).wrapping_mul(GOLDEN));
+    // The step's own seeding (`system::candidate_rng`); `--export` checks the replay against
+    // the step's decision.
+    let mut r = hcmpc_core::system::candidate_rng(round, j);
     (0..h).map(|_| core::array::from_fn(|_| uniform(&mut r, -1.0, 1.0))).collect()
 }
 

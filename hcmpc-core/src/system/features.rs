@@ -80,7 +80,16 @@ impl<const F: usize> FeatureMap<F> {
 
     /// Whether every feature fits a system of `state` states and `action` actions.
     pub fn fits(&self, state: usize, action: usize) -> bool {
-        self.features.iter().all(|f| f.fits(state, action))
+        self.check(state, action).is_ok()
+    }
+
+    /// [`fits`](Self::fits), naming the first feature that does not
+    /// ([`ConfigError::Feature`]).
+    pub fn check(&self, state: usize, action: usize) -> Result<(), ConfigError> {
+        match self.features.iter().position(|f| !f.fits(state, action)) {
+            Some(index) => Err(ConfigError::Feature { index }),
+            None => Ok(()),
+        }
     }
 
     /// The raw (unnormalized) features of `(s, a)`.

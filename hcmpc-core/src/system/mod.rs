@@ -34,4 +34,6 @@ mod tests;
 pub use features::{Feature, FeatureMap};
 pub use model::{DeltaModel, SystemModel};
 pub use rail::{Rail, RailConfig, RailConstraint, RailDecision, RailPlant, RailStatus};
-pub use shooting::{Constraint, RandomShooting, ShootingConfig, ShootingDecision, StageCost, Unconstrained};
+pub use shooting::{
+    Constraint, RandomShooting, ShootingConfig, ShootingDecision, StageCost, Unconstrained, candidate_rng,
+};

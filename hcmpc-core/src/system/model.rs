@@ -62,9 +62,7 @@ impl<const S: usize, const A: usize, const F: usize, const H1: usize, const H2: 
         delta: Normalizer<S>,
         features: FeatureMap<F>,
     ) -> Result<Self, ConfigError> {
-        if let Some(index) = features.features().iter().position(|f| !f.fits(S, A)) {
-            return Err(ConfigError::Feature { index });
-        }
+        features.check(S, A)?;
         if !net.is_finite() {
             return Err(ConfigError::Weights);
         }
@@ -80,9 +78,7 @@ impl<const S: usize, const A: usize, const F: usize, const H1: usize, const H2: 
         delta: Normalizer<S>,
         features: FeatureMap<F>,
     ) -> Result<(), ConfigError> {
-        if let Some(index) = features.features().iter().position(|f| !f.fits(S, A)) {
-            return Err(ConfigError::Feature { index });
-        }
+        features.check(S, A)?;
         self.input = input;
         self.delta = delta;
         self.features = features;

@@ -4,7 +4,6 @@
 use super::SystemModel;
 use crate::error::{ConfigError, StepError};
 use crate::mlp::LANES;
-use crate::planner::candidate_rng;
 use crate::rng::{ControlRng, Rng, uniform};
 
 /// The cost C(τ) = Σ_t c(s_t, a_t, s_{t+1}) of a candidate: a system's negated reward on
@@ -87,6 +86,13 @@ pub struct ShootingDecision<const A: usize> {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RandomShooting<const A: usize> {
     config: ShootingConfig<A>,
+}
+
+/// The generator of candidate `j` in a step whose one draw from the caller's generator was
+/// `round_seed`: candidate `j`'s actions are its uniform draws, component by component, step
+/// by step, so a step can be replayed outside the planner (a peer benchmark, a log).
+pub fn candidate_rng(round_seed: u64, j: usize) -> ControlRng {
+    crate::planner::candidate_rng(round_seed, j)
 }
 
 /// The largest K and H accepted: far beyond any control period's budget, and small enough
