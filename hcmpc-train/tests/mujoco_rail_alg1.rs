@@ -4,7 +4,8 @@
 #![cfg(feature = "mujoco")]
 
 use hcmpc_train::mbrl::alg1::{EPISODE_COLUMNS, VIOLATION_COLUMNS};
-use hcmpc_train::mbrl::{Options, Profile, ProfileName, SystemName, spec};
+use hcmpc_train::mbrl::hybrid::{EVAL_COLUMNS, STAGE3_COLUMNS};
+use hcmpc_train::mbrl::{HybridProfile, Options, Profile, ProfileName, SystemName, spec};
 use std::path::PathBuf;
 
 fn scratch(name: &str) -> PathBuf {
@@ -14,8 +15,10 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 /// Small, but long enough episodes for the cart to reach the rail's ends: 10 s random
-/// rollouts, 5 s MPC episodes.
+/// rollouts, 5 s MPC episodes; stages 2-3 with 3 s episodes and a wide Σ.
 fn profile() -> Profile {
+    let smoke = Profile::of(SystemName::CartPoleSwingupRail, ProfileName::Smoke);
+    let hybrid = smoke.hybrid.clone().map(|h| HybridProfile { steps: 300, std: 0.8, ..h });
     Profile {
         rand_rollouts: 4,
         rand_steps: 1000,
@@ -23,8 +26,17 @@ fn profile() -> Profile {
         horizon: 20,
         mpc_steps: 500,
         random_episodes: 2,
-        ..Profile::of(SystemName::CartPoleSwingupRail, ProfileName::Smoke)
+        hybrid,
+        ..smoke
     }
+}
+
+/// `violations.csv`'s rows after its header (which it checks).
+fn violation_rows(dir: &std::path::Path) -> Vec<Vec<String>> {
+    let csv = std::fs::read_to_string(dir.join("metrics/violations.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some(VIOLATION_COLUMNS.join(",").as_str()));
+    lines.map(|l| l.split(',').map(String::from).collect()).collect()
 }
 
 fn options(system: SystemName, dir: PathBuf) -> Options {
@@ -43,15 +55,26 @@ fn options(system: SystemName, dir: PathBuf) -> Options {
 fn every_stage_of_alg1_keeps_the_cart_on_its_rail() {
     let dir = scratch("rail");
     let out = hcmpc_train::mbrl::run(&options(SystemName::CartPoleSwingupRail, dir.clone())).unwrap();
-    let csv = std::fs::read_to_string(dir.join("metrics/violations.csv")).unwrap();
-    let mut lines = csv.lines();
-    assert_eq!(lines.next(), Some(VIOLATION_COLUMNS.join(",").as_str()));
-    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
-    // D_RAND, then each iteration's MPC and π_RAND episodes.
-    assert_eq!(rows.len(), 1 + 2 * profile().iterations);
+    let rows = violation_rows(&dir);
+    // D_RAND, each iteration's MPC and π_RAND episodes, then stage 2's expert, DAgger learner
+    // and policy episodes, each stage-3 iteration, and the three controllers' evaluation.
+    let h = profile().hybrid.unwrap();
+    assert_eq!(rows.len(), 1 + 2 * profile().iterations + 3 + h.iterations + 3);
+    let phases: Vec<&str> = rows.iter().map(|r| r[0].as_str()).collect();
+    for p in [
+        "stage2_expert",
+        "stage2_dagger",
+        "stage2_policy",
+        "stage3_hcmpc",
+        "eval_mpc",
+        "eval_imitation",
+        "eval_hcmpc",
+    ] {
+        assert!(phases.contains(&p), "{p} missing: {phases:?}");
+    }
     let (mut steps, mut brakes) = (0usize, 0usize);
     for r in &rows {
-        let n = |c: &str| r[VIOLATION_COLUMNS.iter().position(|x| *x == c).unwrap()];
+        let n = |c: &str| r[VIOLATION_COLUMNS.iter().position(|x| *x == c).unwrap()].as_str();
         assert_eq!(n("violations"), "0", "{r:?}");
         assert_eq!(n("uncertified"), "0", "{r:?}");
         let worst: f64 = n("worst_excess_m").parse().unwrap();
@@ -59,7 +82,7 @@ fn every_stage_of_alg1_keeps_the_cart_on_its_rail() {
         steps += n("steps").parse::<usize>().unwrap();
         brakes += n("brakes").parse::<usize>().unwrap();
     }
-    assert!(steps >= 4000 + 2 * 500, "{steps}");
+    assert!(steps >= 4000 + 2 * 500 + 3 * 2 * 300, "{steps}");
     // The shield had work: random actions drive the cart to the rail's ends.
     assert!(brakes > 0, "the shield never braked");
     assert_eq!(rows[0][0], "d_rand");
@@ -85,4 +108,42 @@ fn without_the_rail_the_same_run_leaves_it() {
     assert!(farthest > spec::SWINGUP_RAIL - 0.02, "{farthest}");
     assert!(!dir.join("metrics/violations.csv").exists());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Stages 2-3 resume where they were killed and give the same files, whatever the thread
+/// count; the evaluation has every controller on every held-out episode.
+#[test]
+fn stages_two_and_three_resume_and_do_not_depend_on_the_threads() {
+    let a = scratch("threads2");
+    hcmpc_train::mbrl::run(&options(SystemName::CartPoleSwingupRail, a.clone())).unwrap();
+    let read = |d: &std::path::Path, f: &str| std::fs::read_to_string(d.join("metrics").join(f)).unwrap();
+    let files = ["stage2.csv", "stage3.csv", "evaluation.csv", "violations.csv"];
+    let want: Vec<String> = files.iter().map(|f| read(&a, f)).collect();
+    let h = profile().hybrid.unwrap();
+    let eval: Vec<&str> = want[2].lines().collect();
+    assert_eq!(eval[0], EVAL_COLUMNS.join(","));
+    assert_eq!(eval.len(), 1 + 3 * h.eval_episodes);
+    assert_eq!(want[1].lines().next(), Some(STAGE3_COLUMNS.join(",").as_str()));
+    assert_eq!(want[1].lines().count(), 1 + h.iterations);
+    // Killed after stage 3's first iteration: its last checkpoint and every output of the
+    // stages gone.
+    let last = a.join(format!("checkpoints/hybrid_iter{:03}.ckpt", h.iterations));
+    std::fs::remove_file(&last).unwrap();
+    for f in &files[..3] {
+        std::fs::remove_file(a.join("metrics").join(f)).unwrap();
+    }
+    hcmpc_train::mbrl::run(&options(SystemName::CartPoleSwingupRail, a.clone())).unwrap();
+    for (f, w) in files.iter().zip(&want) {
+        assert_eq!(&read(&a, f), w, "{f} after the resume");
+    }
+    // One thread.
+    let b = scratch("threads1");
+    let mut o = options(SystemName::CartPoleSwingupRail, b.clone());
+    o.profile.threads = 1;
+    hcmpc_train::mbrl::run(&o).unwrap();
+    for (f, w) in files.iter().zip(&want) {
+        assert_eq!(&read(&b, f), w, "{f} on one thread");
+    }
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
 }

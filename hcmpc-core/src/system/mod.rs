@@ -12,6 +12,9 @@
 //! * [`shooting`]: [`RandomShooting`], K uniform action sequences over H steps through the
 //!   model, scored by a [`StageCost`], optionally kept within a [`Constraint`] on the
 //!   predicted states; the first action of the cheapest one.
+//! * [`imagined`]: Alg. 2's filter, [`ImaginedFilter`]: K trajectories a Gaussian policy
+//!   ([`SystemPolicy`], [`PolicyNet`]) draws through the model, the first that stays within
+//!   the [`Constraint`] applied, N_r new sets when none does.
 //! * [`rail`]: a cart kept on its rail whatever the plan proposes ([`Rail`]): a robust
 //!   control invariant set under plant bounds, proved in its documentation, and the shield
 //!   that applies a proposal only when its period stays in it.
@@ -22,16 +25,22 @@
 //! gives the single-input kernel's bits (`crate::mlp`'s arithmetic contract).
 
 pub mod features;
+pub mod imagined;
 pub mod model;
 pub mod rail;
 pub mod shooting;
 
+#[cfg(test)]
+mod imagined_tests;
 #[cfg(test)]
 mod rail_tests;
 #[cfg(test)]
 mod tests;
 
 pub use features::{Feature, FeatureMap};
+pub use imagined::{
+    ImaginedConfig, ImaginedDecision, ImaginedFilter, ImaginedStatus, PolicyNet, SystemPolicy,
+};
 pub use model::{DeltaModel, SystemModel};
 pub use rail::{Rail, RailConfig, RailConstraint, RailDecision, RailPlant, RailStatus};
 pub use shooting::{

@@ -133,6 +133,21 @@ pub struct EpisodeStats {
     pub plan_seconds: f64,
     /// The rail shield's work, for a system with a rail.
     pub rail: RailTally,
+    /// A cart-pole's pole at the end, its angle from upright wrapped to `[0, π]` (NaN for
+    /// other systems).
+    pub final_angle: f64,
+}
+
+/// A cart-pole's pole angle from upright, `|θ|` wrapped to `[0, π]` (`qpos = [x, θ]`, θ = 0
+/// upright); NaN for a system without a cart.
+pub fn upright_error<const S: usize, const A: usize, const F: usize>(
+    spec: &Spec<S, A, F>,
+    qpos: &[f64],
+) -> f64 {
+    match (spec.system.rail_half_length, spec.system.nq, qpos.get(1)) {
+        (Some(_), 2, Some(&t)) => t.sin().atan2(t.cos()).abs(),
+        _ => f64::NAN,
+    }
 }
 
 /// Everything after `iter` completed iterations.
@@ -271,6 +286,19 @@ pub fn episode<const S: usize, const A: usize, const F: usize>(
     max_steps: usize,
     mut act: impl FnMut(&[f32; S]) -> anyhow::Result<([f32; A], u32)>,
 ) -> anyhow::Result<(Rollout<S, A>, EpisodeStats)> {
+    let (r, s, _) = episode_until(spec, env, seed, max_steps, |s| act(s).map(Some))?;
+    Ok((r, s))
+}
+
+/// [`episode`] whose `act` may end it before acting (`None`: Alg. 2's failure, which ends
+/// the episode where the system is), with each step's reward.
+pub fn episode_until<const S: usize, const A: usize, const F: usize>(
+    spec: &Spec<S, A, F>,
+    env: &mut Env,
+    seed: u64,
+    max_steps: usize,
+    mut act: impl FnMut(&[f32; S]) -> anyhow::Result<Option<([f32; A], u32)>>,
+) -> anyhow::Result<(Rollout<S, A>, EpisodeStats, Vec<f64>)> {
     env.reset(seed).with_context(|| format!("{}: reset {seed}", spec.system.name))?;
     let cart = spec.system.rail_half_length.is_some();
     let x_of = |env: &Env| if cart { env.qpos().first().map_or(f64::NAN, |x| x.abs()) } else { f64::NAN };
@@ -285,9 +313,10 @@ pub fn episode<const S: usize, const A: usize, const F: usize>(
         rail.worst_excess = excess(env, r);
     }
     let mut action = vec![0.0f64; A];
+    let mut rewards = Vec::new();
     for _ in 0..max_steps {
         let t0 = std::time::Instant::now();
-        let (mut a, r) = act(&s)?;
+        let Some((mut a, r)) = act(&s)? else { break };
         plan += t0.elapsed().as_secs_f64();
         refused += u64::from(r);
         // Every action the system gets passes the rail shield, whoever proposed it; the
@@ -307,6 +336,7 @@ pub fn episode<const S: usize, const A: usize, const F: usize>(
         let step =
             env.step(&action).with_context(|| format!("{}: step {}", spec.system.name, actions.len() + 1))?;
         ret += step.reward;
+        rewards.push(step.reward);
         s = spec.state(env.qpos(), env.qvel());
         states.push(s);
         actions.push(a);
@@ -328,8 +358,9 @@ pub fn episode<const S: usize, const A: usize, const F: usize>(
         refused: refused as f64 / steps.max(1) as f64,
         plan_seconds: plan,
         rail,
+        final_angle: upright_error(spec, env.qpos()),
     };
-    Ok((Rollout { states, actions, val: false }, stats))
+    Ok((Rollout { states, actions, val: false }, stats, rewards))
 }
 
 /// A π_RAND episode: each action uniform in the range, drawn from `act_seed`.
@@ -390,7 +421,7 @@ where
 
 /// The planner's constraint of a system: for a cart on a rail, its set on the cart's position
 /// (state 0) and velocity (state `nq`) and the pole's admitted rate (state `nq + 1`); or none.
-fn constraint_of<const S: usize, const A: usize, const F: usize>(
+pub fn constraint_of<const S: usize, const A: usize, const F: usize>(
     spec: &Spec<S, A, F>,
 ) -> Box<dyn Constraint<S> + Sync + '_> {
     let nq = spec.system.nq;
@@ -521,7 +552,8 @@ pub fn one_step_rmse<'a, const S: usize, const A: usize, M: SystemModel<S, A> + 
     if n == 0 { f64::NAN } else { (sum / n as f64).sqrt() }
 }
 
-fn mean_std(v: impl Iterator<Item = f64>) -> (f64, f64) {
+/// Mean and (population) standard deviation; NaN for none.
+pub fn mean_std(v: impl Iterator<Item = f64>) -> (f64, f64) {
     let v: Vec<f64> = v.collect();
     if v.is_empty() {
         return (f64::NAN, f64::NAN);
@@ -614,7 +646,14 @@ fn open(o: &Options) -> anyhow::Result<RunDir> {
 }
 
 /// Runs (or resumes) Alg. 1 with f_θ's hidden sizes `H1, H2`.
-pub fn run_with<const S: usize, const A: usize, const F: usize, const H1: usize, const H2: usize>(
+pub fn run_with<
+    const S: usize,
+    const A: usize,
+    const F: usize,
+    const P: usize,
+    const H1: usize,
+    const H2: usize,
+>(
     spec: &Spec<S, A, F>,
     o: &Options,
 ) -> anyhow::Result<Outcome> {
@@ -772,6 +811,7 @@ pub fn run_with<const S: usize, const A: usize, const F: usize, const H1: usize,
         }
     }
     write_outputs(&dir, o, &st, spec, d_rand_rail)?;
+    super::hybrid::run::<S, A, F, P, H1, H2>(spec, o, &dir, &st, d_rand_rail)?;
     Ok(Outcome { rows: st.rows, episodes: st.episodes, d_rand_rail, timing: st.timing })
 }
 
@@ -810,7 +850,7 @@ fn write_outputs<const S: usize, const A: usize, const F: usize>(
 }
 
 /// `metrics/violations.csv` ([`VIOLATION_COLUMNS`]).
-fn violations_csv<const S: usize, const A: usize, const F: usize>(
+pub fn violations_csv<const S: usize, const A: usize, const F: usize>(
     st: &State<S, A, F>,
     d_rand: PhaseTally,
 ) -> String {

@@ -84,6 +84,85 @@ pub struct Profile {
     pub random_episodes: usize,
     /// Threads the episodes run on (results do not depend on it).
     pub threads: usize,
+    /// Stages 2 and 3 after Alg. 1 (imitation and HCMPC), when the system has them.
+    pub hybrid: Option<HybridProfile>,
+}
+
+/// Stages 2 (imitation, eq. 2.8, with DAgger) and 3 (Alg. 2: TRPO proposing imagined
+/// trajectories through the final f_θ, filtered by the system's constraint), and the held-out
+/// evaluation of the three stages' controllers.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HybridProfile {
+    /// Episodes of the stage-1 MPC expert that make D*.
+    pub expert_episodes: usize,
+    /// DAgger rounds after the first fit: policy episodes, each visited state labelled by
+    /// the expert.
+    pub dagger_rounds: usize,
+    /// Policy episodes per DAgger round.
+    pub dagger_episodes: usize,
+    /// Epochs of the first fit of μ_φ (later rounds: half, warm).
+    pub bc_epochs: usize,
+    /// Minibatch of the fits.
+    pub bc_batch: usize,
+    /// Adam's step size of the fits.
+    pub bc_learning_rate: f64,
+    /// Alg. 2's iterations (a TRPO update each).
+    pub iterations: usize,
+    /// N_ep: episodes per iteration.
+    pub episodes: usize,
+    /// Longest episode, env steps.
+    pub steps: usize,
+    /// Σ's standard deviation per action (the thesis' hand-set exploration).
+    pub std: f64,
+    /// K imagined trajectories per set.
+    pub candidates: usize,
+    /// Their horizon H.
+    pub horizon: usize,
+    /// N_r: sets drawn again when none was safe.
+    pub resample_rounds: usize,
+    /// ρ at the first iteration: the share of steps whose trajectories π_primary draws.
+    pub rho: f64,
+    /// ρ's decrease per iteration (down to 0).
+    pub rho_decrement: f64,
+    /// Reward added on the step of a failure (Alg. 2, line 19), which ends the episode.
+    pub failure_cost: f64,
+    /// TRPO's KL bound.
+    pub max_kl: f64,
+    /// Discount γ.
+    pub gamma: f64,
+    /// GAE's λ.
+    pub lambda: f64,
+    /// Held-out episodes each stage's controller is evaluated on.
+    pub eval_episodes: usize,
+}
+
+impl HybridProfile {
+    /// The settings as `key = value` lines (the run's `hybrid.toml`).
+    pub fn to_toml(&self) -> String {
+        format!(
+            "expert_episodes = {}\ndagger_rounds = {}\ndagger_episodes = {}\nbc_epochs = {}\nbc_batch = {}\nbc_learning_rate = {:?}\niterations = {}\nepisodes = {}\nsteps = {}\nstd = {:?}\ncandidates = {}\nhorizon = {}\nresample_rounds = {}\nrho = {:?}\nrho_decrement = {:?}\nfailure_cost = {:?}\nmax_kl = {:?}\ngamma = {:?}\nlambda = {:?}\neval_episodes = {}\n",
+            self.expert_episodes,
+            self.dagger_rounds,
+            self.dagger_episodes,
+            self.bc_epochs,
+            self.bc_batch,
+            self.bc_learning_rate,
+            self.iterations,
+            self.episodes,
+            self.steps,
+            self.std,
+            self.candidates,
+            self.horizon,
+            self.resample_rounds,
+            self.rho,
+            self.rho_decrement,
+            self.failure_cost,
+            self.max_kl,
+            self.gamma,
+            self.lambda,
+            self.eval_episodes,
+        )
+    }
 }
 
 impl Profile {
@@ -106,8 +185,34 @@ impl Profile {
             mpc_steps: 20,
             random_episodes: 2,
             threads: 2,
+            hybrid: None,
+        };
+        let hybrid_smoke = HybridProfile {
+            expert_episodes: 2,
+            dagger_rounds: 1,
+            dagger_episodes: 1,
+            bc_epochs: 4,
+            bc_batch: 64,
+            bc_learning_rate: 1e-3,
+            iterations: 2,
+            episodes: 2,
+            steps: 20,
+            std: 0.3,
+            candidates: 8,
+            horizon: 5,
+            resample_rounds: 1,
+            rho: 0.5,
+            rho_decrement: 0.25,
+            failure_cost: -10.0,
+            max_kl: 0.01,
+            gamma: 0.99,
+            lambda: 0.97,
+            eval_episodes: 2,
         };
         match (system, name) {
+            (SystemName::CartPoleSwingupRail, ProfileName::Smoke) => {
+                Self { hybrid: Some(hybrid_smoke), ..smoke }
+            }
             (_, ProfileName::Smoke) => smoke,
             // π_RAND's episodes end after about 5 steps: many short rollouts. The reward is
             // only "alive", so every candidate that stays up for H steps ties; a long horizon
@@ -127,7 +232,8 @@ impl Profile {
                 random_episodes: 10,
                 ..smoke
             },
-            // 10 ms steps: a 50-step horizon sees 0.5 s.
+            // 10 ms steps: a 50-step horizon sees 0.5 s. The rail's run goes on through stages
+            // 2 and 3: Σ of 0.3 on a [−1, 1] force, a 0.3 s imagined horizon.
             (SystemName::CartPoleSwingup | SystemName::CartPoleSwingupRail, ProfileName::Default) => Self {
                 hidden: [64, 64],
                 rand_rollouts: 20,
@@ -141,6 +247,24 @@ impl Profile {
                 mpc_episodes: 4,
                 mpc_steps: 1000,
                 random_episodes: 4,
+                hybrid: (system == SystemName::CartPoleSwingupRail).then_some(HybridProfile {
+                    expert_episodes: 8,
+                    dagger_rounds: 3,
+                    dagger_episodes: 4,
+                    bc_epochs: 60,
+                    bc_batch: 256,
+                    steps: 1000,
+                    iterations: 10,
+                    episodes: 8,
+                    candidates: 32,
+                    horizon: 30,
+                    resample_rounds: 2,
+                    rho: 0.5,
+                    rho_decrement: 0.05,
+                    failure_cost: -100.0,
+                    eval_episodes: 100,
+                    ..hybrid_smoke
+                }),
                 ..smoke
             },
             // Nagabandi et al. (2017)'s sizes: f_θ 2 × 500, K = 1000, H = 10, full 1000-step

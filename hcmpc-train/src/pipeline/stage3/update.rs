@@ -53,15 +53,16 @@ impl Settings {
     }
 }
 
-/// A batch flattened for the network: observations feature-major, draws, advantages.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Batch {
+/// A batch flattened for the network: observations feature-major, draws of `A` actions
+/// (the arm's 2 by default), advantages.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Batch<const A: usize = 2> {
     /// Samples in the batch.
     pub n: usize,
     /// `obs[i * n + k]`.
     pub obs: Vec<f32>,
     /// The drawn actions.
-    pub actions: Vec<[f64; 2]>,
+    pub actions: Vec<[f64; A]>,
     /// Standardised advantages.
     pub adv: Vec<f64>,
 }
@@ -79,15 +80,26 @@ pub fn advantages<const O: usize>(
         .collect();
     let rewards: Vec<Vec<f64>> =
         episodes.iter().map(|e| e.steps.iter().map(|s| s.reward).collect()).collect();
+    advantages_of(&obs, &rewards, baseline, gamma, lambda)
+}
+
+/// [`advantages`] of episodes given as their observations and rewards, step by step.
+pub fn advantages_of(
+    obs: &[Vec<Vec<f64>>],
+    rewards: &[Vec<f64>],
+    baseline: &mut LinearFeatureBaseline,
+    gamma: f64,
+    lambda: f64,
+) -> Vec<f64> {
     let mut adv = Vec::new();
     let mut returns = Vec::new();
-    for (o, r) in obs.iter().zip(&rewards) {
+    for (o, r) in obs.iter().zip(rewards) {
         // Every episode is terminal here: it ran to T or failed (the reset ends it).
         let v = baseline.predict(o);
         adv.extend(gae(r, &v, gamma, lambda, 0.0));
         returns.push(discounted_returns(r, gamma, 0.0));
     }
-    baseline.fit(&obs, &returns);
+    baseline.fit(obs, &returns);
     standardize(&mut adv);
     adv
 }
@@ -116,27 +128,27 @@ pub struct Report {
     pub surrogate_after: f64,
 }
 
-fn means(net: &Net, x: &[f32], n: usize, ws: &mut Workspace) -> Vec<[f64; 2]> {
+fn means<const A: usize>(net: &Net, x: &[f32], n: usize, ws: &mut Workspace) -> Vec<[f64; A]> {
     net.forward(x, n, ws);
     let y = ws.output();
-    (0..n).map(|k| [y[k] as f64, y[n + k] as f64]).collect()
+    (0..n).map(|k| core::array::from_fn(|d| y[d * n + k] as f64)).collect()
 }
 
 /// `(L(θ), mean KL(π_old ‖ π_θ))` at means `mu` and log-stds `ls` against the old ones.
-fn surrogate_and_kl(
-    b: &Batch,
-    old: &[[f64; 2]],
-    old_ls: [f64; 2],
-    mu: &[[f64; 2]],
-    ls: [f64; 2],
+fn surrogate_and_kl<const A: usize>(
+    b: &Batch<A>,
+    old: &[[f64; A]],
+    old_ls: [f64; A],
+    mu: &[[f64; A]],
+    ls: [f64; A],
 ) -> (f64, f64) {
-    let var_o = [(2.0 * old_ls[0]).exp(), (2.0 * old_ls[1]).exp()];
-    let var_n = [(2.0 * ls[0]).exp(), (2.0 * ls[1]).exp()];
+    let var_o: [f64; A] = core::array::from_fn(|d| (2.0 * old_ls[d]).exp());
+    let var_n: [f64; A] = core::array::from_fn(|d| (2.0 * ls[d]).exp());
     let (mut l, mut kl) = (0.0, 0.0);
     for k in 0..b.n {
         let a = b.actions[k];
         let mut dlogp = 0.0;
-        for d in 0..2 {
+        for d in 0..A {
             dlogp += (a[d] - old[k][d]).powi(2) / (2.0 * var_o[d])
                 - (a[d] - mu[k][d]).powi(2) / (2.0 * var_n[d])
                 + old_ls[d]
@@ -151,18 +163,23 @@ fn surrogate_and_kl(
 
 /// One TRPO step of `net` (and of `log_std` when [`Settings::learn_std`]) on the batch; they
 /// hold the new parameters afterwards (the old ones when no step was accepted).
-pub fn trpo_step(net: &mut Net, log_std: &mut [f64; 2], b: &Batch, s: &Settings) -> Report {
+pub fn trpo_step<const A: usize>(
+    net: &mut Net,
+    log_std: &mut [f64; A],
+    b: &Batch<A>,
+    s: &Settings,
+) -> Report {
     let n = b.n;
     let np = net.len();
     let ls0 = *log_std;
-    let var = [(2.0 * ls0[0]).exp(), (2.0 * ls0[1]).exp()];
+    let var: [f64; A] = core::array::from_fn(|d| (2.0 * ls0[d]).exp());
     let mut ws = Workspace::default();
     let old = means(net, &b.obs, n, &mut ws);
     // ∇L at θ_old: r = 1, dL/dμ = A (a − μ) / (σ² N), dL/dlog σ = A ((a − μ)²/σ² − 1) / N.
-    let mut dy = vec![0.0f32; 2 * n];
-    let mut g_ls = [0.0f64; 2];
+    let mut dy = vec![0.0f32; A * n];
+    let mut g_ls = [0.0f64; A];
     for k in 0..n {
-        for d in 0..2 {
+        for d in 0..A {
             let e = b.actions[k][d] - old[k][d];
             dy[d * n + k] = (b.adv[k] * e / (var[d] * n as f64)) as f32;
             g_ls[d] += b.adv[k] * (e * e / var[d] - 1.0) / n as f64;
@@ -176,7 +193,7 @@ pub fn trpo_step(net: &mut Net, log_std: &mut [f64; 2], b: &Batch, s: &Settings)
         grad.extend(g_ls);
         params.extend(ls0);
     }
-    let std32 = [ls0[0].exp() as f32, ls0[1].exp() as f32];
+    let std32: [f32; A] = core::array::from_fn(|d| ls0[d].exp() as f32);
     let fvp_net = net.clone();
     let mut fvp_ws = ws;
     let fvp = |v: &[f64]| -> Vec<f64> {
@@ -187,7 +204,8 @@ pub fn trpo_step(net: &mut Net, log_std: &mut [f64; 2], b: &Batch, s: &Settings)
         out.extend(v[np..].iter().map(|x| 2.0 * x));
         out
     };
-    let split = |th: &[f64]| -> [f64; 2] { if s.learn_std { [th[np], th[np + 1]] } else { ls0 } };
+    let split =
+        |th: &[f64]| -> [f64; A] { if s.learn_std { core::array::from_fn(|d| th[np + d]) } else { ls0 } };
     let mut probe = net.clone();
     let mut probe_ws = Workspace::default();
     let evaluate = |th: &[f64]| -> (f64, f64) {
@@ -209,7 +227,7 @@ pub fn trpo_step(net: &mut Net, log_std: &mut [f64; 2], b: &Batch, s: &Settings)
 
 /// Mean KL(π_a ‖ π_b) over the batch's observations, each policy a mean network and log σ
 /// (for tests and metrics).
-pub fn mean_kl(a: (&Net, [f64; 2]), b: (&Net, [f64; 2]), batch: &Batch) -> f64 {
+pub fn mean_kl<const A: usize>(a: (&Net, [f64; A]), b: (&Net, [f64; A]), batch: &Batch<A>) -> f64 {
     let mut ws = Workspace::default();
     let ma = means(a.0, &batch.obs, batch.n, &mut ws);
     let mb = means(b.0, &batch.obs, batch.n, &mut ws);
@@ -237,7 +255,7 @@ mod tests {
         let mut u = || uniform01(&mut rng) as f64 * 2.0 - 1.0;
         let obs: Vec<f32> = (0..5 * n).map(|_| u() as f32).collect();
         let mut ws = Workspace::default();
-        let mu = means(net, &obs, n, &mut ws);
+        let mu = means::<2>(net, &obs, n, &mut ws);
         // Advantage: +1 for draws with a positive first component (the optimum moves μ₀ up).
         let mut actions = Vec::new();
         let mut adv = Vec::new();
@@ -259,7 +277,7 @@ mod tests {
         let mut rng = ControlRng::seed_from_u64(3);
         let v: Vec<f32> = (0..n0.len()).map(|_| uniform01(&mut rng) * 2.0 - 1.0).collect();
         let mut ws = Workspace::default();
-        let old = means(&n0, &b.obs, b.n, &mut ws);
+        let old = means::<2>(&n0, &b.obs, b.n, &mut ws);
         let fv = fisher_vector_product(&n0, &mut ws, &[std[0] as f32, std[1] as f32], &v);
         // KL(φ) in f64 by perturbing parameters; directional second derivative vᵀ F v.
         let kl_at = |eps: f64| {
@@ -267,7 +285,7 @@ mod tests {
             for (x, d) in p.params.iter_mut().zip(&v) {
                 *x += (eps * *d as f64) as f32;
             }
-            let mu = means(&p, &b.obs, b.n, &mut Workspace::default());
+            let mu = means::<2>(&p, &b.obs, b.n, &mut Workspace::default());
             surrogate_and_kl(&b, &old, ln2(std), &mu, ln2(std)).1
         };
         let eps = 1e-2;
@@ -303,7 +321,7 @@ mod tests {
     fn log_std_curvature_is_two() {
         let n0 = net(7);
         let b = toy_batch(&n0, 16, [0.8, 0.8], 8);
-        let mu = means(&n0, &b.obs, b.n, &mut Workspace::default());
+        let mu = means::<2>(&n0, &b.obs, b.n, &mut Workspace::default());
         let ls = ln2([0.8, 1.1]);
         let eps = 1e-3;
         let kl = |d: f64| surrogate_and_kl(&b, &mu, ls, &mu, [ls[0] + d, ls[1]]).1;
