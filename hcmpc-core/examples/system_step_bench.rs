@@ -168,6 +168,7 @@ fn run<const N: usize>(a: &Args) -> Result<(), String> {
     let mpc = RandomShooting::new(ShootingConfig {
         candidates: a.k,
         horizon: a.h,
+        hold: 1,
         low: [-1.0; A],
         high: [1.0; A],
         fallback: [0.0; A],

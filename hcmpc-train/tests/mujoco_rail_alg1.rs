@@ -18,7 +18,13 @@ fn scratch(name: &str) -> PathBuf {
 /// rollouts, 5 s MPC episodes; stages 2-3 with 3 s episodes and a wide Σ.
 fn profile() -> Profile {
     let smoke = Profile::of(SystemName::CartPoleSwingupRail, ProfileName::Smoke);
-    let hybrid = smoke.hybrid.clone().map(|h| HybridProfile { steps: 300, std: 0.8, ..h });
+    let hybrid = smoke.hybrid.clone().map(|h| HybridProfile {
+        steps: 300,
+        std: 0.8,
+        eval_episodes: 2,
+        eval_mpc_episodes: 1,
+        ..h
+    });
     Profile {
         rand_rollouts: 4,
         rand_steps: 1000,
@@ -122,7 +128,10 @@ fn stages_two_and_three_resume_and_do_not_depend_on_the_threads() {
     let h = profile().hybrid.unwrap();
     let eval: Vec<&str> = want[2].lines().collect();
     assert_eq!(eval[0], EVAL_COLUMNS.join(","));
-    assert_eq!(eval.len(), 1 + 3 * h.eval_episodes);
+    assert_eq!(eval.len(), 1 + h.eval_mpc_episodes + 2 * h.eval_episodes);
+    // The expert on the first held-out episodes, each policy on all of them.
+    let controllers: Vec<&str> = eval[1..].iter().map(|l| &l[..l.find(',').unwrap()]).collect();
+    assert_eq!(controllers, ["0", "1", "1", "2", "2"]);
     assert_eq!(want[1].lines().next(), Some(STAGE3_COLUMNS.join(",").as_str()));
     assert_eq!(want[1].lines().count(), 1 + h.iterations);
     // Killed after stage 3's first iteration: its last checkpoint and every output of the

@@ -46,6 +46,10 @@ pub struct ShootingConfig<const A: usize> {
     pub candidates: usize,
     /// H: their length, in control periods.
     pub horizon: usize,
+    /// Periods each drawn action is held (1: a new draw every period). A sequence of held
+    /// actions pushes the same way for a while, which white noise at a short period averages
+    /// away (a cart swinging its pole up needs pushes of a good part of a second).
+    pub hold: usize,
     /// Lower bound of each action component (the actuators' range).
     pub low: [f32; A],
     /// Upper bound of each action component.
@@ -72,7 +76,8 @@ pub struct ShootingDecision<const A: usize> {
     pub refused: u32,
 }
 
-/// Random-shooting MPC: K sequences of actions drawn uniformly from the range (π_RAND) are
+/// Random-shooting MPC: K sequences of actions drawn uniformly from the range (π_RAND), each
+/// draw held for `hold` periods, are
 /// rolled out over H steps through the model and scored by the cost; the first action of the
 /// cheapest acceptable one is applied (eq. 2.7). Candidate `j` draws from its own generator,
 /// seeded from one draw of the caller's per step, so the choice is the same whatever the
@@ -101,13 +106,17 @@ pub const MAX_EXTENT: usize = 1 << 20;
 
 impl<const A: usize> RandomShooting<A> {
     /// Checked: K and H in 1 ..= [`MAX_EXTENT`] ([`ConfigError::Candidates`],
-    /// [`ConfigError::Horizon`]), a finite range with `low <= high` and a fallback within it
+    /// [`ConfigError::Horizon`]), the hold in 1 ..= H ([`ConfigError::Horizon`]), a finite range with `low <= high` and a fallback within it
     /// ([`ConfigError::ActionBounds`]).
     pub fn new(config: ShootingConfig<A>) -> Result<Self, ConfigError> {
         if config.candidates == 0 || config.candidates > MAX_EXTENT {
             return Err(ConfigError::Candidates);
         }
-        if config.horizon == 0 || config.horizon > MAX_EXTENT {
+        if config.horizon == 0
+            || config.horizon > MAX_EXTENT
+            || config.hold == 0
+            || config.hold > config.horizon
+        {
             return Err(ConfigError::Horizon);
         }
         let range_ok = config
@@ -170,8 +179,10 @@ impl<const A: usize> RandomShooting<A> {
             let mut margin = [f32::INFINITY; LANES];
             let mut ended = [false; LANES];
             for t in 0..h {
-                for (a, r) in act.iter_mut().zip(rngs.iter_mut()).take(live) {
-                    *a = self.sample(r);
+                if t % self.config.hold.max(1) == 0 {
+                    for (a, r) in act.iter_mut().zip(rngs.iter_mut()).take(live) {
+                        *a = self.sample(r);
+                    }
                 }
                 if t == 0 {
                     first = act;

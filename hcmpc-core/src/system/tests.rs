@@ -134,7 +134,7 @@ fn a_model_with_a_bad_weight_or_layout_is_refused() {
 }
 
 fn config(k: usize, h: usize) -> ShootingConfig<1> {
-    ShootingConfig { candidates: k, horizon: h, low: [-1.0], high: [1.0], fallback: [0.0] }
+    ShootingConfig { candidates: k, horizon: h, hold: 1, low: [-1.0], high: [1.0], fallback: [0.0] }
 }
 
 /// A double integrator (position, velocity; dt = 0.1), exact: a perfect model of itself.
@@ -183,8 +183,11 @@ fn reference<const S: usize, M: SystemModel<S, 1>, C: StageCost<S, 1>, G: Constr
     for j in 0..cfg.candidates {
         let mut r = candidate_rng(round_seed, j);
         let (mut s, mut c, mut m, mut ended, mut first) = (*state, 0.0f32, f32::INFINITY, false, [0.0]);
+        let mut a = [0.0];
         for t in 0..cfg.horizon {
-            let a = [uniform(&mut r, cfg.low[0], cfg.high[0])];
+            if t % cfg.hold == 0 {
+                a = [uniform(&mut r, cfg.low[0], cfg.high[0])];
+            }
             if t == 0 {
                 first = a;
             }
@@ -225,8 +228,17 @@ fn reference<const S: usize, M: SystemModel<S, 1>, C: StageCost<S, 1>, G: Constr
 fn a_step_is_the_rule_candidate_by_candidate_whatever_the_block_width() {
     let m = random_model(5);
     // K not a multiple of the block: the last block's idle lanes count for nothing.
-    for (k, h, seed) in [(1, 1, 1u64), (LANES + 3, 4, 2), (3 * LANES - 1, 7, 3), (100, 10, 4)] {
-        let cfg = config(k, h);
+    // Held draws too: a hold that divides H, one that does not, one of all H.
+    for (k, h, hold, seed) in [
+        (1, 1, 1, 1u64),
+        (LANES + 3, 4, 1, 2),
+        (3 * LANES - 1, 7, 1, 3),
+        (100, 10, 1, 4),
+        (37, 10, 5, 5),
+        (37, 10, 3, 6),
+        (9, 6, 6, 7),
+    ] {
+        let cfg = ShootingConfig { hold, ..config(k, h) };
         let plan = RandomShooting::new(cfg).unwrap();
         for trial in 0..5u64 {
             let mut rng = ControlRng::seed_from_u64(seed * 100 + trial);
@@ -234,7 +246,7 @@ fn a_step_is_the_rule_candidate_by_candidate_whatever_the_block_width() {
             let round_seed = rng.clone().next_u64();
             let got = plan.step(&m, &Goal(0.5), &Unconstrained, &state, &mut rng).unwrap();
             let want = reference(&m, &Goal(0.5), &Unconstrained, &cfg, &state, round_seed);
-            assert_eq!(got, want, "k {k} h {h} trial {trial}");
+            assert_eq!(got, want, "k {k} h {h} hold {hold} trial {trial}");
             assert!(got.best.is_some() && got.refused == 0 && got.min_margin == f32::INFINITY);
             // One draw of the caller's generator per step.
             let mut after = ControlRng::seed_from_u64(seed * 100 + trial);
@@ -342,6 +354,13 @@ fn refused_settings_and_inputs() {
     for (k, h, e) in [(0, 5, ConfigError::Candidates), (5, 0, ConfigError::Horizon)] {
         assert_eq!(RandomShooting::new(config(k, h)), Err(e));
     }
+    for hold in [0, 6] {
+        assert_eq!(
+            RandomShooting::new(ShootingConfig { hold, ..config(8, 5) }),
+            Err(ConfigError::Horizon),
+            "{hold}"
+        );
+    }
     assert_eq!(RandomShooting::new(config(shooting::MAX_EXTENT + 1, 5)), Err(ConfigError::Candidates));
     for (low, high, fallback) in [
         ([1.0], [-1.0], [0.0]),
@@ -350,7 +369,7 @@ fn refused_settings_and_inputs() {
         ([-1.0], [1.0], [1.5]),
         ([-1.0], [1.0], [f32::NAN]),
     ] {
-        let cfg = ShootingConfig { candidates: 8, horizon: 2, low, high, fallback };
+        let cfg = ShootingConfig { candidates: 8, horizon: 2, hold: 1, low, high, fallback };
         assert_eq!(RandomShooting::new(cfg), Err(ConfigError::ActionBounds), "{low:?} {high:?} {fallback:?}");
     }
     let plan = RandomShooting::new(config(8, 2)).unwrap();

@@ -378,15 +378,22 @@ pub fn random_episode<const S: usize, const A: usize, const F: usize>(
     })
 }
 
-/// The planner of a profile: K, H, the system's action range, the middle of it as fallback.
+/// The planner of a profile: K, H, the hold, the system's action range, the middle of it as fallback.
 pub fn planner<const S: usize, const A: usize, const F: usize>(
     spec: &Spec<S, A, F>,
     p: &Profile,
 ) -> anyhow::Result<RandomShooting<A>> {
     let (low, high) = spec.bounds();
     let fallback = core::array::from_fn(|i| 0.5 * (low[i] + high[i]));
-    RandomShooting::new(ShootingConfig { candidates: p.candidates, horizon: p.horizon, low, high, fallback })
-        .map_err(|e| anyhow!("{}: planner settings refused: {e:?}", spec.system.name))
+    RandomShooting::new(ShootingConfig {
+        candidates: p.candidates,
+        horizon: p.horizon,
+        hold: p.hold,
+        low,
+        high,
+        fallback,
+    })
+    .map_err(|e| anyhow!("{}: planner settings refused: {e:?}", spec.system.name))
 }
 
 /// One MPC decision from state `s` (the core's random shooting through f_θ under the

@@ -10,9 +10,9 @@
 //!   keeps those within the constraint, applies the first action of the first safe one; N_r
 //!   new sets, and then a failure: the failure cost, and the episode ends where the system is.
 //!   TRPO on the iteration's episodes (eq. 2.14), ρ decreased.
-//! * Evaluation: the same held-out episodes (their own seeds) for the MPC expert, the
-//!   imitation policy and π_TRPO, both through the filter (ρ = 0); a filter failure here
-//!   applies μ(s) and goes on, as a controller would.
+//! * Evaluation: the same held-out episodes (their own seeds) for the MPC expert (the first
+//!   `eval_mpc_episodes` of them), the imitation policy and π_TRPO, both through the filter
+//!   (ρ = 0); a filter failure here applies μ(s) and goes on, as a controller would.
 //!
 //! Every action any of them proposes reaches the system through the rail shield (the
 //! episode runner, [`super::alg1::episode_until`]); the ground truth counts the cart.
@@ -720,9 +720,10 @@ fn evaluate<
     hcmpc: &Policy<S, P, A>,
 ) -> anyhow::Result<Vec<[f64; 11]>> {
     let (h, seed) = (kit.h, kit.seed);
-    let n = h.eval_episodes;
-    let rows = par_map(3 * n, kit.threads, |j| {
-        let (c, k) = (j / n, (j % n) as u64);
+    let (n, n_mpc) = (h.eval_episodes, h.eval_mpc_episodes.min(h.eval_episodes));
+    // The expert's episodes first, then each policy's, every one from held-out seed k.
+    let rows = par_map(n_mpc + 2 * n, kit.threads, |j| {
+        let (c, k) = if j < n_mpc { (0, j as u64) } else { (1 + (j - n_mpc) / n, ((j - n_mpc) % n) as u64) };
         let env_seed = derive(seed, "hybrid-eval-env", k, 0);
         let act_seed = derive(seed, "hybrid-eval-act", c as u64, k);
         let (stats, failures) = match c {
@@ -774,20 +775,22 @@ fn markdown(h: &HybridProfile, s2: &Stage2, s3: &Stage3, eval: &[[f64; 11]]) -> 
     }
     let _ = writeln!(
         s,
-        "{} held-out episodes per controller (success: the pole within {UPRIGHT} rad of upright at the end):\n",
-        h.eval_episodes
+        "{} held-out episodes per policy, the first {} of them for the MPC expert (success: the pole within {UPRIGHT} rad of upright at the end):\n",
+        h.eval_episodes,
+        h.eval_mpc_episodes.min(h.eval_episodes)
     );
     let _ = writeln!(
         s,
         "| controller | return | success | final angle (rad) | violations | brakes | uncertified | filter failures |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
     for (c, name) in CONTROLLERS.iter().enumerate() {
         let rows: Vec<&[f64; 11]> = eval.iter().filter(|r| r[0] == c as f64).collect();
         let (ret, sd) = mean_std(rows.iter().map(|r| r[2]));
         let _ = writeln!(
             s,
-            "| {name} | {ret:.1} ± {sd:.1} | {:.2} | {:.2} | {} | {} | {} | {} |",
+            "| {name} | {} | {ret:.1} ± {sd:.1} | {:.2} | {:.2} | {} | {} | {} | {} |",
+            rows.len(),
             mean_std(rows.iter().map(|r| r[5])).0,
             mean_std(rows.iter().map(|r| r[4])).0,
             rows.iter().map(|r| r[6]).sum::<f64>(),

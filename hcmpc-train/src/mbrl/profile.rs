@@ -76,6 +76,8 @@ pub struct Profile {
     pub candidates: usize,
     /// H: their length, env steps.
     pub horizon: usize,
+    /// Env steps each drawn action of a candidate is held (1: white noise).
+    pub hold: usize,
     /// MPC episodes per iteration (aggregated into D_RL).
     pub mpc_episodes: usize,
     /// Longest MPC episode, env steps (at most the system's episode length).
@@ -134,13 +136,16 @@ pub struct HybridProfile {
     pub lambda: f64,
     /// Held-out episodes each stage's controller is evaluated on.
     pub eval_episodes: usize,
+    /// Of them, the first ones the MPC expert is evaluated on (its step costs K × H
+    /// predictions, a policy's about H).
+    pub eval_mpc_episodes: usize,
 }
 
 impl HybridProfile {
     /// The settings as `key = value` lines (the run's `hybrid.toml`).
     pub fn to_toml(&self) -> String {
         format!(
-            "expert_episodes = {}\ndagger_rounds = {}\ndagger_episodes = {}\nbc_epochs = {}\nbc_batch = {}\nbc_learning_rate = {:?}\niterations = {}\nepisodes = {}\nsteps = {}\nstd = {:?}\ncandidates = {}\nhorizon = {}\nresample_rounds = {}\nrho = {:?}\nrho_decrement = {:?}\nfailure_cost = {:?}\nmax_kl = {:?}\ngamma = {:?}\nlambda = {:?}\neval_episodes = {}\n",
+            "expert_episodes = {}\ndagger_rounds = {}\ndagger_episodes = {}\nbc_epochs = {}\nbc_batch = {}\nbc_learning_rate = {:?}\niterations = {}\nepisodes = {}\nsteps = {}\nstd = {:?}\ncandidates = {}\nhorizon = {}\nresample_rounds = {}\nrho = {:?}\nrho_decrement = {:?}\nfailure_cost = {:?}\nmax_kl = {:?}\ngamma = {:?}\nlambda = {:?}\neval_episodes = {}\neval_mpc_episodes = {}\n",
             self.expert_episodes,
             self.dagger_rounds,
             self.dagger_episodes,
@@ -161,6 +166,7 @@ impl HybridProfile {
             self.gamma,
             self.lambda,
             self.eval_episodes,
+            self.eval_mpc_episodes,
         )
     }
 }
@@ -181,6 +187,7 @@ impl Profile {
             epsilon: 1e-8,
             candidates: 32,
             horizon: 5,
+            hold: 1,
             mpc_episodes: 2,
             mpc_steps: 20,
             random_episodes: 2,
@@ -208,6 +215,7 @@ impl Profile {
             gamma: 0.99,
             lambda: 0.97,
             eval_episodes: 2,
+            eval_mpc_episodes: 2,
         };
         match (system, name) {
             (SystemName::CartPoleSwingupRail, ProfileName::Smoke) => {
@@ -232,8 +240,11 @@ impl Profile {
                 random_episodes: 10,
                 ..smoke
             },
-            // 10 ms steps: a 50-step horizon sees 0.5 s. The rail's run goes on through stages
-            // 2 and 3: Σ of 0.3 on a [−1, 1] force, a 0.3 s imagined horizon.
+            // 10 ms steps: a 50-step horizon sees 0.5 s. The rail's run sees 0.8 s in 10 held
+            // pushes of 80 ms (seed 0: MPC returns of about 700 from the second iteration, where
+            // white noise over 0.5 s stayed near 350-400), and goes on through stages 2 and 3:
+            // Σ of 0.3 on a [−1, 1] force, a 0.3 s imagined horizon; the MPC expert is evaluated
+            // on the first 20 of the 100 held-out episodes (20 ms a step).
             (SystemName::CartPoleSwingup | SystemName::CartPoleSwingupRail, ProfileName::Default) => Self {
                 hidden: [64, 64],
                 rand_rollouts: 20,
@@ -243,7 +254,8 @@ impl Profile {
                 epochs: 20,
                 batch_size: 512,
                 candidates: 200,
-                horizon: 50,
+                horizon: if system == SystemName::CartPoleSwingupRail { 80 } else { 50 },
+                hold: if system == SystemName::CartPoleSwingupRail { 8 } else { 1 },
                 mpc_episodes: 4,
                 mpc_steps: 1000,
                 random_episodes: 4,
@@ -263,6 +275,7 @@ impl Profile {
                     rho_decrement: 0.05,
                     failure_cost: -100.0,
                     eval_episodes: 100,
+                    eval_mpc_episodes: 20,
                     ..hybrid_smoke
                 }),
                 ..smoke
@@ -291,7 +304,7 @@ impl Profile {
     /// The profile as `key = value` lines (the run's `alg1.toml`, compared on resume).
     pub fn to_toml(&self) -> String {
         format!(
-            "hidden = [{}, {}]\nrand_rollouts = {}\nrand_steps = {}\nval_fraction = {:?}\niterations = {}\nepochs_initial = {}\nepochs = {}\nbatch_size = {}\nlearning_rate = {:?}\nepsilon = {:?}\ncandidates = {}\nhorizon = {}\nmpc_episodes = {}\nmpc_steps = {}\nrandom_episodes = {}\n",
+            "hidden = [{}, {}]\nrand_rollouts = {}\nrand_steps = {}\nval_fraction = {:?}\niterations = {}\nepochs_initial = {}\nepochs = {}\nbatch_size = {}\nlearning_rate = {:?}\nepsilon = {:?}\ncandidates = {}\nhorizon = {}\nmpc_episodes = {}\nmpc_steps = {}\nrandom_episodes = {}\n{}",
             self.hidden[0],
             self.hidden[1],
             self.rand_rollouts,
@@ -308,6 +321,8 @@ impl Profile {
             self.mpc_episodes,
             self.mpc_steps,
             self.random_episodes,
+            // Written only when it is not 1, so that runs from before the hold keep their file.
+            if self.hold == 1 { String::new() } else { format!("hold = {}\n", self.hold) },
         )
     }
 }
