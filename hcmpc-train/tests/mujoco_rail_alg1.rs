@@ -153,6 +153,12 @@ fn stages_two_and_three_resume_and_do_not_depend_on_the_threads() {
     for (f, w) in files.iter().zip(&want) {
         assert_eq!(&read(&b, f), w, "{f} on one thread");
     }
+    // Other stage 2-3 settings on the same directory are refused, naming the first change.
+    if let Some(h) = o.profile.hybrid.as_mut() {
+        h.std = 0.5;
+    }
+    let err = hcmpc_train::mbrl::run(&o).unwrap_err().to_string();
+    assert!(err.contains("hybrid.toml") && err.contains("std = 0.5"), "{err}");
     let _ = std::fs::remove_dir_all(&a);
     let _ = std::fs::remove_dir_all(&b);
 }

@@ -9,7 +9,8 @@
 //!   K trajectories from π_TRPO (or, with probability ρ, from π_primary = μ_φ) through f_θ,
 //!   keeps those within the constraint, applies the first action of the first safe one; N_r
 //!   new sets, and then a failure: the failure cost, and the episode ends where the system is.
-//!   TRPO on the iteration's episodes (eq. 2.14), ρ decreased.
+//!   TRPO on the iteration's episodes (eq. 2.14), ρ decreased. HCMPC deploys the iterate
+//!   that collected the best mean return (training episodes only).
 //! * Evaluation: the same held-out episodes (their own seeds) for the MPC expert (the first
 //!   `eval_mpc_episodes` of them), the imitation policy and π_TRPO, both through the filter
 //!   (ρ = 0); a filter failure here applies μ(s) and goes on, as a controller would.
@@ -418,7 +419,24 @@ pub fn run<
     {
         bail!("{name}: stages 2-3 need expert, training and evaluation episodes and steps");
     }
-    write_atomic(&dir.path("hybrid.toml"), h.to_toml().as_bytes())?;
+    // The stages' settings are the run's too: a resumed run must have the same.
+    let toml = dir.path("hybrid.toml");
+    let want = h.to_toml();
+    if toml.exists() {
+        let have =
+            String::from_utf8(dir.read(&toml)?).with_context(|| format!("{}: not text", toml.display()))?;
+        if let Some((a, b)) = have.lines().zip(want.lines()).find(|(a, b)| a != b) {
+            bail!(
+                "{} holds other stage 2-3 settings ({a:?} here, {b:?} asked); choose another --name or remove it",
+                toml.display()
+            );
+        }
+        if have != want {
+            bail!("{} holds other stage 2-3 settings; choose another --name or remove it", toml.display());
+        }
+    } else {
+        write_atomic(&toml, want.as_bytes())?;
+    }
     let model = st1.model::<H1, H2>(spec)?;
     let (low, high) = spec.bounds();
     let filter = ImaginedFilter::new(ImaginedConfig {
@@ -446,7 +464,8 @@ pub fn run<
     let norm = normalizer_of::<P>(&s2.norm)?;
     let primary = core_policy::<S, P, A>(&s2.net, &norm, kit.map)?;
     let s3 = stage3(&kit, dir, &s2, &norm, &primary, o.verbose)?;
-    let trpo = core_policy::<S, P, A>(&s3.net, &norm, kit.map)?;
+    let (chosen, chosen_net) = selected(dir, &s2, &s3)?;
+    let trpo = core_policy::<S, P, A>(&chosen_net, &norm, kit.map)?;
     let eval = evaluate(&kit, &primary, &trpo)?;
     write_atomic(
         &dir.path("metrics/stage2.csv"),
@@ -486,7 +505,7 @@ pub fn run<
         write_atomic(&dir.path("metrics/violations.csv"), v.as_bytes())?;
     }
     let mut report = String::from_utf8(dir.read(&dir.path("report.md"))?).context("report.md is not text")?;
-    report.push_str(&markdown(h, &s2, &s3, &eval));
+    report.push_str(&markdown(h, &s2, &s3, chosen, &eval));
     write_atomic(&dir.path("report.md"), report.as_bytes())
 }
 
@@ -634,6 +653,14 @@ fn stage3<
             tallies: vec![],
         },
     };
+    if st.log_std.len() != A || st.iter > h.iterations {
+        bail!(
+            "{name}: stage 3's checkpoint holds {} log-stds and {} iterations, for {A} actions and at most {}",
+            st.log_std.len(),
+            st.iter,
+            h.iterations
+        );
+    }
     let settings = Settings::new(h.max_kl, h.gamma, h.lambda, false, 10, 1e-3);
     while st.iter < h.iterations {
         let iter = st.iter + 1;
@@ -755,7 +782,32 @@ fn evaluate<
     rows.into_iter().collect::<anyhow::Result<Vec<_>>>().context("evaluation")
 }
 
-fn markdown(h: &HybridProfile, s2: &Stage2, s3: &Stage3, eval: &[[f64; 11]]) -> String {
+/// HCMPC's deployed π_TRPO: the iterate that collected the best mean return over Alg. 2's
+/// iterations (training episodes only; the held-out ones judge it), the earliest of equals:
+/// iteration `i`'s episodes were collected by the policy after `i − 1` updates (μ_φ for the
+/// first). TRPO's steps are bounded in KL, not in return, and a late update can undo the
+/// earlier ones.
+fn selected(dir: &RunDir, s2: &Stage2, s3: &Stage3) -> anyhow::Result<(usize, Net)> {
+    let mut best: Option<(usize, f64)> = None;
+    for r in &s3.rows {
+        let (i, ret) = (r[0] as usize, r[2]);
+        if ret.is_finite() && best.is_none_or(|(_, b)| ret > b) {
+            best = Some((i, ret));
+        }
+    }
+    let i = best.map_or(s3.iter + 1, |(i, _)| i);
+    let net = if i == 1 {
+        s2.net.clone()
+    } else if i > s3.iter {
+        s3.net.clone()
+    } else {
+        let path = dir.checkpoint(&format!("{S3_PREFIX}{:03}", i - 1));
+        Stage3::decode(&dir.read(&path)?).map_err(|e| anyhow!("{}: {e:?}", path.display()))?.net
+    };
+    Ok((i, net))
+}
+
+fn markdown(h: &HybridProfile, s2: &Stage2, s3: &Stage3, chosen: usize, eval: &[[f64; 11]]) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "\n## Stages 2-3 and the held-out evaluation\n");
     let _ = writeln!(s, "Settings (`hybrid.toml`):\n\n```toml\n{}```\n", h.to_toml());
@@ -769,8 +821,13 @@ fn markdown(h: &HybridProfile, s2: &Stage2, s3: &Stage3, eval: &[[f64; 11]]) -> 
     if let Some(r) = s3.rows.last() {
         let _ = writeln!(
             s,
-            "Stage 3: {} iterations; the last's return {:.1} ± {:.1}, {} failures.\n",
-            s3.iter, r[2], r[3], r[5]
+            "Stage 3: {} iterations; the last's return {:.1} ± {:.1}, {} failures. HCMPC deploys the \
+             policy that collected iteration {chosen} (the best mean return; {} updates).\n",
+            s3.iter,
+            r[2],
+            r[3],
+            r[5],
+            chosen - 1
         );
     }
     let _ = writeln!(
