@@ -113,3 +113,94 @@ fn the_brake_tube_admits_what_stops_clear_and_is_finer_than_one_box() {
     assert_eq!(box_only, 0, "the tube refused what one box admits");
     assert!(tube_only > both / 4, "the tube is hardly finer: {tube_only} more than {both}");
 }
+
+/// The decoupled arm the bounds describe (per joint T·kt[j], D·kd[j]) under `a` for one
+/// period, then the brake `clip(−0.25·q̇)` read at each period's start, integrated finely:
+/// the lowest clearance along the joint-space path until rest.
+fn lowest_clearance_held_then_brake(
+    f: &SafetyFilter<'_>,
+    s: &ArmState,
+    a: [f32; 2],
+    kt: [f32; 2],
+    kd: [f32; 2],
+) -> f32 {
+    let b = PlantBounds::REACHER;
+    let (t, d) = (b.torque_accel(), b.damping());
+    let (mut q, mut v) = (s.q, s.qd);
+    let n = 100;
+    let h = b.dt() / n as f32;
+    let mut lowest = f.clearance(q);
+    for period in 0..60 {
+        let act: [f32; 2] =
+            core::array::from_fn(|j| if period == 0 { a[j] } else { (-0.25 * v[j]).clamp(-1.0, 1.0) });
+        for _ in 0..n {
+            for j in 0..2 {
+                let acc = t[j] * kt[j] * act[j] - d[j] * kd[j] * v[j];
+                q[j] += v[j] * h + 0.5 * acc * h * h;
+                v[j] += acc * h;
+            }
+            lowest = lowest.min(f.clearance(q));
+        }
+        if v[0].abs() < 1e-4 && v[1].abs() < 1e-4 {
+            break;
+        }
+    }
+    lowest
+}
+
+/// Each box of the tube has a check budget of its own, so boxes near the obstacle are split
+/// and admitted where the shared budget refused them; what it admits must still stop clear
+/// for every corner arm. States near the obstacle, moving at it, where the boxes need the
+/// splits: no admitted action whose simulated corner arm comes within the layer, and many
+/// admitted that a budget shared over the tube's boxes refuses (the splits are used).
+#[test]
+fn the_tube_admits_near_the_obstacle_only_what_every_corner_arm_stops_clear_of() {
+    let obs = [Obstacle::new([0.115, 0.09], 0.025).unwrap()];
+    let f = reacher_filter(&obs);
+    let mut r = ControlRng::seed_from_u64(26);
+    let corners = [0.75f32, 1.25];
+    let (mut admitted, mut split_needed, mut near) = (0u32, 0u32, 0u32);
+    while near < 600 {
+        let s = ArmState::from_array([
+            u(&mut r, -0.4, 1.2),
+            u(&mut r, -2.8, 2.8),
+            u(&mut r, -6.0, 6.0),
+            u(&mut r, -6.0, 6.0),
+        ]);
+        let c = f.clearance(s.q);
+        if !(0.004..0.03).contains(&c) {
+            continue;
+        }
+        near += 1;
+        let a = [u(&mut r, -1.0, 1.0), u(&mut r, -1.0, 1.0)];
+        let mut checks = 0;
+        if !f.admits_brake_tube(&s, Law::Held(a), &mut checks) {
+            continue;
+        }
+        admitted += 1;
+        // The same tube without splits (what a count shared with a round of candidates
+        // leaves): the boxes must be certified whole.
+        let whole = SafetyFilter::new(
+            ArmGeometry::REACHER,
+            &obs,
+            BoundaryLayer::new(0.003).unwrap(),
+            SweepConfig { max_checks: 0, ..SweepConfig::DEPLOYED },
+        )
+        .unwrap()
+        .with_plant(PlantBounds::REACHER, 0.25)
+        .unwrap();
+        let mut none = 0;
+        split_needed += u32::from(!whole.admits_brake_tube(&s, Law::Held(a), &mut none));
+        for k in 0..16 {
+            let kt = [corners[k & 1], corners[(k >> 1) & 1]];
+            let kd = [corners[(k >> 2) & 1], corners[(k >> 3) & 1]];
+            let low = lowest_clearance_held_then_brake(&f, &s, a, kt, kd);
+            assert!(low >= 0.003 - 1e-5, "{s:?} {a:?} {kt:?} {kd:?}: admitted, the arm comes to {low}");
+        }
+    }
+    assert!(admitted > 60, "too few admitted near the obstacle to test: {admitted}");
+    assert!(
+        split_needed > admitted / 10,
+        "the boxes' own budgets are not used: {split_needed} of {admitted}"
+    );
+}

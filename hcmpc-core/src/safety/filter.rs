@@ -300,11 +300,20 @@ impl<'a> SafetyFilter<'a> {
         }
         let (b, gain) = (&p.bounds, p.brake_gain);
         let req = self.layer.at(0) + self.margin + self.slack;
+        // Each box of the tube is certified with a budget of its own, the sweep's
+        // `max_checks`, as one stop box is: the tube's boxes are a dozen where a plan has
+        // one, and a count shared with the caller's (a whole round of candidates) would
+        // leave the boxes near the obstacle, the ones that need splitting, none. The
+        // budget decides only how much is refused; what is admitted is certified by the
+        // same bound. Every check is added to the caller's count.
         let clear = |lo: [f32; 2], hi: [f32; 2], checks: &mut u32| {
             let centre = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])];
             let half = [0.5 * (hi[0] - lo[0]), 0.5 * (hi[1] - lo[1])];
             let cc = self.clearance(centre);
-            self.certify_box(centre, cc, half, req, checks)
+            let mut used = 0u32;
+            let ok = self.certify_box(centre, cc, half, req, &mut used);
+            *checks = checks.saturating_add(used);
+            ok
         };
         let rho = b.brake_contraction(gain);
         if !(rho < 1.0) {
@@ -338,7 +347,12 @@ impl<'a> SafetyFilter<'a> {
                 // The limit's reaction is not in `period`: bounded as the stop box does.
                 let Law::Brake(_) = law else {
                     return match law {
-                        Law::Held(a) => self.admits(s, &a, checks),
+                        Law::Held(a) => {
+                            let mut used = 0u32;
+                            let ok = self.admits(s, &a, &mut used);
+                            *checks = checks.saturating_add(used);
+                            ok
+                        }
                         Law::Brake(_) => false,
                     };
                 };
