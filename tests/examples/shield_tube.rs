@@ -16,7 +16,9 @@
 
 use hcmpc_core::arm::{ArmGeometry, ArmState, Obstacle};
 use hcmpc_core::plant::{Law, PlantBounds};
+use hcmpc_core::rng::SeedableRng;
 use hcmpc_core::safety::{BoundaryLayer, SafetyFilter, SweepConfig};
+use hcmpc_tests::uniform;
 use hcmpc_train::bridge::{from_core, to_core};
 use hcmpc_train::sim::{Arm, ArmParams};
 
@@ -252,4 +254,35 @@ fn main() {
             minc * 1e3
         );
     }
+
+    // 4. What one call costs: the tube's boxes (one clearance each) and the extra checks
+    //    of their splits, over states near the fixed obstacle moving at up to 6 rad/s.
+    let f = filter(&obs, 32);
+    let mut rng = hcmpc_core::rng::ControlRng::seed_from_u64(26);
+    let (mut calls, mut total_checks, mut max_checks, mut total_boxes, mut max_boxes) =
+        (0u64, 0u64, 0u32, 0u64, 0usize);
+    while calls < 2000 {
+        let s = ArmState {
+            q: [uniform(&mut rng, -0.4, 1.2), uniform(&mut rng, -2.8, 2.8)],
+            qd: [uniform(&mut rng, -6.0, 6.0), uniform(&mut rng, -6.0, 6.0)],
+        };
+        if !(0.004..0.03).contains(&ArmGeometry::REACHER.clearance(s.q, &obs)) {
+            continue;
+        }
+        let a = [uniform(&mut rng, -1.0, 1.0), uniform(&mut rng, -1.0, 1.0)];
+        let mut ch = 0;
+        f.admits_brake_tube(&s, Law::Held(a), &mut ch);
+        let (_, n) = tube_reach(&b, s.qd, Law::Held(a));
+        calls += 1;
+        total_checks += u64::from(ch);
+        max_checks = max_checks.max(ch);
+        total_boxes += n as u64 + 1;
+        max_boxes = max_boxes.max(n + 1);
+    }
+    println!("\n## 4. One call's cost near the obstacle (2 000 calls, clearance 4-30 mm, |q̇| ≤ 6 rad/s)\n");
+    println!(
+        "boxes per call (at most, the rest tail included): mean {:.1}, max {max_boxes}; extra checks: mean {:.1}, max {max_checks}",
+        total_boxes as f64 / calls as f64,
+        total_checks as f64 / calls as f64
+    );
 }

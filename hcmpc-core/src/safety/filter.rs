@@ -288,6 +288,10 @@ impl<'a> SafetyFilter<'a> {
     /// as `admits` does). The certificate is about what the arm does after `s` under the
     /// brake, so it stays true while the brake is applied: a step that applies the brake
     /// after an admitted action is certified by that action's check.
+    ///
+    /// Each box is certified with a check budget of its own, the sweep's `max_checks` (the
+    /// count `checks` comes in with is not held against it; every check is added to it):
+    /// fewer checks would only refuse more.
     pub fn admits_brake_tube(&self, s: &ArmState, law: Law, checks: &mut u32) -> bool {
         let Some(p) = self.plant else { return false };
         if !s.is_finite() {

@@ -131,10 +131,14 @@
 //! The reach is followed period by period as boxes of joint angles and speeds
 //! ([`crate::plant::PlantBounds::period`]), each period's box certified clear, so the
 //! certificate is a strip along the brake's path rather than one box as wide as the stop
-//! length in every direction. What it costs is measured (`docs/results`, the plant-set
-//! page): an arm that must be able to stop from every state cannot approach the obstacle as
-//! fast as a trained policy does under the model's certificate, so the shield refuses plans
-//! the model certifies. It is off in the shipped presets.
+//! length in every direction. Each box is certified with a check budget of its own (the
+//! sweep's `max_checks`, as one stop box): the budget decides only how much is refused,
+//! never what is certified (an admitted box is clear by the same bound whatever the count),
+//! so the proof above does not depend on it. What it costs is measured (`docs/results`,
+//! the plant-set and shield-tube pages): safe MPC's uniform candidates keep their success
+//! with the shield on, while a trained policy whose mean drives at the obstacle as fast as
+//! the model's certificate allows has most of its plans refused in the fixed scenario. It
+//! is off in the shipped presets.
 //!
 //! **A certificate is its scene's.** The held plan is re-checked every step against the
 //! obstacles the step is given, and the brake phase's containment shortcut is taken only
