@@ -136,9 +136,9 @@
 //! never what is certified (an admitted box is clear by the same bound whatever the count),
 //! so the proof above does not depend on it. What it costs is measured (`docs/results`,
 //! the plant-set and shield-tube pages): safe MPC's uniform candidates keep their success
-//! with the shield on, while a trained policy whose mean drives at the obstacle as fast as
-//! the model's certificate allows has most of its plans refused in the fixed scenario. It
-//! is off in the shipped presets.
+//! with the shield on, while a trained policy whose route passes the obstacle inside the
+//! layer, at the speed the model's certificate allows, is stopped short of the fixed
+//! scenario's goal. It is off in the shipped presets.
 //!
 //! **A certificate is its scene's.** The held plan is re-checked every step against the
 //! obstacles the step is given, and the brake phase's containment shortcut is taken only
