@@ -628,28 +628,32 @@ pub struct Outcome {
 /// Opens the run directory: a new one gets `alg1.toml`; an existing one must hold the same.
 fn open(o: &Options) -> anyhow::Result<RunDir> {
     let dir = RunDir::new(&o.dir);
-    let p = dir.path("alg1.toml");
-    let want = o.describe();
-    if p.exists() {
-        let have = String::from_utf8(dir.read(&p)?).with_context(|| format!("{}: not text", p.display()))?;
-        if have != want {
-            let diff = have
-                .lines()
-                .zip(want.lines())
-                .find(|(a, b)| a != b)
-                .map(|(a, b)| format!("{a:?} here, {b:?} asked"));
-            bail!(
-                "{} holds another Alg. 1 run ({}); choose another --name or remove it",
-                dir.root.display(),
-                diff.unwrap_or_else(|| "a different length".into())
-            );
-        }
-        dir.create()?;
-    } else {
-        dir.create()?;
-        write_atomic(&p, want.as_bytes())?;
-    }
+    dir.create()?;
+    same_settings(&dir, "alg1.toml", &o.describe(), "another Alg. 1 run")?;
     Ok(dir)
+}
+
+/// The run's settings file `file`: written when it is new; refused, naming the first line that
+/// differs, when it holds other settings than `want` (`what` says whose).
+pub fn same_settings(dir: &RunDir, file: &str, want: &str, what: &str) -> anyhow::Result<()> {
+    let p = dir.path(file);
+    if !p.exists() {
+        return write_atomic(&p, want.as_bytes());
+    }
+    let have = String::from_utf8(dir.read(&p)?).with_context(|| format!("{}: not text", p.display()))?;
+    if have != want {
+        let diff = have
+            .lines()
+            .zip(want.lines())
+            .find(|(a, b)| a != b)
+            .map(|(a, b)| format!("{a:?} here, {b:?} asked"));
+        bail!(
+            "{} holds {what} ({}); choose another --name or remove it",
+            p.display(),
+            diff.unwrap_or_else(|| "a different length".into())
+        );
+    }
+    Ok(())
 }
 
 /// Runs (or resumes) Alg. 1 with f_θ's hidden sizes `H1, H2`.

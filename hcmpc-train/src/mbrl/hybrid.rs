@@ -420,23 +420,7 @@ pub fn run<
         bail!("{name}: stages 2-3 need expert, training and evaluation episodes and steps");
     }
     // The stages' settings are the run's too: a resumed run must have the same.
-    let toml = dir.path("hybrid.toml");
-    let want = h.to_toml();
-    if toml.exists() {
-        let have =
-            String::from_utf8(dir.read(&toml)?).with_context(|| format!("{}: not text", toml.display()))?;
-        if let Some((a, b)) = have.lines().zip(want.lines()).find(|(a, b)| a != b) {
-            bail!(
-                "{} holds other stage 2-3 settings ({a:?} here, {b:?} asked); choose another --name or remove it",
-                toml.display()
-            );
-        }
-        if have != want {
-            bail!("{} holds other stage 2-3 settings; choose another --name or remove it", toml.display());
-        }
-    } else {
-        write_atomic(&toml, want.as_bytes())?;
-    }
+    alg1::same_settings(dir, "hybrid.toml", &h.to_toml(), "other stage 2-3 settings")?;
     let model = st1.model::<H1, H2>(spec)?;
     let (low, high) = spec.bounds();
     let filter = ImaginedFilter::new(ImaginedConfig {
