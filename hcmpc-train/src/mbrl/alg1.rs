@@ -191,7 +191,8 @@ fn rows_of<const N: usize>(v: Vec<f32>, what: &'static str) -> Result<Vec<[f32; 
     Ok(v.as_chunks::<N>().0.to_vec())
 }
 
-fn table<const N: usize>(v: Vec<f64>, what: &'static str) -> Result<Vec<[f64; N]>, DecodeError> {
+/// `v` as rows of `N` (a checkpoint's flattened table), refused when it does not divide.
+pub(super) fn table<const N: usize>(v: Vec<f64>, what: &'static str) -> Result<Vec<[f64; N]>, DecodeError> {
     if !v.len().is_multiple_of(N) {
         return Err(DecodeError::Chunks { what, got: v.len(), of: N });
     }

@@ -188,12 +188,9 @@ impl Stage2 {
         let norm = d.f32s()?;
         let n = d.usize()?;
         let rows = (0..n).map(|_| d.f64s()).collect::<Result<Vec<_>, _>>()?;
-        let t = d.f64s()?;
-        if !t.len().is_multiple_of(7) {
-            return Err(DecodeError::Chunks { what: "tallies", got: t.len(), of: 7 });
-        }
+        let tallies = alg1::table::<7>(d.f64s()?, "tallies")?;
         d.end()?;
-        Ok(Self { net, norm, rows, tallies: t.as_chunks::<7>().0.to_vec() })
+        Ok(Self { net, norm, rows, tallies })
     }
 }
 
@@ -224,10 +221,7 @@ impl Stage3 {
             return Err(DecodeError::Rows { rows: n, iters: iter });
         }
         let rows = (0..n).map(|_| d.f64s()).collect::<Result<Vec<_>, _>>()?;
-        let t = d.f64s()?;
-        if !t.len().is_multiple_of(6) {
-            return Err(DecodeError::Chunks { what: "tallies", got: t.len(), of: 6 });
-        }
+        let tallies = alg1::table::<6>(d.f64s()?, "tallies")?;
         d.end()?;
         Ok(Self {
             iter,
@@ -236,7 +230,7 @@ impl Stage3 {
             baseline: LinearFeatureBaseline::from_coeffs(coeffs, reg),
             rho,
             rows,
-            tallies: t.as_chunks::<6>().0.to_vec(),
+            tallies,
         })
     }
 }
